@@ -1,0 +1,543 @@
+"""Grammars and the genotype <-> tree mapping of grammatical evolution (SPEC 6, thesis Table I and Fig. 2).
+
+A grammar is a set of production rules over five terminals: `sequence`, `selector` (composites), `greater`,
+`less` (conditions) and `speed&yaw` (action). `Mapper` binds a grammar to a sensor set and a genome layout
+(genome bits, codon bits) and turns bit strings into trees (`decode`) and trees back into bit strings
+(`encode`). Decoding runs in a numba kernel over the codon array and yields the tree's flat pre-order form.
+
+Grammar file format (the SPEC's own notation), one rule a line:
+
+    # comments start with '#'
+    SS       -> sequences | selectors
+    sequences -> sequence execution | SS SS | sequence
+
+The first rule's left side is the start symbol; symbols are separated by spaces, choices by `|`.
+"""
+
+from __future__ import annotations
+
+import os
+import random
+from dataclasses import dataclass
+from pathlib import Path
+from typing import NamedTuple
+
+import numba
+import numpy as np
+
+from . import trees as T
+from .errors import GebtError
+from .sensors import SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE, SensorSet
+
+TERMINALS = {"sequence": T.SEQUENCE, "selector": T.SELECTOR, "less": T.LESS, "greater": T.GREATER,
+             "speed&yaw": T.ACTION}
+TERMINAL_NAMES = {v: k for k, v in TERMINALS.items()}
+N_TERMINALS = len(TERMINALS)
+COMPOSITE_TERMINALS = {T.SEQUENCE, T.SELECTOR}
+
+TABLE_I = """\
+# The grammar of the thesis's Table I (SPEC 6): the default of gebt.
+SS         -> sequences | selectors
+sequences  -> sequence execution | SS SS | sequence
+selectors  -> selector execution | SS SS | selector
+execution  -> conditions | conditions action
+conditions -> condition conditions | condition
+condition  -> greater | less
+action     -> speed&yaw
+"""
+
+
+@dataclass(frozen=True)
+class Grammar:
+    """Rules by non-terminal, in file order; each choice is a tuple of symbol names."""
+
+    rules: dict  # name -> tuple[tuple[str, ...], ...]
+    start: str
+
+    @classmethod
+    def parse(cls, text: str, source: str = "<grammar>") -> "Grammar":
+        rules: dict[str, tuple] = {}
+        lines: dict[str, int] = {}
+        for lineno, raw in enumerate(text.splitlines(), 1):
+            line = raw.split("#", 1)[0].strip()
+            if not line:
+                continue
+            if "->" not in line:
+                raise GebtError(f"{source}:{lineno}: a rule is written 'name -> choice | choice'")
+            lhs, rhs = (part.strip() for part in line.split("->", 1))
+            if not lhs or len(lhs.split()) != 1:
+                raise GebtError(f"{source}:{lineno}: the left side of a rule must be one symbol")
+            if lhs in TERMINALS:
+                raise GebtError(f"{source}:{lineno}: '{lhs}' is a terminal and cannot have a rule")
+            if lhs in rules:
+                raise GebtError(f"{source}:{lineno}: a second rule for '{lhs}' (line {lines[lhs]})")
+            choices = tuple(tuple(alt.split()) for alt in rhs.split("|"))
+            for i, choice in enumerate(choices, 1):
+                if not choice:
+                    raise GebtError(f"{source}:{lineno}: choice {i} of '{lhs}' is empty")
+            rules[lhs], lines[lhs] = choices, lineno
+        if not rules:
+            raise GebtError(f"{source}: the grammar has no rules")
+        for lhs, choices in rules.items():
+            for choice in choices:
+                for sym in choice:
+                    if sym not in rules and sym not in TERMINALS:
+                        raise GebtError(
+                            f"{source}:{lines[lhs]}: '{sym}' is neither a terminal "
+                            f"({', '.join(TERMINALS)}) nor a non-terminal with a rule")
+        grammar = cls(rules, next(iter(rules)))
+        grammar._check(source)
+        return grammar
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Grammar":
+        path = Path(path)
+        if not path.is_file():
+            raise GebtError(f"{path}: no such grammar file")
+        return cls.parse(path.read_text(encoding="utf-8"), source=str(path))
+
+    # -- analysis -----------------------------------------------------------------------------------------
+
+    def min_terminals(self) -> dict:
+        """Fewest terminals each non-terminal can derive (inf when it cannot terminate)."""
+        cost = {nt: float("inf") for nt in self.rules}
+        sym_cost = lambda s: 1 if s in TERMINALS else cost[s]  # noqa: E731
+        changed = True
+        while changed:
+            changed = False
+            for nt, choices in self.rules.items():
+                best = min(sum(sym_cost(s) for s in ch) for ch in choices)
+                if best < cost[nt]:
+                    cost[nt], changed = best, True
+        return cost
+
+    def shortest_choice(self) -> dict:
+        """The choice each non-terminal takes under forced completion: fewest terminals, first on a tie."""
+        cost = self.min_terminals()
+        sym_cost = lambda s: 1 if s in TERMINALS else cost[s]  # noqa: E731
+        out = {}
+        for nt, choices in self.rules.items():
+            totals = [sum(sym_cost(s) for s in ch) for ch in choices]
+            out[nt] = totals.index(min(totals))
+        return out
+
+    def first_terminals(self) -> dict:
+        """FIRST sets: the terminals a symbol's derivations can begin with."""
+        first = {nt: set() for nt in self.rules}
+        changed = True
+        while changed:
+            changed = False
+            for nt, choices in self.rules.items():
+                for ch in choices:
+                    s = ch[0]
+                    add = {s} if s in TERMINALS else first[s]
+                    if not add <= first[nt]:
+                        first[nt] |= add
+                        changed = True
+        return first
+
+    def last_terminals(self) -> dict:
+        last = {nt: set() for nt in self.rules}
+        changed = True
+        while changed:
+            changed = False
+            for nt, choices in self.rules.items():
+                for ch in choices:
+                    s = ch[-1]
+                    add = {s} if s in TERMINALS else last[s]
+                    if not add <= last[nt]:
+                        last[nt] |= add
+                        changed = True
+        return last
+
+    def _check(self, source: str) -> None:
+        cost = self.min_terminals()
+        reachable, todo = {self.start}, [self.start]
+        while todo:
+            for ch in self.rules[todo.pop()]:
+                for s in ch:
+                    if s in self.rules and s not in reachable:
+                        reachable.add(s)
+                        todo.append(s)
+        stuck = sorted(nt for nt in reachable if cost[nt] == float("inf"))
+        if stuck:
+            raise GebtError(f"{source}: the grammar cannot terminate: {', '.join(stuck)} never derive only terminals")
+        leaves = self.first_terminals()[self.start] - {"sequence", "selector"}
+        if leaves:
+            raise GebtError(
+                f"{source}: derivations can begin with the leaf '{sorted(leaves)[0]}'; the first terminal "
+                "must be a composite (the root)")
+
+    def to_text(self) -> str:
+        width = max(len(nt) for nt in self.rules)
+        return "".join(f"{nt:<{width}} -> {' | '.join(' '.join(ch) for ch in chs)}\n" for nt, chs in self.rules.items())
+
+
+DEFAULT_GRAMMAR = Grammar.parse(TABLE_I, source="Table I")
+
+
+# --- the decoding kernel ---------------------------------------------------------------------------------
+
+@numba.njit(cache=True)
+def _decode_kernel(codons, rule_start, rule_count, choice_start, choice_len, choice_syms, shortest, start_sym,
+                   n_sensors, thresholds, speeds, yaws, max_wraps, max_nodes, capacity):
+    """Leftmost derivation with wrapping (SPEC 6). Returns (n_nodes, reads, forced, arrays...); n_nodes is -1
+    when `capacity` was too small (the caller retries with more)."""
+    m = codons.shape[0]
+    limit = m * (max_wraps + 1)
+    kind = np.empty(capacity, np.int8)
+    depth = np.empty(capacity, np.int32)
+    sensor = np.full(capacity, -1, np.int32)
+    a = np.zeros(capacity, np.float64)
+    b = np.zeros(capacity, np.float64)
+    stack = np.empty(capacity, np.int32)
+    stack[0] = start_sym
+    top = 1
+    pos = 0
+    n = 0
+    d = 0
+    forced = False
+    has_action = False
+    while top > 0:
+        top -= 1
+        sym = stack[top]
+        if sym >= 5:  # non-terminal
+            nt = sym - 5
+            if not forced and (pos >= limit or n >= max_nodes):
+                forced = True
+            if forced:
+                ch = rule_start[nt] + shortest[nt]
+            else:
+                ch = rule_start[nt] + codons[pos % m] % rule_count[nt]
+                pos += 1
+            length = choice_len[ch]
+            if top + length > capacity:
+                return -1, pos, forced, kind, depth, sensor, a, b
+            for j in range(length):  # push right to left, so the leftmost symbol is on top
+                stack[top + j] = choice_syms[choice_start[ch] + length - 1 - j]
+            top += length
+            continue
+        if n >= capacity - 1:
+            return -1, pos, forced, kind, depth, sensor, a, b
+        kind[n] = sym
+        depth[n] = d
+        if sym <= 1:  # composite
+            d += 1
+        elif sym <= 3:  # condition
+            s = codons[pos % m] % n_sensors
+            sensor[n] = s
+            a[n] = thresholds[s, codons[(pos + 1) % m]]
+            pos += 2
+        else:  # action
+            a[n] = speeds[codons[pos % m]]
+            b[n] = yaws[codons[(pos + 1) % m]]
+            d -= codons[(pos + 2) % m] % d
+            pos += 3
+            has_action = True
+        n += 1
+    if not has_action:  # SPEC 6.6: append one as the last child of the root
+        kind[n] = 4
+        depth[n] = 1
+        a[n] = speeds[codons[pos % m]]
+        b[n] = yaws[codons[(pos + 1) % m]]
+        pos += 2
+        n += 1
+    return n, pos, forced, kind, depth, sensor, a, b
+
+
+class Decoded(NamedTuple):
+    flat: T.FlatTree
+    codons_used: int  # codon reads, wraps included
+    wraps: int  # how many times reading went past the last codon back to the first
+    forced: bool  # the bounds forced shortest-choice completion
+
+    @property
+    def tree(self) -> T.Node:
+        return T.from_flat(self.flat)
+
+
+def param_value(c: int, lo: float, hi: float, signed: bool, bits: int) -> float:
+    """The value a codon maps to (SPEC 6): unsigned lo..hi in 2**b - 1 steps; signed hi*(c - n/2)/(n/2).
+    Rounded to 12 decimals so the thesis's centimetre grid reads 0.1, not 0.09999999999999999."""
+    n = 1 << bits
+    v = hi * (c - n / 2) / (n / 2) if signed else lo + (hi - lo) * c / (n - 1)
+    return round(v, 12) + 0.0  # + 0.0 turns -0.0 into 0.0
+
+
+class Mapper:
+    """Genotype <-> tree for one grammar, sensor set and genome layout."""
+
+    def __init__(self, grammar: Grammar = DEFAULT_GRAMMAR, sensors: SensorSet = WALL_FOLLOWING,
+                 genome_bits: int = 2000, codon_bits: int = 8, max_wraps: int = 2, max_nodes: int = 250):
+        if not 1 <= codon_bits <= 16:
+            raise GebtError(f"codon size must be 1 to 16 bits, not {codon_bits}")
+        if genome_bits < codon_bits:
+            raise GebtError(f"a genome of {genome_bits} bits is shorter than one {codon_bits}-bit codon")
+        if max_wraps < 0:
+            raise GebtError(f"max wraps must be 0 or more, not {max_wraps}")
+        if max_nodes < 1:
+            raise GebtError(f"max nodes must be at least 1, not {max_nodes}")
+        self.grammar, self.sensors = grammar, sensors
+        self.genome_bits, self.codon_bits = genome_bits, codon_bits
+        self.n_codons = genome_bits // codon_bits
+        self.max_wraps, self.max_nodes = max_wraps, max_nodes
+        levels = np.arange(1 << codon_bits)
+        self.thresholds = np.array([[param_value(c, s.lo, s.hi, s.signed, codon_bits) for c in levels]
+                                    for s in sensors.sensors])
+        self.speeds = np.array([param_value(c, *SPEED_RANGE, False, codon_bits) for c in levels])
+        self.yaws = np.array([param_value(c, YAW_RANGE[0], YAW_RANGE[1], True, codon_bits) for c in levels])
+        self._compile_grammar()
+        self._weights = (1 << np.arange(codon_bits - 1, -1, -1)).astype(np.int64)
+        self._capacity = 4 * max_nodes + 64
+
+    def _compile_grammar(self) -> None:
+        g = self.grammar
+        nts = list(g.rules)
+        sym_id = {name: i for name, i in TERMINALS.items()} | {nt: 5 + i for i, nt in enumerate(nts)}
+        rule_start, rule_count, choice_start, choice_len, syms = [], [], [], [], []
+        for nt in nts:
+            rule_start.append(len(choice_start))
+            rule_count.append(len(g.rules[nt]))
+            for ch in g.rules[nt]:
+                choice_start.append(len(syms))
+                choice_len.append(len(ch))
+                syms.extend(sym_id[s] for s in ch)
+        shortest = g.shortest_choice()
+        i64 = lambda x: np.array(x, np.int64)  # noqa: E731
+        self._tables = (i64(rule_start), i64(rule_count), i64(choice_start), i64(choice_len), i64(syms),
+                        i64([shortest[nt] for nt in nts]), sym_id[g.start])
+
+    # -- genotype handling --------------------------------------------------------------------------------
+
+    def codons(self, bits) -> np.ndarray:
+        """The codon values of a bit string (MSB first); trailing bits that fill no codon are unused."""
+        bits = np.asarray(bits, dtype=np.int64)
+        if bits.shape != (self.genome_bits,):
+            raise GebtError(f"genotype has {bits.size} bits, expected {self.genome_bits}")
+        used = self.n_codons * self.codon_bits
+        return bits[:used].reshape(self.n_codons, self.codon_bits) @ self._weights
+
+    def decode(self, bits) -> Decoded:
+        return self.decode_codons(self.codons(bits))
+
+    def decode_codons(self, codons: np.ndarray) -> Decoded:
+        codons = np.ascontiguousarray(codons, dtype=np.int64)
+        capacity = self._capacity
+        while True:
+            n, pos, forced, kind, depth, sensor, a, b = _decode_kernel(
+                codons, *self._tables, len(self.sensors), self.thresholds, self.speeds, self.yaws,
+                self.max_wraps, self.max_nodes, capacity)
+            if n >= 0:
+                break
+            capacity *= 2
+        flat = T.FlatTree(kind[:n].copy(), depth[:n].copy(), sensor[:n].copy(), a[:n].copy(), b[:n].copy())
+        wraps = max(0, (pos - 1) // len(codons))
+        return Decoded(flat, pos, wraps, bool(forced))
+
+    # -- encoding -----------------------------------------------------------------------------------------
+
+    def quantize(self, tree: T.Node) -> T.Node:
+        """The tree with every parameter moved to the nearest value of the codon grid."""
+        def q(node):
+            if isinstance(node, T.Condition):
+                return T.Condition(node.sensor, node.op, self.thresholds[node.sensor][self._nearest(
+                    self.thresholds[node.sensor], node.threshold)])
+            if isinstance(node, T.Action):
+                return T.Action(self.speeds[self._nearest(self.speeds, node.speed)],
+                                self.yaws[self._nearest(self.yaws, node.yaw)])
+            return type(node)(tuple(q(c) for c in node.children))
+        return q(tree)
+
+    @staticmethod
+    def _nearest(table: np.ndarray, value: float) -> int:
+        return int(np.argmin(np.abs(table - value)))
+
+    def encode(self, tree: T.Node, seed: int = 0) -> np.ndarray:
+        """A genotype (uint8 array of 0/1) that decodes to `tree` (quantised to the codon grid). Redundant
+        choice values and the unused tail come from `seed`. Raises GebtError naming the node and the reason
+        when the grammar cannot derive the tree or the genome is too small for it."""
+        rng = random.Random(seed)
+        nodes = list(T.walk(tree))
+        for i, (node, _) in enumerate(nodes):
+            if isinstance(node, T.Condition) and not 0 <= node.sensor < len(self.sensors):
+                raise GebtError(f"node {i + 1} ({self._describe(node)}): no sensor {node.sensor} in "
+                                f"{self.sensors.name}")
+        try:
+            derivation, appended = self._plan(nodes), None
+        except GebtError as direct_error:
+            # a decoded tree without actions got one appended as the root's last child (SPEC 6.6): encode
+            # the rest, then that action's two codons
+            last, last_depth = nodes[-1]
+            if not (isinstance(last, T.Action) and last_depth == 1 and len(nodes) > 1
+                    and not any(isinstance(nd, T.Action) for nd, _ in nodes[:-1])):
+                raise direct_error
+            try:
+                derivation, appended = self._plan(nodes[:-1]), last
+            except GebtError:
+                raise direct_error from None
+        n_levels = 1 << self.codon_bits
+        values: list[int] = []
+        node_i = 0
+
+        def put(value: int, what: str):
+            if value >= n_levels:
+                raise GebtError(f"node {node_i + 1} ({what}): needs a codon value of {value}, but "
+                                f"{self.codon_bits}-bit codons stop at {n_levels - 1}")
+            values.append(value)
+
+        def redundant(choice: int, n_choices: int) -> int:
+            return choice + n_choices * rng.randrange(max(1, (n_levels - 1 - choice) // n_choices + 1))
+
+        for event in derivation:
+            if event[0] == "choice":
+                _, n_choices, choice = event
+                if node_i >= self.max_nodes:
+                    raise GebtError(f"the tree is too large: past {self.max_nodes} nodes the mapping forces "
+                                    "completion")
+                put(redundant(choice, n_choices), "grammar choice")
+                continue
+            node, depth = nodes[node_i]
+            if isinstance(node, T.Condition):
+                put(redundant(node.sensor, len(self.sensors)), f"sensor of {self._describe(node)}")
+                put(self._nearest(self.thresholds[node.sensor], node.threshold), self._describe(node))
+            elif isinstance(node, T.Action):
+                put(self._nearest(self.speeds, node.speed), self._describe(node))
+                put(self._nearest(self.yaws, node.yaw), self._describe(node))
+                n_planned = len(nodes) - (appended is not None)
+                if node_i + 1 < n_planned:
+                    put(redundant(depth - nodes[node_i + 1][1], depth), f"jump after {self._describe(node)}")
+                else:  # no node follows, so the jump is free
+                    put(rng.randrange(n_levels), "jump")
+            node_i += 1
+        if appended is not None:
+            put(self._nearest(self.speeds, appended.speed), self._describe(appended))
+            put(self._nearest(self.yaws, appended.yaw), self._describe(appended))
+        if len(values) > self.n_codons:
+            raise GebtError(f"the tree is too large for the genome: it needs {len(values)} codons, the genome "
+                            f"has {self.n_codons} ({self.genome_bits} bits of {self.codon_bits})")
+        values += [rng.randrange(n_levels) for _ in range(self.n_codons - len(values))]
+        bits = [(v >> (self.codon_bits - 1 - k)) & 1 for v in values for k in range(self.codon_bits)]
+        bits += [rng.randrange(2) for _ in range(self.genome_bits - len(bits))]
+        return np.array(bits, dtype=np.uint8)
+
+    def _describe(self, node) -> str:
+        if isinstance(node, T.Condition):
+            name = self.sensors[node.sensor].name if 0 <= node.sensor < len(self.sensors) else f"S{node.sensor}"
+            return f"{name} {node.op} {T.format_number(node.threshold)}"
+        if isinstance(node, T.Action):
+            return f"action speed={T.format_number(node.speed)} yaw={T.format_number(node.yaw)}"
+        return "sequence" if isinstance(node, T.Sequence) else "selector"
+
+    @staticmethod
+    def _terminal(node) -> int:
+        if isinstance(node, T.Sequence):
+            return T.SEQUENCE
+        if isinstance(node, T.Selector):
+            return T.SELECTOR
+        if isinstance(node, T.Action):
+            return T.ACTION
+        return T.LESS if node.op == "<" else T.GREATER
+
+    def _plan(self, nodes) -> list:
+        self._check_depths(nodes)
+        derivation = self._derive([self._terminal(node) for node, _ in nodes])
+        if derivation is None:
+            raise GebtError(f"the grammar cannot derive this tree ({len(nodes)} nodes, root "
+                            f"{self._describe(nodes[0][0])}): its node order is not in the grammar's language")
+        return derivation
+
+    def _check_depths(self, nodes) -> None:
+        """The mapping places a composite's first child one level down, a condition's successor beside it,
+        and an action's successor at its own level or closer to the root (never the root's)."""
+        for i in range(1, len(nodes)):
+            (prev, pd), (node, d) = nodes[i - 1], nodes[i]
+            if isinstance(prev, T.Composite):
+                ok, rule = d == pd + 1, "after a composite the next node is its first child"
+            elif isinstance(prev, T.Condition):
+                ok, rule = d == pd, "after a condition the next node is its sibling (a composite cannot end with a condition unless it is the tree's last node)"
+            else:
+                ok, rule = 1 <= d <= pd, "after an action the next node stands at the action's depth or closer to the root"
+            if not ok:
+                raise GebtError(f"node {i + 1} ({self._describe(node)}, depth {d}) cannot follow node {i} "
+                                f"({self._describe(prev)}, depth {pd}): {rule}")
+
+    def _derive(self, terms: list[int]):
+        """A leftmost derivation of the terminal string as events: ("choice", n_choices, index) for every
+        rule application and ("terminal",) for every emitted node, in the order decoding reads codons.
+        None when the grammar cannot derive it."""
+        g = self.grammar
+        names = [TERMINAL_NAMES[t] for t in terms]
+        n = len(names)
+        first, last, cost = g.first_terminals(), g.last_terminals(), g.min_terminals()
+        memo: dict = {}
+
+        def emit(sym, i, j, events):
+            if sym in TERMINALS:
+                events.append(("terminal",))
+                return
+            ci, split = memo[(sym, i, j)]
+            events.append(("choice", len(g.rules[sym]), ci))
+            for s, (a, b) in zip(g.rules[sym][ci], split):
+                emit(s, a, b, events)
+
+        def can(sym, i, j) -> bool:
+            if sym in TERMINALS:
+                return j == i + 1 and names[i] == sym
+            if names[i] not in first[sym] or names[j - 1] not in last[sym] or cost[sym] > j - i:
+                return False
+            key = (sym, i, j)
+            if key in memo:
+                return memo[key] is not None
+            memo[key] = None  # in progress: a unit cycle back to here derives nothing new
+            for ci, ch in enumerate(g.rules[sym]):
+                split = seq(ch, 0, i, j)
+                if split is not None:
+                    memo[key] = (ci, split)
+                    return True
+            return False
+
+        def seq(ch, k, i, j):
+            if k == len(ch) - 1:
+                return [(i, j)] if can(ch[k], i, j) else None
+            rest_min = sum(1 if s in TERMINALS else cost[s] for s in ch[k + 1:])
+            for mid in range(i + 1, j - rest_min + 1):
+                if can(ch[k], i, mid):
+                    tail = seq(ch, k + 1, mid, j)
+                    if tail is not None:
+                        return [(i, mid)] + tail
+            return None
+
+        import sys
+
+        old = sys.getrecursionlimit()
+        sys.setrecursionlimit(max(old, 40 * n + 1000))  # nested `SS SS` chains recurse once per level
+        try:
+            if n == 0 or not can(g.start, 0, n):
+                return None
+            events: list = []
+            emit(g.start, 0, n, events)
+            return events
+        finally:
+            sys.setrecursionlimit(old)
+
+
+
+def read_genotype(path: str | os.PathLike, genome_bits: int | None = None) -> np.ndarray:
+    """A genotype file: 0/1 characters, whitespace ignored."""
+    path = Path(path)
+    if not path.is_file():
+        raise GebtError(f"{path}: no such genotype file")
+    text = "".join(path.read_text(encoding="utf-8", errors="replace").split())
+    bad = set(text) - {"0", "1"}
+    if bad:
+        raise GebtError(f"{path}: a genotype holds only 0 and 1, found {sorted(bad)[0]!r}")
+    if not text:
+        raise GebtError(f"{path}: the genotype file is empty")
+    if genome_bits is not None and len(text) != genome_bits:
+        raise GebtError(f"{path}: genotype has {len(text)} bits, expected {genome_bits}")
+    return np.frombuffer(text.encode(), dtype=np.uint8) - ord("0")
+
+
+def format_genotype(bits, width: int = 80) -> str:
+    s = "".join("1" if b else "0" for b in np.asarray(bits).tolist())
+    return "\n".join(s[i:i + width] for i in range(0, len(s), width)) + "\n"

@@ -1,0 +1,322 @@
+"""Behavior trees: the four node types, the reference tick, and the `.bt` text format (SPEC 5).
+
+Tick contract (memoryless, ticked from the root every control tick):
+- `Sequence` fails at its first failing child, else succeeds (an empty one succeeds);
+- `Selector` succeeds at its first succeeding child, else fails (an empty one fails);
+- `Condition` succeeds when `sensors[sensor] <op> threshold` holds (strict comparison);
+- `Action` writes (speed, yaw) to the command and succeeds.
+The command after a tick is the one the last executed action wrote; when no action ran the previous command
+holds (Swarmulator's blackboard semantics). `tick` is the pure-Python reference the kernels are tested against.
+
+A tree also has a flat form, `FlatTree`: its nodes in pre-order with their depths. That is what the grammar
+emits and what the simulator compiles, so evolution never builds node objects it does not need.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Iterator, NamedTuple, Sequence as Seq, Union
+
+import numpy as np
+
+from .errors import GebtError
+from .sensors import WALL_FOLLOWING, SensorSet
+
+
+class Command(NamedTuple):
+    speed: float = 0.0
+    yaw: float = 0.0
+
+
+@dataclass(frozen=True, slots=True)
+class Condition:
+    sensor: int
+    op: str  # "<" or ">"
+    threshold: float
+
+    def tick(self, sensors, command: list) -> bool:
+        value = sensors[self.sensor]
+        return value < self.threshold if self.op == "<" else value > self.threshold
+
+
+@dataclass(frozen=True, slots=True)
+class Action:
+    speed: float
+    yaw: float
+
+    def tick(self, sensors, command: list) -> bool:
+        command[0] = self.speed
+        command[1] = self.yaw
+        return True
+
+
+@dataclass(frozen=True, slots=True)
+class Sequence:
+    children: tuple = ()
+
+    def tick(self, sensors, command: list) -> bool:
+        for child in self.children:
+            if not child.tick(sensors, command):
+                return False
+        return True
+
+
+@dataclass(frozen=True, slots=True)
+class Selector:
+    children: tuple = ()
+
+    def tick(self, sensors, command: list) -> bool:
+        for child in self.children:
+            if child.tick(sensors, command):
+                return True
+        return False
+
+
+Node = Union[Sequence, Selector, Condition, Action]
+Composite = (Sequence, Selector)
+
+
+def tick(tree: Node, sensors: Seq[float], previous: Command = Command()) -> Command:
+    """One reference tick: the command after ticking `tree` from its root on this sensor vector."""
+    command = [previous[0], previous[1]]
+    tree.tick(sensors, command)
+    return Command(command[0], command[1])
+
+
+def walk(tree: Node, depth: int = 0) -> Iterator[tuple[Node, int]]:
+    """Every node with its depth, in pre-order."""
+    yield tree, depth
+    if isinstance(tree, Composite):
+        for child in tree.children:
+            yield from walk(child, depth + 1)
+
+
+def size(tree: Node) -> int:
+    return sum(1 for _ in walk(tree))
+
+
+def count(tree: Node, kind) -> int:
+    return sum(1 for node, _ in walk(tree) if isinstance(node, kind))
+
+
+# --- flat form -------------------------------------------------------------------------------------------
+
+SEQUENCE, SELECTOR, LESS, GREATER, ACTION = 0, 1, 2, 3, 4
+
+
+class FlatTree(NamedTuple):
+    """Nodes in pre-order: kind (SEQUENCE..ACTION), depth, sensor, and two parameters:
+    a = threshold (conditions) or speed (actions), b = yaw rate (actions)."""
+
+    kind: np.ndarray
+    depth: np.ndarray
+    sensor: np.ndarray
+    a: np.ndarray
+    b: np.ndarray
+
+    def __len__(self) -> int:
+        return len(self.kind)
+
+
+def to_flat(tree: Node) -> FlatTree:
+    rows = []
+    for node, depth in walk(tree):
+        if isinstance(node, Sequence):
+            rows.append((SEQUENCE, depth, -1, 0.0, 0.0))
+        elif isinstance(node, Selector):
+            rows.append((SELECTOR, depth, -1, 0.0, 0.0))
+        elif isinstance(node, Condition):
+            rows.append((LESS if node.op == "<" else GREATER, depth, node.sensor, node.threshold, 0.0))
+        else:
+            rows.append((ACTION, depth, -1, node.speed, node.yaw))
+    kind, depth, sensor, a, b = zip(*rows)
+    return FlatTree(
+        np.array(kind, np.int8), np.array(depth, np.int32), np.array(sensor, np.int32),
+        np.array(a, np.float64), np.array(b, np.float64),
+    )
+
+
+def from_flat(flat: FlatTree) -> Node:
+    """Rebuild node objects from the pre-order form (a node at depth d is a child of the latest composite at
+    depth d - 1)."""
+    kinds, depths = flat.kind.tolist(), flat.depth.tolist()
+    sensors, avals, bvals = flat.sensor.tolist(), flat.a.tolist(), flat.b.tolist()
+    if not kinds or kinds[0] not in (SEQUENCE, SELECTOR) or depths[0] != 0:
+        raise GebtError("a flat tree must start with a composite root at depth 0")
+    # children lists of the open composites, by depth; closed into tuples bottom-up at the end
+    stack: list[tuple[int, list]] = []  # (kind, children)
+    root = None
+
+    def close(entry):
+        kind, children = entry
+        return (Sequence if kind == SEQUENCE else Selector)(tuple(children))
+
+    for kind, depth, sensor, a, b in zip(kinds, depths, sensors, avals, bvals):
+        while len(stack) > depth:
+            node = close(stack.pop())
+            if stack:
+                stack[-1][1].append(node)
+            else:
+                root = node
+        if depth != len(stack) or (depth == 0 and root is not None):
+            raise GebtError(f"flat tree: node depth {depth} does not follow its parent")
+        if kind in (SEQUENCE, SELECTOR):
+            stack.append((kind, []))
+        elif kind == ACTION:
+            stack[-1][1].append(Action(a, b))
+        else:
+            stack[-1][1].append(Condition(sensor, "<" if kind == LESS else ">", a))
+    while stack:
+        node = close(stack.pop())
+        if stack:
+            stack[-1][1].append(node)
+        else:
+            root = node
+    return root
+
+
+# --- the .bt text format ---------------------------------------------------------------------------------
+
+INDENT = 4
+
+
+def format_number(x: float) -> str:
+    """Shortest text that reads back as exactly the same float (so writing then reading is lossless)."""
+    if x == 0:
+        return "0.0"
+    return repr(float(x))
+
+
+def format_tree(tree: Node, sensors: SensorSet = WALL_FOLLOWING) -> str:
+    lines = []
+    for node, depth in walk(tree):
+        pad = " " * (INDENT * depth)
+        if isinstance(node, Sequence):
+            lines.append(pad + "sequence")
+        elif isinstance(node, Selector):
+            lines.append(pad + "selector")
+        elif isinstance(node, Condition):
+            if not 0 <= node.sensor < len(sensors):
+                raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
+            lines.append(f"{pad}{sensors[node.sensor].name} {node.op} {format_number(node.threshold)}")
+        else:
+            lines.append(f"{pad}action speed={format_number(node.speed)} yaw={format_number(node.yaw)}")
+    return "\n".join(lines) + "\n"
+
+
+_NUMBER = r"[-+]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+]?\d+)?"
+_CONDITION = re.compile(rf"^(\S+)\s*([<>])\s*({_NUMBER})$")
+_ACTION = re.compile(rf"^action\s+speed\s*=\s*({_NUMBER})\s+yaw\s*=\s*({_NUMBER})$")
+
+
+def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<text>") -> Node:
+    """Read a `.bt` text. Anything malformed raises GebtError naming the source, line and reason."""
+
+    def fail(lineno: int, reason: str):
+        raise GebtError(f"{source}:{lineno}: {reason}")
+
+    entries = []  # (lineno, depth, node-or-kind)
+    for lineno, raw in enumerate(text.splitlines(), 1):
+        line = raw.split("#", 1)[0].rstrip()
+        if not line.strip():
+            continue
+        stripped = line.lstrip(" ")
+        if stripped.startswith("\t") or "\t" in line[: len(line) - len(stripped) + 1]:
+            fail(lineno, "tabs are not allowed for indentation; use 4 spaces a level")
+        indent = len(line) - len(stripped)
+        if indent % INDENT:
+            fail(lineno, f"indentation of {indent} spaces is not a multiple of {INDENT}")
+        depth = indent // INDENT
+        word = stripped.split()[0]
+        if stripped in ("sequence", "selector"):
+            entries.append((lineno, depth, stripped))
+        elif word in ("sequence", "selector"):
+            fail(lineno, f"unexpected text after '{word}'")
+        elif word == "action" or word.startswith("action"):
+            m = _ACTION.match(stripped)
+            if not m:
+                fail(lineno, "an action is written 'action speed=<number> yaw=<number>'")
+            speed, yaw = float(m.group(1)), float(m.group(2))
+            if not (math.isfinite(speed) and math.isfinite(yaw)):
+                fail(lineno, "action speed and yaw must be finite numbers")
+            entries.append((lineno, depth, Action(speed, yaw)))
+        else:
+            m = _CONDITION.match(stripped)
+            if not m:
+                name = re.split(r"[\s<>]", stripped, maxsplit=1)[0]
+                if name and name not in sensors.names:
+                    fail(lineno, f"unknown sensor '{name}' (the {sensors.name} sensors are {', '.join(sensors.names)})")
+                fail(lineno, "a condition is written '<sensor> < <number>' or '<sensor> > <number>'")
+            name, op, value = m.group(1), m.group(2), float(m.group(3))
+            if name not in sensors.names:
+                fail(lineno, f"unknown sensor '{name}' (the {sensors.name} sensors are {', '.join(sensors.names)})")
+            entries.append((lineno, depth, Condition(sensors.index(name), op, value)))
+
+    if not entries:
+        raise GebtError(f"{source}: the file holds no tree (it is empty or only comments)")
+
+    stack: list[tuple[str, list]] = []
+    root = None
+    for i, (lineno, depth, item) in enumerate(entries):
+        if i == 0:
+            if depth != 0:
+                fail(lineno, "the root must not be indented")
+            if not isinstance(item, str):
+                fail(lineno, "the root must be a sequence or a selector")
+        elif depth == 0:
+            fail(lineno, "a second root: only one node may stand at indentation 0")
+        elif depth > len(stack):
+            prev_line, _, prev = entries[i - 1]
+            if not isinstance(prev, str) and depth == entries[i - 1][1] + 1:
+                fail(lineno, f"a leaf cannot have children (line {prev_line} is a condition or action)")
+            fail(lineno, f"indented {depth - len(stack)} levels deeper than its parent allows")
+        while len(stack) > depth:
+            kind, children = stack.pop()
+            stack[-1][1].append((Sequence if kind == "sequence" else Selector)(tuple(children)))
+        if isinstance(item, str):
+            stack.append((item, []))
+        else:
+            stack[-1][1].append(item)
+    while len(stack) > 1:
+        kind, children = stack.pop()
+        stack[-1][1].append((Sequence if kind == "sequence" else Selector)(tuple(children)))
+    kind, children = stack[0]
+    root = (Sequence if kind == "sequence" else Selector)(tuple(children))
+    return root
+
+
+BUILTIN_TREES = {"baseline": "baseline.bt"}
+
+
+def builtin_path(name: str) -> Path:
+    return Path(__file__).with_name("data") / BUILTIN_TREES[name]
+
+
+def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING) -> Node:
+    """A tree from a `.bt` path or a built-in name (`baseline`)."""
+    spec = str(spec)
+    if spec in BUILTIN_TREES:
+        path = builtin_path(spec)
+    else:
+        path = Path(spec)
+        if not path.is_file():
+            known = ", ".join(BUILTIN_TREES)
+            raise GebtError(f"{spec}: no such tree file (built-in trees: {known})")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise GebtError(f"{spec}: not a text file")
+    return parse_tree(text, sensors, source=str(spec))
+
+
+def save_tree(tree: Node, path: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING, header: str = "") -> Path:
+    from .fileio import write_text
+
+    text = format_tree(tree, sensors)
+    if header:
+        text = "".join(f"# {line}\n" for line in header.splitlines()) + text
+    return write_text(path, text)
