@@ -105,5 +105,17 @@ def show(tree, output):
         click.echo(f"wrote {output}", err=True)
 
 
+# --- simulator commands (map, simulate, bench) -------------------------------------------------------------
+
+
+# --- evolution commands (evolve, plot-evolution) -----------------------------------------------------------
+
+
+# --- analysis commands (compare, trajectories, report) -----------------------------------------------------
+
+
+# --- export commands (export, import, transform) -----------------------------------------------------------
+
+
 if __name__ == "__main__":
     main()
