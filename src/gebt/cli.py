@@ -117,5 +117,135 @@ def show(tree, output):
 # --- export commands (export, import, transform) -----------------------------------------------------------
 
 
+def _sensor_set(name: str):
+    from .sensors import SENSOR_SETS
+
+    if name not in SENSOR_SETS:
+        raise GebtError(f"unknown sensor set '{name}' (known: {', '.join(SENSOR_SETS)})")
+    return SENSOR_SETS[name]
+
+
+def _tree_name(tree: str, name: str | None) -> str:
+    from .export import identifier
+
+    return name if name is not None else identifier(Path(tree).stem)
+
+
+def _write_files(files: dict, folder: Path) -> None:
+    """Write every file (all texts are made before the first write, so a refusal leaves nothing behind)."""
+    from .fileio import write_text
+
+    if folder.exists() and not folder.is_dir():
+        raise GebtError(f"{folder}: exists and is not a directory")
+    for filename, text in files.items():
+        write_text(folder / filename, text)
+        click.echo(f"wrote {folder / filename}", err=True)
+
+
+sensors_option = click.option("--sensors", "sensor_set", default="wall-following", show_default=True,
+                              help="The sensor set the tree reads (wall-following, exploration).")
+
+
+@main.command("export")
+@click.argument("tree")
+@click.option("--to", "fmt", required=True, help="btcpp (BehaviorTree.CPP v4 / Groot2 XML), pytrees (a py_trees "
+              "Python module), dot (Graphviz), or c (C99 + Crazyflie app).")
+@click.option("-o", "--output", type=click.Path(), help="Write here (default: print). For c: a directory gets a "
+              "complete Crazyflie app; a NAME.c path gets NAME.c and NAME.h only.")
+@click.option("--name", help="Tree ID / graph / C file name (default: from TREE's file name).")
+@sensors_option
+def export_(tree, fmt, output, name, sensor_set):
+    """Export TREE (a .bt file or `baseline`) to another tool's format (docs/export.md)."""
+    from . import export as X
+    from .fileio import write_text
+    from .trees import load_tree
+
+    if fmt not in X.FORMATS:
+        raise GebtError(f"unknown export format '{fmt}' (known: {', '.join(X.FORMATS)})")
+    sensors = _sensor_set(sensor_set)
+    node = load_tree(tree, sensors)
+    if fmt == "c":
+        if not output:
+            raise GebtError("the C export writes several files: give -o DIR (a Crazyflie app) or -o NAME.c")
+        out = Path(output)
+        if out.suffix == ".c":
+            cname = X.identifier(out.stem) if name is None else name
+            if cname != out.stem:
+                raise GebtError(f"{output}: the C file name must be an identifier (a letter, then letters, "
+                                "digits or '_'), as it names the header too")
+            header, source = X.to_c(node, sensors, cname)
+            _write_files({f"{cname}.h": header, f"{cname}.c": source}, out.parent)
+        else:
+            _write_files(X.crazyflie_app(node, sensors, _tree_name(tree, name)), out)
+        return
+    tname = _tree_name(tree, name)
+    if fmt == "btcpp":
+        text = X.to_btcpp(node, sensors, tree_id=tname)
+    elif fmt == "pytrees":
+        text = X.to_pytrees(node, sensors, name=tname)
+    else:
+        text = X.to_dot(node, sensors, name=tname)
+    if output:
+        write_text(output, text)
+        click.echo(f"wrote {output}", err=True)
+    else:
+        click.echo(text, nl=False)
+
+
+@main.command("import")
+@click.argument("xml_file", metavar="FILE.xml")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the .bt file here (default: print).")
+@sensors_option
+def import_(xml_file, output, sensor_set):
+    """Read a BehaviorTree.CPP v4 XML file (as `gebt export --to btcpp` writes it) back into a .bt tree."""
+    from .export import from_btcpp
+    from .trees import format_tree, save_tree
+
+    sensors = _sensor_set(sensor_set)
+    path = Path(xml_file)
+    if not path.is_file():
+        raise GebtError(f"{xml_file}: no such file")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise GebtError(f"{xml_file}: not a UTF-8 text file")
+    node = from_btcpp(text, sensors, source=xml_file)
+    if output:
+        save_tree(node, output, sensors, header=f"imported from {xml_file}")
+        click.echo(f"wrote {output}", err=True)
+    else:
+        click.echo(format_tree(node, sensors), nl=False)
+
+
+@main.command("transform")
+@click.argument("tree")
+@click.option("--threshold-offset", type=float, default=0.0, show_default=True, metavar="M",
+              help="Add M metres to every distance-sensor threshold (the real drone reacts late).")
+@click.option("--min-threshold", type=float, default=None, metavar="M",
+              help="Raise distance-sensor thresholds below M metres to M.")
+@click.option("--yaw-scale", type=float, default=1.0, show_default=True, metavar="K",
+              help="Multiply every action's yaw rate by K.")
+@click.option("--corner-yaw-scale", type=float, default=1.0, show_default=True, metavar="K",
+              help="Multiply the yaw rate of outer-corner actions (after a 'd_left > t', t >= 0, in "
+                   "their sequence) by K; the thesis used 2.")
+@click.option("--speed-scale", type=float, default=1.0, show_default=True, metavar="K",
+              help="Multiply every action's speed by K.")
+@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="The .bt file to write.")
+@sensors_option
+def transform_(tree, threshold_offset, min_threshold, yaw_scale, corner_yaw_scale, speed_scale, output, sensor_set):
+    """Apply the reality-gap adjustments of thesis IV-A to TREE and write the result (docs/crazyflie.md)."""
+    from .transform import transform
+    from .trees import load_tree, save_tree
+
+    sensors = _sensor_set(sensor_set)
+    node = transform(load_tree(tree, sensors), threshold_offset=threshold_offset, min_threshold=min_threshold,
+                     yaw_scale=yaw_scale, speed_scale=speed_scale, corner_yaw_scale=corner_yaw_scale,
+                     sensors=sensors)
+    options = (f"threshold_offset={threshold_offset} min_threshold={min_threshold} yaw_scale={yaw_scale} "
+               f"corner_yaw_scale={corner_yaw_scale} speed_scale={speed_scale}")
+    save_tree(node, output, sensors, header=f"{tree}, transformed for the reality gap: {options}")
+    click.echo(f"wrote {output}", err=True)
+
+
 if __name__ == "__main__":
     main()

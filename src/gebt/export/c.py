@@ -1,0 +1,436 @@
+"""C99 export for microcontrollers, and the Crazyflie app-layer template that flies it.
+
+`to_c` compiles a tree to straight-line C: the nodes in pre-order, each a few statements, and a `goto` to
+where the tick goes on when the node succeeds or fails (always forward). So `bt_tick` has no recursion, no
+heap, no loop and no stack of nodes; its only static state is the held command (SPEC 5: when no action
+runs, the previous command holds).
+
+Comparisons are exact: gebt compares the sensor value with a double threshold, the C code compares a float
+sensor with a float constant. For `<` the constant is the smallest float >= the threshold, for `>` the
+largest float <= it; then, for every float input, `sensor < constant` holds exactly when
+`(double)sensor < threshold` does (and likewise for `>`). The double is kept in a comment beside it. The
+command values are the floats nearest to the tree's doubles.
+
+`crazyflie_app` adds the files of an out-of-tree app for the Crazyflie firmware (docs/crazyflie.md).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .. import __version__
+from .. import trees as T
+from ..errors import GebtError
+from ..sensors import WALL_FOLLOWING, SensorSet
+from .names import check_identifier
+
+APP_FILE = "crazyflie_app.c"
+
+
+# --- float constants ---------------------------------------------------------------------------------------
+
+def float_bound(threshold: float, op: str) -> np.float32:
+    """The float32 constant c with (x < c) == (x < threshold) for every float32 x (op '<': the smallest
+    float >= threshold), or (x > c) == (x > threshold) (op '>': the largest float <= threshold)."""
+    with np.errstate(over="ignore"):
+        c = np.float32(threshold)
+    if op == "<" and float(c) < threshold:
+        c = np.nextafter(c, np.float32(np.inf))
+    elif op == ">" and float(c) > threshold:
+        c = np.nextafter(c, np.float32(-np.inf))
+    return c
+
+
+def c_float(value) -> str:
+    """A C float literal that reads as exactly this float32 (`INFINITY` for infinities)."""
+    f = np.float32(value)
+    if math.isinf(f):
+        return "INFINITY" if f > 0 else "-INFINITY"
+    text = str(f)  # numpy prints the shortest text that reads back as the same float32
+    if "e" not in text and "." not in text:
+        text += ".0"
+    return text + "f"
+
+
+def nearest_float(value: float) -> np.float32:
+    with np.errstate(over="ignore"):
+        return np.float32(value)
+
+
+# --- bt_tick -----------------------------------------------------------------------------------------------
+
+def sensor_macro(name: str) -> str:
+    return "BT_SENSOR_" + name.upper()
+
+
+def _describe(node, sensors: SensorSet) -> str:
+    if isinstance(node, T.Sequence):
+        return "sequence" + ("" if node.children else " (empty: succeeds)")
+    if isinstance(node, T.Selector):
+        return "selector" + ("" if node.children else " (empty: fails)")
+    if isinstance(node, T.Condition):
+        return f"{sensors[node.sensor].name} {node.op} {T.format_number(node.threshold)}"
+    return f"action speed={T.format_number(node.speed)} yaw={T.format_number(node.yaw)}"
+
+
+def _tick_body(tree: T.Node, sensors: SensorSet) -> tuple[list[str], bool]:
+    """The statements of bt_tick and whether they need <math.h> (for INFINITY)."""
+    nodes = [node for node, _ in T.walk(tree)]
+    depths = [depth for _, depth in T.walk(tree)]
+    n = len(nodes)
+    # end[i]: index just past node i's subtree, i.e. the code that textually follows it
+    end = [n] * n
+    open_: list[int] = []
+    for i, depth in enumerate(depths):
+        while open_ and depths[open_[-1]] >= depth:
+            end[open_.pop()] = i
+        open_.append(i)
+    # where the tick continues when node i succeeds / fails; index n is the epilogue ("done")
+    on_success, on_failure = [n] * n, [n] * n
+    for i, node in enumerate(nodes):
+        if not isinstance(node, T.Composite) or not node.children:
+            continue
+        children, j = [], i + 1
+        while j < end[i]:
+            children.append(j)
+            j = end[j]
+        for k, c in enumerate(children):
+            last = k == len(children) - 1
+            if isinstance(node, T.Sequence):
+                on_success[c] = on_success[i] if last else end[c]
+                on_failure[c] = on_failure[i]
+            else:
+                on_success[c] = on_success[i]
+                on_failure[c] = on_failure[i] if last else end[c]
+
+    label = lambda j: "done" if j == n else f"n{j}"  # noqa: E731
+    referenced: set[str] = set()
+
+    def goto(j: int) -> str:
+        referenced.add(label(j))
+        return f"goto {label(j)};"
+
+    lines: list[str] = []
+    needs_math = False
+    for i, node in enumerate(nodes):
+        if label(i) in referenced:
+            lines.append(f"{label(i)}:")
+        lines.append(f"    /* [{i}] {'  ' * depths[i]}{_describe(node, sensors)} */")
+        succ, fail, nxt = on_success[i], on_failure[i], i + 1
+        if isinstance(node, T.Composite):
+            if not node.children:
+                target = succ if isinstance(node, T.Sequence) else fail
+                if target != nxt:
+                    lines.append("    " + goto(target))
+        elif isinstance(node, T.Condition):
+            bound = float_bound(node.threshold, node.op)
+            literal = c_float(bound)
+            needs_math |= literal.endswith("INFINITY")
+            test = f"sensors[{sensor_macro(sensors[node.sensor].name)}] {node.op} {literal}"
+            if succ == fail:
+                if succ != nxt:
+                    lines.append("    " + goto(succ))
+            elif succ == nxt:
+                lines.append(f"    if (!({test})) {goto(fail)}")
+            elif fail == nxt:
+                lines.append(f"    if ({test}) {goto(succ)}")
+            else:
+                lines.append(f"    if ({test}) {goto(succ)} else {goto(fail)}")
+        else:
+            lines.append(f"    held_speed = {c_float(nearest_float(node.speed))};")
+            lines.append(f"    held_yaw_rate = {c_float(nearest_float(node.yaw))};")
+            if succ != nxt:
+                lines.append("    " + goto(succ))
+    if "done" in referenced:
+        lines.append("done:")
+    return lines, needs_math
+
+
+def to_c(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree") -> tuple[str, str]:
+    """(header, source) of a C99 translation unit `name.c` with `name.h`, defining
+    `void bt_tick(const float sensors[], float *speed, float *yaw_rate)` and `void bt_reset(void)`."""
+    check_identifier(name, "C file name")
+    for node, _ in T.walk(tree):
+        if isinstance(node, T.Condition) and not 0 <= node.sensor < len(sensors):
+            raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
+    guard = name.upper() + "_H"
+    width = max(len(sensor_macro(s)) for s in sensors.names)
+    macros = [f"#define {sensor_macro(s).ljust(width)} {i}" for i, s in enumerate(sensors.names)]
+    header = "\n".join([
+        f"/* {name}.h: a gebt behavior tree as C99 (generated by gebt {__version__}; do not edit). */",
+        f"#ifndef {guard}",
+        f"#define {guard}",
+        "",
+        f"/* Indices into the sensor vector ({sensors.name} sensors; distances in m). */",
+        *macros,
+        f"#define {'BT_N_SENSORS'.ljust(width)} {len(sensors)}",
+        "",
+        "/* One tick: reads sensors[0 .. BT_N_SENSORS-1] and writes the command, forward speed in m/s and",
+        " * yaw rate in rad/s (positive turns left). The command persists across ticks: when no action",
+        " * runs, the previous one is written again. Not reentrant (the held command is static). */",
+        "void bt_tick(const float sensors[], float *speed, float *yaw_rate);",
+        "",
+        "/* Set the held command back to its start value (speed 0, yaw rate 0). */",
+        "void bt_reset(void);",
+        "",
+        f"#endif /* {guard} */",
+        "",
+    ])
+    body, needs_math = _tick_body(tree, sensors)
+    has_conditions = any(isinstance(node, T.Condition) for node, _ in T.walk(tree))
+    source = "\n".join([
+        f"/* {name}.c: a gebt behavior tree ({T.size(tree)} nodes) as C99 (generated by gebt {__version__};",
+        " * do not edit: edit the .bt file and export again).",
+        " *",
+        " * The nodes stand in pre-order, indented by depth in the comments; each jumps forward to where the",
+        " * tick continues when it succeeds or fails. Sequences and selectors have no memory (every tick starts",
+        " * at the root). A threshold is the float that decides every float sensor value exactly as gebt's",
+        " * double threshold (in the comment) does: for '<' the smallest float >= it, for '>' the largest",
+        " * float <= it.",
+        " */",
+        *(["#include <math.h>"] if needs_math else []),
+        f'#include "{name}.h"',
+        "",
+        "/* The held command: what the last action wrote; it stays when a tick runs no action. */",
+        "static float held_speed = 0.0f;",
+        "static float held_yaw_rate = 0.0f;",
+        "",
+        "void bt_reset(void)",
+        "{",
+        "    held_speed = 0.0f;",
+        "    held_yaw_rate = 0.0f;",
+        "}",
+        "",
+        "void bt_tick(const float sensors[], float *speed, float *yaw_rate)",
+        "{",
+        *([] if has_conditions else ["    (void)sensors;"]),
+        *body,
+        "    *speed = held_speed;",
+        "    *yaw_rate = held_yaw_rate;",
+        "}",
+        "",
+    ])
+    return header, source
+
+
+# --- the Crazyflie app -------------------------------------------------------------------------------------
+
+# How the app computes each sensor the trees may read, from the Multi-ranger deck.
+_RANGES = ("front", "back", "left", "right", "up")
+_CHANGES = {"d_left": "left", "d_right": "right"}
+
+
+def crazyflie_app(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree",
+                  height: float = 0.4) -> dict[str, str]:
+    """The files of an out-of-tree Crazyflie app (file name -> text): the tree (`name.c`, `name.h`), the
+    app task (`crazyflie_app.c`), `Makefile`, `Kbuild` and `app-config`."""
+    unknown = [s for s in sensors.names if s not in _RANGES and s not in _CHANGES]
+    if unknown:
+        raise GebtError(f"the Crazyflie app reads the Multi-ranger only; it cannot provide sensor(s) "
+                        f"{', '.join(unknown)} of the {sensors.name} set")
+    if not (math.isfinite(height) and 0.2 <= height <= 1.5):
+        raise GebtError(f"flight height must be 0.2 to 1.5 m, not {height}")
+    header, source = to_c(tree, sensors, name)
+    return {
+        f"{name}.h": header,
+        f"{name}.c": source,
+        APP_FILE: _app_source(sensors, name, height),
+        "Makefile": _MAKEFILE,
+        "Kbuild": f"obj-y += {APP_FILE[:-2]}.o\nobj-y += {name}.o\n",
+        "app-config": "CONFIG_APP_ENABLE=y\nCONFIG_APP_PRIORITY=1\nCONFIG_APP_STACKSIZE=400\n",
+    }
+
+
+_MAKEFILE = """\
+# Out-of-tree Crazyflie app that flies a gebt behavior tree (see gebt's docs/crazyflie.md).
+#   make CRAZYFLIE_BASE=/path/to/crazyflie-firmware      build the firmware with this app
+#   make CRAZYFLIE_BASE=/path/to/crazyflie-firmware cload flash it over the Crazyradio
+CRAZYFLIE_BASE ?= ../crazyflie-firmware
+OOT_CONFIG := $(PWD)/app-config
+include $(CRAZYFLIE_BASE)/tools/make/oot.mk
+"""
+
+
+def _app_source(sensors: SensorSet, name: str, height: float) -> str:
+    # the ranges the tree reads, those its change sensors derive from, and "up" for the landing check
+    needed = {"up"} | set(sensors.names) | {_CHANGES[s] for s in sensors.names if s in _CHANGES}
+    ranges = [r for r in _RANGES if r in needed]
+    read = [f"        {r}M = rangeM(logGetUint({r}Id));" for r in ranges]
+    ids = [f'    const logVarId_t {r}Id = logGetVarId("range", "{r}");' for r in ranges]
+    histories = [f"    history_t {_CHANGES[s]}History = {{{{0}}, 0, 0}};" for s in sensors.names if s in _CHANGES]
+    fill = []
+    for s in sensors.names:
+        value = f"historyChange(&{_CHANGES[s]}History, {_CHANGES[s]}M)" if s in _CHANGES else f"{s}M"
+        fill.append(f"        sensors[{sensor_macro(s)}] = {value};")
+    return _APP_TEMPLATE.format(
+        name=name, version=__version__, height=c_float(height), sensor_names=", ".join(sensors.names),
+        declare=", ".join(f"{r}M = GEBT_RANGE_MAX_M" for r in ranges), ids="\n".join(ids),
+        histories="\n".join(histories), read="\n".join(read), fill="\n".join(fill))
+
+
+_APP_TEMPLATE = """\
+/* crazyflie_app.c: a Crazyflie app-layer task that flies the gebt behavior tree of {name}.c
+ * (generated by gebt {version}; see gebt's docs/crazyflie.md before flying).
+ *
+ * Every 50 ms (20 Hz, the control rate the tree was evolved at) it reads the Multi-ranger deck
+ * (mm -> m, capped at 4 m as in gebt's simulator), keeps the change of the left range over the last
+ * 10 measurements (d_left), ticks the tree on ({sensor_names}) and sends the command as a body-frame
+ * velocity setpoint: forward speed, no sideways speed, yaw rate, at a fixed height.
+ *
+ * Set the parameter gebt.fly to 1 to take off (2 s climb, then the tree flies) and to 0 to land.
+ * It also lands when something comes within 0.2 m above the drone (a hand over the up ranger).
+ * Needs the Multi-ranger and a positioning deck (Flow deck v2) for the velocity and height control.
+ */
+#include <stdbool.h>
+#include <stdint.h>
+#include <string.h>
+
+#include "FreeRTOS.h"
+#include "task.h"
+
+#include "app.h"
+#include "commander.h"
+#include "log.h"
+#include "param.h"
+
+#define DEBUG_MODULE "GEBT"
+#include "debug.h"
+
+#include "{name}.h"
+
+#define GEBT_PERIOD_MS 50         /* 20 Hz control ticks */
+#define GEBT_HISTORY 10           /* d_left: the change over 10 measurements */
+#define GEBT_RANGE_MAX_M 4.0f     /* "nothing within 4 m" reads 4.0, as in the simulator */
+#define GEBT_HEIGHT_M {height}        /* flight height */
+#define GEBT_RAMP_TICKS 40        /* 2 s to climb to, or descend from, the flight height */
+#define GEBT_UP_STOP_M 0.2f       /* land when something is this close above */
+#define GEBT_PRIORITY 3           /* above setpoints from the radio */
+#define GEBT_RAD_TO_DEG 57.29577951f
+
+static uint8_t gebtFly = 0;
+static float gebtSpeed = 0.0f;
+static float gebtYawRate = 0.0f;
+
+PARAM_GROUP_START(gebt)
+PARAM_ADD(PARAM_UINT8, fly, &gebtFly)
+PARAM_GROUP_STOP(gebt)
+
+LOG_GROUP_START(gebt)
+LOG_ADD(LOG_FLOAT, speed, &gebtSpeed)
+LOG_ADD(LOG_FLOAT, yawRate, &gebtYawRate)
+LOG_GROUP_STOP(gebt)
+
+typedef struct {{
+    float value[GEBT_HISTORY];
+    int next;
+    int count;
+}} history_t;
+
+/* value(t) - value(t - GEBT_HISTORY); until that many readings exist, the oldest one stands in. */
+static float historyChange(history_t *h, float value)
+{{
+    float oldest = value;
+    if (h->count == GEBT_HISTORY) {{
+        oldest = h->value[h->next];
+    }} else if (h->count > 0) {{
+        oldest = h->value[0];
+    }}
+    h->value[h->next] = value;
+    h->next = (h->next + 1) % GEBT_HISTORY;
+    if (h->count < GEBT_HISTORY) {{
+        h->count++;
+    }}
+    return value - oldest;
+}}
+
+static float rangeM(uint32_t mm)
+{{
+    float m = (float)mm / 1000.0f;
+    return m > GEBT_RANGE_MAX_M ? GEBT_RANGE_MAX_M : m;
+}}
+
+/* Body-frame velocity setpoint at an absolute height; the firmware takes the yaw rate in deg/s. */
+static void velocitySetpoint(setpoint_t *sp, float speed, float yawRate, float height)
+{{
+    memset(sp, 0, sizeof(*sp));
+    sp->mode.x = modeVelocity;
+    sp->mode.y = modeVelocity;
+    sp->velocity.x = speed;
+    sp->velocity.y = 0.0f;
+    sp->velocity_body = true;
+    sp->mode.z = modeAbs;
+    sp->position.z = height;
+    sp->mode.yaw = modeVelocity;
+    sp->attitudeRate.yaw = yawRate * GEBT_RAD_TO_DEG;
+}}
+
+typedef enum {{ GEBT_IDLE, GEBT_TAKEOFF, GEBT_FLYING, GEBT_LANDING }} gebt_state_t;
+
+void appMain(void)
+{{
+{ids}
+    const paramVarId_t multirangerId = paramGetVarId("deck", "bcMultiranger");
+    float {declare};
+{histories}
+    float sensors[BT_N_SENSORS];
+    gebt_state_t state = GEBT_IDLE;
+    int ramp = 0;
+    setpoint_t setpoint;
+
+    vTaskDelay(M2T(2000));
+    if (!paramGetUint(multirangerId)) {{
+        DEBUG_PRINT("no Multi-ranger deck found: gebt will not fly\\n");
+    }}
+    TickType_t wake = xTaskGetTickCount();
+    for (;;) {{
+        vTaskDelayUntil(&wake, M2T(GEBT_PERIOD_MS));
+{read}
+        /* the sensors are read and d_left kept every tick, flying or not, so d_left is valid at take-off */
+{fill}
+        if (state != GEBT_IDLE && (!gebtFly || upM < GEBT_UP_STOP_M || !paramGetUint(multirangerId))) {{
+            if (state != GEBT_LANDING) {{
+                state = GEBT_LANDING;
+                ramp = GEBT_RAMP_TICKS;
+                gebtFly = 0;
+            }}
+        }}
+        switch (state) {{
+        case GEBT_IDLE:
+            if (gebtFly && paramGetUint(multirangerId)) {{
+                bt_reset();
+                state = GEBT_TAKEOFF;
+                ramp = 0;
+            }}
+            break;
+        case GEBT_TAKEOFF:
+            ramp++;
+            velocitySetpoint(&setpoint, 0.0f, 0.0f, GEBT_HEIGHT_M * (float)ramp / GEBT_RAMP_TICKS);
+            commanderSetSetpoint(&setpoint, GEBT_PRIORITY);
+            if (ramp >= GEBT_RAMP_TICKS) {{
+                state = GEBT_FLYING;
+            }}
+            break;
+        case GEBT_FLYING:
+            bt_tick(sensors, &gebtSpeed, &gebtYawRate);
+            velocitySetpoint(&setpoint, gebtSpeed, gebtYawRate, GEBT_HEIGHT_M);
+            commanderSetSetpoint(&setpoint, GEBT_PRIORITY);
+            break;
+        case GEBT_LANDING:
+            ramp--;
+            velocitySetpoint(&setpoint, 0.0f, 0.0f, GEBT_HEIGHT_M * (float)ramp / GEBT_RAMP_TICKS);
+            commanderSetSetpoint(&setpoint, GEBT_PRIORITY);
+            if (ramp <= 0) {{
+                memset(&setpoint, 0, sizeof(setpoint)); /* all modes disabled: motors stop */
+                commanderSetSetpoint(&setpoint, GEBT_PRIORITY);
+                commanderRelaxPriority();
+                gebtSpeed = 0.0f;
+                gebtYawRate = 0.0f;
+                state = GEBT_IDLE;
+            }}
+            break;
+        }}
+    }}
+}}
+"""

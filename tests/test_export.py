@@ -1,0 +1,480 @@
+"""Export (issue 7): the C export against the reference tick, BehaviorTree.CPP XML round trips and refusals,
+the py_trees module, DOT, the reality-gap transform, and the CLI commands."""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+import subprocess
+import sys
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from gebt import Action, Command, Condition, GebtError, Selector, Sequence, load_tree, tick
+from gebt.cli import main
+from gebt.export import from_btcpp, to_btcpp, to_c, to_dot, to_pytrees
+from gebt.export.c import crazyflie_app, float_bound
+from gebt.export.names import BTCPP_RESERVED
+from gebt.grammar import Mapper
+from gebt.sensors import SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE
+from gebt.transform import transform
+from gebt.trees import format_tree, parse_tree, size, walk
+
+CC = shutil.which("cc") or shutil.which("gcc")
+CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
+N_TICKS = 10_000
+
+# A hand-made tree with what decoded trees rarely hold: nesting, empty composites, both comparisons on
+# every sensor, a selector inside a sequence and actions that are not last.
+NESTED = parse_tree("""\
+sequence
+    selector
+        sequence
+            front < 0.35
+            selector
+                d_left > 0.05
+                left > 1.2
+            action speed=0.1 yaw=1.5
+        sequence
+        action speed=0.45 yaw=-0.5
+    selector
+        right < 0.3
+        sequence
+            left < 0.8
+            d_left < -0.1
+            action speed=0.2 yaw=-1.75
+        selector
+    action speed=0.05 yaw=0.25
+    front > 2.0
+""")
+
+
+def random_trees(count=8, seed=7):
+    """The `count` largest distinct trees of 60 random genotypes (random trees are mostly tiny)."""
+    mapper = Mapper()
+    rng = np.random.default_rng(seed)
+    trees = {mapper.decode(rng.integers(0, 2, mapper.genome_bits)).tree for _ in range(60)}
+    return sorted(trees, key=lambda t: (-size(t), format_tree(t)))[:count]
+
+
+TREES = {"baseline": load_tree("baseline"), "nested": NESTED,
+         **{f"random{i}": t for i, t in enumerate(random_trees())}}
+
+
+def sensor_ticks(tree, n, seed):
+    """n float32 sensor vectors: half the values uniform over (a bit beyond) each sensor's range, half on
+    or beside a threshold of the tree (the float bounds and their float neighbours)."""
+    rng = np.random.default_rng(seed)
+    near = {i: [] for i in range(len(WALL_FOLLOWING))}
+    for node, _ in walk(tree):
+        if isinstance(node, Condition):
+            for op in "<>":
+                b = float_bound(node.threshold, op)
+                near[node.sensor] += [b, np.nextafter(b, np.float32(np.inf)), np.nextafter(b, np.float32(-np.inf))]
+    out = np.empty((n, len(WALL_FOLLOWING)), np.float32)
+    for i, sensor in enumerate(WALL_FOLLOWING.sensors):
+        lo, hi = (-1.5, 1.5) if sensor.signed else (0.0, 4.0)
+        out[:, i] = rng.uniform(lo, hi, n).astype(np.float32)
+        if near[i]:
+            pick = rng.random(n) < 0.5
+            out[pick, i] = np.array(near[i], np.float32)[rng.integers(0, len(near[i]), pick.sum())]
+    return out
+
+
+def reference(tree, ticks):
+    """Commands after each tick (the command persists), and how many ticks ran no action."""
+    command, held, commands = Command(), 0, []
+    for row in ticks.tolist():  # float32 values, exactly as doubles
+        fresh = tick(tree, row, Command(math.nan, math.nan))
+        if math.isnan(fresh.speed):
+            held += 1
+        else:
+            command = fresh
+        commands.append(command)
+    return commands, held
+
+
+HARNESS = r"""
+#include <stdio.h>
+#include "tree.h"
+int main(void)
+{
+    float s[BT_N_SENSORS], speed, yaw_rate;
+    int i;
+    for (;;) {
+        for (i = 0; i < BT_N_SENSORS; i++) {
+            if (scanf("%f", &s[i]) != 1) {
+                return 0;
+            }
+        }
+        bt_tick(s, &speed, &yaw_rate);
+        printf("%.9g %.9g\n", speed, yaw_rate);
+    }
+}
+"""
+
+
+def build_c(tree, folder):
+    header, source = to_c(tree, WALL_FOLLOWING, "tree")
+    (folder / "tree.h").write_text(header)
+    (folder / "tree.c").write_text(source)
+    (folder / "main.c").write_text(HARNESS)
+    exe = folder / "harness"
+    subprocess.run([CC, *CFLAGS, "-o", str(exe), str(folder / "tree.c"), str(folder / "main.c")],
+                   check=True, capture_output=True, text=True)
+    return exe
+
+
+@pytest.mark.skipif(CC is None, reason="needs a C compiler")
+@pytest.mark.parametrize("name", list(TREES))
+def test_c_export_compiles_and_ticks_exactly_like_python(name, tmp_path):
+    tree = TREES[name]
+    exe = build_c(tree, tmp_path)
+    ticks = sensor_ticks(tree, N_TICKS, seed=size(tree))
+    stdin = "\n".join(" ".join(float(v).hex() for v in row) for row in ticks.tolist()) + "\n"
+    result = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, check=True)
+    # %.9g names every float32 uniquely: read it back as the float32 it is
+    got = [tuple(float(np.float32(x)) for x in line.split()) for line in result.stdout.splitlines()]
+    expected, held = reference(tree, ticks)
+    assert len(got) == N_TICKS
+    want = [(float(np.float32(c.speed)), float(np.float32(c.yaw))) for c in expected]
+    mismatches = [i for i in range(N_TICKS) if got[i] != want[i]]
+    assert not mismatches, f"tick {mismatches[0]}: C {got[mismatches[0]]}, Python {want[mismatches[0]]}"
+    if name in ("baseline", "nested"):
+        assert 0 < held < N_TICKS  # the held command was exercised
+
+
+def test_float_bounds_decide_every_float_as_the_double_threshold():
+    for t in (0.1, 0.3, -0.02, 0.6, 1.28, 0.5, 1e-45, 1e300, -1e300):
+        for op in "<>":
+            b = float_bound(t, op)
+            with np.errstate(over="ignore"):
+                xs = [b, np.nextafter(b, np.float32(np.inf)), np.nextafter(b, np.float32(-np.inf)), np.float32(t)]
+            for x in xs:
+                if math.isfinite(x):
+                    assert (x < b) == (float(x) < t) if op == "<" else (x > b) == (float(x) > t)
+
+
+def test_c_source_has_no_heap_recursion_or_other_state():
+    header, source = to_c(NESTED, WALL_FOLLOWING, "nested_tree")
+    assert "void bt_tick(const float sensors[], float *speed, float *yaw_rate);" in header
+    assert not re.search(r"\b(malloc|calloc|free|realloc)\b", source)
+    assert source.count("bt_tick(") == 1  # defined once, never called from inside
+    # file-scope declarations (column 0, ending in ';'): only the held command
+    declarations = re.findall(r"^[A-Za-z][^\n]*;$", source, re.M)
+    assert declarations == ["static float held_speed = 0.0f;", "static float held_yaw_rate = 0.0f;"]
+    # and no variables inside bt_tick either: its body is gotos, comparisons and assignments
+    body = source.split("void bt_tick(", 1)[1]
+    assert not re.search(r"^\s+(static|float|int|double|unsigned|char)\b", body, re.M)
+    with pytest.raises(GebtError, match="identifier"):
+        to_c(NESTED, WALL_FOLLOWING, "2bad-name")
+
+
+# Declarations of the firmware API the app uses, as the Crazyflie firmware has them, to check that the
+# template compiles cleanly (the firmware itself is not on this machine).
+FIRMWARE_STUBS = {
+    "FreeRTOS.h": "#include <stdint.h>\ntypedef uint32_t TickType_t;\n#define M2T(X) ((TickType_t)(X))\n",
+    "task.h": "void vTaskDelay(TickType_t t);\nvoid vTaskDelayUntil(TickType_t *prev, TickType_t inc);\n"
+              "TickType_t xTaskGetTickCount(void);\n",
+    "app.h": "void appMain(void);\n",
+    "commander.h": "#include <stdbool.h>\n#include <stdint.h>\n"
+                   "typedef enum { modeDisable = 0, modeAbs, modeVelocity } stab_mode_t;\n"
+                   "typedef struct { struct { stab_mode_t x, y, z, roll, pitch, yaw, quat; } mode;\n"
+                   "  struct { float x, y, z; } position, velocity;\n"
+                   "  struct { float roll, pitch, yaw; } attitudeRate;\n"
+                   "  bool velocity_body; float thrust; } setpoint_t;\n"
+                   "void commanderSetSetpoint(setpoint_t *sp, int priority);\nvoid commanderRelaxPriority(void);\n",
+    "log.h": "#include <stdint.h>\ntypedef uint16_t logVarId_t;\n"
+             "logVarId_t logGetVarId(const char *group, const char *name);\nuint32_t logGetUint(logVarId_t id);\n"
+             "#define LOG_FLOAT 7\n#define LOG_GROUP_START(g) static const int log_##g##_start = 0;\n"
+             "#define LOG_ADD(t, n, a) static const void *log_##n = (a);\n#define LOG_GROUP_STOP(g)\n",
+    "param.h": "#include <stdint.h>\ntypedef uint16_t paramVarId_t;\n"
+               "paramVarId_t paramGetVarId(const char *group, const char *name);\n"
+               "unsigned int paramGetUint(paramVarId_t id);\n#define PARAM_UINT8 8\n"
+               "#define PARAM_GROUP_START(g) static const int param_##g##_start = 0;\n"
+               "#define PARAM_ADD(t, n, a) static const void *param_##n = (a);\n#define PARAM_GROUP_STOP(g)\n",
+    "debug.h": "#include <stdio.h>\n#define DEBUG_PRINT(...) printf(__VA_ARGS__)\n",
+}
+
+
+@pytest.mark.skipif(CC is None, reason="needs a C compiler")
+def test_crazyflie_app_template_compiles_against_the_firmware_api(tmp_path):
+    files = crazyflie_app(load_tree("baseline"), WALL_FOLLOWING, "baseline")
+    assert set(files) == {"baseline.h", "baseline.c", "crazyflie_app.c", "Makefile", "Kbuild", "app-config"}
+    assert "tools/make/oot.mk" in files["Makefile"] and "baseline.o" in files["Kbuild"]
+    app = files["crazyflie_app.c"]
+    for needle in ('logGetVarId("range", "front")', 'logGetVarId("range", "left")', "/ 1000.0f",
+                   "M2T(GEBT_PERIOD_MS)", "#define GEBT_PERIOD_MS 50", "#define GEBT_HISTORY 10",
+                   "velocity_body = true", "commanderSetSetpoint", "historyChange(&leftHistory, leftM)",
+                   "GEBT_RAD_TO_DEG"):
+        assert needle in app, needle
+    for filename, text in {**files, **FIRMWARE_STUBS}.items():
+        (tmp_path / filename).write_text(text)
+    # -Wno-unused: the stubs' LOG/PARAM registrations are dummies
+    subprocess.run([CC, *CFLAGS, "-Wno-unused", "-I", str(tmp_path), "-c", "-o", str(tmp_path / "app.o"),
+                    str(tmp_path / "crazyflie_app.c")], check=True, capture_output=True, text=True)
+    with pytest.raises(GebtError, match="rssi_direction"):
+        from gebt.sensors import EXPLORATION
+        crazyflie_app(Selector((Condition(5, ">", 0.0),)), EXPLORATION, "x")
+
+
+# --- BehaviorTree.CPP XML ------------------------------------------------------------------------------
+
+NAME = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+
+
+@pytest.mark.parametrize("name", list(TREES))
+def test_btcpp_xml_is_valid_declares_its_ids_and_round_trips(name, tmp_path):
+    tree = TREES[name]
+    text = to_btcpp(tree, WALL_FOLLOWING, tree_id="Tree_1")
+    root = ET.fromstring(text)  # well-formed
+    assert root.tag == "root" and root.get("BTCPP_format") == "4" and root.get("main_tree_to_execute") == "Tree_1"
+    (bt,) = root.findall("BehaviorTree")
+    assert bt.get("ID") == "Tree_1" and len(bt) == 1
+    models = {m.get("ID"): {p.get("name") for p in m.findall("input_port")} for m in root.find("TreeNodesModel")}
+    builtin = {"ReactiveSequence", "ReactiveFallback", "AlwaysSuccess", "AlwaysFailure"}
+    for el in bt.iter():
+        if el is bt:
+            continue
+        assert NAME.match(el.tag)
+        if el.tag in ("Condition", "Action"):
+            model = el.get("ID")
+            assert model in models, f"{model} is not declared in TreeNodesModel"
+            ports = set(el.attrib) - {"ID", "name"}
+            assert ports == models[model]
+        else:
+            assert el.tag in builtin and set(el.attrib) <= {"name"}
+        assert (len(el) > 0) == (el.tag in ("ReactiveSequence", "ReactiveFallback"))
+    for model, ports in models.items():
+        assert NAME.match(model) and model != "Root"
+        for port in ports:
+            assert NAME.match(port) and port not in BTCPP_RESERVED
+    assert from_btcpp(text) == tree
+    # and through the CLI
+    xml = tmp_path / "t.xml"
+    xml.write_text(text)
+    result = CliRunner().invoke(main, ["import", str(xml), "-o", str(tmp_path / "back.bt")])
+    assert result.exit_code == 0, result.output
+    assert load_tree(tmp_path / "back.bt") == tree
+
+
+def test_btcpp_escapes_comparisons_and_keeps_numbers_exact():
+    tree = Selector((Sequence((Condition(0, "<", 0.1 + 0.2), Condition(3, ">", -1e-7))), Action(1 / 3, -2 / 3)))
+    text = to_btcpp(tree)
+    assert 'comparison="&lt;"' in text and 'comparison="&gt;"' in text
+    assert from_btcpp(text) == tree
+
+
+def test_btcpp_import_accepts_equivalent_spellings():
+    text = """<root BTCPP_format="4"><BehaviorTree ID="T"><Fallback name="top">
+        <Sequence><CompareSensor sensor="left" comparison="&gt;" threshold=" 0.6 "/>
+                  <SetCommand speed="0.2" yaw_rate="0.5"/></Sequence>
+        <AlwaysSuccess/></Fallback></BehaviorTree></root>"""
+    assert from_btcpp(text) == Selector((Sequence((Condition(1, ">", 0.6), Action(0.2, 0.5))), Sequence()))
+
+
+def _doc(body, root_attrs='BTCPP_format="4"'):
+    return f'<?xml version="1.0"?>\n<root {root_attrs}>\n<BehaviorTree ID="T">\n{body}\n</BehaviorTree>\n</root>\n'
+
+
+LEAF = '<Action ID="SetCommand" speed="0.1" yaw_rate="0.0"/>'
+REFUSED = [
+    ("<root BTCPP_format='4'><BehaviorTree>", "not well-formed"),
+    (_doc(f"<ReactiveSequence>{LEAF}</ReactiveSequence>", 'BTCPP_format="3"'), r"<root>: BTCPP_format must be"),
+    ('<tree BTCPP_format="4"/>', r"<tree>: the document element must be <root>"),
+    (_doc(f"<Parallel>{LEAF}</Parallel>"), r":4: <Parallel>: node type 'Parallel' has no gebt equivalent"),
+    (_doc(f"<ReactiveSequence><Inverter>{LEAF}</Inverter></ReactiveSequence>"), r"<Inverter>: node type"),
+    (_doc('<ReactiveSequence><SubTree ID="X"/></ReactiveSequence>'), r"<SubTree>: SubTree nodes have no"),
+    (_doc(f"<ReactiveSequence><Condition ID='IsBatteryOk'/>{LEAF}</ReactiveSequence>"),
+     r"<Condition>: model 'IsBatteryOk' has no gebt equivalent"),
+    (_doc("<ReactiveSequence><Condition ID='CompareSensor' sensor='up' comparison='&lt;' threshold='1'/>"
+          "</ReactiveSequence>"), r"<Condition>: unknown sensor 'up'"),
+    (_doc("<ReactiveSequence><Condition ID='CompareSensor' sensor='front' comparison='&lt;=' threshold='1'/>"
+          "</ReactiveSequence>"), r"<Condition>: comparison must be '<' or '>'"),
+    (_doc("<ReactiveSequence><Condition ID='CompareSensor' sensor='front' comparison='&lt;' threshold='near'/>"
+          "</ReactiveSequence>"), r"<Condition>: port 'threshold' must be a number"),
+    (_doc("<ReactiveSequence><Condition ID='CompareSensor' sensor='front' comparison='&lt;' threshold='inf'/>"
+          "</ReactiveSequence>"), r"<Condition>: port 'threshold' must be a finite number"),
+    (_doc("<ReactiveSequence><Condition ID='CompareSensor' sensor='front' comparison='&lt;' threshold='{t}'/>"
+          "</ReactiveSequence>"), r"<Condition>: port 'threshold' refers to the blackboard"),
+    (_doc("<ReactiveSequence><Action ID='SetCommand' speed='0.1'/></ReactiveSequence>"),
+     r"<Action>: the port 'yaw_rate' is missing"),
+    (_doc("<ReactiveSequence><Action ID='SetCommand' speed='0.1' yaw_rate='0' _skipIf='x'/></ReactiveSequence>"),
+     r"<Action>: attribute '_skipIf' has no gebt meaning"),
+    (_doc(f"<ReactiveSequence><Action ID='SetCommand' speed='0.1' yaw_rate='0'>{LEAF}</Action>"
+          "</ReactiveSequence>"), r"<Action>: a leaf node cannot have children"),
+    (_doc("<ReactiveSequence></ReactiveSequence>"), r"<ReactiveSequence>: a control node needs at least one child"),
+    (_doc(LEAF), r"<SetCommand>|<Action>: the root of a gebt tree must be a sequence or selector"),
+    (_doc(f"<ReactiveSequence>{LEAF}</ReactiveSequence><AlwaysSuccess/>"),
+     r"<BehaviorTree>: a <BehaviorTree> must hold exactly one root node, not 2"),
+    ('<root BTCPP_format="4"><BehaviorTree ID="A"><AlwaysSuccess/></BehaviorTree>'
+     '<BehaviorTree ID="B"><AlwaysSuccess/></BehaviorTree></root>', r"<root>: 2 <BehaviorTree> elements"),
+    ('<root BTCPP_format="4" main_tree_to_execute="C"><BehaviorTree ID="A"><AlwaysSuccess/></BehaviorTree></root>',
+     r"<root>: main_tree_to_execute names 'C'"),
+    ('<root BTCPP_format="4"><include path="other.xml"/></root>', r"<include>: only <BehaviorTree>"),
+    ('<!DOCTYPE root [<!ENTITY a "x">]><root BTCPP_format="4"/>', r"DOCTYPE is not allowed"),
+]
+
+
+@pytest.mark.parametrize("text, reason", REFUSED)
+def test_btcpp_import_refuses_what_it_cannot_map(text, reason):
+    with pytest.raises(GebtError, match=reason) as info:
+        from_btcpp(text, source="in.xml")
+    assert str(info.value).startswith("in.xml:")
+
+
+def test_cli_import_refusal_is_one_error_line(tmp_path):
+    bad = tmp_path / "bad.xml"
+    bad.write_text(_doc(f"<Parallel>{LEAF}</Parallel>"))
+    result = CliRunner().invoke(main, ["import", str(bad), "-o", str(tmp_path / "out.bt")])
+    assert result.exit_code == 2
+    assert result.output.strip().splitlines() == [
+        f"error: {bad}:4: <Parallel>: node type 'Parallel' has no gebt equivalent (gebt maps ReactiveSequence, "
+        "ReactiveFallback, Sequence, Fallback, AlwaysSuccess, AlwaysFailure, CompareSensor and SetCommand)"]
+    assert not (tmp_path / "out.bt").exists()
+
+
+# --- py_trees --------------------------------------------------------------------------------------------
+
+PYTREES_TREES = ["baseline", "nested", "random0"]
+
+
+def test_pytrees_module_runs_as_a_script(tmp_path):
+    module = tmp_path / "baseline_tree.py"
+    module.write_text(to_pytrees(TREES["baseline"], WALL_FOLLOWING, name="baseline_tree"))
+    out = subprocess.run([sys.executable, str(module), "front=0.3", "left=0.5", "right=1.0", "d_left=0.0"],
+                         capture_output=True, text=True, check=True).stdout
+    want = tick(TREES["baseline"], [0.3, 0.5, 1.0, 0.0])
+    assert out == f"speed={want.speed!r} yaw_rate={want.yaw!r}\n"
+    bad = subprocess.run([sys.executable, str(module), "front=0.3"], capture_output=True, text=True)
+    assert bad.returncode == 2 and "missing left, right, d_left" in bad.stderr
+
+
+@pytest.mark.parametrize("name", PYTREES_TREES)
+def test_pytrees_module_agrees_with_our_tick_over_a_sequence(name, tmp_path):
+    tree = TREES[name]
+    module = tmp_path / "tree_module.py"
+    module.write_text(to_pytrees(tree, WALL_FOLLOWING, name=name))
+    ticks = sensor_ticks(tree, 1500, seed=3)
+    stdin = "\n".join(" ".join(f"{s}={float(v)!r}" for s, v in zip(WALL_FOLLOWING.names, row))
+                      for row in ticks.tolist()) + "\n"
+    out = subprocess.run([sys.executable, str(module), "-"], input=stdin, capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    expected, _ = reference(tree, ticks)
+    assert out == [f"speed={c.speed!r} yaw_rate={c.yaw!r}" for c in expected]
+
+
+# --- DOT -------------------------------------------------------------------------------------------------
+
+def test_dot_is_left_to_right_with_one_edge_per_child():
+    text = to_dot(NESTED, WALL_FOLLOWING, name="nested")
+    assert text.startswith("digraph nested {") and "rankdir=LR;" in text and text.rstrip().endswith("}")
+    nodes = re.findall(r"^    (n\d+) \[label=\"([^\"]*)\"", text, re.M)
+    edges = re.findall(r"^    (n\d+) -> (n\d+);", text, re.M)
+    assert len(nodes) == size(NESTED) and len(edges) == size(NESTED) - 1
+    labels = dict(nodes)
+    assert labels["n0"] == "\u2192" and labels["n1"] == "?" and labels["n3"] == "front < 0.35"
+    assert ("n2", "n3") in edges and ("n0", "n1") in edges
+    # children appear in order after their parent, and every edge starts at a composite
+    assert all(int(a[1:]) < int(b[1:]) for a, b in edges)
+    assert {a for a, _ in edges} <= {n for n, label in nodes if label in ("\u2192", "?")}
+
+
+# --- transform -------------------------------------------------------------------------------------------
+
+def _pairs(a, b):
+    pa, pb = list(walk(a)), list(walk(b))
+    assert [(type(n), d) for n, d in pa] == [(type(n), d) for n, d in pb]  # structure unchanged
+    return [(x, y) for (x, _), (y, _) in zip(pa, pb)]
+
+
+@pytest.mark.parametrize("name", ["baseline", "nested", "random0", "random1"])
+def test_transform_does_exactly_what_its_options_say(name):
+    tree = TREES[name]
+    assert transform(tree) == tree
+    out = transform(tree, threshold_offset=0.15, min_threshold=0.4, yaw_scale=1.5, speed_scale=0.5)
+    for before, after in _pairs(tree, out):
+        if isinstance(before, Condition):
+            sensor = WALL_FOLLOWING[before.sensor]
+            assert after.sensor == before.sensor and after.op == before.op
+            if sensor.signed:
+                assert after.threshold == before.threshold
+            else:
+                want = min(max(round(max(before.threshold + 0.15, 0.4), 12), sensor.lo), sensor.hi)
+                assert after.threshold == want
+        elif isinstance(before, Action):
+            assert after.speed == min(max(round(before.speed * 0.5, 12), SPEED_RANGE[0]), SPEED_RANGE[1])
+            assert after.yaw == min(max(round(before.yaw * 1.5, 12), YAW_RANGE[0]), YAW_RANGE[1])
+
+
+def test_transform_on_the_baseline_as_the_thesis_did():
+    base = TREES["baseline"]
+    out = transform(base, threshold_offset=0.1, corner_yaw_scale=2.0)
+    text = format_tree(out)
+    assert "front < 0.2" in text and "front > 0.7" in text and "left > 0.7" in text
+    assert "d_left > 0.3" in text and "d_left < -0.02" in text  # change sensors keep their thresholds
+    # only the outer-corner action (after d_left > 0.3) turns faster: 1.25 * 2 clipped to the yaw range 2.0
+    changed = [(b, a) for b, a in _pairs(base, out) if isinstance(b, Action) and b != a]
+    assert changed == [(Action(0.2, 1.25), Action(0.2, 2.0))]
+    # min threshold raises only the low distance thresholds
+    raised = transform(base, min_threshold=0.25)
+    lows = [(b.threshold, a.threshold) for b, a in _pairs(base, raised) if isinstance(b, Condition) and b != a]
+    assert lows == [(0.1, 0.25), (0.2, 0.25), (0.2, 0.25)]
+    # clipping to the sensor range
+    assert {a.threshold for b, a in _pairs(base, transform(base, threshold_offset=5.0))
+            if isinstance(b, Condition) and not WALL_FOLLOWING[b.sensor].signed} == {2.55}
+
+
+@pytest.mark.parametrize("kwargs, message", [
+    ({"speed_scale": -1.0}, "speed scale must not be negative"),
+    ({"yaw_scale": -0.5}, "yaw scale must not be negative"),
+    ({"corner_yaw_scale": -2.0}, "corner yaw scale must not be negative"),
+    ({"threshold_offset": math.nan}, "threshold offset must be a finite number"),
+    ({"min_threshold": math.inf}, "min threshold must be a finite number"),
+])
+def test_transform_refuses_impossible_options(kwargs, message):
+    with pytest.raises(GebtError, match=message):
+        transform(TREES["baseline"], **kwargs)
+
+
+# --- CLI -------------------------------------------------------------------------------------------------
+
+def test_cli_export_formats_and_errors(tmp_path):
+    run = CliRunner().invoke
+    for fmt, check in (("btcpp", "<root BTCPP_format"), ("pytrees", "import py_trees"), ("dot", "rankdir=LR")):
+        result = run(main, ["export", "baseline", "--to", fmt, "-o", str(tmp_path / f"b.{fmt}")])
+        assert result.exit_code == 0, result.output
+        assert check in (tmp_path / f"b.{fmt}").read_text()
+    assert 'main_tree_to_execute="baseline"' in (tmp_path / "b.btcpp").read_text()
+    result = run(main, ["export", "baseline", "--to", "c", "-o", str(tmp_path / "app")])
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in (tmp_path / "app").iterdir()) == [
+        "Kbuild", "Makefile", "app-config", "baseline.c", "baseline.h", "crazyflie_app.c"]
+    result = run(main, ["export", "baseline", "--to", "c", "-o", str(tmp_path / "src" / "wall_bt.c")])
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in (tmp_path / "src").iterdir()) == ["wall_bt.c", "wall_bt.h"]
+    for args, message in (
+        (["export", "baseline", "--to", "json"], "error: unknown export format 'json'"),
+        (["export", "baseline", "--to", "c"], "error: the C export writes several files"),
+        (["export", "baseline", "--to", "c", "-o", str(tmp_path / "my-tree.c")], "must be an identifier"),
+        (["export", "nowhere.bt", "--to", "dot"], "error: nowhere.bt: no such tree file"),
+        (["transform", "baseline", "--yaw-scale", "-1", "-o", str(tmp_path / "t.bt")], "yaw scale must not"),
+        (["import", str(tmp_path / "missing.xml")], "no such file"),
+    ):
+        result = run(main, args)
+        assert result.exit_code == 2 and message in result.output, (args, result.output)
+        assert "Traceback" not in result.output
+    assert not (tmp_path / "t.bt").exists() and not (tmp_path / "my-tree.c").exists()
+
+
+def test_cli_transform_writes_a_tree_that_loads(tmp_path):
+    out = tmp_path / "real.bt"
+    result = CliRunner().invoke(main, ["transform", "baseline", "--threshold-offset", "0.1", "--corner-yaw-scale",
+                                       "2", "--speed-scale", "0.8", "-o", str(out)])
+    assert result.exit_code == 0, result.output
+    assert load_tree(out) == transform(load_tree("baseline"), threshold_offset=0.1, corner_yaw_scale=2.0,
+                                       speed_scale=0.8)
