@@ -178,8 +178,7 @@ def test_c_source_has_no_heap_recursion_or_other_state():
 # template compiles cleanly (the firmware itself is not on this machine).
 FIRMWARE_STUBS = {
     "FreeRTOS.h": "#include <stdint.h>\ntypedef uint32_t TickType_t;\n#define M2T(X) ((TickType_t)(X))\n",
-    "task.h": "void vTaskDelay(TickType_t t);\nvoid vTaskDelayUntil(TickType_t *prev, TickType_t inc);\n"
-              "TickType_t xTaskGetTickCount(void);\n",
+    "task.h": "void vTaskDelay(TickType_t t);\n",
     "app.h": "void appMain(void);\n",
     "commander.h": "#include <stdbool.h>\n#include <stdint.h>\n"
                    "typedef enum { modeDisable = 0, modeAbs, modeVelocity } stab_mode_t;\n"

@@ -169,8 +169,10 @@ def export_(tree, fmt, output, name, sensor_set):
             raise GebtError("the C export writes several files: give -o DIR (a Crazyflie app) or -o NAME.c")
         out = Path(output)
         if out.suffix == ".c":
-            cname = X.identifier(out.stem) if name is None else name
-            if cname != out.stem:
+            cname = out.stem
+            if name is not None and name != cname:
+                raise GebtError(f"--name {name} and -o {output} name the C files differently; give one")
+            if X.identifier(cname) != cname:
                 raise GebtError(f"{output}: the C file name must be an identifier (a letter, then letters, "
                                 "digits or '_'), as it names the header too")
             header, source = X.to_c(node, sensors, cname)

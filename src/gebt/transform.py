@@ -46,8 +46,8 @@ def _check(name: str, value: float, scale: bool) -> None:
 
 
 def transform(tree: T.Node, threshold_offset: float = 0.0, min_threshold: float | None = None,
-              yaw_scale: float = 1.0, speed_scale: float = 1.0, corner_yaw_scale: float = 1.0,
-              sensors: SensorSet = WALL_FOLLOWING) -> T.Node:
+              yaw_scale: float = 1.0, speed_scale: float = 1.0, sensors: SensorSet = WALL_FOLLOWING, *,
+              corner_yaw_scale: float = 1.0) -> T.Node:
     """The tree with the reality-gap adjustments applied (see the module docstring for each option)."""
     _check("threshold offset", threshold_offset, False)
     if min_threshold is not None:

@@ -383,9 +383,9 @@ void appMain(void)
     if (!paramGetUint(multirangerId)) {{
         DEBUG_PRINT("no Multi-ranger deck found: gebt will not fly\\n");
     }}
-    TickType_t wake = xTaskGetTickCount();
     for (;;) {{
-        vTaskDelayUntil(&wake, M2T(GEBT_PERIOD_MS));
+        /* vTaskDelay, not vTaskDelayUntil (not built into every firmware); the loop body takes microseconds */
+        vTaskDelay(M2T(GEBT_PERIOD_MS));
 {read}
         /* the sensors are read and d_left kept every tick, flying or not, so d_left is valid at take-off */
 {fill}
