@@ -9,10 +9,17 @@ any depth of tree builds without nesting limits.
 
 from __future__ import annotations
 
+import math
+
 from .. import __version__
 from .. import trees as T
 from ..errors import GebtError
 from ..sensors import WALL_FOLLOWING, SensorSet
+
+
+def _number(x: float) -> str:
+    x = float(x)
+    return repr(x) if math.isfinite(x) else f"float({repr(x)!r})"
 
 
 def _row(node, depth: int, sensors: SensorSet) -> str:
@@ -23,9 +30,9 @@ def _row(node, depth: int, sensors: SensorSet) -> str:
     elif isinstance(node, T.Condition):
         if not 0 <= node.sensor < len(sensors):
             raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
-        item = f'("condition", {sensors[node.sensor].name!r}, {node.op!r}, {float(node.threshold)!r})'
+        item = f'("condition", {sensors[node.sensor].name!r}, {node.op!r}, {_number(node.threshold)})'
     else:
-        item = f'("action", {float(node.speed)!r}, {float(node.yaw)!r})'
+        item = f'("action", {_number(node.speed)}, {_number(node.yaw)})'
     return f"    ({depth}, {item}),"
 
 
