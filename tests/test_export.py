@@ -413,7 +413,17 @@ def _pairs(a, b):
 def test_transform_does_exactly_what_its_options_say(name):
     tree = TREES[name]
     assert transform(tree) == tree
-    out = transform(tree, threshold_offset=0.15, min_threshold=0.4, yaw_scale=1.5, speed_scale=0.5)
+    out = transform(tree, threshold_offset=0.15, min_threshold=0.4, yaw_scale=1.5, speed_scale=0.5,
+                    corner_yaw_scale=2.0)
+    corner = set()  # ids of actions after a "change sensor rose" condition in their sequence
+    for node, _ in walk(tree):
+        if isinstance(node, Sequence):
+            rose = False
+            for child in node.children:
+                if isinstance(child, Action) and rose:
+                    corner.add(id(child))
+                rose |= (isinstance(child, Condition) and WALL_FOLLOWING[child.sensor].signed
+                         and child.op == ">" and child.threshold >= 0)
     for before, after in _pairs(tree, out):
         if isinstance(before, Condition):
             sensor = WALL_FOLLOWING[before.sensor]
@@ -425,7 +435,8 @@ def test_transform_does_exactly_what_its_options_say(name):
                 assert after.threshold == want
         elif isinstance(before, Action):
             assert after.speed == min(max(round(before.speed * 0.5, 12), SPEED_RANGE[0]), SPEED_RANGE[1])
-            assert after.yaw == min(max(round(before.yaw * 1.5, 12), YAW_RANGE[0]), YAW_RANGE[1])
+            k = 1.5 * (2.0 if id(before) in corner else 1.0)
+            assert after.yaw == min(max(round(before.yaw * k, 12), YAW_RANGE[0]), YAW_RANGE[1])
 
 
 def test_transform_on_the_baseline_as_the_thesis_did():
