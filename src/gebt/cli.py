@@ -117,7 +117,7 @@ def show(tree, output):
 # --- export commands (export, import, transform) -----------------------------------------------------------
 
 
-def _sensor_set(name: str):
+def _export_sensor_set(name: str):
     from .sensors import SENSOR_SETS
 
     if name not in SENSOR_SETS:
@@ -125,13 +125,13 @@ def _sensor_set(name: str):
     return SENSOR_SETS[name]
 
 
-def _tree_name(tree: str, name: str | None) -> str:
+def _export_tree_name(tree: str, name: str | None) -> str:
     from .export import identifier
 
     return name if name is not None else identifier(Path(tree).stem)
 
 
-def _write_files(files: dict, folder: Path) -> None:
+def _export_write_files(files: dict, folder: Path) -> None:
     """Write every file (all texts are made before the first write, so a refusal leaves nothing behind)."""
     from .fileio import write_text
 
@@ -142,7 +142,7 @@ def _write_files(files: dict, folder: Path) -> None:
         click.echo(f"wrote {folder / filename}", err=True)
 
 
-sensors_option = click.option("--sensors", "sensor_set", default="wall-following", show_default=True,
+_export_sensors_option = click.option("--sensors", "sensor_set", default="wall-following", show_default=True,
                               help="The sensor set the tree reads (wall-following, exploration).")
 
 
@@ -153,7 +153,7 @@ sensors_option = click.option("--sensors", "sensor_set", default="wall-following
 @click.option("-o", "--output", type=click.Path(), help="Write here (default: print). For c: a directory gets a "
               "complete Crazyflie app; a NAME.c path gets NAME.c and NAME.h only.")
 @click.option("--name", help="Tree ID / graph / C file name (default: from TREE's file name).")
-@sensors_option
+@_export_sensors_option
 def export_(tree, fmt, output, name, sensor_set):
     """Export TREE (a .bt file or `baseline`) to another tool's format (docs/export.md)."""
     from . import export as X
@@ -162,7 +162,7 @@ def export_(tree, fmt, output, name, sensor_set):
 
     if fmt not in X.FORMATS:
         raise GebtError(f"unknown export format '{fmt}' (known: {', '.join(X.FORMATS)})")
-    sensors = _sensor_set(sensor_set)
+    sensors = _export_sensor_set(sensor_set)
     node = load_tree(tree, sensors)
     if fmt == "c":
         if not output:
@@ -176,11 +176,11 @@ def export_(tree, fmt, output, name, sensor_set):
                 raise GebtError(f"{output}: the C file name must be an identifier (a letter, then letters, "
                                 "digits or '_'), as it names the header too")
             header, source = X.to_c(node, sensors, cname)
-            _write_files({f"{cname}.h": header, f"{cname}.c": source}, out.parent)
+            _export_write_files({f"{cname}.h": header, f"{cname}.c": source}, out.parent)
         else:
-            _write_files(X.crazyflie_app(node, sensors, _tree_name(tree, name)), out)
+            _export_write_files(X.crazyflie_app(node, sensors, _export_tree_name(tree, name)), out)
         return
-    tname = _tree_name(tree, name)
+    tname = _export_tree_name(tree, name)
     if fmt == "btcpp":
         text = X.to_btcpp(node, sensors, tree_id=tname)
     elif fmt == "pytrees":
@@ -197,13 +197,13 @@ def export_(tree, fmt, output, name, sensor_set):
 @main.command("import")
 @click.argument("xml_file", metavar="FILE.xml")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the .bt file here (default: print).")
-@sensors_option
+@_export_sensors_option
 def import_(xml_file, output, sensor_set):
     """Read a BehaviorTree.CPP v4 XML file (as `gebt export --to btcpp` writes it) back into a .bt tree."""
     from .export import from_btcpp
     from .trees import format_tree, save_tree
 
-    sensors = _sensor_set(sensor_set)
+    sensors = _export_sensor_set(sensor_set)
     path = Path(xml_file)
     if not path.is_file():
         raise GebtError(f"{xml_file}: no such file")
@@ -233,13 +233,13 @@ def import_(xml_file, output, sensor_set):
 @click.option("--speed-scale", type=float, default=1.0, show_default=True, metavar="K",
               help="Multiply every action's speed by K.")
 @click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="The .bt file to write.")
-@sensors_option
+@_export_sensors_option
 def transform_(tree, threshold_offset, min_threshold, yaw_scale, corner_yaw_scale, speed_scale, output, sensor_set):
     """Apply the reality-gap adjustments of thesis IV-A to TREE and write the result (docs/crazyflie.md)."""
     from .transform import transform
     from .trees import load_tree, save_tree
 
-    sensors = _sensor_set(sensor_set)
+    sensors = _export_sensor_set(sensor_set)
     node = transform(load_tree(tree, sensors), threshold_offset=threshold_offset, min_threshold=min_threshold,
                      yaw_scale=yaw_scale, speed_scale=speed_scale, corner_yaw_scale=corner_yaw_scale,
                      sensors=sensors)
