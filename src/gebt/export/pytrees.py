@@ -30,7 +30,7 @@ def _row(node, depth: int, sensors: SensorSet) -> str:
     elif isinstance(node, T.Condition):
         if not 0 <= node.sensor < len(sensors):
             raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
-        item = f'("condition", {sensors[node.sensor].name!r}, {node.op!r}, {_number(node.threshold)})'
+        item = f'("condition", "{sensors[node.sensor].name}", "{node.op}", {_number(node.threshold)})'
     else:
         item = f'("action", {_number(node.speed)}, {_number(node.yaw)})'
     return f"    ({depth}, {item}),"
@@ -40,7 +40,7 @@ def to_pytrees(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "g
     rows = "\n".join(_row(node, depth, sensors) for node, depth in T.walk(tree))
     example = " ".join(f"{s}=0.5" for s in sensors.names)
     return _TEMPLATE.format(name=name, version=__version__, size=T.size(tree), sensor_set=sensors.name,
-                            sensors=repr(tuple(sensors.names)), rows=rows, example=example)
+                            sensors="(" + "".join(f'"{s}", ' for s in sensors.names).rstrip() + ")", rows=rows, example=example)
 
 
 _TEMPLATE = '''\
@@ -124,7 +124,8 @@ def create_root():
 
 
 class Controller:
-    """The tree and its blackboard: the command starts at (0, 0) and persists across ticks."""
+    """The tree and its blackboard: the command starts at (0, 0) and persists across ticks. The py_trees
+    blackboard is global, so controllers in one process share the sensors and the command."""
 
     def __init__(self):
         self.root = create_root()
