@@ -1,0 +1,86 @@
+"""Controllers by name: `baseline`, a `.bt` file, or a registered family such as `sgba[:k=v,...]` (SPEC 9).
+
+A `Controller` is what the kernel flies: a name, a kernel controller kind (gebt.kernel.CTRL_*), and a row
+of float parameters for kinds that take them. `BTController` wraps a behavior tree (its parameters are the
+tree itself, compiled by gebt.compile). Other families register a factory with `register(name, factory)`;
+`resolve("name:k=v,k2=v2")` calls `factory({"k": "v", "k2": "v2"}, task)`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from . import trees as T
+from .errors import GebtError
+from .kernel import CTRL_BT
+
+
+class Controller:
+    """Base class: `name`, `kind` (kernel controller kind) and `params()` (one float row, fixed length per
+    kind)."""
+
+    name: str = "controller"
+    kind: int = -1
+
+    def params(self) -> np.ndarray:
+        return np.zeros(0)
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"
+
+
+class BTController(Controller):
+    kind = CTRL_BT
+
+    def __init__(self, tree, name: str = "tree"):
+        if not isinstance(tree, (T.Sequence, T.Selector, T.FlatTree)):
+            raise GebtError(f"a BT controller needs a tree, not {type(tree).__name__}")
+        self.tree = tree
+        self.name = name
+
+
+Factory = Callable[[dict, object], Controller]  # (options, task) -> Controller
+REGISTRY: dict[str, Factory] = {}
+
+
+def register(name: str, factory: Factory) -> None:
+    """Make `resolve(name)` and `resolve("name:k=v,...")` build controllers with `factory(options, task)`."""
+    REGISTRY[name] = factory
+
+
+def _options(text: str, spec: str) -> dict:
+    out = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        key, sep, value = part.partition("=")
+        if not sep or not key.strip() or not value.strip():
+            raise GebtError(f"controller {spec!r}: options are written name:key=value,key=value")
+        out[key.strip()] = value.strip()
+    return out
+
+
+def resolve(spec, task="wall-following") -> Controller:
+    """A controller from its spec: a Controller (returned as is), a tree (Node or FlatTree), `baseline`, a
+    registered family (`sgba`, `sgba:ref=0.4`), or the path of a `.bt` file."""
+    from .tasks import get_task
+
+    if isinstance(spec, Controller):
+        return spec
+    if isinstance(spec, (T.Sequence, T.Selector, T.FlatTree)):
+        return BTController(spec)
+    if not isinstance(spec, (str, Path)):
+        raise GebtError(f"cannot make a controller from {type(spec).__name__}")
+    task = get_task(task)
+    text = str(spec)
+    family, sep, rest = text.partition(":")
+    if family in REGISTRY and (sep or not Path(text).is_file()):
+        return REGISTRY[family](_options(rest, text), task)
+    if text in T.BUILTIN_TREES:
+        return BTController(T.load_tree(text, task.sensors), name=text)
+    path = Path(text)
+    if not path.is_file():
+        known = ", ".join([*T.BUILTIN_TREES, *REGISTRY])
+        raise GebtError(f"{text}: not a controller (a .bt file, or one of: {known})")
+    return BTController(T.load_tree(path, task.sensors), name=path.stem)

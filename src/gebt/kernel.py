@@ -1,0 +1,543 @@
+"""The numba kernel: flies a batch of episodes (controller i on map j) in one call, in parallel over episodes.
+
+Layout. Maps are packed into flat arrays (`pack_maps`): every map's segments as rows (x0, y0, ex, ey) with
+ex, ey the segment's direction vector, their 1/|e|^2, circles as rows (cx, cy, r), and per map the index
+ranges into them, the start pose and the noise key. The outline bins of the wall-coverage metric (about
+5 cm each; obstacle segments have two faces, room walls one) are numbered per map.
+
+One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
+ 1. true ranges at the current pose: front/back are one line cast, left/right another;
+ 2. metrics and the task's fitness increment on the current state (true ranges, speeds, theta);
+ 3. noisy readings (Gaussian, clipped to [0, 4]) and the task's derived sensors;
+ 4. the controller turns the sensor vector into a command (u_c, v_c, r_c);
+ 5. first-order response, heading, then the move, unless it would touch an obstacle (collision).
+
+Noise. Each episode has its own splitmix64 counter stream seeded from (map noise key, noise seed) only, so
+every controller on a map sees the same noise (common random numbers) and results do not depend on how
+episodes are spread over threads. Gaussians come from Box-Muller, two per pair of draws.
+
+Hooks.
+- Tasks: `task` selects the branch in `_task_sensors`, `_task_fitness` and `_task_final`; geometry,
+  dynamics and controllers are shared. A task keeps its private state (histories) in `tstate`.
+- Controllers: `kind` (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
+  program of gebt.compile. A new controller (the SGBA wall-follower) is one more branch there: an njit
+  function from its own module taking its parameter row `params[ctrl]`, its scratch state `cstate`
+  (CSTATE_SIZE floats, zero at the start), the noisy ranges, heading and time, and returning
+  (u_c, v_c, r_c); plus its kind number below and its entry in gebt.controllers.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit, prange
+
+from .world import BODY_RADIUS, Map
+
+# task kernel ids (gebt.tasks binds names to them)
+TASK_WALL_FOLLOWING = 0
+
+# controller kinds
+CTRL_BT = 0
+
+K_V = 2.0  # 1/s, speed response (Swarmulator's particle model)
+K_R = 10.0  # 1/s, yaw-rate response
+V_MAX = 1.0
+R_MAX = 3.0
+RANGE_MAX = 4.0
+D_LEFT_LAG = 10  # ticks
+FITNESS_DT = 0.05  # fitness increments are weighted by dt / FITNESS_DT
+BIN_LENGTH = 0.05  # m, wall-coverage outline bins
+LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the start
+LAP_RADIUS = 0.3  # m, and ends when it is back this close
+BAND = (0.2, 0.6)  # m, the wall-following band on the left
+
+N_SENSORS_MAX = 8
+CSTATE_SIZE = 16
+TSTATE_SIZE = 32
+
+TRAJ_COLUMNS = ("t", "x", "y", "psi", "u", "v", "r",
+                "front", "left", "right", "back",
+                "front_noisy", "left_noisy", "right_noisy", "back_noisy",
+                "cmd_u", "cmd_v", "cmd_r", "fitness", "collision")
+N_TRAJ = len(TRAJ_COLUMNS)
+
+_M64 = (1 << 64) - 1
+_GOLDEN = 0x9E3779B97F4A7C15
+_MIX1 = 0xBF58476D1CE4E5B9
+_MIX2 = 0x94D049BB133111EB
+U_GOLDEN, U_MIX1, U_MIX2 = np.uint64(_GOLDEN), np.uint64(_MIX1), np.uint64(_MIX2)
+U30, U27, U31, U11 = np.uint64(30), np.uint64(27), np.uint64(31), np.uint64(11)
+INV53 = 1.0 / 9007199254740992.0  # 2**-53
+TWO_PI = 2.0 * math.pi
+
+
+# --- noise -----------------------------------------------------------------------------------------------
+
+
+def mix64(z: int) -> int:
+    """splitmix64's output function of z + golden ratio (a bijection on 64-bit integers); Python ints."""
+    z = (z + _GOLDEN) & _M64
+    z = ((z ^ (z >> 30)) * _MIX1) & _M64
+    z = ((z ^ (z >> 27)) * _MIX2) & _M64
+    return z ^ (z >> 31)
+
+
+def stream_seed(map_key: int, noise_seed: int) -> int:
+    """The first state of an episode's noise stream: a function of the map's noise key and the noise seed."""
+    return mix64(mix64(map_key & _M64) ^ (noise_seed & _M64))
+
+
+@njit(cache=True, inline="always")
+def _splitmix(state):
+    state = state + U_GOLDEN
+    z = state
+    z = (z ^ (z >> U30)) * U_MIX1
+    z = (z ^ (z >> U27)) * U_MIX2
+    return state, z ^ (z >> U31)
+
+
+@njit(cache=True, inline="always")
+def _normal_pair(state):
+    state, z1 = _splitmix(state)
+    state, z2 = _splitmix(state)
+    u1 = (float(z1 >> U11) + 1.0) * INV53  # in (0, 1]: log is finite
+    u2 = float(z2 >> U11) * INV53
+    rad = math.sqrt(-2.0 * math.log(u1))
+    ang = TWO_PI * u2
+    return state, rad * math.cos(ang), rad * math.sin(ang)
+
+
+# --- geometry --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _cast(px, py, dx, dy, seg, s0, s1, circ, c0, c1):
+    """Cast the line through (px, py) along the unit vector (dx, dy) both ways. Returns the distance to the
+    nearest hit ahead and behind, and what the ray ahead hit: kind (0 none, 1 segment, 2 circle), index and
+    the segment parameter of the hit (0..1) or the circle's hit angle."""
+    ahead = np.inf
+    behind = np.inf
+    hit_kind = 0
+    hit_i = -1
+    hit_s = 0.0
+    for i in range(s0, s1):
+        ex = seg[i, 2]
+        ey = seg[i, 3]
+        den = dx * ey - dy * ex
+        if den == 0.0:
+            continue
+        wx = seg[i, 0] - px
+        wy = seg[i, 1] - py
+        s = (wx * dy - wy * dx) / den
+        if s < 0.0 or s > 1.0:
+            continue
+        t = (wx * ey - wy * ex) / den
+        if t > 0.0:
+            if t < ahead:
+                ahead = t
+                hit_kind = 1
+                hit_i = i
+                hit_s = s
+        elif t < 0.0:
+            if -t < behind:
+                behind = -t
+    for i in range(c0, c1):
+        wx = px - circ[i, 0]
+        wy = py - circ[i, 1]
+        b = wx * dx + wy * dy
+        disc = b * b - (wx * wx + wy * wy - circ[i, 2] * circ[i, 2])
+        if disc < 0.0:
+            continue
+        sq = math.sqrt(disc)
+        t1 = -b - sq
+        t2 = -b + sq
+        if t1 > 0.0:
+            if t1 < ahead:
+                ahead = t1
+                hit_kind = 2
+                hit_i = i
+        elif t2 > 0.0:
+            if t2 < ahead:
+                ahead = t2
+                hit_kind = 2
+                hit_i = i
+        if t2 < 0.0:
+            if -t2 < behind:
+                behind = -t2
+        elif t1 < 0.0:
+            if -t1 < behind:
+                behind = -t1
+    if hit_kind == 2:
+        hit_s = math.atan2(py + ahead * dy - circ[hit_i, 1], px + ahead * dx - circ[hit_i, 0])
+    return ahead, behind, hit_kind, hit_i, hit_s
+
+
+@njit(cache=True, inline="always")
+def _blocked(px, py, seg, il2, s0, s1, circ, c0, c1):
+    """True when the body centre at (px, py) is closer than the body radius to any obstacle."""
+    rr = BODY_RADIUS * BODY_RADIUS
+    for i in range(s0, s1):
+        ex = seg[i, 2]
+        ey = seg[i, 3]
+        wx = px - seg[i, 0]
+        wy = py - seg[i, 1]
+        s = (wx * ex + wy * ey) * il2[i]
+        if s < 0.0:
+            s = 0.0
+        elif s > 1.0:
+            s = 1.0
+        qx = wx - s * ex
+        qy = wy - s * ey
+        if qx * qx + qy * qy < rr:
+            return True
+    for i in range(c0, c1):
+        wx = px - circ[i, 0]
+        wy = py - circ[i, 1]
+        rb = circ[i, 2] + BODY_RADIUS
+        if wx * wx + wy * wy < rb * rb:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _clip(v, lo, hi):
+    if v < lo:
+        return lo
+    if v > hi:
+        return hi
+    return v
+
+
+# --- task hooks ------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _task_sensors(task, k, front, left, right, back, tstate, sens, state):
+    """Fill `sens` with the task's sensor vector from the noisy ranges; returns the noise stream state (a task
+    that needs more random draws, like a noisy beacon, takes them here)."""
+    if task == TASK_WALL_FOLLOWING:
+        # d_left: tstate[0:10] is a ring of the last 10 noisy left readings; before 10 ticks the oldest
+        # reading available is the first one
+        slot = k % D_LEFT_LAG
+        if k >= D_LEFT_LAG:
+            old = tstate[slot]
+        elif k == 0:
+            old = left
+        else:
+            old = tstate[0]
+        tstate[slot] = left
+        sens[0] = front
+        sens[1] = left
+        sens[2] = right
+        sens[3] = left - old
+    return state
+
+
+@njit(cache=True, inline="always")
+def _task_fitness(task, front, left, right, v_tot, theta):
+    """The task's fitness increment for one tick (before the dt / 0.05 weight), on true distances."""
+    f = 0.0
+    if task == TASK_WALL_FOLLOWING:  # thesis Eq. 1
+        if 0.2 < left < 0.6:
+            f += 0.01 * v_tot * (0.6 - left)
+        if 0.0 < front < 0.1:
+            f -= 0.1 * v_tot * (0.2 - front)
+        if 0.0 < left < 0.1:
+            f -= 0.1 * v_tot * (0.2 - left)
+        if 0.0 < right < 0.1:
+            f -= 0.1 * v_tot * (0.2 - right)
+        if theta > 15.0:
+            f -= 0.01
+    return f
+
+
+@njit(cache=True, inline="always")
+def _task_final(task, tstate):
+    """The task's once-per-episode fitness term at the end (none for wall-following)."""
+    return 0.0
+
+
+# --- controllers -----------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, psi, t, dt):
+    """The command (u_c, v_c, r_c) of controller `ctrl` this tick. Add new controller kinds here."""
+    if kind == CTRL_BT:
+        p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
+        speed = cstate[0]  # the blackboard: the previous command holds when no action runs
+        yaw = cstate[1]
+        pc = p_entry[ctrl]
+        while pc >= 0:
+            kk = p_kind[pc]
+            if kk == 4:  # ACTION
+                speed = p_a[pc]
+                yaw = p_b[pc]
+                pc = p_ok[pc]
+            else:
+                val = sens[p_sensor[pc]]
+                if kk == 2:  # LESS
+                    ok = val < p_a[pc]
+                else:  # GREATER
+                    ok = val > p_a[pc]
+                pc = p_ok[pc] if ok else p_ko[pc]
+        cstate[0] = speed
+        cstate[1] = yaw
+        return speed, 0.0, yaw
+    return 0.0, 0.0, 0.0
+
+
+# --- one episode -----------------------------------------------------------------------------------------
+
+
+@njit(cache=True)
+def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbins, starts, keys,
+             n_ticks, dt, sigma, traj):
+    seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
+    s0 = map_seg[j]
+    s1 = map_seg[j + 1]
+    c0 = map_circ[j]
+    c1 = map_circ[j + 1]
+    record = traj.shape[0] > 0
+    x = starts[j, 0]
+    y = starts[j, 1]
+    psi = starts[j, 2]
+    sx = x
+    sy = y
+    u = 0.0
+    v = 0.0
+    r = 0.0
+    state = keys[j]
+    weight = dt / FITNESS_DT
+    fitness = 0.0
+    theta = 0.0
+    turn_sign = 0
+    collisions = 0
+    contact = False
+    band_time = 0.0
+    distance = 0.0
+    away = False
+    lap = np.nan
+    hits = np.zeros(map_nbins[j], np.uint8)
+    tstate = np.zeros(TSTATE_SIZE)
+    cstate = np.zeros(CSTATE_SIZE)
+    sens = np.zeros(N_SENSORS_MAX)
+    nf = 0.0
+    nl = 0.0
+    nr = 0.0
+    nb = 0.0
+    for k in range(n_ticks):
+        t = k * dt
+        # 1. true ranges
+        c = math.cos(psi)
+        s = math.sin(psi)
+        front, back, _, _, _ = _cast(x, y, c, s, seg, s0, s1, circ, c0, c1)
+        left, right, lk, li, ls = _cast(x, y, -s, c, seg, s0, s1, circ, c0, c1)
+        if front > RANGE_MAX:
+            front = RANGE_MAX
+        if back > RANGE_MAX:
+            back = RANGE_MAX
+        if left > RANGE_MAX:
+            left = RANGE_MAX
+        if right > RANGE_MAX:
+            right = RANGE_MAX
+        # 2. metrics and fitness on the state the sensors see
+        v_tot = 10.0 * math.sqrt(u * u + v * v)
+        fitness += _task_fitness(task, front, left, right, v_tot, theta) * weight
+        if BAND[0] < left < BAND[1]:
+            band_time += dt
+            if lk == 1:
+                nbin = seg_nb[li]
+                b = int(ls * nbin)
+                if b >= nbin:
+                    b = nbin - 1
+                if seg_two[li] and seg[li, 2] * (y - seg[li, 1]) - seg[li, 3] * (x - seg[li, 0]) < 0.0:
+                    b += nbin
+                hits[seg_bin[li] + b] = 1
+            elif lk == 2:
+                nbin = circ_nb[li]
+                b = int((ls + math.pi) / TWO_PI * nbin)
+                if b >= nbin:
+                    b = nbin - 1
+                hits[circ_bin[li] + b] = 1
+        d2 = (x - sx) * (x - sx) + (y - sy) * (y - sy)
+        if d2 > LAP_AWAY * LAP_AWAY:
+            away = True
+        elif away and d2 < LAP_RADIUS * LAP_RADIUS and np.isnan(lap):
+            lap = t
+        # 3. noisy readings and derived sensors
+        if sigma > 0.0:
+            state, g1, g2 = _normal_pair(state)
+            state, g3, g4 = _normal_pair(state)
+            nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
+            nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
+            nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)
+            nb = _clip(back + sigma * g4, 0.0, RANGE_MAX)
+        else:
+            nf = front
+            nl = left
+            nr = right
+            nb = back
+        state = _task_sensors(task, k, nf, nl, nr, nb, tstate, sens, state)
+        # 4. controller
+        uc, vc, rc = _control(kind, ctrl, prog, params, cstate, sens, nf, nl, nr, nb, psi, t, dt)
+        if record:
+            traj[k, 0] = t
+            traj[k, 1] = x
+            traj[k, 2] = y
+            traj[k, 3] = psi
+            traj[k, 4] = u
+            traj[k, 5] = v
+            traj[k, 6] = r
+            traj[k, 7] = front
+            traj[k, 8] = left
+            traj[k, 9] = right
+            traj[k, 10] = back
+            traj[k, 11] = nf
+            traj[k, 12] = nl
+            traj[k, 13] = nr
+            traj[k, 14] = nb
+            traj[k, 15] = uc
+            traj[k, 16] = vc
+            traj[k, 17] = rc
+        # 5. dynamics
+        u = _clip(u + K_V * (uc - u) * dt, -V_MAX, V_MAX)
+        v = _clip(v + K_V * (vc - v) * dt, -V_MAX, V_MAX)
+        r = _clip(r + K_R * (rc - r) * dt, -R_MAX, R_MAX)
+        if r > 0.0:
+            if turn_sign < 0:
+                theta = 0.0
+            theta += r * dt
+            turn_sign = 1
+        elif r < 0.0:
+            if turn_sign > 0:
+                theta = 0.0
+            theta -= r * dt
+            turn_sign = -1
+        psi += r * dt
+        if psi > math.pi:
+            psi -= TWO_PI
+        elif psi <= -math.pi:
+            psi += TWO_PI
+        c = math.cos(psi)
+        s = math.sin(psi)
+        mx = (c * u - s * v) * dt
+        my = (s * u + c * v) * dt
+        bump = 0.0
+        if _blocked(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1):
+            u = 0.0
+            v = 0.0
+            if not contact:
+                collisions += 1
+                bump = 1.0
+            contact = True
+        else:
+            x += mx
+            y += my
+            distance += math.sqrt(mx * mx + my * my)
+            contact = False
+        if record:
+            traj[k, 18] = fitness
+            traj[k, 19] = bump
+    fitness += _task_final(task, tstate)
+    covered = 0
+    for i in range(hits.shape[0]):
+        covered += hits[i]
+    coverage = covered / hits.shape[0] if hits.shape[0] > 0 else 0.0
+    return fitness, collisions, band_time, distance, coverage, lap, x, y, psi
+
+
+@njit(cache=True, parallel=True)
+def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
+              ep_ctrl, ep_map, n_ticks, dt, sigma):
+    """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]). Returns per-episode arrays: fitness,
+    collisions, band time, distance, coverage, lap time, final pose (n, 3)."""
+    n = ep_ctrl.shape[0]
+    fitness = np.empty(n)
+    collisions = np.empty(n, np.int64)
+    band = np.empty(n)
+    distance = np.empty(n)
+    coverage = np.empty(n)
+    lap = np.empty(n)
+    pose = np.empty((n, 3))
+    no_traj = np.empty((0, N_TRAJ))
+    for e in prange(n):
+        f, col, bt, dist, cov, lp, x, y, psi = _episode(
+            task, kind, ep_ctrl[e], prog, params, geo, ep_map[e], map_seg, map_circ, map_nbins, starts, keys,
+            n_ticks, dt, sigma, no_traj)
+        fitness[e] = f
+        collisions[e] = col
+        band[e] = bt
+        distance[e] = dist
+        coverage[e] = cov
+        lap[e] = lp
+        pose[e, 0] = x
+        pose[e, 1] = y
+        pose[e, 2] = psi
+    return fitness, collisions, band, distance, coverage, lap, pose
+
+
+@njit(cache=True)
+def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
+                 n_ticks, dt, sigma, traj):
+    """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ)."""
+    return _episode(task, kind, ctrl, prog, params, geo, 0, map_seg, map_circ, map_nbins, starts, keys,
+                    n_ticks, dt, sigma, traj)
+
+
+# --- packing ---------------------------------------------------------------------------------------------
+
+
+class MapPack(NamedTuple):
+    geo: tuple  # (seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb)
+    map_seg: np.ndarray
+    map_circ: np.ndarray
+    map_nbins: np.ndarray
+    starts: np.ndarray
+    keys: np.ndarray
+
+
+def outline_bins(m: Map) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Per segment: first bin, bins per face, faces (2 for obstacles, 1 for room walls); per circle: first
+    bin and bins; the map's bin count."""
+    lengths = np.hypot(m.segments[:, 2] - m.segments[:, 0], m.segments[:, 3] - m.segments[:, 1])
+    seg_nb = np.maximum(1, np.ceil(lengths / BIN_LENGTH - 1e-9)).astype(np.int64)
+    seg_two = (~m.is_room_wall()).astype(np.int64)
+    seg_size = seg_nb * (1 + seg_two)
+    seg_bin = np.concatenate([[0], np.cumsum(seg_size)[:-1]]).astype(np.int64) if len(seg_size) else seg_nb
+    circ_nb = np.maximum(1, np.ceil(TWO_PI * m.circles[:, 2] / BIN_LENGTH - 1e-9)).astype(np.int64)
+    base = int(seg_size.sum())
+    circ_bin = (base + np.concatenate([[0], np.cumsum(circ_nb)[:-1]])).astype(np.int64) if len(circ_nb) else circ_nb
+    return seg_bin, seg_nb, seg_two, circ_bin, circ_nb, base + int(circ_nb.sum())
+
+
+def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
+    segs, il2s, sbins, snbs, stwos, circs, cbins, cnbs = [], [], [], [], [], [], [], []
+    map_seg, map_circ, nbins = [0], [0], []
+    for m in maps:
+        s = m.segments
+        e = np.column_stack([s[:, 0], s[:, 1], s[:, 2] - s[:, 0], s[:, 3] - s[:, 1]])
+        segs.append(e)
+        il2s.append(1.0 / (e[:, 2] ** 2 + e[:, 3] ** 2))
+        seg_bin, seg_nb, seg_two, circ_bin, circ_nb, total = outline_bins(m)
+        sbins.append(seg_bin)
+        snbs.append(seg_nb)
+        stwos.append(seg_two)
+        circs.append(m.circles)
+        cbins.append(circ_bin)
+        cnbs.append(circ_nb)
+        nbins.append(total)
+        map_seg.append(map_seg[-1] + len(s))
+        map_circ.append(map_circ[-1] + len(m.circles))
+    cat = lambda xs, dt, w=None: (np.ascontiguousarray(np.concatenate(xs), dtype=dt) if xs and sum(map(len, xs))  # noqa: E731
+                                  else np.zeros((0,) if w is None else (0, w), dt))
+    geo = (cat(segs, np.float64, 4), cat(il2s, np.float64), cat(sbins, np.int64), cat(snbs, np.int64),
+           cat(stwos, np.int64), cat(circs, np.float64, 3), cat(cbins, np.int64), cat(cnbs, np.int64))
+    return MapPack(
+        geo, np.array(map_seg, np.int64), np.array(map_circ, np.int64), np.array(nbins, np.int64),
+        np.array([m.start for m in maps], np.float64).reshape(-1, 3),
+        np.array([stream_seed(m.noise_key, noise_seed) for m in maps], np.uint64),
+    )

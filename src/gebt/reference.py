@@ -1,0 +1,164 @@
+"""A pure-Python reference of one wall-following episode, written from SPEC 2, 3 and 7 on top of
+`gebt.trees.tick`, independent of the kernel's compiled leaf programs and packed arrays. Slow (about ten
+thousand ticks a second); the tests check the kernel against it tick by tick.
+
+It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same Box-Muller.
+"""
+
+from __future__ import annotations
+
+import math
+
+from . import kernel as K
+from .trees import Command, Node, tick
+from .world import BODY_RADIUS, Map
+
+_M64 = (1 << 64) - 1
+
+
+class NoiseStream:
+    """splitmix64 counter stream and Box-Muller pairs, on Python integers."""
+
+    def __init__(self, seed: int):
+        self.state = seed & _M64
+
+    def next(self) -> int:
+        self.state = (self.state + K._GOLDEN) & _M64
+        z = self.state
+        z = ((z ^ (z >> 30)) * K._MIX1) & _M64
+        z = ((z ^ (z >> 27)) * K._MIX2) & _M64
+        return z ^ (z >> 31)
+
+    def normal_pair(self) -> tuple[float, float]:
+        u1 = (float(self.next() >> 11) + 1.0) * K.INV53
+        u2 = float(self.next() >> 11) * K.INV53
+        rad = math.sqrt(-2.0 * math.log(u1))
+        ang = 2.0 * math.pi * u2
+        return rad * math.cos(ang), rad * math.sin(ang)
+
+
+def ray(m: Map, px: float, py: float, dx: float, dy: float) -> float:
+    """Distance along the unit direction (dx, dy) to the nearest wall or circle (inf when none)."""
+    best = math.inf
+    for x0, y0, x1, y1 in m.segments.tolist():
+        ex, ey = x1 - x0, y1 - y0
+        den = dx * ey - dy * ex
+        if den == 0.0:
+            continue
+        wx, wy = x0 - px, y0 - py
+        s = (wx * dy - wy * dx) / den
+        t = (wx * ey - wy * ex) / den
+        if 0.0 <= s <= 1.0 and t > 0.0:
+            best = min(best, t)
+    for cx, cy, r in m.circles.tolist():
+        wx, wy = px - cx, py - cy
+        b = wx * dx + wy * dy
+        disc = b * b - (wx * wx + wy * wy - r * r)
+        if disc < 0.0:
+            continue
+        for t in (-b - math.sqrt(disc), -b + math.sqrt(disc)):
+            if t > 0.0:
+                best = min(best, t)
+    return best
+
+
+def touches(m: Map, px: float, py: float) -> bool:
+    for x0, y0, x1, y1 in m.segments.tolist():
+        ex, ey = x1 - x0, y1 - y0
+        wx, wy = px - x0, py - y0
+        s = min(1.0, max(0.0, (wx * ex + wy * ey) * (1.0 / (ex * ex + ey * ey))))
+        qx, qy = wx - s * ex, wy - s * ey
+        if qx * qx + qy * qy < BODY_RADIUS * BODY_RADIUS:
+            return True
+    for cx, cy, r in m.circles.tolist():
+        wx, wy = px - cx, py - cy
+        if wx * wx + wy * wy < (r + BODY_RADIUS) * (r + BODY_RADIUS):
+            return True
+    return False
+
+
+def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0.05, sensor_noise: float = 0.02,
+                      noise_seed: int = 0) -> tuple[dict, list]:
+    """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose; one row per tick in
+    kernel.TRAJ_COLUMNS order."""
+    clip = lambda v, lo, hi: lo if v < lo else hi if v > hi else v  # noqa: E731
+    cap = lambda d: min(d, K.RANGE_MAX)  # noqa: E731
+    noise = NoiseStream(K.stream_seed(m.noise_key, noise_seed))
+    x, y, psi = m.start
+    sx, sy = x, y
+    u = v = r = 0.0
+    weight = dt / K.FITNESS_DT
+    fitness = theta = band = distance = 0.0
+    turn_sign, collisions, contact, away, lap = 0, 0, False, False, None
+    command = Command(0.0, 0.0)
+    lefts: list[float] = []
+    rows = []
+    for k in range(int(round(duration / dt))):
+        t = k * dt
+        c, s = math.cos(psi), math.sin(psi)
+        front, back = cap(ray(m, x, y, c, s)), cap(ray(m, x, y, -c, -s))
+        left, right = cap(ray(m, x, y, -s, c)), cap(ray(m, x, y, s, -c))
+        # Eq. 1 on true distances and the current speed
+        v_tot = 10.0 * math.sqrt(u * u + v * v)
+        f = 0.0
+        if 0.2 < left < 0.6:
+            f += 0.01 * v_tot * (0.6 - left)
+        if 0.0 < front < 0.1:
+            f -= 0.1 * v_tot * (0.2 - front)
+        if 0.0 < left < 0.1:
+            f -= 0.1 * v_tot * (0.2 - left)
+        if 0.0 < right < 0.1:
+            f -= 0.1 * v_tot * (0.2 - right)
+        if theta > 15.0:
+            f -= 0.01
+        fitness += f * weight
+        if 0.2 < left < 0.6:
+            band += dt
+        d2 = (x - sx) ** 2 + (y - sy) ** 2
+        if d2 > 1.0:
+            away = True
+        elif away and d2 < 0.3 * 0.3 and lap is None:
+            lap = t
+        if sensor_noise > 0.0:
+            g1, g2 = noise.normal_pair()
+            g3, g4 = noise.normal_pair()
+            nf, nl = clip(front + sensor_noise * g1, 0.0, 4.0), clip(left + sensor_noise * g2, 0.0, 4.0)
+            nr, nb = clip(right + sensor_noise * g3, 0.0, 4.0), clip(back + sensor_noise * g4, 0.0, 4.0)
+        else:
+            nf, nl, nr, nb = front, left, right, back
+        lefts.append(nl)
+        d_left = nl - lefts[max(0, k - K.D_LEFT_LAG)]
+        command = tick(tree, (nf, nl, nr, d_left), command)
+        uc, vc, rc = command.speed, 0.0, command.yaw
+        row = [t, x, y, psi, u, v, r, front, left, right, back, nf, nl, nr, nb, uc, vc, rc]
+        u = clip(u + K.K_V * (uc - u) * dt, -1.0, 1.0)
+        v = clip(v + K.K_V * (vc - v) * dt, -1.0, 1.0)
+        r = clip(r + K.K_R * (rc - r) * dt, -3.0, 3.0)
+        if r != 0.0:
+            sign = 1 if r > 0.0 else -1
+            if sign != turn_sign and turn_sign != 0:
+                theta = 0.0
+            theta += abs(r) * dt
+            turn_sign = sign
+        psi += r * dt
+        if psi > math.pi:
+            psi -= 2.0 * math.pi
+        elif psi <= -math.pi:
+            psi += 2.0 * math.pi
+        c, s = math.cos(psi), math.sin(psi)
+        mx, my = (c * u - s * v) * dt, (s * u + c * v) * dt
+        bump = 0
+        if touches(m, x + mx, y + my):
+            u = v = 0.0
+            if not contact:
+                collisions += 1
+                bump = 1
+            contact = True
+        else:
+            x, y = x + mx, y + my
+            distance += math.sqrt(mx * mx + my * my)
+            contact = False
+        rows.append(row + [fitness, bump])
+    metrics = {"fitness": fitness, "collisions": collisions, "band_time": band, "distance": distance,
+               "lap_time": lap, "final_pose": [x, y, psi]}
+    return metrics, rows

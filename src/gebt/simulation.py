@@ -1,0 +1,228 @@
+"""The public simulator API: fly many controllers on many maps (`simulate`), or one episode with its
+trajectory (`fly`).
+
+    from gebt.simulation import simulate, fly
+    res = simulate([load_tree("baseline")], range(10))    # held-out maps 0..9
+    res.fitness.mean(), res.collisions                     # arrays shaped (n_trees, n_maps)
+    ep = fly("baseline", 3, duration=60); ep["x"], ep.metrics
+
+Trees are Node or FlatTree objects, controllers (gebt.controllers) or controller specs (`baseline`, a `.bt`
+path). Maps are `Map` objects or integer seeds of the task's generator. Every tree on a map sees the same
+start pose and the same sensor noise (the stream is seeded from the map and `noise_seed` only).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from dataclasses import dataclass, field
+
+import numba
+import numpy as np
+
+from . import kernel as K
+from . import trees as T
+from .compile import compile_trees
+from .controllers import BTController, Controller, resolve
+from .errors import GebtError
+from .tasks import Task, get_task
+from .world import Map
+
+MAX_DT = 0.09  # s: a move of at most sqrt(2) m/s x dt stays below the 0.14 m that would jump a thin wall
+
+METRICS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time")
+
+
+@dataclass
+class BatchResult:
+    """Per-episode results, arrays shaped (n_trees, n_maps); final_pose is (n_trees, n_maps, 3)."""
+
+    fitness: np.ndarray
+    collisions: np.ndarray
+    band_time: np.ndarray  # s in the 0.2-0.6 m band on the left
+    distance: np.ndarray  # m flown
+    coverage: np.ndarray  # share of the outline followed within the band (0..1)
+    lap_time: np.ndarray  # s until first back within 0.3 m of the start after 1 m away (NaN: never)
+    final_pose: np.ndarray
+    names: list = field(default_factory=list)
+    map_seeds: list = field(default_factory=list)
+    task: str = "wall-following"
+    duration: float = 300.0
+    dt: float = 0.05
+    sensor_noise: float = 0.02
+    noise_seed: int = 0
+
+    def metrics(self, i: int, j: int) -> dict:
+        """The metrics of tree i on map j as plain numbers (JSON-ready; a missing lap time is None)."""
+        out = {name: getattr(self, name)[i, j].item() for name in METRICS}
+        if math.isnan(out["lap_time"]):
+            out["lap_time"] = None
+        out["final_pose"] = self.final_pose[i, j].tolist()
+        return out
+
+
+@dataclass
+class Episode:
+    """One flown episode: its metrics and the per-tick trajectory (columns `kernel.TRAJ_COLUMNS`)."""
+
+    controller: str
+    map: Map
+    metrics: dict
+    trajectory: np.ndarray
+    columns: tuple = K.TRAJ_COLUMNS
+    settings: dict = field(default_factory=dict)
+
+    def __getitem__(self, column: str) -> np.ndarray:
+        try:
+            return self.trajectory[:, self.columns.index(column)]
+        except ValueError:
+            raise KeyError(f"no trajectory column {column!r} (columns: {', '.join(self.columns)})") from None
+
+    def collision_points(self) -> np.ndarray:
+        """(x, y) of every tick where a collision began."""
+        return self.trajectory[self["collision"] > 0][:, 1:3]
+
+    def to_csv(self) -> str:
+        lines = [",".join(self.columns)]
+        for row in self.trajectory:
+            lines.append(",".join(repr(float(v)) if i not in (19,) else str(int(v)) for i, v in enumerate(row)))
+        return "\n".join(lines) + "\n"
+
+
+# --- argument checking -----------------------------------------------------------------------------------
+
+
+def _settings(task, duration, dt, sensor_noise, noise_seed) -> tuple[Task, float, int, float, float, int]:
+    task = get_task(task)
+    duration = task.duration if duration is None else duration
+    for name, value in (("duration", duration), ("dt", dt), ("sensor noise", sensor_noise)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+                or not math.isfinite(value):
+            raise GebtError(f"{name} must be a finite number, not {value!r}")
+    if duration <= 0:
+        raise GebtError(f"the duration must be positive, not {duration:g} s")
+    if not 0 < dt <= MAX_DT:
+        raise GebtError(f"the time step must be in (0, {MAX_DT}] s, not {dt:g} s")
+    if sensor_noise < 0:
+        raise GebtError(f"the sensor noise sigma must be 0 or more, not {sensor_noise:g} m")
+    if isinstance(noise_seed, bool) or not isinstance(noise_seed, (int, np.integer)) or not 0 <= noise_seed < 2**64:
+        raise GebtError(f"the noise seed must be an integer in 0..2**64-1, not {noise_seed!r}")
+    n_ticks = int(round(duration / dt))
+    if n_ticks < 1:
+        raise GebtError(f"a duration of {duration:g} s is shorter than one {dt:g} s tick")
+    return task, float(duration), n_ticks, float(dt), float(sensor_noise), int(noise_seed)
+
+
+def resolve_maps(maps, task: Task) -> list[Map]:
+    if isinstance(maps, (Map, int, np.integer)):
+        maps = [maps]
+    out = []
+    for m in maps:
+        if isinstance(m, Map):
+            out.append(m)
+        elif isinstance(m, (int, np.integer)) and not isinstance(m, bool):
+            out.append(task.make_map(int(m)))
+        else:
+            raise GebtError(f"a map is a Map or an integer seed, not {type(m).__name__}")
+    if not out:
+        raise GebtError("no maps to fly on")
+    return out
+
+
+def _controllers(trees, task: Task) -> list[Controller]:
+    if isinstance(trees, (str, os.PathLike, Controller, T.Sequence, T.Selector, T.FlatTree)):
+        trees = [trees]  # FlatTree is a tuple: test it before treating the argument as a list
+    out = []
+    for i, t in enumerate(trees):
+        c = resolve(t, task)
+        if c is not t and isinstance(c, BTController) and c.name == "tree":
+            c.name = f"tree {i}"
+        out.append(c)
+    if not out:
+        raise GebtError("no controllers to fly")
+    return out
+
+
+def _kernel_inputs(controllers: list[Controller], task: Task):
+    """(kind, prog, params) for controllers of one kind."""
+    kind = controllers[0].kind
+    bts = [c.tree for c in controllers] if kind == K.CTRL_BT else []
+    prog = tuple(compile_trees(bts, len(task.sensors)))
+    rows = [np.asarray(c.params(), np.float64).ravel() for c in controllers]
+    width = len(rows[0])
+    if any(len(r) != width for r in rows):
+        raise GebtError(f"controllers of kind {kind} have parameter rows of different lengths")
+    params = np.ascontiguousarray(np.array(rows, np.float64).reshape(len(rows), width))
+    return kind, prog, params
+
+
+class _Threads:
+    def __init__(self, threads):
+        if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer))
+                                    or not 1 <= threads <= numba.config.NUMBA_NUM_THREADS):
+            raise GebtError(f"threads must be 1..{numba.config.NUMBA_NUM_THREADS}, not {threads!r}")
+        self.threads = threads
+
+    def __enter__(self):
+        self.before = numba.get_num_threads()
+        if self.threads is not None:
+            numba.set_num_threads(int(self.threads))
+
+    def __exit__(self, *exc):
+        numba.set_num_threads(self.before)
+
+
+# --- API -------------------------------------------------------------------------------------------------
+
+
+def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02, noise_seed=0,
+             threads=None) -> BatchResult:
+    """Fly every tree (Node, FlatTree, Controller or controller spec) on every map (Map or seed of the
+    task's generator) for `duration` s (default: the task's, 300 s). Returns a BatchResult of
+    (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all)."""
+    task, duration, n_ticks, dt, sigma, noise_seed = _settings(task, duration, dt, sensor_noise, noise_seed)
+    controllers = _controllers(trees, task)
+    maps = resolve_maps(maps, task)
+    pack = K.pack_maps(maps, noise_seed)
+    n_c, n_m = len(controllers), len(maps)
+    shape = (n_c, n_m)
+    out = {name: np.empty(shape, np.int64 if name == "collisions" else np.float64) for name in METRICS}
+    pose = np.empty(shape + (3,))
+    kinds = sorted({c.kind for c in controllers})
+    with _Threads(threads):
+        for kind in kinds:  # one kernel call per controller kind
+            idx = np.array([i for i, c in enumerate(controllers) if c.kind == kind], np.int64)
+            kind, prog, params = _kernel_inputs([controllers[i] for i in idx], task)
+            ep_ctrl = np.repeat(np.arange(len(idx), dtype=np.int64), n_m)
+            ep_map = np.tile(np.arange(n_m, dtype=np.int64), len(idx))
+            res = K.run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
+                              pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma)
+            for name, arr in zip(METRICS, res[:6]):
+                out[name][idx] = arr.reshape(len(idx), n_m)
+            pose[idx] = res[6].reshape(len(idx), n_m, 3)
+    return BatchResult(**out, final_pose=pose, names=[c.name for c in controllers],
+                       map_seeds=[m.seed for m in maps], task=task.name, duration=duration, dt=dt,
+                       sensor_noise=sigma, noise_seed=noise_seed)
+
+
+def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
+        noise_seed=0) -> Episode:
+    """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory."""
+    task, duration, n_ticks, dt, sigma, noise_seed = _settings(task, duration, dt, sensor_noise, noise_seed)
+    (controller,) = _controllers([tree], task)
+    (m,) = resolve_maps([map], task)
+    pack = K.pack_maps([m], noise_seed)
+    kind, prog, params = _kernel_inputs([controller], task)
+    traj = np.zeros((n_ticks, K.N_TRAJ))
+    f, col, band, dist, cov, lap, x, y, psi = K.run_recorded(
+        task.kernel_id, kind, 0, prog, params, pack.geo, pack.map_seg, pack.map_circ, pack.map_nbins,
+        pack.starts, pack.keys, n_ticks, dt, sigma, traj)
+    metrics = {"fitness": f, "collisions": int(col), "band_time": band, "distance": dist, "coverage": cov,
+               "lap_time": None if math.isnan(lap) else lap, "final_pose": [x, y, psi]}
+    settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
+                "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed}
+    return Episode(controller.name, m, metrics, traj, K.TRAJ_COLUMNS, settings)
+
+
+def default_threads() -> int:
+    return numba.config.NUMBA_NUM_THREADS or os.cpu_count() or 1

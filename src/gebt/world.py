@@ -1,0 +1,308 @@
+"""Arenas: the `Map` data type, its JSON file format, the map generators, and the map-seed scheme (SPEC 4).
+
+A map is plain data: the room size, every wall as a line segment (the four room walls included), every round
+obstacle as a circle, and the start pose. The simulator reads nothing else, so any map a user writes by hand
+flies the same way as a generated one.
+
+Seeds: held-out (evaluation) maps use seeds below 2**32, by default 0..N-1; training maps use
+`training_seed(run_seed, generation, index)`, which is always >= 2**32 and distinct for every triple, so an
+evolution never trains on an evaluation map.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import GebtError
+
+ROOM = 6.0  # the wall-following room is ROOM x ROOM metres (SPEC 4)
+QUADRANT_MARGIN = 0.25  # obstacles stay this far inside their quadrant's borders
+START_CLEARANCE = 0.5  # generated start poses keep this distance from everything
+BODY_RADIUS = 0.07  # SPEC 2; a move closer than this to an obstacle is a collision
+MIN_START_CLEARANCE = 0.1  # a loaded map's start must be at least this far from everything (body + 3 cm)
+OBSTACLE_TYPES = ("horizontal", "vertical", "corner", "circle", "diagonal")
+HELD_OUT_LIMIT = 2**32
+MAP_FORMAT = "gebt-map"
+MAP_VERSION = 1
+
+
+@dataclass(frozen=True, eq=False)
+class Map:
+    """An arena. `segments` rows are (x0, y0, x1, y1), `circles` rows (cx, cy, r), `start` is (x, y, psi).
+    `seed` is the generator seed (None for a hand-made map); `generator` names the generator."""
+
+    width: float
+    height: float
+    segments: np.ndarray
+    circles: np.ndarray
+    start: tuple
+    seed: int | None = None
+    generator: str = "custom"
+    _key: int = field(default=0, repr=False)
+
+    def __post_init__(self):
+        seg = np.array(self.segments, dtype=np.float64).reshape(-1, 4) if len(self.segments) else np.zeros((0, 4))
+        cir = np.array(self.circles, dtype=np.float64).reshape(-1, 3) if len(self.circles) else np.zeros((0, 3))
+        seg.setflags(write=False)
+        cir.setflags(write=False)
+        object.__setattr__(self, "segments", seg)
+        object.__setattr__(self, "circles", cir)
+        object.__setattr__(self, "start", tuple(float(v) for v in self.start))
+        object.__setattr__(self, "width", float(self.width))
+        object.__setattr__(self, "height", float(self.height))
+        if self.seed is not None:
+            object.__setattr__(self, "seed", int(self.seed))
+        _validate(self)
+
+    @property
+    def noise_key(self) -> int:
+        """The integer that, with the noise seed, seeds an episode's noise stream: the generator seed, or for
+        a hand-made map a stable hash of its geometry (so the same file always gets the same noise)."""
+        if self.seed is not None:
+            return self.seed % 2**64
+        h = hashlib.sha256(np.ascontiguousarray(self.segments).tobytes()
+                           + np.ascontiguousarray(self.circles).tobytes()
+                           + np.array(self.start + (self.width, self.height)).tobytes())
+        return int.from_bytes(h.digest()[:8], "little")
+
+    def clearance(self, x: float, y: float) -> float:
+        """Distance from the point to the nearest wall or obstacle surface (negative inside a circle)."""
+        return point_clearance(self.segments, self.circles, x, y)
+
+    def is_room_wall(self) -> np.ndarray:
+        """Which segments lie on the room's border (walls seen from one side only)."""
+        s = self.segments
+        on = lambda a, b, v: np.isclose(a, v) & np.isclose(b, v)  # noqa: E731
+        return (on(s[:, 0], s[:, 2], 0.0) | on(s[:, 0], s[:, 2], self.width)
+                | on(s[:, 1], s[:, 3], 0.0) | on(s[:, 1], s[:, 3], self.height))
+
+    def to_dict(self) -> dict:
+        return {
+            "format": MAP_FORMAT, "version": MAP_VERSION, "generator": self.generator, "seed": self.seed,
+            "width": self.width, "height": self.height,
+            "segments": self.segments.tolist(), "circles": self.circles.tolist(), "start": list(self.start),
+        }
+
+    def same_as(self, other: "Map") -> bool:
+        return (self.width == other.width and self.height == other.height and self.start == other.start
+                and self.segments.shape == other.segments.shape and np.array_equal(self.segments, other.segments)
+                and self.circles.shape == other.circles.shape and np.array_equal(self.circles, other.circles))
+
+
+def point_clearance(segments: np.ndarray, circles: np.ndarray, x: float, y: float) -> float:
+    best = math.inf
+    for x0, y0, x1, y1 in segments:
+        ex, ey = x1 - x0, y1 - y0
+        s = ((x - x0) * ex + (y - y0) * ey) / (ex * ex + ey * ey)
+        s = min(1.0, max(0.0, s))
+        best = min(best, math.hypot(x - x0 - s * ex, y - y0 - s * ey))
+    for cx, cy, r in circles:
+        best = min(best, math.hypot(x - cx, y - cy) - r)
+    return best
+
+
+def _validate(m: Map) -> None:
+    name = f"map ({m.generator}{'' if m.seed is None else f' seed {m.seed}'})"
+    if not (math.isfinite(m.width) and math.isfinite(m.height) and m.width > 0 and m.height > 0):
+        raise GebtError(f"{name}: width and height must be positive numbers")
+    if not np.all(np.isfinite(m.segments)) or not np.all(np.isfinite(m.circles)):
+        raise GebtError(f"{name}: segment and circle coordinates must be finite numbers")
+    if len(m.start) != 3 or not all(math.isfinite(v) for v in m.start):
+        raise GebtError(f"{name}: the start pose must be three finite numbers x, y, psi")
+    lengths = np.hypot(m.segments[:, 2] - m.segments[:, 0], m.segments[:, 3] - m.segments[:, 1])
+    if np.any(lengths < 1e-6):
+        i = int(np.argmax(lengths < 1e-6))
+        raise GebtError(f"{name}: segment {i} has zero length")
+    if np.any(m.circles[:, 2] <= 0):
+        i = int(np.argmax(m.circles[:, 2] <= 0))
+        raise GebtError(f"{name}: circle {i} has a radius that is not positive")
+    if len(m.segments) + len(m.circles) == 0:
+        raise GebtError(f"{name}: it has no walls")
+    x, y, _ = m.start
+    if not (0 < x < m.width and 0 < y < m.height):
+        raise GebtError(f"{name}: the start position ({x:g}, {y:g}) is outside the {m.width:g} x {m.height:g} m room")
+    c = m.clearance(x, y)
+    if c < MIN_START_CLEARANCE:
+        where = "inside an obstacle" if c < 0 else f"only {c:.3f} m from an obstacle"
+        raise GebtError(f"{name}: the start position ({x:g}, {y:g}) is {where} "
+                        f"(it must be at least {MIN_START_CLEARANCE} m clear)")
+
+
+# --- file format -----------------------------------------------------------------------------------------
+
+
+def save_map(m: Map, path: str | os.PathLike) -> Path:
+    from .fileio import write_json
+
+    return write_json(path, m.to_dict())
+
+
+def map_from_dict(d, source: str = "<map>") -> Map:
+    def fail(reason: str):
+        raise GebtError(f"{source}: {reason}")
+
+    if not isinstance(d, dict):
+        fail("a map file holds a JSON object")
+    if d.get("format") != MAP_FORMAT:
+        fail(f"not a gebt map (its \"format\" must be \"{MAP_FORMAT}\")")
+    if d.get("version") != MAP_VERSION:
+        fail(f"map format version {d.get('version')!r} is not supported (this gebt reads version {MAP_VERSION})")
+    for key in ("width", "height", "segments", "circles", "start"):
+        if key not in d:
+            fail(f"the key \"{key}\" is missing")
+
+    def number(v, what):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+            fail(f"{what} must be a finite number, not {json.dumps(v)}")
+        return float(v)
+
+    def rows(key, n):
+        value = d[key]
+        if not isinstance(value, list):
+            fail(f"\"{key}\" must be a list of [{n} numbers] rows")
+        out = []
+        for i, row in enumerate(value):
+            if not isinstance(row, list) or len(row) != n:
+                fail(f"{key}[{i}] must be a list of {n} numbers")
+            out.append([number(v, f"{key}[{i}]") for v in row])
+        return np.array(out, dtype=np.float64).reshape(-1, n)
+
+    width, height = number(d["width"], "width"), number(d["height"], "height")
+    segments, circles = rows("segments", 4), rows("circles", 3)
+    start = d["start"]
+    if not isinstance(start, list) or len(start) != 3:
+        fail("\"start\" must be [x, y, psi]")
+    start = tuple(number(v, "start") for v in start)
+    seed = d.get("seed")
+    if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+        fail("\"seed\" must be a non-negative integer or null")
+    generator = d.get("generator", "custom")
+    if not isinstance(generator, str):
+        fail("\"generator\" must be a string")
+    try:
+        return Map(width, height, segments, circles, start, seed, generator)
+    except GebtError as e:
+        fail(str(e))
+
+
+def load_map(path: str | os.PathLike) -> Map:
+    """Read a map file; a malformed file, or a start pose inside or too close to an obstacle, raises
+    GebtError with the reason."""
+    path = Path(path)
+    if not path.is_file():
+        raise GebtError(f"{path}: no such map file")
+    try:
+        d = json.loads(path.read_text(encoding="utf-8"))
+    except UnicodeDecodeError:
+        raise GebtError(f"{path}: not a text file")
+    except json.JSONDecodeError as e:
+        raise GebtError(f"{path}: not valid JSON ({e.msg} at line {e.lineno})")
+    return map_from_dict(d, str(path))
+
+
+# --- generators ------------------------------------------------------------------------------------------
+
+
+def room_walls(width: float, height: float) -> list:
+    return [[0.0, 0.0, width, 0.0], [width, 0.0, width, height], [width, height, 0.0, height],
+            [0.0, height, 0.0, 0.0]]
+
+
+def empty_room(start=(3.0, 3.0, 0.0)) -> Map:
+    """The 6 x 6 m room without obstacles (the thesis's 'controlled and simple environment')."""
+    return Map(ROOM, ROOM, room_walls(ROOM, ROOM), [], start, None, "empty-room")
+
+
+def _obstacle(rng: np.random.Generator, lo_x: float, lo_y: float, side: float):
+    """One obstacle inside the box [lo_x, lo_x + side] x [lo_y, lo_y + side]: (type, segments, circles)."""
+    kind = OBSTACLE_TYPES[int(rng.integers(len(OBSTACLE_TYPES)))]
+    hi_x, hi_y = lo_x + side, lo_y + side
+    if kind in ("horizontal", "vertical"):
+        length = rng.uniform(0.6, 1.5)
+        a = rng.uniform(lo_x if kind == "horizontal" else lo_y, (hi_x if kind == "horizontal" else hi_y) - length)
+        b = rng.uniform(lo_y if kind == "horizontal" else lo_x, hi_y if kind == "horizontal" else hi_x)
+        seg = [a, b, a + length, b] if kind == "horizontal" else [b, a, b, a + length]
+        return kind, [seg], []
+    if kind == "corner":
+        arm_x, arm_y = rng.uniform(0.5, 1.2), rng.uniform(0.5, 1.2)
+        orientation = int(rng.integers(4))  # which way the two arms point from the shared end
+        sx, sy = (1.0 if orientation in (0, 3) else -1.0), (1.0 if orientation in (0, 1) else -1.0)
+        cx = rng.uniform(lo_x + (arm_x if sx < 0 else 0.0), hi_x - (arm_x if sx > 0 else 0.0))
+        cy = rng.uniform(lo_y + (arm_y if sy < 0 else 0.0), hi_y - (arm_y if sy > 0 else 0.0))
+        return kind, [[cx, cy, cx + sx * arm_x, cy], [cx, cy, cx, cy + sy * arm_y]], []
+    if kind == "circle":
+        r = rng.uniform(0.15, 0.35)
+        return kind, [], [[rng.uniform(lo_x + r, hi_x - r), rng.uniform(lo_y + r, hi_y - r), r]]
+    length = rng.uniform(0.6, 1.5)
+    rising = bool(rng.integers(2))  # +45 or -45 degrees
+    d = length / math.sqrt(2.0)
+    x0, y0 = rng.uniform(lo_x, hi_x - d), rng.uniform(lo_y, hi_y - d)
+    seg = [x0, y0, x0 + d, y0 + d] if rising else [x0, y0 + d, x0 + d, y0]
+    return kind, [seg], []
+
+
+def random_room(seed: int) -> Map:
+    """The random 6 x 6 m room of SPEC 4: one obstacle per quadrant, a start pose with 0.5 m clearance.
+    A pure function of `seed` (numpy's PCG64 generator); draws in a fixed order: the four quadrants (SW, SE,
+    NW, NE) each type then geometry, then start positions until one has clearance, then the heading."""
+    seed = _check_seed(seed)
+    rng = np.random.default_rng(seed)
+    half = ROOM / 2
+    segments, circles = room_walls(ROOM, ROOM), []
+    for qy in (0.0, half):
+        for qx in (0.0, half):
+            _, segs, circs = _obstacle(rng, qx + QUADRANT_MARGIN, qy + QUADRANT_MARGIN, half - 2 * QUADRANT_MARGIN)
+            segments += segs
+            circles += circs
+    seg_arr, cir_arr = np.array(segments), np.array(circles).reshape(-1, 3)
+    for _ in range(10000):
+        x, y = rng.uniform(0.0, ROOM), rng.uniform(0.0, ROOM)
+        if point_clearance(seg_arr, cir_arr, x, y) >= START_CLEARANCE:
+            break
+    else:  # cannot happen for this room: the obstacles leave most of it free
+        raise GebtError(f"random room {seed}: no start position with {START_CLEARANCE} m clearance")
+    psi = rng.uniform(-math.pi, math.pi)
+    return Map(ROOM, ROOM, seg_arr, cir_arr, (x, y, psi), seed, "random-room")
+
+
+def _check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise GebtError(f"a map seed is a non-negative integer, not {seed!r}")
+    return int(seed)
+
+
+# --- seeds -----------------------------------------------------------------------------------------------
+
+_M63 = (1 << 63) - 1
+
+
+def _mix63(z: int) -> int:
+    """A bijection on 63-bit integers (xor-shifts and odd multipliers are invertible mod 2**63)."""
+    z &= _M63
+    z = ((z ^ (z >> 31)) * 0x7FB5D329728EA185) & _M63
+    z = ((z ^ (z >> 27)) * 0x41D3B8F3E0C5A87B) & _M63
+    return z ^ (z >> 33)
+
+
+def training_seed(run_seed: int, generation: int, index: int = 0) -> int:
+    """The seed of the index-th training map of `generation` in the run seeded `run_seed`: always >= 2**32
+    (never a held-out map) and distinct for every (run_seed < 2**32, generation < 2**20, index < 2**11),
+    since it is 2**32 plus a bijective mix of the three packed into 63 bits."""
+    for name, value, bits in (("run seed", run_seed, 32), ("generation", generation, 20), ("map index", index, 11)):
+        if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 0 <= value < 2**bits:
+            raise GebtError(f"{name} must be an integer in 0..2**{bits}-1, not {value!r}")
+    packed = (int(run_seed) << 31) | (int(generation) << 11) | int(index)
+    return HELD_OUT_LIMIT + _mix63(packed)
+
+
+def held_out_seeds(n: int, first: int = 0) -> list[int]:
+    if first < 0 or first + n > HELD_OUT_LIMIT:
+        raise GebtError(f"held-out map seeds lie in 0..2**32-1, not {first}..{first + n - 1}")
+    return list(range(first, first + n))

@@ -1,0 +1,220 @@
+import math
+
+import numba
+import numpy as np
+import pytest
+
+from gebt import load_tree, parse_tree
+from gebt.compile import compile_trees, run_program
+from gebt.controllers import BTController, resolve
+from gebt.errors import GebtError
+from gebt.grammar import Mapper
+from gebt.reference import NoiseStream, reference_episode
+from gebt.simulation import fly, simulate
+from gebt.tasks import get_task
+from gebt.trees import Action, Selector, Sequence, tick, to_flat
+from gebt.world import Map, empty_room, random_room
+
+BASELINE = load_tree("baseline")
+
+
+def random_trees(n, seed=0):
+    rng = np.random.default_rng(seed)
+    mapper = Mapper()
+    return [mapper.decode(rng.integers(0, 2, 2000)).tree for _ in range(n)]
+
+
+def mutants(n, seed=0, flips=8):
+    rng = np.random.default_rng(seed)
+    mapper = Mapper()
+    out = []
+    for k in range(n):
+        bits = mapper.encode(BASELINE, seed=k).copy()
+        idx = rng.choice(bits.size, flips, replace=False)
+        bits[idx] ^= 1
+        out.append(mapper.decode(bits).tree)
+    return out
+
+
+def tree(text):
+    return parse_tree(text)
+
+
+# --- compiled trees --------------------------------------------------------------------------------------
+
+
+def test_compiled_programs_tick_like_the_reference():
+    trees = random_trees(30, seed=1) + [BASELINE, Selector(()), Sequence((Selector(()), Action(0.1, 0.2))),
+                                        Selector((Sequence(()), Action(0.3, 0.0)))]
+    prog = compile_trees(trees + [to_flat(BASELINE)], 4)
+    rng = np.random.default_rng(2)
+    for _ in range(300):
+        sensors = (rng.uniform(0, 2.6), rng.uniform(0, 2.6), rng.uniform(0, 2.6), rng.uniform(-1.3, 1.3))
+        prev = (rng.uniform(0, 0.5), rng.uniform(-2, 2))
+        for i, t in enumerate(trees):
+            assert run_program(prog, i, sensors, prev) == tuple(tick(t, sensors, prev))
+        assert run_program(prog, len(trees), sensors, prev) == tuple(tick(BASELINE, sensors, prev))
+    # an empty root has no leaf at all; targets always point forward (no loops)
+    assert prog.entry[len(trees) - 3] == -1
+    for i in range(len(prog.kind)):
+        assert prog.on_success[i] == -1 or prog.on_success[i] > i
+        assert prog.on_failure[i] == -1 or prog.on_failure[i] > i
+
+
+# --- kernel against the reference ------------------------------------------------------------------------
+
+
+CASES = [(BASELINE, 0, 0.02), (BASELINE, 5, 0.0), (BASELINE, "empty", 0.02)] + \
+        [(t, s, 0.02) for t, s in zip(random_trees(4, seed=3), [1, 2, 3, 4])] + \
+        [(t, s, 0.05) for t, s in zip(mutants(3, seed=4), [6, 7, 8])]
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_kernel_matches_the_python_reference(case):
+    t, seed, sigma = CASES[case]
+    m = empty_room() if seed == "empty" else random_room(seed)
+    ref, rows = reference_episode(t, m, duration=12.0, sensor_noise=sigma, noise_seed=11)
+    ep = fly(t, m, duration=12.0, sensor_noise=sigma, noise_seed=11)
+    rows = np.array(rows)
+    assert ep.trajectory.shape == rows.shape
+    np.testing.assert_allclose(ep.trajectory, rows, rtol=0, atol=1e-9)
+    for key in ("fitness", "band_time", "distance"):
+        assert ep.metrics[key] == pytest.approx(ref[key], abs=1e-9)
+    assert ep.metrics["collisions"] == ref["collisions"]
+    assert ep.metrics["lap_time"] == ref["lap_time"]
+    np.testing.assert_allclose(ep.metrics["final_pose"], ref["final_pose"], atol=1e-9)
+    batch = simulate([t], [m], duration=12.0, sensor_noise=sigma, noise_seed=11)
+    assert batch.fitness[0, 0] == ep.metrics["fitness"] and batch.collisions[0, 0] == ref["collisions"]
+
+
+def test_kernel_matches_the_reference_in_a_crash_and_a_spin():
+    crash = tree("selector\n    action speed=0.5 yaw=0.0\n")
+    spin = tree("selector\n    action speed=0.0 yaw=1.0\n")
+    m = empty_room(start=(5.0, 3.0, 0.0))
+    for t, duration in ((crash, 8.0), (spin, 20.0)):
+        ref, rows = reference_episode(t, m, duration=duration)
+        ep = fly(t, m, duration=duration)
+        np.testing.assert_allclose(ep.trajectory, np.array(rows), atol=1e-9)
+        assert ep.metrics["fitness"] == pytest.approx(ref["fitness"], abs=1e-9)
+    assert 1 <= fly(crash, m, duration=8.0).metrics["collisions"] <= 3
+    # turning on the spot at 1 rad/s: theta passes 15 rad at about 15.05 s, then every tick costs 0.01
+    f = fly(spin, m, duration=20.0, sensor_noise=0.0).metrics["fitness"]
+    assert -0.01 * 100 <= f <= -0.01 * 97
+
+
+# --- physics and metrics ---------------------------------------------------------------------------------
+
+
+def test_first_order_response_and_integration():
+    t = tree("selector\n    action speed=0.3 yaw=0.0\n")
+    ep = fly(t, empty_room(start=(1.0, 3.0, 0.0)), duration=2.0, sensor_noise=0.0)
+    k = np.arange(40)
+    np.testing.assert_allclose(ep["u"], 0.3 * (1 - 0.9 ** k), atol=1e-12)
+    np.testing.assert_allclose(ep["y"], 3.0, atol=1e-12)
+    assert ep["x"][-1] == pytest.approx(1.0 + 0.05 * np.sum(0.3 * (1 - 0.9 ** k[1:])), abs=1e-12)
+    assert ep["front"][0] == pytest.approx(4.0)  # 5 m to the east wall, capped at 4
+    assert ep["left"][0] == pytest.approx(3.0) and ep["right"][0] == pytest.approx(3.0)
+    assert ep["back"][0] == pytest.approx(1.0)
+    np.testing.assert_array_equal(ep["front_noisy"], ep["front"])  # sigma 0: readings are true
+
+
+def test_noise_is_gaussian_clipped_and_reproducible():
+    s = NoiseStream(123)
+    g = np.array([s.normal_pair() for _ in range(20000)]).ravel()
+    assert abs(g.mean()) < 0.02 and abs(g.std() - 1) < 0.02
+    ep = fly(BASELINE, 2, duration=10.0, sensor_noise=0.05)
+    err = ep["left_noisy"] - ep["left"]
+    assert 0.035 < err.std() < 0.065
+    far = tree("selector\n    action speed=0.0 yaw=0.0\n")
+    ep = fly(far, empty_room(start=(0.5, 0.5, math.pi / 4)), duration=5.0, sensor_noise=0.5)
+    assert ep["front_noisy"].max() <= 4.0 and ep["front_noisy"].min() >= 0.0
+    assert ep["left_noisy"].min() >= 0.0
+
+
+def test_collisions_stop_the_drone_and_count_once_per_contact():
+    t = tree("selector\n    action speed=0.5 yaw=0.0\n")
+    m = empty_room(start=(5.0, 3.0, 0.0))
+    ep = fly(t, m, duration=10.0, sensor_noise=0.0)
+    # the blocked drone keeps its place with zero speed; re-accelerating it creeps closer in ever smaller
+    # steps, each blocked step after a free one a new contact, until no step fits: then it stays in contact
+    n = ep.metrics["collisions"]
+    assert 1 <= n <= 3 and len(ep.collision_points()) == n
+    assert 6.0 - 0.07 - 0.003 < ep["x"].max() <= 6.0 - 0.07
+    assert np.all(ep["collision"][-100:] == 0) and np.all(ep["u"][-100:] < 0.06)
+    assert ep.metrics["final_pose"][0] == pytest.approx(ep["x"][-1])
+    # bouncing back and forth: each new contact counts
+    wobble = tree("selector\n    sequence\n        front < 0.08\n        action speed=0.0 yaw=3.14\n"
+                  "    action speed=0.5 yaw=0.0\n")
+    ep = fly(wobble, m, duration=30.0, sensor_noise=0.0)
+    assert ep.metrics["collisions"] >= 2
+
+
+def test_lap_time_band_time_and_coverage():
+    # a 1 m circle (0.3 m/s, 0.3 rad/s) comes back to its start after about 2 pi / 0.3 s
+    circle = tree("selector\n    action speed=0.3 yaw=0.3\n")
+    ep = fly(circle, empty_room(), duration=40.0, sensor_noise=0.0)
+    assert ep.metrics["lap_time"] == pytest.approx(2 * math.pi / 0.3, abs=1.5)
+    assert ep.metrics["coverage"] == 0.0 and ep.metrics["band_time"] == 0.0
+    assert fly(circle, empty_room(), duration=10.0).metrics["lap_time"] is None
+    # straight along the north wall 0.4 m away, wall on the left: in the band all the time
+    straight = tree("selector\n    action speed=0.3 yaw=0.0\n")
+    ep = fly(straight, empty_room(start=(0.5, 5.6, 0.0)), duration=10.0, sensor_noise=0.0)
+    assert ep.metrics["band_time"] == pytest.approx(10.0)
+    walls = 24.0
+    assert ep.metrics["coverage"] == pytest.approx(ep.metrics["distance"] / walls, abs=0.1 / walls)
+    # an obstacle segment has two faces: following one face covers at most half its outline
+    m = Map(6, 6, [[0, 0, 6, 0], [6, 0, 6, 6], [6, 6, 0, 6], [0, 6, 0, 0], [1, 3, 5, 3]], [], (0.5, 2.6, 0.0))
+    ep = fly(straight, m, duration=10.0, sensor_noise=0.0)
+    outline = 24.0 + 8.0
+    assert ep.metrics["coverage"] == pytest.approx((ep["x"][-1] - 1.0) / outline, abs=0.1 / outline)
+
+
+def test_fitness_is_comparable_across_time_steps():
+    t = tree("selector\n    action speed=0.3 yaw=0.0\n")
+    m = empty_room(start=(0.5, 5.6, 0.0))
+    f05 = fly(t, m, duration=10.0, sensor_noise=0.0).metrics["fitness"]
+    f025 = fly(t, m, duration=10.0, dt=0.025, sensor_noise=0.0).metrics["fitness"]
+    assert f05 > 1.0 and f025 == pytest.approx(f05, rel=0.03)
+
+
+# --- batches ---------------------------------------------------------------------------------------------
+
+
+def test_batch_shapes_common_random_numbers_and_order_independence():
+    trees = mutants(3, seed=9) + [BASELINE]
+    res = simulate(trees, [0, 1, 2], duration=15.0)
+    assert res.fitness.shape == (4, 3) and res.final_pose.shape == (4, 3, 3)
+    assert res.map_seeds == [0, 1, 2] and res.names == ["tree 0", "tree 1", "tree 2", "tree 3"]
+    again = simulate([BASELINE, trees[0]], [2, 0], duration=15.0)
+    assert again.fitness[0, 1] == res.fitness[3, 0] and again.fitness[1, 0] == res.fitness[0, 2]
+    np.testing.assert_array_equal(again.final_pose[0, 0], res.final_pose[3, 2])
+    other_noise = simulate([BASELINE], [0, 1, 2], duration=15.0, noise_seed=1)
+    assert not np.array_equal(other_noise.final_pose[0], res.final_pose[3])
+
+
+def test_results_do_not_depend_on_the_thread_count():
+    trees = mutants(6, seed=5)
+    one = simulate(trees, [0, 1, 2, 3], duration=8.0, threads=1)
+    assert numba.get_num_threads() == numba.config.NUMBA_NUM_THREADS  # restored after the call
+    two = simulate(trees, [0, 1, 2, 3], duration=8.0, threads=min(2, numba.config.NUMBA_NUM_THREADS))
+    for name in ("fitness", "collisions", "band_time", "distance", "coverage", "final_pose"):
+        np.testing.assert_array_equal(getattr(one, name), getattr(two, name))
+    np.testing.assert_array_equal(np.isnan(one.lap_time), np.isnan(two.lap_time))
+
+
+def test_controllers_and_inputs():
+    c = resolve("baseline")
+    assert isinstance(c, BTController) and c.name == "baseline" and c.tree == BASELINE
+    res = simulate([c, BASELINE, to_flat(BASELINE)], [random_room(1)], duration=5.0)
+    assert res.names[0] == "baseline"
+    assert res.fitness[0, 0] == res.fitness[1, 0] == res.fitness[2, 0]
+    assert get_task("wall-following").duration == 300.0
+    for kwargs, reason in [(dict(dt=0.2), "time step"), (dict(duration=-1), "duration"),
+                           (dict(sensor_noise=-0.1), "noise"), (dict(noise_seed=-1), "noise seed"),
+                           (dict(task="swimming"), "unknown task"), (dict(threads=99), "threads")]:
+        with pytest.raises(GebtError, match=reason):
+            simulate([BASELINE], [0], **{"duration": 1.0, **kwargs})
+    with pytest.raises(GebtError, match="not a controller"):
+        resolve("no-such.bt")
+    with pytest.raises(GebtError, match="no maps"):
+        simulate([BASELINE], [])
