@@ -14,7 +14,7 @@ One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
 
 Noise. Each episode has its own splitmix64 counter stream seeded from (map noise key, noise seed) only, so
 every controller on a map sees the same noise (common random numbers) and results do not depend on how
-episodes are spread over threads. Gaussians come from Box-Muller, two per pair of draws.
+episodes are spread over threads. Gaussians come in pairs from Marsaglia's polar method.
 
 Hooks.
 - Tasks: `task` selects the branch in `_task_sensors`, `_task_fitness` and `_task_final`; geometry,
@@ -53,6 +53,8 @@ BIN_LENGTH = 0.05  # m, wall-coverage outline bins
 LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the start
 LAP_RADIUS = 0.3  # m, and ends when it is back this close
 BAND = (0.2, 0.6)  # m, the wall-following band on the left
+
+SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this skip the collision test
 
 N_SENSORS_MAX = 8
 CSTATE_SIZE = 16
@@ -101,13 +103,16 @@ def _splitmix(state):
 
 @njit(cache=True, inline="always")
 def _normal_pair(state):
-    state, z1 = _splitmix(state)
-    state, z2 = _splitmix(state)
-    u1 = (float(z1 >> U11) + 1.0) * INV53  # in (0, 1]: log is finite
-    u2 = float(z2 >> U11) * INV53
-    rad = math.sqrt(-2.0 * math.log(u1))
-    ang = TWO_PI * u2
-    return state, rad * math.cos(ang), rad * math.sin(ang)
+    """Two standard normals by Marsaglia's polar method (no sin/cos; about 1.27 draw pairs per call)."""
+    while True:
+        state, z1 = _splitmix(state)
+        state, z2 = _splitmix(state)
+        a = 2.0 * (float(z1 >> U11) * INV53) - 1.0
+        b = 2.0 * (float(z2 >> U11) * INV53) - 1.0
+        q = a * a + b * b
+        if 0.0 < q < 1.0:
+            f = math.sqrt(-2.0 * math.log(q) / q)
+            return state, a * f, b * f
 
 
 # --- geometry --------------------------------------------------------------------------------------------
@@ -131,8 +136,11 @@ def _cast(px, py, dx, dy, seg, s0, s1, circ, c0, c1):
             continue
         wx = seg[i, 0] - px
         wy = seg[i, 1] - py
-        s = (wx * dy - wy * dx) / den
-        if s < 0.0 or s > 1.0:
+        ns = wx * dy - wy * dx  # the hit's segment parameter is ns / den: test 0 <= it <= 1 without dividing
+        if den > 0.0:
+            if ns < 0.0 or ns > den:
+                continue
+        elif ns > 0.0 or ns < den:
             continue
         t = (wx * ey - wy * ex) / den
         if t > 0.0:
@@ -140,7 +148,7 @@ def _cast(px, py, dx, dy, seg, s0, s1, circ, c0, c1):
                 ahead = t
                 hit_kind = 1
                 hit_i = i
-                hit_s = s
+                hit_s = ns / den
         elif t < 0.0:
             if -t < behind:
                 behind = -t
@@ -176,9 +184,13 @@ def _cast(px, py, dx, dy, seg, s0, s1, circ, c0, c1):
 
 
 @njit(cache=True, inline="always")
-def _blocked(px, py, seg, il2, s0, s1, circ, c0, c1):
-    """True when the body centre at (px, py) is closer than the body radius to any obstacle."""
+def _check(px, py, seg, il2, s0, s1, circ, c0, c1):
+    """(blocked, free): blocked when the body centre at (px, py) is closer than the body radius to any
+    obstacle (the exact SPEC test, on squared distances); free = clearance - body radius, a distance the
+    drone can surely move from here without a check."""
     rr = BODY_RADIUS * BODY_RADIUS
+    blocked = False
+    d2min = np.inf
     for i in range(s0, s1):
         ex = seg[i, 2]
         ey = seg[i, 3]
@@ -191,15 +203,23 @@ def _blocked(px, py, seg, il2, s0, s1, circ, c0, c1):
             s = 1.0
         qx = wx - s * ex
         qy = wy - s * ey
-        if qx * qx + qy * qy < rr:
-            return True
+        q2 = qx * qx + qy * qy
+        if q2 < rr:
+            blocked = True
+        if q2 < d2min:
+            d2min = q2
+    free = math.sqrt(d2min)
     for i in range(c0, c1):
         wx = px - circ[i, 0]
         wy = py - circ[i, 1]
+        w2 = wx * wx + wy * wy
         rb = circ[i, 2] + BODY_RADIUS
-        if wx * wx + wy * wy < rb * rb:
-            return True
-    return False
+        if w2 < rb * rb:
+            blocked = True
+        fc = math.sqrt(w2) - circ[i, 2]
+        if fc < free:
+            free = fc
+    return blocked, free - BODY_RADIUS
 
 
 @njit(cache=True, inline="always")
@@ -329,11 +349,12 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     nl = 0.0
     nr = 0.0
     nb = 0.0
+    c = math.cos(psi)
+    s = math.sin(psi)
+    _, free = _check(x, y, seg, il2, s0, s1, circ, c0, c1)  # free: lower bound of clearance - body radius
     for k in range(n_ticks):
         t = k * dt
-        # 1. true ranges
-        c = math.cos(psi)
-        s = math.sin(psi)
+        # 1. true ranges (c, s: the heading's cosine and sine)
         front, back, _, _, _ = _cast(x, y, c, s, seg, s0, s1, circ, c0, c1)
         left, right, lk, li, ls = _cast(x, y, -s, c, seg, s0, s1, circ, c0, c1)
         if front > RANGE_MAX:
@@ -422,23 +443,33 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             psi -= TWO_PI
         elif psi <= -math.pi:
             psi += TWO_PI
-        c = math.cos(psi)
+        c = math.cos(psi)  # also the next tick's sensing direction
         s = math.sin(psi)
         mx = (c * u - s * v) * dt
         my = (s * u + c * v) * dt
+        step = math.sqrt(mx * mx + my * my)
         bump = 0.0
-        if _blocked(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1):
-            u = 0.0
-            v = 0.0
-            if not contact:
-                collisions += 1
-                bump = 1.0
-            contact = True
-        else:
+        if step < free - SAFE_MARGIN:  # far from everything: the move surely does not touch (exact skip)
             x += mx
             y += my
-            distance += math.sqrt(mx * mx + my * my)
+            distance += step
+            free -= step
             contact = False
+        else:
+            blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
+            if blocked:
+                u = 0.0
+                v = 0.0
+                if not contact:
+                    collisions += 1
+                    bump = 1.0
+                contact = True
+            else:
+                x += mx
+                y += my
+                distance += step
+                free = free_there
+                contact = False
         if record:
             traj[k, 18] = fitness
             traj[k, 19] = bump

@@ -2,7 +2,7 @@
 `gebt.trees.tick`, independent of the kernel's compiled leaf programs and packed arrays. Slow (about ten
 thousand ticks a second); the tests check the kernel against it tick by tick.
 
-It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same Box-Muller.
+It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same polar method.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ _M64 = (1 << 64) - 1
 
 
 class NoiseStream:
-    """splitmix64 counter stream and Box-Muller pairs, on Python integers."""
+    """splitmix64 counter stream and polar-method normal pairs, on Python integers."""
 
     def __init__(self, seed: int):
         self.state = seed & _M64
@@ -30,11 +30,14 @@ class NoiseStream:
         return z ^ (z >> 31)
 
     def normal_pair(self) -> tuple[float, float]:
-        u1 = (float(self.next() >> 11) + 1.0) * K.INV53
-        u2 = float(self.next() >> 11) * K.INV53
-        rad = math.sqrt(-2.0 * math.log(u1))
-        ang = 2.0 * math.pi * u2
-        return rad * math.cos(ang), rad * math.sin(ang)
+        """Marsaglia's polar method: uniform points in the square until one falls inside the unit disc."""
+        while True:
+            a = 2.0 * (float(self.next() >> 11) * K.INV53) - 1.0
+            b = 2.0 * (float(self.next() >> 11) * K.INV53) - 1.0
+            q = a * a + b * b
+            if 0.0 < q < 1.0:
+                f = math.sqrt(-2.0 * math.log(q) / q)
+                return a * f, b * f
 
 
 def ray(m: Map, px: float, py: float, dx: float, dy: float) -> float:
@@ -46,9 +49,11 @@ def ray(m: Map, px: float, py: float, dx: float, dy: float) -> float:
         if den == 0.0:
             continue
         wx, wy = x0 - px, y0 - py
-        s = (wx * dy - wy * dx) / den
+        ns = wx * dy - wy * dx  # ns / den is where along the segment the line crosses it
+        if not (0.0 <= ns <= den if den > 0.0 else den <= ns <= 0.0):
+            continue
         t = (wx * ey - wy * ex) / den
-        if 0.0 <= s <= 1.0 and t > 0.0:
+        if t > 0.0:
             best = min(best, t)
     for cx, cy, r in m.circles.tolist():
         wx, wy = px - cx, py - cy
