@@ -74,3 +74,117 @@ def tree_figure(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | 
         ax.set_title(title, fontsize=10, loc="left")
     fig.tight_layout()
     return fig
+
+
+# --- comparison figures (thesis Figs. 4, 5 and 10) ---------------------------------------------------------
+
+def controller_colors(names) -> dict:
+    """One fixed colour per controller, in the order given (the same in every comparison figure)."""
+    cmap = plt.get_cmap("tab10")
+    return {name: cmap(i % 10) for i, name in enumerate(names)}
+
+
+def scatter(fitness, map_seeds=None, title: str | None = None):
+    """Fitness per map per controller (thesis Fig. 4): a marker per (map, controller), each controller's
+    mean as a dashed line in its colour. `fitness` maps controller name -> fitness per map."""
+    import numpy as np
+
+    names = list(fitness)
+    colors = controller_colors(names)
+    n = len(next(iter(fitness.values()))) if names else 0
+    x = np.arange(n) if map_seeds is None else np.asarray(map_seeds)
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    markers = "osD^vP*Xh<>"
+    for i, name in enumerate(names):
+        f = np.asarray(fitness[name], dtype=float)
+        ax.scatter(x, f, s=16, marker=markers[i % len(markers)], color=colors[name], alpha=0.8,
+                   label=f"{name} (mean {f.mean():.2f})", zorder=2)
+        ax.axhline(f.mean(), color=colors[name], ls="--", lw=1, zorder=1)
+    ax.set_xlabel("map seed" if map_seeds is not None else "map")
+    ax.set_ylabel("fitness")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title or "Fitness per held-out map", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _nice_width(span: float, target_bins: int = 8) -> float:
+    import math
+
+    raw = max(span, 1e-9) / target_bins
+    base = 10.0 ** math.floor(math.log10(raw))
+    for m in (1.0, 2.0, 2.5, 5.0, 10.0):
+        if m * base >= raw:
+            return m * base
+    return 10.0 * base
+
+
+def fitness_bins(values, bin_width: float | None = None):
+    """Bin edges on multiples of a round width (1, 2, 2.5 or 5 times a power of ten, about eight bins)
+    covering every value; the last edge is above the maximum so every bin is half-open [lo, hi)."""
+    import numpy as np
+
+    v = np.asarray(values, dtype=float)
+    lo, hi = float(v.min()), float(v.max())
+    w = bin_width or _nice_width(hi - lo)
+    start = np.floor(lo / w) * w
+    stop = (np.floor(hi / w) + 1) * w
+    return np.arange(round((stop - start) / w) + 1) * w + start
+
+
+def distribution(fitness, bin_width: float | None = None, title: str | None = None):
+    """Share of maps per fitness bin, grouped bars per controller (thesis Fig. 5)."""
+    import numpy as np
+
+    names = list(fitness)
+    colors = controller_colors(names)
+    edges = fitness_bins(np.concatenate([np.asarray(fitness[n], dtype=float) for n in names]), bin_width)
+    n_bins = len(edges) - 1
+    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * n_bins + 2), 4.5))
+    width = 0.8 / max(len(names), 1)
+    centers = np.arange(n_bins)
+    for i, name in enumerate(names):
+        f = np.asarray(fitness[name], dtype=float)
+        counts, _ = np.histogram(f, bins=edges)
+        share = 100.0 * counts / f.size
+        ax.bar(centers - 0.4 + width * (i + 0.5), share, width, color=colors[name], label=name)
+    ax.set_xticks(centers)
+    ax.set_xticklabels([f"[{edges[k]:g}, {edges[k + 1]:g})" for k in range(n_bins)], rotation=30,
+                       ha="right", fontsize=8)
+    ax.set_xlabel("fitness")
+    ax.set_ylabel("share of maps (%)")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title or "Distribution of fitness over held-out maps", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def bootstrap_figure(null, observed: float, p_value: float | None = None, reference: str = "reference",
+                     controller: str = "controller", title: str | None = None):
+    """The bootstrap null distribution of the mean difference with the observed difference marked by a red
+    arrow (thesis Fig. 10). Differences are controller minus reference."""
+    import numpy as np
+
+    null = np.asarray(null, dtype=float)
+    fig, ax = plt.subplots(figsize=(7, 4.2))
+    ax.hist(null, bins=100, color="#7f9fbf", edgecolor="none")
+    top = ax.get_ylim()[1]
+    ax.annotate("", xy=(observed, 0), xytext=(observed, 0.6 * top),
+                arrowprops=dict(arrowstyle="-|>", color="red", lw=2))
+    label = f"observed {observed:+.3g}"
+    if p_value is not None:
+        label += f"\np = {p_value:.3g}" if p_value > 0 else f"\np < {1.0 / null.size:.0e}"
+    lo, hi = min(null.min(), observed), max(null.max(), observed)
+    # the label sits on the inner side of the arrow so it never leaves the axes
+    ax.text(observed, 0.62 * top, label, color="red", va="bottom", fontsize=9,
+            ha="right" if observed > (lo + hi) / 2 else "left")
+    pad = 0.08 * (hi - lo or 1.0)
+    ax.set_xlim(lo - pad, hi + pad)
+    ax.set_ylim(0, top * 1.05)
+    ax.set_xlabel(f"mean fitness difference, {controller} minus {reference}")
+    ax.set_ylabel(f"resamples (of {null.size:,})")
+    ax.set_title(title or f"Bootstrap: {controller} vs {reference}", fontsize=10)
+    fig.tight_layout()
+    return fig
