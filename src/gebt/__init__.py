@@ -5,11 +5,13 @@ genotype -> grammar (mapping) -> tree -> compile -> flat arrays -> kernel -> fit
 and results -> analysis -> plots and reports.
 """
 
+from .comparison import Comparison, compare
 from .errors import GebtError
 from .grammar import DEFAULT_GRAMMAR, Grammar, Mapper
 from .trees import Action, Command, Condition, Selector, Sequence, format_tree, load_tree, parse_tree, save_tree, tick
 
 __all__ = [
+    "compare", "Comparison",
     "GebtError", "Grammar", "Mapper", "DEFAULT_GRAMMAR",
     "Action", "Condition", "Selector", "Sequence", "Command", "tick",
     "load_tree", "parse_tree", "format_tree", "save_tree",

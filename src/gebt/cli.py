@@ -113,6 +113,84 @@ def show(tree, output):
 
 # --- analysis commands (compare, trajectories, report) -----------------------------------------------------
 
+def _sim_options(duration_default=300.0):
+    return [
+        click.option("--duration", default=duration_default, type=float, show_default=True,
+                     help="Episode length in seconds."),
+        click.option("--sensor-noise", default=0.02, type=float, show_default=True,
+                     help="Range-sensor noise sigma in metres."),
+        click.option("--noise-seed", default=0, type=int, show_default=True, help="Seed of the sensor noise."),
+    ]
+
+
+@main.command()
+@click.argument("controllers", nargs=-1, required=True)
+@click.option("--maps", default=100, type=int, show_default=True, help="Number of held-out maps.")
+@click.option("--map-seed", default=0, type=int, show_default=True, help="Seed of the first held-out map.")
+@with_options(_sim_options())
+@click.option("--resamples", default=100_000, type=int, show_default=True, help="Bootstrap resamples.")
+@click.option("--threads", type=int, help="Threads for the simulator (default: all).")
+@click.option("-o", "--output", default="comparison", show_default=True, type=click.Path(file_okay=False),
+              help="Directory for results.csv, summary.json and the figures.")
+def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, resamples, threads, output):
+    """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
+    compare each with the first: table, bootstrap test, CI and figures (thesis Figs. 4, 5, 10)."""
+    from rich.console import Console
+
+    from .comparison import compare as run_compare
+    from .comparison import summary_tables
+
+    result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
+                         sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples, threads=threads)
+    # piped output (logs, files) gets a fixed width wide enough for the table; a terminal keeps its own
+    console = Console() if sys.stdout.isatty() else Console(width=120)
+    for table in summary_tables(result):
+        console.print(table)
+    paths = result.write(output)
+    click.echo(f"wrote {len(paths)} files to {output}/: " + ", ".join(p.name for p in paths), err=True)
+
+
+@main.command()
+@click.argument("controllers", nargs=-1, required=True)
+@click.option("--map-seed", required=True, type=int, help="Seed of the held-out map to fly on.")
+@with_options(_sim_options())
+@click.option("-o", "--output", type=click.Path(dir_okay=False),
+              help="Figure file (.png or .svg; default trajectories_<seed>.png).")
+def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, output):
+    """Draw the map with each controller's path, start and collisions marked (thesis Figs. 7-9)."""
+    from .comparison import trajectories as fly_all
+    from .fileio import save_figure
+
+    output = output or f"trajectories_{map_seed}.png"
+    if Path(output).suffix.lower() not in (".png", ".svg"):
+        raise GebtError(f"{output}: the figure is written as .png or .svg")
+    fig, episodes = fly_all(list(controllers), map_seed, duration=duration, sensor_noise=sensor_noise,
+                            noise_seed=noise_seed)
+    for name, ep in episodes.items():
+        m = ep.metrics
+        lap = "none" if m["lap_time"] is None else f"{m['lap_time']:.1f} s"
+        click.echo(f"{name}: fitness {m['fitness']:.2f}, collisions {m['collisions']}, "
+                   f"coverage {100 * m['coverage']:.1f}%, distance {m['distance']:.1f} m, lap {lap}")
+    save_figure(fig, output, dpi=120)
+    click.echo(f"wrote {output}", err=True)
+
+
+@main.command()
+@click.argument("run", type=click.Path(file_okay=False))
+@click.option("--maps", default=100, type=int, show_default=True, help="Held-out maps for the comparison.")
+@click.option("--map-seed", default=0, type=int, show_default=True, help="Seed of the first held-out map.")
+@click.option("--duration", type=float, help="Episode length in seconds (default: the run's).")
+@click.option("--resamples", default=100_000, type=int, show_default=True, help="Bootstrap resamples.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="HTML file (default RUN/report.html).")
+def report(run, maps, map_seed, duration, resamples, output):
+    """One self-contained HTML report of an evolve run folder: config, fitness curve, best tree, and a
+    held-out comparison of its best tree against `baseline` (and `sgba`)."""
+    from .report import write_report
+
+    path = write_report(run, output, maps=maps, map_seed=map_seed, duration=duration, n_resamples=resamples)
+    click.echo(f"wrote {path}", err=True)
+
+
 
 # --- export commands (export, import, transform) -----------------------------------------------------------
 

@@ -188,3 +188,30 @@ def bootstrap_figure(null, observed: float, p_value: float | None = None, refere
     ax.set_title(title or f"Bootstrap: {controller} vs {reference}", fontsize=10)
     fig.tight_layout()
     return fig
+
+
+def trajectories_figure(episodes, title: str | None = None):
+    """Several controllers' episodes on one map (thesis Figs. 7-9): the map (`draw_map`), each path in its
+    controller's colour, its end (a square) and its collisions (crosses); `episodes` maps name -> Episode."""
+    names = list(episodes)
+    colors = controller_colors(names)
+    m = episodes[names[0]].map
+    fig, ax = plt.subplots(figsize=(6.4, 6.0))
+    draw_map(ax, m)
+    for name in names:
+        ep = episodes[name]
+        c = colors[name]
+        ax.plot(ep["x"], ep["y"], color=c, lw=1.0, alpha=0.85, zorder=3,
+                label=f"{name}: fitness {ep.metrics['fitness']:.2f}, {ep.metrics['collisions']} collisions")
+        fx, fy, _ = ep.metrics["final_pose"]
+        ax.plot([fx], [fy], "s", color=c, mec="k", mew=0.6, ms=6, zorder=5)
+        hits = ep.collision_points()
+        if len(hits):
+            ax.plot(hits[:, 0], hits[:, 1], "X", color=c, mec="k", mew=0.8, ms=9, zorder=6)
+    seed = "" if m.seed is None else f" seed {m.seed}"
+    duration = episodes[names[0]].settings.get("duration", 0.0)
+    ax.set_title(title or f"{m.generator}{seed}, {duration:g} s (X: collision, square: end)", fontsize=9,
+                 loc="left")
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, ncol=1, frameon=False)
+    fig.tight_layout()
+    return fig

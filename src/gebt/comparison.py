@@ -1,0 +1,251 @@
+"""Held-out comparison of controllers (thesis III-C to III-E): fly them on the same maps, tabulate, test, plot.
+
+`compare` flies every controller on held-out maps `map_seed .. map_seed + maps - 1` in one `simulate` call,
+so each map gives every controller the same start pose and sensor-noise stream. The first controller is the
+reference: every other one gets the mean difference (controller minus reference), the thesis's bootstrap p
+and a bootstrap CI (gebt.analysis). `Comparison.write(dir)` writes results.csv, summary.json and the figures.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import analysis as A
+from .errors import GebtError
+
+# results.csv columns after `controller` and `map_seed`: (csv name, BatchResult metric)
+COLUMNS = (("fitness", "fitness"), ("collisions", "collisions"), ("band_seconds", "band_time"),
+           ("distance", "distance"), ("coverage", "coverage"), ("lap_time", "lap_time"))
+
+
+@dataclass
+class ControllerSpec:
+    """A controller to compare: its display name, the spec the user gave, and what `simulate` flies."""
+
+    name: str
+    spec: str
+    source: str  # the file or built-in it came from
+    controller: object
+
+
+def resolve_controller(spec, task: str = "wall-following") -> ControllerSpec:
+    """A `.bt` path, an evolve run directory (its best.bt), or a built-in name (`baseline`, `sgba`, ...)."""
+    from .controllers import resolve
+
+    text = str(spec)
+    path = Path(text)
+    if path.is_dir():
+        best = path / "best.bt"
+        if not best.is_file():
+            raise GebtError(f"{text}: a directory must be an evolve run folder with a best.bt (none found)")
+        name = path.resolve().name or "run"
+        return ControllerSpec(name, text, str(best), resolve(str(best), task))
+    controller = resolve(text, task)
+    if path.is_file():
+        return ControllerSpec(path.stem, text, text, controller)
+    return ControllerSpec(getattr(controller, "name", text) or text, text, text, controller)
+
+
+def _unique_names(names: list[str]) -> list[str]:
+    seen: dict[str, int] = {}
+    out = []
+    for n in names:
+        seen[n] = seen.get(n, 0) + 1
+        out.append(n if seen[n] == 1 else f"{n}-{seen[n]}")
+    return out
+
+
+def file_label(name: str) -> str:
+    """A controller name made safe for a file name."""
+    return re.sub(r"[^A-Za-z0-9._-]+", "_", name).strip("._") or "controller"
+
+
+@dataclass
+class Comparison:
+    """The per-map results (`metrics[name][column]`, arrays over `map_seeds`), the summary (JSON-ready) and
+    the bootstrap null distributions per (reference, controller) pair."""
+
+    names: list[str]
+    specs: list[ControllerSpec]
+    map_seeds: list[int]
+    metrics: dict[str, dict[str, np.ndarray]]
+    summary: dict
+    nulls: dict[tuple[str, str], np.ndarray] = field(default_factory=dict, repr=False)
+
+    @property
+    def reference(self) -> str:
+        return self.names[0]
+
+    @property
+    def fitness(self) -> dict[str, np.ndarray]:
+        return {n: self.metrics[n]["fitness"] for n in self.names}
+
+    def rows(self) -> list[dict]:
+        """The per-map table: a row per (controller, map); a missing lap time is None."""
+        out = []
+        for n in self.names:
+            m = self.metrics[n]
+            for j, seed in enumerate(self.map_seeds):
+                row = {"controller": n, "map_seed": seed}
+                for col, _ in COLUMNS:
+                    v = m[col][j].item()
+                    row[col] = None if isinstance(v, float) and math.isnan(v) else v
+                out.append(row)
+        return out
+
+    def to_csv(self) -> str:
+        buf = io.StringIO()
+        w = csv.writer(buf, lineterminator="\n")
+        w.writerow(["controller", "map_seed", *(c for c, _ in COLUMNS)])
+        for row in self.rows():
+            # repr gives the shortest exact form of a float, so the file round-trips and is reproducible
+            w.writerow([row["controller"], row["map_seed"],
+                        *("" if row[c] is None else repr(row[c]) for c, _ in COLUMNS)])
+        return buf.getvalue()
+
+    def pairs(self) -> list[dict]:
+        return self.summary["comparisons"]
+
+    def figures(self) -> dict[str, object]:
+        """File name -> matplotlib figure: scatter, distribution, and a bootstrap figure per pair."""
+        from . import plots
+
+        figs = {"scatter.png": plots.scatter(self.fitness, self.map_seeds),
+                "distribution.png": plots.distribution(self.fitness)}
+        for pair in self.pairs():
+            ref, ctl = pair["reference"], pair["controller"]
+            figs[f"bootstrap_{file_label(ctl)}_vs_{file_label(ref)}.png"] = plots.bootstrap_figure(
+                self.nulls[(ref, ctl)], pair["mean_difference"], pair["p_value"], ref, ctl)
+        return figs
+
+    def write(self, directory, dpi: int = 110) -> list[Path]:
+        """Write results.csv, summary.json and the figures into `directory` (each file atomically)."""
+        import matplotlib.pyplot as plt
+
+        from .fileio import save_figure, write_json, write_text
+
+        out = Path(directory)
+        if out.exists() and not out.is_dir():
+            raise GebtError(f"{out}: exists and is not a directory")
+        paths = [write_text(out / "results.csv", self.to_csv()), write_json(out / "summary.json", self.summary)]
+        for name, fig in self.figures().items():
+            paths.append(save_figure(fig, out / name, dpi=dpi))
+            plt.close(fig)
+        return paths
+
+
+def _check_count(value, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise GebtError(f"{name} must be an integer of at least {minimum}, not {value!r}")
+    return int(value)
+
+
+def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 300.0,
+            sensor_noise: float = 0.02, noise_seed: int = 0, *, task: str = "wall-following",
+            dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
+            threads: int | None = None) -> Comparison:
+    """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
+    maps map_seed .. map_seed + maps - 1 and compare each with the first.
+
+    Returns a Comparison: `rows()` is the per-map table, `summary` the summary dict (per controller:
+    mean, median, std, min, max fitness, mean collisions, collision share, mean coverage; per controller
+    after the first: mean difference against the first, bootstrap p, CI)."""
+    from .simulation import simulate
+    from .world import held_out_seeds
+
+    if isinstance(controllers, (str, Path)):
+        controllers = [controllers]
+    specs = [resolve_controller(c, task) if isinstance(c, (str, Path)) else
+             ControllerSpec(getattr(c, "name", "controller"), repr(c), repr(c), c) for c in controllers]
+    if not specs:
+        raise GebtError("no controllers to compare")
+    maps = _check_count(maps, "the number of maps", 1)
+    map_seed = _check_count(map_seed, "the first map seed", 0)
+    seeds = held_out_seeds(maps, map_seed)
+    names = _unique_names([s.name for s in specs])
+    for s, n in zip(specs, names):
+        s.name = n
+    res = simulate([s.controller for s in specs], seeds, task=task, duration=duration, dt=dt,
+                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads)
+    metrics = {n: {col: getattr(res, attr)[i].copy() for col, attr in COLUMNS} for i, n in enumerate(names)}
+
+    per_controller = []
+    for s in specs:
+        m = metrics[s.name]
+        per_controller.append({"name": s.name, "spec": s.spec, "source": s.source,
+                               **A.summarize(m["fitness"], m["collisions"], m["coverage"]),
+                               "mean_band_seconds": float(np.mean(m["band_seconds"])),
+                               "mean_distance": float(np.mean(m["distance"])),
+                               "lap_share": float(np.mean(~np.isnan(m["lap_time"])))})
+    pairs, nulls = [], {}
+    ref = names[0]
+    for n in names[1:]:
+        a, b = metrics[ref]["fitness"], metrics[n]["fitness"]
+        p, null = A.bootstrap_test(a, b, n_resamples, bootstrap_seed)
+        lo, hi = A.bootstrap_ci(a, b, n_resamples, bootstrap_seed, level)
+        nulls[(ref, n)] = null
+        pairs.append({"reference": ref, "controller": n, "mean_difference": A.mean_difference(a, b),
+                      "p_value": p, "ci_level": level, "ci_low": lo, "ci_high": hi})
+    summary = {
+        "settings": {"task": res.task, "maps": maps, "map_seeds": [seeds[0], seeds[-1]], "duration": res.duration,
+                     "dt": res.dt, "sensor_noise": res.sensor_noise, "noise_seed": res.noise_seed,
+                     "n_resamples": int(n_resamples), "bootstrap_seed": int(bootstrap_seed),
+                     "difference": "controller minus reference (the first controller)",
+                     "p_value": "share of pooled-bootstrap mean differences >= the observed one (one-sided)"},
+        "controllers": per_controller,
+        "comparisons": pairs,
+    }
+    return Comparison(names, specs, seeds, metrics, summary, nulls)
+
+
+def summary_tables(comparison: Comparison) -> list:
+    """Rich tables of the summary: one row per controller, then one per controller against the first."""
+    from rich.table import Table
+
+    s = comparison.summary
+    st = s["settings"]
+    per = Table(title=f"{st['maps']} held-out maps (seeds {st['map_seeds'][0]}-{st['map_seeds'][1]}), "
+                      f"{st['duration']:g} s episodes")
+    for col in ("controller", "mean", "median", "std", "min", "max", "collisions", "maps hit", "coverage"):
+        per.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
+    for c in s["controllers"]:
+        per.add_row(c["name"], f"{c['mean']:.2f}", f"{c['median']:.2f}", f"{c['std']:.2f}", f"{c['min']:.2f}",
+                    f"{c['max']:.2f}", f"{c['mean_collisions']:.2f}", f"{100 * c['collision_share']:.0f}%",
+                    f"{100 * c['mean_coverage']:.1f}%")
+    if not s["comparisons"]:
+        return [per]
+    level = s["comparisons"][0]["ci_level"]
+    pairs = Table(title=f"against {comparison.reference} (difference = controller minus reference; "
+                        f"one-sided bootstrap p, {st['n_resamples']:,} resamples)")
+    for col in ("controller", "difference", "p", f"{100 * level:g}% CI"):
+        pairs.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
+    for p in s["comparisons"]:
+        pairs.add_row(p["controller"], f"{p['mean_difference']:+.3f}", A.format_p(p["p_value"], st["n_resamples"]),
+                      f"[{p['ci_low']:+.3f}, {p['ci_high']:+.3f}]")
+    return [per, pairs]
+
+
+def trajectories(controllers, map_seed: int, *, duration: float = 300.0, sensor_noise: float = 0.02,
+                 noise_seed: int = 0, task: str = "wall-following", dt: float = 0.05):
+    """Fly each controller on held-out map `map_seed` (same start and noise stream for all) and draw the
+    map with every path in its own colour (thesis Figs. 7-9). Returns (figure, {name: Episode})."""
+    from . import plots
+    from .simulation import fly
+
+    if isinstance(controllers, (str, Path)):
+        controllers = [controllers]
+    specs = [resolve_controller(c, task) for c in controllers]
+    if not specs:
+        raise GebtError("no controllers to fly")
+    map_seed = _check_count(map_seed, "the map seed", 0)
+    names = _unique_names([s.name for s in specs])
+    episodes = {n: fly(s.controller, map_seed, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise,
+                       noise_seed=noise_seed) for n, s in zip(names, specs)}
+    return plots.trajectories_figure(episodes), episodes

@@ -1,0 +1,208 @@
+"""`gebt report RUN`: one self-contained HTML page about an evolve run folder (images embedded as base64).
+
+It reads only the run's plain files — config.toml, logbook.csv, best.bt, and fitness.png when present — and
+adds a held-out comparison (gebt.comparison) of best.bt against `baseline`, and `sgba` when that controller
+exists, with the difference of each against `baseline`.
+"""
+
+from __future__ import annotations
+
+import base64
+import csv
+import html
+import io
+import tomllib
+from pathlib import Path
+
+from .errors import GebtError
+
+LOGBOOK_NEEDS = ("generation", "max", "mean")
+
+
+def read_config(run: Path) -> tuple[str, dict]:
+    """The text of config.toml and its settings (the `[evolve]` table when there is one)."""
+    path = run / "config.toml"
+    if not path.is_file():
+        raise GebtError(f"{run}: not an evolve run folder (no config.toml)")
+    try:
+        text = path.read_text(encoding="utf-8")
+        data = tomllib.loads(text)
+    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+        raise GebtError(f"{path}: not a valid TOML file ({e})") from None
+    settings = data.get("evolve", data)
+    return text, settings if isinstance(settings, dict) else {}
+
+
+def read_logbook(run: Path) -> list[dict]:
+    """logbook.csv rows as dicts of numbers (empty cells become None); needs generation, max and mean."""
+    path = run / "logbook.csv"
+    if not path.is_file():
+        raise GebtError(f"{run}: no logbook.csv in the run folder")
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            fields = reader.fieldnames or []
+            missing = [c for c in LOGBOOK_NEEDS if c not in fields]
+            if missing:
+                raise GebtError(f"{path}: the header lacks the column(s) {', '.join(missing)}")
+            rows = []
+            for line, raw in enumerate(reader, start=2):
+                row = {}
+                for key, value in raw.items():
+                    if key is None or value is None:
+                        raise GebtError(f"{path}: line {line} has {'more' if key is None else 'fewer'} "
+                                        f"cells than the header")
+                    try:
+                        row[key] = float(value) if value.strip() else None
+                    except ValueError:
+                        raise GebtError(f"{path}: line {line}: {key} is not a number ({value!r})") from None
+                if any(row[c] is None for c in LOGBOOK_NEEDS):
+                    raise GebtError(f"{path}: line {line}: generation, max and mean must not be empty")
+                rows.append(row)
+    except UnicodeDecodeError:
+        raise GebtError(f"{path}: not a text file") from None
+    if not rows:
+        raise GebtError(f"{path}: no generations logged")
+    return rows
+
+
+def _fitness_curve(logbook: list[dict], title: str):
+    from . import plots
+
+    plt = plots.plt
+    gens = [r["generation"] for r in logbook]
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.plot(gens, [r["max"] for r in logbook], "o", ms=3, color="C0", label="max fitness")
+    ax.plot(gens, [r["mean"] for r in logbook], color="C1", lw=1, label="mean fitness")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("fitness")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def _png(fig, dpi: int = 100) -> bytes:
+    from . import plots
+
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=dpi)
+    plots.plt.close(fig)
+    return buf.getvalue()
+
+
+def _img(data: bytes, alt: str) -> str:
+    return f'<img alt="{html.escape(alt)}" src="data:image/png;base64,{base64.b64encode(data).decode()}">'
+
+
+def _table(header: list[str], rows: list[list]) -> str:
+    head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
+    body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
+    return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
+
+
+def _has_sgba() -> bool:
+    from .controllers import resolve
+
+    try:
+        resolve("sgba")
+    except GebtError:
+        return False
+    return True
+
+
+def _comparison_section(comparison) -> str:
+    from . import analysis as A
+
+    s = comparison.summary
+    n_res = s["settings"]["n_resamples"]
+    pairs = {p["controller"]: p for p in s["comparisons"]}
+    rows = []
+    for c in s["controllers"]:
+        p = pairs.get(c["name"])
+        rows.append([c["name"], f"{c['mean']:.2f}", f"{c['median']:.2f}", f"{c['std']:.2f}", f"{c['min']:.2f}",
+                     f"{c['max']:.2f}", f"{c['mean_collisions']:.2f}", f"{100 * c['collision_share']:.0f}%",
+                     f"{100 * c['mean_coverage']:.1f}%",
+                     f"{p['mean_difference']:+.2f}" if p else "reference",
+                     A.format_p(p["p_value"], n_res) if p else "",
+                     f"[{p['ci_low']:+.2f}, {p['ci_high']:+.2f}]" if p else ""])
+    st = s["settings"]
+    parts = [
+        f"<p>{st['maps']} held-out maps (seeds {st['map_seeds'][0]}&ndash;{st['map_seeds'][1]}), "
+        f"{st['duration']:g} s episodes, sensor noise {st['sensor_noise']:g} m. Differences are controller minus "
+        f"<b>{html.escape(comparison.reference)}</b>; p is the thesis's one-sided pooled bootstrap test "
+        f"({n_res:,} resamples), the interval a percentile bootstrap CI.</p>",
+        _table(["controller", "mean", "median", "std", "min", "max", "collisions", "maps hit", "coverage",
+                "difference", "p", "95% CI"], rows),
+    ]
+    for name, fig in comparison.figures().items():
+        parts.append(f"<figure>{_img(_png(fig), name)}<figcaption>{html.escape(name)}</figcaption></figure>")
+    return "\n".join(parts)
+
+
+_STYLE = """body{font-family:system-ui,sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}
+h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
+pre{background:#f6f6f6;padding:.8em;overflow-x:auto;font-size:.85em}img{max-width:100%}
+table{border-collapse:collapse;font-size:.9em}td,th{border:1px solid #ccc;padding:.25em .5em;text-align:right}
+td:first-child,th:first-child{text-align:left}figure{margin:1em 0}figcaption{font-size:.8em;color:#666}"""
+
+
+def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | None = None,
+                 n_resamples: int = 100_000) -> str:
+    """The HTML text of the report on `run` (an evolve run folder)."""
+    from . import plots
+    from .comparison import compare
+    from .trees import load_tree, size
+
+    run = Path(run)
+    if not run.is_dir():
+        raise GebtError(f"{run}: no such run folder")
+    config_text, cfg = read_config(run)
+    logbook = read_logbook(run)
+    best_path = run / "best.bt"
+    if not best_path.is_file():
+        raise GebtError(f"{run}: no best.bt in the run folder")
+    task = cfg.get("task", "wall-following")
+    from .tasks import get_task
+
+    sensors = get_task(task).sensors
+    best = load_tree(best_path, sensors)
+    name = run.resolve().name
+
+    if (run / "fitness.png").is_file():
+        curve = (run / "fitness.png").read_bytes()
+    else:
+        curve = _png(_fitness_curve(logbook, f"{name}: fitness per generation"))
+    first, last = logbook[0], logbook[-1]
+    gen_rows = [[f"{r['generation']:g}", f"{r['max']:.2f}", f"{r['mean']:.2f}"] for r in (first, last)]
+
+    controllers = ["baseline"] + (["sgba"] if _has_sgba() else []) + [str(run)]
+    comparison = compare(controllers, maps=maps, map_seed=map_seed,
+                         duration=float(duration if duration is not None else cfg.get("duration", 300.0)),
+                         sensor_noise=float(cfg.get("sensor_noise", 0.02)), task=task,
+                         dt=float(cfg.get("dt", 0.05)), n_resamples=n_resamples)
+
+    tree_png = _png(plots.tree_figure(best, sensors, title=f"best.bt ({size(best)} nodes)"))
+    body = [
+        f"<h1>gebt run report: {html.escape(name)}</h1>",
+        f"<p>Run folder <code>{html.escape(str(run.resolve()))}</code>, {len(logbook)} generations logged.</p>",
+        "<h2>Configuration</h2>", f"<pre>{html.escape(config_text)}</pre>",
+        "<h2>Fitness per generation</h2>", _img(curve, "fitness per generation"),
+        _table(["generation", "max fitness", "mean fitness"], gen_rows),
+        "<h2>Best tree</h2>", f"<pre>{html.escape(best_path.read_text(encoding='utf-8'))}</pre>",
+        _img(tree_png, "best tree diagram"),
+        "<h2>Held-out comparison</h2>", _comparison_section(comparison),
+    ]
+    return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
+            f"<title>gebt report: {html.escape(name)}</title><style>{_STYLE}</style></head><body>\n"
+            + "\n".join(body) + "\n</body></html>\n")
+
+
+def write_report(run, output=None, **options) -> Path:
+    """Build the report on `run` and write it atomically (default: RUN/report.html)."""
+    from .fileio import write_text
+
+    output = Path(output) if output else Path(run) / "report.html"
+    text = build_report(run, **options)
+    return write_text(output, text)
