@@ -160,12 +160,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     from .simulation import simulate
     from .world import held_out_seeds
 
-    if isinstance(controllers, (str, Path)):
-        controllers = [controllers]
-    specs = [resolve_controller(c, task) if isinstance(c, (str, Path)) else
-             ControllerSpec(getattr(c, "name", "controller"), repr(c), repr(c), c) for c in controllers]
-    if not specs:
-        raise GebtError("no controllers to compare")
+    specs = _specs(controllers, task)
     maps = _check_count(maps, "the number of maps", 1)
     map_seed = _check_count(map_seed, "the first map seed", 0)
     seeds = held_out_seeds(maps, map_seed)
@@ -232,20 +227,26 @@ def summary_tables(comparison: Comparison) -> list:
     return [per, pairs]
 
 
+def _specs(controllers, task: str) -> list[ControllerSpec]:
+    if isinstance(controllers, (str, Path)):
+        controllers = [controllers]
+    specs = [resolve_controller(c, task) if isinstance(c, (str, Path)) else
+             ControllerSpec(getattr(c, "name", "controller"), repr(c), repr(c), c) for c in controllers]
+    if not specs:
+        raise GebtError("no controllers given")
+    return specs
+
+
 def trajectories(controllers, map_seed: int, *, duration: float = 300.0, sensor_noise: float = 0.02,
-                 noise_seed: int = 0, task: str = "wall-following", dt: float = 0.05):
+                 noise_seed: int = 0, task: str = "wall-following", dt: float = 0.05, names=None):
     """Fly each controller on held-out map `map_seed` (same start and noise stream for all) and draw the
     map with every path in its own colour (thesis Figs. 7-9). Returns (figure, {name: Episode})."""
     from . import plots
     from .simulation import fly
 
-    if isinstance(controllers, (str, Path)):
-        controllers = [controllers]
-    specs = [resolve_controller(c, task) for c in controllers]
-    if not specs:
-        raise GebtError("no controllers to fly")
+    specs = _specs(controllers, task)
     map_seed = _check_count(map_seed, "the map seed", 0)
-    names = _unique_names([s.name for s in specs])
+    names = list(names) if names else _unique_names([s.name for s in specs])
     episodes = {n: fly(s.controller, map_seed, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise,
                        noise_seed=noise_seed) for n, s in zip(names, specs)}
     return plots.trajectories_figure(episodes), episodes

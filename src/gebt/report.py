@@ -141,6 +141,19 @@ def _comparison_section(comparison) -> str:
     return "\n".join(parts)
 
 
+def _trajectories_section(comparison) -> str:
+    """Every controller's path on the first held-out map (thesis Figs. 7-9)."""
+    from .comparison import trajectories
+
+    st = comparison.summary["settings"]
+    seed = st["map_seeds"][0]
+    fig, _ = trajectories([s.controller for s in comparison.specs], seed, duration=st["duration"],
+                          sensor_noise=st["sensor_noise"], noise_seed=st["noise_seed"], task=st["task"],
+                          dt=st["dt"], names=comparison.names)
+    return (f"<figure>{_img(_png(fig), f'trajectories on map {seed}')}<figcaption>trajectories on held-out map "
+            f"{seed}</figcaption></figure>")
+
+
 _STYLE = """body{font-family:system-ui,sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}
 h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
 pre{background:#f6f6f6;padding:.8em;overflow-x:auto;font-size:.85em}img{max-width:100%}
@@ -193,6 +206,7 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
         "<h2>Best tree</h2>", f"<pre>{html.escape(best_path.read_text(encoding='utf-8'))}</pre>",
         _img(tree_png, "best tree diagram"),
         "<h2>Held-out comparison</h2>", _comparison_section(comparison),
+        "<h2>Trajectories</h2>", _trajectories_section(comparison),
     ]
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>gebt report: {html.escape(name)}</title><style>{_STYLE}</style></head><body>\n"

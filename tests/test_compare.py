@@ -1,0 +1,197 @@
+"""Held-out comparisons, trajectories and run reports (gebt.comparison, gebt.report, their CLI commands)."""
+
+import base64
+import csv
+import json
+import re
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+import gebt
+from gebt.cli import main
+from gebt.errors import GebtError
+
+SPIN = "selector\n    sequence\n        front > -1.0\n        action speed=0.0 yaw=2.0\n"
+PNG = b"\x89PNG\r\n\x1a\n"
+FAST = dict(maps=6, duration=15.0, n_resamples=20_000)
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+@pytest.fixture
+def spin(tmp_path):
+    path = tmp_path / "spin.bt"
+    path.write_text(SPIN)
+    return path
+
+
+def _fake_run(directory, best_text=SPIN, logbook=None):
+    """A run folder as `gebt evolve` writes it: config.toml, logbook.csv, best.bt."""
+    directory.mkdir()
+    (directory / "config.toml").write_text(
+        '[evolve]\ntask = "wall-following"\npopulation = 10\ngenerations = 3\nseed = 4\nduration = 15.0\n'
+        'dt = 0.05\nsensor_noise = 0.02\n')
+    header = "generation,map_seed,min,mean,max,std,best_size,mean_size,distinct_genotypes,distinct_trees,mean_codons"
+    rows = logbook or ["0,4294967301,-3.5,-1.25,0.5,1.0,21,21.0,10,1,120.0",
+                       "1,4294967302,-2.0,-0.5,1.25,0.8,21,20.5,10,2,118.5",
+                       "2,4294967303,-1.0,0.25,2.0,0.7,19,20.1,10,3,117.0"]
+    (directory / "logbook.csv").write_text(header + "\n" + "\n".join(rows) + "\n")
+    (directory / "best.bt").write_text(best_text)
+    return directory
+
+
+def test_clearly_better_controller_wins_with_small_p(spin):
+    # the reference (first) spins in place; the baseline follows walls: controller minus reference > 0
+    c = gebt.compare([spin, "baseline"], **FAST)
+    (pair,) = c.summary["comparisons"]
+    assert (pair["reference"], pair["controller"]) == ("spin", "baseline")
+    assert pair["mean_difference"] > 1.0
+    assert pair["p_value"] < 0.01
+    assert pair["ci_low"] > 0.0
+    fit = c.fitness
+    assert pair["mean_difference"] == pytest.approx(fit["baseline"].mean() - fit["spin"].mean())
+    # the other way round: a negative difference and a p near one
+    (rev,) = gebt.compare(["baseline", spin], **FAST).summary["comparisons"]
+    assert rev["mean_difference"] == pytest.approx(-pair["mean_difference"])
+    assert rev["p_value"] > 0.99
+
+
+def test_summary_and_rows_match_the_simulator(spin):
+    from gebt.simulation import simulate
+
+    c = gebt.compare(["baseline", spin], maps=4, map_seed=10, duration=12.0, n_resamples=2000)
+    res = simulate(["baseline", str(spin)], range(10, 14), duration=12.0)
+    np.testing.assert_array_equal(c.metrics["baseline"]["fitness"], res.fitness[0])
+    np.testing.assert_array_equal(c.metrics["spin"]["collisions"], res.collisions[1])
+    rows = c.rows()
+    assert len(rows) == 8 and [r["map_seed"] for r in rows[:4]] == [10, 11, 12, 13]
+    s = c.summary["controllers"][0]
+    assert s["name"] == "baseline" and s["maps"] == 4
+    assert s["mean"] == pytest.approx(res.fitness[0].mean())
+    assert s["collision_share"] == pytest.approx(np.mean(res.collisions[0] > 0))
+    assert s["mean_coverage"] == pytest.approx(res.coverage[0].mean())
+    assert c.summary["settings"]["map_seeds"] == [10, 13]
+
+
+def test_run_directory_spec_and_duplicate_names(tmp_path, spin):
+    rundir = _fake_run(tmp_path / "run7")
+    c = gebt.compare(["baseline", rundir, spin, "baseline"], maps=2, duration=5.0, n_resamples=500)
+    assert c.names == ["baseline", "run7", "spin", "baseline-2"]
+    # the run folder flies its best.bt: the same numbers as the .bt file itself
+    np.testing.assert_array_equal(c.metrics["run7"]["fitness"], c.metrics["spin"]["fitness"])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(GebtError, match="best.bt"):
+        gebt.compare(["baseline", empty], maps=2, duration=5.0)
+    with pytest.raises(GebtError, match="maps"):
+        gebt.compare(["baseline"], maps=0)
+
+
+def test_cli_compare_is_reproducible_and_writes_everything(tmp_path, spin):
+    outs = [tmp_path / "a", tmp_path / "b"]
+    for out in outs:
+        r = run("compare", spin, "baseline", "--maps", 5, "--duration", 12, "--resamples", 5000, "-o", out)
+        assert r.exit_code == 0, r.output
+    assert "baseline" in r.output and "spin" in r.output and "95% CI" in r.output
+    a, b = ((o / "results.csv").read_text() for o in outs)
+    assert a == b
+    assert (outs[0] / "summary.json").read_text() == (outs[1] / "summary.json").read_text()
+    rows = list(csv.DictReader(a.splitlines()))
+    assert len(rows) == 10
+    assert list(rows[0]) == ["controller", "map_seed", "fitness", "collisions", "band_seconds", "distance",
+                             "coverage", "lap_time"]
+    assert all(r["lap_time"] == "" or float(r["lap_time"]) > 0 for r in rows)
+    summary = json.loads(a and (outs[0] / "summary.json").read_text())
+    assert [c["name"] for c in summary["controllers"]] == ["spin", "baseline"]
+    assert summary["comparisons"][0]["p_value"] < 0.01
+    for name in ("scatter.png", "distribution.png", "bootstrap_baseline_vs_spin.png"):
+        data = (outs[0] / name).read_bytes()
+        assert data[:8] == PNG and len(data) > 5000
+
+
+def test_cli_bad_controller_is_a_one_line_error(tmp_path):
+    out = tmp_path / "out"
+    for spec in ("no-such-controller", tmp_path):  # tmp_path: a directory without best.bt
+        r = run("compare", "baseline", spec, "--maps", 2, "--duration", 5, "-o", out)
+        assert r.exit_code == 2
+        assert r.output.startswith("error: ") and r.output.count("\n") == 1, r.output
+        assert "Traceback" not in r.output
+    bad = tmp_path / "bad.bt"
+    bad.write_text("selector\n    sequence\n        elbow < 3\n")
+    r = run("compare", bad, "--maps", 2, "--duration", 5, "-o", out)
+    assert r.exit_code == 2 and "bad.bt" in r.output and r.output.count("\n") == 1
+    assert not out.exists()
+
+
+def test_cli_trajectories(tmp_path, spin):
+    out = tmp_path / "t.png"
+    r = run("trajectories", "baseline", spin, "--map-seed", 3, "--duration", 15, "-o", out)
+    assert r.exit_code == 0, r.output
+    assert "baseline: fitness" in r.output and "spin: fitness" in r.output
+    data = out.read_bytes()
+    assert data[:8] == PNG and len(data) > 10000
+    r = run("trajectories", "baseline", "--map-seed", 3, "-o", tmp_path / "t.jpg")
+    assert r.exit_code == 2 and "error:" in r.output
+
+
+def test_trajectories_api_flies_the_same_episode_as_compare(spin):
+    from gebt.comparison import trajectories
+
+    fig, episodes = trajectories(["baseline", spin], 5, duration=10.0)
+    c = gebt.compare(["baseline", spin], maps=1, map_seed=5, duration=10.0, n_resamples=100)
+    assert list(episodes) == ["baseline", "spin"]
+    for name, ep in episodes.items():
+        assert ep.metrics["fitness"] == pytest.approx(c.metrics[name]["fitness"][0], abs=1e-9)
+        assert ep.metrics["collisions"] == c.metrics[name]["collisions"][0]
+
+
+def _images(html):
+    return [base64.b64decode(m) for m in re.findall(r'src="data:image/png;base64,([A-Za-z0-9+/=]+)"', html)]
+
+
+def test_cli_report_is_self_contained(tmp_path):
+    rundir = _fake_run(tmp_path / "myrun")
+    r = run("report", rundir, "--maps", 4, "--resamples", 2000)
+    assert r.exit_code == 0, r.output
+    html = (rundir / "report.html").read_text()
+    assert "population = 10" in html  # the config
+    assert "front &gt; -1.0" in html  # the best tree as text
+    assert "baseline" in html and "myrun" in html
+    assert "http://" not in html and "https://" not in html and "<link" not in html
+    images = _images(html)
+    from gebt.report import _has_sgba
+
+    # fitness curve, tree diagram, scatter, distribution, a bootstrap figure per pair, trajectories
+    assert len(images) == 6 + _has_sgba() and all(img[:8] == PNG and len(img) > 3000 for img in images)
+    assert "15 s episodes" in html  # the run's own duration by default
+
+
+def test_report_embeds_fitness_png_when_present(tmp_path):
+    from gebt.plots import plt
+    from gebt.report import build_report
+
+    rundir = _fake_run(tmp_path / "r")
+    fig, ax = plt.subplots(figsize=(2, 2))
+    ax.plot([0, 1], [0, 1])
+    fig.savefig(rundir / "fitness.png")
+    html = build_report(rundir, maps=2, duration=5.0, n_resamples=200)
+    assert (rundir / "fitness.png").read_bytes() in _images(html)
+
+
+def test_report_refuses_broken_run_folders(tmp_path):
+    rundir = _fake_run(tmp_path / "r", logbook=["0,1,-1,oops,2,1,3,3,1,1,1"])
+    r = run("report", rundir, "--maps", 2)
+    assert r.exit_code == 2 and "logbook.csv: line 2: mean is not a number" in r.output
+    assert not (rundir / "report.html").exists()
+    (rundir / "logbook.csv").write_text("generation,min\n0,1\n")
+    r = run("report", rundir, "--maps", 2)
+    assert r.exit_code == 2 and "lacks the column(s) max, mean" in r.output
+    (rundir / "config.toml").unlink()
+    r = run("report", rundir)
+    assert r.exit_code == 2 and "no config.toml" in r.output
+    r = run("report", tmp_path / "nothing")
+    assert r.exit_code == 2 and r.output.startswith("error: ")
