@@ -105,7 +105,7 @@ def test_cli_compare_is_reproducible_and_writes_everything(tmp_path, spin):
     assert list(rows[0]) == ["controller", "map_seed", "fitness", "collisions", "band_seconds", "distance",
                              "coverage", "lap_time"]
     assert all(r["lap_time"] == "" or float(r["lap_time"]) > 0 for r in rows)
-    summary = json.loads(a and (outs[0] / "summary.json").read_text())
+    summary = json.loads((outs[0] / "summary.json").read_text())
     assert [c["name"] for c in summary["controllers"]] == ["spin", "baseline"]
     assert summary["comparisons"][0]["p_value"] < 0.01
     for name in ("scatter.png", "distribution.png", "bootstrap_baseline_vs_spin.png"):
