@@ -77,6 +77,17 @@ def test_summary_and_rows_match_the_simulator(spin):
     assert c.summary["settings"]["map_seeds"] == [10, 13]
 
 
+def test_results_do_not_depend_on_threads_and_trees_can_be_passed_directly(spin):
+    from gebt.trees import load_tree
+
+    one = gebt.compare(["baseline", spin], maps=3, duration=10.0, n_resamples=500, threads=1)
+    all_ = gebt.compare([load_tree("baseline"), load_tree(spin)], maps=3, duration=10.0, n_resamples=500)
+    assert all_.names == ["tree", "tree-2"]
+    np.testing.assert_array_equal(one.metrics["baseline"]["fitness"], all_.metrics["tree"]["fitness"])
+    np.testing.assert_array_equal(one.metrics["spin"]["distance"], all_.metrics["tree-2"]["distance"])
+    assert one.summary["comparisons"][0]["p_value"] == all_.summary["comparisons"][0]["p_value"]
+
+
 def test_run_directory_spec_and_duplicate_names(tmp_path, spin):
     rundir = _fake_run(tmp_path / "run7")
     c = gebt.compare(["baseline", rundir, spin, "baseline"], maps=2, duration=5.0, n_resamples=500)

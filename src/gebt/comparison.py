@@ -53,6 +53,15 @@ def resolve_controller(spec, task: str = "wall-following") -> ControllerSpec:
     return ControllerSpec(getattr(controller, "name", text) or text, text, text, controller)
 
 
+def _object_spec(obj, task: str) -> ControllerSpec:
+    """A Controller, or a tree (Node / FlatTree) given from Python rather than by name."""
+    from .controllers import resolve
+
+    controller = resolve(obj, task)
+    name = getattr(controller, "name", "") or "controller"
+    return ControllerSpec(name, f"<{type(obj).__name__}>", "python object", controller)
+
+
 def _unique_names(names: list[str]) -> list[str]:
     seen: dict[str, int] = {}
     out = []
@@ -230,8 +239,8 @@ def summary_tables(comparison: Comparison) -> list:
 def _specs(controllers, task: str) -> list[ControllerSpec]:
     if isinstance(controllers, (str, Path)):
         controllers = [controllers]
-    specs = [resolve_controller(c, task) if isinstance(c, (str, Path)) else
-             ControllerSpec(getattr(c, "name", "controller"), repr(c), repr(c), c) for c in controllers]
+    specs = [resolve_controller(c, task) if isinstance(c, (str, Path)) else _object_spec(c, task)
+             for c in controllers]
     if not specs:
         raise GebtError("no controllers given")
     return specs

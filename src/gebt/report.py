@@ -55,7 +55,9 @@ def read_logbook(run: Path) -> list[dict]:
                     try:
                         row[key] = float(value) if value.strip() else None
                     except ValueError:
-                        raise GebtError(f"{path}: line {line}: {key} is not a number ({value!r})") from None
+                        if key in LOGBOOK_NEEDS:
+                            raise GebtError(f"{path}: line {line}: {key} is not a number ({value!r})") from None
+                        row[key] = value  # a column the report does not read may hold text
                 if any(row[c] is None for c in LOGBOOK_NEEDS):
                     raise GebtError(f"{path}: line {line}: generation, max and mean must not be empty")
                 rows.append(row)
