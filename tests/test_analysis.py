@@ -135,6 +135,9 @@ def test_fitness_bins_cover_every_value():
     widths = np.diff(edges)
     assert np.allclose(widths, widths[0]) and widths[0] == 5.0
     assert list(plots.fitness_bins([1.0, 1.0], bin_width=2.0)) == [0.0, 2.0]
+    for same in ([1.0, 1.0], [-58.48] * 5, [0.0]):  # a single value still gets one bin of positive width
+        edges = plots.fitness_bins(same)
+        assert len(edges) == 2 and edges[0] <= same[0] < edges[1]
 
 
 def test_figures_are_written(tmp_path):

@@ -235,7 +235,10 @@ def fitness_bins(values, bin_width: float | None = None):
 
     v = np.asarray(values, dtype=float)
     lo, hi = float(v.min()), float(v.max())
-    w = bin_width or _nice_width(hi - lo)
+    span = hi - lo
+    if span <= 1e-9 * max(1.0, abs(lo)):  # one value: size the bin by the value's magnitude instead
+        span = max(abs(lo), 1.0)
+    w = bin_width or _nice_width(span)
     start = np.floor(lo / w) * w
     stop = (np.floor(hi / w) + 1) * w
     return np.arange(round((stop - start) / w) + 1) * w + start
