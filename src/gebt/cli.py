@@ -110,6 +110,93 @@ def show(tree, output):
 
 # --- evolution commands (evolve, plot-evolution) -----------------------------------------------------------
 
+EVOLVE_HELP = {
+    "task": "Task to evolve for.", "population": "Individuals per generation.",
+    "generations": "Generations, the initial one included.", "seed": "Run seed: every random draw follows it.",
+    "init": "Initial population: 'baseline' (all decode to the baseline tree) or 'random' bits.",
+    "duration": "Seconds each episode flies.", "dt": "Control tick (s).", "sensor_noise": "Ranger noise sigma (m).",
+    "genome_bits": "Genotype length in bits.", "codon_bits": "Bits per codon (1-16).",
+    "max_wraps": "Times decoding may wrap the genome.", "max_nodes": "Tree size that forces completion.",
+    "grammar": "Grammar file (default: Table I).", "maps_per_generation": "Training maps per generation (mean).",
+    "elitism": "Best individuals copied unchanged into the next generation.",
+    "crossover_prob": "Crossover probability of a consecutive pair.", "mutation_prob": "Mutation probability.",
+    "bit_flip_prob": "Per-bit flip probability of a mutation.",
+    "tournament_size": "Tournament size (0: round(0.06 x population), at least 2).",
+    "hall_of_fame": "Trees kept in the hall of fame.",
+    "select_final": "Final tree: 'last' (best of the last generation) or 'validate' (hall of fame re-flown on validation maps).",
+    "validation_maps": "Maps for --select-final validate.",
+    "reject_degenerate": "Undo variation that yields a tree without a condition.",
+    "checkpoint_every": "Checkpoint every K generations.",
+}
+
+
+def _evolve_options(f):
+    import dataclasses
+
+    from .evolution import EvolveConfig
+
+    for fld in reversed(dataclasses.fields(EvolveConfig)):
+        flag = "--" + fld.name.replace("_", "-")
+        if isinstance(fld.default, bool):
+            f = click.option(f"{flag}/--no-{flag[2:]}", fld.name, default=None,
+                             help=f"{EVOLVE_HELP[fld.name]} [default: {'on' if fld.default else 'off'}]")(f)
+        else:
+            f = click.option(flag, fld.name, type=type(fld.default), default=None,
+                             help=f"{EVOLVE_HELP[fld.name]} [default: {fld.default!r}]")(f)
+    return f
+
+
+@main.command()
+@_evolve_options
+@click.option("--config", "config_file", type=click.Path(dir_okay=False), help="Settings from a TOML file.")
+@click.option("-o", "--output", type=click.Path(file_okay=False), help="Run folder [default: runs/<date-time>].")
+@click.option("--resume", type=click.Path(file_okay=False), help="Continue the run in this folder.")
+@click.option("--threads", type=click.IntRange(1), help="Kernel threads [default: all cores].")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
+def evolve(config_file, output, resume, threads, quiet, **settings):
+    """Evolve a behavior tree by grammatical evolution (defaults: the thesis's 100 x 100 run)."""
+    import dataclasses
+    import time
+
+    from .evolution import EvolveConfig, evolve as run_evolution
+
+    given = {k: v for k, v in settings.items() if v is not None}
+    start = time.perf_counter()
+    if resume:
+        if given or config_file or output:
+            raise GebtError("--resume takes every setting from the run's config.toml; give only --threads/--quiet")
+        out = Path(resume)
+        kwargs = {"resume": True}
+    else:
+        cfg = EvolveConfig.from_toml(config_file) if config_file else EvolveConfig()
+        cfg = dataclasses.replace(cfg, **given)
+        out = Path(output) if output else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+        kwargs = {"config": cfg}
+    try:
+        run = run_evolution(out=out, threads=threads, progress=not quiet, **kwargs)
+    except KeyboardInterrupt:
+        click.echo(f"interrupted: the last checkpoint is in {out}; continue with: gebt evolve --resume {out}",
+                   err=True)
+        sys.exit(130)
+    click.echo(f"best fitness {run.best_fitness:.3f} ({run.selection['method']}); "
+               f"generation max {run.logbook[0]['max']:.3f} -> {run.logbook[-1]['max']:.3f}; "
+               f"{time.perf_counter() - start:.1f} s")
+    click.echo(f"wrote {out}/ (best.bt, logbook.csv, fitness.png, best.png, generations/, hall_of_fame/)")
+
+
+@main.command("plot-evolution")
+@click.argument("runs", nargs=-1, required=True, type=click.Path(file_okay=False))
+@click.option("-o", "--output", default="evolution.png", show_default=True, type=click.Path(dir_okay=False))
+def plot_evolution(runs, output):
+    """Max fitness per generation of several runs, each with its best-fit line (thesis Fig. 3)."""
+    from .evolution import read_logbook
+    from .fileio import save_figure
+    from .plots import evolution_figure
+
+    data = [(Path(r).name or r, read_logbook(Path(r) / "logbook.csv")) for r in runs]
+    save_figure(evolution_figure(data), output, dpi=120)
+    click.echo(f"wrote {output}")
+
 
 # --- analysis commands (compare, trajectories, report) -----------------------------------------------------
 

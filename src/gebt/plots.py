@@ -74,3 +74,55 @@ def tree_figure(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | 
         ax.set_title(title, fontsize=10, loc="left")
     fig.tight_layout()
     return fig
+
+
+# --- evolution -------------------------------------------------------------------------------------------
+
+def _fit_line(x, y):
+    import numpy as np
+
+    x, y = np.asarray(x, float), np.asarray(y, float)
+    if len(x) < 2:
+        return np.full_like(x, y.mean() if len(y) else 0.0), 0.0
+    slope, intercept = np.polyfit(x, y, 1)
+    return slope * x + intercept, float(slope * (x[-1] - x[0]))
+
+
+def fitness_figure(logbook: list[dict], title: str | None = None):
+    """One run: max and mean fitness per generation, with the best-fit line of the max (thesis Fig. 3)."""
+    gens = [row["generation"] for row in logbook]
+    best = [row["max"] for row in logbook]
+    mean = [row["mean"] for row in logbook]
+    fit, rise = _fit_line(gens, best)
+    fig, ax = plt.subplots(figsize=(7, 4))
+    ax.scatter(gens, best, s=12, color="C0", label="max fitness")
+    ax.plot(gens, mean, color="C1", lw=1, label="mean fitness")
+    ax.plot(gens, fit, color="C0", lw=1.5, ls="--", label=f"best fit of max (rise {rise:+.2f})")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("fitness")
+    ax.grid(alpha=0.3)
+    ax.legend(loc="lower right", fontsize=8)
+    if title:
+        ax.set_title(title, fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def evolution_figure(runs: list[tuple[str, list[dict]]], title: str | None = None):
+    """Several runs (thesis Fig. 3): max fitness per generation as a scatter per run in its own colour, its
+    best-fit line, and each run's rise (the line's increase from first to last generation) in the legend."""
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    for i, (label, logbook) in enumerate(runs):
+        gens = [row["generation"] for row in logbook]
+        best = [row["max"] for row in logbook]
+        fit, rise = _fit_line(gens, best)
+        color = f"C{i % 10}"
+        ax.scatter(gens, best, s=10, color=color, alpha=0.7)
+        ax.plot(gens, fit, color=color, lw=1.8, label=f"{label}: rise {rise:+.2f}")
+    ax.set_xlabel("generation")
+    ax.set_ylabel("max fitness")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right")
+    ax.set_title(title or "Evolution of the maximum fitness", fontsize=10)
+    fig.tight_layout()
+    return fig

@@ -1,0 +1,247 @@
+"""The GE engine: SPEC 8 operators, run folders, checkpoints and resume, determinism, refusals.
+
+Most tests use a cheap synthetic evaluator so the engine's mechanics run in milliseconds; the kernel-backed
+runs are in test_evolve_cli.py."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gebt import trees as T
+from gebt.errors import GebtError
+from gebt.evolution import EvolveConfig, Run, evolve, read_logbook
+
+SMALL = dict(population=8, generations=6, checkpoint_every=2, hall_of_fame=3)
+
+
+def synthetic(flats, map_seeds):
+    """Fitness from the tree and the map: rewards fast actions and conditions, a little map-dependent."""
+    out = np.empty((len(flats), len(map_seeds)))
+    for i, flat in enumerate(flats):
+        speed = float(np.sum(flat.a[flat.kind == T.ACTION]))
+        conditions = int(np.sum(flat.kind >= T.LESS) - np.sum(flat.kind == T.ACTION))
+        for j, seed in enumerate(map_seeds):
+            out[i, j] = speed + 0.1 * conditions - 0.01 * len(flat) + (seed % 7) * 0.01
+    return out
+
+
+def files(directory: Path) -> dict:
+    return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
+
+
+def test_run_folder_holds_everything(tmp_path):
+    run = evolve(out=tmp_path / "run", evaluate=synthetic, **SMALL)
+    out = tmp_path / "run"
+    for name in ("config.toml", "logbook.csv", "timing.csv", "best.bt", "fitness.png", "best.png",
+                 "checkpoint.json", "result.json"):
+        assert (out / name).is_file() and (out / name).stat().st_size > 0, name
+    assert len(list((out / "generations").glob("*.bt"))) == 6
+    assert 1 <= len(list((out / "hall_of_fame").glob("*.bt"))) <= 3
+    rows = read_logbook(out / "logbook.csv")
+    assert [r["generation"] for r in rows] == list(range(6))
+    assert list(rows[0]) == ["generation", "map_seed", "min", "mean", "max", "std", "best_size", "mean_size",
+                             "distinct_genotypes", "distinct_trees", "mean_codons"]
+    assert all(r["map_seed"] >= 2 ** 32 for r in rows)  # training never flies a held-out map
+    assert T.load_tree(out / "best.bt") == run.best
+    loaded = Run.load(out)
+    assert loaded.logbook == run.logbook and loaded.best == run.best
+    assert EvolveConfig.from_toml(out / "config.toml") == run.config
+
+
+def test_baseline_init_is_distinct_genotypes_of_one_tree():
+    from gebt.evolution import Engine, make_mapper
+
+    cfg = EvolveConfig(population=12).validate()
+    engine = Engine(cfg, make_mapper(cfg), synthetic)
+    pop = engine.initial_population()
+    assert len({tuple(ind) for ind in pop}) == 12
+    baseline = T.load_tree("baseline")
+    assert all(engine.mapper.decode(ind).tree == baseline for ind in pop)
+    first = engine.start()
+    assert first.row["distinct_trees"] == 1 and first.row["distinct_genotypes"] == 12
+
+
+def test_same_seed_same_run_and_other_seed_differs(tmp_path):
+    a = evolve(out=tmp_path / "a", evaluate=synthetic, seed=3, **SMALL)
+    b = evolve(out=tmp_path / "b", evaluate=synthetic, seed=3, **SMALL)
+    c = evolve(out=tmp_path / "c", evaluate=synthetic, seed=4, **SMALL)
+    assert (tmp_path / "a/logbook.csv").read_bytes() == (tmp_path / "b/logbook.csv").read_bytes()
+    assert (tmp_path / "a/best.bt").read_bytes() == (tmp_path / "b/best.bt").read_bytes()
+    assert a.logbook != c.logbook
+
+
+def test_evolution_improves_a_synthetic_fitness():
+    run = evolve(evaluate=synthetic, population=30, generations=25, init="random", seed=1,
+                 mutation_prob=1.0, bit_flip_prob=0.01)
+    assert run.logbook[-1]["max"] > run.logbook[0]["max"]
+
+
+def test_interrupt_then_resume_is_bit_identical(tmp_path):
+    straight = tmp_path / "straight"
+    evolve(out=straight, evaluate=synthetic, **SMALL)
+    calls = {"n": 0}
+
+    def interrupting(flats, seeds):
+        calls["n"] += 1
+        if calls["n"] == 4:  # during generation 3: the checkpoint holds generation 2
+            raise KeyboardInterrupt
+        return synthetic(flats, seeds)
+
+    broken = tmp_path / "broken"
+    with pytest.raises(KeyboardInterrupt):
+        evolve(out=broken, evaluate=interrupting, **SMALL)
+    assert json.loads((broken / "checkpoint.json").read_text())["generation"] == 2
+    evolve(out=broken, resume=True, evaluate=synthetic)
+    for name in ("logbook.csv", "best.bt", "result.json"):
+        assert (broken / name).read_bytes() == (straight / name).read_bytes(), name
+
+
+KILLER = """
+import os, signal, sys
+import numpy as np
+sys.path.insert(0, {tests!r})
+from test_evolution import synthetic, SMALL
+from gebt.evolution import evolve
+calls = [0]
+def killing(flats, seeds):
+    calls[0] += 1
+    if calls[0] == 6:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return synthetic(flats, seeds)
+evolve(out={out!r}, evaluate=killing, **SMALL)
+"""
+
+
+def test_sigkill_then_resume_is_bit_identical(tmp_path):
+    straight = tmp_path / "straight"
+    evolve(out=straight, evaluate=synthetic, **SMALL)
+    killed = tmp_path / "killed"
+    script = KILLER.format(tests=str(Path(__file__).parent), out=str(killed))
+    proc = subprocess.run([sys.executable, "-c", script], capture_output=True, env=os.environ.copy())
+    assert proc.returncode == -9, proc.stderr.decode()
+    assert json.loads((killed / "checkpoint.json").read_text())["generation"] == 3
+    assert not (killed / "best.bt").exists()
+    evolve(out=killed, resume=True, evaluate=synthetic)
+    for name in ("logbook.csv", "best.bt"):
+        assert (killed / name).read_bytes() == (straight / name).read_bytes(), name
+
+
+@pytest.mark.parametrize("options, message", [
+    (dict(population=1), "population must be at least 2"),
+    (dict(crossover_prob=1.5), "crossover prob must be in [0, 1]"),
+    (dict(mutation_prob=-0.1), "mutation prob must be in [0, 1]"),
+    (dict(bit_flip_prob=2.0), "bit flip prob must be in [0, 1]"),
+    (dict(genome_bits=4, codon_bits=8), "shorter than one 8-bit codon"),
+    (dict(codon_bits=17), "codon size must be 1 to 16"),
+    (dict(elitism=8, population=8), "elitism must be 0 to population - 1"),
+    (dict(init="clever"), "init must be 'baseline' or 'random'"),
+    (dict(select_final="best"), "select final must be"),
+    (dict(task="juggling"), "juggling"),
+])
+def test_impossible_settings_are_refused_before_any_work(tmp_path, options, message):
+    with pytest.raises(GebtError, match=message.replace("[", r"\[").replace("]", r"\]")):
+        evolve(out=tmp_path / "run", evaluate=synthetic, **options)
+    assert not (tmp_path / "run").exists()
+
+
+def test_existing_output_folder_is_refused(tmp_path):
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "keep.txt").write_text("mine")
+    with pytest.raises(GebtError, match="not empty"):
+        evolve(out=tmp_path / "run", evaluate=synthetic, **SMALL)
+    assert files(tmp_path / "run") == {"keep.txt": b"mine"}
+
+
+def corrupt_variants():
+    yield "not json", lambda text: text[: len(text) // 2]
+    yield "not a gebt checkpoint", lambda text: json.dumps({"hello": 1})
+    yield "foreign checkpoint", lambda text: json.dumps({**json.loads(text), "config_digest": "0" * 16})
+    yield "wrong length", lambda text: json.dumps({**json.loads(text), "population": ["00"] * 8})
+    yield "does not match its logbook", lambda text: json.dumps({**json.loads(text), "generation": 1})
+
+
+@pytest.mark.parametrize("what, damage", list(corrupt_variants()), ids=[v[0] for v in corrupt_variants()])
+def test_corrupt_or_foreign_checkpoint_is_refused_and_folder_left_alone(tmp_path, what, damage):
+    out = tmp_path / "run"
+    with pytest.raises(KeyboardInterrupt):
+        calls = {"n": 0}
+
+        def interrupting(flats, seeds):
+            calls["n"] += 1
+            if calls["n"] == 4:
+                raise KeyboardInterrupt
+            return synthetic(flats, seeds)
+
+        evolve(out=out, evaluate=interrupting, **SMALL)
+    path = out / "checkpoint.json"
+    path.write_text(damage(path.read_text()))
+    before = files(out)
+    with pytest.raises(GebtError) as info:
+        evolve(out=out, resume=True, evaluate=synthetic)
+    assert "checkpoint" in str(info.value) and "\n" not in str(info.value)
+    assert files(out) == before
+
+
+def test_resume_refuses_other_settings(tmp_path):
+    evolve(out=tmp_path / "run", evaluate=synthetic, **SMALL)
+    with pytest.raises(GebtError, match="config.toml"):
+        evolve(out=tmp_path / "run", resume=True, evaluate=synthetic, population=10)
+
+
+def test_elitism_keeps_the_best_genotype():
+    from gebt.evolution import Engine, make_mapper
+
+    cfg = EvolveConfig(population=10, elitism=1, init="random", seed=5, mutation_prob=1.0,
+                       bit_flip_prob=0.05).validate()
+    engine = Engine(cfg, make_mapper(cfg), synthetic)
+    engine.start()
+    for _ in range(5):
+        best = max(engine.population, key=lambda ind: ind.fitness.values[0])
+        engine.step()
+        assert list(best) in [list(ind) for ind in engine.population]
+
+
+def test_reject_degenerate_keeps_trees_that_react():
+    from gebt.evolution import Engine, degenerate, make_mapper
+
+    cfg = EvolveConfig(population=20, init="baseline", seed=2, mutation_prob=1.0, bit_flip_prob=0.05,
+                       reject_degenerate=True).validate()
+    engine = Engine(cfg, make_mapper(cfg), synthetic)
+    engine.start()
+    for _ in range(4):
+        engine.step()
+        assert not any(degenerate(engine.mapper.decode(ind).flat) for ind in engine.population)
+
+
+def test_tournament_size_follows_the_thesis_rule():
+    assert EvolveConfig(population=100).tournament == 6
+    assert EvolveConfig(population=10).tournament == 2
+    assert EvolveConfig(population=100, tournament_size=3).tournament == 3
+
+
+def test_validate_selection_picks_from_hall_of_fame():
+    run = evolve(evaluate=synthetic, select_final="validate", validation_maps=3, **SMALL)
+    scores = run.selection["validation_scores"]
+    assert run.best_fitness == max(scores)
+    assert all(s >= 2 ** 32 for s in run.selection["validation_map_seeds"])
+
+
+def test_config_file_round_trip_and_refusals(tmp_path):
+    cfg = EvolveConfig(population=20, seed=9, select_final="validate")
+    path = tmp_path / "c.toml"
+    path.write_text(cfg.to_toml())
+    assert EvolveConfig.from_toml(path) == cfg
+    path.write_text("population = 'many'\n")
+    with pytest.raises(GebtError, match="'population' must be int"):
+        EvolveConfig.from_toml(path)
+    path.write_text("populaton = 3\n")
+    with pytest.raises(GebtError, match="unknown setting 'populaton'"):
+        EvolveConfig.from_toml(path)
+    path.write_text("population = [\n")
+    with pytest.raises(GebtError, match="not valid TOML"):
+        EvolveConfig.from_toml(path)
