@@ -156,9 +156,17 @@ if not hasattr(creator, "GebtFitness"):
     creator.create("GebtIndividual", list, fitness=creator.GebtFitness)
 
 
+def clone(ind):
+    """A copy of an individual and its fitness; DEAP's default deepcopy walks all 2,000 bits one by one."""
+    out = creator.GebtIndividual(ind)
+    out.fitness.values = ind.fitness.values
+    return out
+
+
 def make_toolbox(cfg: EvolveConfig) -> base.Toolbox:
     """The DEAP operators of SPEC 8, registered under DEAP's usual names."""
     tb = base.Toolbox()
+    tb.register("clone", clone)
     tb.register("mate", tools.cxOnePoint)  # cut uniform in 1..L-1
     tb.register("mutate", tools.mutFlipBit, indpb=cfg.bit_flip_prob)
     tb.register("select", tools.selTournament, tournsize=cfg.tournament)
