@@ -38,7 +38,7 @@ CHECKPOINT_FORMAT = "gebt-checkpoint"
 CHECKPOINT_VERSION = 1
 LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_size", "mean_size",
                   "distinct_genotypes", "distinct_trees", "mean_codons"]
-VALIDATION_GENERATION = 2 ** 20  # validation maps use training-seed "generations" no run reaches
+VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
 
 
 @dataclass
@@ -80,7 +80,8 @@ class EvolveConfig:
                 raise GebtError(message)
 
         need(self.population >= 2, f"population must be at least 2, not {self.population}")
-        need(self.generations >= 1, f"generations must be at least 1, not {self.generations}")
+        need(1 <= self.generations < VALIDATION_GENERATION,
+             f"generations must be 1 to {VALIDATION_GENERATION - 1}, not {self.generations}")
         need(self.init in ("baseline", "random"), f"init must be 'baseline' or 'random', not {self.init!r}")
         need(self.duration > 0, f"duration must be positive, not {self.duration}")
         need(0 < self.dt <= 1, f"dt must be in (0, 1] s, not {self.dt}")
@@ -89,7 +90,8 @@ class EvolveConfig:
         need(self.genome_bits >= self.codon_bits,
              f"a genome of {self.genome_bits} bits is shorter than one {self.codon_bits}-bit codon")
         need(self.genome_bits >= 2, "a genome needs at least 2 bits for one-point crossover")
-        need(self.maps_per_generation >= 1, f"maps per generation must be at least 1, not {self.maps_per_generation}")
+        need(1 <= self.maps_per_generation <= 2048,
+             f"maps per generation must be 1 to 2048, not {self.maps_per_generation}")
         need(0 <= self.elitism < self.population,
              f"elitism must be 0 to population - 1 ({self.population - 1}), not {self.elitism}")
         for name in ("crossover_prob", "mutation_prob", "bit_flip_prob"):
@@ -100,7 +102,8 @@ class EvolveConfig:
         need(self.hall_of_fame >= 1, f"hall of fame must hold at least 1 tree, not {self.hall_of_fame}")
         need(self.select_final in ("last", "validate"),
              f"select final must be 'last' or 'validate', not {self.select_final!r}")
-        need(self.validation_maps >= 1, f"validation maps must be at least 1, not {self.validation_maps}")
+        need(1 <= self.validation_maps <= 2048, f"validation maps must be 1 to 2048, not {self.validation_maps}")
+        need(0 <= self.seed < 2 ** 32, f"seed must be 0 to 2**32 - 1, not {self.seed}")
         need(self.checkpoint_every >= 1, f"checkpoint every must be at least 1, not {self.checkpoint_every}")
         need(self.max_wraps >= 0 and self.max_nodes >= 1, "max wraps must be >= 0 and max nodes >= 1")
         from .tasks import get_task
@@ -540,7 +543,9 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
     best, best_fitness = last_best, last_fitness
     if cfg.select_final == "validate":
         candidates = [last_best] + [flat for flat, _ in hof]
-        seeds = [engine.map_seeds(VALIDATION_GENERATION + k)[0] for k in range(cfg.validation_maps)]
+        from .world import training_seed
+
+        seeds = [training_seed(cfg.seed, VALIDATION_GENERATION, k) for k in range(cfg.validation_maps)]
         scores = engine.evaluate(candidates, seeds).mean(axis=1)
         i = int(np.argmax(scores))
         best, best_fitness = candidates[i], float(scores[i])

@@ -37,10 +37,15 @@ def write_json(path: str | os.PathLike, obj) -> Path:
 
 
 def save_figure(fig, path: str | os.PathLike, **kwargs) -> Path:
-    """Save a matplotlib figure atomically; the format follows the file's suffix."""
+    """Save a matplotlib figure atomically and close it; the format follows the file's suffix."""
     import io
+
+    import matplotlib.pyplot as plt
 
     path = Path(path)
     buf = io.BytesIO()
-    fig.savefig(buf, format=path.suffix.lstrip(".") or "png", **kwargs)
+    try:
+        fig.savefig(buf, format=path.suffix.lstrip(".") or "png", **kwargs)
+    finally:
+        plt.close(fig)
     return write_bytes(path, buf.getvalue())
