@@ -245,3 +245,31 @@ def test_config_file_round_trip_and_refusals(tmp_path):
     path.write_text("population = [\n")
     with pytest.raises(GebtError, match="not valid TOML"):
         EvolveConfig.from_toml(path)
+
+
+def test_flip_bit_mutation_matches_deap_distribution():
+    import random
+
+    from deap import tools
+
+    from gebt.evolution import mut_flip_bits
+
+    random.seed(0)
+    n, p, trials = 2000, 0.002, 3000
+    ours = np.zeros(n)
+    for _ in range(trials):
+        ind = [0] * n
+        mut_flip_bits(ind, p)
+        ours += ind
+    theirs = np.zeros(n)
+    for _ in range(trials):
+        ind = [0] * n
+        tools.mutFlipBit(ind, p)
+        theirs += ind
+    expected = n * p * trials  # 12,000 flips
+    for total in (ours.sum(), theirs.sum()):
+        assert abs(total - expected) < 4 * np.sqrt(expected)
+    # flips are spread uniformly: first and second half of the genome get about the same share
+    assert abs(ours[: n // 2].sum() - ours[n // 2:].sum()) < 4 * np.sqrt(expected)
+    ones = [1] * 10
+    assert mut_flip_bits(ones, 1.0)[0] == [0] * 10 and mut_flip_bits([1, 0], 0.0)[0] == [1, 0]

@@ -19,6 +19,7 @@ import dataclasses
 import hashlib
 import io
 import json
+import math
 import random
 import time
 from dataclasses import dataclass, field
@@ -154,16 +155,37 @@ class EvolveConfig:
 
 # --- DEAP set-up -----------------------------------------------------------------------------------------
 
-if not hasattr(creator, "GebtFitness"):
-    creator.create("GebtFitness", base.Fitness, weights=(1.0,))
-    creator.create("GebtIndividual", list, fitness=creator.GebtFitness)
-
-
 def clone(ind):
-    """A copy of an individual and its fitness; DEAP's default deepcopy walks all 2,000 bits one by one."""
+    """A copy of an individual and its fitness; deepcopy would walk all 2,000 bits one by one."""
     out = creator.GebtIndividual(ind)
     out.fitness.values = ind.fitness.values
     return out
+
+
+if not hasattr(creator, "GebtFitness"):
+    creator.create("GebtFitness", base.Fitness, weights=(1.0,))
+    # HallOfFame deep-copies what it keeps: make that the fast clone too
+    creator.create("GebtIndividual", list, fitness=creator.GebtFitness,
+                   __deepcopy__=lambda self, memo: clone(self))
+
+
+def mut_flip_bits(individual, indpb: float):
+    """Flip each bit independently with probability `indpb`: the distribution of DEAP's `mutFlipBit`, drawn
+    as geometric gaps between flipped bits (about 5 draws for 2,000 bits at 0.002, not 2,000), from the same
+    `random` stream. DEAP's version was a third of a thesis run's time outside the kernel."""
+    n = len(individual)
+    if indpb >= 1.0:
+        individual[:] = [1 - b for b in individual]
+        return (individual,)
+    if indpb <= 0.0:
+        return (individual,)
+    log_keep = math.log1p(-indpb)
+    i = -1
+    while True:
+        i += 1 + int(math.log(1.0 - random.random()) / log_keep)
+        if i >= n:
+            return (individual,)
+        individual[i] = 1 - individual[i]
 
 
 def make_toolbox(cfg: EvolveConfig) -> base.Toolbox:
@@ -171,13 +193,18 @@ def make_toolbox(cfg: EvolveConfig) -> base.Toolbox:
     tb = base.Toolbox()
     tb.register("clone", clone)
     tb.register("mate", tools.cxOnePoint)  # cut uniform in 1..L-1
-    tb.register("mutate", tools.mutFlipBit, indpb=cfg.bit_flip_prob)
+    tb.register("mutate", mut_flip_bits, indpb=cfg.bit_flip_prob)
     tb.register("select", tools.selTournament, tournsize=cfg.tournament)
     return tb
 
 
 def _individual(bits) -> list:
     return creator.GebtIndividual(int(b) for b in bits)
+
+
+def bits_array(ind) -> np.ndarray:
+    """An individual (a list of 0/1) as a uint8 array, through bytes: far faster than np.asarray on a list."""
+    return np.frombuffer(bytes(ind), dtype=np.uint8)
 
 
 def pack_bits(bits) -> str:
@@ -274,12 +301,13 @@ class Engine:
         offspring = algorithms.varAnd(parents, tb, cfg.crossover_prob, cfg.mutation_prob)
         if cfg.reject_degenerate:
             for i, child in enumerate(offspring):
-                if degenerate(self.mapper.decode(child).flat):
+                if degenerate(self.mapper.decode(bits_array(child)).flat):
                     offspring[i] = tb.clone(parents[i])
         return self._evaluate_generation(elites + offspring, self.generation + 1, t0)
 
     def _evaluate_generation(self, population: list, generation: int, t0: float) -> GenerationRecord:
-        decoded = [self.mapper.decode(ind) for ind in population]
+        genomes = [bytes(ind) for ind in population]
+        decoded = [self.mapper.decode(np.frombuffer(g, dtype=np.uint8)) for g in genomes]
         keys = [flat_key(d.flat) for d in decoded]
         unique: dict[bytes, int] = {}
         for key in keys:
@@ -301,7 +329,7 @@ class Engine:
             "generation": generation, "map_seed": seeds[0], "min": float(f.min()), "mean": float(f.mean()),
             "max": float(f.max()), "std": float(f.std()), "best_size": int(sizes[best]),
             "mean_size": float(sizes.mean()),
-            "distinct_genotypes": len({pack_bits(ind) for ind in population}),
+            "distinct_genotypes": len(set(genomes)),
             "distinct_trees": len(unique), "mean_codons": float(np.mean([d.codons_used for d in decoded])),
         }
         # commit the generation in one place, so an interrupt leaves the last whole generation to checkpoint
@@ -314,7 +342,7 @@ class Engine:
     def best_of_generation(self) -> tuple[T.FlatTree, float]:
         f = [ind.fitness.values[0] for ind in self.population]
         i = int(np.argmax(f))
-        return self.mapper.decode(self.population[i]).flat, f[i]
+        return self.mapper.decode(bits_array(self.population[i])).flat, f[i]
 
     # -- checkpoints --------------------------------------------------------------------------------------
 
@@ -538,7 +566,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
 def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int | None) -> Run:
     cfg, mapper = engine.cfg, engine.mapper
     last_best, last_fitness = engine.best_of_generation()
-    hof = [(mapper.decode(ind).flat, ind.fitness.values[0]) for ind in engine.hof]
+    hof = [(mapper.decode(bits_array(ind)).flat, ind.fitness.values[0]) for ind in engine.hof]
     selection = {"method": cfg.select_final}
     best, best_fitness = last_best, last_fitness
     if cfg.select_final == "validate":

@@ -311,11 +311,11 @@ class Mapper:
 
     def codons(self, bits) -> np.ndarray:
         """The codon values of a bit string (MSB first); trailing bits that fill no codon are unused."""
-        bits = np.asarray(bits, dtype=np.int64)
+        bits = np.asarray(bits)
         if bits.shape != (self.genome_bits,):
             raise GebtError(f"genotype has {bits.size} bits, expected {self.genome_bits}")
         used = self.n_codons * self.codon_bits
-        return bits[:used].reshape(self.n_codons, self.codon_bits) @ self._weights
+        return bits[:used].reshape(self.n_codons, self.codon_bits).astype(np.int64) @ self._weights
 
     def decode(self, bits) -> Decoded:
         return self.decode_codons(self.codons(bits))
