@@ -94,7 +94,11 @@ class Grammar:
         path = Path(path)
         if not path.is_file():
             raise GebtError(f"{path}: no such grammar file")
-        return cls.parse(path.read_text(encoding="utf-8"), source=str(path))
+        try:
+            text = path.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            raise GebtError(f"{path}: not a text file") from None
+        return cls.parse(text, source=str(path))
 
     # -- analysis -----------------------------------------------------------------------------------------
 
@@ -150,6 +154,36 @@ class Grammar:
                         changed = True
         return last
 
+    def viable_prefix(self, names: list) -> int:
+        """How many leading terminals of `names` some derivation can begin with (an Earley recognizer; the
+        grammar has no empty choices, so completion only looks back at finished sets)."""
+        start = ("<start>", (self.start,), 0, 0)
+        chart = [{start}]
+        self._close(chart, 0)
+        for k, name in enumerate(names):
+            scanned = {(lhs, rhs, dot + 1, org) for lhs, rhs, dot, org in chart[k]
+                       if dot < len(rhs) and rhs[dot] == name}
+            if not scanned:
+                return k
+            chart.append(scanned)
+            self._close(chart, k + 1)
+        return len(names)
+
+    def _close(self, chart: list, k: int) -> None:
+        todo = list(chart[k])
+        while todo:
+            lhs, rhs, dot, org = todo.pop()
+            if dot == len(rhs):
+                new = [(l2, r2, d2 + 1, o2) for l2, r2, d2, o2 in chart[org] if d2 < len(r2) and r2[d2] == lhs]
+            elif rhs[dot] in self.rules:
+                new = [(rhs[dot], ch, 0, k) for ch in self.rules[rhs[dot]]]
+            else:
+                new = []
+            for item in new:
+                if item not in chart[k]:
+                    chart[k].add(item)
+                    todo.append(item)
+
     def _check(self, source: str) -> None:
         cost = self.min_terminals()
         reachable, todo = {self.start}, [self.start]
@@ -162,6 +196,20 @@ class Grammar:
         stuck = sorted(nt for nt in reachable if cost[nt] == float("inf"))
         if stuck:
             raise GebtError(f"{source}: the grammar cannot terminate: {', '.join(stuck)} never derive only terminals")
+        # forced completion (SPEC 6.5) follows the shortest choices; tied unit choices can form a cycle that
+        # never reaches a terminal (A -> B with B -> A first), and decoding would then never end
+        shortest = self.shortest_choice()
+        for nt in sorted(reachable):
+            chain = [nt]
+            while True:
+                choice = self.rules[chain[-1]][shortest[chain[-1]]]
+                if len(choice) != 1 or choice[0] not in self.rules:
+                    break
+                if choice[0] in chain:
+                    loop = " -> ".join(chain[chain.index(choice[0]):] + [choice[0]])
+                    raise GebtError(f"{source}: forced completion cannot terminate: the shortest choices loop "
+                                    f"({loop}); put a choice that reaches a terminal first")
+                chain.append(choice[0])
         leaves = self.first_terminals()[self.start] - {"sequence", "selector"}
         if leaves:
             raise GebtError(
@@ -318,10 +366,20 @@ class Mapper:
         return bits[:used].reshape(self.n_codons, self.codon_bits) @ self._weights
 
     def decode(self, bits) -> Decoded:
-        return self.decode_codons(self.codons(bits))
+        return self._decode(self.codons(bits))
 
-    def decode_codons(self, codons: np.ndarray) -> Decoded:
+    def decode_codons(self, codons) -> Decoded:
+        """Decode a codon list directly (each value in 0 .. 2**codon_bits - 1)."""
         codons = np.ascontiguousarray(codons, dtype=np.int64)
+        # the kernel indexes the value tables with codons unchecked, so refuse what it cannot read
+        if codons.ndim != 1 or codons.size == 0:
+            raise GebtError("a codon list must be a non-empty flat list")
+        if codons.min() < 0 or codons.max() >= 1 << self.codon_bits:
+            raise GebtError(f"codon values must lie in 0..{(1 << self.codon_bits) - 1} for "
+                            f"{self.codon_bits}-bit codons")
+        return self._decode(codons)
+
+    def _decode(self, codons: np.ndarray) -> Decoded:
         capacity = self._capacity
         while True:
             n, pos, forced, kind, depth, sensor, a, b = _decode_kernel(
@@ -356,25 +414,52 @@ class Mapper:
         """A genotype (uint8 array of 0/1) that decodes to `tree` (quantised to the codon grid). Redundant
         choice values and the unused tail come from `seed`. Raises GebtError naming the node and the reason
         when the grammar cannot derive the tree or the genome is too small for it."""
-        rng = random.Random(seed)
         nodes = list(T.walk(tree))
         for i, (node, _) in enumerate(nodes):
             if isinstance(node, T.Condition) and not 0 <= node.sensor < len(self.sensors):
                 raise GebtError(f"node {i + 1} ({self._describe(node)}): no sensor {node.sensor} in "
                                 f"{self.sensors.name}")
+        if not isinstance(nodes[0][0], T.Composite):
+            raise GebtError(f"node 1 ({self._describe(nodes[0][0])}): the root must be a sequence or a selector")
+        if not any(isinstance(node, T.Action) for node, _ in nodes):
+            # decoding appends an action to such a tree (SPEC 6.6), so no genotype decodes to it
+            raise GebtError(f"node 1 ({self._describe(nodes[0][0])}): the tree has no action, and the mapping "
+                            "gives every tree one")
+        plans = []  # (codons needed, derivation, appended action or None)
         try:
-            derivation, appended = self._plan(nodes), None
-        except GebtError as direct_error:
-            # a decoded tree without actions got one appended as the root's last child (SPEC 6.6): encode
-            # the rest, then that action's two codons
-            last, last_depth = nodes[-1]
-            if not (isinstance(last, T.Action) and last_depth == 1 and len(nodes) > 1
-                    and not any(isinstance(nd, T.Action) for nd, _ in nodes[:-1])):
-                raise direct_error
+            plans.append(self._planned(nodes, None))
+        except GebtError as e:
+            direct_error = e
+        else:
+            direct_error = None
+        # a decoded tree without actions got one appended as the root's last child (SPEC 6.6): that tree can
+        # also be encoded as the rest plus the appended action's two codons, which may need fewer codons
+        last, last_depth = nodes[-1]
+        if (isinstance(last, T.Action) and last_depth == 1 and len(nodes) > 1
+                and not any(isinstance(nd, T.Action) for nd, _ in nodes[:-1])):
             try:
-                derivation, appended = self._plan(nodes[:-1]), last
+                plans.append(self._planned(nodes[:-1], last))
             except GebtError:
-                raise direct_error from None
+                pass
+        if not plans:
+            raise direct_error
+        plans.sort(key=lambda p: p[0])  # stable: the direct plan wins a tie
+        errors = []
+        for _, derivation, appended in plans:
+            try:
+                return self._genotype(nodes, derivation, appended, random.Random(seed))
+            except GebtError as e:
+                errors.append(e)
+        raise errors[0]
+
+    def _planned(self, nodes, appended):
+        derivation = self._plan(nodes)
+        n_codons = sum(1 for e in derivation if e[0] == "choice") + (2 if appended is not None else 0)
+        n_codons += sum(2 if isinstance(nd, T.Condition) else 3 if isinstance(nd, T.Action) else 0
+                        for nd, _ in nodes)
+        return n_codons, derivation, appended
+
+    def _genotype(self, nodes, derivation, appended, rng) -> np.ndarray:
         n_levels = 1 << self.codon_bits
         values: list[int] = []
         node_i = 0
@@ -388,6 +473,7 @@ class Mapper:
         def redundant(choice: int, n_choices: int) -> int:
             return choice + n_choices * rng.randrange(max(1, (n_levels - 1 - choice) // n_choices + 1))
 
+        n_planned = len(nodes) - (appended is not None)
         for event in derivation:
             if event[0] == "choice":
                 _, n_choices, choice = event
@@ -403,7 +489,6 @@ class Mapper:
             elif isinstance(node, T.Action):
                 put(self._nearest(self.speeds, node.speed), self._describe(node))
                 put(self._nearest(self.yaws, node.yaw), self._describe(node))
-                n_planned = len(nodes) - (appended is not None)
                 if node_i + 1 < n_planned:
                     put(redundant(depth - nodes[node_i + 1][1], depth), f"jump after {self._describe(node)}")
                 else:  # no node follows, so the jump is free
@@ -442,8 +527,13 @@ class Mapper:
         self._check_depths(nodes)
         derivation = self._derive([self._terminal(node) for node, _ in nodes])
         if derivation is None:
-            raise GebtError(f"the grammar cannot derive this tree ({len(nodes)} nodes, root "
-                            f"{self._describe(nodes[0][0])}): its node order is not in the grammar's language")
+            names = [TERMINAL_NAMES[self._terminal(node)] for node, _ in nodes]
+            i = self.grammar.viable_prefix(names)
+            if i < len(nodes):
+                raise GebtError(f"node {i + 1} ({self._describe(nodes[i][0])}): the grammar cannot derive a "
+                                f"'{names[i]}' after the {i} node(s) before it")
+            raise GebtError(f"node {len(nodes)} ({self._describe(nodes[-1][0])}): the grammar cannot end the "
+                            "tree here, it needs more nodes")
         return derivation
 
     def _check_depths(self, nodes) -> None:

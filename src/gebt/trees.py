@@ -252,6 +252,8 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
                     fail(lineno, f"unknown sensor '{name}' (the {sensors.name} sensors are {', '.join(sensors.names)})")
                 fail(lineno, "a condition is written '<sensor> < <number>' or '<sensor> > <number>'")
             name, op, value = m.group(1), m.group(2), float(m.group(3))
+            if not math.isfinite(value):
+                fail(lineno, "a condition threshold must be a finite number")
             if name not in sensors.names:
                 fail(lineno, f"unknown sensor '{name}' (the {sensors.name} sensors are {', '.join(sensors.names)})")
             entries.append((lineno, depth, Condition(sensors.index(name), op, value)))
