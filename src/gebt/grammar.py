@@ -16,6 +16,7 @@ The first rule's left side is the start symbol; symbols are separated by spaces,
 
 from __future__ import annotations
 
+import functools
 import os
 import random
 from dataclasses import dataclass
@@ -312,6 +313,14 @@ def param_value(c: int, lo: float, hi: float, signed: bool, bits: int) -> float:
     return round(v, 12) + 0.0  # + 0.0 turns -0.0 into 0.0
 
 
+@functools.lru_cache(maxsize=None)
+def _value_table(lo: float, hi: float, signed: bool, bits: int) -> np.ndarray:
+    """The values of all 2**bits codons, shared (read-only) by every Mapper: 16-bit tables take a second."""
+    table = np.array([param_value(c, lo, hi, signed, bits) for c in range(1 << bits)])
+    table.flags.writeable = False
+    return table
+
+
 class Mapper:
     """Genotype <-> tree for one grammar, sensor set and genome layout."""
 
@@ -329,11 +338,9 @@ class Mapper:
         self.genome_bits, self.codon_bits = genome_bits, codon_bits
         self.n_codons = genome_bits // codon_bits
         self.max_wraps, self.max_nodes = max_wraps, max_nodes
-        levels = np.arange(1 << codon_bits)
-        self.thresholds = np.array([[param_value(c, s.lo, s.hi, s.signed, codon_bits) for c in levels]
-                                    for s in sensors.sensors])
-        self.speeds = np.array([param_value(c, *SPEED_RANGE, False, codon_bits) for c in levels])
-        self.yaws = np.array([param_value(c, YAW_RANGE[0], YAW_RANGE[1], True, codon_bits) for c in levels])
+        self.thresholds = np.array([_value_table(s.lo, s.hi, s.signed, codon_bits) for s in sensors.sensors])
+        self.speeds = _value_table(*SPEED_RANGE, False, codon_bits)
+        self.yaws = _value_table(*YAW_RANGE, True, codon_bits)
         self._compile_grammar()
         self._weights = (1 << np.arange(codon_bits - 1, -1, -1)).astype(np.int64)
         self._capacity = 4 * max_nodes + 64
