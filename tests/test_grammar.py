@@ -446,6 +446,8 @@ def test_decoding_never_fails_and_yields_a_valid_tree_that_the_reference_agrees_
                                                  m.max_wraps, m.max_nodes)
     assert_same_tree(d.tree, tree)
     assert (d.codons_used, d.wraps, d.forced) == (used, wraps, forced)
+    event("forced" if d.forced else "wrapped" if d.wraps else "one pass")
+    event(f"{m.codon_bits}-bit codons")
 
 
 def encode_or_refusal(m, d, seed):
@@ -609,3 +611,13 @@ def test_encode_never_lies(tree, bits):
         return
     event("encoded")
     assert m.decode(genotype).tree == m.quantize(tree)
+
+
+def test_decode_benchmark_reports_its_figures():
+    from gebt.bench import decode_figures, format_figures
+
+    figures = decode_figures(n=30, genome_bits=800, codon_bits=4, seed=1)
+    assert (figures["n"], figures["genome_bits"], figures["codon_bits"]) == (30, 800, 4)
+    for kind in ("random", "baseline", "baseline_mutated"):
+        assert 0 < figures[kind]["median_us"] <= figures[kind]["p90_us"]
+    assert "baseline_mutated" in format_figures(figures)
