@@ -204,3 +204,10 @@ def test_show_refuses_a_bad_suffix_and_a_missing_tree(tmp_path):
     assert_refused(run("show", "no-such-tree"), "no-such-tree: no such tree file (built-in trees: baseline)")
     assert_refused(run("show", tmp_path / "missing.bt", "-o", tmp_path / "x.png"), "no such tree file")
     assert not (tmp_path / "x.png").exists()
+
+
+def test_an_unwritable_output_path_is_refused_without_traceback(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    assert_refused(run("encode", "baseline", "-o", blocker / "g.txt"), str(blocker))
+    assert_refused(run("show", "baseline", "-o", blocker / "t.png"), str(blocker))

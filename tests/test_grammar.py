@@ -621,3 +621,14 @@ def test_decode_benchmark_reports_its_figures():
     for kind in ("random", "baseline", "baseline_mutated"):
         assert 0 < figures[kind]["median_us"] <= figures[kind]["p90_us"]
     assert "baseline_mutated" in format_figures(figures)
+
+
+def test_another_sensor_set_maps_sensor_codons_over_its_own_sensors():
+    from gebt.sensors import EXPLORATION
+
+    m = Mapper(sensors=EXPLORATION, genome_bits=88)
+    # sensor codon 12 % 7 = 5: rssi_direction, signed in [-1, 1]: 192 -> 0.5
+    d = m.decode_codons([0, 0, 1, 1, 1, 12, 192, 0, 51, 192, 0])
+    assert_same_tree(d.tree, Sequence((Condition(5, "<", 0.5), Action(0.1, 1.0))))
+    assert m.decode(m.encode(d.tree, seed=2)).tree == d.tree
+    assert T.format_tree(d.tree, EXPLORATION).splitlines()[1].strip() == "rssi_direction < 0.5"

@@ -1,7 +1,7 @@
 """The `gebt` command: a thin layer of click commands over the library API.
 
-Every command turns a `GebtError` (bad input, impossible option) into a one-line `error: ...` on stderr and
-exit code 2, with no traceback.
+Every command turns a `GebtError` (bad input, impossible option) or an `OSError` (a path that cannot be read
+or written) into a one-line `error: ...` on stderr and exit code 2, with no traceback.
 """
 
 from __future__ import annotations
@@ -20,6 +20,10 @@ class _Group(click.Group):
             return super().invoke(ctx)
         except GebtError as e:
             click.echo(f"error: {e}", err=True)
+            sys.exit(2)
+        except OSError as e:  # an output path that cannot be written is bad input too, not a crash
+            where = f"{e.filename}: " if e.filename else ""
+            click.echo(f"error: {where}{e.strerror or e}", err=True)
             sys.exit(2)
 
 
