@@ -268,20 +268,12 @@ def test_btcpp_escapes_comparisons_and_keeps_numbers_exact():
     assert from_btcpp(text) == tree
 
 
-def test_infinite_thresholds_export_everywhere(tmp_path):
-    tree = parse_tree("selector\n    front < 1e400\n    left > -1e400\n    action speed=0.1 yaw=0.0\n")
-    assert from_btcpp(to_btcpp(tree)) == tree
-    module = tmp_path / "inf_tree.py"
-    module.write_text(to_pytrees(tree))
-    out = subprocess.run([sys.executable, str(module), "front=5", "left=1", "right=1", "d_left=0"],
-                         capture_output=True, text=True, check=True).stdout
-    assert out == "speed=0.0 yaw_rate=0.0\n"  # front < inf succeeds first: no action, the start command
-    header, source = to_c(tree, WALL_FOLLOWING, "inf_tree")
-    assert "#include <math.h>" in source and "< INFINITY" in source
-    if CC:
-        exe = build_c(tree, tmp_path)
-        out = subprocess.run([str(exe)], input="5 1 1 0\n", capture_output=True, text=True, check=True).stdout
-        assert out == "0 0\n"
+def test_infinite_thresholds_are_refused_in_bt_and_xml():
+    with pytest.raises(GebtError, match="finite"):
+        parse_tree("selector\n    front < 1e400\n    action speed=0.1 yaw=0.0\n")
+    xml = to_btcpp(parse_tree("selector\n    front < 0.5\n    action speed=0.1 yaw=0.0\n"))
+    with pytest.raises(GebtError, match="finite"):
+        from_btcpp(xml.replace('threshold="0.5"', 'threshold="inf"'))
 
 
 def test_btcpp_import_accepts_equivalent_spellings():

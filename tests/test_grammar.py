@@ -465,8 +465,12 @@ def encode_or_refusal(m, d, seed):
             event("refused: forced choice beyond the codon")
             return None
         assert message.startswith("the tree is too large"), message
-        if not d.forced:  # Table I: every derivation of a tree reads as many codons
-            assert f"needs {d.codons_used} codons" in message
+        if not d.forced:
+            # the encoder's cheapest plan can need fewer codons than this derivation read (a root-level last
+            # action encoded as the appended one saves its choice and jump codons), never more, and still
+            # more than the genome holds
+            needed = int(message.split("needs ")[1].split(" codons")[0])
+            assert m.n_codons < needed <= d.codons_used, (message, d.codons_used)
         event("refused: too large" + (" (forced)" if d.forced else " (wrapped)"))
         return None
     assert genotype.dtype == np.uint8 and genotype.shape == (m.genome_bits,)

@@ -274,13 +274,13 @@ def _check_ports(element: _Element, ports, fail) -> dict:
     return values
 
 
-def _number(element: _Element, port: str, text: str, fail, infinite_ok: bool = False) -> float:
-    """A port's number; thresholds may be infinite (as the .bt format allows), commands may not."""
+def _number(element: _Element, port: str, text: str, fail) -> float:
+    """A port's number: finite, as in the .bt format."""
     try:
         value = float(text)
     except ValueError:
         fail(element, f"port '{port}' must be a number, not {text!r}")
-    if math.isnan(value) or (math.isinf(value) and not infinite_ok):
+    if not math.isfinite(value):
         fail(element, f"port '{port}' must be a finite number, not {text!r}")
     return value + 0.0
 
@@ -294,7 +294,7 @@ def _leaf(element: _Element, kind: str, sensors: SensorSet, fail) -> T.Node:
         if values["comparison"] not in ("<", ">"):
             fail(element, f"comparison must be '<' or '>', not {values['comparison']!r}")
         return T.Condition(sensors.index(values["sensor"]), values["comparison"],
-                           _number(element, "threshold", values["threshold"], fail, True))
+                           _number(element, "threshold", values["threshold"], fail))
     values = _check_ports(element, ACTION_PORTS, fail)
     return T.Action(_number(element, "speed", values["speed"], fail),
                     _number(element, "yaw_rate", values["yaw_rate"], fail))
