@@ -96,7 +96,7 @@ def test_kernel_matches_the_reference_in_a_crash_and_a_spin():
         ep = fly(t, m, duration=duration)
         np.testing.assert_allclose(ep.trajectory, np.array(rows), atol=1e-9)
         assert ep.metrics["fitness"] == pytest.approx(ref["fitness"], abs=1e-9)
-    assert 1 <= fly(crash, m, duration=8.0).metrics["collisions"] <= 3
+    assert fly(crash, m, duration=8.0).metrics["collisions"] == 1
     # turning on the spot at 1 rad/s: theta passes 15 rad at about 15.05 s, then every tick costs 0.01
     f = fly(spin, m, duration=20.0, sensor_noise=0.0).metrics["fitness"]
     assert -0.01 * 100 <= f <= -0.01 * 97
@@ -135,18 +135,27 @@ def test_collisions_stop_the_drone_and_count_once_per_contact():
     t = tree("selector\n    action speed=0.5 yaw=0.0\n")
     m = empty_room(start=(5.0, 3.0, 0.0))
     ep = fly(t, m, duration=10.0, sensor_noise=0.0)
-    # the blocked drone keeps its place with zero speed; re-accelerating it creeps closer in ever smaller
-    # steps, each blocked step after a free one a new contact, until no step fits: then it stays in contact
-    n = ep.metrics["collisions"]
-    assert 1 <= n <= 3 and len(ep.collision_points()) == n
+    # the blocked drone keeps its place with zero speed; re-accelerating, it creeps closer in ever smaller
+    # steps until none fits: all one contact, since it never gets 1 cm clear again
+    assert ep.metrics["collisions"] == 1 and len(ep.collision_points()) == 1
     assert 6.0 - 0.07 - 0.003 < ep["x"].max() <= 6.0 - 0.07
-    assert np.all(ep["collision"][-100:] == 0) and np.all(ep["u"][-100:] < 0.06)
+    assert np.all(ep["u"][-100:] < 0.06)
     assert ep.metrics["final_pose"][0] == pytest.approx(ep["x"][-1])
-    # bouncing back and forth: each new contact counts
-    wobble = tree("selector\n    sequence\n        front < 0.08\n        action speed=0.0 yaw=3.14\n"
-                  "    action speed=0.5 yaw=0.0\n")
-    ep = fly(wobble, m, duration=30.0, sensor_noise=0.0)
-    assert ep.metrics["collisions"] >= 2
+    # circling (1 m radius) through a wall segment: blocked, it turns free, circles on and hits it again;
+    # every new impact after getting clear is a new contact
+    circling = tree("selector\n    action speed=0.5 yaw=0.5\n")
+    wall = Map(6, 6, [[0, 0, 6, 0], [6, 0, 6, 6], [6, 6, 0, 6], [0, 6, 0, 0], [2.5, 5.0, 3.5, 5.0]], [],
+               (3.0, 3.0, 0.0))
+    ep = fly(circling, wall, duration=60.0, sensor_noise=0.0)
+    assert ep.metrics["collisions"] >= 3
+    ref, rows = reference_episode(circling, wall, duration=60.0, sensor_noise=0.0)
+    assert ref["collisions"] == ep.metrics["collisions"]
+    np.testing.assert_allclose(ep.trajectory, np.array(rows), atol=1e-9)
+    # backing off only 0.5 cm before pushing in again: still the same contact
+    nudge = tree("selector\n    sequence\n        front < 0.075\n        action speed=-0.5 yaw=0.0\n"
+                 "    action speed=0.5 yaw=0.0\n")
+    ep = fly(nudge, m, duration=30.0, sensor_noise=0.0)
+    assert ep.metrics["collisions"] == 1 and ep["u"].min() < 0
 
 
 def test_lap_time_band_time_and_coverage():
@@ -218,3 +227,23 @@ def test_controllers_and_inputs():
         resolve("no-such.bt")
     with pytest.raises(GebtError, match="no maps"):
         simulate([BASELINE], [])
+
+
+# --- the baseline ----------------------------------------------------------------------------------------
+
+
+def test_baseline_follows_the_empty_room_without_collisions():
+    starts = [(3.0, 3.0, 0.0), (1.0, 1.0, 2.0), (5.0, 2.0, -2.5), (3.0, 5.0, 1.0)]
+    rooms = [empty_room(start=s) for s in starts]
+    for noise_seed in (0, 1):
+        res = simulate([BASELINE], rooms, duration=300.0, noise_seed=noise_seed)
+        assert np.all(res.collisions == 0)
+        assert np.all(res.coverage > 0.85)  # round the whole room, the wall on its left
+        assert np.all(res.band_time > 240.0)
+
+
+def test_baseline_is_reliable_but_improvable_on_random_maps():
+    res = simulate([BASELINE], range(40), duration=300.0)
+    assert res.fitness.mean() > 10.0
+    assert 0.1 < (res.collisions > 0).mean() < 0.9
+    assert (res.fitness < 5.0).sum() >= 2  # stuck or trapped on some maps

@@ -54,6 +54,7 @@ LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the s
 LAP_RADIUS = 0.3  # m, and ends when it is back this close
 BAND = (0.2, 0.6)  # m, the wall-following band on the left
 
+CONTACT_RELEASE = 0.01  # m of clearance beyond the body radius that ends a contact
 SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this skip the collision test
 
 N_SENSORS_MAX = 8
@@ -449,12 +450,11 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
         my = (s * u + c * v) * dt
         step = math.sqrt(mx * mx + my * my)
         bump = 0.0
-        if step < free - SAFE_MARGIN:  # far from everything: the move surely does not touch (exact skip)
+        if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
             x += mx
             y += my
             distance += step
             free -= step
-            contact = False
         else:
             blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
             if blocked:
@@ -469,7 +469,10 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
                 y += my
                 distance += step
                 free = free_there
-                contact = False
+                # a contact lasts until the drone is clear of everything by CONTACT_RELEASE, so a drone
+                # scraping or pushing against an obstacle counts one collision, not one per creeping step
+                if free_there > CONTACT_RELEASE:
+                    contact = False
         if record:
             traj[k, 18] = fitness
             traj[k, 19] = bump

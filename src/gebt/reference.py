@@ -67,19 +67,25 @@ def ray(m: Map, px: float, py: float, dx: float, dy: float) -> float:
     return best
 
 
-def touches(m: Map, px: float, py: float) -> bool:
+def check(m: Map, px: float, py: float) -> tuple[bool, float]:
+    """(blocked, free): blocked when the body centre would be closer than the body radius to anything;
+    free = clearance - body radius (computed in the kernel's order, so thresholds on it agree exactly)."""
+    blocked, d2min = False, math.inf
     for x0, y0, x1, y1 in m.segments.tolist():
         ex, ey = x1 - x0, y1 - y0
         wx, wy = px - x0, py - y0
         s = min(1.0, max(0.0, (wx * ex + wy * ey) * (1.0 / (ex * ex + ey * ey))))
         qx, qy = wx - s * ex, wy - s * ey
-        if qx * qx + qy * qy < BODY_RADIUS * BODY_RADIUS:
-            return True
+        q2 = qx * qx + qy * qy
+        blocked = blocked or q2 < BODY_RADIUS * BODY_RADIUS
+        d2min = min(d2min, q2)
+    free = math.sqrt(d2min)
     for cx, cy, r in m.circles.tolist():
         wx, wy = px - cx, py - cy
-        if wx * wx + wy * wy < (r + BODY_RADIUS) * (r + BODY_RADIUS):
-            return True
-    return False
+        w2 = wx * wx + wy * wy
+        blocked = blocked or w2 < (r + BODY_RADIUS) * (r + BODY_RADIUS)
+        free = min(free, math.sqrt(w2) - r)
+    return blocked, free - BODY_RADIUS
 
 
 def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0.05, sensor_noise: float = 0.02,
@@ -153,7 +159,8 @@ def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0
         c, s = math.cos(psi), math.sin(psi)
         mx, my = (c * u - s * v) * dt, (s * u + c * v) * dt
         bump = 0
-        if touches(m, x + mx, y + my):
+        blocked, free = check(m, x + mx, y + my)
+        if blocked:
             u = v = 0.0
             if not contact:
                 collisions += 1
@@ -162,7 +169,8 @@ def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0
         else:
             x, y = x + mx, y + my
             distance += math.sqrt(mx * mx + my * my)
-            contact = False
+            if free > K.CONTACT_RELEASE:  # a contact ends once the drone is 1 cm clear of everything
+                contact = False
         rows.append(row + [fitness, bump])
     metrics = {"fitness": fitness, "collisions": collisions, "band_time": band, "distance": distance,
                "lap_time": lap, "final_pose": [x, y, psi]}
