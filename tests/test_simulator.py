@@ -120,8 +120,12 @@ def test_first_order_response_and_integration():
 
 def test_noise_is_gaussian_clipped_and_reproducible():
     s = NoiseStream(123)
-    g = np.array([s.normal_pair() for _ in range(20000)]).ravel()
-    assert abs(g.mean()) < 0.02 and abs(g.std() - 1) < 0.02
+    g = np.array([s.normal() for _ in range(200000)])
+    assert abs(g.mean()) < 0.01 and abs(g.std() - 1) < 0.01
+    assert abs(np.mean(g ** 4) - 3.0) < 0.1  # kurtosis of a normal
+    for z in (0.5, 1.0, 2.0, 2.5, 3.0, 3.5):  # both tails, including the ziggurat's tail beyond 3.44
+        expected = math.erfc(z / math.sqrt(2))
+        assert abs(np.mean(np.abs(g) > z) / expected - 1) < (0.05 if z < 3 else 0.25), z
     ep = fly(BASELINE, 2, duration=10.0, sensor_noise=0.05)
     err = ep["left_noisy"] - ep["left"]
     assert 0.035 < err.std() < 0.065

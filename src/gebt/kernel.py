@@ -14,7 +14,7 @@ One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
 
 Noise. Each episode has its own splitmix64 counter stream seeded from (map noise key, noise seed) only, so
 every controller on a map sees the same noise (common random numbers) and results do not depend on how
-episodes are spread over threads. Gaussians come in pairs from Marsaglia's polar method.
+episodes are spread over threads. Gaussians come from a ziggurat.
 
 Hooks.
 - Tasks: `task` selects the branch in `_task_sensors`, `_task_fitness` and `_task_final`; geometry,
@@ -102,18 +102,67 @@ def _splitmix(state):
     return state, z ^ (z >> U31)
 
 
+# Ziggurat tables for the standard normal (Marsaglia & Tsang 2000 with Doornik's 2005 layout): 128 layers
+# of equal area ZIG_V; x[0] = V / f(R) is the base layer's virtual width, x[1] = R starts the tail.
+ZIG_N = 128
+ZIG_R = 3.442619855899
+ZIG_V = 9.91256303526217e-3
+
+
+def _ziggurat_tables() -> tuple[np.ndarray, np.ndarray]:
+    x = [0.0] * (ZIG_N + 1)
+    f = math.exp(-0.5 * ZIG_R * ZIG_R)
+    x[0], x[1] = ZIG_V / f, ZIG_R
+    for i in range(2, ZIG_N):
+        x[i] = math.sqrt(-2.0 * math.log(ZIG_V / x[i - 1] + f))
+        f = math.exp(-0.5 * x[i] * x[i])
+    ratio = [x[i + 1] / x[i] for i in range(ZIG_N)]
+    return np.array(x), np.array(ratio)
+
+
+ZIG_X, ZIG_RATIO = _ziggurat_tables()
+U_LAYER = np.uint64(ZIG_N - 1)
+
+
 @njit(cache=True, inline="always")
-def _normal_pair(state):
-    """Two standard normals by Marsaglia's polar method (no sin/cos; about 1.27 draw pairs per call)."""
+def _uniform(state):
+    """A uniform in (0, 1) from the top 53 bits of the next draw, and the draw's low 7 bits."""
+    state, z = _splitmix(state)
+    return state, (float(z >> U11) + 0.5) * INV53, int(z & U_LAYER)
+
+
+@njit(cache=True)
+def _normal_slow(state, i, u):
+    """The ziggurat's rare cases (about 1.2 % of draws): the tail beyond R, or a wedge test; then retry."""
     while True:
-        state, z1 = _splitmix(state)
-        state, z2 = _splitmix(state)
-        a = 2.0 * (float(z1 >> U11) * INV53) - 1.0
-        b = 2.0 * (float(z2 >> U11) * INV53) - 1.0
-        q = a * a + b * b
-        if 0.0 < q < 1.0:
-            f = math.sqrt(-2.0 * math.log(q) / q)
-            return state, a * f, b * f
+        if i == 0:
+            while True:
+                state, a, _ = _uniform(state)
+                state, b, _ = _uniform(state)
+                xt = math.log(a) / ZIG_R
+                y = math.log(b)
+                if -2.0 * y >= xt * xt:
+                    return state, (xt - ZIG_R) if u < 0.0 else (ZIG_R - xt)
+        x = u * ZIG_X[i]
+        f0 = math.exp(-0.5 * (ZIG_X[i] * ZIG_X[i] - x * x))
+        f1 = math.exp(-0.5 * (ZIG_X[i + 1] * ZIG_X[i + 1] - x * x))
+        state, c, _ = _uniform(state)
+        if f1 + c * (f0 - f1) < 1.0:
+            return state, x
+        state, w, i = _uniform(state)
+        u = 2.0 * w - 1.0
+        if abs(u) < ZIG_RATIO[i]:
+            return state, u * ZIG_X[i]
+
+
+@njit(cache=True, inline="always")
+def _normal(state):
+    """One standard normal by the ziggurat: one 64-bit draw and a table look-up in 98.8 % of cases."""
+    state, w, i = _uniform(state)
+    u = 2.0 * w - 1.0
+    if abs(u) < ZIG_RATIO[i]:
+        return state, u * ZIG_X[i]
+    return _normal_slow(state, i, u)
 
 
 # --- geometry --------------------------------------------------------------------------------------------
@@ -392,8 +441,10 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             lap = t
         # 3. noisy readings and derived sensors
         if sigma > 0.0:
-            state, g1, g2 = _normal_pair(state)
-            state, g3, g4 = _normal_pair(state)
+            state, g1 = _normal(state)
+            state, g2 = _normal(state)
+            state, g3 = _normal(state)
+            state, g4 = _normal(state)
             nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
             nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
             nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)

@@ -2,7 +2,7 @@
 `gebt.trees.tick`, independent of the kernel's compiled leaf programs and packed arrays. Slow (about ten
 thousand ticks a second); the tests check the kernel against it tick by tick.
 
-It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same polar method.
+It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same ziggurat.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ _M64 = (1 << 64) - 1
 
 
 class NoiseStream:
-    """splitmix64 counter stream and polar-method normal pairs, on Python integers."""
+    """splitmix64 counter stream and ziggurat normals, on Python integers."""
 
     def __init__(self, seed: int):
         self.state = seed & _M64
@@ -29,15 +29,29 @@ class NoiseStream:
         z = ((z ^ (z >> 27)) * K._MIX2) & _M64
         return z ^ (z >> 31)
 
-    def normal_pair(self) -> tuple[float, float]:
-        """Marsaglia's polar method: uniform points in the square until one falls inside the unit disc."""
+    def uniform(self) -> tuple[float, int]:
+        z = self.next()
+        return (float(z >> 11) + 0.5) * K.INV53, z & (K.ZIG_N - 1)
+
+    def normal(self) -> float:
+        """The ziggurat of Marsaglia & Tsang in Doornik's layout, with the kernel's tables."""
+        X, RATIO = K.ZIG_X.tolist(), K.ZIG_RATIO.tolist()
         while True:
-            a = 2.0 * (float(self.next() >> 11) * K.INV53) - 1.0
-            b = 2.0 * (float(self.next() >> 11) * K.INV53) - 1.0
-            q = a * a + b * b
-            if 0.0 < q < 1.0:
-                f = math.sqrt(-2.0 * math.log(q) / q)
-                return a * f, b * f
+            w, i = self.uniform()
+            u = 2.0 * w - 1.0
+            if abs(u) < RATIO[i]:
+                return u * X[i]
+            if i == 0:  # the tail beyond R
+                while True:
+                    xt = math.log(self.uniform()[0]) / K.ZIG_R
+                    y = math.log(self.uniform()[0])
+                    if -2.0 * y >= xt * xt:
+                        return (xt - K.ZIG_R) if u < 0.0 else (K.ZIG_R - xt)
+            x = u * X[i]
+            f0 = math.exp(-0.5 * (X[i] * X[i] - x * x))
+            f1 = math.exp(-0.5 * (X[i + 1] * X[i + 1] - x * x))
+            if f1 + self.uniform()[0] * (f0 - f1) < 1.0:
+                return x
 
 
 def ray(m: Map, px: float, py: float, dx: float, dy: float) -> float:
@@ -131,8 +145,7 @@ def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0
         elif away and d2 < 0.3 * 0.3 and lap is None:
             lap = t
         if sensor_noise > 0.0:
-            g1, g2 = noise.normal_pair()
-            g3, g4 = noise.normal_pair()
+            g1, g2, g3, g4 = noise.normal(), noise.normal(), noise.normal(), noise.normal()
             nf, nl = clip(front + sensor_noise * g1, 0.0, 4.0), clip(left + sensor_noise * g2, 0.0, 4.0)
             nr, nb = clip(right + sensor_noise * g3, 0.0, 4.0), clip(back + sensor_noise * g4, 0.0, 4.0)
         else:
