@@ -2,7 +2,8 @@
 
 `kernel_figures` flies a thesis-size batch (100 baseline-derived trees x 100 random maps x 300 s) on all
 cores and reports agent-steps per second, the batch's wall time, peak resident memory and the time it took
-to compile or load the cached kernels.
+to compile or load the cached kernels. It also reports the CPU time the batch took, since on a machine
+shared with other jobs the wall time depends on how many cores were free.
 """
 
 from __future__ import annotations
@@ -55,9 +56,9 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float = 300.
     t0 = time.perf_counter()
     simulate(trees[:1], maps[:1], duration=dt, dt=dt, threads=threads)
     warmup_s = time.perf_counter() - t0
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     res = simulate(trees, maps, duration=duration, dt=dt, threads=threads)
-    batch_s = time.perf_counter() - t0
+    batch_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     steps = n_trees * n_maps * int(round(duration / dt))
     return {
         "trees": n_trees, "maps": n_maps, "duration_s": duration, "dt_s": dt,
@@ -65,6 +66,8 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float = 300.
         "agent_steps": steps,
         "batch_wall_s": batch_s,
         "agent_steps_per_s": steps / batch_s,
+        "cpu_s": cpu_s,  # CPU time of all threads: on a machine shared with other jobs, wall time suffers
+        "agent_steps_per_cpu_s": steps / cpu_s,
         "compile_or_cache_load_s": warmup_s,
         "import_s": import_s,
         "map_generation_s": maps_s,

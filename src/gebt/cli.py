@@ -200,6 +200,8 @@ def bench(n_trees, n_maps, duration, threads):
                f"agent-steps on {f['threads']} threads")
     click.echo(f"wall time               {f['batch_wall_s']:.2f} s")
     click.echo(f"agent-steps per second  {f['agent_steps_per_s'] / 1e6:.2f} million")
+    click.echo(f"per CPU-second          {f['agent_steps_per_cpu_s'] / 1e6:.2f} million "
+               f"(CPU time {f['cpu_s']:.2f} s over all threads)")
     click.echo(f"compile / cache load    {f['compile_or_cache_load_s']:.2f} s (import {f['import_s']:.2f} s)")
     click.echo(f"peak resident memory    {f['peak_rss_mb']:.0f} MB")
     click.echo(f"mean fitness            {f['mean_fitness']:.2f} (episodes with a collision: "

@@ -169,68 +169,84 @@ def _normal(state):
 
 
 @njit(cache=True, inline="always")
-def _cast(px, py, dx, dy, seg, s0, s1, circ, c0, c1):
-    """Cast the line through (px, py) along the unit vector (dx, dy) both ways. Returns the distance to the
-    nearest hit ahead and behind, and what the ray ahead hit: kind (0 none, 1 segment, 2 circle), index and
-    the segment parameter of the hit (0..1) or the circle's hit angle."""
-    ahead = np.inf
-    behind = np.inf
+def _sense(px, py, c, s, seg, s0, s1, circ, c0, c1):
+    """The four true ranges from (px, py) at heading (cos, sin) = (c, s), uncapped (inf: no hit): two lines
+    cast both ways, front/back along (c, s) and left/right along (-s, c), in one pass over the obstacles.
+    Also what the left ray hit: kind (0 none, 1 segment, 2 circle), index and the segment parameter of
+    the hit (0..1) or the circle's hit angle (for the coverage bins)."""
+    ms = -s
+    front = np.inf
+    back = np.inf
+    left = np.inf
+    right = np.inf
     hit_kind = 0
     hit_i = -1
     hit_s = 0.0
     for i in range(s0, s1):
         ex = seg[i, 2]
         ey = seg[i, 3]
-        den = dx * ey - dy * ex
-        if den == 0.0:
-            continue
         wx = seg[i, 0] - px
         wy = seg[i, 1] - py
-        ns = wx * dy - wy * dx  # the hit's segment parameter is ns / den: test 0 <= it <= 1 without dividing
-        if den > 0.0:
-            if ns < 0.0 or ns > den:
-                continue
-        elif ns > 0.0 or ns < den:
-            continue
-        t = (wx * ey - wy * ex) / den
-        if t > 0.0:
-            if t < ahead:
-                ahead = t
-                hit_kind = 1
-                hit_i = i
-                hit_s = ns / den
-        elif t < 0.0:
-            if -t < behind:
-                behind = -t
+        nt = wx * ey - wy * ex  # the hit's distance along a line is nt / den
+        # front/back line
+        den = c * ey - s * ex
+        if den != 0.0:
+            ns = wx * s - wy * c  # the hit's segment parameter is ns / den: tested without dividing
+            if (0.0 <= ns <= den) if den > 0.0 else (den <= ns <= 0.0):
+                t = nt / den
+                if t > 0.0:
+                    if t < front:
+                        front = t
+                elif t < 0.0:
+                    if -t < back:
+                        back = -t
+        # left/right line
+        den = ms * ey - c * ex
+        if den != 0.0:
+            ns = wx * c - wy * ms
+            if (0.0 <= ns <= den) if den > 0.0 else (den <= ns <= 0.0):
+                t = nt / den
+                if t > 0.0:
+                    if t < left:
+                        left = t
+                        hit_kind = 1
+                        hit_i = i
+                        hit_s = ns / den
+                elif t < 0.0:
+                    if -t < right:
+                        right = -t
     for i in range(c0, c1):
         wx = px - circ[i, 0]
         wy = py - circ[i, 1]
-        b = wx * dx + wy * dy
-        disc = b * b - (wx * wx + wy * wy - circ[i, 2] * circ[i, 2])
-        if disc < 0.0:
-            continue
-        sq = math.sqrt(disc)
-        t1 = -b - sq
-        t2 = -b + sq
-        if t1 > 0.0:
-            if t1 < ahead:
-                ahead = t1
-                hit_kind = 2
-                hit_i = i
-        elif t2 > 0.0:
-            if t2 < ahead:
-                ahead = t2
-                hit_kind = 2
-                hit_i = i
-        if t2 < 0.0:
-            if -t2 < behind:
-                behind = -t2
-        elif t1 < 0.0:
-            if -t1 < behind:
-                behind = -t1
+        cc = wx * wx + wy * wy - circ[i, 2] * circ[i, 2]
+        for line in range(2):
+            if line == 0:
+                b = wx * c + wy * s
+            else:
+                b = wx * ms + wy * c
+            disc = b * b - cc
+            if disc < 0.0:
+                continue
+            sq = math.sqrt(disc)
+            t1 = -b - sq
+            t2 = -b + sq
+            ahead = t1 if t1 > 0.0 else (t2 if t2 > 0.0 else np.inf)
+            behind = -t2 if t2 < 0.0 else (-t1 if t1 < 0.0 else np.inf)
+            if line == 0:
+                if ahead < front:
+                    front = ahead
+                if behind < back:
+                    back = behind
+            else:
+                if ahead < left:
+                    left = ahead
+                    hit_kind = 2
+                    hit_i = i
+                if behind < right:
+                    right = behind
     if hit_kind == 2:
-        hit_s = math.atan2(py + ahead * dy - circ[hit_i, 1], px + ahead * dx - circ[hit_i, 0])
-    return ahead, behind, hit_kind, hit_i, hit_s
+        hit_s = math.atan2(py + left * c - circ[hit_i, 1], px + left * ms - circ[hit_i, 0])
+    return front, back, left, right, hit_kind, hit_i, hit_s
 
 
 @njit(cache=True, inline="always")
@@ -405,8 +421,7 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     for k in range(n_ticks):
         t = k * dt
         # 1. true ranges (c, s: the heading's cosine and sine)
-        front, back, _, _, _ = _cast(x, y, c, s, seg, s0, s1, circ, c0, c1)
-        left, right, lk, li, ls = _cast(x, y, -s, c, seg, s0, s1, circ, c0, c1)
+        front, back, left, right, lk, li, ls = _sense(x, y, c, s, seg, s0, s1, circ, c0, c1)
         if front > RANGE_MAX:
             front = RANGE_MAX
         if back > RANGE_MAX:

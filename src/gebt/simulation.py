@@ -84,8 +84,9 @@ class Episode:
 
     def to_csv(self) -> str:
         lines = [",".join(self.columns)]
+        flag = self.columns.index("collision")
         for row in self.trajectory:
-            lines.append(",".join(repr(float(v)) if i not in (19,) else str(int(v)) for i, v in enumerate(row)))
+            lines.append(",".join(repr(float(v)) if i != flag else str(int(v)) for i, v in enumerate(row)))
         return "\n".join(lines) + "\n"
 
 
@@ -222,7 +223,3 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
                 "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed}
     return Episode(controller.name, m, metrics, traj, K.TRAJ_COLUMNS, settings)
-
-
-def default_threads() -> int:
-    return numba.config.NUMBA_NUM_THREADS or os.cpu_count() or 1

@@ -15,7 +15,7 @@ import hashlib
 import json
 import math
 import os
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +45,6 @@ class Map:
     start: tuple
     seed: int | None = None
     generator: str = "custom"
-    _key: int = field(default=0, repr=False)
 
     def __post_init__(self):
         seg = np.array(self.segments, dtype=np.float64).reshape(-1, 4) if len(self.segments) else np.zeros((0, 4))
