@@ -6,7 +6,7 @@ import pytest
 
 from gebt import load_tree, parse_tree
 from gebt.compile import compile_trees, run_program
-from gebt.controllers import BTController, resolve
+from gebt.controllers import BTController, Controller, resolve
 from gebt.errors import GebtError
 from gebt.grammar import Mapper
 from gebt.reference import NoiseStream, reference_episode
@@ -231,6 +231,12 @@ def test_controllers_and_inputs():
         resolve("no-such.bt")
     with pytest.raises(GebtError, match="no maps"):
         simulate([BASELINE], [])
+
+    class Unknown(Controller):
+        name, kind = "mystery", 99
+
+    with pytest.raises(GebtError, match="kind 99"):
+        simulate([Unknown()], [0], duration=1.0)
 
 
 # --- the baseline ----------------------------------------------------------------------------------------

@@ -6,11 +6,13 @@ ranges into them, the start pose and the noise key. The outline bins of the wall
 5 cm each; obstacle segments have two faces, room walls one) are numbered per map.
 
 One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
- 1. true ranges at the current pose: front/back are one line cast, left/right another;
+ 1. true ranges at the current pose: two lines (front/back, left/right) cast in one pass over the obstacles;
  2. metrics and the task's fitness increment on the current state (true ranges, speeds, theta);
  3. noisy readings (Gaussian, clipped to [0, 4]) and the task's derived sensors;
  4. the controller turns the sensor vector into a command (u_c, v_c, r_c);
- 5. first-order response, heading, then the move, unless it would touch an obstacle (collision).
+ 5. first-order response, heading, then the move, unless it would bring the body within 0.07 m of an
+    obstacle: then the drone stays with u = v = 0, and a collision counts unless it is still in contact
+    (a contact ends once the drone is CONTACT_RELEASE clear of everything).
 
 Noise. Each episode has its own splitmix64 counter stream seeded from (map noise key, noise seed) only, so
 every controller on a map sees the same noise (common random numbers) and results do not depend on how
@@ -39,8 +41,9 @@ from .world import BODY_RADIUS, Map
 # task kernel ids (gebt.tasks binds names to them)
 TASK_WALL_FOLLOWING = 0
 
-# controller kinds
+# controller kinds (one branch each in `_control`)
 CTRL_BT = 0
+CONTROLLER_KINDS = {CTRL_BT: "behavior tree"}
 
 K_V = 2.0  # 1/s, speed response (Swarmulator's particle model)
 K_R = 10.0  # 1/s, yaw-rate response

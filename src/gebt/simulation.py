@@ -147,6 +147,8 @@ def _controllers(trees, task: Task) -> list[Controller]:
 def _kernel_inputs(controllers: list[Controller], task: Task):
     """(kind, prog, params) for controllers of one kind."""
     kind = controllers[0].kind
+    if kind not in K.CONTROLLER_KINDS:
+        raise GebtError(f"controller {controllers[0].name!r} has kind {kind}, which the kernel does not know")
     bts = [c.tree for c in controllers] if kind == K.CTRL_BT else []
     prog = tuple(compile_trees(bts, len(task.sensors)))
     rows = [np.asarray(c.params(), np.float64).ravel() for c in controllers]
