@@ -257,3 +257,19 @@ def test_baseline_is_reliable_but_improvable_on_random_maps():
     assert res.fitness.mean() > 10.0
     assert 0.1 < (res.collisions > 0).mean() < 0.9
     assert (res.fitness < 5.0).sum() >= 2  # stuck or trapped on some maps
+
+
+def test_a_saved_map_flies_like_the_generated_one(tmp_path):
+    from gebt.world import load_map, save_map
+
+    m = random_room(12)
+    back = load_map(save_map(m, tmp_path / "m.json"))
+    a = simulate([BASELINE], [m, 12, back], duration=20.0)
+    assert a.fitness[0, 0] == a.fitness[0, 1] == a.fitness[0, 2]
+    # a hand-made map (no seed) gets its noise from its geometry: reproducible, and it moves with the map
+    hand = Map(6, 6, m.segments, m.circles, m.start)
+    h1 = fly(BASELINE, hand, duration=20.0)
+    h2 = fly(BASELINE, Map(6, 6, m.segments, m.circles, m.start), duration=20.0)
+    np.testing.assert_array_equal(h1.trajectory, h2.trajectory)
+    moved = Map(6, 6, m.segments, m.circles, (m.start[0], m.start[1], m.start[2] + 0.1))
+    assert moved.noise_key != hand.noise_key != m.noise_key
