@@ -61,7 +61,34 @@ def random_trees(count=8, seed=7):
     return sorted(trees, key=lambda t: (-size(t), format_tree(t)))[:count]
 
 
-TREES = {"baseline": load_tree("baseline"), "nested": NESTED,
+THESIS_LIKE = parse_tree("""
+selector
+    sequence
+        front < 0.1
+        action speed=0.0 yaw=-1.0
+    sequence
+        left < 0.2
+        action speed=0.1 yaw=-0.75
+    sequence
+        right < 0.2
+        action speed=0.1 yaw=0.75
+    sequence
+        d_left > 0.3
+        action speed=0.2 yaw=1.25
+    sequence
+        left < 0.5
+        d_left < -0.02
+        action speed=0.3 yaw=-0.125
+    sequence
+        left > 0.6
+        action speed=0.2 yaw=0.5
+    sequence
+        front > 0.6
+        action speed=0.3 yaw=0.0
+""")
+
+
+TREES = {"baseline": load_tree("baseline"), "thesis_like": THESIS_LIKE, "nested": NESTED,
          **{f"random{i}": t for i, t in enumerate(random_trees())}}
 
 
@@ -144,7 +171,7 @@ def test_c_export_compiles_and_ticks_exactly_like_python(name, tmp_path):
     want = [(float(np.float32(c.speed)), float(np.float32(c.yaw))) for c in expected]
     mismatches = [i for i in range(N_TICKS) if got[i] != want[i]]
     assert not mismatches, f"tick {mismatches[0]}: C {got[mismatches[0]]}, Python {want[mismatches[0]]}"
-    if name in ("baseline", "nested"):
+    if name in ("thesis_like", "nested"):  # trees with inputs no action answers
         assert 0 < held < N_TICKS  # the held command was exercised
 
 
@@ -431,8 +458,8 @@ def test_transform_does_exactly_what_its_options_say(name):
             assert after.yaw == min(max(round(before.yaw * k, 12), YAW_RANGE[0]), YAW_RANGE[1])
 
 
-def test_transform_on_the_baseline_as_the_thesis_did():
-    base = TREES["baseline"]
+def test_transform_on_a_baseline_like_tree_as_the_thesis_did():
+    base = THESIS_LIKE
     out = transform(base, threshold_offset=0.1, corner_yaw_scale=2.0)
     text = format_tree(out)
     assert "front < 0.2" in text and "front > 0.7" in text and "left > 0.7" in text

@@ -6,15 +6,17 @@ ranges into them, the start pose and the noise key. The outline bins of the wall
 5 cm each; obstacle segments have two faces, room walls one) are numbered per map.
 
 One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
- 1. true ranges at the current pose: front/back are one line cast, left/right another;
+ 1. true ranges at the current pose: two lines (front/back, left/right) cast in one pass over the obstacles;
  2. metrics and the task's fitness increment on the current state (true ranges, speeds, theta);
  3. noisy readings (Gaussian, clipped to [0, 4]) and the task's derived sensors;
  4. the controller turns the sensor vector into a command (u_c, v_c, r_c);
- 5. first-order response, heading, then the move, unless it would touch an obstacle (collision).
+ 5. first-order response, heading, then the move, unless it would bring the body within 0.07 m of an
+    obstacle: then the drone stays with u = v = 0, and a collision counts unless it is still in contact
+    (a contact ends once the drone is CONTACT_RELEASE clear of everything).
 
 Noise. Each episode has its own splitmix64 counter stream seeded from (map noise key, noise seed) only, so
 every controller on a map sees the same noise (common random numbers) and results do not depend on how
-episodes are spread over threads. Gaussians come in pairs from Marsaglia's polar method.
+episodes are spread over threads. Gaussians come from a ziggurat.
 
 Hooks.
 - Tasks: `task` selects the branch in `_task_sensors`, `_task_fitness` and `_task_final`; geometry,
@@ -39,8 +41,9 @@ from .world import BODY_RADIUS, Map
 # task kernel ids (gebt.tasks binds names to them)
 TASK_WALL_FOLLOWING = 0
 
-# controller kinds
+# controller kinds (one branch each in `_control`)
 CTRL_BT = 0
+CONTROLLER_KINDS = {CTRL_BT: "behavior tree"}
 
 K_V = 2.0  # 1/s, speed response (Swarmulator's particle model)
 K_R = 10.0  # 1/s, yaw-rate response
@@ -54,6 +57,7 @@ LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the s
 LAP_RADIUS = 0.3  # m, and ends when it is back this close
 BAND = (0.2, 0.6)  # m, the wall-following band on the left
 
+CONTACT_RELEASE = 0.01  # m of clearance beyond the body radius that ends a contact
 SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this skip the collision test
 
 N_SENSORS_MAX = 8
@@ -101,86 +105,151 @@ def _splitmix(state):
     return state, z ^ (z >> U31)
 
 
+# Ziggurat tables for the standard normal (Marsaglia & Tsang 2000 with Doornik's 2005 layout): 128 layers
+# of equal area ZIG_V; x[0] = V / f(R) is the base layer's virtual width, x[1] = R starts the tail.
+ZIG_N = 128
+ZIG_R = 3.442619855899
+ZIG_V = 9.91256303526217e-3
+
+
+def _ziggurat_tables() -> tuple[np.ndarray, np.ndarray]:
+    x = [0.0] * (ZIG_N + 1)
+    f = math.exp(-0.5 * ZIG_R * ZIG_R)
+    x[0], x[1] = ZIG_V / f, ZIG_R
+    for i in range(2, ZIG_N):
+        x[i] = math.sqrt(-2.0 * math.log(ZIG_V / x[i - 1] + f))
+        f = math.exp(-0.5 * x[i] * x[i])
+    ratio = [x[i + 1] / x[i] for i in range(ZIG_N)]
+    return np.array(x), np.array(ratio)
+
+
+ZIG_X, ZIG_RATIO = _ziggurat_tables()
+U_LAYER = np.uint64(ZIG_N - 1)
+
+
 @njit(cache=True, inline="always")
-def _normal_pair(state):
-    """Two standard normals by Marsaglia's polar method (no sin/cos; about 1.27 draw pairs per call)."""
+def _uniform(state):
+    """A uniform in (0, 1) from the top 53 bits of the next draw, and the draw's low 7 bits."""
+    state, z = _splitmix(state)
+    return state, (float(z >> U11) + 0.5) * INV53, int(z & U_LAYER)
+
+
+@njit(cache=True)
+def _normal_slow(state, i, u):
+    """The ziggurat's rare cases (about 1.2 % of draws): the tail beyond R, or a wedge test; then retry."""
     while True:
-        state, z1 = _splitmix(state)
-        state, z2 = _splitmix(state)
-        a = 2.0 * (float(z1 >> U11) * INV53) - 1.0
-        b = 2.0 * (float(z2 >> U11) * INV53) - 1.0
-        q = a * a + b * b
-        if 0.0 < q < 1.0:
-            f = math.sqrt(-2.0 * math.log(q) / q)
-            return state, a * f, b * f
+        if i == 0:
+            while True:
+                state, a, _ = _uniform(state)
+                state, b, _ = _uniform(state)
+                xt = math.log(a) / ZIG_R
+                y = math.log(b)
+                if -2.0 * y >= xt * xt:
+                    return state, (xt - ZIG_R) if u < 0.0 else (ZIG_R - xt)
+        x = u * ZIG_X[i]
+        f0 = math.exp(-0.5 * (ZIG_X[i] * ZIG_X[i] - x * x))
+        f1 = math.exp(-0.5 * (ZIG_X[i + 1] * ZIG_X[i + 1] - x * x))
+        state, c, _ = _uniform(state)
+        if f1 + c * (f0 - f1) < 1.0:
+            return state, x
+        state, w, i = _uniform(state)
+        u = 2.0 * w - 1.0
+        if abs(u) < ZIG_RATIO[i]:
+            return state, u * ZIG_X[i]
+
+
+@njit(cache=True, inline="always")
+def _normal(state):
+    """One standard normal by the ziggurat: one 64-bit draw and a table look-up in 98.8 % of cases."""
+    state, w, i = _uniform(state)
+    u = 2.0 * w - 1.0
+    if abs(u) < ZIG_RATIO[i]:
+        return state, u * ZIG_X[i]
+    return _normal_slow(state, i, u)
 
 
 # --- geometry --------------------------------------------------------------------------------------------
 
 
 @njit(cache=True, inline="always")
-def _cast(px, py, dx, dy, seg, s0, s1, circ, c0, c1):
-    """Cast the line through (px, py) along the unit vector (dx, dy) both ways. Returns the distance to the
-    nearest hit ahead and behind, and what the ray ahead hit: kind (0 none, 1 segment, 2 circle), index and
-    the segment parameter of the hit (0..1) or the circle's hit angle."""
-    ahead = np.inf
-    behind = np.inf
+def _sense(px, py, c, s, seg, s0, s1, circ, c0, c1):
+    """The four true ranges from (px, py) at heading (cos, sin) = (c, s), uncapped (inf: no hit): two lines
+    cast both ways, front/back along (c, s) and left/right along (-s, c), in one pass over the obstacles.
+    Also what the left ray hit: kind (0 none, 1 segment, 2 circle), index and the segment parameter of
+    the hit (0..1) or the circle's hit angle (for the coverage bins)."""
+    ms = -s
+    front = np.inf
+    back = np.inf
+    left = np.inf
+    right = np.inf
     hit_kind = 0
     hit_i = -1
     hit_s = 0.0
     for i in range(s0, s1):
         ex = seg[i, 2]
         ey = seg[i, 3]
-        den = dx * ey - dy * ex
-        if den == 0.0:
-            continue
         wx = seg[i, 0] - px
         wy = seg[i, 1] - py
-        ns = wx * dy - wy * dx  # the hit's segment parameter is ns / den: test 0 <= it <= 1 without dividing
-        if den > 0.0:
-            if ns < 0.0 or ns > den:
-                continue
-        elif ns > 0.0 or ns < den:
-            continue
-        t = (wx * ey - wy * ex) / den
-        if t > 0.0:
-            if t < ahead:
-                ahead = t
-                hit_kind = 1
-                hit_i = i
-                hit_s = ns / den
-        elif t < 0.0:
-            if -t < behind:
-                behind = -t
+        nt = wx * ey - wy * ex  # the hit's distance along a line is nt / den
+        # front/back line
+        den = c * ey - s * ex
+        if den != 0.0:
+            ns = wx * s - wy * c  # the hit's segment parameter is ns / den: tested without dividing
+            if (0.0 <= ns <= den) if den > 0.0 else (den <= ns <= 0.0):
+                t = nt / den
+                if t > 0.0:
+                    if t < front:
+                        front = t
+                elif t < 0.0:
+                    if -t < back:
+                        back = -t
+        # left/right line
+        den = ms * ey - c * ex
+        if den != 0.0:
+            ns = wx * c - wy * ms
+            if (0.0 <= ns <= den) if den > 0.0 else (den <= ns <= 0.0):
+                t = nt / den
+                if t > 0.0:
+                    if t < left:
+                        left = t
+                        hit_kind = 1
+                        hit_i = i
+                        hit_s = ns / den
+                elif t < 0.0:
+                    if -t < right:
+                        right = -t
     for i in range(c0, c1):
         wx = px - circ[i, 0]
         wy = py - circ[i, 1]
-        b = wx * dx + wy * dy
-        disc = b * b - (wx * wx + wy * wy - circ[i, 2] * circ[i, 2])
-        if disc < 0.0:
-            continue
-        sq = math.sqrt(disc)
-        t1 = -b - sq
-        t2 = -b + sq
-        if t1 > 0.0:
-            if t1 < ahead:
-                ahead = t1
-                hit_kind = 2
-                hit_i = i
-        elif t2 > 0.0:
-            if t2 < ahead:
-                ahead = t2
-                hit_kind = 2
-                hit_i = i
-        if t2 < 0.0:
-            if -t2 < behind:
-                behind = -t2
-        elif t1 < 0.0:
-            if -t1 < behind:
-                behind = -t1
+        cc = wx * wx + wy * wy - circ[i, 2] * circ[i, 2]
+        for line in range(2):
+            if line == 0:
+                b = wx * c + wy * s
+            else:
+                b = wx * ms + wy * c
+            disc = b * b - cc
+            if disc < 0.0:
+                continue
+            sq = math.sqrt(disc)
+            t1 = -b - sq
+            t2 = -b + sq
+            ahead = t1 if t1 > 0.0 else (t2 if t2 > 0.0 else np.inf)
+            behind = -t2 if t2 < 0.0 else (-t1 if t1 < 0.0 else np.inf)
+            if line == 0:
+                if ahead < front:
+                    front = ahead
+                if behind < back:
+                    back = behind
+            else:
+                if ahead < left:
+                    left = ahead
+                    hit_kind = 2
+                    hit_i = i
+                if behind < right:
+                    right = behind
     if hit_kind == 2:
-        hit_s = math.atan2(py + ahead * dy - circ[hit_i, 1], px + ahead * dx - circ[hit_i, 0])
-    return ahead, behind, hit_kind, hit_i, hit_s
+        hit_s = math.atan2(py + left * c - circ[hit_i, 1], px + left * ms - circ[hit_i, 0])
+    return front, back, left, right, hit_kind, hit_i, hit_s
 
 
 @njit(cache=True, inline="always")
@@ -355,8 +424,7 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     for k in range(n_ticks):
         t = k * dt
         # 1. true ranges (c, s: the heading's cosine and sine)
-        front, back, _, _, _ = _cast(x, y, c, s, seg, s0, s1, circ, c0, c1)
-        left, right, lk, li, ls = _cast(x, y, -s, c, seg, s0, s1, circ, c0, c1)
+        front, back, left, right, lk, li, ls = _sense(x, y, c, s, seg, s0, s1, circ, c0, c1)
         if front > RANGE_MAX:
             front = RANGE_MAX
         if back > RANGE_MAX:
@@ -391,8 +459,10 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             lap = t
         # 3. noisy readings and derived sensors
         if sigma > 0.0:
-            state, g1, g2 = _normal_pair(state)
-            state, g3, g4 = _normal_pair(state)
+            state, g1 = _normal(state)
+            state, g2 = _normal(state)
+            state, g3 = _normal(state)
+            state, g4 = _normal(state)
             nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
             nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
             nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)
@@ -449,12 +519,11 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
         my = (s * u + c * v) * dt
         step = math.sqrt(mx * mx + my * my)
         bump = 0.0
-        if step < free - SAFE_MARGIN:  # far from everything: the move surely does not touch (exact skip)
+        if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
             x += mx
             y += my
             distance += step
             free -= step
-            contact = False
         else:
             blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
             if blocked:
@@ -469,7 +538,10 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
                 y += my
                 distance += step
                 free = free_there
-                contact = False
+                # a contact lasts until the drone is clear of everything by CONTACT_RELEASE, so a drone
+                # scraping or pushing against an obstacle counts one collision, not one per creeping step
+                if free_there > CONTACT_RELEASE:
+                    contact = False
         if record:
             traj[k, 18] = fitness
             traj[k, 19] = bump

@@ -2,7 +2,7 @@
 `gebt.trees.tick`, independent of the kernel's compiled leaf programs and packed arrays. Slow (about ten
 thousand ticks a second); the tests check the kernel against it tick by tick.
 
-It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same polar method.
+It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same ziggurat.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ _M64 = (1 << 64) - 1
 
 
 class NoiseStream:
-    """splitmix64 counter stream and polar-method normal pairs, on Python integers."""
+    """splitmix64 counter stream and ziggurat normals, on Python integers."""
 
     def __init__(self, seed: int):
         self.state = seed & _M64
@@ -29,15 +29,29 @@ class NoiseStream:
         z = ((z ^ (z >> 27)) * K._MIX2) & _M64
         return z ^ (z >> 31)
 
-    def normal_pair(self) -> tuple[float, float]:
-        """Marsaglia's polar method: uniform points in the square until one falls inside the unit disc."""
+    def uniform(self) -> tuple[float, int]:
+        z = self.next()
+        return (float(z >> 11) + 0.5) * K.INV53, z & (K.ZIG_N - 1)
+
+    def normal(self) -> float:
+        """The ziggurat of Marsaglia & Tsang in Doornik's layout, with the kernel's tables."""
+        X, RATIO = K.ZIG_X.tolist(), K.ZIG_RATIO.tolist()
         while True:
-            a = 2.0 * (float(self.next() >> 11) * K.INV53) - 1.0
-            b = 2.0 * (float(self.next() >> 11) * K.INV53) - 1.0
-            q = a * a + b * b
-            if 0.0 < q < 1.0:
-                f = math.sqrt(-2.0 * math.log(q) / q)
-                return a * f, b * f
+            w, i = self.uniform()
+            u = 2.0 * w - 1.0
+            if abs(u) < RATIO[i]:
+                return u * X[i]
+            if i == 0:  # the tail beyond R
+                while True:
+                    xt = math.log(self.uniform()[0]) / K.ZIG_R
+                    y = math.log(self.uniform()[0])
+                    if -2.0 * y >= xt * xt:
+                        return (xt - K.ZIG_R) if u < 0.0 else (K.ZIG_R - xt)
+            x = u * X[i]
+            f0 = math.exp(-0.5 * (X[i] * X[i] - x * x))
+            f1 = math.exp(-0.5 * (X[i + 1] * X[i + 1] - x * x))
+            if f1 + self.uniform()[0] * (f0 - f1) < 1.0:
+                return x
 
 
 def ray(m: Map, px: float, py: float, dx: float, dy: float) -> float:
@@ -67,19 +81,25 @@ def ray(m: Map, px: float, py: float, dx: float, dy: float) -> float:
     return best
 
 
-def touches(m: Map, px: float, py: float) -> bool:
+def check(m: Map, px: float, py: float) -> tuple[bool, float]:
+    """(blocked, free): blocked when the body centre would be closer than the body radius to anything;
+    free = clearance - body radius (computed in the kernel's order, so thresholds on it agree exactly)."""
+    blocked, d2min = False, math.inf
     for x0, y0, x1, y1 in m.segments.tolist():
         ex, ey = x1 - x0, y1 - y0
         wx, wy = px - x0, py - y0
         s = min(1.0, max(0.0, (wx * ex + wy * ey) * (1.0 / (ex * ex + ey * ey))))
         qx, qy = wx - s * ex, wy - s * ey
-        if qx * qx + qy * qy < BODY_RADIUS * BODY_RADIUS:
-            return True
+        q2 = qx * qx + qy * qy
+        blocked = blocked or q2 < BODY_RADIUS * BODY_RADIUS
+        d2min = min(d2min, q2)
+    free = math.sqrt(d2min)
     for cx, cy, r in m.circles.tolist():
         wx, wy = px - cx, py - cy
-        if wx * wx + wy * wy < (r + BODY_RADIUS) * (r + BODY_RADIUS):
-            return True
-    return False
+        w2 = wx * wx + wy * wy
+        blocked = blocked or w2 < (r + BODY_RADIUS) * (r + BODY_RADIUS)
+        free = min(free, math.sqrt(w2) - r)
+    return blocked, free - BODY_RADIUS
 
 
 def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0.05, sensor_noise: float = 0.02,
@@ -125,8 +145,7 @@ def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0
         elif away and d2 < 0.3 * 0.3 and lap is None:
             lap = t
         if sensor_noise > 0.0:
-            g1, g2 = noise.normal_pair()
-            g3, g4 = noise.normal_pair()
+            g1, g2, g3, g4 = noise.normal(), noise.normal(), noise.normal(), noise.normal()
             nf, nl = clip(front + sensor_noise * g1, 0.0, 4.0), clip(left + sensor_noise * g2, 0.0, 4.0)
             nr, nb = clip(right + sensor_noise * g3, 0.0, 4.0), clip(back + sensor_noise * g4, 0.0, 4.0)
         else:
@@ -153,7 +172,8 @@ def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0
         c, s = math.cos(psi), math.sin(psi)
         mx, my = (c * u - s * v) * dt, (s * u + c * v) * dt
         bump = 0
-        if touches(m, x + mx, y + my):
+        blocked, free = check(m, x + mx, y + my)
+        if blocked:
             u = v = 0.0
             if not contact:
                 collisions += 1
@@ -162,7 +182,8 @@ def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0
         else:
             x, y = x + mx, y + my
             distance += math.sqrt(mx * mx + my * my)
-            contact = False
+            if free > K.CONTACT_RELEASE:  # a contact ends once the drone is 1 cm clear of everything
+                contact = False
         rows.append(row + [fitness, bump])
     metrics = {"fitness": fitness, "collisions": collisions, "band_time": band, "distance": distance,
                "lap_time": lap, "final_pose": [x, y, psi]}
