@@ -109,12 +109,29 @@ def as_flat(tree) -> T.FlatTree:
     raise GebtError(f"expected a behavior tree, not {type(tree).__name__}")
 
 
+_CACHE: dict = {}
+_CACHE_SIZE = 4096
+
+
+def _leaf_rows_cached(flat: T.FlatTree, n_sensors: int | None) -> tuple[list, int]:
+    """`_leaf_rows`, remembered: an evolution meets most of its trees again in later generations (unchanged
+    offspring, mutations in unused codons), and compiling in Python costs far more than this lookup."""
+    key = (n_sensors, *(np.ascontiguousarray(x).tobytes() for x in flat))
+    hit = _CACHE.get(key)
+    if hit is None:
+        hit = _leaf_rows(flat, n_sensors)
+        if len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.clear()
+        _CACHE[key] = hit
+    return hit
+
+
 def compile_trees(trees: Seq, n_sensors: int | None = None) -> Program:
     """One program holding every tree (Node or FlatTree)."""
     rows: list = []
     entries = []
     for tree in trees:
-        leaves, entry = _leaf_rows(as_flat(tree), n_sensors)
+        leaves, entry = _leaf_rows_cached(as_flat(tree), n_sensors)
         off = len(rows)
         shift = lambda j: DONE if j == DONE else j + off  # noqa: E731
         rows += [[k, s, a, b, shift(ok), shift(ko)] for k, s, a, b, ok, ko in leaves]
