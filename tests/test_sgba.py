@@ -7,9 +7,9 @@ import pytest
 
 from gebt.errors import GebtError
 from gebt.sgba import (
-    FIND_CORNER, FORWARD, FORWARD_ALONG_WALL, HOVER, INITIAL_STATE, ROTATE_AROUND_WALL, ROTATE_IN_CORNER,
+    FIND_CORNER, FORWARD, FORWARD_ALONG_WALL, HOVER, ROTATE_AROUND_WALL, ROTATE_IN_CORNER,
     S_BACKTRACK, S_PREV_HEADING, S_START, S_WALL_ANGLE, STATE_NAMES, STATE_SIZE, TURN_TO_ALIGN_TO_WALL,
-    TURN_TO_FIND_WALL, SGBAParams, SGBAReference, parse_sgba_spec, sgba_reset, sgba_step, wrap_heading,
+    TURN_TO_FIND_WALL, SGBAParams, SGBAReference, parse_sgba_spec, sgba_command, sgba_step, wrap_heading,
 )
 
 P = SGBAParams()  # ref 0.4, speed 0.5, rate 0.5, direction -1 (wall on the left)
@@ -30,10 +30,9 @@ def above(x):
 class Njit:
     """The njit form behind the reference's interface, so every script runs against both."""
 
-    def __init__(self, params=P, initial_state=INITIAL_STATE):
-        self.p = params.array()
-        self.st = np.zeros(STATE_SIZE)
-        sgba_reset(self.st, initial_state)
+    def __init__(self, params=P, initial_state=None):
+        self.p = params.array(initial_state)
+        self.st = np.zeros(STATE_SIZE)  # a fresh controller
 
     def step(self, front, side, heading, t):
         return sgba_step(self.st, self.p, front, side, heading, t)
@@ -371,7 +370,7 @@ def test_side_reading_zero_is_defined():
 
 # -- reference vs njit, and mirroring, on long scripts ---------------------------------------------------
 
-def random_script(seed, n, params=P, dt=0.05, initial_state=INITIAL_STATE):
+def random_script(seed, n, params=P, dt=0.05, initial_state=None):
     """Sensor readings as reflected random walks with jumps, and a heading that follows the reference's own
     yaw command (plus noise), so the script walks the controller through its states."""
     rng = np.random.default_rng(seed)
@@ -400,7 +399,7 @@ def jump(rng, p):
     return float(np.clip(edges[rng.integers(len(edges))] + rng.normal(0, 0.03), 0.05, 3.5))
 
 
-def run_both(rows, params=P, initial_state=INITIAL_STATE):
+def run_both(rows, params=P, initial_state=None):
     ref, fast = SGBAReference(params, initial_state), Njit(params, initial_state)
     states, cmds = [], []
     for k, (front, side, h, t) in enumerate(rows):
@@ -446,7 +445,8 @@ def test_direction_plus_one_mirrors_minus_one():
 # -- parameters from the controller name -----------------------------------------------------------------
 
 def test_parse_sgba_spec():
-    assert parse_sgba_spec("sgba") == SGBAParams(0.4, 0.5, 0.5, -1)
+    assert parse_sgba_spec("sgba") == SGBAParams(0.4, 0.5, 0.5, -1, TURN_TO_FIND_WALL)
+    assert parse_sgba_spec("sgba:start=forward") == SGBAParams(start=FORWARD)
     assert parse_sgba_spec("sgba:ref=0.3,speed=0.3,direction=1") == SGBAParams(0.3, 0.3, 0.5, 1)
     assert parse_sgba_spec(" sgba: max=0.2 , rate=1 ,direction=-1") == SGBAParams(0.4, 0.2, 1.0, -1)
     p = SGBAParams(0.35, 0.45, 0.6, 1)
@@ -456,6 +456,8 @@ def test_parse_sgba_spec():
 
 @pytest.mark.parametrize("spec, reason", [
     ("sgba:speeed=0.3", "unknown parameter 'speeed'"),
+    ("sgba:start=sideways", "start must be a state name"),
+    ("sgba:start=0", "start must be a state name"),
     ("sgba:ref=abc", "ref must be a number, got 'abc'"),
     ("sgba:ref=", "ref must be a number"),
     ("sgba:ref=nan", "finite"),
@@ -485,3 +487,23 @@ def test_wrap_heading():
     assert wrap_heading(-math.pi) == math.pi
     assert wrap_heading(3 * math.pi / 2) == pytest.approx(-math.pi / 2)
     assert wrap_heading(41 * math.pi + 0.1) == pytest.approx(-math.pi + 0.1)
+
+
+def test_command_picks_the_side_ranger_and_wraps_the_heading():
+    for direction, side in ((-1, "left"), (1, "right")):
+        params = SGBAParams(direction=direction)
+        ref, fast = SGBAReference(params), Njit(params)
+        ranges = {"left": 0.5, "right": 3.0} if side == "left" else {"left": 3.0, "right": 0.5}
+        a = ref.command(0.5, ranges["left"], ranges["right"], 0.25 + 4 * math.pi, 0.0)
+        b = sgba_command(fast.st, fast.p, 0.5, ranges["left"], ranges["right"], 0.25 + 4 * math.pi, 0.0)
+        assert a == b and ref.state == fast.state == TURN_TO_ALIGN_TO_WALL  # side 0.5 was read
+        assert ref.prev_heading == pytest.approx(0.25) and fast.prev_heading == ref.prev_heading
+
+
+def test_labels():
+    assert SGBAParams().label() == "sgba"
+    assert SGBAParams(ref=0.3, direction=1).label() == "sgba:ref=0.3,direction=1"
+    assert SGBAParams(start=FORWARD).label() == "sgba:start=forward"
+    with pytest.raises(GebtError, match="no state 8"):
+        SGBAParams(start=8)
+    assert parse_sgba_spec(SGBAParams(ref=0.3, direction=1).label()) == SGBAParams(ref=0.3, direction=1)

@@ -153,8 +153,11 @@ def map_command(seed, empty, output):
 @click.option("-o", "--output", type=click.Path(file_okay=False), default="out/simulate", show_default=True,
               help="Folder for trajectory.csv, metrics.json, trajectory.png (and .gif).")
 @click.option("--gif", is_flag=True, help="Also write an animation, trajectory.gif.")
-def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, output, gif):
-    """Fly CONTROLLER (`baseline` or a .bt file) for one episode and write its trajectory and metrics."""
+@click.option("--trace", is_flag=True, help="Record the controller's state every tick (sgba): a `state` column "
+              "in trajectory.csv and the path coloured by state in trajectory.png.")
+def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, output, gif, trace):
+    """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]` or a .bt file) for one episode and write its
+    trajectory and metrics."""
     from .fileio import save_figure, write_json, write_text
     from .plots import save_trajectory_animation, trajectory_figure
     from .simulation import fly
@@ -167,13 +170,14 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
     if noise_seed < 0:
         raise GebtError(f"--noise-seed must be 0 or more, not {noise_seed}")
     m = load_map(map_file) if map_file else empty_room() if empty else (0 if map_seed is None else map_seed)
-    episode = fly(controller, m, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed)
+    episode = fly(controller, m, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
+                  trace=trace)
     out = Path(output)
     if out.exists() and not out.is_dir():
         raise GebtError(f"{out}: exists and is not a folder")
     write_text(out / "trajectory.csv", episode.to_csv())
     write_json(out / "metrics.json", {**episode.settings, "map_file": map_file, **episode.metrics})
-    save_figure(trajectory_figure(episode), out / "trajectory.png", dpi=120)
+    save_figure(trajectory_figure(episode, by_state="state" if trace else None), out / "trajectory.png", dpi=120)
     if gif:
         save_trajectory_animation(episode, out / "trajectory.gif")
     mt = episode.metrics

@@ -15,7 +15,9 @@ import numpy as np
 
 from . import trees as T
 from .errors import GebtError
-from .kernel import CTRL_BT
+from .kernel import CTRL_BT, CTRL_SGBA
+from .sgba import STATE_NAMES as SGBA_STATE_NAMES
+from .sgba import SGBAParams, sgba_params
 
 
 class Controller:
@@ -24,6 +26,7 @@ class Controller:
 
     name: str = "controller"
     kind: int = -1
+    state_names: tuple | None = None  # names of the discrete states a kind records (kernel TRAJ_CTRL_STATE)
 
     def params(self) -> np.ndarray:
         return np.zeros(0)
@@ -42,6 +45,20 @@ class BTController(Controller):
         self.name = name
 
 
+class SGBAController(Controller):
+    """SGBA's wall-follower (gebt.sgba) with its parameters."""
+
+    kind = CTRL_SGBA
+    state_names = SGBA_STATE_NAMES
+
+    def __init__(self, settings: SGBAParams | None = None):
+        self.settings = settings or SGBAParams()
+        self.name = self.settings.label()
+
+    def params(self) -> np.ndarray:
+        return self.settings.array()
+
+
 Factory = Callable[[dict, object], Controller]  # (options, task) -> Controller
 REGISTRY: dict[str, Factory] = {}
 
@@ -57,6 +74,8 @@ def _options(text: str, spec: str) -> dict:
         key, sep, value = part.partition("=")
         if not sep or not key.strip() or not value.strip():
             raise GebtError(f"controller {spec!r}: options are written name:key=value,key=value")
+        if key.strip() in out:
+            raise GebtError(f"controller {spec!r}: option {key.strip()!r} given twice")
         out[key.strip()] = value.strip()
     return out
 
@@ -84,3 +103,6 @@ def resolve(spec, task="wall-following") -> Controller:
         known = ", ".join([*T.BUILTIN_TREES, *REGISTRY])
         raise GebtError(f"{text}: not a controller (a .bt file, or one of: {known})")
     return BTController(T.load_tree(path, task.sensors), name=path.stem)
+
+
+register("sgba", lambda options, task: SGBAController(sgba_params(options)))

@@ -22,10 +22,10 @@ Hooks.
 - Tasks: `task` selects the branch in `_task_sensors`, `_task_fitness` and `_task_final`; geometry,
   dynamics and controllers are shared. A task keeps its private state (histories) in `tstate`.
 - Controllers: `kind` (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
-  program of gebt.compile. A new controller (the SGBA wall-follower) is one more branch there: an njit
-  function from its own module taking its parameter row `params[ctrl]`, its scratch state `cstate`
-  (CSTATE_SIZE floats, zero at the start), the noisy ranges, heading and time, and returning
-  (u_c, v_c, r_c); plus its kind number below and its entry in gebt.controllers.
+  program of gebt.compile; CTRL_SGBA the SGBA wall-follower of gebt.sgba. A new controller is one more
+  branch there: an njit function from its own module taking its parameter row `params[ctrl]`, its scratch
+  state `cstate` (CSTATE_SIZE floats, zero at the start), the noisy ranges, heading and time, and
+  returning (u_c, v_c, r_c); plus its kind number below and its entry in gebt.controllers.
 """
 
 from __future__ import annotations
@@ -36,6 +36,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from .sgba import STATE_SIZE as SGBA_STATE_SIZE
+from .sgba import sgba_command
 from .world import BODY_RADIUS, Map
 
 # task kernel ids (gebt.tasks binds names to them)
@@ -43,7 +45,8 @@ TASK_WALL_FOLLOWING = 0
 
 # controller kinds (one branch each in `_control`)
 CTRL_BT = 0
-CONTROLLER_KINDS = {CTRL_BT: "behavior tree"}
+CTRL_SGBA = 1  # SGBA's wall-follower (gebt.sgba): params row = SGBAParams.array(), cstate = its state row
+CONTROLLER_KINDS = {CTRL_BT: "behavior tree", CTRL_SGBA: "SGBA wall-follower"}
 
 K_V = 2.0  # 1/s, speed response (Swarmulator's particle model)
 K_R = 10.0  # 1/s, yaw-rate response
@@ -62,6 +65,7 @@ SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this s
 
 N_SENSORS_MAX = 8
 CSTATE_SIZE = 16
+assert SGBA_STATE_SIZE <= CSTATE_SIZE
 TSTATE_SIZE = 32
 
 TRAJ_COLUMNS = ("t", "x", "y", "psi", "u", "v", "r",
@@ -69,6 +73,9 @@ TRAJ_COLUMNS = ("t", "x", "y", "psi", "u", "v", "r",
                 "front_noisy", "left_noisy", "right_noisy", "back_noisy",
                 "cmd_u", "cmd_v", "cmd_r", "fitness", "collision")
 N_TRAJ = len(TRAJ_COLUMNS)
+# A recorded trajectory one column wider gets the controller's discrete state after each tick's control step,
+# cstate[0], in that column (the SGBA state code; kinds without states leave whatever cstate[0] holds).
+TRAJ_CTRL_STATE = N_TRAJ
 
 _M64 = (1 << 64) - 1
 _GOLDEN = 0x9E3779B97F4A7C15
@@ -376,6 +383,9 @@ def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, p
         cstate[0] = speed
         cstate[1] = yaw
         return speed, 0.0, yaw
+    if kind == CTRL_SGBA:
+        # heading: the true psi (the Crazyflie's estimator tracks yaw closely), ranges: the noisy ones
+        return sgba_command(cstate, params[ctrl], front, left, right, psi, t)
     return 0.0, 0.0, 0.0
 
 
@@ -494,6 +504,8 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             traj[k, 15] = uc
             traj[k, 16] = vc
             traj[k, 17] = rc
+            if traj.shape[1] > TRAJ_CTRL_STATE:
+                traj[k, TRAJ_CTRL_STATE] = cstate[0]
         # 5. dynamics
         u = _clip(u + K_V * (uc - u) * dt, -V_MAX, V_MAX)
         v = _clip(v + K_V * (vc - v) * dt, -V_MAX, V_MAX)

@@ -114,12 +114,23 @@ def map_figure(m, title: str | None = None):
     return fig
 
 
-def trajectory_figure(episode, title: str | None = None):
-    """The map, the flown path (coloured by time), the start, the end and every collision (red crosses)."""
+def trajectory_figure(episode, title: str | None = None, by_state: str | None = None):
+    """The map, the flown path (coloured by time, or by the named state column `by_state` of a traced
+    episode, with a legend), the start, the end and every collision (red crosses)."""
     fig, ax = plt.subplots(figsize=(5.6, 5.2))
     draw_map(ax, episode.map)
     x, y, t = episode["x"], episode["y"], episode["t"]
-    points = ax.scatter(x, y, c=t, s=1.5, cmap="viridis", zorder=3, linewidths=0)
+    points = None
+    if by_state is None:
+        points = ax.scatter(x, y, c=t, s=1.5, cmap="viridis", zorder=3, linewidths=0)
+    else:
+        codes = episode[by_state].astype(int)
+        names = episode.labels[by_state]
+        colours = plt.get_cmap("tab10")
+        for code in sorted(set(codes.tolist())):
+            on = codes == code
+            ax.scatter(x[on], y[on], s=2.5, color=colours(code % 10), zorder=3, linewidths=0,
+                       label=f"{names[code]} ({on.mean():.0%})")
     ax.plot(x, y, color="tab:blue", lw=0.4, alpha=0.5, zorder=3)
     fx, fy, _ = episode.metrics["final_pose"]
     ax.plot([fx], [fy], "s", color="tab:orange", ms=6, zorder=5, label="end")
@@ -127,11 +138,12 @@ def trajectory_figure(episode, title: str | None = None):
     if len(hits):
         ax.plot(hits[:, 0], hits[:, 1], "x", color="tab:red", ms=8, mew=2, zorder=6,
                 label=f"collision ({len(hits)})")
-    fig.colorbar(points, ax=ax, fraction=0.046, pad=0.03, label="t (s)")
+    if points is not None:
+        fig.colorbar(points, ax=ax, fraction=0.046, pad=0.03, label="t (s)")
     m = episode.metrics
     ax.set_title(title or f"{episode.controller} on {_map_title(episode.map)}\nfitness {m['fitness']:.2f}, "
                  f"collisions {m['collisions']}, coverage {m['coverage']:.0%}", fontsize=9, loc="left")
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.8, markerscale=3 if by_state else 1)
     fig.tight_layout()
     return fig
 

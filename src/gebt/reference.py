@@ -3,6 +3,8 @@
 thousand ticks a second); the tests check the kernel against it tick by tick.
 
 It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same ziggurat.
+The controller is a tree (ticked by `gebt.trees.tick`) or an `SGBAReference` (gebt.sgba's pure-Python
+wall-follower, fed the same noisy ranges and the true heading as the kernel's CTRL_SGBA).
 """
 
 from __future__ import annotations
@@ -10,6 +12,7 @@ from __future__ import annotations
 import math
 
 from . import kernel as K
+from .sgba import SGBAReference
 from .trees import Command, Node, tick
 from .world import BODY_RADIUS, Map
 
@@ -102,10 +105,12 @@ def check(m: Map, px: float, py: float) -> tuple[bool, float]:
     return blocked, free - BODY_RADIUS
 
 
-def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0.05, sensor_noise: float = 0.02,
-                      noise_seed: int = 0) -> tuple[dict, list]:
+def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.0, dt: float = 0.05,
+                      sensor_noise: float = 0.02, noise_seed: int = 0) -> tuple[dict, list]:
     """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose; one row per tick in
-    kernel.TRAJ_COLUMNS order."""
+    kernel.TRAJ_COLUMNS order. `tree` is a tree, or a fresh SGBAReference: then each row ends with its state
+    after the tick's control step (the kernel's TRAJ_CTRL_STATE column)."""
+    sgba = isinstance(tree, SGBAReference)
     clip = lambda v, lo, hi: lo if v < lo else hi if v > hi else v  # noqa: E731
     cap = lambda d: min(d, K.RANGE_MAX)  # noqa: E731
     noise = NoiseStream(K.stream_seed(m.noise_key, noise_seed))
@@ -152,8 +157,11 @@ def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0
             nf, nl, nr, nb = front, left, right, back
         lefts.append(nl)
         d_left = nl - lefts[max(0, k - K.D_LEFT_LAG)]
-        command = tick(tree, (nf, nl, nr, d_left), command)
-        uc, vc, rc = command.speed, 0.0, command.yaw
+        if sgba:
+            uc, vc, rc = tree.command(nf, nl, nr, psi, t)
+        else:
+            command = tick(tree, (nf, nl, nr, d_left), command)
+            uc, vc, rc = command.speed, 0.0, command.yaw
         row = [t, x, y, psi, u, v, r, front, left, right, back, nf, nl, nr, nb, uc, vc, rc]
         u = clip(u + K.K_V * (uc - u) * dt, -1.0, 1.0)
         v = clip(v + K.K_V * (vc - v) * dt, -1.0, 1.0)
@@ -184,7 +192,7 @@ def reference_episode(tree: Node, m: Map, duration: float = 300.0, dt: float = 0
             distance += math.sqrt(mx * mx + my * my)
             if free > K.CONTACT_RELEASE:  # a contact ends once the drone is 1 cm clear of everything
                 contact = False
-        rows.append(row + [fitness, bump])
+        rows.append(row + [fitness, bump] + ([tree.state] if sgba else []))
     metrics = {"fitness": fitness, "collisions": collisions, "band_time": band, "distance": distance,
                "lap_time": lap, "final_pose": [x, y, psi]}
     return metrics, rows

@@ -3,13 +3,14 @@
 It owns the state machine and its parameters in two equivalent forms:
 - `SGBAReference`: a plain-Python object, written to read like the reference page, that the fast form is
   tested against state for state;
-- `sgba_step` / `sgba_reset`: njit functions over a small float64 state array and a params array, usable
-  inside numba kernels (one state row per episode).
+- `sgba_step` / `sgba_command`: njit functions over a small float64 state array and a params array, usable
+  inside numba kernels (one state row per episode; an all-zero row is a fresh controller).
 
 Each tick takes (front, side, heading, t) and returns the body-frame command (vx, vy, yaw_rate). `side` is
 the LEFT ranger for direction -1 (wall on the left, the default and the thesis's side) and the RIGHT one for
-direction +1; lateral and yaw commands carry the factor `direction`. `heading` must lie in (-pi, pi], as the
-Crazyflie's estimator reports it (`wrap_heading` brings any angle there). `t` is the episode time in s.
+direction +1 (`command` / `sgba_command` pick it from front, left, right); lateral and yaw commands carry the
+factor `direction`. `heading` must lie in (-pi, pi], as the Crazyflie's estimator reports it (`command` /
+`sgba_command` wrap it there). `t` is the episode time in s.
 
 Tick order: first the transitions of the state in force at the start of the tick are checked in the table's
 order, each one that holds applying its assignments and entering its target (so a later one overrides an
@@ -55,7 +56,7 @@ S_START = 1        # time the current state was entered
 S_PREV_HEADING = 2
 S_WALL_ANGLE = 3
 S_BACKTRACK = 4    # 0.0 or 1.0
-S_STARTED = 5      # 0.0 until the first call has initialised prevHeading, backtrack and the start time
+S_STARTED = 5      # 0.0 until the first call has set the initial state, prevHeading, backtrack, start time
 STATE_SIZE = 6
 
 # Layout of the params array.
@@ -63,7 +64,8 @@ P_REF = 0
 P_MAX = 1
 P_RATE = 2
 P_DIRECTION = 3
-PARAMS_SIZE = 4
+P_INITIAL = 4      # the state the first call starts in
+PARAMS_SIZE = 5
 
 
 # -- parameters ------------------------------------------------------------------------------------------
@@ -71,12 +73,14 @@ PARAMS_SIZE = 4
 @dataclass(frozen=True)
 class SGBAParams:
     """ref: distance kept from the wall (m); speed: max forward speed (m/s); rate: max turn rate (rad/s);
-    direction: -1 follows the wall on the left, +1 on the right."""
+    direction: -1 follows the wall on the left, +1 on the right; start: the state of the first tick
+    (turnToFindWall as in SGBA; `forward` first flies straight to a wall)."""
 
     ref: float = 0.4
     speed: float = 0.5
     rate: float = 0.5
     direction: int = -1
+    start: int = INITIAL_STATE
 
     def __post_init__(self):
         for key in ("ref", "speed", "rate"):
@@ -86,39 +90,74 @@ class SGBAParams:
         if self.direction not in (-1, 1):
             raise GebtError(f"sgba: direction must be -1 (wall on the left) or 1 (wall on the right), "
                             f"got {self.direction!r}")
+        _check_state(self.start)
 
-    def array(self) -> np.ndarray:
-        """The params array `sgba_step` reads."""
+    def array(self, initial_state: int | None = None) -> np.ndarray:
+        """The params array `sgba_step` reads (starting in `initial_state`, default `start`)."""
+        initial_state = self.start if initial_state is None else _check_state(initial_state)
         p = np.empty(PARAMS_SIZE)
         p[P_REF], p[P_MAX], p[P_RATE], p[P_DIRECTION] = self.ref, self.speed, self.rate, self.direction
+        p[P_INITIAL] = initial_state
         return p
+
+    def label(self) -> str:
+        """`sgba`, followed by the parameters that differ from the defaults."""
+        default = SGBAParams()
+        changed = [f"{k}={getattr(self, k):g}" for k in ("ref", "speed", "rate", "direction")
+                   if getattr(self, k) != getattr(default, k)]
+        if self.start != default.start:
+            changed.append(f"start={STATE_NAMES[self.start]}")
+        return "sgba" + (":" + ",".join(changed) if changed else "")
 
     def spec(self) -> str:
         """The controller name that gives these parameters back through `parse_sgba_spec`."""
         return (f"sgba:ref={self.ref:g},speed={self.speed:g},rate={self.rate:g},"
-                f"direction={self.direction:d}")
+                f"direction={self.direction:d},start={STATE_NAMES[self.start]}")
 
 
-_KEYS = {"ref": "ref", "speed": "speed", "max": "speed", "rate": "rate", "direction": "direction"}
+def _check_state(state) -> int:
+    if isinstance(state, bool) or not isinstance(state, (int, np.integer)) or not 0 <= state < len(STATE_NAMES):
+        raise GebtError(f"sgba: no state {state!r} (states 0..{len(STATE_NAMES) - 1})")
+    return int(state)
+
+
+_KEYS = {"ref": "ref", "speed": "speed", "max": "speed", "rate": "rate", "direction": "direction",
+         "start": "start"}
 
 
 def parse_sgba_spec(spec: str) -> SGBAParams:
-    """Parse `sgba` or `sgba:key=value,...` (keys ref, speed (alias max), rate, direction)."""
+    """Parse `sgba` or `sgba:key=value,...` (keys ref, speed (alias max), rate, direction, start)."""
     name, sep, rest = spec.strip().partition(":")
     if name.strip() != "sgba":
         raise GebtError(f"not an sgba controller: {spec!r}")
-    values: dict[str, float] = {}
     if sep and not rest.strip():
         raise GebtError(f"sgba: no parameters after ':' in {spec!r} (write `sgba` or `sgba:ref=0.3,...`)")
+    options: dict[str, str] = {}
     for item in rest.split(",") if sep else ():
-        key, eq, text = (s.strip() for s in item.partition("="))
+        key, eq, text = (part.strip() for part in item.partition("="))
         if not eq or not key:
             raise GebtError(f"sgba: expected key=value, got {item.strip()!r} in {spec!r}")
+        if key in options:
+            raise GebtError(f"sgba: parameter {key!r} given twice in {spec!r}")
+        options[key] = text
+    return sgba_params(options)
+
+
+def sgba_params(options: dict) -> SGBAParams:
+    """SGBAParams from {key: text} options (as gebt.controllers splits a controller name)."""
+    values: dict[str, float] = {}
+    for key, text in options.items():
         if key not in _KEYS:
-            raise GebtError(f"sgba: unknown parameter {key!r} (known: ref, speed (or max), rate, direction)")
+            raise GebtError(f"sgba: unknown parameter {key!r} (known: ref, speed (or max), rate, direction, "
+                            f"start)")
         field = _KEYS[key]
         if field in values:
-            raise GebtError(f"sgba: parameter {field!r} given twice in {spec!r}")
+            raise GebtError(f"sgba: parameter {field!r} given twice (max is another name for speed)")
+        if field == "start":
+            if text not in STATE_NAMES:
+                raise GebtError(f"sgba: start must be a state name ({', '.join(STATE_NAMES)}), got {text!r}")
+            values["start"] = STATE_NAMES.index(text)
+            continue
         try:
             value = float(text)
         except ValueError:
@@ -139,7 +178,7 @@ def parse_sgba_spec(spec: str) -> SGBAParams:
 
 def wrap_heading(a: float) -> float:
     """Any angle into (-pi, pi] (a full modulo, for the drone's unbounded heading)."""
-    w = math.fmod(a, 2.0 * math.pi)
+    w = a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
     if w > math.pi:
         w -= 2.0 * math.pi
     elif w <= -math.pi:
@@ -170,11 +209,9 @@ wrap_heading_nb = numba.njit(cache=True)(wrap_heading)
 class SGBAReference:
     """The wall-follower state machine, one method per state's transitions and commands."""
 
-    def __init__(self, params: SGBAParams | None = None, initial_state: int = INITIAL_STATE):
-        if not 0 <= initial_state < len(STATE_NAMES):
-            raise GebtError(f"sgba: no state {initial_state}")
+    def __init__(self, params: SGBAParams | None = None, initial_state: int | None = None):
         self.params = params or SGBAParams()
-        self.state = initial_state
+        self.state = self.params.start if initial_state is None else _check_state(initial_state)
         self.state_start = 0.0
         self.prev_heading = 0.0
         self.wall_angle = 0.0
@@ -184,6 +221,13 @@ class SGBAReference:
     @property
     def state_name(self) -> str:
         return STATE_NAMES[self.state]
+
+    def command(self, front: float, left: float, right: float, heading: float, t: float):
+        """A tick from the three rangers and any heading: the side ranger and (-pi, pi] as `step` wants."""
+        side = left if self.params.direction < 0 else right
+        if not -math.pi < heading <= math.pi:
+            heading = wrap_heading(heading)
+        return self.step(front, side, heading, t)
 
     def as_array(self) -> np.ndarray:
         """The state in the njit form's layout (S_STATE, S_START, ...), for comparing the two."""
@@ -309,13 +353,6 @@ class SGBAReference:
 # -- the njit form ---------------------------------------------------------------------------------------
 
 @numba.njit(cache=True)
-def sgba_reset(st, initial_state):
-    """Put a state row back to the start of an episode."""
-    st[:] = 0.0
-    st[S_STATE] = initial_state
-
-
-@numba.njit(cache=True)
 def _enter(st, state, t):
     st[S_STATE] = state
     st[S_START] = t
@@ -362,6 +399,7 @@ def _transitions(st, p, front, side, heading, t):
 def sgba_step(st, p, front, side, heading, t):
     """One control tick on state row `st` with params `p`; returns (vx, vy, yaw_rate)."""
     if st[S_STARTED] == 0.0:
+        st[S_STATE] = p[P_INITIAL]
         st[S_PREV_HEADING] = heading
         st[S_BACKTRACK] = 0.0
         st[S_START] = t
@@ -404,3 +442,12 @@ def sgba_step(st, p, front, side, heading, t):
         else:
             vy = d * (-vmax / 3) if side > ref else d * (vmax / 3)
     return vx, vy, yaw
+
+
+@numba.njit(cache=True)
+def sgba_command(st, p, front, left, right, heading, t):
+    """`sgba_step` from the three rangers and any heading (the kernels' entry point)."""
+    side = left if p[P_DIRECTION] < 0.0 else right
+    if not -math.pi < heading <= math.pi:
+        heading = wrap_heading_nb(heading)
+    return sgba_step(st, p, front, side, heading, t)

@@ -71,6 +71,7 @@ class Episode:
     trajectory: np.ndarray
     columns: tuple = K.TRAJ_COLUMNS
     settings: dict = field(default_factory=dict)
+    labels: dict = field(default_factory=dict)  # column -> names of its integer codes (the traced `state`)
 
     def __getitem__(self, column: str) -> np.ndarray:
         try:
@@ -85,8 +86,15 @@ class Episode:
     def to_csv(self) -> str:
         lines = [",".join(self.columns)]
         flag = self.columns.index("collision")
+        named = {self.columns.index(c): names for c, names in self.labels.items()}
+
+        def cell(i, v):
+            if i in named:
+                return named[i][int(v)]
+            return repr(float(v)) if i != flag else str(int(v))
+
         for row in self.trajectory:
-            lines.append(",".join(repr(float(v)) if i != flag else str(int(v)) for i, v in enumerate(row)))
+            lines.append(",".join(cell(i, v) for i, v in enumerate(row)))
         return "\n".join(lines) + "\n"
 
 
@@ -209,14 +217,19 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
 
 
 def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
-        noise_seed=0) -> Episode:
-    """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory."""
+        noise_seed=0, trace=False) -> Episode:
+    """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
+    `trace`: also record the controller's state every tick, as a `state` column (codes; names in
+    `Episode.labels["state"]`); only for controllers with states (`sgba`)."""
     task, duration, n_ticks, dt, sigma, noise_seed = _settings(task, duration, dt, sensor_noise, noise_seed)
     (controller,) = _controllers([tree], task)
+    if trace and controller.state_names is None:
+        raise GebtError(f"{controller.name}: has no states to trace (tracing is for state-machine controllers "
+                        f"such as sgba)")
     (m,) = resolve_maps([map], task)
     pack = K.pack_maps([m], noise_seed)
     kind, prog, params = _kernel_inputs([controller], task)
-    traj = np.zeros((n_ticks, K.N_TRAJ))
+    traj = np.zeros((n_ticks, K.N_TRAJ + (1 if trace else 0)))
     f, col, band, dist, cov, lap, x, y, psi = K.run_recorded(
         task.kernel_id, kind, 0, prog, params, pack.geo, pack.map_seg, pack.map_circ, pack.map_nbins,
         pack.starts, pack.keys, n_ticks, dt, sigma, traj)
@@ -224,4 +237,6 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
                "lap_time": None if math.isnan(lap) else lap, "final_pose": [x, y, psi]}
     settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
                 "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed}
-    return Episode(controller.name, m, metrics, traj, K.TRAJ_COLUMNS, settings)
+    columns = K.TRAJ_COLUMNS + (("state",) if trace else ())
+    labels = {"state": controller.state_names} if trace else {}
+    return Episode(controller.name, m, metrics, traj, columns, settings, labels)
