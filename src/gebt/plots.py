@@ -129,8 +129,8 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
         colours = plt.get_cmap("tab10")
         for code in sorted(set(codes.tolist())):
             on = codes == code
-            ax.scatter(x[on], y[on], s=2.5, color=colours(code % 10), zorder=3, linewidths=0,
-                       label=f"{names[code]} ({on.mean():.0%})")
+            ax.scatter(x[on], y[on], s=2.5, color=colours(code % 10), zorder=3, linewidths=0)
+            ax.plot([], [], "o", ms=5, color=colours(code % 10), label=f"{names[code]} ({on.mean():.0%})")
     ax.plot(x, y, color="tab:blue", lw=0.4, alpha=0.5, zorder=3)
     fx, fy, _ = episode.metrics["final_pose"]
     ax.plot([fx], [fy], "s", color="tab:orange", ms=6, zorder=5, label="end")
@@ -143,7 +143,7 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
     m = episode.metrics
     ax.set_title(title or f"{episode.controller} on {_map_title(episode.map)}\nfitness {m['fitness']:.2f}, "
                  f"collisions {m['collisions']}, coverage {m['coverage']:.0%}", fontsize=9, loc="left")
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.8, markerscale=3 if by_state else 1)
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
     fig.tight_layout()
     return fig
 
