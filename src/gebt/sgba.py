@@ -43,9 +43,9 @@ STATE_NAMES = (
 )
 INITIAL_STATE = TURN_TO_FIND_WALL
 
-# atan(front / side) is taken as atan2(front, side): the same for positive ranges, and defined (pi/2, as the
-# firmware's float division gives) when the side ranger reads 0.
-# The page's constants, kept as written (0.78 and 1.57, not pi/4 and pi/2), as the firmware has them.
+# atan(front / side) is taken as atan2(front, side): the same for positive ranges, and defined (pi/2, what a
+# float division to infinity gives) when the side ranger reads 0.
+# The page's constants, kept as written (0.78 and 1.57, not pi/4 and pi/2).
 _DIAGONAL = 0.78
 _QUARTER = 1.57
 _HOVER_TIME = 1.0  # s: turnToAlignToWall hovers while time in state < this
