@@ -26,7 +26,7 @@ def synthetic(flats, map_seeds):
         speed = float(np.sum(flat.a[flat.kind == T.ACTION]))
         conditions = int(np.sum(flat.kind >= T.LESS) - np.sum(flat.kind == T.ACTION))
         for j, seed in enumerate(map_seeds):
-            out[i, j] = speed + 0.1 * conditions - 0.01 * len(flat) + (seed % 7) * 0.01
+            out[i, j] = speed + 0.1 * conditions - 0.01 * flat.n_nodes + (seed % 7) * 0.01
     return out
 
 

@@ -478,7 +478,7 @@ def encode_or_refusal(m, d, seed):
     assert again.tree == d.tree
     assert all(np.array_equal(x, y) for x, y in zip(again.flat, d.flat))
     assert not again.forced and again.wraps == 0
-    event(f"round trip, {'small' if len(d.flat) < 10 else 'large'} tree")
+    event(f"round trip, {'small' if d.flat.n_nodes < 10 else 'large'} tree")
     return genotype
 
 

@@ -147,7 +147,7 @@ def test_flat_form_round_trips(tree):
     flat = T.to_flat(tree)
     assert T.from_flat(flat) == tree
     assert flat.depth.tolist() == [d for _, d in T.walk(tree)]
-    assert len(flat) == T.size(tree)
+    assert flat.n_nodes == T.size(tree)
 
 
 def test_from_flat_refuses_a_leaf_root():

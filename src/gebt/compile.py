@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from typing import NamedTuple, Sequence as Seq
 
+import numba
 import numpy as np
 
 from . import trees as T
@@ -109,37 +110,147 @@ def as_flat(tree) -> T.FlatTree:
     raise GebtError(f"expected a behavior tree, not {type(tree).__name__}")
 
 
-_CACHE: dict = {}
-_CACHE_SIZE = 4096
-
-
-def _leaf_rows_cached(flat: T.FlatTree, n_sensors: int | None) -> tuple[list, int]:
-    """`_leaf_rows`, remembered: an evolution meets most of its trees again in later generations (unchanged
-    offspring, mutations in unused codons), and compiling in Python costs far more than this lookup."""
-    key = (n_sensors, *(np.ascontiguousarray(x).tobytes() for x in flat))
-    hit = _CACHE.get(key)
-    if hit is None:
-        hit = _leaf_rows(flat, n_sensors)
-        if len(_CACHE) >= _CACHE_SIZE:
-            _CACHE.clear()
-        _CACHE[key] = hit
-    return hit
+@numba.njit(cache=True)
+def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors,
+                    out_kind, out_sensor, out_a, out_b, out_ok, out_ko, entry):
+    """`_leaf_rows` for many concatenated trees at once, its recursion run on explicit stacks. Returns -1, or
+    the index of the first tree that is malformed (the caller asks `_leaf_rows` for the reason)."""
+    n_trees = node_start.shape[0] - 1
+    cap = 1
+    for t in range(n_trees):
+        cap = max(cap, node_start[t + 1] - node_start[t])
+    last_child = np.empty(cap, np.int64)
+    prev_sib = np.empty(cap, np.int64)
+    open_ = np.empty(cap + 1, np.int64)
+    st_node = np.empty(cap, np.int64)
+    st_s = np.empty(cap, np.int64)
+    st_f = np.empty(cap, np.int64)
+    st_child = np.empty(cap, np.int64)
+    st_entry = np.empty(cap, np.int64)
+    r_ok = np.empty(cap, np.int64)
+    r_ko = np.empty(cap, np.int64)
+    r_node = np.empty(cap, np.int64)
+    for t in range(n_trees):
+        s0 = node_start[t]
+        n = node_start[t + 1] - s0
+        if n == 0 or depth[s0] != 0 or kind[s0] > 1:
+            return t
+        # structure: each node's last child and previous sibling; a leaf opens no level below it
+        n_open = 0
+        for i in range(n):
+            last_child[i] = -1
+            prev_sib[i] = -1
+            d = depth[s0 + i]
+            k = kind[s0 + i]
+            if k > 4 or k < 0:
+                return t
+            if i > 0:
+                if d < 1 or d > n_open:
+                    return t
+                parent = open_[d - 1]
+                prev_sib[i] = last_child[parent]
+                last_child[parent] = i
+            if 2 <= k <= 3 and not 0 <= sensor[s0 + i] < n_sensors:
+                return t
+            open_[d] = i
+            n_open = d + 1 if k <= 1 else d
+        # the recursion compile_node(i, on_success, on_failure), children right to left
+        n_leaf = 0
+        sp = 0
+        st_node[0] = 0
+        st_s[0] = -1
+        st_f[0] = -1
+        st_child[0] = last_child[0]
+        st_entry[0] = -1
+        result = -1
+        while sp >= 0:
+            c = st_child[sp]
+            if c == -1:
+                result = st_entry[sp]
+                sp -= 1
+                if sp >= 0:
+                    st_entry[sp] = result
+                    st_child[sp] = prev_sib[st_child[sp]]
+                continue
+            if kind[s0 + st_node[sp]] == 0:  # a sequence child succeeds into its right sibling
+                cs, cf = st_entry[sp], st_f[sp]
+            else:  # a selector child fails into its right sibling
+                cs, cf = st_s[sp], st_entry[sp]
+            k = kind[s0 + c]
+            if k <= 1:
+                sp += 1
+                st_node[sp] = c
+                st_s[sp] = cs
+                st_f[sp] = cf
+                st_child[sp] = last_child[c]
+                st_entry[sp] = cs if k == 0 else cf
+            else:
+                r_node[n_leaf] = c
+                r_ok[n_leaf] = cs
+                r_ko[n_leaf] = cs if k == 4 else cf
+                st_entry[sp] = n_leaf
+                n_leaf += 1
+                st_child[sp] = prev_sib[c]
+        # leaves were made in reverse pre-order: flip them, and offset to global indices
+        l0 = leaf_start[t]
+        for j in range(n_leaf):
+            g = l0 + n_leaf - 1 - j
+            i = s0 + r_node[j]
+            out_kind[g] = kind[i]
+            out_a[g] = a[i]
+            if kind[i] == 4:
+                out_sensor[g] = -1
+                out_b[g] = b[i]
+            else:
+                out_sensor[g] = sensor[i]
+                out_b[g] = 0.0
+            out_ok[g] = -1 if r_ok[j] == -1 else l0 + n_leaf - 1 - r_ok[j]
+            out_ko[g] = -1 if r_ko[j] == -1 else l0 + n_leaf - 1 - r_ko[j]
+        entry[t] = -1 if result == -1 else l0 + n_leaf - 1 - result
+    return -1
 
 
 def compile_trees(trees: Seq, n_sensors: int | None = None) -> Program:
-    """One program holding every tree (Node or FlatTree)."""
+    """One program holding every tree (Node or FlatTree), compiled by the numba kernel; `_leaf_rows` is its
+    pure-Python reference and names the problem in a malformed tree."""
+    flats = [as_flat(tree) for tree in trees]
+    if not flats:
+        empty_i, empty_f = np.zeros(0, np.int32), np.zeros(0, np.float64)
+        return Program(np.zeros(0, np.int8), empty_i, empty_f, empty_f.copy(), empty_i.copy(), empty_i.copy(),
+                       empty_i.copy())
+    sizes = np.array([len(f.kind) for f in flats], np.int64)
+    for i in np.flatnonzero(sizes == 0):
+        _leaf_rows(flats[i], n_sensors)  # raises: an empty tree
+    node_start = np.concatenate(([0], np.cumsum(sizes)))
+    kind = np.concatenate([f.kind for f in flats]).astype(np.int8)
+    leaves = np.add.reduceat((kind >= T.LESS).astype(np.int64), node_start[:-1])
+    leaf_start = np.concatenate(([0], np.cumsum(leaves)))
+    n = int(leaf_start[-1])
+    prog = Program(np.empty(n, np.int8), np.empty(n, np.int32), np.empty(n, np.float64),
+                   np.empty(n, np.float64), np.empty(n, np.int32), np.empty(n, np.int32),
+                   np.empty(len(flats), np.int32))
+    bad = _compile_kernel(kind, np.concatenate([f.depth for f in flats]).astype(np.int64),
+                          np.concatenate([f.sensor for f in flats]).astype(np.int64),
+                          np.concatenate([f.a for f in flats]).astype(np.float64),
+                          np.concatenate([f.b for f in flats]).astype(np.float64),
+                          node_start, leaf_start, n_sensors if n_sensors is not None else 2 ** 31 - 1, *prog)
+    if bad >= 0:
+        _leaf_rows(flats[bad], n_sensors)  # raises with the reason
+        raise GebtError(f"tree {bad + 1} cannot be compiled")
+    return prog
+
+
+def compile_trees_reference(trees: Seq, n_sensors: int | None = None) -> Program:
+    """The pure-Python compile that tests compare `compile_trees` against."""
     rows: list = []
     entries = []
     for tree in trees:
-        leaves, entry = _leaf_rows_cached(as_flat(tree), n_sensors)
+        leaves, entry = _leaf_rows(as_flat(tree), n_sensors)
         off = len(rows)
         shift = lambda j: DONE if j == DONE else j + off  # noqa: E731
         rows += [[k, s, a, b, shift(ok), shift(ko)] for k, s, a, b, ok, ko in leaves]
         entries.append(shift(entry))
-    if rows:
-        cols = list(zip(*rows))
-    else:
-        cols = [[]] * 6
+    cols = list(zip(*rows)) if rows else [[]] * 6
     return Program(
         np.array(cols[0], np.int8), np.array(cols[1], np.int32), np.array(cols[2], np.float64),
         np.array(cols[3], np.float64), np.array(cols[4], np.int32), np.array(cols[5], np.int32),

@@ -159,6 +159,7 @@ def clone(ind):
     """A copy of an individual and its fitness; deepcopy would walk all 2,000 bits one by one."""
     out = creator.GebtIndividual(ind)
     out.fitness.values = ind.fitness.values
+    out.decoded = getattr(ind, "decoded", None)
     return out
 
 
@@ -306,9 +307,14 @@ class Engine:
         return self._evaluate_generation(elites + offspring, self.generation + 1, t0)
 
     def _evaluate_generation(self, population: list, generation: int, t0: float) -> GenerationRecord:
-        genomes = [bytes(ind) for ind in population]
-        decoded = [self.mapper.decode(np.frombuffer(g, dtype=np.uint8)) for g in genomes]
-        keys = [flat_key(d.flat) for d in decoded]
+        for ind in population:
+            # an individual that variation left alone keeps its fitness (DEAP deletes it on change), and so
+            # its cached genome bytes and decoding stay true
+            if not ind.fitness.valid or getattr(ind, "decoded", None) is None:
+                genome = bytes(ind)
+                d = self.mapper.decode(np.frombuffer(genome, dtype=np.uint8))
+                ind.decoded = (genome, d, flat_key(d.flat))
+        genomes, decoded, keys = zip(*(ind.decoded for ind in population))
         unique: dict[bytes, int] = {}
         for key in keys:
             unique.setdefault(key, len(unique))
@@ -322,7 +328,7 @@ class Engine:
         fitness = [float(fitness_unique[unique[k]]) for k in keys]
         for ind, f in zip(population, fitness):
             ind.fitness.values = (f,)
-        sizes = np.array([len(d.flat) for d in decoded])
+        sizes = np.array([d.flat.n_nodes for d in decoded])
         f = np.array(fitness)
         best = int(np.argmax(f))
         row = {

@@ -344,6 +344,7 @@ class Mapper:
         self._compile_grammar()
         self._weights = (1 << np.arange(codon_bits - 1, -1, -1)).astype(np.int64)
         self._capacity = 4 * max_nodes + 64
+        self._plans_cache: dict = {}
 
     def _compile_grammar(self) -> None:
         g = self.grammar
@@ -432,6 +433,25 @@ class Mapper:
             # decoding appends an action to such a tree (SPEC 6.6), so no genotype decodes to it
             raise GebtError(f"node 1 ({self._describe(nodes[0][0])}): the tree has no action, and the mapping "
                             "gives every tree one")
+        plans = self._plans_cache.get(tree)
+        if plans is None:
+            plans = self._encoding_plans(nodes)
+            if len(self._plans_cache) > 256:
+                self._plans_cache.clear()
+            self._plans_cache[tree] = plans
+        if isinstance(plans, GebtError):
+            raise plans
+        errors = []
+        for _, derivation, appended in plans:
+            try:
+                return self._genotype(nodes, derivation, appended, random.Random(seed))
+            except GebtError as e:
+                errors.append(e)
+        raise errors[0]
+
+    def _encoding_plans(self, nodes):
+        """The ways to derive the tree, cheapest first, as (codons needed, derivation, appended action or
+        None); or the GebtError saying why there is none. Depends on the tree alone, so `encode` keeps it."""
         plans = []  # (codons needed, derivation, appended action or None)
         try:
             plans.append(self._planned(nodes, None))
@@ -449,15 +469,9 @@ class Mapper:
             except GebtError:
                 pass
         if not plans:
-            raise direct_error
+            return direct_error
         plans.sort(key=lambda p: p[0])  # stable: the direct plan wins a tie
-        errors = []
-        for _, derivation, appended in plans:
-            try:
-                return self._genotype(nodes, derivation, appended, random.Random(seed))
-            except GebtError as e:
-                errors.append(e)
-        raise errors[0]
+        return plans
 
     def _planned(self, nodes, appended):
         derivation = self._plan(nodes)

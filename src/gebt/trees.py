@@ -118,7 +118,8 @@ class FlatTree(NamedTuple):
     a: np.ndarray
     b: np.ndarray
 
-    def __len__(self) -> int:
+    @property
+    def n_nodes(self) -> int:  # (len() stays the tuple's field count, which NamedTuple's own methods rely on)
         return len(self.kind)
 
 
