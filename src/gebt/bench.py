@@ -138,3 +138,29 @@ def format_figures(figures: dict) -> str:
 
 if __name__ == "__main__":
     print(format_figures(decode_figures()))
+
+
+def evolve_figures(seed: int = 1, threads: int | None = None, **options) -> dict:
+    """A whole `gebt evolve` with the thesis's defaults (100 x 100 x 300 s unless `options` say otherwise)
+    in a temporary folder: wall time, time in the kernel calls, time outside them, peak memory."""
+    import tempfile
+    from pathlib import Path
+
+    from .evolution import evolve
+
+    evolve(seed=seed, generations=2, population=4, duration=1.0, threads=threads)  # compile / cache load
+    with tempfile.TemporaryDirectory() as tmp:
+        t0 = time.perf_counter()
+        run = evolve(seed=seed, out=Path(tmp) / "run", threads=threads, **options)
+        wall = time.perf_counter() - t0
+        rows = (Path(tmp) / "run" / "timing.csv").read_text().splitlines()[1:]
+    seconds = [tuple(float(x) for x in row.split(",")[1:]) for row in rows]
+    loop = sum(s for s, _ in seconds)
+    kernel = sum(k for _, k in seconds)
+    return {
+        "population": run.config.population, "generations": run.config.generations,
+        "duration_s": run.config.duration, "wall_s": wall, "kernel_s": kernel,
+        "generation_loop_outside_kernel_s": loop - kernel, "setup_and_outputs_s": wall - loop,
+        "outside_share_of_kernel": (wall - kernel) / kernel, "peak_rss_mb": _peak_rss_mb(),
+        "first_max": run.logbook[0]["max"], "last_max": run.logbook[-1]["max"],
+    }

@@ -199,9 +199,11 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
 @click.option("--maps", "n_maps", type=click.IntRange(1), default=100, show_default=True, help="Random maps.")
 @click.option("--duration", type=float, default=300.0, show_default=True, help="Episode length in s.")
 @click.option("--threads", type=int, help="Threads (default: all cores).")
-def bench(n_trees, n_maps, duration, threads):
-    """Measure the simulator kernel: agent-steps per second and the wall time of a thesis-size batch."""
-    from .bench import kernel_figures
+@click.option("--decode/--no-decode", default=True, show_default=True, help="Also time genotype decoding.")
+@click.option("--evolve", "with_evolve", is_flag=True, help="Also run a whole thesis-size evolution (about 10 s).")
+def bench(n_trees, n_maps, duration, threads, decode, with_evolve):
+    """Measure the kernel (agent-steps per second, a thesis-size batch), decoding and whole evolutions."""
+    from .bench import decode_figures, evolve_figures, format_figures, kernel_figures
 
     f = kernel_figures(n_trees, n_maps, duration, threads=threads)
     click.echo(f"batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = {f['agent_steps']:,} "
@@ -214,6 +216,16 @@ def bench(n_trees, n_maps, duration, threads):
     click.echo(f"peak resident memory    {f['peak_rss_mb']:.0f} MB")
     click.echo(f"mean fitness            {f['mean_fitness']:.2f} (episodes with a collision: "
                f"{f['collision_share']:.0%})")
+    if decode:
+        click.echo(format_figures(decode_figures(n=1000)))
+    if with_evolve:
+        e = evolve_figures(threads=threads)
+        click.echo(f"evolve {e['population']} x {e['generations']} x {e['duration_s']:g} s: wall {e['wall_s']:.2f} s, "
+                   f"kernel calls {e['kernel_s']:.2f} s, outside them {e['wall_s'] - e['kernel_s']:.2f} s "
+                   f"({e['outside_share_of_kernel']:.0%} of the kernel's time; generation loop "
+                   f"{e['generation_loop_outside_kernel_s']:.2f} s, set-up and outputs {e['setup_and_outputs_s']:.2f} s)")
+        click.echo(f"evolve peak resident memory {e['peak_rss_mb']:.0f} MB; max fitness {e['first_max']:.2f} -> "
+                   f"{e['last_max']:.2f}")
 
 
 # --- evolution commands (evolve, plot-evolution) -----------------------------------------------------------

@@ -1,0 +1,89 @@
+"""`gebt evolve` and `gebt plot-evolution` end to end, on the real kernel with short episodes."""
+
+import subprocess
+import sys
+
+import pytest
+from click.testing import CliRunner
+
+from gebt.cli import main
+
+SMALL = ["--population", "6", "--generations", "3", "--duration", "5", "--checkpoint-every", "2", "-q"]
+
+
+def run(*args):
+    return CliRunner().invoke(main, list(args), catch_exceptions=False)
+
+
+def test_evolve_writes_a_run_and_is_the_same_on_one_or_two_threads(tmp_path):
+    one = run("evolve", *SMALL, "--seed", "7", "--threads", "1", "-o", str(tmp_path / "one"))
+    assert one.exit_code == 0, one.output
+    two = run("evolve", *SMALL, "--seed", "7", "--threads", "2", "-o", str(tmp_path / "two"))
+    assert two.exit_code == 0, two.output
+    for name in ("logbook.csv", "best.bt", "config.toml", "result.json"):
+        assert (tmp_path / "one" / name).read_bytes() == (tmp_path / "two" / name).read_bytes(), name
+    for name in ("fitness.png", "best.png", "timing.csv", "checkpoint.json"):
+        assert (tmp_path / "one" / name).stat().st_size > 0
+    assert "best fitness" in one.output
+    fig = tmp_path / "fig3.png"
+    plotted = run("plot-evolution", str(tmp_path / "one"), str(tmp_path / "two"), "-o", str(fig))
+    assert plotted.exit_code == 0 and fig.stat().st_size > 0
+
+
+def test_config_file_and_command_line_combine(tmp_path):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("population = 4\ngenerations = 2\nduration = 3.0\nseed = 5\n")
+    result = run("evolve", "--config", str(cfg), "--generations", "3", "-q", "-o", str(tmp_path / "r"))
+    assert result.exit_code == 0, result.output
+    written = (tmp_path / "r" / "config.toml").read_text()
+    assert "population = 4" in written and "generations = 3" in written and "seed = 5" in written
+    again = run("evolve", "--config", str(tmp_path / "r" / "config.toml"), "-q", "-o", str(tmp_path / "r2"))
+    assert again.exit_code == 0
+    assert (tmp_path / "r" / "logbook.csv").read_bytes() == (tmp_path / "r2" / "logbook.csv").read_bytes()
+
+
+@pytest.mark.parametrize("args, message", [
+    (["--population", "1"], "population must be at least 2"),
+    (["--crossover-prob", "1.5"], "crossover prob must be in [0, 1]"),
+    (["--genome-bits", "4"], "shorter than one 8-bit codon"),
+    (["--task", "juggling"], "unknown task"),
+    (["--config", "missing.toml"], "no such config file"),
+])
+def test_impossible_options_exit_2_with_one_line(tmp_path, args, message):
+    result = CliRunner().invoke(main, ["evolve", *args, "-q", "-o", str(tmp_path / "r")])
+    assert result.exit_code == 2
+    assert message in result.output and "Traceback" not in result.output
+    assert not (tmp_path / "r").exists()
+
+
+def test_resume_takes_no_other_settings_and_refuses_foreign_folders(tmp_path):
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "x.txt").write_text("x")
+    result = CliRunner().invoke(main, ["evolve", "--resume", str(tmp_path / "junk")])
+    assert result.exit_code == 2 and "not a gebt run folder" in result.output
+    result = CliRunner().invoke(main, ["evolve", "--resume", str(tmp_path / "junk"), "--population", "5"])
+    assert result.exit_code == 2 and "--resume takes every setting" in result.output
+    result = CliRunner().invoke(main, ["evolve", *SMALL, "-o", str(tmp_path / "junk")])
+    assert result.exit_code == 2 and "not empty" in result.output
+
+
+def test_killed_cli_run_resumes_to_the_same_result(tmp_path):
+    """A real `gebt evolve` process killed with SIGKILL after its first checkpoint, then resumed."""
+    import os
+    import signal
+    import time
+
+    args = ["--population", "6", "--generations", "6", "--duration", "20", "--checkpoint-every", "2", "-q"]
+    straight = run("evolve", *args, "-o", str(tmp_path / "straight"))
+    assert straight.exit_code == 0
+    out = tmp_path / "killed"
+    proc = subprocess.Popen([sys.executable, "-m", "gebt.cli", "evolve", *args, "-o", str(out)])
+    deadline = time.time() + 120
+    while not (out / "checkpoint.json").exists() and proc.poll() is None and time.time() < deadline:
+        time.sleep(0.01)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    resumed = run("evolve", "--resume", str(out), "-q")
+    assert resumed.exit_code == 0, resumed.output
+    for name in ("logbook.csv", "best.bt"):
+        assert (out / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
