@@ -174,10 +174,9 @@ def test_cli_report_is_self_contained(tmp_path):
     assert "baseline" in html and "myrun" in html
     assert "http://" not in html and "https://" not in html and "<link" not in html
     images = _images(html)
-    from gebt.report import _has_sgba
-
-    # fitness curve, tree diagram, scatter, distribution, a bootstrap figure per pair, trajectories
-    assert len(images) == 6 + _has_sgba() and all(img[:8] == PNG and len(img) > 3000 for img in images)
+    assert "sgba" in html
+    # fitness curve, tree diagram, scatter, distribution, a bootstrap figure per pair (2), trajectories
+    assert len(images) == 7 and all(img[:8] == PNG and len(img) > 3000 for img in images)
     assert "15 s episodes" in html  # the run's own duration by default
 
 

@@ -68,21 +68,7 @@ def read_logbook(run: Path) -> list[dict]:
     return rows
 
 
-def _fitness_curve(logbook: list[dict], title: str):
-    from . import plots
-
-    plt = plots.plt
-    gens = [r["generation"] for r in logbook]
-    fig, ax = plt.subplots(figsize=(7, 4))
-    ax.plot(gens, [r["max"] for r in logbook], "o", ms=3, color="C0", label="max fitness")
-    ax.plot(gens, [r["mean"] for r in logbook], color="C1", lw=1, label="mean fitness")
-    ax.set_xlabel("generation")
-    ax.set_ylabel("fitness")
-    ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title, fontsize=10)
-    fig.tight_layout()
-    return fig
+SGBA_FOR_COMPARISON = "sgba:start=forward"
 
 
 def _png(fig, dpi: int = 100) -> bytes:
@@ -102,16 +88,6 @@ def _table(header: list[str], rows: list[list]) -> str:
     head = "".join(f"<th>{html.escape(str(h))}</th>" for h in header)
     body = "".join("<tr>" + "".join(f"<td>{html.escape(str(c))}</td>" for c in r) + "</tr>" for r in rows)
     return f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>"
-
-
-def _has_sgba() -> bool:
-    from .controllers import resolve
-
-    try:
-        resolve("sgba")
-    except GebtError:
-        return False
-    return True
 
 
 def _comparison_section(comparison) -> str:
@@ -188,11 +164,13 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     if (run / "fitness.png").is_file():
         curve = (run / "fitness.png").read_bytes()
     else:
-        curve = _png(_fitness_curve(logbook, f"{name}: fitness per generation"))
+        curve = _png(plots.fitness_figure(logbook, f"{name}: fitness per generation"))
     first, last = logbook[0], logbook[-1]
     gen_rows = [[f"{r['generation']:g}", f"{r['max']:.2f}", f"{r['mean']:.2f}"] for r in (first, last)]
 
-    controllers = ["baseline"] + (["sgba"] if _has_sgba() else []) + [str(run)]
+    # SGBA's wall-follower alone waits in turnToFindWall for a wall within reach; inside SGBA an outer
+    # FORWARD state brings it there, which `start=forward` stands for (docs/sgba.md)
+    controllers = ["baseline", SGBA_FOR_COMPARISON, str(run)]
     comparison = compare(controllers, maps=maps, map_seed=map_seed,
                          duration=float(duration if duration is not None else cfg.get("duration", 300.0)),
                          sensor_noise=float(cfg.get("sensor_noise", 0.02)), task=task,
