@@ -199,7 +199,7 @@ def test_report_refuses_broken_run_folders(tmp_path):
     assert not (rundir / "report.html").exists()
     (rundir / "logbook.csv").write_text("generation,min\n0,1\n")
     r = run("report", rundir, "--maps", 2)
-    assert r.exit_code == 2 and "lacks the column(s) max, mean" in r.output
+    assert r.exit_code == 2 and "lacks the column(s) map_seed, mean, max" in r.output
     (rundir / "config.toml").unlink()
     r = run("report", rundir)
     assert r.exit_code == 2 and "no config.toml" in r.output

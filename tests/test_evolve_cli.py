@@ -87,3 +87,38 @@ def test_killed_cli_run_resumes_to_the_same_result(tmp_path):
     assert resumed.exit_code == 0, resumed.output
     for name in ("logbook.csv", "best.bt"):
         assert (out / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
+
+
+def test_settings_the_simulator_refuses_leave_no_folder_behind(tmp_path):
+    for args, message in ((["--dt", "0.2"], "time step"), (["--duration", "0.01"], "shorter than one"),
+                          (["--threads", "99"], "threads must be"), (["--genome-bits", "16"], "baseline")):
+        result = CliRunner().invoke(main, ["evolve", *args, "-q", "-o", str(tmp_path / "r")])
+        assert result.exit_code == 2 and message in result.output, (args, result.output)
+        assert not (tmp_path / "r").exists()
+
+
+def test_simulate_flies_a_run_folder(tmp_path):
+    assert run("evolve", *SMALL, "-o", str(tmp_path / "run")).exit_code == 0
+    result = run("simulate", str(tmp_path / "run"), "--duration", "2", "-o", str(tmp_path / "sim"))
+    assert result.exit_code == 0 and (tmp_path / "sim" / "metrics.json").is_file()
+
+
+def test_plot_evolution_refuses_bad_suffix_and_foreign_logbooks(tmp_path):
+    (tmp_path / "junk").mkdir()
+    (tmp_path / "junk" / "logbook.csv").write_text("a,b\n1,2\n")
+    result = CliRunner().invoke(main, ["plot-evolution", str(tmp_path / "junk"), "-o", str(tmp_path / "f.png")])
+    assert result.exit_code == 2 and "not a gebt logbook" in result.output
+    result = CliRunner().invoke(main, ["plot-evolution", str(tmp_path / "junk"), "-o", str(tmp_path / "f.txt")])
+    assert result.exit_code == 2 and ".png, .svg or .pdf" in result.output
+
+
+def test_library_run_gives_back_the_callers_random_state():
+    import random
+
+    import gebt
+
+    random.seed(123)
+    expected = random.random()
+    random.seed(123)
+    gebt.evolve(population=4, generations=2, duration=1.0, seed=3)
+    assert random.random() == expected

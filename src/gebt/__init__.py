@@ -7,11 +7,12 @@ and results -> analysis -> plots and reports.
 
 from .comparison import Comparison, compare
 from .errors import GebtError
+from .evolution import EvolveConfig, Run, evolve
 from .grammar import DEFAULT_GRAMMAR, Grammar, Mapper
 from .trees import Action, Command, Condition, Selector, Sequence, format_tree, load_tree, parse_tree, save_tree, tick
 
 __all__ = [
-    "compare", "Comparison",
+    "evolve", "EvolveConfig", "Run", "compare", "Comparison",
     "GebtError", "Grammar", "Mapper", "DEFAULT_GRAMMAR",
     "Action", "Condition", "Selector", "Sequence", "Command", "tick",
     "load_tree", "parse_tree", "format_tree", "save_tree",

@@ -313,6 +313,8 @@ def plot_evolution(runs, output):
     from .fileio import save_figure
     from .plots import evolution_figure
 
+    if Path(output).suffix.lower() not in (".png", ".svg", ".pdf"):
+        raise GebtError(f"{output}: the figure is written as .png, .svg or .pdf")
     data = [(Path(r).name or r, read_logbook(Path(r) / "logbook.csv")) for r in runs]
     save_figure(evolution_figure(data), output, dpi=120)
     click.echo(f"wrote {output}")

@@ -41,13 +41,9 @@ def resolve_controller(spec, task: str = "wall-following") -> ControllerSpec:
 
     text = str(spec)
     path = Path(text)
-    if path.is_dir():
-        best = path / "best.bt"
-        if not best.is_file():
-            raise GebtError(f"{text}: a directory must be an evolve run folder with a best.bt (none found)")
-        name = path.resolve().name or "run"
-        return ControllerSpec(name, text, str(best), resolve(str(best), task))
     controller = resolve(text, task)
+    if path.is_dir():
+        return ControllerSpec(controller.name, text, str(path / "best.bt"), controller)
     if path.is_file():
         return ControllerSpec(path.stem, text, text, controller)
     return ControllerSpec(getattr(controller, "name", text) or text, text, text, controller)
@@ -170,6 +166,9 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     from .world import held_out_seeds
 
     specs = _specs(controllers, task)
+    _check_count(n_resamples, "the number of bootstrap resamples", 1)  # before the flying, not after
+    if not 0 < level < 1:
+        raise GebtError(f"the confidence level must be between 0 and 1, not {level}")
     maps = _check_count(maps, "the number of maps", 1)
     map_seed = _check_count(map_seed, "the first map seed", 0)
     seeds = held_out_seeds(maps, map_seed)

@@ -82,7 +82,7 @@ def _options(text: str, spec: str) -> dict:
 
 def resolve(spec, task="wall-following") -> Controller:
     """A controller from its spec: a Controller (returned as is), a tree (Node or FlatTree), `baseline`, a
-    registered family (`sgba`, `sgba:ref=0.4`), or the path of a `.bt` file."""
+    registered family (`sgba`, `sgba:ref=0.4`), the path of a `.bt` file, or an evolve run folder."""
     from .tasks import get_task
 
     if isinstance(spec, Controller):
@@ -99,9 +99,14 @@ def resolve(spec, task="wall-following") -> Controller:
     if text in T.BUILTIN_TREES:
         return BTController(T.load_tree(text, task.sensors), name=text)
     path = Path(text)
+    if path.is_dir():  # an evolve run folder flies its best tree, under the folder's name
+        best = path / "best.bt"
+        if not best.is_file():
+            raise GebtError(f"{text}: a directory must be an evolve run folder with a best.bt (none found)")
+        return BTController(T.load_tree(best, task.sensors), name=path.resolve().name or "run")
     if not path.is_file():
         known = ", ".join([*T.BUILTIN_TREES, *REGISTRY])
-        raise GebtError(f"{text}: not a controller (a .bt file, or one of: {known})")
+        raise GebtError(f"{text}: not a controller (a .bt file, an evolve run folder, or one of: {known})")
     return BTController(T.load_tree(path, task.sensors), name=path.stem)
 
 

@@ -73,7 +73,7 @@ class EvolveConfig:
 
     @property
     def tournament(self) -> int:
-        return self.tournament_size or max(2, round(0.06 * self.population))
+        return self.tournament_size or max(2, int(0.06 * self.population + 0.5))  # halves round up
 
     def validate(self) -> "EvolveConfig":
         def need(ok: bool, message: str):
@@ -84,9 +84,6 @@ class EvolveConfig:
         need(1 <= self.generations < VALIDATION_GENERATION,
              f"generations must be 1 to {VALIDATION_GENERATION - 1}, not {self.generations}")
         need(self.init in ("baseline", "random"), f"init must be 'baseline' or 'random', not {self.init!r}")
-        need(self.duration > 0, f"duration must be positive, not {self.duration}")
-        need(0 < self.dt <= 1, f"dt must be in (0, 1] s, not {self.dt}")
-        need(self.sensor_noise >= 0, f"sensor noise must be 0 or more, not {self.sensor_noise}")
         need(1 <= self.codon_bits <= 16, f"codon size must be 1 to 16 bits, not {self.codon_bits}")
         need(self.genome_bits >= self.codon_bits,
              f"a genome of {self.genome_bits} bits is shorter than one {self.codon_bits}-bit codon")
@@ -107,9 +104,9 @@ class EvolveConfig:
         need(0 <= self.seed < 2 ** 32, f"seed must be 0 to 2**32 - 1, not {self.seed}")
         need(self.checkpoint_every >= 1, f"checkpoint every must be at least 1, not {self.checkpoint_every}")
         need(self.max_wraps >= 0 and self.max_nodes >= 1, "max wraps must be >= 0 and max nodes >= 1")
-        from .tasks import get_task
+        from .simulation import check_settings
 
-        get_task(self.task)
+        check_settings(self.task, self.duration, self.dt, self.sensor_noise, self.seed)
         return self
 
     # -- TOML ---------------------------------------------------------------------------------------------
@@ -392,8 +389,11 @@ class Engine:
             bad("a genotype in the checkpoint has the wrong length")
         if len(logbook) != generation + 1 or not 0 <= generation < cfg.generations:
             bad(f"the checkpoint's generation {generation} does not match its logbook")
-        if len(random_state[1]) != 625:
+        if len(random_state[1]) != 625 or not all(0 <= w < 2 ** 32 for w in random_state[1][:624]) \
+                or not 0 <= random_state[1][624] <= 624:
             bad("corrupt random-generator state")
+        if not all(math.isfinite(f) for f in fitness) or not all(math.isfinite(f) for _, f in hof):
+            bad("corrupt checkpoint (a fitness is not a finite number)")
         self.population = []
         for g, f in zip(genomes, fitness):
             ind = _individual(g)
@@ -462,16 +462,37 @@ def make_mapper(cfg: EvolveConfig, directory: Path | None = None) -> Mapper:
     return Mapper(grammar, _task(cfg).sensors, cfg.genome_bits, cfg.codon_bits, cfg.max_wraps, cfg.max_nodes)
 
 
-def read_logbook(path: Path) -> list[dict]:
+LOGBOOK_INTS = {"generation", "map_seed", "best_size", "distinct_genotypes", "distinct_trees"}
+
+
+def read_logbook(path: str | Path) -> list[dict]:
+    """logbook.csv as dicts of numbers; a file that is not a gebt logbook is refused with the line and reason."""
+    path = Path(path)
     if not path.is_file():
         raise GebtError(f"{path}: no logbook")
-    with open(path, newline="") as f:
-        rows = list(csv.DictReader(f))
-    ints = {"generation", "map_seed", "best_size", "distinct_genotypes", "distinct_trees"}
+    rows = []
     try:
-        return [{k: (int(v) if k in ints else float(v)) for k, v in row.items()} for row in rows]
-    except (TypeError, ValueError) as e:
-        raise GebtError(f"{path}: malformed logbook ({e})")
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.DictReader(f)
+            missing = [c for c in LOGBOOK_FIELDS if c not in (reader.fieldnames or [])]
+            if missing:
+                raise GebtError(f"{path}: not a gebt logbook: the header lacks the column(s) {', '.join(missing)}")
+            for line, raw in enumerate(reader, start=2):
+                if None in raw or None in raw.values():
+                    raise GebtError(f"{path}: line {line} has {'more' if None in raw else 'fewer'} cells than "
+                                    "the header")
+                row = {}
+                for key in LOGBOOK_FIELDS:
+                    try:
+                        row[key] = int(raw[key]) if key in LOGBOOK_INTS else float(raw[key])
+                    except ValueError:
+                        raise GebtError(f"{path}: line {line}: {key} is not a number ({raw[key]!r})") from None
+                rows.append(row)
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise GebtError(f"{path}: not a readable CSV file ({e})") from None
+    if not rows:
+        raise GebtError(f"{path}: no generations logged")
+    return rows
 
 
 def _csv_text(fields: list[str], rows: list[dict]) -> str:
@@ -527,7 +548,15 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     else:
         cfg = (dataclasses.replace(config, **options) if config else EvolveConfig(**options)).validate()
         checkpoint = None
+    from .simulation import Threads
+
+    Threads(threads)  # refuse an impossible thread count before any work
     mapper = make_mapper(cfg, out if resume else None)
+    if cfg.init == "baseline" and checkpoint is None:
+        try:
+            mapper.encode(T.load_tree("baseline"))
+        except GebtError as e:
+            raise GebtError(f"--init baseline: the baseline tree does not fit this genome layout ({e})") from None
     if out is not None and not resume:
         _prepare_fresh(cfg, out)
     engine = Engine(cfg, mapper, evaluate or kernel_evaluator(cfg, threads))
@@ -555,6 +584,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
             save_checkpoint()
 
     bar = _Progress(cfg, enabled=progress, done=engine.generation + 1)
+    callers_random = random.getstate()  # DEAP draws from the global `random`; give the caller theirs back
     try:
         with bar:
             if engine.generation < 0:
@@ -564,6 +594,8 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     except KeyboardInterrupt:
         save_checkpoint()
         raise
+    finally:
+        random.setstate(callers_random)
     run = _finish(engine, out, timing, threads)
     save_checkpoint()
     return run

@@ -8,16 +8,12 @@ exists, with the difference of each against `baseline`.
 from __future__ import annotations
 
 import base64
-import csv
 import html
 import io
 import tomllib
 from pathlib import Path
 
 from .errors import GebtError
-
-LOGBOOK_NEEDS = ("generation", "max", "mean")
-
 
 def read_config(run: Path) -> tuple[str, dict]:
     """The text of config.toml and its settings (the `[evolve]` table when there is one)."""
@@ -31,41 +27,6 @@ def read_config(run: Path) -> tuple[str, dict]:
         raise GebtError(f"{path}: not a valid TOML file ({e})") from None
     settings = data.get("evolve", data)
     return text, settings if isinstance(settings, dict) else {}
-
-
-def read_logbook(run: Path) -> list[dict]:
-    """logbook.csv rows as dicts of numbers (empty cells become None); needs generation, max and mean."""
-    path = run / "logbook.csv"
-    if not path.is_file():
-        raise GebtError(f"{run}: no logbook.csv in the run folder")
-    try:
-        with path.open(newline="", encoding="utf-8") as f:
-            reader = csv.DictReader(f)
-            fields = reader.fieldnames or []
-            missing = [c for c in LOGBOOK_NEEDS if c not in fields]
-            if missing:
-                raise GebtError(f"{path}: the header lacks the column(s) {', '.join(missing)}")
-            rows = []
-            for line, raw in enumerate(reader, start=2):
-                row = {}
-                for key, value in raw.items():
-                    if key is None or value is None:
-                        raise GebtError(f"{path}: line {line} has {'more' if key is None else 'fewer'} "
-                                        f"cells than the header")
-                    try:
-                        row[key] = float(value) if value.strip() else None
-                    except ValueError:
-                        if key in LOGBOOK_NEEDS:
-                            raise GebtError(f"{path}: line {line}: {key} is not a number ({value!r})") from None
-                        row[key] = value  # a column the report does not read may hold text
-                if any(row[c] is None for c in LOGBOOK_NEEDS):
-                    raise GebtError(f"{path}: line {line}: generation, max and mean must not be empty")
-                rows.append(row)
-    except UnicodeDecodeError:
-        raise GebtError(f"{path}: not a text file") from None
-    if not rows:
-        raise GebtError(f"{path}: no generations logged")
-    return rows
 
 
 SGBA_FOR_COMPARISON = "sgba:start=forward"
@@ -150,7 +111,9 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     if not run.is_dir():
         raise GebtError(f"{run}: no such run folder")
     config_text, cfg = read_config(run)
-    logbook = read_logbook(run)
+    from .evolution import read_logbook
+
+    logbook = read_logbook(run / "logbook.csv")
     best_path = run / "best.bt"
     if not best_path.is_file():
         raise GebtError(f"{run}: no best.bt in the run folder")

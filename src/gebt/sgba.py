@@ -87,6 +87,11 @@ class SGBAParams:
             value = getattr(self, key)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise GebtError(f"sgba: {key} must be a positive number, got {value!r}")
+        # beyond the drone model's limits (SPEC 2) a command would be clipped: say so instead
+        if self.speed > 1.0:
+            raise GebtError(f"sgba: speed must be at most 1.0 m/s (the drone's limit), got {self.speed!r}")
+        if self.rate > 3.0:
+            raise GebtError(f"sgba: rate must be at most 3.0 rad/s (the drone's limit), got {self.rate!r}")
         if self.direction not in (-1, 1):
             raise GebtError(f"sgba: direction must be -1 (wall on the left) or 1 (wall on the right), "
                             f"got {self.direction!r}")

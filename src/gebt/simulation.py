@@ -101,7 +101,8 @@ class Episode:
 # --- argument checking -----------------------------------------------------------------------------------
 
 
-def _settings(task, duration, dt, sensor_noise, noise_seed) -> tuple[Task, float, int, float, float, int]:
+def check_settings(task, duration, dt, sensor_noise, noise_seed) -> tuple[Task, float, int, float, float, int]:
+    """The episode settings, checked (GebtError naming the bad one); every caller that flies checks here."""
     task = get_task(task)
     duration = task.duration if duration is None else duration
     for name, value in (("duration", duration), ("dt", dt), ("sensor noise", sensor_noise)):
@@ -167,7 +168,9 @@ def _kernel_inputs(controllers: list[Controller], task: Task):
     return kind, prog, params
 
 
-class _Threads:
+class Threads:
+    """Caps numba's threads for a `with` block; the constructor refuses an impossible count."""
+
     def __init__(self, threads):
         if threads is not None and (isinstance(threads, bool) or not isinstance(threads, (int, np.integer))
                                     or not 1 <= threads <= numba.config.NUMBA_NUM_THREADS):
@@ -191,7 +194,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     """Fly every tree (Node, FlatTree, Controller or controller spec) on every map (Map or seed of the
     task's generator) for `duration` s (default: the task's, 300 s). Returns a BatchResult of
     (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all)."""
-    task, duration, n_ticks, dt, sigma, noise_seed = _settings(task, duration, dt, sensor_noise, noise_seed)
+    task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     controllers = _controllers(trees, task)
     maps = resolve_maps(maps, task)
     pack = K.pack_maps(maps, noise_seed)
@@ -200,7 +203,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     out = {name: np.empty(shape, np.int64 if name == "collisions" else np.float64) for name in METRICS}
     pose = np.empty(shape + (3,))
     kinds = sorted({c.kind for c in controllers})
-    with _Threads(threads):
+    with Threads(threads):
         for kind in kinds:  # one kernel call per controller kind
             idx = np.array([i for i, c in enumerate(controllers) if c.kind == kind], np.int64)
             kind, prog, params = _kernel_inputs([controllers[i] for i in idx], task)
@@ -221,7 +224,7 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in
     `Episode.labels["state"]`); only for controllers with states (`sgba`)."""
-    task, duration, n_ticks, dt, sigma, noise_seed = _settings(task, duration, dt, sensor_noise, noise_seed)
+    task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     (controller,) = _controllers([tree], task)
     if trace and controller.state_names is None:
         raise GebtError(f"{controller.name}: has no states to trace (tracing is for state-machine controllers "
