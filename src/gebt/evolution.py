@@ -153,7 +153,7 @@ class EvolveConfig:
 # --- DEAP set-up -----------------------------------------------------------------------------------------
 
 def clone(ind):
-    """A copy of an individual and its fitness; deepcopy would walk all 2,000 bits one by one."""
+    """A copy of an individual and its fitness (and its cached decoding)."""
     out = creator.GebtIndividual(ind)
     out.fitness.values = ind.fitness.values
     out.decoded = getattr(ind, "decoded", None)
@@ -162,8 +162,10 @@ def clone(ind):
 
 if not hasattr(creator, "GebtFitness"):
     creator.create("GebtFitness", base.Fitness, weights=(1.0,))
-    # HallOfFame deep-copies what it keeps: make that the fast clone too
-    creator.create("GebtIndividual", list, fitness=creator.GebtFitness,
+    # A genotype is a bytearray of 0/1 values: DEAP's operators slice and index it like a list, while copies,
+    # comparisons and the bytes the decoder reads cost a memcpy instead of a walk over 2,000 Python ints.
+    # HallOfFame deep-copies what it keeps: make that the clone too.
+    creator.create("GebtIndividual", bytearray, fitness=creator.GebtFitness,
                    __deepcopy__=lambda self, memo: clone(self))
 
 
@@ -196,12 +198,11 @@ def make_toolbox(cfg: EvolveConfig) -> base.Toolbox:
     return tb
 
 
-def _individual(bits) -> list:
-    return creator.GebtIndividual(int(b) for b in bits)
+def _individual(bits):
+    return creator.GebtIndividual(np.asarray(bits, dtype=np.uint8).tobytes())
 
 
 def bits_array(ind) -> np.ndarray:
-    """An individual (a list of 0/1) as a uint8 array, through bytes: far faster than np.asarray on a list."""
     return np.frombuffer(bytes(ind), dtype=np.uint8)
 
 
