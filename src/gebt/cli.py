@@ -491,13 +491,9 @@ def import_(xml_file, output, sensor_set):
     from .trees import format_tree, save_tree
 
     sensors = _export_sensor_set(sensor_set)
-    path = Path(xml_file)
-    if not path.is_file():
-        raise GebtError(f"{xml_file}: no such file")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise GebtError(f"{xml_file}: not a UTF-8 text file")
+    from .fileio import read_text
+
+    text = read_text(xml_file, "file")
     node = from_btcpp(text, sensors, source=xml_file)
     if output:
         save_tree(node, output, sensors, header=f"imported from {xml_file}")

@@ -135,13 +135,13 @@ class EvolveConfig:
     def from_toml(cls, path: str | Path) -> "EvolveConfig":
         import tomllib
 
+        from .fileio import read_text
+
         path = Path(path)
-        if not path.is_file():
-            raise GebtError(f"{path}: no such config file")
         try:
-            data = tomllib.loads(path.read_text(encoding="utf-8"))
-        except (tomllib.TOMLDecodeError, UnicodeDecodeError) as e:
-            raise GebtError(f"{path}: not valid TOML ({e})")
+            data = tomllib.loads(read_text(path, "config file"))
+        except tomllib.TOMLDecodeError as e:
+            raise GebtError(f"{path}: not valid TOML ({e})") from None
         if set(data) == {"evolve"} and isinstance(data["evolve"], dict):
             data = data["evolve"]
         return cls.from_mapping(data, str(path))
@@ -520,12 +520,12 @@ def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
     if not (out / "config.toml").is_file():
         raise GebtError(f"{out}: not a gebt run folder (no config.toml)")
     cfg = EvolveConfig.from_toml(out / "config.toml").validate()
+    from .fileio import read_text
+
     path = out / "checkpoint.json"
-    if not path.is_file():
-        raise GebtError(f"{path}: no checkpoint to resume from (the run stopped before its first one)")
     try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as e:
+        data = json.loads(read_text(path, "checkpoint to resume from (the run stopped before its first one)"))
+    except json.JSONDecodeError as e:
         raise GebtError(f"{path}: corrupt checkpoint ({e}); the run folder was left as it was")
     return cfg, data
 

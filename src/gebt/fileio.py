@@ -13,6 +13,21 @@ _UMASK = os.umask(0o022)
 os.umask(_UMASK)
 
 
+def read_text(path: str | os.PathLike, what: str = "file", shown: str | None = None) -> str:
+    """A UTF-8 text file's contents; a missing, unreadable or binary file raises GebtError naming it as
+    `shown` (default: the path), e.g. "x.bt: no such tree file"."""
+    path = Path(path)
+    shown = str(path) if shown is None else shown
+    if not path.is_file():
+        raise GebtError(f"{shown}: no such {what}")
+    try:
+        return path.read_text(encoding="utf-8")
+    except UnicodeDecodeError:
+        raise GebtError(f"{shown}: not a text file (not UTF-8)") from None
+    except OSError as e:
+        raise GebtError(f"{shown}: cannot read ({e.strerror or e})") from None
+
+
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write `data` to `path` through a temporary file in the same folder and an atomic rename."""
     path = Path(path)

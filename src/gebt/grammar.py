@@ -92,13 +92,9 @@ class Grammar:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Grammar":
-        path = Path(path)
-        if not path.is_file():
-            raise GebtError(f"{path}: no such grammar file")
-        try:
-            text = path.read_text(encoding="utf-8")
-        except UnicodeDecodeError:
-            raise GebtError(f"{path}: not a text file") from None
+        from .fileio import read_text
+
+        text = read_text(path, "grammar file")
         return cls.parse(text, source=str(path))
 
     # -- analysis -----------------------------------------------------------------------------------------
@@ -128,32 +124,27 @@ class Grammar:
 
     def first_terminals(self) -> dict:
         """FIRST sets: the terminals a symbol's derivations can begin with."""
-        first = {nt: set() for nt in self.rules}
-        changed = True
-        while changed:
-            changed = False
-            for nt, choices in self.rules.items():
-                for ch in choices:
-                    s = ch[0]
-                    add = {s} if s in TERMINALS else first[s]
-                    if not add <= first[nt]:
-                        first[nt] |= add
-                        changed = True
-        return first
+        return self._edge_terminals(0)
 
     def last_terminals(self) -> dict:
-        last = {nt: set() for nt in self.rules}
+        """LAST sets: the terminals a symbol's derivations can end with."""
+        return self._edge_terminals(-1)
+
+    def _edge_terminals(self, edge: int) -> dict:
+        """The terminals at one edge (0: first, -1: last) of each non-terminal's derivations, by fixpoint.
+        Every choice is non-empty, so a choice's edge symbol alone decides its edge terminal."""
+        out = {nt: set() for nt in self.rules}
         changed = True
         while changed:
             changed = False
             for nt, choices in self.rules.items():
                 for ch in choices:
-                    s = ch[-1]
-                    add = {s} if s in TERMINALS else last[s]
-                    if not add <= last[nt]:
-                        last[nt] |= add
+                    s = ch[edge]
+                    add = {s} if s in TERMINALS else out[s]
+                    if not add <= out[nt]:
+                        out[nt] |= add
                         changed = True
-        return last
+        return out
 
     def viable_prefix(self, names: list) -> int:
         """How many leading terminals of `names` some derivation can begin with (an Earley recognizer; the
@@ -635,10 +626,10 @@ class Mapper:
 
 def read_genotype(path: str | os.PathLike, genome_bits: int | None = None) -> np.ndarray:
     """A genotype file: 0/1 characters, whitespace ignored."""
+    from .fileio import read_text
+
     path = Path(path)
-    if not path.is_file():
-        raise GebtError(f"{path}: no such genotype file")
-    text = "".join(path.read_text(encoding="utf-8", errors="replace").split())
+    text = "".join(read_text(path, "genotype file").split())
     bad = set(text) - {"0", "1"}
     if bad:
         raise GebtError(f"{path}: a genotype holds only 0 and 1, found {sorted(bad)[0]!r}")

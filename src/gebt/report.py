@@ -17,13 +17,15 @@ from .errors import GebtError
 
 def read_config(run: Path) -> tuple[str, dict]:
     """The text of config.toml and its settings (the `[evolve]` table when there is one)."""
+    from .fileio import read_text
+
     path = run / "config.toml"
     if not path.is_file():
         raise GebtError(f"{run}: not an evolve run folder (no config.toml)")
+    text = read_text(path, "config file")
     try:
-        text = path.read_text(encoding="utf-8")
         data = tomllib.loads(text)
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as e:
+    except tomllib.TOMLDecodeError as e:
         raise GebtError(f"{path}: not a valid TOML file ({e})") from None
     settings = data.get("evolve", data)
     return text, settings if isinstance(settings, dict) else {}

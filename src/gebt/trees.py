@@ -301,19 +301,12 @@ def builtin_path(name: str) -> Path:
 
 def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING) -> Node:
     """A tree from a `.bt` path or a built-in name (`baseline`)."""
+    from .fileio import read_text
+
     spec = str(spec)
-    if spec in BUILTIN_TREES:
-        path = builtin_path(spec)
-    else:
-        path = Path(spec)
-        if not path.is_file():
-            known = ", ".join(BUILTIN_TREES)
-            raise GebtError(f"{spec}: no such tree file (built-in trees: {known})")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError:
-        raise GebtError(f"{spec}: not a text file")
-    return parse_tree(text, sensors, source=str(spec))
+    path = builtin_path(spec) if spec in BUILTIN_TREES else Path(spec)
+    text = read_text(path, f"tree file (built-in trees: {', '.join(BUILTIN_TREES)})", shown=spec)
+    return parse_tree(text, sensors, source=spec)
 
 
 def save_tree(tree: Node, path: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING, header: str = "") -> Path:

@@ -194,13 +194,11 @@ def map_from_dict(d, source: str = "<map>") -> Map:
 def load_map(path: str | os.PathLike) -> Map:
     """Read a map file; a malformed file, or a start pose inside or too close to an obstacle, raises
     GebtError with the reason."""
+    from .fileio import read_text
+
     path = Path(path)
-    if not path.is_file():
-        raise GebtError(f"{path}: no such map file")
     try:
-        d = json.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise GebtError(f"{path}: not a text file")
+        d = json.loads(read_text(path, "map file"))
     except json.JSONDecodeError as e:
         raise GebtError(f"{path}: not valid JSON ({e.msg} at line {e.lineno})")
     return map_from_dict(d, str(path))
