@@ -202,10 +202,6 @@ def _individual(bits):
     return creator.GebtIndividual(np.asarray(bits, dtype=np.uint8).tobytes())
 
 
-def bits_array(ind) -> np.ndarray:
-    return np.frombuffer(bytes(ind), dtype=np.uint8)
-
-
 def pack_bits(bits) -> str:
     return np.packbits(np.asarray(bits, dtype=np.uint8)).tobytes().hex()
 
@@ -300,19 +296,22 @@ class Engine:
         offspring = algorithms.varAnd(parents, tb, cfg.crossover_prob, cfg.mutation_prob)
         if cfg.reject_degenerate:
             for i, child in enumerate(offspring):
-                if degenerate(self.mapper.decode(bits_array(child)).flat):
+                if degenerate(self.decoding(child)[1].flat):
                     offspring[i] = tb.clone(parents[i])
         return self._evaluate_generation(elites + offspring, self.generation + 1, t0)
 
+    def decoding(self, ind) -> tuple:
+        """(genome bytes, Decoded, tree key) of an individual, kept on it while its bits stay the same: most
+        individuals of a generation are unchanged copies, and comparing 2,000 bytes is cheaper than decoding."""
+        genome = bytes(ind)
+        cached = getattr(ind, "decoded", None)
+        if cached is None or cached[0] != genome:
+            d = self.mapper.decode(np.frombuffer(genome, dtype=np.uint8))
+            ind.decoded = cached = (genome, d, flat_key(d.flat))
+        return cached
+
     def _evaluate_generation(self, population: list, generation: int, t0: float) -> GenerationRecord:
-        for ind in population:
-            # an individual that variation left alone keeps its fitness (DEAP deletes it on change), and so
-            # its cached genome bytes and decoding stay true
-            if not ind.fitness.valid or getattr(ind, "decoded", None) is None:
-                genome = bytes(ind)
-                d = self.mapper.decode(np.frombuffer(genome, dtype=np.uint8))
-                ind.decoded = (genome, d, flat_key(d.flat))
-        genomes, decoded, keys = zip(*(ind.decoded for ind in population))
+        genomes, decoded, keys = zip(*(self.decoding(ind) for ind in population))
         unique: dict[bytes, int] = {}
         for key in keys:
             unique.setdefault(key, len(unique))
@@ -346,7 +345,7 @@ class Engine:
     def best_of_generation(self) -> tuple[T.FlatTree, float]:
         f = [ind.fitness.values[0] for ind in self.population]
         i = int(np.argmax(f))
-        return self.mapper.decode(bits_array(self.population[i])).flat, f[i]
+        return self.decoding(self.population[i])[1].flat, f[i]
 
     # -- checkpoints --------------------------------------------------------------------------------------
 
@@ -605,7 +604,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
 def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int | None) -> Run:
     cfg, mapper = engine.cfg, engine.mapper
     last_best, last_fitness = engine.best_of_generation()
-    hof = [(mapper.decode(bits_array(ind)).flat, ind.fitness.values[0]) for ind in engine.hof]
+    hof = [(engine.decoding(ind)[1].flat, ind.fitness.values[0]) for ind in engine.hof]
     selection = {"method": cfg.select_final}
     best, best_fitness = last_best, last_fitness
     if cfg.select_final == "validate":
