@@ -518,12 +518,7 @@ class Mapper:
         return np.array(bits, dtype=np.uint8)
 
     def _describe(self, node) -> str:
-        if isinstance(node, T.Condition):
-            name = self.sensors[node.sensor].name if 0 <= node.sensor < len(self.sensors) else f"S{node.sensor}"
-            return f"{name} {node.op} {T.format_number(node.threshold)}"
-        if isinstance(node, T.Action):
-            return f"action speed={T.format_number(node.speed)} yaw={T.format_number(node.yaw)}"
-        return "sequence" if isinstance(node, T.Sequence) else "selector"
+        return T.describe(node, self.sensors)
 
     @staticmethod
     def _terminal(node) -> int:

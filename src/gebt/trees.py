@@ -192,20 +192,24 @@ def format_number(x: float) -> str:
     return repr(float(x))
 
 
+def describe(node: Node, sensors: SensorSet = WALL_FOLLOWING) -> str:
+    """A node as its `.bt` line (without indentation); a sensor the set lacks reads S<index>."""
+    if isinstance(node, Sequence):
+        return "sequence"
+    if isinstance(node, Selector):
+        return "selector"
+    if isinstance(node, Condition):
+        name = sensors[node.sensor].name if 0 <= node.sensor < len(sensors) else f"S{node.sensor}"
+        return f"{name} {node.op} {format_number(node.threshold)}"
+    return f"action speed={format_number(node.speed)} yaw={format_number(node.yaw)}"
+
+
 def format_tree(tree: Node, sensors: SensorSet = WALL_FOLLOWING) -> str:
     lines = []
     for node, depth in walk(tree):
-        pad = " " * (INDENT * depth)
-        if isinstance(node, Sequence):
-            lines.append(pad + "sequence")
-        elif isinstance(node, Selector):
-            lines.append(pad + "selector")
-        elif isinstance(node, Condition):
-            if not 0 <= node.sensor < len(sensors):
-                raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
-            lines.append(f"{pad}{sensors[node.sensor].name} {node.op} {format_number(node.threshold)}")
-        else:
-            lines.append(f"{pad}action speed={format_number(node.speed)} yaw={format_number(node.yaw)}")
+        if isinstance(node, Condition) and not 0 <= node.sensor < len(sensors):
+            raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
+        lines.append(" " * (INDENT * depth) + describe(node, sensors))
     return "\n".join(lines) + "\n"
 
 
@@ -237,7 +241,7 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
             entries.append((lineno, depth, stripped))
         elif word in ("sequence", "selector"):
             fail(lineno, f"unexpected text after '{word}'")
-        elif word == "action" or word.startswith("action"):
+        elif word.startswith("action"):
             m = _ACTION.match(stripped)
             if not m:
                 fail(lineno, "an action is written 'action speed=<number> yaw=<number>'")
@@ -263,7 +267,6 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
         raise GebtError(f"{source}: the file holds no tree (it is empty or only comments)")
 
     stack: list[tuple[str, list]] = []
-    root = None
     for i, (lineno, depth, item) in enumerate(entries):
         if i == 0:
             if depth != 0:
