@@ -266,6 +266,15 @@ def _evolve_options(f):
     return f
 
 
+def _new_run_folder(base: Path) -> Path:
+    """`base`, or `base-2`, `base-3`, ... when runs started in the same second."""
+    out, k = base, 1
+    while out.exists():
+        k += 1
+        out = base.with_name(f"{base.name}-{k}")
+    return out
+
+
 @main.command()
 @_evolve_options
 @click.option("--config", "config_file", type=click.Path(dir_okay=False), help="Settings from a TOML file.")
@@ -290,7 +299,7 @@ def evolve(config_file, output, resume, threads, quiet, **settings):
     else:
         cfg = EvolveConfig.from_toml(config_file) if config_file else EvolveConfig()
         cfg = dataclasses.replace(cfg, **given)
-        out = Path(output) if output else Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+        out = Path(output) if output else _new_run_folder(Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
         kwargs = {"config": cfg}
     try:
         run = run_evolution(out=out, threads=threads, progress=not quiet, **kwargs)
