@@ -273,3 +273,15 @@ def test_a_saved_map_flies_like_the_generated_one(tmp_path):
     np.testing.assert_array_equal(h1.trajectory, h2.trajectory)
     moved = Map(6, 6, m.segments, m.circles, (m.start[0], m.start[1], m.start[2] + 0.1))
     assert moved.noise_key != hand.noise_key != m.noise_key
+
+
+def test_one_push_against_a_wall_is_one_collision_wherever_it_was_stopped():
+    """A blocked move leaves the drone up to one step short of the wall; the count must not depend on that."""
+    from gebt import parse_tree
+    from gebt.simulation import fly
+    from gebt.world import empty_room
+
+    push = parse_tree("selector\n    action speed=0.5 yaw=0.0\n")
+    counts = [fly(push, empty_room(start=(x, 3.0, 0.0)), duration=20, sensor_noise=0.0).metrics["collisions"]
+              for x in (2.99, 3.0, 3.004, 3.007, 3.013, 3.02)]
+    assert counts == [1] * 6

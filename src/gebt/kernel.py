@@ -12,7 +12,7 @@ One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
  4. the controller turns the sensor vector into a command (u_c, v_c, r_c);
  5. first-order response, heading, then the move, unless it would bring the body within 0.07 m of an
     obstacle: then the drone stays with u = v = 0, and a collision counts unless it is still in contact
-    (a contact ends once the drone is CONTACT_RELEASE clear of everything).
+    (a contact ends once the drone is one full-speed step plus CONTACT_RELEASE clear of everything).
 
 Noise. Each episode has its own splitmix64 counter stream seeded from (map noise key, noise seed) only, so
 every controller on a map sees the same noise (common random numbers) and results do not depend on how
@@ -60,7 +60,14 @@ LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the s
 LAP_RADIUS = 0.3  # m, and ends when it is back this close
 BAND = (0.2, 0.6)  # m, the wall-following band on the left
 
-CONTACT_RELEASE = 0.01  # m of clearance beyond the body radius that ends a contact
+CONTACT_RELEASE = 0.01  # m of clearance, beyond one full-speed step, that ends a contact
+
+
+@njit(cache=True)
+def contact_release(dt):
+    """Clearance that ends a contact: a blocked move leaves the drone up to one step (V_MAX dt) short of the
+    obstacle, so a release within one step would let the same push count twice, depending on millimetres."""
+    return V_MAX * dt + CONTACT_RELEASE
 SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this skip the collision test
 
 N_SENSORS_MAX = 8
@@ -550,9 +557,9 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
                 y += my
                 distance += step
                 free = free_there
-                # a contact lasts until the drone is clear of everything by CONTACT_RELEASE, so a drone
+                # a contact lasts until the drone is clear of everything by `contact_release`, so a drone
                 # scraping or pushing against an obstacle counts one collision, not one per creeping step
-                if free_there > CONTACT_RELEASE:
+                if free_there > contact_release(dt):
                     contact = False
         if record:
             traj[k, 18] = fitness

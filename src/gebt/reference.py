@@ -190,7 +190,7 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
         else:
             x, y = x + mx, y + my
             distance += math.sqrt(mx * mx + my * my)
-            if free > K.CONTACT_RELEASE:  # a contact ends once the drone is 1 cm clear of everything
+            if free > K.V_MAX * dt + K.CONTACT_RELEASE:  # see kernel.contact_release
                 contact = False
         rows.append(row + [fitness, bump] + ([tree.state] if sgba else []))
     metrics = {"fitness": fitness, "collisions": collisions, "band_time": band, "distance": distance,
