@@ -4,6 +4,7 @@ import base64
 import csv
 import json
 import re
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -205,3 +206,18 @@ def test_report_refuses_broken_run_folders(tmp_path):
     assert r.exit_code == 2 and "no config.toml" in r.output
     r = run("report", tmp_path / "nothing")
     assert r.exit_code == 2 and r.output.startswith("error: ")
+
+
+def test_controllers_with_the_same_name_stay_apart(tmp_path):
+    from gebt.comparison import _unique_names, file_label
+
+    names = _unique_names(["baseline", "baseline", "baseline-2", "a b", "a_b"])
+    assert len(set(names)) == 5 and len({file_label(n) for n in names}) == 5
+    (tmp_path / "baseline-2.bt").write_text(gebt.trees.builtin_path("baseline").read_text())
+    out = tmp_path / "cmp"
+    r = run("compare", "baseline", "baseline", str(tmp_path / "baseline-2.bt"), "--maps", 2, "--duration", 5,
+            "--resamples", 1000, "-o", out)
+    assert r.exit_code == 0, r.output
+    rows = (out / "results.csv").read_text().splitlines()[1:]
+    assert len({row.split(",")[0] for row in rows}) == 3 and len(rows) == 6
+    assert len(list(out.glob("bootstrap_*.png"))) == 2

@@ -122,3 +122,38 @@ def test_library_run_gives_back_the_callers_random_state():
     random.seed(123)
     gebt.evolve(population=4, generations=2, duration=1.0, seed=3)
     assert random.random() == expected
+
+
+def test_ctrl_c_checkpoints_the_last_whole_generation_and_resumes(tmp_path):
+    """SIGINT to a real `gebt evolve`: the run stops between generations (exit 130, one-line message, no
+    traceback), and its resume ends as an unbroken run does."""
+    import signal
+    import time
+
+    args = ["--population", "6", "--generations", "8", "--duration", "30", "--checkpoint-every", "100", "-q"]
+    straight = run("evolve", *args, "-o", str(tmp_path / "straight"))
+    assert straight.exit_code == 0
+    out = tmp_path / "stopped"
+    proc = subprocess.Popen([sys.executable, "-m", "gebt.cli", "evolve", *args, "-o", str(out)],
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while not list((out / "generations").glob("gen_0001.bt")) and time.time() < deadline:
+        time.sleep(0.005)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 130:  # (it may, rarely, have finished first)
+        assert "interrupted" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+        assert (out / "checkpoint.json").is_file()
+    assert run("evolve", "--resume", str(out), "-q").exit_code == 0
+    for name in ("logbook.csv", "best.bt"):
+        assert (out / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
+
+
+def test_resume_of_a_run_stopped_before_its_first_checkpoint_starts_it_again(tmp_path):
+    out = tmp_path / "r"
+    assert run("evolve", *SMALL, "-o", str(out)).exit_code == 0
+    reference = (out / "logbook.csv").read_bytes()
+    for name in ("checkpoint.json", "logbook.csv", "best.bt", "result.json"):
+        (out / name).unlink()
+    assert run("evolve", "--resume", str(out), "-q").exit_code == 0
+    assert (out / "logbook.csv").read_bytes() == reference

@@ -15,6 +15,23 @@ from .errors import GebtError
 
 
 class _Group(click.Group):
+    def main(self, *args, **kwargs):
+        # click's own usage errors (a missing option, a value out of range) also get one line; the usage and
+        # the pointer to --help are for the --help text itself
+        try:
+            rv = super().main(*args, standalone_mode=False, **kwargs)
+        except click.exceptions.NoArgsIsHelpError as e:
+            click.echo(e.ctx.get_help() if e.ctx else str(e))
+            sys.exit(2)
+        except click.ClickException as e:
+            command = f"{e.ctx.command_path}: " if getattr(e, "ctx", None) is not None else ""
+            click.echo(f"error: {command}{e.format_message()}", err=True)
+            sys.exit(e.exit_code)
+        except click.exceptions.Abort:
+            click.echo("aborted", err=True)
+            sys.exit(130)
+        sys.exit(rv if isinstance(rv, int) else 0)
+
     def invoke(self, ctx):
         try:
             return super().invoke(ctx)

@@ -59,11 +59,17 @@ def _object_spec(obj, task: str) -> ControllerSpec:
 
 
 def _unique_names(names: list[str]) -> list[str]:
-    seen: dict[str, int] = {}
-    out = []
+    """Names that differ from each other, and so do their file labels (results and figures are keyed by them):
+    a repeated name gets -2, -3, ... until it is free."""
+    out: list[str] = []
+    labels: set[str] = set()
     for n in names:
-        seen[n] = seen.get(n, 0) + 1
-        out.append(n if seen[n] == 1 else f"{n}-{seen[n]}")
+        candidate, k = n, 1
+        while candidate in out or file_label(candidate) in labels:
+            k += 1
+            candidate = f"{n}-{k}"
+        out.append(candidate)
+        labels.add(file_label(candidate))
     return out
 
 

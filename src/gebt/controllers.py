@@ -93,6 +93,8 @@ def resolve(spec, task="wall-following") -> Controller:
         raise GebtError(f"cannot make a controller from {type(spec).__name__}")
     task = get_task(task)
     text = str(spec)
+    if not text.strip():
+        raise GebtError("an empty controller name (give a .bt file, a run folder, baseline or sgba)")
     family, sep, rest = text.partition(":")
     if family in REGISTRY and (sep or not Path(text).is_file()):
         return REGISTRY[family](_options(rest, text), task)

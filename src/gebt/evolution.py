@@ -21,6 +21,8 @@ import io
 import json
 import math
 import random
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,6 +39,7 @@ from .grammar import DEFAULT_GRAMMAR, Grammar, Mapper
 
 CHECKPOINT_FORMAT = "gebt-checkpoint"
 CHECKPOINT_VERSION = 1
+TIMING_FIELDS = ["generation", "seconds", "kernel_seconds"]
 LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_size", "mean_size",
                   "distinct_genotypes", "distinct_trees", "mean_codons"]
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
@@ -142,7 +145,10 @@ class EvolveConfig:
             data = tomllib.loads(read_text(path, "config file"))
         except tomllib.TOMLDecodeError as e:
             raise GebtError(f"{path}: not valid TOML ({e})") from None
-        if set(data) == {"evolve"} and isinstance(data["evolve"], dict):
+        if isinstance(data.get("evolve"), dict):
+            others = sorted(set(data) - {"evolve"})
+            if others:
+                raise GebtError(f"{path}: only an [evolve] table is read; '{others[0]}' is not an evolve setting")
             data = data["evolve"]
         return cls.from_mapping(data, str(path))
 
@@ -261,7 +267,9 @@ class Engine:
     def __post_init__(self):
         self.toolbox = make_toolbox(self.cfg)
         if self.hof is None:
-            self.hof = tools.HallOfFame(self.cfg.hall_of_fame)
+            # distinct trees, not genotypes: many genotypes decode to one tree, and it flies the same
+            self.hof = tools.HallOfFame(self.cfg.hall_of_fame,
+                                        similar=lambda a, b: self.decoding(a)[2] == self.decoding(b)[2])
 
     def map_seeds(self, generation: int) -> list[int]:
         from .world import training_seed
@@ -380,6 +388,8 @@ class Engine:
             hof = [(unpack_bits(e["genotype"], cfg.genome_bits), float(e["fitness"])) for e in data["hall_of_fame"]]
             logbook = [dict(row) for row in data["logbook"]]
             version, internal, gauss = data["random_state"]
+            if gauss is not None:
+                gauss = float(gauss)
             random_state = (int(version), tuple(int(x) for x in internal), gauss)
         except (KeyError, TypeError, ValueError) as e:
             bad(f"corrupt checkpoint ({type(e).__name__}: {e})")
@@ -389,7 +399,16 @@ class Engine:
             bad("a genotype in the checkpoint has the wrong length")
         if len(logbook) != generation + 1 or not 0 <= generation < cfg.generations:
             bad(f"the checkpoint's generation {generation} does not match its logbook")
-        if len(random_state[1]) != 625 or not all(0 <= w < 2 ** 32 for w in random_state[1][:624]) \
+        if any(list(row) != LOGBOOK_FIELDS or not all(isinstance(v, (int, float)) and math.isfinite(v)
+                                                      for v in row.values()) for row in logbook):
+            bad("corrupt checkpoint (a logbook row is not a gebt logbook row)")
+        if not 1 <= len(hof) <= cfg.hall_of_fame:
+            bad(f"the checkpoint's hall of fame holds {len(hof)} trees, the config allows 1 to {cfg.hall_of_fame}")
+        timing = data.get("timing", [])
+        if not isinstance(timing, list) or not all(isinstance(r, dict) and set(r) == set(TIMING_FIELDS)
+                                                   for r in timing):
+            bad("corrupt checkpoint (timing is not a list of timing rows)")
+        if random_state[0] != 3 or len(random_state[1]) != 625 or not all(0 <= w < 2 ** 32 for w in random_state[1][:624]) \
                 or not 0 <= random_state[1][624] <= 624:
             bad("corrupt random-generator state")
         if not all(math.isfinite(f) for f in fitness) or not all(math.isfinite(f) for _, f in hof):
@@ -437,15 +456,24 @@ class Run:
         result_path = directory / "result.json"
         if not result_path.is_file() or not (directory / "best.bt").is_file():
             raise GebtError(f"{directory}: not a finished gebt run (no result.json / best.bt)")
-        result = json.loads(result_path.read_text())
+        try:
+            result = json.loads(result_path.read_text(encoding="utf-8"))
+            result["best_fitness"], result["selection"], result["hall_of_fame"]
+        except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError) as e:
+            raise GebtError(f"{result_path}: corrupt result file ({type(e).__name__}: {e})") from None
         return cls(
             directory, cfg, read_logbook(directory / "logbook.csv"),
             T.load_tree(directory / "best.bt", sensors), float(result["best_fitness"]),
-            [T.load_tree(p, sensors) for p in sorted((directory / "generations").glob("*.bt"))],
+            [T.load_tree(p, sensors) for p in _generation_files(directory / "generations")],
             [(T.load_tree(directory / "hall_of_fame" / e["file"], sensors), e["fitness"])
              for e in result["hall_of_fame"]],
             result["selection"],
         )
+
+
+def _generation_files(folder: Path) -> list[Path]:
+    """generations/gen_N.bt in generation order (by number: gen_10000 comes after gen_9999)."""
+    return sorted(folder.glob("gen_*.bt"), key=lambda p: int(p.stem.split("_")[1]))
 
 
 def _task(cfg: EvolveConfig):
@@ -487,6 +515,8 @@ def read_logbook(path: str | Path) -> list[dict]:
                         row[key] = int(raw[key]) if key in LOGBOOK_INTS else float(raw[key])
                     except ValueError:
                         raise GebtError(f"{path}: line {line}: {key} is not a number ({raw[key]!r})") from None
+                    if not math.isfinite(row[key]):
+                        raise GebtError(f"{path}: line {line}: {key} is not a finite number ({raw[key]!r})")
                 rows.append(row)
     except (UnicodeDecodeError, csv.Error) as e:
         raise GebtError(f"{path}: not a readable CSV file ({e})") from None
@@ -522,8 +552,10 @@ def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
     from .fileio import read_text
 
     path = out / "checkpoint.json"
+    if not path.exists():
+        return cfg, None  # stopped before its first checkpoint: everything follows from config.toml, so start again
     try:
-        data = json.loads(read_text(path, "checkpoint to resume from (the run stopped before its first one)"))
+        data = json.loads(read_text(path, "checkpoint"))
     except json.JSONDecodeError as e:
         raise GebtError(f"{path}: corrupt checkpoint ({e}); the run folder was left as it was")
     return cfg, data
@@ -539,6 +571,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     checkpoint; `evaluate(flat_trees, map_seeds) -> fitness[n_trees, n_maps]` replaces the simulator (for
     other tasks or tests)."""
     out = Path(out) if out is not None else None
+    callers_random = random.getstate()  # DEAP draws from the global `random`; give the caller theirs back
     if resume:
         if out is None:
             raise GebtError("resume needs the run folder")
@@ -584,12 +617,13 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
             save_checkpoint()
 
     bar = _Progress(cfg, enabled=progress, done=engine.generation + 1)
-    callers_random = random.getstate()  # DEAP draws from the global `random`; give the caller theirs back
     try:
-        with bar:
+        with bar, _DeferredInterrupt() as interrupt:
             if engine.generation < 0:
                 record(engine.start())
             while engine.generation < cfg.generations - 1:
+                if interrupt.requested:
+                    raise KeyboardInterrupt
                 record(engine.step())
     except KeyboardInterrupt:
         save_checkpoint()
@@ -630,7 +664,7 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
                         header=f"hall of fame #{rank}: fitness {fit!r} on its generation's map")
             hof_entries.append({"file": name, "fitness": fit})
         write_text(out / "logbook.csv", _csv_text(LOGBOOK_FIELDS, engine.logbook))
-        write_text(out / "timing.csv", _csv_text(["generation", "seconds", "kernel_seconds"], timing))
+        write_text(out / "timing.csv", _csv_text(TIMING_FIELDS, timing))
         write_json(out / "result.json", {"best_fitness": best_fitness, "selection": selection,
                                          "hall_of_fame": hof_entries, "generations": cfg.generations})
         from .fileio import save_figure
@@ -639,9 +673,31 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
         save_figure(fitness_figure(engine.logbook, title=f"{out.name}: seed {cfg.seed}"), out / "fitness.png", dpi=110)
         save_figure(tree_figure(best_tree, sensors, title=f"best tree, fitness {best_fitness:.2f}"),
                     out / "best.png", dpi=110)
-        generation_best = [T.load_tree(p, sensors) for p in sorted((out / "generations").glob("*.bt"))]
+        generation_best = [T.load_tree(p, sensors) for p in _generation_files(out / "generations")]
     return Run(out, cfg, engine.logbook, best_tree, best_fitness, generation_best,
                [(T.from_flat(flat), fit) for flat, fit in hof], selection)
+
+
+class _DeferredInterrupt:
+    """Ctrl-C during a run takes effect between generations: a KeyboardInterrupt inside the numba kernel
+    would surface as a SystemError, and the checkpoint must hold a whole generation. Only the main thread
+    can own the SIGINT handler; elsewhere Ctrl-C keeps Python's default."""
+
+    requested = False
+
+    def __enter__(self):
+        self.previous = None
+        if threading.current_thread() is threading.main_thread():
+            self.previous = signal.signal(signal.SIGINT, self._handle)
+        return self
+
+    def _handle(self, signum, frame):
+        self.requested = True
+
+    def __exit__(self, *exc):
+        if self.previous is not None:
+            signal.signal(signal.SIGINT, self.previous)
+        return False
 
 
 class _Progress:

@@ -424,16 +424,19 @@ class Mapper:
             # decoding appends an action to such a tree (SPEC 6.6), so no genotype decodes to it
             raise GebtError(f"node 1 ({self._describe(nodes[0][0])}): the tree has no action, and the mapping "
                             "gives every tree one")
-        plans = self._plans_cache.get(tree)
+        shape = tuple((self._terminal(node), d) for node, d in nodes)  # all a plan depends on
+        plans = self._plans_cache.get(shape)
         if plans is None:
             plans = self._encoding_plans(nodes)
             if len(self._plans_cache) > 256:
                 self._plans_cache.clear()
-            self._plans_cache[tree] = plans
+            self._plans_cache[shape] = plans
         if isinstance(plans, GebtError):
             raise plans
         errors = []
         for _, derivation, appended in plans:
+            if appended is not None:  # the plan is shared by trees of one shape: take this tree's action
+                appended = nodes[-1][0]
             try:
                 return self._genotype(nodes, derivation, appended, random.Random(seed))
             except GebtError as e:

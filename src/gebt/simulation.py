@@ -28,6 +28,8 @@ from .errors import GebtError
 from .tasks import Task, get_task
 from .world import Map
 
+MAX_TICKS = 10 ** 8  # an episode of more ticks (58 days at 20 Hz) is surely a typo
+MAX_RECORDED_TICKS = 2 * 10 ** 6  # a recorded trajectory (`fly`) of 21 float columns stays under 350 MB
 MAX_DT = 0.09  # s: a move of at most sqrt(2) m/s x dt stays below the 0.14 m that would jump a thin wall
 
 METRICS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time")
@@ -120,6 +122,9 @@ def check_settings(task, duration, dt, sensor_noise, noise_seed) -> tuple[Task, 
     n_ticks = int(round(duration / dt))
     if n_ticks < 1:
         raise GebtError(f"a duration of {duration:g} s is shorter than one {dt:g} s tick")
+    if n_ticks > MAX_TICKS:
+        raise GebtError(f"a duration of {duration:g} s is {n_ticks:.3g} ticks; an episode may have at most "
+                        f"{MAX_TICKS:.0e}")
     return task, float(duration), n_ticks, float(dt), float(sensor_noise), int(noise_seed)
 
 
@@ -225,6 +230,9 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in
     `Episode.labels["state"]`); only for controllers with states (`sgba`)."""
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
+    if n_ticks > MAX_RECORDED_TICKS:
+        raise GebtError(f"a recorded episode may have at most {MAX_RECORDED_TICKS:,} ticks "
+                        f"({MAX_RECORDED_TICKS * dt:g} s at dt {dt:g} s), not {n_ticks:,}")
     (controller,) = _controllers([tree], task)
     if trace and controller.state_names is None:
         raise GebtError(f"{controller.name}: has no states to trace (tracing is for state-machine controllers "

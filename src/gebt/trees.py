@@ -88,11 +88,13 @@ def tick(tree: Node, sensors: Seq[float], previous: Command = Command()) -> Comm
 
 
 def walk(tree: Node, depth: int = 0) -> Iterator[tuple[Node, int]]:
-    """Every node with its depth, in pre-order."""
-    yield tree, depth
-    if isinstance(tree, Composite):
-        for child in tree.children:
-            yield from walk(child, depth + 1)
+    """Every node with its depth, in pre-order (iteratively: deep trees need no recursion)."""
+    stack = [(tree, depth)]
+    while stack:
+        node, d = stack.pop()
+        yield node, d
+        if isinstance(node, Composite):
+            stack.extend((child, d + 1) for child in reversed(node.children))
 
 
 def size(tree: Node) -> int:
@@ -183,6 +185,7 @@ def from_flat(flat: FlatTree) -> Node:
 # --- the .bt text format ---------------------------------------------------------------------------------
 
 INDENT = 4
+MAX_DEPTH = 500  # levels a tree file may nest; node objects compare and tick recursively, one frame a level
 
 
 def format_number(x: float) -> str:
@@ -275,6 +278,8 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
                 fail(lineno, "the root must be a sequence or a selector")
         elif depth == 0:
             fail(lineno, "a second root: only one node may stand at indentation 0")
+        elif depth > MAX_DEPTH:
+            fail(lineno, f"nested {depth} levels deep; gebt reads trees up to {MAX_DEPTH} levels")
         elif depth > len(stack):
             prev_line, _, prev = entries[i - 1]
             if not isinstance(prev, str) and depth == entries[i - 1][1] + 1:

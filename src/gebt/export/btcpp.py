@@ -200,9 +200,11 @@ def from_btcpp(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<x
 
     # iterative post-order build: no recursion limit on deep trees
     built: dict[int, T.Node] = {}
-    work = [(top, False)]
+    work = [(top, False, 0)]
     while work:
-        element, expanded = work.pop()
+        element, expanded, depth = work.pop()
+        if depth > T.MAX_DEPTH:
+            fail(element, f"nested {depth} levels deep; gebt reads trees up to {T.MAX_DEPTH} levels")
         kind = _kind(element)
         if kind is None:
             fail(element, _unmappable_reason(element))
@@ -217,8 +219,8 @@ def from_btcpp(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<x
             if not element.children:
                 fail(element, "a control node needs at least one child (write an empty sequence as "
                               "<AlwaysSuccess/> and an empty selector as <AlwaysFailure/>)")
-            work.append((element, True))
-            work.extend((child, False) for child in reversed(element.children))
+            work.append((element, True, depth))
+            work.extend((child, False, depth + 1) for child in reversed(element.children))
         elif kind in ("sequence", "selector"):
             children = tuple(built.pop(id(child)) for child in element.children)
             built[id(element)] = T.Sequence(children) if kind == "sequence" else T.Selector(children)
