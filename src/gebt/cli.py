@@ -194,8 +194,6 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
     episode = fly(controller, m, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
                   trace=trace)
     out = Path(output)
-    if out.exists() and not out.is_dir():
-        raise GebtError(f"{out}: exists and is not a folder")
     write_text(out / "trajectory.csv", episode.to_csv())
     write_json(out / "metrics.json", {**episode.settings, "map_file": map_file, **episode.metrics})
     save_figure(trajectory_figure(episode, by_state="state" if trace else None), out / "trajectory.png", dpi=120)

@@ -258,8 +258,10 @@ def trajectories(controllers, map_seed: int, *, duration: float = 300.0, sensor_
     from . import plots
     from .simulation import fly
 
+    from .world import held_out_seeds
+
     specs = _specs(controllers, task)
-    map_seed = _check_count(map_seed, "the map seed", 0)
+    (map_seed,) = held_out_seeds(1, _check_count(map_seed, "the map seed", 0))
     names = list(names) if names else _unique_names([s.name for s in specs])
     episodes = {n: fly(s.controller, map_seed, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise,
                        noise_seed=noise_seed) for n, s in zip(names, specs)}

@@ -1,8 +1,8 @@
 """`gebt report RUN`: one self-contained HTML page about an evolve run folder (images embedded as base64).
 
 It reads only the run's plain files — config.toml, logbook.csv, best.bt, and fitness.png when present — and
-adds a held-out comparison (gebt.comparison) of best.bt against `baseline`, and `sgba` when that controller
-exists, with the difference of each against `baseline`.
+adds a held-out comparison (gebt.comparison) of best.bt against `baseline` and `sgba:start=forward`, with the
+difference of each against `baseline`.
 """
 
 from __future__ import annotations
@@ -126,9 +126,10 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     best = load_tree(best_path, sensors)
     name = run.resolve().name
 
-    if (run / "fitness.png").is_file():
-        curve = (run / "fitness.png").read_bytes()
-    else:
+    png = run / "fitness.png"
+    if png.is_file() and png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n":
+        curve = png.read_bytes()
+    else:  # none, or not a PNG: draw it from the logbook
         curve = _png(plots.fitness_figure(logbook, f"{name}: fitness per generation"))
     first, last = logbook[0], logbook[-1]
     gen_rows = [[f"{r['generation']:g}", f"{r['max']:.2f}", f"{r['mean']:.2f}"] for r in (first, last)]
@@ -161,6 +162,9 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
 def write_report(run, output=None, **options) -> Path:
     """Build the report on `run` and write it atomically (default: RUN/report.html)."""
     from .fileio import write_text
+
+    if output is not None and Path(output).suffix.lower() not in (".html", ".htm"):
+        raise GebtError(f"{output}: the report is one HTML file; name it .html")
 
     output = Path(output) if output else Path(run) / "report.html"
     text = build_report(run, **options)
