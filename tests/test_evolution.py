@@ -273,3 +273,25 @@ def test_flip_bit_mutation_matches_deap_distribution():
     assert abs(ours[: n // 2].sum() - ours[n // 2:].sum()) < 4 * np.sqrt(expected)
     ones = [1] * 10
     assert mut_flip_bits(ones, 1.0)[0] == [0] * 10 and mut_flip_bits([1, 0], 0.0)[0] == [1, 0]
+
+
+def test_a_run_with_its_own_grammar_is_self_contained(tmp_path):
+    import shutil
+
+    from gebt.grammar import TABLE_I
+
+    grammar = tmp_path / "mine.grammar"
+    grammar.write_text("# my copy of Table I\n" + TABLE_I)
+    out = tmp_path / "run"
+    straight = evolve(out=out, evaluate=synthetic, grammar=str(grammar), **SMALL)
+    assert (out / "grammar.txt").read_text() == grammar.read_text()
+    assert 'grammar = "grammar.txt"' in (out / "config.toml").read_text()
+    grammar.unlink()  # the run folder alone must do
+    moved = tmp_path / "moved"
+    shutil.move(str(out), str(moved))
+    (moved / "checkpoint.json").unlink()
+    (moved / "logbook.csv").unlink()
+    evolve(out=moved, resume=True, evaluate=synthetic)
+    assert read_logbook(moved / "logbook.csv") == straight.logbook
+    again = evolve(EvolveConfig.from_toml(moved / "config.toml"), out=tmp_path / "again", evaluate=synthetic)
+    assert again.logbook == straight.logbook

@@ -150,10 +150,17 @@ class EvolveConfig:
             if others:
                 raise GebtError(f"{path}: only an [evolve] table is read; '{others[0]}' is not an evolve setting")
             data = data["evolve"]
-        return cls.from_mapping(data, str(path))
+        cfg = cls.from_mapping(data, str(path))
+        if cfg.grammar and not Path(cfg.grammar).is_absolute():  # relative to the config file, as written
+            cfg = dataclasses.replace(cfg, grammar=str(path.parent / cfg.grammar))
+        return cfg
 
     def digest(self) -> str:
-        return hashlib.sha256(self.to_toml().encode()).hexdigest()[:16]
+        """What a checkpoint must match: every setting, the grammar by its text (a copied file is the same)."""
+        fields = dataclasses.asdict(self)
+        if self.grammar:
+            fields["grammar"] = hashlib.sha256(Path(self.grammar).read_bytes()).hexdigest()
+        return hashlib.sha256(tomli_w.dumps(fields).encode()).hexdigest()[:16]
 
 
 # --- DEAP set-up -----------------------------------------------------------------------------------------
@@ -482,11 +489,8 @@ def _task(cfg: EvolveConfig):
     return get_task(cfg.task)
 
 
-def make_mapper(cfg: EvolveConfig, directory: Path | None = None) -> Mapper:
-    grammar = DEFAULT_GRAMMAR
-    if cfg.grammar:
-        local = directory / "grammar.txt" if directory else None
-        grammar = Grammar.load(local if local and local.is_file() else cfg.grammar)
+def make_mapper(cfg: EvolveConfig) -> Mapper:
+    grammar = Grammar.load(cfg.grammar) if cfg.grammar else DEFAULT_GRAMMAR
     return Mapper(grammar, _task(cfg).sensors, cfg.genome_bits, cfg.codon_bits, cfg.max_wraps, cfg.max_nodes)
 
 
@@ -534,15 +538,18 @@ def _csv_text(fields: list[str], rows: list[dict]) -> str:
     return buf.getvalue()
 
 
-def _prepare_fresh(cfg: EvolveConfig, out: Path) -> None:
+def _prepare_fresh(cfg: EvolveConfig, out: Path) -> EvolveConfig:
+    """Make the run folder; a grammar file is copied in as grammar.txt, so the folder is all a resume or a
+    `--config DIR/config.toml` needs. Returns the config that refers to the copy."""
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
         raise GebtError(f"{out}: exists and is not empty; pick another -o, or continue it with --resume {out}")
-    if cfg.grammar and not Path(cfg.grammar).is_file():
-        raise GebtError(f"{cfg.grammar}: no such grammar file")
     out.mkdir(parents=True, exist_ok=True)
     if cfg.grammar:
         write_text(out / "grammar.txt", Path(cfg.grammar).read_text(encoding="utf-8"))
+        write_text(out / "config.toml", dataclasses.replace(cfg, grammar="grammar.txt").to_toml())
+        return dataclasses.replace(cfg, grammar=str(out / "grammar.txt"))
     write_text(out / "config.toml", cfg.to_toml())
+    return cfg
 
 
 def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
@@ -584,14 +591,14 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     from .simulation import Threads
 
     Threads(threads)  # refuse an impossible thread count before any work
-    mapper = make_mapper(cfg, out if resume else None)
+    mapper = make_mapper(cfg)
     if cfg.init == "baseline" and checkpoint is None:
         try:
             mapper.encode(T.load_tree("baseline"))
         except GebtError as e:
             raise GebtError(f"--init baseline: the baseline tree does not fit this genome layout ({e})") from None
     if out is not None and not resume:
-        _prepare_fresh(cfg, out)
+        cfg = _prepare_fresh(cfg, out)
     engine = Engine(cfg, mapper, evaluate or kernel_evaluator(cfg, threads))
     timing: list[dict] = []
     if checkpoint is not None:
