@@ -4,7 +4,6 @@ import base64
 import csv
 import json
 import re
-from pathlib import Path
 
 import numpy as np
 import pytest

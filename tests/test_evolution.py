@@ -72,6 +72,7 @@ def test_same_seed_same_run_and_other_seed_differs(tmp_path):
     c = evolve(out=tmp_path / "c", evaluate=synthetic, seed=4, **SMALL)
     assert (tmp_path / "a/logbook.csv").read_bytes() == (tmp_path / "b/logbook.csv").read_bytes()
     assert (tmp_path / "a/best.bt").read_bytes() == (tmp_path / "b/best.bt").read_bytes()
+    assert a.best == b.best and a.logbook == b.logbook
     assert a.logbook != c.logbook
 
 

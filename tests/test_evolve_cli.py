@@ -69,7 +69,6 @@ def test_resume_takes_no_other_settings_and_refuses_foreign_folders(tmp_path):
 
 def test_killed_cli_run_resumes_to_the_same_result(tmp_path):
     """A real `gebt evolve` process killed with SIGKILL after its first checkpoint, then resumed."""
-    import os
     import signal
     import time
 
