@@ -145,3 +145,17 @@ def test_training_seeds_never_collide_with_held_out_seeds():
             training_seed(*bad)
     with pytest.raises(GebtError, match="map seed"):
         random_room(-1)
+
+
+def test_a_map_whose_size_disagrees_with_its_walls_is_refused(tmp_path):
+    import json
+
+    from gebt.world import empty_room, load_map, save_map
+
+    path = save_map(empty_room(), tmp_path / "room.json")
+    data = json.loads(path.read_text())
+    for width, message in ((1e300, "not the declared"), (5.0, "reach outside")):
+        data["width"] = width
+        path.write_text(json.dumps(data))
+        with pytest.raises(GebtError, match=message):
+            load_map(path)

@@ -124,6 +124,15 @@ def _validate(m: Map) -> None:
         raise GebtError(f"{name}: circle {i} has a radius that is not positive")
     if len(m.segments) + len(m.circles) == 0:
         raise GebtError(f"{name}: it has no walls")
+    # the room's size is its walls' extent: plots, the coverage of room walls and the start check read it
+    xs = np.concatenate([m.segments[:, [0, 2]].ravel(), m.circles[:, 0] - m.circles[:, 2], m.circles[:, 0] + m.circles[:, 2]])
+    ys = np.concatenate([m.segments[:, [1, 3]].ravel(), m.circles[:, 1] - m.circles[:, 2], m.circles[:, 1] + m.circles[:, 2]])
+    tol = 1e-9 * max(1.0, m.width, m.height)
+    if xs.min() < -tol or ys.min() < -tol or xs.max() > m.width + tol or ys.max() > m.height + tol:
+        raise GebtError(f"{name}: walls or obstacles reach outside the {m.width:g} x {m.height:g} m room")
+    if xs.min() > tol or ys.min() > tol or xs.max() < m.width - tol or ys.max() < m.height - tol:
+        raise GebtError(f"{name}: the walls span {xs.max() - xs.min():g} x {ys.max() - ys.min():g} m, not the "
+                        f"declared {m.width:g} x {m.height:g} m room (from 0, 0)")
     x, y, _ = m.start
     if not (0 < x < m.width and 0 < y < m.height):
         raise GebtError(f"{name}: the start position ({x:g}, {y:g}) is outside the {m.width:g} x {m.height:g} m room")
