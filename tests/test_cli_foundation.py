@@ -211,3 +211,15 @@ def test_an_unwritable_output_path_is_refused_without_traceback(tmp_path):
     blocker.write_text("x")
     assert_refused(run("encode", "baseline", "-o", blocker / "g.txt"), str(blocker))
     assert_refused(run("show", "baseline", "-o", blocker / "t.png"), str(blocker))
+
+
+def test_decode_reads_standard_input():
+    from click.testing import CliRunner
+
+    from gebt.cli import main
+
+    genotype = CliRunner().invoke(main, ["encode", "baseline", "--seed", "4"]).output
+    result = CliRunner().invoke(main, ["decode", "-"], input=genotype)
+    assert result.exit_code == 0 and result.output.splitlines()[1] == "selector"
+    result = CliRunner().invoke(main, ["decode", "-"], input="0101\n")
+    assert result.exit_code == 2 and "<stdin>: genotype has 4 bits" in result.output

@@ -73,10 +73,10 @@ def with_options(options):
 
 
 @main.command()
-@click.argument("genotype", type=click.Path(dir_okay=False))
+@click.argument("genotype", type=click.Path(dir_okay=False, allow_dash=True))
 @with_options(genome_options)
 def decode(genotype, genome_bits, codon_bits, grammar):
-    """Print the tree a genotype file (0/1 characters) decodes to, in .bt format."""
+    """Print the tree a genotype file (0/1 characters; - reads standard input) decodes to, in .bt format."""
     from .grammar import read_genotype
     from .trees import format_tree
 

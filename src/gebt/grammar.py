@@ -623,11 +623,16 @@ class Mapper:
 
 
 def read_genotype(path: str | os.PathLike, genome_bits: int | None = None) -> np.ndarray:
-    """A genotype file: 0/1 characters, whitespace ignored."""
+    """A genotype file (`-`: standard input): 0/1 characters, whitespace ignored."""
     from .fileio import read_text
 
-    path = Path(path)
-    text = "".join(read_text(path, "genotype file").split())
+    if str(path) == "-":
+        import sys
+
+        path, text = "<stdin>", "".join(sys.stdin.read().split())
+    else:
+        path = Path(path)
+        text = "".join(read_text(path, "genotype file").split())
     bad = set(text) - {"0", "1"}
     if bad:
         raise GebtError(f"{path}: a genotype holds only 0 and 1, found {sorted(bad)[0]!r}")
