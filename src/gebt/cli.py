@@ -256,7 +256,7 @@ EVOLVE_HELP = {
     "elitism": "Best individuals copied unchanged into the next generation.",
     "crossover_prob": "Crossover probability of a consecutive pair.", "mutation_prob": "Mutation probability.",
     "bit_flip_prob": "Per-bit flip probability of a mutation.",
-    "tournament_size": "Tournament size (0: round(0.06 x population), at least 2).",
+    "tournament_size": "Tournament size (0: 0.06 x population rounded, at least 2).",
     "hall_of_fame": "Trees kept in the hall of fame.",
     "select_final": "Final tree: 'last' (best of the last generation) or 'validate' (hall of fame re-flown on validation maps).",
     "validation_maps": "Maps for --select-final validate.",
@@ -276,8 +276,9 @@ def _evolve_options(f):
             f = click.option(f"{flag}/--no-{flag[2:]}", fld.name, default=None,
                              help=f"{EVOLVE_HELP[fld.name]} [default: {'on' if fld.default else 'off'}]")(f)
         else:
+            shown = f" [default: {fld.default}]" if fld.default != "" else ""
             f = click.option(flag, fld.name, type=type(fld.default), default=None,
-                             help=f"{EVOLVE_HELP[fld.name]} [default: {fld.default!r}]")(f)
+                             help=f"{EVOLVE_HELP[fld.name]}{shown}")(f)
     return f
 
 
