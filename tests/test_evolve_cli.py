@@ -1,5 +1,6 @@
 """`gebt evolve` and `gebt plot-evolution` end to end, on the real kernel with short episodes."""
 
+import json
 import subprocess
 import sys
 
@@ -72,16 +73,17 @@ def test_killed_cli_run_resumes_to_the_same_result(tmp_path):
     import signal
     import time
 
-    args = ["--population", "6", "--generations", "6", "--duration", "20", "--checkpoint-every", "2", "-q"]
+    args = ["--population", "20", "--generations", "300", "--duration", "30", "--checkpoint-every", "7", "-q"]
     straight = run("evolve", *args, "-o", str(tmp_path / "straight"))
     assert straight.exit_code == 0
     out = tmp_path / "killed"
     proc = subprocess.Popen([sys.executable, "-m", "gebt.cli", "evolve", *args, "-o", str(out)])
     deadline = time.time() + 120
     while not (out / "checkpoint.json").exists() and proc.poll() is None and time.time() < deadline:
-        time.sleep(0.01)
+        time.sleep(0.005)
     proc.send_signal(signal.SIGKILL)
-    proc.wait()
+    assert proc.wait() == -signal.SIGKILL
+    assert not (out / "best.bt").exists()  # killed mid-run
     resumed = run("evolve", "--resume", str(out), "-q")
     assert resumed.exit_code == 0, resumed.output
     for name in ("logbook.csv", "best.bt"):
@@ -129,7 +131,7 @@ def test_ctrl_c_checkpoints_the_last_whole_generation_and_resumes(tmp_path):
     import signal
     import time
 
-    args = ["--population", "6", "--generations", "8", "--duration", "30", "--checkpoint-every", "100", "-q"]
+    args = ["--population", "20", "--generations", "300", "--duration", "30", "--checkpoint-every", "1000", "-q"]
     straight = run("evolve", *args, "-o", str(tmp_path / "straight"))
     assert straight.exit_code == 0
     out = tmp_path / "stopped"
@@ -140,9 +142,10 @@ def test_ctrl_c_checkpoints_the_last_whole_generation_and_resumes(tmp_path):
         time.sleep(0.005)
     proc.send_signal(signal.SIGINT)
     _, err = proc.communicate(timeout=120)
-    if proc.returncode == 130:  # (it may, rarely, have finished first)
-        assert "interrupted" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
-        assert (out / "checkpoint.json").is_file()
+    assert proc.returncode == 130, err
+    assert "interrupted" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    stopped_at = json.loads((out / "checkpoint.json").read_text())["generation"]
+    assert 1 <= stopped_at < 299 and not (out / "best.bt").exists()
     assert run("evolve", "--resume", str(out), "-q").exit_code == 0
     for name in ("logbook.csv", "best.bt"):
         assert (out / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
