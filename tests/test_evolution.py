@@ -296,3 +296,47 @@ def test_a_run_with_its_own_grammar_is_self_contained(tmp_path):
     assert read_logbook(moved / "logbook.csv") == straight.logbook
     again = evolve(EvolveConfig.from_toml(moved / "config.toml"), out=tmp_path / "again", evaluate=synthetic)
     assert again.logbook == straight.logbook
+
+
+def test_validate_selection_flies_the_validation_maps_and_takes_their_best():
+    from gebt.evolution import VALIDATION_GENERATION
+    from gebt.world import training_seed
+
+    validation = {training_seed(0, VALIDATION_GENERATION, k) for k in range(3)}
+
+    def reversed_on_validation(flats, seeds):  # what wins in training loses in validation
+        f = synthetic(flats, seeds)
+        return -f if set(seeds) <= validation else f
+
+    run = evolve(evaluate=reversed_on_validation, select_final="validate", validation_maps=3, **SMALL)
+    scores = run.selection["validation_scores"]
+    i = int(np.argmax(scores))
+    assert i > 0 and run.selection["chosen"] == f"hall of fame #{i}"
+    assert run.best == run.hall_of_fame[i - 1][0] and run.best_fitness == scores[i]
+
+
+def test_several_maps_per_generation_average_the_fitness():
+    calls = []
+
+    def by_map(flats, seeds):
+        calls.append(list(seeds))
+        return np.tile(np.array([s % 5 for s in seeds], float), (len(flats), 1))
+
+    run = evolve(evaluate=by_map, maps_per_generation=3, **SMALL)
+    assert len(calls) == SMALL["generations"] and all(len(set(c)) == 3 for c in calls)
+    for row, seeds in zip(run.logbook, calls):
+        assert row["map_seed"] == seeds[0] and row["max"] == pytest.approx(np.mean([s % 5 for s in seeds]))
+
+
+def test_generation_files_and_hall_of_fame_hold_the_right_trees(tmp_path):
+    run = evolve(out=tmp_path / "run", evaluate=synthetic, **SMALL)
+    for row in run.logbook:
+        best = T.load_tree(tmp_path / "run" / "generations" / f"gen_{row['generation']:04d}.bt")
+        assert T.size(best) == row["best_size"]
+        assert synthetic([T.to_flat(best)], [row["map_seed"]])[0, 0] == pytest.approx(row["max"])
+    files = sorted((tmp_path / "run" / "hall_of_fame").glob("*.bt"))
+    assert len(files) == SMALL["hall_of_fame"]
+    assert [T.load_tree(p) for p in files] == [tree for tree, _ in run.hall_of_fame]
+    assert len({T.format_tree(tree) for tree, _ in run.hall_of_fame}) == len(files)  # distinct trees
+    fitnesses = [f for _, f in run.hall_of_fame]
+    assert fitnesses == sorted(fitnesses, reverse=True)

@@ -159,3 +159,11 @@ def test_resume_of_a_run_stopped_before_its_first_checkpoint_starts_it_again(tmp
         (out / name).unlink()
     assert run("evolve", "--resume", str(out), "-q").exit_code == 0
     assert (out / "logbook.csv").read_bytes() == reference
+
+
+def test_progress_bar_shows_unless_quiet(tmp_path):
+    args = ["evolve", "--population", "4", "--generations", "3", "--duration", "2"]
+    loud = run(*args, "-o", str(tmp_path / "loud"))
+    assert loud.exit_code == 0 and "generation 3/3" in loud.output and "best" in loud.output
+    quiet = run(*args, "-q", "-o", str(tmp_path / "quiet"))
+    assert quiet.exit_code == 0 and "3/3" not in quiet.output

@@ -285,3 +285,27 @@ def test_one_push_against_a_wall_is_one_collision_wherever_it_was_stopped():
     counts = [fly(push, empty_room(start=(x, 3.0, 0.0)), duration=20, sensor_noise=0.0).metrics["collisions"]
               for x in (2.99, 3.0, 3.004, 3.007, 3.013, 3.02)]
     assert counts == [1] * 6
+
+
+def test_a_flight_into_a_circle_matches_the_reference_and_stops_at_its_surface():
+    from gebt.world import BODY_RADIUS
+
+    crash = tree("selector\n    action speed=0.5 yaw=0.0\n")
+    m = Map(6.0, 6.0, empty_room().segments, [[4.0, 3.0, 0.3]], (2.0, 3.0, 0.0))
+    ref, rows = reference_episode(crash, m, duration=8.0, sensor_noise=0.0)
+    ep = fly(crash, m, duration=8.0, sensor_noise=0.0)
+    np.testing.assert_allclose(ep.trajectory, np.array(rows), rtol=0, atol=1e-9)
+    assert ep.metrics["collisions"] == ref["collisions"] == 1
+    assert 4.0 - 0.3 - BODY_RADIUS - 0.03 < ep["x"].max() <= 4.0 - 0.3 - BODY_RADIUS
+
+
+def test_d_left_is_the_change_over_ten_ticks():
+    """SPEC 3, checked apart from the reference (which shares the kernel's constant)."""
+    from gebt import kernel as K
+
+    tstate = np.zeros(K.TSTATE_SIZE)
+    sens = np.zeros(K.N_SENSORS_MAX)
+    for k in range(30):
+        left = 0.1 * k
+        K._task_sensors(K.TASK_WALL_FOLLOWING, k, 1.0, left, 2.0, 3.0, tstate, sens, np.uint64(1))
+        assert sens[1] == left and sens[3] == pytest.approx(left - 0.1 * max(0, k - 10), abs=1e-12)
