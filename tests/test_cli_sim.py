@@ -91,3 +91,7 @@ def test_bench_prints_its_figures():
     assert r.exit_code == 0, r.output
     for word in ("agent-steps per second", "wall time", "peak resident memory", "compile / cache load"):
         assert word in r.output
+    import re
+
+    steps = float(re.search(r"agent-steps per second\s+([\d.]+) million", r.output)[1])
+    assert steps > 0.01  # a figure that was measured, not a label

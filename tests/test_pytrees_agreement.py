@@ -135,7 +135,7 @@ def test_forced_trees_with_empty_composites_agree_with_py_trees():
     mapper = Mapper(genome_bits=16, max_wraps=1)
     forced = mapper.decode_codons([193, 7])
     assert forced.forced and forced.tree.children[0] == T.Sequence((T.Sequence(),))
-    agree(forced.tree, seed=7, n=500)
+    assert agree(forced.tree, seed=7, n=500) >= 1
     c, a = T.Condition(1, "<", 1.0), T.Action(0.3, 0.5)
     tree = T.Selector((T.Selector(), T.Sequence((T.Selector(), a)), T.Sequence((T.Sequence(), c, a)),
                        T.Sequence((T.Condition(0, ">", 1.0), T.Action(0.1, -0.5))), T.Sequence()))

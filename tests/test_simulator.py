@@ -309,3 +309,14 @@ def test_d_left_is_the_change_over_ten_ticks():
         left = 0.1 * k
         K._task_sensors(K.TASK_WALL_FOLLOWING, k, 1.0, left, 2.0, 3.0, tstate, sens, np.uint64(1))
         assert sens[1] == left and sens[3] == pytest.approx(left - 0.1 * max(0, k - 10), abs=1e-12)
+
+
+def test_lap_time_of_a_lap_round_the_empty_room():
+    """Started beside the west wall heading north, the baseline follows the walls round the room and is
+    back within 0.3 m of its start after one lap (about 21 m at 0.3 m/s)."""
+    ep = fly("baseline", empty_room(start=(0.4, 3.0, math.pi / 2)), duration=150, sensor_noise=0.0)
+    assert 60 < ep.metrics["lap_time"] < 80 and ep.metrics["collisions"] == 0
+    d = np.hypot(ep["x"] - 0.4, ep["y"] - 3.0)
+    first_away = np.argmax(d > 1.0)
+    back = first_away + np.argmax(d[first_away:] < 0.3)
+    assert ep["t"][back] == pytest.approx(ep.metrics["lap_time"], abs=0.051)
