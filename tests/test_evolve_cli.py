@@ -83,7 +83,8 @@ def test_killed_cli_run_resumes_to_the_same_result(tmp_path):
         time.sleep(0.005)
     proc.send_signal(signal.SIGKILL)
     assert proc.wait() == -signal.SIGKILL
-    assert not (out / "best.bt").exists()  # killed mid-run
+    assert not (out / "best.bt").exists()  # killed mid-run, after a checkpoint
+    assert json.loads((out / "checkpoint.json").read_text())["generation"] >= 6
     resumed = run("evolve", "--resume", str(out), "-q")
     assert resumed.exit_code == 0, resumed.output
     for name in ("logbook.csv", "best.bt"):

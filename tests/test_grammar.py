@@ -636,3 +636,22 @@ def test_another_sensor_set_maps_sensor_codons_over_its_own_sensors():
     assert_same_tree(d.tree, Sequence((Condition(5, "<", 0.5), Action(0.1, 1.0))))
     assert m.decode(m.encode(d.tree, seed=2)).tree == d.tree
     assert T.format_tree(d.tree, EXPLORATION).splitlines()[1].strip() == "rssi_direction < 0.5"
+
+
+def test_most_decoded_trees_round_trip_and_large_ones_too():
+    """The property tests accept a justified refusal; this one makes sure refusals stay the exception."""
+    m = mapper()
+    rng = np.random.default_rng(2024)
+    round_trips = large = 0
+    for i in range(300):
+        density = (0.1, 0.3, 0.5, 0.7, 0.9)[i % 5]
+        d = m.decode((rng.random(2000) < density).astype(np.uint8))
+        try:
+            genotype = m.encode(d.tree, seed=i)
+        except GebtError:
+            assert d.forced or d.codons_used > m.n_codons
+            continue
+        assert m.decode(genotype).tree == d.tree
+        round_trips += 1
+        large += d.flat.n_nodes >= 10
+    assert round_trips >= 290 and large >= 40, (round_trips, large)  # measured: 300 and 52
