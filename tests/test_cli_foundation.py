@@ -223,3 +223,15 @@ def test_decode_reads_standard_input():
     assert result.exit_code == 0 and result.output.splitlines()[1] == "selector"
     result = CliRunner().invoke(main, ["decode", "-"], input="0101\n")
     assert result.exit_code == 2 and "<stdin>: genotype has 4 bits" in result.output
+
+
+def test_the_diagram_shows_every_node_with_its_condition_or_action():
+    from gebt.plots import plt, tree_figure
+
+    baseline = T.load_tree("baseline")
+    fig = tree_figure(baseline)
+    texts = [t.get_text() for t in fig.axes[0].texts]
+    plt.close(fig)
+    assert len(texts) == T.size(baseline)
+    assert "front < 0.15" in texts and "d_left > 0.2" in texts and "speed 0.3  yaw 0.5" in texts
+    assert texts.count("\u2192  sequence") == 10 and texts.count("?  selector") == 1

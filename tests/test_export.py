@@ -525,3 +525,42 @@ def test_cli_transform_writes_a_tree_that_loads(tmp_path):
     assert result.exit_code == 0, result.output
     assert load_tree(out) == transform(load_tree("baseline"), threshold_offset=0.1, corner_yaw_scale=2.0,
                                        speed_scale=0.8)
+
+
+def test_pytrees_module_builds_a_real_py_trees_tree(tmp_path, monkeypatch):
+    import importlib
+
+    import py_trees
+
+    tree = TREES["nested"]
+    (tmp_path / "nested_tree.py").write_text(to_pytrees(tree, WALL_FOLLOWING, name="nested_tree"))
+    monkeypatch.syspath_prepend(str(tmp_path))
+    module = importlib.import_module("nested_tree")
+    root = module.create_root()
+    nodes = list(root.iterate())
+    assert isinstance(root, py_trees.composites.Composite) and len(nodes) == size(tree)
+    composites = [n for n in nodes if isinstance(n, py_trees.composites.Composite)]
+    assert composites and all(not n.memory for n in composites)  # memoryless, as gebt ticks
+
+
+@pytest.mark.skipif(CC is None or shutil.which("nm") is None or shutil.which("objdump") is None,
+                    reason="needs a C compiler and binutils")
+@pytest.mark.parametrize("name", ["baseline", "nested"])
+def test_c_object_holds_only_the_tick_and_the_held_command(name, tmp_path):
+    """Checked on the compiled object, not the source text: its only data are the two held floats, its only
+    functions bt_tick and bt_reset, and they call nothing (no heap, no recursion, no library)."""
+    header, source = to_c(TREES[name], WALL_FOLLOWING, "tree")
+    (tmp_path / "tree.h").write_text(header)
+    (tmp_path / "tree.c").write_text(source)
+    obj = tmp_path / "tree.o"
+    subprocess.run([CC, *CFLAGS, "-O0", "-c", str(tmp_path / "tree.c"), "-o", str(obj)], check=True)
+    symbols = subprocess.run(["nm", "--defined-only", str(obj)], capture_output=True, text=True,
+                             check=True).stdout.split()
+    names = {symbols[i + 2]: symbols[i + 1] for i in range(0, len(symbols), 3)}
+    assert set(names) == {"bt_tick", "bt_reset", "held_speed", "held_yaw_rate"}
+    assert names["held_speed"] in "bBdD" and names["bt_tick"] == "T"
+    assembly = subprocess.run(["objdump", "-d", str(obj)], capture_output=True, text=True, check=True).stdout
+    assert "call" not in assembly
+    undefined = subprocess.run(["nm", "--undefined-only", str(obj)], capture_output=True, text=True,
+                               check=True).stdout.split()
+    assert undefined == []

@@ -159,6 +159,12 @@ def test_cli_simulate_sgba_trace(tmp_path):
     assert states == [STATE_NAMES[int(s)] for s in ep["state"]]
     assert json.loads((out / "metrics.json").read_text())["controller"] == "sgba:start=forward"
     assert (out / "trajectory.png").read_bytes()[:4] == b"\x89PNG"
+    from gebt.plots import plt, trajectory_figure
+
+    fig = trajectory_figure(ep, by_state="state")  # the figure the command saved: coloured by state
+    labels = {t.get_text().split(" (")[0] for t in fig.axes[0].get_legend().get_texts()}
+    plt.close(fig)
+    assert set(states) <= labels
     # without --trace the CSV keeps the simulator's columns
     r = run("simulate", "sgba", "--duration", 2, "-o", tmp_path / "plain")
     assert r.exit_code == 0, r.output
