@@ -69,16 +69,21 @@ def write_json(path: str | os.PathLike, obj) -> Path:
     return write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
 
 
-def save_figure(fig, path: str | os.PathLike, **kwargs) -> Path:
-    """Save a matplotlib figure atomically and close it; the format follows the file's suffix."""
+def figure_bytes(fig, format: str = "png", **kwargs) -> bytes:
+    """A matplotlib figure rendered to bytes; the figure is closed."""
     import io
 
     import matplotlib.pyplot as plt
 
-    path = Path(path)
     buf = io.BytesIO()
     try:
-        fig.savefig(buf, format=path.suffix.lstrip(".") or "png", **kwargs)
+        fig.savefig(buf, format=format, **kwargs)
     finally:
         plt.close(fig)
-    return write_bytes(path, buf.getvalue())
+    return buf.getvalue()
+
+
+def save_figure(fig, path: str | os.PathLike, **kwargs) -> Path:
+    """Save a matplotlib figure atomically and close it; the format follows the file's suffix."""
+    path = Path(path)
+    return write_bytes(path, figure_bytes(fig, path.suffix.lstrip(".") or "png", **kwargs))

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import base64
 import html
-import io
 import tomllib
 from pathlib import Path
 
@@ -35,12 +34,9 @@ SGBA_FOR_COMPARISON = "sgba:start=forward"
 
 
 def _png(fig, dpi: int = 100) -> bytes:
-    from . import plots
+    from .fileio import figure_bytes
 
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=dpi)
-    plots.plt.close(fig)
-    return buf.getvalue()
+    return figure_bytes(fig, "png", dpi=dpi)
 
 
 def _img(data: bytes, alt: str) -> str:
