@@ -128,6 +128,18 @@ def show(tree, output):
 
 # --- simulator commands (map, simulate, bench) -------------------------------------------------------------
 
+def _sim_options(duration_default: float | None = 300.0):
+    """The episode options every command that flies shares (None: the task's duration)."""
+    duration_help = "Episode length in s" + (" (default: the task's, 300)." if duration_default is None else ".")
+    return [
+        click.option("--duration", default=duration_default, type=float,
+                     show_default=duration_default is not None, help=duration_help),
+        click.option("--sensor-noise", default=0.02, type=float, show_default=True,
+                     help="Range-sensor noise sigma in m."),
+        click.option("--noise-seed", default=0, type=int, show_default=True, help="Seed of the sensor noise."),
+    ]
+
+
 
 @main.command("map")
 @click.option("--seed", type=int, help="Seed of the random room (default 0).")
@@ -167,10 +179,8 @@ def map_command(seed, empty, output):
 @click.option("--map-seed", type=int, help="Fly on the random room with this seed (default 0).")
 @click.option("--map", "map_file", type=click.Path(dir_okay=False), help="Fly on this map file (.json).")
 @click.option("--empty", is_flag=True, help="Fly in the empty room.")
-@click.option("--duration", type=float, help="Episode length in s (default: the task's, 300).")
+@with_options(_sim_options(None))
 @click.option("--dt", type=float, default=0.05, show_default=True, help="Time step in s.")
-@click.option("--sensor-noise", type=float, default=0.02, show_default=True, help="Ranger noise sigma in m.")
-@click.option("--noise-seed", type=int, default=0, show_default=True, help="Seed of the sensor noise.")
 @click.option("-o", "--output", type=click.Path(file_okay=False), default="out/simulate", show_default=True,
               help="Folder for trajectory.csv, metrics.json, trajectory.png (and .gif).")
 @click.option("--gif", is_flag=True, help="Also write an animation, trajectory.gif.")
@@ -346,16 +356,6 @@ def plot_evolution(runs, output):
 
 
 # --- analysis commands (compare, trajectories, report) -----------------------------------------------------
-
-def _sim_options(duration_default=300.0):
-    return [
-        click.option("--duration", default=duration_default, type=float, show_default=True,
-                     help="Episode length in seconds."),
-        click.option("--sensor-noise", default=0.02, type=float, show_default=True,
-                     help="Range-sensor noise sigma in metres."),
-        click.option("--noise-seed", default=0, type=int, show_default=True, help="Seed of the sensor noise."),
-    ]
-
 
 @main.command()
 @click.argument("controllers", nargs=-1, required=True)
