@@ -9,25 +9,19 @@ from __future__ import annotations
 
 import base64
 import html
-import tomllib
 from pathlib import Path
 
 from .errors import GebtError
 
-def read_config(run: Path) -> tuple[str, dict]:
-    """The text of config.toml and its settings (the `[evolve]` table when there is one)."""
+def read_config(run: Path):
+    """The text of config.toml (shown as it is) and the run's EvolveConfig (read as `gebt evolve` reads it)."""
+    from .evolution import EvolveConfig
     from .fileio import read_text
 
     path = run / "config.toml"
     if not path.is_file():
         raise GebtError(f"{run}: not an evolve run folder (no config.toml)")
-    text = read_text(path, "config file")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as e:
-        raise GebtError(f"{path}: not a valid TOML file ({e})") from None
-    settings = data.get("evolve", data)
-    return text, settings if isinstance(settings, dict) else {}
+    return read_text(path, "config file"), EvolveConfig.from_toml(path)
 
 
 SGBA_FOR_COMPARISON = "sgba:start=forward"
@@ -115,7 +109,7 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     best_path = run / "best.bt"
     if not best_path.is_file():
         raise GebtError(f"{run}: no best.bt in the run folder")
-    task = cfg.get("task", "wall-following")
+    task = cfg.task
     from .tasks import get_task
 
     sensors = get_task(task).sensors
@@ -134,9 +128,8 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     # FORWARD state brings it there, which `start=forward` stands for (docs/sgba.md)
     controllers = ["baseline", SGBA_FOR_COMPARISON, str(run)]
     comparison = compare(controllers, maps=maps, map_seed=map_seed,
-                         duration=float(duration if duration is not None else cfg.get("duration", 300.0)),
-                         sensor_noise=float(cfg.get("sensor_noise", 0.02)), task=task,
-                         dt=float(cfg.get("dt", 0.05)), n_resamples=n_resamples)
+                         duration=float(duration if duration is not None else cfg.duration),
+                         sensor_noise=cfg.sensor_noise, task=task, dt=cfg.dt, n_resamples=n_resamples)
 
     tree_png = _png(plots.tree_figure(best, sensors, title=f"best.bt ({size(best)} nodes)"))
     body = [
