@@ -340,3 +340,42 @@ def test_generation_files_and_hall_of_fame_hold_the_right_trees(tmp_path):
     assert len({T.format_tree(tree) for tree, _ in run.hall_of_fame}) == len(files)  # distinct trees
     fitnesses = [f for _, f in run.hall_of_fame]
     assert fitnesses == sorted(fitnesses, reverse=True)
+
+
+def test_draws_from_the_global_random_between_generations_do_not_change_a_run(tmp_path):
+    """DEAP draws from the global `random`; so do other libraries (importing rich draws 24 bits, which once
+    made a resumed run with a progress bar diverge). The run's stream is its own."""
+    import random
+
+    def noisy(flats, map_seeds):
+        random.random()  # e.g. a library the evaluation imports for the first time
+        return synthetic(flats, map_seeds)
+
+    quiet = evolve(evaluate=synthetic, seed=5, **SMALL)
+    disturbed = evolve(evaluate=noisy, seed=5, **SMALL)
+    assert disturbed.logbook == quiet.logbook and disturbed.best == quiet.best
+
+
+def test_resume_is_immune_to_draws_from_the_global_random_after_restore(tmp_path):
+    import random
+
+    straight = evolve(out=tmp_path / "straight", evaluate=synthetic, seed=5, **SMALL)
+    calls = []
+
+    def stop_after_three(flats, map_seeds):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return synthetic(flats, map_seeds)
+
+    with pytest.raises(KeyboardInterrupt):
+        evolve(out=tmp_path / "r", evaluate=stop_after_three, seed=5, **SMALL)
+
+    def first_call_draws(flats, map_seeds, state={"first": True}):
+        if state.pop("first", False):
+            random.getrandbits(24)  # what `import rich` does once per process
+        return synthetic(flats, map_seeds)
+
+    resumed = evolve(out=tmp_path / "r", resume=True, evaluate=first_call_draws)
+    assert resumed.logbook == straight.logbook
+    assert (tmp_path / "r/best.bt").read_bytes() == (tmp_path / "straight/best.bt").read_bytes()

@@ -269,7 +269,7 @@ class Engine:
     generation: int = -1  # the last evaluated generation
     hof: tools.HallOfFame = None
     logbook: list = field(default_factory=list)
-    random_state: tuple = None  # Python's `random` state after the last whole generation
+    random_state: tuple = None  # the run's `random` stream after the last whole generation's variation
 
     def __post_init__(self):
         self.toolbox = make_toolbox(self.cfg)
@@ -299,12 +299,18 @@ class Engine:
         return pop
 
     def start(self) -> GenerationRecord:
+        t0 = time.perf_counter()
         random.seed(self.cfg.seed)
-        return self._evaluate_generation(self.initial_population(), 0, time.perf_counter())
+        stream = random.getstate()  # the initial population draws from numpy, not from `random`
+        return self._evaluate_generation(self.initial_population(), 0, t0, stream)
 
     def step(self) -> GenerationRecord:
         t0 = time.perf_counter()
         cfg, tb = self.cfg, self.toolbox
+        # DEAP's operators draw from the global `random`, which anything else in the process may also draw
+        # from between generations (rich's import draws 24 bits: a resumed run with a progress bar once
+        # diverged that way). The run's stream is its own: set before variation, saved right after it.
+        random.setstate(self.random_state)
         n_elite = cfg.elitism
         elites = [tb.clone(ind) for ind in tools.selBest(self.population, n_elite)] if n_elite else []
         parents = tb.select(self.population, len(self.population) - n_elite)
@@ -313,7 +319,8 @@ class Engine:
             for i, child in enumerate(offspring):
                 if degenerate(self.decoding(child)[1].flat):
                     offspring[i] = tb.clone(parents[i])
-        return self._evaluate_generation(elites + offspring, self.generation + 1, t0)
+        stream = random.getstate()
+        return self._evaluate_generation(elites + offspring, self.generation + 1, t0, stream)
 
     def decoding(self, ind) -> tuple:
         """(genome bytes, Decoded, tree key) of an individual, kept on it while its bits stay the same: most
@@ -325,7 +332,7 @@ class Engine:
             ind.decoded = cached = (genome, d, flat_key(d.flat))
         return cached
 
-    def _evaluate_generation(self, population: list, generation: int, t0: float) -> GenerationRecord:
+    def _evaluate_generation(self, population: list, generation: int, t0: float, stream: tuple) -> GenerationRecord:
         genomes, decoded, keys = zip(*(self.decoding(ind) for ind in population))
         unique: dict[bytes, int] = {}
         for key in keys:
@@ -354,7 +361,7 @@ class Engine:
         self.population, self.generation = population, generation
         self.hof.update(population)
         self.logbook.append(row)
-        self.random_state = random.getstate()
+        self.random_state = stream
         return GenerationRecord(row, decoded[best].flat, float(f[best]), time.perf_counter() - t0, kernel_seconds)
 
     def best_of_generation(self) -> tuple[T.FlatTree, float]:
@@ -433,7 +440,6 @@ class Engine:
         self.logbook = logbook
         self.generation = generation
         self.random_state = random_state
-        random.setstate(random_state)
 
 
 # --- runs ------------------------------------------------------------------------------------------------
