@@ -93,5 +93,7 @@ def test_bench_prints_its_figures():
         assert word in r.output
     import re
 
-    steps = float(re.search(r"agent-steps per second\s+([\d.]+) million", r.output)[1])
-    assert steps > 0.01  # a figure that was measured, not a label
+    # what was measured, not a label; no threshold on speed: CI machines are loaded
+    assert "2 trees x 2 maps x 2 s = 160 agent-steps" in r.output
+    steps = float(re.search(r"agent-steps per second\s+([\d.e+-]+) million", r.output)[1])
+    assert steps > 0.0

@@ -379,3 +379,91 @@ def test_resume_is_immune_to_draws_from_the_global_random_after_restore(tmp_path
     resumed = evolve(out=tmp_path / "r", resume=True, evaluate=first_call_draws)
     assert resumed.logbook == straight.logbook
     assert (tmp_path / "r/best.bt").read_bytes() == (tmp_path / "straight/best.bt").read_bytes()
+
+
+def test_a_finished_run_continues_to_more_generations_as_a_longer_straight_run(tmp_path):
+    settings = dict(SMALL, generations=10, checkpoint_every=3)
+    longer = evolve(out=tmp_path / "long", evaluate=synthetic, seed=2, **settings)
+    settings["generations"] = 6
+    evolve(out=tmp_path / "r", evaluate=synthetic, seed=2, **settings)
+    grown = evolve(out=tmp_path / "r", resume=True, generations=10, evaluate=synthetic)
+    assert grown.logbook == longer.logbook and grown.best == longer.best
+    for name in ("logbook.csv", "best.bt", "result.json", "config.toml"):
+        assert (tmp_path / "r" / name).read_bytes() == (tmp_path / "long" / name).read_bytes(), name
+    assert json.loads((tmp_path / "r/checkpoint.prev.json").read_text())["generation"] == 5
+
+
+def test_resuming_a_finished_run_loads_it_and_rewrites_nothing(tmp_path):
+    run = evolve(out=tmp_path / "r", evaluate=synthetic, **SMALL)
+    before = {p: p.stat().st_mtime_ns for p in (tmp_path / "r").rglob("*")}
+    again = evolve(out=tmp_path / "r", resume=True, evaluate=synthetic)
+    assert again.logbook == run.logbook and again.best == run.best
+    assert {p: p.stat().st_mtime_ns for p in (tmp_path / "r").rglob("*")} == before
+
+
+def test_fewer_generations_than_done_is_refused_and_the_folder_left_alone(tmp_path):
+    evolve(out=tmp_path / "r", evaluate=synthetic, **SMALL)
+    before = files(tmp_path / "r")
+    with pytest.raises(GebtError, match="already has 6 generations"):
+        evolve(out=tmp_path / "r", resume=True, generations=4, evaluate=synthetic)
+    with pytest.raises(GebtError, match="give none but generations"):
+        evolve(out=tmp_path / "r", resume=True, population=9, evaluate=synthetic)
+    assert files(tmp_path / "r") == before
+
+
+def test_continuing_from_a_foreign_checkpoint_changes_nothing(tmp_path):
+    evolve(out=tmp_path / "a", evaluate=synthetic, seed=1, **SMALL)
+    evolve(out=tmp_path / "b", evaluate=synthetic, seed=2, **SMALL)
+    (tmp_path / "a/checkpoint.json").write_bytes((tmp_path / "b/checkpoint.json").read_bytes())
+    before = files(tmp_path / "a")
+    with pytest.raises(GebtError, match="foreign checkpoint"):
+        evolve(out=tmp_path / "a", resume=True, generations=9, evaluate=synthetic)
+    assert files(tmp_path / "a") == before
+
+
+def test_resume_removes_what_a_killed_write_left_and_keeps_the_checkpoint_it_started_from(tmp_path):
+    calls = []
+
+    def stop(flats, map_seeds):
+        calls.append(1)
+        if len(calls) == 5:
+            raise KeyboardInterrupt
+        return synthetic(flats, map_seeds)
+
+    with pytest.raises(KeyboardInterrupt):
+        evolve(out=tmp_path / "r", evaluate=stop, **SMALL)
+    started_from = (tmp_path / "r/checkpoint.json").read_bytes()
+    (tmp_path / "r/.checkpoint.json.abc123.tmp").write_text("half a checkpoint")
+    (tmp_path / "r/generations/.gen_0009.bt.x.tmp").write_text("half a tree")
+    evolve(out=tmp_path / "r", resume=True, evaluate=synthetic)
+    assert not list((tmp_path / "r").rglob("*.tmp"))
+    assert (tmp_path / "r/checkpoint.prev.json").read_bytes() == started_from
+
+
+def test_a_fresh_run_in_a_used_folder_is_refused_in_library_terms(tmp_path):
+    (tmp_path / "r").mkdir()
+    (tmp_path / "r/x").write_text("x")
+    with pytest.raises(GebtError, match=r"resume=True") as e:
+        evolve(out=tmp_path / "r", evaluate=synthetic, **SMALL)
+    reason = str(e.value).split(": ", 1)[1]
+    assert "--resume" not in reason and "-o" not in reason
+
+
+def test_checkpoints_of_gebt_0_1_still_resume(tmp_path):
+    """0.1's checkpoints digest the generation count too."""
+    straight = evolve(out=tmp_path / "s", evaluate=synthetic, **SMALL)
+    calls = []
+
+    def stop(flats, map_seeds):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return synthetic(flats, map_seeds)
+
+    with pytest.raises(KeyboardInterrupt):
+        evolve(out=tmp_path / "r", evaluate=stop, **SMALL)
+    path = tmp_path / "r/checkpoint.json"
+    data = json.loads(path.read_text())
+    data["config_digest"] = EvolveConfig.from_toml(tmp_path / "r/config.toml").digest(with_generations=True)
+    path.write_text(json.dumps(data))
+    assert evolve(out=tmp_path / "r", resume=True, evaluate=synthetic).logbook == straight.logbook

@@ -1,8 +1,5 @@
 """`gebt evolve` and `gebt plot-evolution` end to end, on the real kernel with short episodes."""
 
-import json
-import subprocess
-import sys
 
 import pytest
 from click.testing import CliRunner
@@ -68,29 +65,6 @@ def test_resume_takes_no_other_settings_and_refuses_foreign_folders(tmp_path):
     assert result.exit_code == 2 and "not empty" in result.output
 
 
-def test_killed_cli_run_resumes_to_the_same_result(tmp_path):
-    """A real `gebt evolve` process killed with SIGKILL after its first checkpoint, then resumed."""
-    import signal
-    import time
-
-    args = ["--population", "20", "--generations", "300", "--duration", "30", "--checkpoint-every", "7", "-q"]
-    straight = run("evolve", *args, "-o", str(tmp_path / "straight"))
-    assert straight.exit_code == 0
-    out = tmp_path / "killed"
-    proc = subprocess.Popen([sys.executable, "-m", "gebt.cli", "evolve", *args, "-o", str(out)])
-    deadline = time.time() + 120
-    while not (out / "checkpoint.json").exists() and proc.poll() is None and time.time() < deadline:
-        time.sleep(0.005)
-    proc.send_signal(signal.SIGKILL)
-    assert proc.wait() == -signal.SIGKILL
-    assert not (out / "best.bt").exists()  # killed mid-run, after a checkpoint
-    assert json.loads((out / "checkpoint.json").read_text())["generation"] >= 6
-    resumed = run("evolve", "--resume", str(out), "-q")
-    assert resumed.exit_code == 0, resumed.output
-    for name in ("logbook.csv", "best.bt"):
-        assert (out / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
-
-
 def test_settings_the_simulator_refuses_leave_no_folder_behind(tmp_path):
     for args, message in ((["--dt", "0.2"], "time step"), (["--duration", "0.01"], "shorter than one"),
                           (["--threads", "99"], "threads must be"), (["--genome-bits", "16"], "baseline")):
@@ -124,32 +98,6 @@ def test_library_run_gives_back_the_callers_random_state():
     random.seed(123)
     gebt.evolve(population=4, generations=2, duration=1.0, seed=3)
     assert random.random() == expected
-
-
-def test_ctrl_c_checkpoints_the_last_whole_generation_and_resumes(tmp_path):
-    """SIGINT to a real `gebt evolve`: the run stops between generations (exit 130, one-line message, no
-    traceback), and its resume ends as an unbroken run does."""
-    import signal
-    import time
-
-    args = ["--population", "20", "--generations", "300", "--duration", "30", "--checkpoint-every", "1000", "-q"]
-    straight = run("evolve", *args, "-o", str(tmp_path / "straight"))
-    assert straight.exit_code == 0
-    out = tmp_path / "stopped"
-    proc = subprocess.Popen([sys.executable, "-m", "gebt.cli", "evolve", *args, "-o", str(out)],
-                            stderr=subprocess.PIPE, text=True)
-    deadline = time.time() + 120
-    while not list((out / "generations").glob("gen_0001.bt")) and time.time() < deadline:
-        time.sleep(0.005)
-    proc.send_signal(signal.SIGINT)
-    _, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130, err
-    assert "interrupted" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
-    stopped_at = json.loads((out / "checkpoint.json").read_text())["generation"]
-    assert 1 <= stopped_at < 299 and not (out / "best.bt").exists()
-    assert run("evolve", "--resume", str(out), "-q").exit_code == 0
-    for name in ("logbook.csv", "best.bt"):
-        assert (out / name).read_bytes() == (tmp_path / "straight" / name).read_bytes(), name
 
 
 def test_resume_of_a_run_stopped_before_its_first_checkpoint_starts_it_again(tmp_path):

@@ -234,8 +234,9 @@ def bench(n_trees, n_maps, duration, threads, decode, with_evolve):
     click.echo(f"batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = {f['agent_steps']:,} "
                f"agent-steps on {f['threads']} threads")
     click.echo(f"wall time               {f['batch_wall_s']:.2f} s")
-    click.echo(f"agent-steps per second  {f['agent_steps_per_s'] / 1e6:.2f} million")
-    click.echo(f"per CPU-second          {f['agent_steps_per_cpu_s'] / 1e6:.2f} million "
+    # three significant figures: a tiny or loaded batch still prints what it measured, not 0.00
+    click.echo(f"agent-steps per second  {f['agent_steps_per_s'] / 1e6:.3g} million")
+    click.echo(f"per CPU-second          {f['agent_steps_per_cpu_s'] / 1e6:.3g} million "
                f"(CPU time {f['cpu_s']:.2f} s over all threads)")
     click.echo(f"compile / cache load    {f['compile_or_cache_load_s']:.2f} s (import {f['import_s']:.2f} s)")
     click.echo(f"peak resident memory    {f['peak_rss_mb']:.0f} MB")
@@ -313,15 +314,21 @@ def evolve(config_file, output, resume, threads, quiet, **settings):
     import dataclasses
     import time
 
-    from .evolution import EvolveConfig, evolve as run_evolution
+    from .evolution import EvolveConfig, FolderInUse, evolve as run_evolution, run_status
 
     given = {k: v for k, v in settings.items() if v is not None}
     start = time.perf_counter()
     if resume:
-        if given or config_file or output:
-            raise GebtError("--resume takes every setting from the run's config.toml; give only --threads/--quiet")
+        if set(given) - {"generations"} or config_file or output:
+            raise GebtError("--resume takes every setting from the run's config.toml; give only --generations "
+                            "(to continue it), --threads or --quiet")
         out = Path(resume)
-        kwargs = {"resume": True}
+        finished, done, asked = run_status(out)
+        if finished and given.get("generations", asked) == asked:
+            click.echo(f"{out}: the run is complete ({done} generations); nothing to do. To continue it: "
+                       f"gebt evolve --resume {out} --generations N (N > {done})", err=True)
+            return
+        kwargs = {"resume": True, **given}
     else:
         cfg = EvolveConfig.from_toml(config_file) if config_file else EvolveConfig()
         cfg = dataclasses.replace(cfg, **given)
@@ -329,6 +336,8 @@ def evolve(config_file, output, resume, threads, quiet, **settings):
         kwargs = {"config": cfg}
     try:
         run = run_evolution(out=out, threads=threads, progress=not quiet, **kwargs)
+    except FolderInUse:
+        raise GebtError(f"{out}: exists and is not empty; pick another -o, or continue it with --resume {out}")
     except KeyboardInterrupt:
         click.echo(f"interrupted: the last checkpoint is in {out}; continue with: gebt evolve --resume {out}",
                    err=True)

@@ -155,9 +155,13 @@ class EvolveConfig:
             cfg = dataclasses.replace(cfg, grammar=str(path.parent / cfg.grammar))
         return cfg
 
-    def digest(self) -> str:
-        """What a checkpoint must match: every setting, the grammar by its text (a copied file is the same)."""
+    def digest(self, with_generations: bool = False) -> str:
+        """What a checkpoint must match: every setting but the generation count (a run can be continued for
+        more generations: nothing before the last generation depends on it), the grammar by its text (a
+        copied file is the same). `with_generations`: the digest checkpoints of gebt 0.1 hold."""
         fields = dataclasses.asdict(self)
+        if not with_generations:
+            del fields["generations"]
         if self.grammar:
             fields["grammar"] = hashlib.sha256(Path(self.grammar).read_bytes()).hexdigest()
         return hashlib.sha256(tomli_w.dumps(fields).encode()).hexdigest()[:16]
@@ -393,7 +397,7 @@ class Engine:
             bad("not a gebt checkpoint")
         if data.get("version") != CHECKPOINT_VERSION:
             bad(f"checkpoint version {data.get('version')!r}, this gebt reads {CHECKPOINT_VERSION}")
-        if data.get("config_digest") != cfg.digest():
+        if data.get("config_digest") not in (cfg.digest(), cfg.digest(with_generations=True)):
             bad("the checkpoint belongs to another configuration than config.toml (foreign checkpoint)")
         try:
             generation = int(data["generation"])
@@ -548,7 +552,8 @@ def _prepare_fresh(cfg: EvolveConfig, out: Path) -> EvolveConfig:
     """Make the run folder; a grammar file is copied in as grammar.txt, so the folder is all a resume or a
     `--config DIR/config.toml` needs. Returns the config that refers to the copy."""
     if out.exists() and (not out.is_dir() or any(out.iterdir())):
-        raise GebtError(f"{out}: exists and is not empty; pick another -o, or continue it with --resume {out}")
+        raise FolderInUse(f"{out}: exists and is not empty; choose another run folder, or resume the run in it "
+                          "(resume=True)")
     out.mkdir(parents=True, exist_ok=True)
     if cfg.grammar:
         write_text(out / "grammar.txt", Path(cfg.grammar).read_text(encoding="utf-8"))
@@ -556,6 +561,10 @@ def _prepare_fresh(cfg: EvolveConfig, out: Path) -> EvolveConfig:
         return dataclasses.replace(cfg, grammar=str(out / "grammar.txt"))
     write_text(out / "config.toml", cfg.to_toml())
     return cfg
+
+
+class FolderInUse(GebtError):
+    """A fresh run was asked for in a folder that holds something (the CLI words it with its flags)."""
 
 
 def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
@@ -574,23 +583,66 @@ def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
     return cfg, data
 
 
+def _generations_done(checkpoint) -> int:
+    try:
+        return int(checkpoint["generation"]) + 1
+    except (KeyError, TypeError, ValueError):
+        return 0  # no checkpoint (or one `restore` will refuse)
+
+
+def _finished(out: Path, cfg: EvolveConfig, checkpoint) -> bool:
+    """Every generation config.toml asks for is done and result.json, the last file a run writes, says so."""
+    if _generations_done(checkpoint) != cfg.generations or not (out / "result.json").is_file():
+        return False
+    try:
+        return json.loads((out / "result.json").read_text(encoding="utf-8")).get("generations") == cfg.generations
+    except (json.JSONDecodeError, UnicodeDecodeError, AttributeError):
+        return False
+
+
+def run_status(out: str | Path) -> tuple[bool, int, int]:
+    """(finished, generations done, generations asked) of a run folder; GebtError for a folder that is not
+    a run."""
+    out = Path(out)
+    cfg, checkpoint = _load_resume(out)
+    return _finished(out, cfg, checkpoint), _generations_done(checkpoint), cfg.generations
+
+
+def _clean_stale_temporaries(out: Path) -> None:
+    """Remove the temporary files a killed process left mid-write (fileio writes through `.NAME.*.tmp`)."""
+    for folder in (out, out / "generations", out / "hall_of_fame"):
+        for tmp in folder.glob(".*.tmp"):
+            tmp.unlink(missing_ok=True)
+
+
 def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *, resume: bool = False,
-           threads: int | None = None, progress: bool = False, evaluate: Evaluator | None = None,
+           threads: int | None = None, progress: bool | None = None, evaluate: Evaluator | None = None,
            **options) -> Run:
     """Run grammatical evolution (SPEC 8) and return the Run.
 
     `config` (or keyword `options` overriding EvolveConfig's defaults) says what to run; `out` is the run
     folder (None: nothing is written, no checkpoints); `resume=True` continues the run in `out` from its last
-    checkpoint; `evaluate(flat_trees, map_seeds) -> fitness[n_trees, n_maps]` replaces the simulator (for
-    other tasks or tests)."""
+    checkpoint (its settings come from its config.toml; `generations=N` continues a run, finished or not, to
+    N generations in all, as a straight N-generation run would have gone; a finished run is loaded, not
+    rewritten); `progress`: a progress bar on stderr (default: when stderr is a terminal or a notebook);
+    `evaluate(flat_trees, map_seeds) -> fitness[n_trees, n_maps]` replaces the simulator (for other tasks
+    or tests)."""
     out = Path(out) if out is not None else None
     callers_random = random.getstate()  # DEAP draws from the global `random`; give the caller theirs back
     if resume:
         if out is None:
             raise GebtError("resume needs the run folder")
-        if config is not None or options:
-            raise GebtError("a resumed run takes its settings from its config.toml; give no other settings")
+        if config is not None or set(options) - {"generations"}:
+            raise GebtError("a resumed run takes its settings from its config.toml; give none but generations")
         cfg, checkpoint = _load_resume(out)
+        asked = options.get("generations", cfg.generations)
+        done = _generations_done(checkpoint)
+        if asked < max(done, 1):
+            raise GebtError(f"{out}: the run already has {done} generations; to continue it, ask for more")
+        if asked == cfg.generations and _finished(out, cfg, checkpoint):
+            return Run.load(out)  # nothing to do: a finished run is not rewritten
+        grown = cfg.generations != asked
+        cfg = dataclasses.replace(cfg, generations=asked).validate()
     else:
         cfg = (dataclasses.replace(config, **options) if config else EvolveConfig(**options)).validate()
         checkpoint = None
@@ -610,6 +662,13 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     if checkpoint is not None:
         engine.restore(checkpoint, str(out / "checkpoint.json"))
         timing = [row for row in checkpoint.get("timing", []) if row.get("generation", 1e9) <= engine.generation]
+    if resume:  # the folder changes only once the checkpoint is known good
+        _clean_stale_temporaries(out)
+        if checkpoint is not None:  # kept as it was, so a resume that went wrong can be examined
+            write_text(out / "checkpoint.prev.json", (out / "checkpoint.json").read_text(encoding="utf-8"))
+        if grown:
+            on_disk = EvolveConfig.from_toml(out / "config.toml")  # keeps the grammar's name as written
+            write_text(out / "config.toml", dataclasses.replace(on_disk, generations=cfg.generations).to_toml())
 
     def save_checkpoint():
         if out is not None and engine.generation >= 0:
@@ -629,7 +688,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
         if (rec.row["generation"] + 1) % cfg.checkpoint_every == 0:
             save_checkpoint()
 
-    bar = _Progress(cfg, enabled=progress, done=engine.generation + 1)
+    bar = _Progress(cfg, enabled=_show_progress() if progress is None else progress, done=engine.generation + 1)
     try:
         with bar, _DeferredInterrupt() as interrupt:
             if engine.generation < 0:
@@ -678,14 +737,15 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
             hof_entries.append({"file": name, "fitness": fit})
         write_text(out / "logbook.csv", _csv_text(LOGBOOK_FIELDS, engine.logbook))
         write_text(out / "timing.csv", _csv_text(TIMING_FIELDS, timing))
-        write_json(out / "result.json", {"best_fitness": best_fitness, "selection": selection,
-                                         "hall_of_fame": hof_entries, "generations": cfg.generations})
         from .fileio import save_figure
         from .plots import fitness_figure, tree_figure
 
         save_figure(fitness_figure(engine.logbook, title=f"{out.name}: seed {cfg.seed}"), out / "fitness.png", dpi=110)
         save_figure(tree_figure(best_tree, sensors, title=f"best tree, fitness {best_fitness:.2f}"),
                     out / "best.png", dpi=110)
+        # written last: a run folder with result.json is a finished run (`run_status`)
+        write_json(out / "result.json", {"best_fitness": best_fitness, "selection": selection,
+                                         "hall_of_fame": hof_entries, "generations": cfg.generations})
         generation_best = [T.load_tree(p, sensors) for p in _generation_files(out / "generations")]
     return Run(out, cfg, engine.logbook, best_tree, best_fitness, generation_best,
                [(T.from_flat(flat), fit) for flat, fit in hof], selection)
@@ -713,8 +773,18 @@ class _DeferredInterrupt:
         return False
 
 
+def _show_progress() -> bool:
+    """The library's default: a progress bar where someone watches (a terminal or a notebook on stderr)."""
+    from rich.console import Console
+
+    console = Console(stderr=True)
+    return console.is_terminal or console.is_jupyter
+
+
 class _Progress:
-    """A rich progress bar over generations (generation, best and mean fitness, time left); or nothing."""
+    """A rich progress bar over generations (generation, best and mean fitness, time left) on stderr; or
+    nothing. Before generation 0 it says what the wait is: building the population and, on a machine whose
+    numba cache lacks the kernels, compiling them (once: later runs load them in a fraction of a second)."""
 
     def __init__(self, cfg: EvolveConfig, enabled: bool, done: int):
         self.enabled, self.cfg, self.done = enabled, cfg, done
@@ -722,17 +792,29 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled:
+            from rich.console import Console
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
+            from .simulation import kernels_cached
+
+            self.compiling = not kernels_cached()
+            waiting = ("compiling the simulator (first run only, about 10-30 s)" if self.compiling
+                       else "starting" if self.done else f"building generation 0 ({self.cfg.population} individuals)")
+            self.started = time.perf_counter()
             self.progress = Progress(TextColumn("generation"), MofNCompleteColumn(), BarColumn(),
-                                     TextColumn("{task.fields[stats]}"), TimeRemainingColumn(), transient=False)
+                                     TextColumn("{task.fields[stats]}"), TimeRemainingColumn(), transient=False,
+                                     console=Console(stderr=True))
             self.progress.__enter__()
             self.task = self.progress.add_task("evolve", total=self.cfg.generations, completed=self.done,
-                                               stats="")
+                                               stats=waiting)
         return self
 
     def advance(self, row: dict):
         if self.progress is not None:
+            if self.compiling:
+                self.compiling = False
+                self.progress.console.print(f"compiled the simulator in {time.perf_counter() - self.started:.1f} s "
+                                            "(kept in numba's cache for later runs)")
             self.progress.update(self.task, advance=1,
                                  stats=f"best {row['max']:8.3f}  mean {row['mean']:8.3f}")
 

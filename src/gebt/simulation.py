@@ -173,6 +173,19 @@ def _kernel_inputs(controllers: list[Controller], task: Task):
     return kind, prog, params
 
 
+def kernels_cached() -> bool:
+    """Whether numba's on-disk cache holds the kernels a run needs (the batch kernel, the tree compiler, the
+    decoder) for this source, so the first call loads them instead of compiling (10-30 s on 2 cores)."""
+    from . import compile as C
+    from .grammar import _decode_kernel
+
+    try:  # numba's cache index for the current source stamp; empty when the source changed
+        return all(len(f._cache._cache_file._load_index()) > 0
+                   for f in (K.run_batch, C._compile_kernel, _decode_kernel))
+    except Exception:  # a numba without these internals: assume cached rather than warn wrongly
+        return True
+
+
 class Threads:
     """Caps numba's threads for a `with` block; the constructor refuses an impossible count."""
 

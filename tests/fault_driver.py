@@ -1,0 +1,89 @@
+"""Run the `gebt` command with a signal sent to itself at a chosen moment of an evolution.
+
+    python tests/fault_driver.py PHASE N SIGNAL [gebt arguments...]
+
+PHASE names the moment, N (1-based) which occurrence of it, SIGNAL is INT or KILL. Each phase wraps one
+function the run calls and signals from inside it, so the moment is exact and needs no timing:
+
+  startup     encoding the initial population (`Mapper.encode`)
+  select      tournament selection (`deap.tools.selTournament`)
+  vary        variation (`deap.algorithms.varAnd`)
+  kernel      a generation's kernel call (`gebt.kernel.run_batch`): the signal comes from a thread the
+              moment the kernel starts, so it lands while native code runs
+  checkpoint  writing checkpoint.json: after its temporary file is written, before the rename
+  finish      writing the final outputs (`best.bt`)
+  end         after the final outputs, before the last checkpoint
+
+Used by tests/test_interrupts.py and scripts/stress_resume.py. A phase that never reaches occurrence N lets
+the run finish normally (exit 0), which those callers treat as "not interrupted".
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import sys
+import threading
+
+
+def _signal(name: str) -> None:
+    os.kill(os.getpid(), getattr(signal, f"SIG{name}"))
+
+
+def _wrap(owner, attr: str, n: int, sig: str, *, when=lambda *a, **k: True, after: bool = False,
+          thread: bool = False) -> None:
+    real = getattr(owner, attr)
+    count = [0]
+
+    def wrapper(*args, **kwargs):
+        hit = False
+        if when(*args, **kwargs):
+            count[0] += 1
+            hit = count[0] == n
+        if hit and not after:
+            if thread:
+                threading.Thread(target=_signal, args=(sig,)).start()
+            else:
+                _signal(sig)
+        result = real(*args, **kwargs)
+        if hit and after:
+            _signal(sig)
+        return result
+
+    setattr(owner, attr, wrapper)
+
+
+def install(phase: str, n: int, sig: str) -> None:
+    import deap.algorithms
+    import deap.tools
+
+    import gebt.evolution
+    import gebt.grammar
+    import gebt.kernel
+    import gebt.trees
+
+    if phase == "startup":
+        _wrap(gebt.grammar.Mapper, "encode", n, sig)
+    elif phase == "select":
+        _wrap(deap.tools, "selTournament", n, sig)
+    elif phase == "vary":
+        _wrap(deap.algorithms, "varAnd", n, sig)
+    elif phase == "kernel":
+        _wrap(gebt.kernel, "run_batch", n, sig, thread=True)
+    elif phase == "checkpoint":
+        _wrap(os, "replace", n, sig, when=lambda src, dst, *a, **k: str(dst).endswith("checkpoint.json"))
+    elif phase == "finish":
+        _wrap(gebt.trees, "save_tree", n, sig, when=lambda tree, path, *a, **k: str(path).endswith("best.bt"))
+    elif phase == "end":
+        _wrap(gebt.evolution, "_finish", n, sig, after=True)
+    else:
+        raise SystemExit(f"unknown phase {phase!r}")
+
+
+if __name__ == "__main__":
+    phase, n, sig, *args = sys.argv[1:]
+    install(phase, int(n), sig)
+    from gebt.cli import main
+
+    sys.argv = ["gebt", *args]
+    main()

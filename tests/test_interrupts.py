@@ -1,0 +1,81 @@
+"""An evolution interrupted anywhere (SIGINT or SIGKILL, at start-up, in selection, variation, the kernel,
+a checkpoint write, the final outputs, the very end) and resumed ends bit-identical to a straight run.
+
+The moments are exact (tests/fault_driver.py signals from inside the function that runs then), so nothing
+here depends on timing. scripts/stress_resume.py is the long version: every occurrence of every phase, and
+signals at random times from outside."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+DRIVER = Path(__file__).with_name("fault_driver.py")
+ARGS = ["evolve", "--seed", "7", "--population", "12", "--generations", "8", "--duration", "6",
+        "--checkpoint-every", "3"]
+# (phase, occurrence, signal): every phase once, both signals over the set
+CASES = [("startup", 5, "KILL"), ("select", 4, "INT"), ("vary", 2, "KILL"), ("kernel", 5, "INT"),
+         ("kernel", 4, "KILL"), ("checkpoint", 1, "KILL"), ("checkpoint", 2, "INT"), ("finish", 1, "INT"),
+         ("end", 1, "KILL")]
+
+
+def outputs(run: Path) -> dict:
+    """Every file a run leaves, but the ones that record wall time or the resume itself."""
+    out = {}
+    for p in sorted(run.rglob("*")):
+        name = str(p.relative_to(run))
+        if not p.is_file() or name in ("timing.csv", "checkpoint.prev.json"):
+            continue
+        if name == "checkpoint.json":
+            data = json.loads(p.read_text())
+            data.pop("timing")
+            out[name] = data
+        else:
+            out[name] = p.read_bytes()
+    return out
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    run = tmp_path_factory.mktemp("straight") / "run"
+    done = subprocess.run([sys.executable, "-m", "gebt.cli", *ARGS, "-q", "-o", str(run)], capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    return outputs(run)
+
+
+@pytest.mark.parametrize("phase,n,sig", CASES)
+def test_interrupted_anywhere_and_resumed_is_bit_identical(tmp_path, straight, phase, n, sig):
+    run = tmp_path / "run"
+    hit = subprocess.run([sys.executable, str(DRIVER), phase, str(n), sig, *ARGS, "-q", "-o", str(run)],
+                         capture_output=True, text=True)
+    expected = -9 if sig == "KILL" else 130
+    assert hit.returncode == expected, (hit.returncode, hit.stderr)  # it really was interrupted
+    if sig == "INT":
+        assert "Traceback" not in hit.stderr and "interrupted" in hit.stderr, hit.stderr
+        assert len(hit.stderr.strip().splitlines()) == 1, hit.stderr
+    # resumed with the progress bar on (not -q): its import once shifted the random stream
+    resumed = subprocess.run([sys.executable, "-m", "gebt.cli", "evolve", "--resume", str(run)],
+                             capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr
+    assert not list(run.rglob("*.tmp"))
+    assert outputs(run) == straight
+
+
+def test_a_complete_run_says_so_and_continues_for_more_generations(tmp_path, straight):
+    from click.testing import CliRunner
+
+    from gebt.cli import main
+
+    short = [a if a != "8" else "5" for a in ARGS]
+    run = tmp_path / "run"
+    assert CliRunner().invoke(main, [*short, "-q", "-o", str(run)]).exit_code == 0
+    again = CliRunner().invoke(main, ["evolve", "--resume", str(run), "-q"])
+    assert again.exit_code == 0 and "the run is complete (5 generations); nothing to do" in again.output
+    fewer = CliRunner().invoke(main, ["evolve", "--resume", str(run), "--generations", "3"])
+    assert fewer.exit_code == 2 and "already has 5 generations" in fewer.output
+    more = CliRunner().invoke(main, ["evolve", "--resume", str(run), "--generations", "8", "-q"])
+    assert more.exit_code == 0, more.output
+    assert outputs(run) == straight  # as the straight 8-generation run
