@@ -467,3 +467,9 @@ def test_checkpoints_of_gebt_0_1_still_resume(tmp_path):
     data["config_digest"] = EvolveConfig.from_toml(tmp_path / "r/config.toml").digest(with_generations=True)
     path.write_text(json.dumps(data))
     assert evolve(out=tmp_path / "r", resume=True, evaluate=synthetic).logbook == straight.logbook
+
+
+def test_a_population_this_machine_cannot_hold_is_refused_before_any_work(tmp_path):
+    with pytest.raises(GebtError, match=r"population 100000000 of 2000-bit genotypes needs about \d+ GiB"):
+        evolve(out=tmp_path / "r", population=100_000_000, evaluate=synthetic)
+    assert not (tmp_path / "r").exists()

@@ -583,6 +583,23 @@ def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
     return cfg, data
 
 
+BYTES_PER_INDIVIDUAL = (6, 1000)  # measured: ~12.4 kB an individual at 2,000 bits (two generations alive)
+
+
+def _check_memory(cfg: EvolveConfig) -> None:
+    """Refuse a population this machine cannot hold, before building one for minutes and then failing."""
+    import os
+
+    need = cfg.population * (BYTES_PER_INDIVIDUAL[0] * cfg.genome_bits + BYTES_PER_INDIVIDUAL[1])
+    try:
+        have = os.sysconf("SC_PHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+    except (ValueError, OSError, AttributeError):
+        return
+    if need > have:
+        raise GebtError(f"population {cfg.population} of {cfg.genome_bits}-bit genotypes needs about "
+                        f"{need / 2**30:.0f} GiB of memory; this machine has {have / 2**30:.0f} GiB")
+
+
 def _generations_done(checkpoint) -> int:
     try:
         return int(checkpoint["generation"]) + 1
@@ -649,6 +666,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     from .simulation import Threads
 
     Threads(threads)  # refuse an impossible thread count before any work
+    _check_memory(cfg)
     mapper = make_mapper(cfg)
     if cfg.init == "baseline" and checkpoint is None:
         try:
