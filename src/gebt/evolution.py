@@ -823,6 +823,8 @@ class _Progress:
                                      TextColumn("{task.fields[stats]}"), TimeRemainingColumn(), transient=False,
                                      console=Console(stderr=True))
             self.progress.__enter__()
+            if self.compiling:  # a line of its own too, for logs where the bar shows only its last state
+                self.progress.console.print(f"{waiting} ...")
             self.task = self.progress.add_task("evolve", total=self.cfg.generations, completed=self.done,
                                                stats=waiting)
         return self
