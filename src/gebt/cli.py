@@ -273,6 +273,11 @@ EVOLVE_HELP = {
     "validation_maps": "Maps for --select-final validate.",
     "reject_degenerate": "Undo variation that yields a tree without a condition.",
     "checkpoint_every": "Checkpoint every K generations.",
+    "objectives": "Comma-separated metrics to optimise (fitness, collisions, coverage, lap_time, band_time, "
+                  "distance); several: NSGA-II.",
+    "collision_penalty": "Fitness subtracted per collision.",
+    "final_rule": "Several objectives: the final tree from the front, 'knee' or a constraint like "
+                  "'collisions<=0.5' (best first other objective among those meeting it).",
 }
 
 

@@ -43,6 +43,7 @@ TIMING_FIELDS = ["generation", "seconds", "kernel_seconds"]
 LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_size", "mean_size",
                   "distinct_genotypes", "distinct_trees", "mean_codons"]
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
+ADDED_SINCE_0_1 = {"objectives": "fitness", "collision_penalty": 0.0, "final_rule": "knee"}
 
 
 @dataclass
@@ -73,6 +74,9 @@ class EvolveConfig:
     validation_maps: int = 20  # with select_final="validate": re-fly the hall of fame on this many maps
     reject_degenerate: bool = False  # undo variation whose tree has no condition
     checkpoint_every: int = 10
+    objectives: str = "fitness"  # one: the thesis's GE; several ("fitness,collisions"): NSGA-II (gebt.objectives)
+    collision_penalty: float = 0.0  # subtracted from the task's fitness per collision
+    final_rule: str = "knee"  # several objectives: how the final tree is chosen from the front (gebt.objectives)
 
     @property
     def tournament(self) -> int:
@@ -107,6 +111,20 @@ class EvolveConfig:
         need(0 <= self.seed < 2 ** 32, f"seed must be 0 to 2**32 - 1, not {self.seed}")
         need(self.checkpoint_every >= 1, f"checkpoint every must be at least 1, not {self.checkpoint_every}")
         need(self.max_wraps >= 0 and self.max_nodes >= 1, "max wraps must be >= 0 and max nodes >= 1")
+        from .objectives import parse_objectives, parse_rule
+
+        names = parse_objectives(self.objectives)
+        need(math.isfinite(self.collision_penalty) and self.collision_penalty >= 0.0,
+             f"collision penalty must be a finite number >= 0, not {self.collision_penalty}")
+        if len(names) > 1:
+            parse_rule(self.final_rule, names)
+            need(self.population % 4 == 0, "with several objectives the population must be a multiple of 4 "
+                 f"(DEAP's selTournamentDCD pairs it in fours), not {self.population}")
+            need(self.elitism == 0, "elitism is for one objective: NSGA-II keeps the best of parents and "
+                 "offspring anyway")
+        else:
+            need(self.final_rule == "knee", f"final rule {self.final_rule!r} chooses from a front: it needs "
+                 "several objectives")
         from .simulation import check_settings
 
         check_settings(self.task, self.duration, self.dt, self.sensor_noise, self.seed)
@@ -162,6 +180,9 @@ class EvolveConfig:
         fields = dataclasses.asdict(self)
         if not with_generations:
             del fields["generations"]
+        for name, default in ADDED_SINCE_0_1.items():  # at their defaults, the digests of 0.1 stay valid
+            if fields[name] == default:
+                del fields[name]
         if self.grammar:
             fields["grammar"] = hashlib.sha256(Path(self.grammar).read_bytes()).hexdigest()
         return hashlib.sha256(tomli_w.dumps(fields).encode()).hexdigest()[:16]
@@ -171,7 +192,7 @@ class EvolveConfig:
 
 def clone(ind):
     """A copy of an individual and its fitness (and its cached decoding)."""
-    out = creator.GebtIndividual(ind)
+    out = type(ind)(ind)
     out.fitness.values = ind.fitness.values
     out.decoded = getattr(ind, "decoded", None)
     return out
@@ -215,8 +236,20 @@ def make_toolbox(cfg: EvolveConfig) -> base.Toolbox:
     return tb
 
 
-def _individual(bits):
-    return creator.GebtIndividual(np.asarray(bits, dtype=np.uint8).tobytes())
+def individual_class(objective_weights: tuple = (1.0,)):
+    """DEAP's individual class for these fitness weights (+1 maximise, -1 minimise), made once."""
+    if objective_weights == (1.0,):
+        return creator.GebtIndividual
+    suffix = "".join("Max" if w > 0 else "Min" for w in objective_weights)
+    if not hasattr(creator, f"GebtIndividual{suffix}"):
+        creator.create(f"GebtFitness{suffix}", base.Fitness, weights=objective_weights)
+        creator.create(f"GebtIndividual{suffix}", bytearray, fitness=getattr(creator, f"GebtFitness{suffix}"),
+                       __deepcopy__=lambda self, memo: clone(self))
+    return getattr(creator, f"GebtIndividual{suffix}")
+
+
+def _individual(bits, cls=None):
+    return (cls or creator.GebtIndividual)(np.asarray(bits, dtype=np.uint8).tobytes())
 
 
 def pack_bits(bits) -> str:
@@ -236,17 +269,22 @@ def degenerate(flat: T.FlatTree) -> bool:
     return not np.any((flat.kind == T.LESS) | (flat.kind == T.GREATER))
 
 
-Evaluator = Callable[[list, list], np.ndarray]  # (flat trees, map seeds) -> fitness (n_trees, n_maps)
+# (flat trees, map seeds) -> {metric: (n_trees, n_maps)} with "fitness" and every objective; a bare
+# (n_trees, n_maps) array is the fitness alone
+Evaluator = Callable[[list, list], "dict[str, np.ndarray] | np.ndarray"]
 
 
 def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None) -> Evaluator:
     """Fly trees on maps with the batched kernel: the evaluation every generation uses."""
+    from .objectives import episode_metrics, parse_objectives
     from .simulation import simulate
+
+    names = parse_objectives(cfg.objectives)
 
     def evaluate(flats, map_seeds):
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,
                           sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads)
-        return np.asarray(result.fitness, dtype=np.float64)
+        return episode_metrics(result, names, cfg.collision_penalty)
 
     return evaluate
 
@@ -256,15 +294,36 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None) -> Evaluator
 @dataclass
 class GenerationRecord:
     row: dict  # the logbook row
-    best: T.FlatTree  # best tree of the generation
-    best_fitness: float
+    best: T.FlatTree  # best tree of the generation (by the first objective)
+    best_fitness: float  # its task fitness
     seconds: float
     kernel_seconds: float
 
 
 @dataclass
+class Flown:
+    """One evaluation of a list of individuals: per individual, the mean of every metric over the maps."""
+
+    genomes: tuple
+    decoded: tuple
+    distinct_trees: int
+    map_seeds: list
+    means: dict  # metric -> (n_individuals,)
+    kernel_seconds: float
+
+    def select(self, idx: list) -> "Flown":
+        """The same evaluation, for the individuals at `idx` (distinct trees: as many as were flown)."""
+        return Flown(tuple(self.genomes[i] for i in idx), tuple(self.decoded[i] for i in idx), self.distinct_trees,
+                     self.map_seeds, {n: v[idx] for n, v in self.means.items()}, self.kernel_seconds)
+
+
+@dataclass
 class Engine:
-    """The state of a run between generations; `step` makes the next generation."""
+    """The state of a run between generations; `step` makes the next generation.
+
+    Toolbox aliases (DEAP's names; `make_toolbox`): `clone`, `mate`, `mutate`, `select`; with several
+    objectives, selection is DEAP's NSGA-II instead (`tools.selTournamentDCD` to mate, `tools.selNSGA2` to
+    survive), in the (mu + lambda) shape of DEAP's NSGA-II example."""
 
     cfg: EvolveConfig
     mapper: Mapper
@@ -274,13 +333,31 @@ class Engine:
     hof: tools.HallOfFame = None
     logbook: list = field(default_factory=list)
     random_state: tuple = None  # the run's `random` stream after the last whole generation's variation
+    fronts: list = field(default_factory=list)  # several objectives: [generation, objective values...] rows
 
     def __post_init__(self):
+        from .objectives import parse_objectives, weights
+
         self.toolbox = make_toolbox(self.cfg)
+        self.objectives = parse_objectives(self.cfg.objectives)
+        self.multi = len(self.objectives) > 1
+        self.individual = individual_class(weights(self.objectives))
         if self.hof is None:
             # distinct trees, not genotypes: many genotypes decode to one tree, and it flies the same
             self.hof = tools.HallOfFame(self.cfg.hall_of_fame,
                                         similar=lambda a, b: self.decoding(a)[2] == self.decoding(b)[2])
+
+    @property
+    def log_fields(self) -> list[str]:
+        """The logbook's columns: fitness statistics always; per-objective ones with several objectives."""
+        if not self.multi:
+            return LOGBOOK_FIELDS
+        return LOGBOOK_FIELDS + [f"{n}_{s}" for n in self._other_objectives for s in ("min", "mean", "max")] \
+            + ["front_size"]
+
+    @property
+    def _other_objectives(self) -> list[str]:
+        return [n for n in self.objectives if n != "fitness"]  # fitness has min/mean/max/std already
 
     def map_seeds(self, generation: int) -> list[int]:
         from .world import training_seed
@@ -291,7 +368,7 @@ class Engine:
         cfg = self.cfg
         rng = np.random.default_rng([cfg.seed, 0])
         if cfg.init == "random":
-            return [_individual(rng.integers(0, 2, cfg.genome_bits)) for _ in range(cfg.population)]
+            return [_individual(rng.integers(0, 2, cfg.genome_bits), self.individual) for _ in range(cfg.population)]
         baseline = T.load_tree("baseline")
         pop, seen = [], set()
         while len(pop) < cfg.population:
@@ -299,14 +376,18 @@ class Engine:
             key = bits.tobytes()
             if key not in seen:  # distinct genotypes, one tree
                 seen.add(key)
-                pop.append(_individual(bits))
+                pop.append(_individual(bits, self.individual))
         return pop
 
     def start(self) -> GenerationRecord:
         t0 = time.perf_counter()
         random.seed(self.cfg.seed)
         stream = random.getstate()  # the initial population draws from numpy, not from `random`
-        return self._evaluate_generation(self.initial_population(), 0, t0, stream)
+        population = self.initial_population()
+        flown = self._fly(population, 0)
+        if self.multi:
+            _assign_crowding(population)
+        return self._commit(population, flown, 0, t0, stream)
 
     def step(self) -> GenerationRecord:
         t0 = time.perf_counter()
@@ -315,16 +396,34 @@ class Engine:
         # from between generations (rich's import draws 24 bits: a resumed run with a progress bar once
         # diverged that way). The run's stream is its own: set before variation, saved right after it.
         random.setstate(self.random_state)
+        generation = self.generation + 1
+        if self.multi:
+            # mate by dominance and crowding; parents and offspring fly this generation's map(s) together
+            # (a new map each generation: fitnesses from another map do not compare), the best half survives
+            offspring = self._vary(tools.selTournamentDCD(self.population, len(self.population)))
+            stream = random.getstate()
+            union = self.population + offspring
+            flown = self._fly(union, generation)
+            survivors = tools.selNSGA2(union, len(self.population))
+            _assign_crowding(survivors)  # over the survivors, so a resumed run mates as a straight one
+            where = {id(ind): i for i, ind in enumerate(union)}
+            return self._commit(survivors, flown.select([where[id(ind)] for ind in survivors]), generation, t0,
+                                stream)
         n_elite = cfg.elitism
         elites = [tb.clone(ind) for ind in tools.selBest(self.population, n_elite)] if n_elite else []
-        parents = tb.select(self.population, len(self.population) - n_elite)
+        offspring = self._vary(tb.select(self.population, len(self.population) - n_elite))
+        stream = random.getstate()
+        population = elites + offspring
+        return self._commit(population, self._fly(population, generation), generation, t0, stream)
+
+    def _vary(self, parents: list) -> list:
+        cfg, tb = self.cfg, self.toolbox
         offspring = algorithms.varAnd(parents, tb, cfg.crossover_prob, cfg.mutation_prob)
         if cfg.reject_degenerate:
             for i, child in enumerate(offspring):
                 if degenerate(self.decoding(child)[1].flat):
                     offspring[i] = tb.clone(parents[i])
-        stream = random.getstate()
-        return self._evaluate_generation(elites + offspring, self.generation + 1, t0, stream)
+        return offspring
 
     def decoding(self, ind) -> tuple:
         """(genome bytes, Decoded, tree key) of an individual, kept on it while its bits stay the same: most
@@ -336,7 +435,18 @@ class Engine:
             ind.decoded = cached = (genome, d, flat_key(d.flat))
         return cached
 
-    def _evaluate_generation(self, population: list, generation: int, t0: float, stream: tuple) -> GenerationRecord:
+    def means(self, flats: list, map_seeds: list) -> dict:
+        """Every metric the run reads, per tree, as the mean over the maps."""
+        results = self.evaluate(flats, map_seeds)
+        if not isinstance(results, dict):
+            results = {"fitness": results}
+        missing = [n for n in ("fitness", *self.objectives) if n not in results]
+        if missing:
+            raise GebtError(f"the evaluator gave no {', '.join(missing)}")
+        return {name: np.asarray(v, np.float64).mean(axis=1) for name, v in results.items()}
+
+    def _fly(self, population: list, generation: int) -> "Flown":
+        """Fly every distinct tree once (identical trees fly identically: CRN) and set every fitness."""
         genomes, decoded, keys = zip(*(self.decoding(ind) for ind in population))
         unique: dict[bytes, int] = {}
         for key in keys:
@@ -346,52 +456,89 @@ class Engine:
             flats[unique[key]] = d.flat
         seeds = self.map_seeds(generation)
         t_kernel = time.perf_counter()
-        fitness_unique = self.evaluate(flats, seeds).mean(axis=1)  # identical trees fly identically (CRN)
+        per_tree = self.means(flats, seeds)
         kernel_seconds = time.perf_counter() - t_kernel
-        fitness = [float(fitness_unique[unique[k]]) for k in keys]
-        for ind, f in zip(population, fitness):
-            ind.fitness.values = (f,)
-        sizes = np.array([d.flat.n_nodes for d in decoded])
-        f = np.array(fitness)
-        best = int(np.argmax(f))
+        index = np.array([unique[k] for k in keys])
+        means = {name: v[index] for name, v in per_tree.items()}
+        for i, ind in enumerate(population):
+            ind.fitness.values = tuple(float(means[n][i]) for n in self.objectives)
+        return Flown(genomes, decoded, len(unique), seeds, means, kernel_seconds)
+
+    def _commit(self, population: list, flown: "Flown", generation: int, t0: float,
+                stream: tuple) -> GenerationRecord:
+        f = flown.means["fitness"]
+        sizes = np.array([d.flat.n_nodes for d in flown.decoded])
+        best = self._best_index(population)
         row = {
-            "generation": generation, "map_seed": seeds[0], "min": float(f.min()), "mean": float(f.mean()),
-            "max": float(f.max()), "std": float(f.std()), "best_size": int(sizes[best]),
+            "generation": generation, "map_seed": flown.map_seeds[0], "min": float(f.min()),
+            "mean": float(f.mean()), "max": float(f.max()), "std": float(f.std()), "best_size": int(sizes[best]),
             "mean_size": float(sizes.mean()),
-            "distinct_genotypes": len(set(genomes)),
-            "distinct_trees": len(unique), "mean_codons": float(np.mean([d.codons_used for d in decoded])),
+            "distinct_genotypes": len(set(flown.genomes)),
+            "distinct_trees": flown.distinct_trees,
+            "mean_codons": float(np.mean([d.codons_used for d in flown.decoded])),
         }
+        if self.multi:
+            for n in self._other_objectives:
+                v = flown.means[n]
+                row.update({f"{n}_min": float(v.min()), f"{n}_mean": float(v.mean()), f"{n}_max": float(v.max())})
+            front = self.front(population)
+            row["front_size"] = len(front)
+            # the front's distinct points, for the figure of fronts by generation
+            self.fronts.extend([generation, *p] for p in sorted({ind.fitness.values for ind in front}))
         # commit the generation in one place, so an interrupt leaves the last whole generation to checkpoint
         self.population, self.generation = population, generation
         self.hof.update(population)
         self.logbook.append(row)
         self.random_state = stream
-        return GenerationRecord(row, decoded[best].flat, float(f[best]), time.perf_counter() - t0, kernel_seconds)
+        return GenerationRecord(row, flown.decoded[best].flat, float(f[best]), time.perf_counter() - t0,
+                                flown.kernel_seconds)
+
+    def _best_index(self, population: list) -> int:
+        """The best individual by the first objective (its direction), the first such on a tie."""
+        w = population[0].fitness.weights[0]
+        return int(np.argmax([ind.fitness.values[0] * w for ind in population]))
+
+    def front(self, population: list | None = None) -> list:
+        """The non-dominated individuals (DEAP's sortNondominated, first front)."""
+        population = self.population if population is None else population
+        return tools.sortNondominated(population, len(population), first_front_only=True)[0]
 
     def best_of_generation(self) -> tuple[T.FlatTree, float]:
-        f = [ind.fitness.values[0] for ind in self.population]
-        i = int(np.argmax(f))
-        return self.decoding(self.population[i])[1].flat, f[i]
+        i = self._best_index(self.population)
+        return self.decoding(self.population[i])[1].flat, self.population[i].fitness.values[0]
 
     # -- checkpoints --------------------------------------------------------------------------------------
 
+    def _values(self, ind):
+        """A fitness as the checkpoint holds it: a number for one objective (as 0.1), else a list."""
+        return list(ind.fitness.values) if self.multi else ind.fitness.values[0]
+
     def checkpoint(self) -> dict:
         state = self.random_state
-        return {
+        data = {
             "format": CHECKPOINT_FORMAT, "version": CHECKPOINT_VERSION, "config_digest": self.cfg.digest(),
             "generation": self.generation,
             "population": [pack_bits(ind) for ind in self.population],
-            "fitness": [ind.fitness.values[0] for ind in self.population],
-            "hall_of_fame": [{"genotype": pack_bits(ind), "fitness": ind.fitness.values[0]} for ind in self.hof],
+            "fitness": [self._values(ind) for ind in self.population],
+            "hall_of_fame": [{"genotype": pack_bits(ind), "fitness": self._values(ind)} for ind in self.hof],
             "logbook": self.logbook,
             "random_state": [state[0], list(state[1]), state[2]],
         }
+        if self.multi:
+            data["fronts"] = self.fronts
+        return data
 
     def restore(self, data: dict, source: str) -> None:
-        cfg = self.cfg
+        cfg, k = self.cfg, len(self.objectives)
 
         def bad(reason: str):
             raise GebtError(f"{source}: {reason}; the run folder was left as it was")
+
+        def values(x) -> tuple:
+            v = tuple(float(y) for y in x) if self.multi else (float(x),)
+            if len(v) != k:
+                raise ValueError(f"a fitness of {len(v)} values for {k} objectives")
+            return v
 
         if not isinstance(data, dict) or data.get("format") != CHECKPOINT_FORMAT:
             bad("not a gebt checkpoint")
@@ -402,9 +549,10 @@ class Engine:
         try:
             generation = int(data["generation"])
             genomes = [unpack_bits(g, cfg.genome_bits) for g in data["population"]]
-            fitness = [float(x) for x in data["fitness"]]
-            hof = [(unpack_bits(e["genotype"], cfg.genome_bits), float(e["fitness"])) for e in data["hall_of_fame"]]
+            fitness = [values(x) for x in data["fitness"]]
+            hof = [(unpack_bits(e["genotype"], cfg.genome_bits), values(e["fitness"])) for e in data["hall_of_fame"]]
             logbook = [dict(row) for row in data["logbook"]]
+            fronts = [[int(r[0]), *values(r[1:])] for r in data.get("fronts", [])] if self.multi else []
             version, internal, gauss = data["random_state"]
             if gauss is not None:
                 gauss = float(gauss)
@@ -417,8 +565,8 @@ class Engine:
             bad("a genotype in the checkpoint has the wrong length")
         if len(logbook) != generation + 1 or not 0 <= generation < cfg.generations:
             bad(f"the checkpoint's generation {generation} does not match its logbook")
-        if any(list(row) != LOGBOOK_FIELDS or not all(isinstance(v, (int, float)) and math.isfinite(v)
-                                                      for v in row.values()) for row in logbook):
+        if any(list(row) != self.log_fields or not all(isinstance(v, (int, float)) and math.isfinite(v)
+                                                       for v in row.values()) for row in logbook):
             bad("corrupt checkpoint (a logbook row is not a gebt logbook row)")
         if not 1 <= len(hof) <= cfg.hall_of_fame:
             bad(f"the checkpoint's hall of fame holds {len(hof)} trees, the config allows 1 to {cfg.hall_of_fame}")
@@ -429,21 +577,30 @@ class Engine:
         if random_state[0] != 3 or len(random_state[1]) != 625 or not all(0 <= w < 2 ** 32 for w in random_state[1][:624]) \
                 or not 0 <= random_state[1][624] <= 624:
             bad("corrupt random-generator state")
-        if not all(math.isfinite(f) for f in fitness) or not all(math.isfinite(f) for _, f in hof):
+        if not all(math.isfinite(v) for f in fitness for v in f) or not all(math.isfinite(v) for _, f in hof for v in f):
             bad("corrupt checkpoint (a fitness is not a finite number)")
         self.population = []
         for g, f in zip(genomes, fitness):
-            ind = _individual(g)
-            ind.fitness.values = (f,)
+            ind = _individual(g, self.individual)
+            ind.fitness.values = f
             self.population.append(ind)
+        if self.multi:
+            _assign_crowding(self.population)
         self.hof.clear()
         for g, f in reversed(hof):  # inserting worst first rebuilds the same order, ties included
-            ind = _individual(g)
-            ind.fitness.values = (f,)
+            ind = _individual(g, self.individual)
+            ind.fitness.values = f
             self.hof.insert(ind)
         self.logbook = logbook
+        self.fronts = fronts
         self.generation = generation
         self.random_state = random_state
+
+
+def _assign_crowding(population: list) -> None:
+    """Crowding distances within each non-dominated front (DEAP's), which selTournamentDCD reads."""
+    for front in tools.sortNondominated(population, len(population)):
+        tools.emo.assignCrowdingDist(front)
 
 
 # --- runs ------------------------------------------------------------------------------------------------
@@ -504,7 +661,7 @@ def make_mapper(cfg: EvolveConfig) -> Mapper:
     return Mapper(grammar, _task(cfg).sensors, cfg.genome_bits, cfg.codon_bits, cfg.max_wraps, cfg.max_nodes)
 
 
-LOGBOOK_INTS = {"generation", "map_seed", "best_size", "distinct_genotypes", "distinct_trees"}
+LOGBOOK_INTS = {"generation", "map_seed", "best_size", "distinct_genotypes", "distinct_trees", "front_size"}
 
 
 def read_logbook(path: str | Path) -> list[dict]:
@@ -524,7 +681,7 @@ def read_logbook(path: str | Path) -> list[dict]:
                     raise GebtError(f"{path}: line {line} has {'more' if None in raw else 'fewer'} cells than "
                                     "the header")
                 row = {}
-                for key in LOGBOOK_FIELDS:
+                for key in LOGBOOK_FIELDS + [c for c in reader.fieldnames if c not in LOGBOOK_FIELDS]:
                     try:
                         row[key] = int(raw[key]) if key in LOGBOOK_INTS else float(raw[key])
                     except ValueError:
@@ -693,7 +850,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
             data = engine.checkpoint()
             data["timing"] = timing
             write_json(out / "checkpoint.json", data)
-            write_text(out / "logbook.csv", _csv_text(LOGBOOK_FIELDS, engine.logbook))
+            write_text(out / "logbook.csv", _csv_text(engine.log_fields, engine.logbook))
 
     def record(rec: GenerationRecord):
         timing.append({"generation": rec.row["generation"], "seconds": rec.seconds,
@@ -727,20 +884,11 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
 
 def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int | None) -> Run:
     cfg, mapper = engine.cfg, engine.mapper
-    last_best, last_fitness = engine.best_of_generation()
-    hof = [(engine.decoding(ind)[1].flat, ind.fitness.values[0]) for ind in engine.hof]
-    selection = {"method": cfg.select_final}
-    best, best_fitness = last_best, last_fitness
-    if cfg.select_final == "validate":
-        candidates = [last_best] + [flat for flat, _ in hof]
-        from .world import training_seed
-
-        seeds = [training_seed(cfg.seed, VALIDATION_GENERATION, k) for k in range(cfg.validation_maps)]
-        scores = engine.evaluate(candidates, seeds).mean(axis=1)
-        i = int(np.argmax(scores))
-        best, best_fitness = candidates[i], float(scores[i])
-        selection.update({"validation_map_seeds": seeds, "validation_scores": [float(s) for s in scores],
-                          "chosen": "last generation's best" if i == 0 else f"hall of fame #{i}"})
+    hof = [(engine.decoding(ind)[1].flat, engine._values(ind)) for ind in engine.hof]
+    if engine.multi:
+        best, best_fitness, selection, front = _choose_from_front(engine)
+    else:
+        best, best_fitness, selection = _choose_one(engine, hof)
     best_tree = T.from_flat(best)
     generation_best = []
     if out is not None:
@@ -753,20 +901,112 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
             T.save_tree(T.from_flat(flat), out / "hall_of_fame" / name, sensors,
                         header=f"hall of fame #{rank}: fitness {fit!r} on its generation's map")
             hof_entries.append({"file": name, "fitness": fit})
-        write_text(out / "logbook.csv", _csv_text(LOGBOOK_FIELDS, engine.logbook))
+        write_text(out / "logbook.csv", _csv_text(engine.log_fields, engine.logbook))
         write_text(out / "timing.csv", _csv_text(TIMING_FIELDS, timing))
         from .fileio import save_figure
         from .plots import fitness_figure, tree_figure
 
+        if engine.multi:
+            _write_front(engine, out, front, selection)
         save_figure(fitness_figure(engine.logbook, title=f"{out.name}: seed {cfg.seed}"), out / "fitness.png", dpi=110)
         save_figure(tree_figure(best_tree, sensors, title=f"best tree, fitness {best_fitness:.2f}"),
                     out / "best.png", dpi=110)
         # written last: a run folder with result.json is a finished run (`run_status`)
         write_json(out / "result.json", {"best_fitness": best_fitness, "selection": selection,
-                                         "hall_of_fame": hof_entries, "generations": cfg.generations})
+                                         "hall_of_fame": hof_entries, "generations": cfg.generations,
+                                         "task": _task_description(cfg)})
         generation_best = [T.load_tree(p, sensors) for p in _generation_files(out / "generations")]
     return Run(out, cfg, engine.logbook, best_tree, best_fitness, generation_best,
                [(T.from_flat(flat), fit) for flat, fit in hof], selection)
+
+
+def _validation_seeds(cfg: EvolveConfig) -> list[int]:
+    from .world import training_seed
+
+    return [training_seed(cfg.seed, VALIDATION_GENERATION, k) for k in range(cfg.validation_maps)]
+
+
+def _choose_one(engine: Engine, hof: list) -> tuple:
+    """One objective: the last generation's best, or (validate) the best of it and the hall of fame on the
+    validation maps."""
+    cfg = engine.cfg
+    best, best_fitness = engine.best_of_generation()
+    selection = {"method": cfg.select_final}
+    if cfg.select_final == "validate":
+        candidates = [best] + [flat for flat, _ in hof]
+        seeds = _validation_seeds(cfg)
+        scores = engine.means(candidates, seeds)[engine.objectives[0]]
+        i = int(np.argmax(scores * engine.population[0].fitness.weights[0]))
+        best, best_fitness = candidates[i], float(scores[i])
+        selection.update({"validation_map_seeds": seeds, "validation_scores": [float(s) for s in scores],
+                          "chosen": "last generation's best" if i == 0 else f"hall of fame #{i}"})
+    return best, best_fitness, selection
+
+
+def _choose_from_front(engine: Engine) -> tuple:
+    """Several objectives: the last population's non-dominated trees (distinct), their metrics on the last
+    generation's map(s) and, with validate, on the validation maps; the final rule picks one."""
+    from .objectives import choose
+
+    cfg, names = engine.cfg, engine.objectives
+    flats, seen = [], set()
+    for ind in engine.front():
+        _, d, key = engine.decoding(ind)
+        if key not in seen:
+            seen.add(key)
+            flats.append(d.flat)
+    w0 = engine.population[0].fitness.weights[0]
+    train = engine.means(flats, engine.map_seeds(engine.generation))  # what they scored there (CRN: the same)
+    order = np.argsort(-train[names[0]] * w0, kind="stable")  # best first objective first
+    flats = [flats[i] for i in order]
+    front = {"train": {n: train[n][order] for n in ("fitness", *names) if n in train}}
+    selection = {"method": cfg.select_final, "objectives": list(names), "rule": cfg.final_rule}
+    judged = front["train"]
+    if cfg.select_final == "validate":
+        seeds = _validation_seeds(cfg)
+        valid = engine.means(flats, seeds)
+        front["validation"] = judged = {n: valid[n] for n in front["train"]}
+        selection["validation_map_seeds"] = seeds
+    i = choose(np.column_stack([judged[n] for n in names]), names, cfg.final_rule)
+    front["flats"], front["chosen"] = flats, i
+    selection["chosen"] = f"pareto/front_{i + 1:02d}.bt"
+    selection["chosen_values"] = {n: float(judged[n][i]) for n in judged}
+    return flats[i], float(judged["fitness"][i]), selection, front
+
+
+def _write_front(engine: Engine, out: Path, front: dict, selection: dict) -> None:
+    """pareto/: the front's trees, pareto.csv (their metrics, training and validation), fronts.csv (every
+    generation's front) and front.png."""
+    from .fileio import save_figure
+    from .plots import front_figure
+
+    names, folder = engine.objectives, out / "pareto"
+    rows = []
+    for i, flat in enumerate(front["flats"]):
+        name = f"front_{i + 1:02d}.bt"
+        T.save_tree(T.from_flat(flat), folder / name, engine.mapper.sensors,
+                    header=f"front #{i + 1} of {len(front['flats'])}: " + ", ".join(
+                        f"{n} {front['train'][n][i]!r}" for n in front["train"]))
+        row = {"file": name, "chosen": int(i == front["chosen"])}
+        for part in ("train", "validation"):
+            for n, v in front.get(part, {}).items():
+                row[f"{part}_{n}"] = float(v[i])
+        rows.append(row)
+    write_text(folder / "pareto.csv", _csv_text(list(rows[0]), rows))
+    fields = ["generation", *names]
+    write_text(folder / "fronts.csv", _csv_text(fields, [dict(zip(fields, r)) for r in engine.fronts]))
+    judged = front.get("validation", front["train"])
+    save_figure(front_figure(engine.fronts, names, np.column_stack([judged[n] for n in names]), front["chosen"],
+                             "validation" if "validation" in front else "last generation's map"),
+                folder / "front.png", dpi=110)
+
+
+def _task_description(cfg: EvolveConfig) -> dict:
+    """What the run optimised, in words and settings (result.json)."""
+    task = _task(cfg)
+    fitness = task.description + (f"; minus {cfg.collision_penalty:g} per collision" if cfg.collision_penalty else "")
+    return {"name": task.name, "fitness": fitness, "collision_penalty": cfg.collision_penalty,
+            "objectives": cfg.objectives.split(",") if "," in cfg.objectives else [cfg.objectives]}
 
 
 class _DeferredInterrupt:

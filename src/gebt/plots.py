@@ -389,3 +389,33 @@ def trajectories_figure(episodes, title: str | None = None):
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, ncol=1, frameon=False)
     fig.tight_layout()
     return fig
+
+
+def front_figure(fronts: list, names, final, chosen: int, judged_on: str):
+    """Multi-objective runs: every generation's non-dominated points (rows [generation, values...]) in each
+    pair of objectives, coloured by generation; the final front (as judged on `judged_on`) ringed, the
+    chosen tree starred."""
+    import itertools
+
+    import numpy as np
+
+    rows = np.asarray(fronts, np.float64).reshape(-1, 1 + len(names))
+    final = np.asarray(final, np.float64)
+    pairs = list(itertools.combinations(range(len(names)), 2))
+    fig, axes = plt.subplots(1, len(pairs), figsize=(5.2 * len(pairs), 4.4), squeeze=False)
+    last = max(1.0, rows[:, 0].max()) if len(rows) else 1.0
+    for ax, (a, b) in zip(axes[0], pairs):
+        points = ax.scatter(rows[:, 1 + a], rows[:, 1 + b], c=rows[:, 0], cmap="viridis", vmin=0, vmax=last,
+                            s=12, alpha=0.7, linewidths=0)
+        ax.scatter(final[:, a], final[:, b], s=60, facecolors="none", edgecolors="black",
+                   label=f"final front ({judged_on})")
+        ax.scatter(final[chosen, a], final[chosen, b], s=220, marker="*", color="#d62728", edgecolors="black",
+                   zorder=5, label="chosen (best.bt)")
+        ax.set_xlabel(names[a])
+        ax.set_ylabel(names[b])
+        ax.grid(alpha=0.3)
+    axes[0][0].legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, fontsize=8, frameon=False)
+    fig.subplots_adjust(bottom=0.22)
+    fig.colorbar(points, ax=axes[0].tolist(), label="generation")
+    fig.suptitle("non-dominated trees by generation")
+    return fig

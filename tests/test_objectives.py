@@ -1,0 +1,175 @@
+"""Multi-objective and collision-aware GE: objectives by name, DEAP's NSGA-II, fronts, final rules, the
+collision penalty, resume and determinism."""
+
+import json
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+from deap import tools
+
+from gebt import trees as T
+from gebt.cli import main
+from gebt.errors import GebtError
+from gebt.evolution import Engine, EvolveConfig, evolve, individual_class, kernel_evaluator, make_mapper
+from gebt.objectives import choose, parse_objectives, parse_rule
+
+MO = dict(population=16, generations=6, checkpoint_every=2, hall_of_fame=3, objectives="fitness,collisions")
+
+
+def two_objectives(flats, map_seeds):
+    """A trade-off by construction: fast trees score, and the more conditions the more 'collisions'."""
+    n, m = len(flats), len(map_seeds)
+    fit, col = np.empty((n, m)), np.empty((n, m))
+    for i, flat in enumerate(flats):
+        speed = float(np.sum(flat.a[flat.kind == T.ACTION]))
+        conds = int(np.sum((flat.kind == T.LESS) | (flat.kind == T.GREATER)))
+        for j, seed in enumerate(map_seeds):
+            fit[i, j] = speed + 0.05 * conds + (seed % 5) * 0.01
+            col[i, j] = 2.0 * speed - 0.02 * conds + (seed % 3) * 0.1
+    return {"fitness": fit, "collisions": col}
+
+
+def test_objectives_are_parsed_with_their_directions_and_bad_ones_refused():
+    assert parse_objectives("fitness, collisions") == ("fitness", "collisions")
+    for spec, message in (("fitness,colisions", "unknown objective 'colisions'"), ("", "give metric names"),
+                          ("fitness,,collisions", "give metric names"), ("fitness,fitness", "twice")):
+        with pytest.raises(GebtError, match=message):
+            parse_objectives(spec)
+
+
+def test_bad_objective_settings_are_refused_in_one_line_before_any_folder(tmp_path):
+    cases = [(["--objectives", "fitness,colisions"], "unknown objective 'colisions' (objectives: fitness"),
+             (["--objectives", "fitness,collisions", "--population", "10"], "multiple of 4"),
+             (["--objectives", "fitness,collisions", "--elitism", "2"], "elitism is for one objective"),
+             (["--final-rule", "collisions<=1"], "needs several objectives"),
+             (["--objectives", "fitness,collisions", "--final-rule", "coverage<=1"], "not one of the run's"),
+             (["--objectives", "fitness,collisions", "--final-rule", "collisions<1"], "must be 'knee' or"),
+             (["--collision-penalty", "-1"], "collision penalty must be")]
+    for args, message in cases:
+        r = CliRunner().invoke(main, ["evolve", *args, "-q", "-o", str(tmp_path / "r")])
+        assert r.exit_code == 2 and message in r.output, (args, r.output)
+        assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+def test_choose_knee_and_constraints_on_a_hand_made_front():
+    names = ("fitness", "collisions")
+    front = np.array([[10.0, 3.0], [8.0, 1.0], [7.5, 0.8], [2.0, 0.0]])
+    # scaled to 0..1 (1 best): (1, 0), (.75, .667), (.6875, .733), (0, 1); nearest (1, 1): the third, 0.410
+    assert choose(front, names, "knee") == 2
+    assert choose(front, names, "collisions<=0.9") == 2  # the fittest that collides at most 0.9
+    assert choose(front, names, "collisions<=5") == 0
+    assert choose(front, names, "collisions<=-1") == 3  # none meets it: the one that misses it least
+    assert choose(front, names, "fitness>=7.9") == 1  # best collisions (least) among fitness >= 7.9
+    assert parse_rule("knee", names) == ("knee",)
+
+
+def test_engine_front_is_deaps_first_non_dominated_front_on_a_hand_made_problem():
+    cfg = EvolveConfig(**MO).validate()
+    engine = Engine(cfg, make_mapper(cfg), two_objectives)
+    cls = individual_class((1.0, -1.0))
+    values = [(5, 2), (4, 1), (5, 3), (3, 1), (6, 4), (4, 2), (1, 0), (6, 4)]
+    pop = []
+    for k, v in enumerate(values):
+        ind = cls(bytes([k % 2]) * 8)
+        ind.fitness.values = v
+        pop.append(ind)
+    front = {ind.fitness.values for ind in engine.front(pop)}
+    # by hand: (5,3), (5,2)>, (4,2) and (3,1) are dominated by (5,2), (5,2), (4,1), (4,1)
+    assert front == {(5.0, 2.0), (4.0, 1.0), (6.0, 4.0), (1.0, 0.0)}
+    assert front == {ind.fitness.values for ind in tools.sortNondominated(pop, len(pop), first_front_only=True)[0]}
+
+
+def test_a_multi_objective_run_writes_its_front_and_every_point_is_non_dominated(tmp_path):
+    run = evolve(out=tmp_path / "r", evaluate=two_objectives, seed=3, init="random", select_final="validate",
+                 validation_maps=3, **MO)
+    out = tmp_path / "r"
+    rows = (out / "pareto/pareto.csv").read_text().splitlines()
+    assert rows[0] == ("file,chosen,train_fitness,train_collisions,validation_fitness,validation_collisions")
+    table = [dict(zip(rows[0].split(","), r.split(","))) for r in rows[1:]]
+    assert sum(int(r["chosen"]) for r in table) == 1
+    points = [(float(r["train_fitness"]), float(r["train_collisions"])) for r in table]
+    for a in points:  # maximise fitness, minimise collisions: no point dominates another
+        assert not any(b[0] >= a[0] and b[1] <= a[1] and b != a for b in points)
+    for r in table:
+        assert T.load_tree(out / "pareto" / r["file"])
+    chosen = next(r for r in table if r["chosen"] == "1")
+    assert T.load_tree(out / "pareto" / chosen["file"]) == run.best == T.load_tree(out / "best.bt")
+    assert run.best_fitness == float(chosen["validation_fitness"])
+    assert (out / "pareto/front.png").stat().st_size > 0
+    fronts = (out / "pareto/fronts.csv").read_text().splitlines()
+    assert fronts[0] == "generation,fitness,collisions" and {int(r.split(",")[0]) for r in fronts[1:]} == set(range(6))
+    header = (out / "logbook.csv").read_text().splitlines()[0].split(",")
+    assert header[-4:] == ["collisions_min", "collisions_mean", "collisions_max", "front_size"]
+    result = json.loads((out / "result.json").read_text())
+    assert result["selection"]["objectives"] == ["fitness", "collisions"] and result["selection"]["rule"] == "knee"
+
+
+def test_nsga2_improves_both_objectives_over_the_initial_population(tmp_path):
+    run = evolve(evaluate=two_objectives, seed=1, init="random", **dict(MO, generations=15, population=24))
+    first, last = run.logbook[0], run.logbook[-1]
+    assert last["max"] >= first["max"] and last["collisions_min"] <= first["collisions_min"]
+
+
+def test_an_interrupted_multi_objective_run_resumes_bit_identical(tmp_path):
+    straight = evolve(out=tmp_path / "s", evaluate=two_objectives, seed=4, init="random", **MO)
+    calls = []
+
+    def stop(flats, map_seeds):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return two_objectives(flats, map_seeds)
+
+    with pytest.raises(KeyboardInterrupt):
+        evolve(out=tmp_path / "r", evaluate=stop, seed=4, init="random", **MO)
+    resumed = evolve(out=tmp_path / "r", resume=True, evaluate=two_objectives)
+    assert resumed.logbook == straight.logbook and resumed.best == straight.best
+    for name in ("logbook.csv", "best.bt", "result.json", "pareto/pareto.csv", "pareto/fronts.csv",
+                 "pareto/front.png"):
+        assert (tmp_path / "r" / name).read_bytes() == (tmp_path / "s" / name).read_bytes(), name
+
+
+def test_multi_objective_cli_run_is_the_same_on_one_or_two_threads(tmp_path):
+    args = ["evolve", "--objectives", "fitness,collisions", "--population", "8", "--generations", "3",
+            "--duration", "8", "--seed", "2", "-q"]
+    for t in ("1", "2"):
+        r = CliRunner().invoke(main, [*args, "--threads", t, "-o", str(tmp_path / t)])
+        assert r.exit_code == 0, r.output
+    for name in ("logbook.csv", "best.bt", "pareto/pareto.csv", "pareto/fronts.csv", "checkpoint.json"):
+        a, b = (tmp_path / "1" / name).read_text(), (tmp_path / "2" / name).read_text()
+        if name == "checkpoint.json":
+            a, b = (json.loads(x) | {"timing": None} for x in (a, b))
+        assert a == b, name
+
+
+def test_collision_penalty_subtracts_per_collision_and_is_recorded(tmp_path):
+    from gebt.simulation import simulate
+
+    flats = [T.to_flat(T.load_tree("baseline"))]
+    seeds = [0, 1, 2]
+    plain = kernel_evaluator(EvolveConfig(duration=100.0))(flats, seeds)
+    penalised = kernel_evaluator(EvolveConfig(duration=100.0, collision_penalty=2.5))(flats, seeds)
+    flown = simulate(flats, seeds, duration=100.0, noise_seed=0)
+    assert flown.collisions.sum() > 0  # the check below is not vacuous
+    np.testing.assert_array_equal(penalised["fitness"], plain["fitness"] - 2.5 * flown.collisions)
+    run = evolve(out=tmp_path / "r", population=4, generations=2, duration=5.0, collision_penalty=2.5)
+    assert "collision_penalty = 2.5" in (tmp_path / "r/config.toml").read_text()
+    task = json.loads((tmp_path / "r/result.json").read_text())["task"]
+    assert task["collision_penalty"] == 2.5 and "minus 2.5 per collision" in task["fitness"]
+    assert run.config.collision_penalty == 2.5
+
+
+def test_new_settings_at_their_defaults_keep_the_digests_of_gebt_0_1():
+    """A 0.1 checkpoint's digest: every 0.1 setting, generations included."""
+    import dataclasses
+    import hashlib
+
+    import tomli_w
+
+    cfg = EvolveConfig(seed=5, population=12)
+    fields = dataclasses.asdict(cfg)
+    for name in ("objectives", "collision_penalty", "final_rule"):
+        del fields[name]
+    assert cfg.digest(with_generations=True) == hashlib.sha256(tomli_w.dumps(fields).encode()).hexdigest()[:16]
+    assert EvolveConfig(collision_penalty=1.0).digest() != EvolveConfig().digest()
