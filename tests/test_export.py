@@ -13,10 +13,13 @@ import xml.etree.ElementTree as ET
 import numpy as np
 import pytest
 from click.testing import CliRunner
+from hypothesis import given
+from hypothesis import strategies as st
 
 from gebt import Action, Command, Condition, GebtError, Selector, Sequence, load_tree, tick
 from gebt.cli import main
 from gebt.export import from_btcpp, to_btcpp, to_c, to_dot, to_pytrees
+from gebt.export.btcpp import MAX_EXPORT_DEPTH, decimal_number
 from gebt.export.c import crazyflie_app, float_bound
 from gebt.export.names import BTCPP_RESERVED
 from gebt.grammar import Mapper
@@ -267,14 +270,12 @@ def test_btcpp_xml_is_valid_declares_its_ids_and_round_trips(name, tmp_path):
         if el is bt:
             continue
         assert NAME.match(el.tag)
-        if el.tag in ("Condition", "Action"):
-            model = el.get("ID")
-            assert model in models, f"{model} is not declared in TreeNodesModel"
-            ports = set(el.attrib) - {"ID", "name"}
-            assert ports == models[model]
+        if el.tag in models:  # leaves in the compact form: the model is the element name
+            assert set(el.attrib) - {"name"} == models[el.tag]
         else:
             assert el.tag in builtin and set(el.attrib) <= {"name"}
         assert (len(el) > 0) == (el.tag in ("ReactiveSequence", "ReactiveFallback"))
+        assert "e" not in "".join(el.attrib.get(k, "") for k in ("threshold", "speed", "yaw_rate"))
     for model, ports in models.items():
         assert NAME.match(model) and model != "Root"
         for port in ports:
@@ -309,6 +310,52 @@ def test_btcpp_import_accepts_equivalent_spellings():
                   <SetCommand speed="0.2" yaw_rate="0.5"/></Sequence>
         <AlwaysSuccess/></Fallback></BehaviorTree></root>"""
     assert from_btcpp(text) == Selector((Sequence((Condition(1, ">", 0.6), Action(0.2, 0.5))), Sequence()))
+
+
+XS_DECIMAL = re.compile(r"^[+-]?([0-9]+(\.[0-9]*)?|\.[0-9]+)$")
+
+
+@given(st.floats(allow_nan=False, allow_infinity=False))
+def test_numbers_are_exact_plain_decimals(x):
+    text = decimal_number(x)
+    assert XS_DECIMAL.match(text), text  # what the library's XSD (xs:decimal) accepts: no exponent
+    assert float(text) == x
+
+
+def test_btcpp_import_ignores_library_metadata_and_refuses_scripts():
+    # the shape BehaviorTree.CPP's WriteTreeToXML(tree, add_metadata=true) writes (tests/test_btcpp_library.py
+    # checks the real output)
+    text = """<root BTCPP_format="4"><BehaviorTree ID="T" _fullpath="">
+        <ReactiveFallback name="ReactiveFallback" _uid="1">
+          <CompareSensor name="front" _uid="2" comparison="&lt;" sensor="front" threshold="0.00001"/>
+          <SetCommand name="go" _uid="3" _description="x" speed="0.2" yaw_rate="-0.5"/>
+        </ReactiveFallback></BehaviorTree><TreeNodesModel/></root>"""
+    assert from_btcpp(text) == Selector((Condition(0, "<", 1e-05), Action(0.2, -0.5)))
+    for script in ("_while", "_onSuccess", "_autoremap"):
+        with pytest.raises(GebtError, match=f"attribute '{script}' has no gebt meaning"):
+            from_btcpp(text.replace('_uid="3"', f'{script}="true"'))
+
+
+def _deep(depth):
+    tree = Sequence((Action(0.1, 0.0),))
+    for _ in range(depth - 1):
+        tree = Selector((tree,))
+    return tree
+
+
+def test_btcpp_export_refuses_what_the_library_does_not_load(tmp_path):
+    to_btcpp(_deep(MAX_EXPORT_DEPTH))
+    deep = tmp_path / "deep.bt"
+    deep.write_text(format_tree(_deep(MAX_EXPORT_DEPTH + 1)))
+    out = tmp_path / "deep.xml"
+    result = CliRunner().invoke(main, ["export", str(deep), "--to", "btcpp", "-o", str(out)])
+    assert result.exit_code == 2 and not out.exists()
+    assert result.output.strip().splitlines() == [
+        f"error: the tree is nested {MAX_EXPORT_DEPTH + 1} levels deep; BehaviorTree.CPP loads trees nested at "
+        f"most {MAX_EXPORT_DEPTH} levels (it refuses XML deeper than 256 levels below <BehaviorTree>)"]
+    for name in ("ReactiveSequence", "Parallel", "CompareSensor"):
+        with pytest.raises(GebtError, match=f"tree ID '{name}' is the name of a BehaviorTree.CPP node"):
+            to_btcpp(THESIS_LIKE, tree_id=name)
 
 
 def _doc(body, root_attrs='BTCPP_format="4"'):

@@ -1,24 +1,33 @@
-"""BehaviorTree.CPP v4 XML (what Groot2 opens and edits) and its import back into a gebt tree.
+"""BehaviorTree.CPP v4 XML (what the library loads and Groot2 opens and edits) and its import back into a gebt
+tree. Checked against BehaviorTree.CPP 4.10.0 itself (tests/test_btcpp_library.py).
 
 Mapping, both ways:
 - Sequence -> `<ReactiveSequence>`, Selector -> `<ReactiveFallback>`: BehaviorTree.CPP's composites that
   re-tick every child from the first each tick, as ours do (they have no memory).
 - An empty Sequence -> `<AlwaysSuccess/>` and an empty Selector -> `<AlwaysFailure/>`, since BehaviorTree.CPP
   refuses control nodes without children; both tick exactly as the empty composite does.
-- Condition -> `<Condition ID="CompareSensor" sensor="front" comparison="&lt;" threshold="0.1"/>`,
-  Action -> `<Action ID="SetCommand" speed="0.3" yaw_rate="0.0"/>`; numbers are written so that they read
-  back as the same double. The `name` attribute is a readable label for Groot2 and is ignored on import.
-- `<TreeNodesModel>` declares both leaf models and their input ports, so Groot2 can open and edit the file.
+- Condition -> `<CompareSensor sensor="front" comparison="&lt;" threshold="0.1"/>`, Action ->
+  `<SetCommand speed="0.3" yaw_rate="0.0"/>`: the compact form, as the library's XML check (since 4.7) looks
+  the children of a ReactiveSequence up by element name and its XSD describes only that form. Numbers are
+  plain decimals (the XSD's xs:decimal has no exponent) that read back as the same double. The `name`
+  attribute is a readable label for Groot2 and is ignored on import.
+- `<TreeNodesModel>` declares both leaf models and their input ports as the library's
+  `writeTreeNodesModelXML` does, so Groot2 can open and edit the file.
+- Trees nested deeper than the library loads are refused (its parser stops at 256 levels below
+  `<BehaviorTree>`), as are tree IDs that name one of its nodes.
 
 Import also accepts what means the same for leaves that never return RUNNING: plain `<Sequence>` and
-`<Fallback>`, and the leaves written with their model ID as the element name (`<CompareSensor .../>`).
-Everything else (decorators, parallels, subtrees, blackboard references in ports, ...) is refused with the
-line, the element and the reason.
+`<Fallback>`, and leaves in the explicit form (`<Condition ID="CompareSensor" .../>`, gebt's earlier
+export). Attributes the library itself ignores when it builds a tree (metadata such as `_uid` and
+`_fullpath`, which `WriteTreeToXML` adds) are ignored. Everything else (decorators, parallels, subtrees,
+pre/post-condition scripts, blackboard references in ports, ...) is refused with the line, the element and
+the reason.
 """
 
 from __future__ import annotations
 
 import math
+from decimal import Decimal
 from xml.parsers import expat
 from xml.sax.saxutils import quoteattr
 
@@ -36,6 +45,35 @@ INDENT = "  "
 _SEQUENCES = ("ReactiveSequence", "Sequence")
 _FALLBACKS = ("ReactiveFallback", "Fallback")
 
+# BehaviorTree.CPP 4.10 refuses XML nested more than 256 levels below <BehaviorTree> (kMaxNestingDepth in
+# its xml_parsing.cpp); <BehaviorTree> is level 0 and gebt's root level 1, so gebt depth 255 is the deepest.
+LIBRARY_NESTING_LIMIT = 256
+MAX_EXPORT_DEPTH = LIBRARY_NESTING_LIMIT - 1
+# The node IDs BehaviorTree.CPP 4.10 registers itself (BehaviorTreeFactory::builtinNodes()): a <BehaviorTree>
+# may not take one as its ID, and neither may it take a leaf model's.
+LIBRARY_BUILTIN_NODES = frozenset({
+    "AlwaysFailure", "AlwaysSuccess", "AsyncFallback", "AsyncSequence", "Delay", "Fallback", "ForceFailure",
+    "ForceSuccess", "IfThenElse", "Inverter", "KeepRunningUntilFailure", "LoopBool", "LoopDouble", "LoopInt",
+    "LoopString", "Parallel", "ParallelAll", "Precondition", "ReactiveFallback", "ReactiveSequence", "Repeat",
+    "RetryUntilSuccessful", "RunOnce", "Script", "ScriptCondition", "Sequence", "SequenceWithMemory",
+    "SetBlackboard", "SkipUnlessUpdated", "Sleep", "SubTree", "Switch2", "Switch3", "Switch4", "Switch5",
+    "Switch6", "Timeout", "TryCatch", "UnsetBlackboard", "WaitValueUpdate", "WasEntryUpdated", "WhileDoElse",
+})
+# Attributes the library gives a meaning though they are no port names (IsReservedAttribute): the pre- and
+# post-condition scripts and SubTree's remapping switch. Any other attribute not starting with a letter is
+# one it ignores (metadata: `_uid`, `_fullpath`, ...), and so does the import.
+_LIBRARY_SCRIPTS = frozenset({"_skipIf", "_successIf", "_failureIf", "_while", "_onSuccess", "_onFailure",
+                              "_onHalted", "_post", "_autoremap"})
+
+
+def decimal_number(x: float) -> str:
+    """The shortest digits that read back as exactly `x`, in plain decimal notation (`1e-05` -> `0.00001`):
+    an xs:decimal, as the library's XSD types double ports."""
+    if x == 0:
+        return "0.0"
+    text = format(Decimal(repr(float(x))), "f")
+    return text if "." in text else text + ".0"
+
 
 def _attrs(pairs) -> str:
     return "".join(f" {key}={quoteattr(value)}" for key, value in pairs)
@@ -43,8 +81,8 @@ def _attrs(pairs) -> str:
 
 def _leaf_label(node, sensors: SensorSet) -> str:
     if isinstance(node, T.Condition):
-        return f"{sensors[node.sensor].name} {node.op} {T.format_number(node.threshold)}"
-    return f"speed {T.format_number(node.speed)}, yaw {T.format_number(node.yaw)}"
+        return f"{sensors[node.sensor].name} {node.op} {decimal_number(node.threshold)}"
+    return f"speed {decimal_number(node.speed)}, yaw {decimal_number(node.yaw)}"
 
 
 def _model(sensors: SensorSet) -> list[str]:
@@ -78,6 +116,14 @@ def _escape_text(text: str) -> str:
 def to_btcpp(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, tree_id: str = "GebtTree") -> str:
     """The tree as a BehaviorTree.CPP v4 XML document with one `<BehaviorTree ID=tree_id>`."""
     check_identifier(tree_id, "tree ID")
+    if tree_id in LIBRARY_BUILTIN_NODES or tree_id in (CONDITION_ID, ACTION_ID):
+        raise GebtError(f"tree ID '{tree_id}' is the name of a BehaviorTree.CPP node, which the library "
+                        f"refuses as a tree ID; choose another (--name)")
+    depth = max(d for _, d in T.walk(tree))
+    if depth > MAX_EXPORT_DEPTH:
+        raise GebtError(f"the tree is nested {depth} levels deep; BehaviorTree.CPP loads trees nested at most "
+                        f"{MAX_EXPORT_DEPTH} levels (it refuses XML deeper than {LIBRARY_NESTING_LIMIT} "
+                        f"levels below <BehaviorTree>)")
     body = []
     # iterative pre-order with explicit closing tags, so arbitrarily deep trees need no recursion
     stack: list[tuple[int, str]] = []  # (depth, closing tag) of open composites
@@ -96,14 +142,13 @@ def to_btcpp(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, tree_id: str = "
         elif isinstance(node, T.Condition):
             if not 0 <= node.sensor < len(sensors):
                 raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
-            body.append(pad + "<Condition" + _attrs([
-                ("ID", CONDITION_ID), ("name", _leaf_label(node, sensors)),
-                ("sensor", sensors[node.sensor].name), ("comparison", node.op),
-                ("threshold", T.format_number(node.threshold))]) + "/>")
+            body.append(f"{pad}<{CONDITION_ID}" + _attrs([
+                ("name", _leaf_label(node, sensors)), ("sensor", sensors[node.sensor].name),
+                ("comparison", node.op), ("threshold", decimal_number(node.threshold))]) + "/>")
         else:
-            body.append(pad + "<Action" + _attrs([
-                ("ID", ACTION_ID), ("name", _leaf_label(node, sensors)),
-                ("speed", T.format_number(node.speed)), ("yaw_rate", T.format_number(node.yaw))]) + "/>")
+            body.append(f"{pad}<{ACTION_ID}" + _attrs([
+                ("name", _leaf_label(node, sensors)),
+                ("speed", decimal_number(node.speed)), ("yaw_rate", decimal_number(node.yaw))]) + "/>")
     while stack:
         d, tag = stack.pop()
         body.append(f"{INDENT * (d + 2)}</{tag}>")
@@ -258,11 +303,11 @@ def _unmappable_reason(element: _Element) -> str:
 
 
 def _check_ports(element: _Element, ports, fail) -> dict:
-    """The element's port values; unknown attributes and missing ports are refused (only `name` and the
-    `ID` of a leaf may stand beside them)."""
+    """The element's port values; unknown attributes and missing ports are refused. Beside them may stand
+    `name`, the `ID` of an explicit leaf, and what the library ignores too (metadata like `_uid`)."""
     allowed = set(ports) | {"name"} | ({"ID"} if element.tag in ("Condition", "Action") else set())
     for key in element.attrib:
-        if key not in allowed:
+        if key not in allowed and (key[:1].isalpha() or key in _LIBRARY_SCRIPTS):
             what = f"ports {', '.join(ports)}" if ports else "no ports"
             fail(element, f"attribute '{key}' has no gebt meaning (this node takes {what})")
     values = {}
