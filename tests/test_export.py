@@ -205,7 +205,7 @@ def test_c_source_has_no_heap_recursion_or_other_state():
 
 
 # Declarations of the firmware API the app uses, as the Crazyflie firmware has them, to check that the
-# template compiles cleanly (the firmware itself is not on this machine).
+# template compiles cleanly (the firmware itself is not on this machine), and FIRMWARE_HOST below to run it.
 FIRMWARE_STUBS = {
     "FreeRTOS.h": "#include <stdint.h>\ntypedef uint32_t TickType_t;\n#define M2T(X) ((TickType_t)(X))\n",
     "task.h": "void vTaskDelay(TickType_t t);\n",
@@ -219,35 +219,246 @@ FIRMWARE_STUBS = {
                    "void commanderSetSetpoint(setpoint_t *sp, int priority);\nvoid commanderRelaxPriority(void);\n",
     "log.h": "#include <stdint.h>\ntypedef uint16_t logVarId_t;\n"
              "logVarId_t logGetVarId(const char *group, const char *name);\nuint32_t logGetUint(logVarId_t id);\n"
+             "float logGetFloat(logVarId_t id);\n"
              "#define LOG_FLOAT 7\n#define LOG_GROUP_START(g) static const int log_##g##_start = 0;\n"
              "#define LOG_ADD(t, n, a) static const void *log_##n = (a);\n#define LOG_GROUP_STOP(g)\n",
     "param.h": "#include <stdint.h>\ntypedef uint16_t paramVarId_t;\n"
                "paramVarId_t paramGetVarId(const char *group, const char *name);\n"
                "unsigned int paramGetUint(paramVarId_t id);\n#define PARAM_UINT8 8\n"
                "#define PARAM_GROUP_START(g) static const int param_##g##_start = 0;\n"
-               "#define PARAM_ADD(t, n, a) static const void *param_##n = (a);\n#define PARAM_GROUP_STOP(g)\n",
+               "#define PARAM_ADD(t, n, a) void *const host_param_##n = (a);\n#define PARAM_GROUP_STOP(g)\n",
     "debug.h": "#include <stdio.h>\n#define DEBUG_PRINT(...) printf(__VA_ARGS__)\n",
 }
 
 
+# The firmware as the app sees it, on the host: each vTaskDelay reads the world for the next tick from
+# stdin ("fly multiranger flow front back left right up z": fly -1 leaves gebt.fly as it is; ranges in mm,
+# the height estimate in m); every setpoint is printed ("tick setpoint mode.x mode.z mode.yaw vx yaw_deg
+# z body", floats in %a), and so are the console messages.
+FIRMWARE_HOST = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "FreeRTOS.h"
+#include "task.h"
+#include "app.h"
+#include "commander.h"
+#include "log.h"
+#include "param.h"
+
+extern void *const host_param_fly;
+static const char *rangeNames[] = {"front", "back", "left", "right", "up"};
+static unsigned long ranges[5];
+static unsigned int decks[2];
+static float height;
+static long tick = -1;
+
+void vTaskDelay(TickType_t t)
+{
+    int fly;
+    (void)t;
+    if (scanf("%d %u %u %lu %lu %lu %lu %lu %f", &fly, &decks[0], &decks[1], &ranges[0], &ranges[1],
+              &ranges[2], &ranges[3], &ranges[4], &height) != 9) {
+        exit(0);
+    }
+    if (fly >= 0) {
+        *(uint8_t *)host_param_fly = (uint8_t)fly;
+    }
+    tick++;
+}
+
+logVarId_t logGetVarId(const char *group, const char *name)
+{
+    logVarId_t i;
+    for (i = 0; i < 5; i++) {
+        if (!strcmp(group, "range") && !strcmp(name, rangeNames[i])) {
+            return i;
+        }
+    }
+    if (!strcmp(group, "stateEstimate") && !strcmp(name, "z")) {
+        return 5;
+    }
+    printf("unknown log variable %s.%s\n", group, name);
+    exit(3);
+}
+
+uint32_t logGetUint(logVarId_t id) { return id < 5 ? (uint32_t)ranges[id] : 0; }
+float logGetFloat(logVarId_t id) { return id == 5 ? height : 0.0f; }
+
+paramVarId_t paramGetVarId(const char *group, const char *name)
+{
+    if (!strcmp(group, "deck") && !strcmp(name, "bcMultiranger")) {
+        return 0;
+    }
+    if (!strcmp(group, "deck") && !strcmp(name, "bcFlow2")) {
+        return 1;
+    }
+    printf("unknown parameter %s.%s\n", group, name);
+    exit(3);
+}
+
+unsigned int paramGetUint(paramVarId_t id) { return decks[id]; }
+
+void commanderSetSetpoint(setpoint_t *sp, int priority)
+{
+    (void)priority;
+    printf("%ld setpoint %d %d %d %a %a %a %d\n", tick, (int)sp->mode.x, (int)sp->mode.z, (int)sp->mode.yaw,
+           sp->velocity.x, sp->attitudeRate.yaw, sp->position.z, (int)sp->velocity_body);
+}
+
+void commanderRelaxPriority(void) { printf("%ld relax\n", tick); }
+
+int main(void)
+{
+    appMain();
+    return 0;
+}
+"""
+
+
+def build_app(tree, name, folder):
+    files = crazyflie_app(tree, WALL_FOLLOWING, name)
+    for filename, text in {**files, **FIRMWARE_STUBS, "host.c": FIRMWARE_HOST}.items():
+        (folder / filename).write_text(text)
+    exe = folder / "app"
+    # -Wno-unused: the stubs' LOG/PARAM registrations are dummies
+    subprocess.run([CC, *CFLAGS, "-Wno-unused", "-I", str(folder), "-o", str(exe), str(folder / "crazyflie_app.c"),
+                    str(folder / f"{name}.c"), str(folder / "host.c")], check=True, capture_output=True, text=True)
+    return files, exe
+
+
+def fly_app(exe, world):
+    """Run the app over `world` (rows of fly, multiranger, flow, front, back, left, right, up mm, z m; row 0
+    is the start-up delay): {tick: (mode.x, mode.z, mode.yaw, vx, yaw deg/s, z, body)}, relax ticks, messages."""
+    stdin = "\n".join(" ".join(str(v) for v in row) for row in world) + "\n"
+    out = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, check=True).stdout
+    setpoints, relaxed, messages = {}, [], []
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 9 and parts[1] == "setpoint":
+            setpoints[int(parts[0])] = (*map(int, parts[2:5]), *map(float.fromhex, parts[5:8]), int(parts[8]))
+        elif len(parts) == 2 and parts[1] == "relax":
+            relaxed.append(int(parts[0]))
+        else:
+            messages.append(line)
+    return setpoints, relaxed, messages
+
+
+def app_sensors(world):
+    """What the app computes from the world rows, in float32 as it does: front, left, right in m (capped at
+    4 m) and d_left = left(t) - left(t - 10 ticks), the oldest reading standing in until 10 exist."""
+    def m(mm):
+        v = np.float32(mm) / np.float32(1000.0)
+        return np.float32(4.0) if v > np.float32(4.0) else v
+
+    lefts, rows = [], []
+    for row in world[1:]:
+        front, left, right = m(row[3]), m(row[5]), m(row[6])
+        oldest = lefts[-10] if len(lefts) >= 10 else (lefts[0] if lefts else left)
+        lefts.append(left)
+        rows.append([front, left, right, np.float32(left - oldest)])
+    return np.array(rows, np.float32)
+
+
+def world_rows(rng, n, tree, fly=-1, decks=(1, 1), z=0.4):
+    """n ticks of ranges in mm: uniform, invalid (32767) or exactly on a threshold of the tree."""
+    on = [round(node.threshold * 1000) for node, _ in walk(tree)
+          if isinstance(node, Condition) and node.sensor < 3 and node.threshold > 0]
+    rows = []
+    for _ in range(n):
+        mm = [int(rng.choice(on)) if rng.random() < 0.4 else (32767 if rng.random() < 0.05
+              else int(rng.integers(0, 4500))) for _ in range(4)]
+        up = 32767 if rng.random() < 0.05 else int(rng.integers(250, 4000))  # no hand above
+        rows.append([fly, *decks, mm[0], mm[1], mm[2], mm[3], up, z])
+    return rows
+
+
 @pytest.mark.skipif(CC is None, reason="needs a C compiler")
-def test_crazyflie_app_template_compiles_against_the_firmware_api(tmp_path):
-    files = crazyflie_app(load_tree("baseline"), WALL_FOLLOWING, "baseline")
+def test_crazyflie_app_flies_the_tree_once_at_height(tmp_path):
+    tree = load_tree("baseline")
+    files, exe = build_app(tree, "baseline", tmp_path)
     assert set(files) == {"baseline.h", "baseline.c", "crazyflie_app.c", "Makefile", "Kbuild", "app-config"}
     assert "tools/make/oot.mk" in files["Makefile"] and "baseline.o" in files["Kbuild"]
-    app = files["crazyflie_app.c"]
-    for needle in ('logGetVarId("range", "front")', 'logGetVarId("range", "left")', "/ 1000.0f",
-                   "M2T(GEBT_PERIOD_MS)", "#define GEBT_PERIOD_MS 50", "#define GEBT_HISTORY 10",
-                   "velocity_body = true", "commanderSetSetpoint", "historyChange(&leftHistory, leftM)",
-                   "GEBT_RAD_TO_DEG"):
-        assert needle in app, needle
-    for filename, text in {**files, **FIRMWARE_STUBS}.items():
-        (tmp_path / filename).write_text(text)
-    # -Wno-unused: the stubs' LOG/PARAM registrations are dummies
-    subprocess.run([CC, *CFLAGS, "-Wno-unused", "-I", str(tmp_path), "-c", "-o", str(tmp_path / "app.o"),
-                    str(tmp_path / "crazyflie_app.c")], check=True, capture_output=True, text=True)
+    rng = np.random.default_rng(3)
+    idle, climb, below, flight = 5, 40, 15, 3000
+    world = ([[0, 1, 1, 1000, 1000, 1000, 1000, 1000, 0.0]] * (1 + idle)  # start-up delay, then idle
+             + [[1, 1, 1, 1000, 1000, 1000, 1000, 1000, 0.0]]  # gebt.fly = 1
+             + [[-1, 1, 1, 1000, 1000, 1000, 1000, 1000, 0.25]] * (climb + below)  # climbed, but 0.15 m low
+             + world_rows(rng, flight, tree, z=0.35)  # within 0.1 m of 0.4 m: the tree flies
+             + [[0, 1, 1, 1000, 1000, 1000, 1000, 1000, 0.4]] * 45)  # gebt.fly = 0: land
+    setpoints, relaxed, messages = fly_app(exe, world)
+    assert not messages
+    takeoff = idle + 1  # the tick gebt.fly became 1
+    assert min(setpoints) == takeoff + 1
+    for t in range(takeoff + 1, takeoff + climb + below + 2):  # climbing and holding: no tree command yet
+        mode_x, mode_z, mode_yaw, vx, yaw, z, body = setpoints[t]
+        assert (vx, yaw, body) == (0.0, 0.0, 1)
+        assert z == pytest.approx(0.4 * min(t - takeoff, climb) / climb, abs=1e-6)
+    start = takeoff + climb + below + 1  # the first tick at height: the tree flies from the next one
+    # on tick t the app reads world row t, i.e. sensors[t - 1]; the tree flies until the row before landing
+    sensors = app_sensors(world)
+    expected, _ = reference(tree, sensors[start:start + flight - 1])
+    for k, command in enumerate(expected):
+        mode_x, mode_z, mode_yaw, vx, yaw, z, body = setpoints[start + 1 + k]
+        assert (vx, yaw, z) == (float(np.float32(command.speed)),
+                                float(np.float32(np.float32(command.yaw) * np.float32(57.29577951))),
+                                float(np.float32(0.4))), f"flight tick {k}"
+    assert len({setpoints[start + 1 + k][3:5] for k in range(flight - 1)}) >= 5  # several branches flew
+    assert any(32767 in row[3:7] for row in world[start + 1:start + flight])  # invalid readings, read as 4 m
+    landing = start + flight  # gebt.fly = 0 read on this tick
+    assert [setpoints[t][5] for t in range(landing, landing + 3)] == pytest.approx([0.39, 0.38, 0.37], abs=1e-6)
+    assert relaxed == [landing + 39] and setpoints[landing + 39][:3] == (0, 0, 0)  # motors off
+
+
+@pytest.mark.skipif(CC is None, reason="needs a C compiler")
+def test_crazyflie_app_needs_both_decks_and_the_flight_height(tmp_path):
+    _, exe = build_app(load_tree("baseline"), "baseline", tmp_path)
+    calm = [1000, 1000, 1000, 1000, 1000]
+    # no Flow deck: it says so at start-up and never takes off
+    setpoints, _, messages = fly_app(exe, [[0, 1, 0, *calm, 0.0]] + [[1, 1, 0, *calm, 0.4]] * 60)
+    assert messages == ["no Flow deck v2 found: gebt will not fly"] and not setpoints
+    setpoints, _, messages = fly_app(exe, [[0, 0, 1, *calm, 0.0]] + [[1, 0, 1, *calm, 0.4]] * 60)
+    assert messages == ["no Multi-ranger deck found: gebt will not fly"] and not setpoints
+    # the height estimate never gets within 0.1 m: it lands 5 s after the climb, the tree never flew
+    setpoints, relaxed, messages = fly_app(exe, [[0, 1, 1, *calm, 0.0]] + [[1, 1, 1, *calm, 0.29]] * 200)
+    assert messages == ["flight height not reached: landing"]
+    assert all(vx == 0.0 and yaw == 0.0 for _, _, _, vx, yaw, _, _ in setpoints.values())
+    assert relaxed == [1 + 140 + 40]
+    # the Flow deck lost in flight: it lands
+    setpoints, relaxed, _ = fly_app(exe, [[0, 1, 1, *calm, 0.0]] + [[1, 1, 1, *calm, 0.4]] * 60
+                                    + [[-1, 1, 0, *calm, 0.4]] * 45)
+    assert relaxed == [61 + 39]
+
+
+@pytest.mark.parametrize("name", ["commander", "debug", "crazyflie_app", "Commander", "FreeRTOS", "stdint",
+                                  "math", "log", "param", "task", "app"])
+def test_crazyflie_app_refuses_names_of_headers_it_includes_and_of_its_own_files(name, tmp_path):
+    with pytest.raises(GebtError, match=f"tree name '{name}' cannot go into the Crazyflie app: its "):
+        crazyflie_app(load_tree("baseline"), WALL_FOLLOWING, name)
+    bt = tmp_path / f"{name}.bt"
+    bt.write_text(format_tree(load_tree("baseline")))
+    result = CliRunner().invoke(main, ["export", str(bt), "--to", "c", "-o", str(tmp_path / "app")])
+    assert result.exit_code == 2 and not (tmp_path / "app").exists()
+    assert len(result.output.strip().splitlines()) == 1 and "choose another name (--name)" in result.output
+
+
+def test_crazyflie_app_reserved_names_are_what_it_includes_and_writes():
+    from gebt.export.c import app_reserved_names
+
+    app = crazyflie_app(load_tree("baseline"), WALL_FOLLOWING, "baseline")["crazyflie_app.c"]
+    included = {h.lower() for h in re.findall(r'#include [<"](\w+)\.h[>"]', app)} - {"baseline"}
+    assert set(app_reserved_names()) == included | {"math", "crazyflie_app"}
+    # why: a tree whose header has a name the app includes really breaks its build
+    files = crazyflie_app(load_tree("baseline"), WALL_FOLLOWING, "gebt_tree")
+    assert '#include "commander.h"' in files["crazyflie_app.c"]
+    with pytest.raises(GebtError, match="C file name 'math'"):
+        to_c(load_tree("baseline"), WALL_FOLLOWING, "math")
+
+
+def test_crazyflie_app_refuses_sensors_it_cannot_read():
+    from gebt.sensors import EXPLORATION
+
     with pytest.raises(GebtError, match="rssi_direction"):
-        from gebt.sensors import EXPLORATION
         crazyflie_app(Selector((Condition(5, ">", 0.0),)), EXPLORATION, "x")
 
 
