@@ -424,6 +424,11 @@ def test_crazyflie_app_needs_both_decks_and_the_flight_height(tmp_path):
     assert messages == ["flight height not reached: landing"]
     assert all(vx == 0.0 and yaw == 0.0 for _, _, _, vx, yaw, _, _ in setpoints.values())
     assert relaxed == [1 + 140 + 40]
+    # gebt.fly = 0 during the climb: it descends from where the climb got to
+    setpoints, relaxed, _ = fly_app(exe, [[0, 1, 1, *calm, 0.0]] + [[1, 1, 1, *calm, 0.0]] * 10
+                                    + [[0, 1, 1, *calm, 0.1]] * 20)
+    assert setpoints[10][5] == pytest.approx(0.09, abs=1e-6) and setpoints[11][5] == pytest.approx(0.08, abs=1e-6)
+    assert relaxed == [10 + 9]
     # the Flow deck lost in flight: it lands
     setpoints, relaxed, _ = fly_app(exe, [[0, 1, 1, *calm, 0.0]] + [[1, 1, 1, *calm, 0.4]] * 60
                                     + [[-1, 1, 0, *calm, 0.4]] * 45)

@@ -511,7 +511,7 @@ def export_(tree, fmt, output, name, sensor_set):
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the .bt file here (default: print).")
 @_export_sensors_option
 def import_(xml_file, output, sensor_set):
-    """Read a BehaviorTree.CPP v4 XML file (as `gebt export --to btcpp` writes it) back into a .bt tree."""
+    """Read a BehaviorTree.CPP v4 XML file (as `gebt export --to btcpp` or the library writes it) into a .bt tree."""
     from .export import from_btcpp
     from .trees import format_tree, save_tree
 

@@ -311,9 +311,9 @@ _APP_TEMPLATE = """\
  * Every 50 ms (20 Hz, the control rate the tree was evolved at) it reads the Multi-ranger deck
  * (mm -> m, capped at 4 m as in gebt's simulator: an invalid reading, which the firmware reports as
  * 32767 mm, reads 4 m, "nothing there"), keeps the change of the left range over the last 10 ticks
- * (d_left), ticks the tree on ({sensor_names}) and sends the command as a body-frame velocity setpoint:
- * forward speed, no sideways speed, yaw rate, at a fixed height. The Multi-ranger measures every 100 ms
- * (10 Hz), so each reading is seen by two ticks.
+ * (d_left), ticks the tree on ({sensor_names})
+ * and sends the command as a body-frame velocity setpoint: forward speed, no sideways speed, yaw rate,
+ * at a fixed height. The Multi-ranger measures every 100 ms (10 Hz), so each reading is seen by two ticks.
  *
  * Set the parameter gebt.fly to 1 to take off (2 s climb; the tree starts once the height estimate is
  * within 0.1 m of the flight height, or it lands after 5 s more) and to 0 to land. It also lands when
