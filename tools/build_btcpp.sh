@@ -35,6 +35,16 @@ if ! built; then
     if ! built; then  # another caller may have built it while this one waited for the lock
         work=$(mktemp -d "$(dirname "$prefix")/build.XXXXXX")
         trap 'rm -rf "$work"' EXIT
+        tools=()
+        for tool in cmake make g++; do command -v "$tool" >/dev/null || tools+=("$tool"); done
+        if ((${#tools[@]})); then  # Debian's packages of the same names; as root (CI), install them
+            if [[ $(id -u) == 0 ]] && command -v apt-get >/dev/null; then
+                apt-get update -qq >&2 && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${tools[@]}" >&2
+            else
+                echo "error: building BehaviorTree.CPP needs ${tools[*]} (apt-get install ${tools[*]})" >&2
+                exit 1
+            fi
+        fi
         echo "building BehaviorTree.CPP $version into $prefix (a few minutes, once)" >&2
         tar xzf "$tarball" -C "$work"
         cmake -S "$work/BehaviorTree.CPP-$version" -B "$work/build" -DCMAKE_BUILD_TYPE=Release \
