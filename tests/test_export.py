@@ -317,13 +317,20 @@ int main(void)
 
 
 def build_app(tree, name, folder):
+    """The app folder as gebt writes it and the firmware (stubs and host model) in a folder of its own on
+    the include path, as in the firmware's out-of-tree build; compiled and linked into one program."""
     files = crazyflie_app(tree, WALL_FOLLOWING, name)
-    for filename, text in {**files, **FIRMWARE_STUBS, "host.c": FIRMWARE_HOST}.items():
-        (folder / filename).write_text(text)
-    exe = folder / "app"
+    (folder / "app").mkdir()
+    (folder / "firmware").mkdir()
+    for filename, text in files.items():
+        (folder / "app" / filename).write_text(text)
+    for filename, text in {**FIRMWARE_STUBS, "host.c": FIRMWARE_HOST}.items():
+        (folder / "firmware" / filename).write_text(text)
+    exe = folder / "app.exe"
+    sources = sorted(str(folder / "app" / f) for f in files if f.endswith(".c"))
     # -Wno-unused: the stubs' LOG/PARAM registrations are dummies
-    subprocess.run([CC, *CFLAGS, "-Wno-unused", "-I", str(folder), "-o", str(exe), str(folder / "crazyflie_app.c"),
-                    str(folder / f"{name}.c"), str(folder / "host.c")], check=True, capture_output=True, text=True)
+    subprocess.run([CC, *CFLAGS, "-Wno-unused", "-I", str(folder / "firmware"), "-o", str(exe), *sources,
+                    str(folder / "firmware" / "host.c")], check=True, capture_output=True, text=True)
     return files, exe
 
 
@@ -453,11 +460,21 @@ def test_crazyflie_app_reserved_names_are_what_it_includes_and_writes():
     app = crazyflie_app(load_tree("baseline"), WALL_FOLLOWING, "baseline")["crazyflie_app.c"]
     included = {h.lower() for h in re.findall(r'#include [<"](\w+)\.h[>"]', app)} - {"baseline"}
     assert set(app_reserved_names()) == included | {"math", "crazyflie_app"}
-    # why: a tree whose header has a name the app includes really breaks its build
-    files = crazyflie_app(load_tree("baseline"), WALL_FOLLOWING, "gebt_tree")
-    assert '#include "commander.h"' in files["crazyflie_app.c"]
     with pytest.raises(GebtError, match="C file name 'math'"):
         to_c(load_tree("baseline"), WALL_FOLLOWING, "math")
+
+
+@pytest.mark.skipif(CC is None, reason="needs a C compiler")
+@pytest.mark.parametrize("name, error", [("commander", "setpoint_t"), ("debug", "DEBUG_PRINT"),
+                                         ("crazyflie_app", "bt_tick")])
+def test_reserved_app_names_really_break_the_build(name, error, tmp_path, monkeypatch):
+    """Why the names are refused: with the check off, the build fails as the issue saw with the firmware."""
+    import gebt.export.c as C
+
+    monkeypatch.setattr(C, "check_app_name", lambda name: name)
+    with pytest.raises(subprocess.CalledProcessError) as info:
+        build_app(load_tree("baseline"), name, tmp_path)
+    assert error in info.value.stderr
 
 
 def test_crazyflie_app_refuses_sensors_it_cannot_read():
