@@ -83,11 +83,6 @@ def test_simulate_mixes_trees_and_sgba():
     np.testing.assert_array_equal(r.fitness[0], base.fitness[0])
 
 
-def test_trace_needs_a_controller_with_states():
-    with pytest.raises(GebtError, match="no states to trace"):
-        fly("baseline", 0, duration=1.0, trace=True)
-
-
 # --- behaviour in the empty room -------------------------------------------------------------------------
 
 def laps(ep):
@@ -174,8 +169,7 @@ def test_cli_simulate_sgba_trace(tmp_path):
 def test_cli_simulate_refuses_bad_sgba_input(tmp_path):
     for args, reason in [(["sgba:ref=0"], "ref must be a positive number"),
                          (["sgba:wall=left"], "unknown parameter 'wall'"),
-                         (["sgba:direction=2"], "direction must be -1"),
-                         (["baseline", "--trace"], "no states to trace")]:
+                         (["sgba:direction=2"], "direction must be -1")]:
         r = run("simulate", *args, "--duration", 1, "-o", tmp_path / "out")
         assert r.exit_code == 2 and r.output.startswith("error: ") and reason in r.output, r.output
         assert not (tmp_path / "out").exists()

@@ -184,8 +184,9 @@ def map_command(seed, empty, output):
 @click.option("-o", "--output", type=click.Path(file_okay=False), default="out/simulate", show_default=True,
               help="Folder for trajectory.csv, metrics.json, trajectory.png (and .gif).")
 @click.option("--gif", is_flag=True, help="Also write an animation, trajectory.gif.")
-@click.option("--trace", is_flag=True, help="Record the controller's state every tick (sgba): a `state` column "
-              "in trajectory.csv and the path coloured by state in trajectory.png.")
+@click.option("--trace", is_flag=True, help="Record the controller's state every tick: sgba's state, or a tree's "
+              "action in force (and every node's result in trace.csv), as a column in trajectory.csv and the path "
+              "coloured by it in trajectory.png.")
 def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, output, gif, trace):
     """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]` or a .bt file) for one episode and write its
     trajectory and metrics."""
@@ -206,7 +207,10 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
     out = Path(output)
     write_text(out / "trajectory.csv", episode.to_csv())
     write_json(out / "metrics.json", {**episode.settings, "map_file": map_file, **episode.metrics})
-    save_figure(trajectory_figure(episode, by_state="state" if trace else None), out / "trajectory.png", dpi=120)
+    traced = next(iter(episode.labels), None)  # the traced column: sgba's `state`, a tree's `action`
+    if episode.trace is not None:
+        write_text(out / "trace.csv", episode.trace.to_csv(episode["t"]))
+    save_figure(trajectory_figure(episode, by_state=traced), out / "trajectory.png", dpi=120)
     if gif:
         save_trajectory_animation(episode, out / "trajectory.gif")
     mt = episode.metrics
@@ -215,7 +219,8 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
                f"{'' if episode.map.seed is None else f' seed {episode.map.seed}'}, {episode.settings['duration']:g} s: "
                f"fitness {mt['fitness']:.3f}, collisions {mt['collisions']}, band {mt['band_time']:.1f} s, "
                f"distance {mt['distance']:.1f} m, coverage {mt['coverage']:.1%}, lap {lap}")
-    click.echo(f"wrote {out}/trajectory.csv, metrics.json, trajectory.png{', trajectory.gif' if gif else ''}")
+    click.echo(f"wrote {out}/trajectory.csv, metrics.json, trajectory.png{', trajectory.gif' if gif else ''}"
+               f"{', trace.csv' if episode.trace is not None else ''}")
 
 
 @main.command()

@@ -74,6 +74,7 @@ class Episode:
     columns: tuple = K.TRAJ_COLUMNS
     settings: dict = field(default_factory=dict)
     labels: dict = field(default_factory=dict)  # column -> names of its integer codes (the traced `state`)
+    trace: object = None  # a tree's gebt.trace.TreeTrace, when flown with trace=True
 
     def __getitem__(self, column: str) -> np.ndarray:
         try:
@@ -228,19 +229,21 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
         noise_seed=0, trace=False) -> Episode:
     """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in
-    `Episode.labels["state"]`); only for controllers with states (`sgba`)."""
+    `Episode.labels["state"]`) for controllers with states (`sgba`); for a tree, the action in force as an
+    `action` column and the whole trace in `Episode.trace` (gebt.trace)."""
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     if n_ticks > MAX_RECORDED_TICKS:
         raise GebtError(f"a recorded episode may have at most {MAX_RECORDED_TICKS:,} ticks "
                         f"({MAX_RECORDED_TICKS * dt:g} s at dt {dt:g} s), not {n_ticks:,}")
     (controller,) = _controllers([tree], task)
-    if trace and controller.state_names is None:
+    tree_trace = trace and isinstance(controller, BTController)
+    if trace and not tree_trace and controller.state_names is None:
         raise GebtError(f"{controller.name}: has no states to trace (tracing is for state-machine controllers "
                         f"such as sgba)")
     (m,) = resolve_maps([map], task)
     pack = K.pack_maps([m], noise_seed)
     kind, prog, params = _kernel_inputs([controller], task)
-    traj = np.zeros((n_ticks, K.N_TRAJ + (1 if trace else 0)))
+    traj = np.zeros((n_ticks, K.N_TRAJ + (1 if trace and not tree_trace else 0)))
     f, col, band, dist, cov, lap, x, y, psi = K.run_recorded(
         task.kernel_id, kind, 0, prog, params, pack.geo, pack.map_seg, pack.map_circ, pack.map_nbins,
         pack.starts, pack.keys, n_ticks, dt, sigma, traj)
@@ -248,6 +251,14 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
                "lap_time": None if math.isnan(lap) else lap, "final_pose": [x, y, psi]}
     settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
                 "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed}
+    if tree_trace:  # derived by re-ticking the tree over the recorded readings, checked against the commands
+        from .trace import trace_episode
+
+        episode = Episode(controller.name, m, metrics, traj, K.TRAJ_COLUMNS, settings)
+        tr = trace_episode(episode, controller.tree, task)
+        codes, names = tr.action_codes()
+        return Episode(controller.name, m, metrics, np.column_stack([traj, codes]), K.TRAJ_COLUMNS + ("action",),
+                       settings, {"action": names}, tr)
     columns = K.TRAJ_COLUMNS + (("state",) if trace else ())
     labels = {"state": controller.state_names} if trace else {}
     return Episode(controller.name, m, metrics, traj, columns, settings, labels)
