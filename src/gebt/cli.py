@@ -415,6 +415,29 @@ def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, outp
 
 
 @main.command()
+@click.argument("controllers", nargs=-1, required=True)
+@click.option("--map-seed", type=int, help="Fly on the random room with this seed (default 0).")
+@click.option("--map", "map_file", type=click.Path(dir_okay=False), help="Fly on this map file (.json).")
+@with_options(_sim_options(None))
+@click.option("-o", "--output", default="replay.html", show_default=True, type=click.Path(dir_okay=False),
+              help="The HTML page to write.")
+def replay(controllers, map_seed, map_file, duration, sensor_noise, noise_seed, output):
+    """One offline HTML page replaying CONTROLLERS side by side on one map: time slider and play button,
+    the readings and command at each tick, a tree's diagram with its active branch (docs/replay.md)."""
+    from .replay import write_replay
+    from .world import load_map
+
+    if map_seed is not None and map_file:
+        raise GebtError("choose one of --map-seed and --map")
+    if map_seed is not None and map_seed < 0:
+        raise GebtError(f"--map-seed must be 0 or more, not {map_seed}")
+    m = load_map(map_file) if map_file else (0 if map_seed is None else map_seed)
+    path = write_replay(list(controllers), output, m, duration=duration, sensor_noise=sensor_noise,
+                        noise_seed=noise_seed)
+    click.echo(f"wrote {path}", err=True)
+
+
+@main.command()
 @click.argument("run", type=click.Path(file_okay=False))
 @click.option("--maps", default=100, type=int, show_default=True, help="Held-out maps for the comparison.")
 @click.option("--map-seed", default=0, type=int, show_default=True, help="Seed of the first held-out map.")

@@ -33,10 +33,10 @@ def _label(node, sensors: SensorSet) -> tuple[str, str]:
     return f"speed {node.speed:.3g}  yaw {node.yaw:.3g}", NODE_STYLE["action"][1]
 
 
-def tree_figure(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | None = None):
-    """The tree drawn as the thesis's Fig. 1: root on the left, children to its right, one row a leaf."""
+def tree_layout(tree: T.Node) -> tuple[list, list[float], list[list[int]]]:
+    """The nodes in pre-order with their depths, each node's row (a leaf or empty composite takes the next
+    row; a composite sits at the mean row of its children) and its children's indices."""
     nodes = list(T.walk(tree))
-    # a leaf (or empty composite) takes the next row; a composite sits at the mean row of its children
     rows: list[float] = [0.0] * len(nodes)
     children: list[list[int]] = [[] for _ in nodes]
     stack: list[int] = []
@@ -53,7 +53,13 @@ def tree_figure(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | 
     for i in range(len(nodes) - 1, -1, -1):
         if children[i]:
             rows[i] = sum(rows[c] for c in children[i]) / len(children[i])
-    n_rows = max(n_leaf_rows, 1)
+    return nodes, rows, children
+
+
+def tree_figure(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | None = None):
+    """The tree drawn as the thesis's Fig. 1: root on the left, children to its right, one row a leaf."""
+    nodes, rows, children = tree_layout(tree)
+    n_rows = max(sum(1 for kids in children if not kids), 1)
     max_depth = max(d for _, d in nodes)
     fig_w, fig_h = 2.6 * (max_depth + 1) + 0.5, 0.42 * n_rows + 0.8
     fig, ax = plt.subplots(figsize=(fig_w, fig_h))

@@ -2,7 +2,8 @@
 
 It reads only the run's plain files — config.toml, logbook.csv, best.bt, and fitness.png when present — and
 adds a held-out comparison (gebt.comparison) of best.bt against `baseline` and `sgba:start=forward`, with the
-difference of each against `baseline`.
+difference of each against `baseline`, and the replay of their flights on the first held-out map
+(gebt.replay, embedded as an iframe).
 """
 
 from __future__ import annotations
@@ -85,11 +86,25 @@ def _trajectories_section(comparison) -> str:
             f"{seed}</figcaption></figure>")
 
 
+def _replay_section(comparison) -> str:
+    """The flights of `_trajectories_section` as the interactive replay (gebt.replay), embedded in an iframe
+    so the report stays one offline file."""
+    from .replay import replay_html
+
+    st = comparison.summary["settings"]
+    page = replay_html([s.controller for s in comparison.specs], st["map_seeds"][0], task=st["task"],
+                       duration=st["duration"], dt=st["dt"], sensor_noise=st["sensor_noise"],
+                       noise_seed=st["noise_seed"], names=comparison.names)
+    return (f'<iframe class="replay" title="replay on held-out map {st["map_seeds"][0]}" sandbox="allow-scripts" '
+            f'srcdoc="{html.escape(page)}"></iframe>')
+
+
 _STYLE = """body{font-family:system-ui,sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}
 h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
 pre{background:#f6f6f6;padding:.8em;overflow-x:auto;font-size:.85em}img{max-width:100%}
 table{border-collapse:collapse;font-size:.9em}td,th{border:1px solid #ccc;padding:.25em .5em;text-align:right}
-td:first-child,th:first-child{text-align:left}figure{margin:1em 0}figcaption{font-size:.8em;color:#666}"""
+td:first-child,th:first-child{text-align:left}figure{margin:1em 0}figcaption{font-size:.8em;color:#666}
+iframe.replay{width:100%;height:1500px;border:1px solid #ccc}"""
 
 
 def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | None = None,
@@ -142,6 +157,9 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
         _img(tree_png, "best tree diagram"),
         "<h2>Held-out comparison</h2>", _comparison_section(comparison),
         "<h2>Trajectories</h2>", _trajectories_section(comparison),
+        "<h2>Replay</h2>", "<p>The same flights tick by tick (<code>gebt replay</code>): the slider or play "
+        "steps through time; each tree's diagram shows which nodes ran and the branch in force.</p>",
+        _replay_section(comparison),
     ]
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
             f"<title>gebt report: {html.escape(name)}</title><style>{_STYLE}</style></head><body>\n"

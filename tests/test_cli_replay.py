@@ -1,0 +1,176 @@
+"""`gebt replay` in a real headless browser (Debian's chromium through selenium and the system chromedriver):
+the page loads offline with no console error, and stepping the slider or pressing play changes the readout,
+the highlighted tree nodes and the drone marker, to exactly what the flight recorded at that tick."""
+
+import re
+import shutil
+import tempfile
+from pathlib import Path
+
+import pytest
+from click.testing import CliRunner
+from selenium import webdriver
+from selenium.webdriver.chrome.service import Service
+from selenium.webdriver.common.by import By
+from selenium.webdriver.common.keys import Keys
+from selenium.webdriver.support.ui import WebDriverWait
+
+from gebt import trees as T
+from gebt.cli import main
+from gebt.replay import PAD, SCALE
+from gebt.simulation import fly
+from gebt.world import random_room
+
+CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
+                  "--disable-background-networking", "--disable-component-update", "--disable-sync",
+                  "--window-size=1400,1000"]
+ODD = "sequence\n    selector\n        sequence\n            front < 0.3\n        action speed=0.1 yaw=0.2\n" \
+      "    left > 0.5\n    selector\n        sequence\n        right < 1.0\n    action speed=0.2 yaw=-0.5\n"
+
+
+def _find(name, *candidates):
+    for c in candidates:
+        path = shutil.which(c)
+        if path:
+            return path
+    pytest.fail(f"{name} not found: install Debian's chromium and chromium-driver (.ci/run does)")
+
+
+@pytest.fixture(scope="module")
+def browser():
+    options = webdriver.ChromeOptions()
+    options.binary_location = _find("chromium", "chromium", "chromium-browser")
+    profile = tempfile.mkdtemp(prefix="gebt-chromium-")
+    for flag in CHROMIUM_FLAGS + [f"--user-data-dir={profile}"]:
+        options.add_argument(flag)
+    options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
+    # the system chromedriver, named explicitly, so selenium never looks for (or downloads) a driver
+    driver = webdriver.Chrome(service=Service(_find("chromedriver", "chromedriver")), options=options)
+    yield driver
+    driver.quit()
+    shutil.rmtree(profile, ignore_errors=True)
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def errors(driver):
+    return [e for e in driver.get_log("browser") if e["level"] in ("SEVERE", "ERROR")]
+
+
+def set_tick(driver, k):
+    driver.execute_script("const s = document.getElementById('tick'); s.value = String(arguments[0]);"
+                          "s.dispatchEvent(new Event('input'));", k)
+
+
+def panel_state(driver, index):
+    panel = driver.find_element(By.CSS_SELECTOR, f'.panel[data-index="{index}"]')
+    cells = {c.get_attribute("data-field"): c.text for c in panel.find_elements(By.CSS_SELECTOR, "[data-field]")}
+    nodes = [n.get_attribute("class") for n in panel.find_elements(By.CSS_SELECTOR, ".node")]
+    drone = panel.find_element(By.CSS_SELECTOR, ".drone").get_attribute("transform")
+    return cells, nodes, drone
+
+
+def expected_classes(ep, k):
+    tr = ep.trace
+    active, i = set(), int(tr.writer[k])
+    parents, open_ = [], []
+    for j, (_, d) in enumerate(T.walk(tr.tree)):
+        del open_[d:]
+        parents.append(open_[-1] if open_ else -1)
+        open_.append(j)
+    while i >= 0:
+        active.add(i)
+        i = parents[i]
+    letters = "-SF"
+    kinds = [type(node).__name__.lower() for node, _ in T.walk(tr.tree)]
+    return [{"node", kinds[j], f"s-{letters[s]}"} | ({"active"} if j in active else set())
+            for j, s in enumerate(tr.status[k].tolist())]
+
+
+@pytest.fixture(scope="module")
+def page(tmp_path_factory):
+    folder = tmp_path_factory.mktemp("replay")
+    (folder / "odd.bt").write_text(ODD)
+    out = folder / "replay.html"
+    r = run("replay", "baseline", "sgba:start=forward", folder / "odd.bt", "--map-seed", 3, "--duration", 20,
+            "-o", out)
+    assert r.exit_code == 0, r.output
+    return out
+
+
+def test_the_page_is_offline_and_loads_without_console_errors(browser, page):
+    text = page.read_text()
+    assert not re.search(r"(src|href)\s*=", text) and "http://" not in text and "https://" not in text
+    browser.get(page.as_uri())
+    assert errors(browser) == []
+    assert browser.execute_script("return performance.getEntriesByType('resource').length") == 0
+    assert len(browser.find_elements(By.CSS_SELECTOR, ".panel")) == 3
+    assert browser.find_element(By.ID, "tick").get_attribute("max") == "399"
+
+
+def test_stepping_the_slider_shows_the_recorded_tick(browser, page):
+    browser.get(page.as_uri())
+    ep = fly("baseline", 3, duration=20.0, trace=True)
+    m = random_room(3)
+    before = panel_state(browser, 0)
+    # one step with the keyboard, as a user does
+    slider = browser.find_element(By.ID, "tick")
+    slider.send_keys(Keys.RIGHT)
+    assert slider.get_attribute("value") == "1"
+    for k in (1, 137, 399):
+        set_tick(browser, k)
+        cells, nodes, drone = panel_state(browser, 0)
+        assert cells["front"] == f"{ep['front_noisy'][k]:.3f}"
+        assert float(cells["yaw"].split()[0]) == pytest.approx(ep["cmd_r"][k], abs=5e-4)
+        assert cells["label"] == ep.labels["action"][int(ep["action"][k])]
+        assert [set(c.split()) for c in nodes] == expected_classes(ep, k)
+        x, y = (float(v) for v in re.match(r"translate\(([-\d.]+),([-\d.]+)\)", drone).groups())
+        assert x == pytest.approx(PAD + ep["x"][k] * SCALE, abs=0.06)
+        assert y == pytest.approx(PAD + (m.height - ep["y"][k]) * SCALE, abs=0.06)
+    after = panel_state(browser, 0)
+    assert after[0]["front"] != before[0]["front"] and after[1] != before[1] and after[2] != before[2]
+    # the sgba panel shows its state
+    sg = fly("sgba:start=forward", 3, duration=20.0, trace=True)
+    assert panel_state(browser, 1)[0]["label"] == sg.labels["state"][int(sg["state"][399])]
+    assert errors(browser) == []
+
+
+def test_play_advances_the_slider(browser, page):
+    browser.get(page.as_uri())
+    browser.find_element(By.ID, "play").click()
+    WebDriverWait(browser, 60).until(lambda d: int(d.find_element(By.ID, "tick").get_attribute("value")) > 0)
+    browser.find_element(By.ID, "play").click()  # pause
+    assert panel_state(browser, 2)[2] != "translate(0,0)"
+    assert errors(browser) == []
+
+
+def test_replay_refuses_bad_input_without_writing(tmp_path):
+    for args, reason in [(["baseline", "-o", tmp_path / "r.png"], "name it .html"),
+                         (["baseline", "--map-seed", 1, "--map", tmp_path / "m.json", "-o", tmp_path / "r.html"],
+                          "choose one of --map-seed and --map"),
+                         (["nosuch.bt", "-o", tmp_path / "r.html"], "not a controller"),
+                         (["baseline", "--duration", -1, "-o", tmp_path / "r.html"], "duration must be positive")]:
+        r = run("replay", *args)
+        assert r.exit_code == 2 and r.output.startswith("error: ") and reason in r.output, r.output
+    assert list(Path(tmp_path).iterdir()) == []
+
+
+def test_the_report_embeds_the_replay(browser, tmp_path):
+    from test_compare import _fake_run
+
+    rundir = _fake_run(tmp_path / "myrun")
+    r = run("report", rundir, "--maps", 2, "--resamples", 200, "--duration", 5)
+    assert r.exit_code == 0, r.output
+    browser.get((rundir / "report.html").as_uri())
+    frame = browser.find_element(By.CSS_SELECTOR, "iframe.replay")
+    browser.switch_to.frame(frame)
+    try:
+        assert len(browser.find_elements(By.CSS_SELECTOR, ".panel")) == 3
+        before = panel_state(browser, 2)
+        set_tick(browser, 99)
+        assert panel_state(browser, 2) != before
+    finally:
+        browser.switch_to.default_content()
+    assert errors(browser) == []
