@@ -184,10 +184,13 @@ def map_command(seed, empty, output):
 @click.option("-o", "--output", type=click.Path(file_okay=False), default="out/simulate", show_default=True,
               help="Folder for trajectory.csv, metrics.json, trajectory.png (and .gif).")
 @click.option("--gif", is_flag=True, help="Also write an animation, trajectory.gif.")
+@click.option("--log-csv", type=click.Path(dir_okay=False), help="Also write the flight as a Crazyflie client "
+              "log (CSV) of the gebt app, for `gebt flight`.")
 @click.option("--trace", is_flag=True, help="Record the controller's state every tick: sgba's state, or a tree's "
               "action in force (and every node's result in trace.csv), as a column in trajectory.csv and the path "
               "coloured by it in trajectory.png.")
-def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, output, gif, trace):
+def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, output, gif, log_csv,
+             trace):
     """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]` or a .bt file) for one episode and write its
     trajectory and metrics."""
     from .fileio import save_figure, write_json, write_text
@@ -213,6 +216,11 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
     save_figure(trajectory_figure(episode, by_state=traced), out / "trajectory.png", dpi=120)
     if gif:
         save_trajectory_animation(episode, out / "trajectory.gif")
+    if log_csv:
+        from .flight import flight_log_csv
+
+        write_text(log_csv, flight_log_csv(episode))
+        click.echo(f"wrote {log_csv}", err=True)
     mt = episode.metrics
     lap = "none" if mt["lap_time"] is None else f"{mt['lap_time']:.1f} s"
     click.echo(f"{episode.controller} on {episode.map.generator}"
@@ -221,6 +229,80 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
                f"distance {mt['distance']:.1f} m, coverage {mt['coverage']:.1%}, lap {lap}")
     click.echo(f"wrote {out}/trajectory.csv, metrics.json, trajectory.png{', trajectory.gif' if gif else ''}"
                f"{', trace.csv' if episode.trace is not None else ''}")
+
+
+def _origin(text: str | None):
+    import math
+
+    if text is None:
+        return None
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != 3 or not all(map(math.isfinite, values)):
+        raise GebtError(f"--origin is three numbers X,Y,PSI (m, m, rad), not {text!r}")
+    return tuple(values)
+
+
+@main.command()
+@click.argument("log_file", metavar="LOG.csv", type=click.Path(dir_okay=False))
+@click.option("--map", "map_file", type=click.Path(dir_okay=False), help="Draw the path over this map (.json).")
+@click.option("--map-seed", type=int, help="Draw the path over the random room with this seed.")
+@click.option("--origin", help="The take-off pose on the map, X,Y,PSI (m, m, rad) [default: the map's start].")
+@click.option("--tree", help="Replay the logged ranges through this tree (.bt, run folder or `baseline`) and "
+              "compare its commands with the logged ones.")
+@click.option("--start", type=float, help="Use the log from this time on (s from its first row).")
+@click.option("--end", type=float, help="Use the log up to this time (s from its first row).")
+@click.option("-o", "--output", type=click.Path(file_okay=False), default="out/flight", show_default=True,
+              help="Folder for flight.png, summary.json (and commands.csv with --tree).")
+def flight(log_file, map_file, map_seed, origin, tree, start, end, output):
+    """Read a Crazyflie client flight log (CSV): the path over a map, the lap time, the closest approach, and
+    where a tree's commands on the logged ranges differ from the logged ones (docs/crazyflie.md)."""
+    from .fileio import save_figure, write_json, write_text
+    from .flight import read_flight_log, replay_commands, summarize
+    from .plots import flight_figure
+    from .world import load_map, random_room
+
+    if map_file and map_seed is not None:
+        raise GebtError("choose one of --map and --map-seed")
+    if map_seed is not None and map_seed < 0:
+        raise GebtError(f"--map-seed must be 0 or more, not {map_seed}")
+    pose = _origin(origin)
+    if pose is not None and not (map_file or map_seed is not None):
+        raise GebtError("--origin places the path on a map: give --map or --map-seed too")
+    m = load_map(map_file) if map_file else random_room(map_seed) if map_seed is not None else None
+    controller = None
+    if tree:
+        from .controllers import BTController, resolve
+
+        controller = resolve(tree)
+        if not isinstance(controller, BTController):
+            raise GebtError(f"--tree {tree}: not a behavior tree")
+    log = read_flight_log(log_file)
+    if start is not None or end is not None:
+        log = log.window(start, end)
+    rep = replay_commands(log, controller.tree) if controller else None
+    summary = summarize(log, m, pose, rep)
+    out = Path(output)
+    save_figure(flight_figure(log, m, pose, rep), out / "flight.png", dpi=120)
+    write_json(out / "summary.json", summary)
+    if rep is not None:
+        write_text(out / "commands.csv", rep.to_csv(log.t))
+    lap = "none" if summary["lap_time"] is None else f"{summary['lap_time']:.1f} s"
+    near = summary["nearest_reading"]
+    click.echo(f"{log_file}: {summary['rows']} rows, {summary['duration']:.1f} s (period "
+               f"{summary['period_ms']:.0f} ms), {summary['distance']:.1f} m flown, lap {lap}")
+    if "closest_approach" in summary:
+        c = summary["closest_approach"]
+        click.echo(f"closest approach {c['distance']:.3f} m (centre to surface) at t = {c['t']:.1f} s, "
+                   f"({c['x']:.2f}, {c['y']:.2f})")
+    click.echo(f"nearest range reading {near['distance']:.3f} m ({near['ranger']})")
+    if rep is not None:
+        c = summary["commands"]
+        click.echo(f"{tree}: its command equals the logged one on {c['rows_agreeing']} of {c['rows']} rows "
+                   f"({c['share_agreeing']:.1%}); {c['disagreeing_spans']} spans differ")
+    click.echo(f"wrote {out}/flight.png, summary.json{', commands.csv' if rep is not None else ''}", err=True)
 
 
 @main.command()

@@ -395,3 +395,49 @@ def trajectories_figure(episodes, title: str | None = None):
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, ncol=1, frameon=False)
     fig.tight_layout()
     return fig
+
+
+def flight_figure(log, m=None, origin=None, replay=None, title: str | None = None):
+    """A logged flight (gebt.flight) as the thesis's Figs. 14-15: the path (over map `m` when given, take-off at
+    `origin`, default the map's start), coloured by time, with its closest approach; with a command `replay`,
+    the rows where the tree's command differs from the logged one (red), and both commands over time."""
+    if replay is None:
+        fig, ax = plt.subplots(figsize=(5.8, 5.2))
+    else:
+        fig = plt.figure(figsize=(11.5, 5.4))
+        grid = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.15))
+        ax = fig.add_subplot(grid[:, 0])
+        ax_speed, ax_yaw = fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, 1])
+    if m is not None:
+        from .flight import closest_approach
+
+        draw_map(ax, m)
+        x, y, _ = log.in_map_frame(origin if origin is not None else m.start)
+        near = closest_approach(m, x, y)
+        ax.plot([near["x"]], [near["y"]], "D", color="tab:purple", ms=6, zorder=6,
+                label=f"closest {near['distance']:.2f} m")
+    else:
+        x, y = log.x, log.y
+        ax.plot([0.0], [0.0], "o", ms=7, color="tab:green", zorder=5, label="take-off")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m, state estimate)")
+        ax.set_ylabel("y (m)")
+    points = ax.scatter(x, y, c=log.t, s=2.0, cmap="viridis", zorder=3, linewidths=0)
+    fig.colorbar(points, ax=ax, fraction=0.046, pad=0.03, label="t (s)")
+    if replay is not None:
+        bad = ~replay.agree
+        if bad.any():
+            ax.plot(x[bad], y[bad], ".", color="tab:red", ms=4, zorder=4,
+                    label=f"tree differs ({bad.mean():.0%} of rows)")
+        for a, col, unit in ((ax_speed, 0, "speed (m/s)"), (ax_yaw, 1, "yaw rate (rad/s)")):
+            a.plot(log.t, replay.logged[:, col], color="0.2", lw=1.0, label="logged")
+            a.plot(log.t, replay.trace.command[:, col], color="tab:orange", lw=1.0, ls="--", label="tree")
+            if bad.any():
+                a.plot(log.t[bad], replay.logged[bad, col], ".", color="tab:red", ms=3, label="differs")
+            a.set_ylabel(unit)
+            a.legend(loc="upper right", fontsize=7, framealpha=0.8)
+        ax_yaw.set_xlabel("t (s)")
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    ax.set_title(title or f"{log.source}: {log.t[-1]:.1f} s", fontsize=9, loc="left")
+    fig.tight_layout()
+    return fig
