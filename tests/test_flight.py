@@ -38,7 +38,7 @@ def test_the_log_has_the_cfclient_layout(flown):
     rows = list(csv.reader(text.splitlines()))
     assert rows[0][0] == "Timestamp" and set(RANGES) | set(COMMAND) <= set(rows[0])
     assert rows[1][0] == "123456" and rows[2][0] == "123506"  # integer ms, the firmware's clock
-    assert all(cell.isdigit() for cell in rows[5][rows[0].index("range.front"):rows[0].index("range.back") + 1])
+    assert all(cell.isdigit() for cell in rows[5][rows[0].index("range.front"):rows[0].index("range.right") + 1])
     assert rows[1][1:4] == ["0.0", "0.0", "0.0"]  # the estimator starts at the take-off pose
 
 

@@ -129,8 +129,9 @@ def read_flight_log(path) -> FlightLog:
 
 
 def flight_log_csv(episode, t0_ms: int = 0) -> str:
-    """A simulated episode as the CSV cfclient would log from the gebt app: the estimator-frame pose (the
-    start pose is its origin), ranges in integer mm, the command as float32, one row a tick."""
+    """A simulated episode as the CSV cfclient would log from the gebt app with the log configuration of
+    docs/crazyflie.md (26 bytes, one log block): the estimator-frame pose (the start pose is its origin), the
+    front, left and right ranges in integer mm, the command as float32, one row a tick."""
     from .sgba import wrap_heading
 
     x0, y0, psi0 = episode.map.start
@@ -140,7 +141,7 @@ def flight_log_csv(episode, t0_ms: int = 0) -> str:
     columns = {
         POSE[0]: f32(c * dx + s * dy), POSE[1]: f32(-s * dx + c * dy),
         POSE[2]: f32(np.degrees([wrap_heading(p - psi0) for p in episode["psi"].tolist()])),
-        **{name: np.rint(1000.0 * episode[f"{name.split('.')[1]}_noisy"]) for name in (*RANGES, BACK)},
+        **{name: np.rint(1000.0 * episode[f"{name.split('.')[1]}_noisy"]) for name in RANGES},
         COMMAND[0]: f32(episode["cmd_u"]), COMMAND[1]: f32(episode["cmd_r"]),
     }
     stamps = t0_ms + np.rint(1000.0 * episode["t"]).astype(np.int64)
