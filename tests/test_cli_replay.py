@@ -20,12 +20,11 @@ from gebt.cli import main
 from gebt.replay import PAD, SCALE
 from gebt.simulation import fly
 from gebt.world import random_room
+from test_compile import ODD  # a tree with empty composites
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
                   "--disable-background-networking", "--disable-component-update", "--disable-sync",
                   "--window-size=1400,1000"]
-ODD = "sequence\n    selector\n        sequence\n            front < 0.3\n        action speed=0.1 yaw=0.2\n" \
-      "    left > 0.5\n    selector\n        sequence\n        right < 1.0\n    action speed=0.2 yaw=-0.5\n"
 
 
 def _find(name, *candidates):
@@ -92,7 +91,7 @@ def expected_classes(ep, k):
 @pytest.fixture(scope="module")
 def page(tmp_path_factory):
     folder = tmp_path_factory.mktemp("replay")
-    (folder / "odd.bt").write_text(ODD)
+    (folder / "odd.bt").write_text(T.format_tree(ODD))
     out = folder / "replay.html"
     r = run("replay", "baseline", "sgba:start=forward", folder / "odd.bt", "--map-seed", 3, "--duration", 20,
             "-o", out)

@@ -15,21 +15,7 @@ from gebt.grammar import Mapper
 from gebt.plots import trajectory_figure
 from gebt.simulation import fly
 from gebt.trace import FAILURE, IDLE, INITIAL, SUCCESS, sensor_rows, trace_episode, trace_tree
-
-ODD = T.parse_tree("""
-sequence
-    selector
-    sequence
-    selector
-        sequence
-            front < 0.3
-        action speed=0.1 yaw=0.2
-    left > 0.5
-    selector
-        sequence
-        right < 1.0
-    action speed=0.2 yaw=-0.5
-""")
+from test_compile import ODD  # a tree with empty composites
 
 
 def random_trees(n, seed):

@@ -21,6 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import kernel as K
 from .errors import GebtError
 
 TIME = "Timestamp"
@@ -29,8 +30,7 @@ RANGES = ("range.front", "range.left", "range.right")  # mm
 BACK = "range.back"
 COMMAND = ("gebt.speed", "gebt.yawRate")  # the app's log group: m/s, rad/s
 REQUIRED = (TIME, *POSE, *RANGES)
-RANGE_CAP = 4.0  # m: the app (and the simulator) cap readings there; invalid readings (32767 mm) become 4 m
-LAP_AWAY, LAP_RADIUS = 1.0, 0.3  # m: the simulator's lap rule (gebt.kernel)
+RANGE_CAP = K.RANGE_MAX  # m: the app caps readings there as the simulator does; invalid ones (32767 mm) too
 
 
 @dataclass
@@ -158,10 +158,10 @@ def lap_time(t, x, y) -> float | None:
     """The simulator's lap rule on a path: the first time back within 0.3 m of the first point after having
     been more than 1 m away (None: never)."""
     d2 = (x - x[0]) ** 2 + (y - y[0]) ** 2
-    away = np.flatnonzero(d2 > LAP_AWAY ** 2)
+    away = np.flatnonzero(d2 > K.LAP_AWAY ** 2)
     if not len(away):
         return None
-    back = np.flatnonzero(d2[away[0]:] < LAP_RADIUS ** 2)
+    back = np.flatnonzero(d2[away[0]:] < K.LAP_RADIUS ** 2)
     return float(t[away[0] + back[0]]) if len(back) else None
 
 
