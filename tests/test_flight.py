@@ -157,3 +157,12 @@ def test_cli_flight_refuses_bad_input_without_writing(tmp_path):
         assert r.exit_code == 2 and r.output.startswith("error: ") and reason in r.output, r.output
         assert len(r.output.strip().splitlines()) == 1
         assert not out.exists()
+
+
+def test_cli_flight_reads_a_one_row_log(tmp_path):
+    log = tmp_path / "one.csv"
+    log.write_text(f"{HEADER}\n5,0,0,0,100,200,300\n")
+    r = run("flight", log, "-o", tmp_path / "o")
+    assert r.exit_code == 0, r.output
+    assert "1 rows, 0.0 s, 0.0 m flown, lap none" in r.output and "nearest range reading 0.100 m (front)" in r.output
+    assert json.loads((tmp_path / "o" / "summary.json").read_text())["period_ms"] is None

@@ -291,8 +291,9 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output):
         write_text(out / "commands.csv", rep.to_csv(log.t))
     lap = "none" if summary["lap_time"] is None else f"{summary['lap_time']:.1f} s"
     near = summary["nearest_reading"]
-    click.echo(f"{log_file}: {summary['rows']} rows, {summary['duration']:.1f} s (period "
-               f"{summary['period_ms']:.0f} ms), {summary['distance']:.1f} m flown, lap {lap}")
+    period = "" if summary["period_ms"] is None else f" (period {summary['period_ms']:.0f} ms)"
+    click.echo(f"{log_file}: {summary['rows']} rows, {summary['duration']:.1f} s{period}, "
+               f"{summary['distance']:.1f} m flown, lap {lap}")
     if "closest_approach" in summary:
         c = summary["closest_approach"]
         click.echo(f"closest approach {c['distance']:.3f} m (centre to surface) at t = {c['t']:.1f} s, "
