@@ -33,10 +33,10 @@ def _label(node, sensors: SensorSet) -> tuple[str, str]:
     return f"speed {node.speed:.3g}  yaw {node.yaw:.3g}", NODE_STYLE["action"][1]
 
 
-def tree_figure(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | None = None):
-    """The tree drawn as the thesis's Fig. 1: root on the left, children to its right, one row a leaf."""
+def tree_layout(tree: T.Node) -> tuple[list, list[float], list[list[int]]]:
+    """The nodes in pre-order with their depths, each node's row (a leaf or empty composite takes the next
+    row; a composite sits at the mean row of its children) and its children's indices."""
     nodes = list(T.walk(tree))
-    # a leaf (or empty composite) takes the next row; a composite sits at the mean row of its children
     rows: list[float] = [0.0] * len(nodes)
     children: list[list[int]] = [[] for _ in nodes]
     stack: list[int] = []
@@ -53,7 +53,13 @@ def tree_figure(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | 
     for i in range(len(nodes) - 1, -1, -1):
         if children[i]:
             rows[i] = sum(rows[c] for c in children[i]) / len(children[i])
-    n_rows = max(n_leaf_rows, 1)
+    return nodes, rows, children
+
+
+def tree_figure(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | None = None):
+    """The tree drawn as the thesis's Fig. 1: root on the left, children to its right, one row a leaf."""
+    nodes, rows, children = tree_layout(tree)
+    n_rows = max(sum(1 for kids in children if not kids), 1)
     max_depth = max(d for _, d in nodes)
     fig_w, fig_h = 2.6 * (max_depth + 1) + 0.5, 0.42 * n_rows + 0.8
     fig, ax = plt.subplots(figsize=(fig_w, fig_h))
@@ -418,4 +424,50 @@ def front_figure(fronts: list, names, final, chosen: int, judged_on: str):
     fig.subplots_adjust(bottom=0.22)
     fig.colorbar(points, ax=axes[0].tolist(), label="generation")
     fig.suptitle("non-dominated trees by generation")
+    return fig
+
+
+def flight_figure(log, m=None, origin=None, replay=None, title: str | None = None):
+    """A logged flight (gebt.flight) as the thesis's Figs. 14-15: the path (over map `m` when given, take-off at
+    `origin`, default the map's start), coloured by time, with its closest approach; with a command `replay`,
+    the rows where the tree's command differs from the logged one (red), and both commands over time."""
+    if replay is None:
+        fig, ax = plt.subplots(figsize=(5.8, 5.2))
+    else:
+        fig = plt.figure(figsize=(11.5, 5.4))
+        grid = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.15))
+        ax = fig.add_subplot(grid[:, 0])
+        ax_speed, ax_yaw = fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, 1])
+    if m is not None:
+        from .flight import closest_approach
+
+        draw_map(ax, m)
+        x, y, _ = log.in_map_frame(origin if origin is not None else m.start)
+        near = closest_approach(m, x, y)
+        ax.plot([near["x"]], [near["y"]], "D", color="tab:purple", ms=6, zorder=6,
+                label=f"closest {near['distance']:.2f} m")
+    else:
+        x, y = log.x, log.y
+        ax.plot([0.0], [0.0], "o", ms=7, color="tab:green", zorder=5, label="take-off")
+        ax.set_aspect("equal")
+        ax.set_xlabel("x (m, state estimate)")
+        ax.set_ylabel("y (m)")
+    points = ax.scatter(x, y, c=log.t, s=2.0, cmap="viridis", zorder=3, linewidths=0)
+    fig.colorbar(points, ax=ax, fraction=0.046, pad=0.03, label="t (s)")
+    if replay is not None:
+        bad = ~replay.agree
+        if bad.any():
+            ax.plot(x[bad], y[bad], ".", color="tab:red", ms=4, zorder=4,
+                    label=f"tree differs ({bad.mean():.0%} of rows)")
+        for a, col, unit in ((ax_speed, 0, "speed (m/s)"), (ax_yaw, 1, "yaw rate (rad/s)")):
+            a.plot(log.t, replay.logged[:, col], color="0.2", lw=1.0, label="logged")
+            a.plot(log.t, replay.trace.command[:, col], color="tab:orange", lw=1.0, ls="--", label="tree")
+            if bad.any():
+                a.plot(log.t[bad], replay.logged[bad, col], ".", color="tab:red", ms=3, label="differs")
+            a.set_ylabel(unit)
+            a.legend(loc="upper right", fontsize=7, framealpha=0.8)
+        ax_yaw.set_xlabel("t (s)")
+    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    ax.set_title(title or f"{log.source}: {log.t[-1]:.1f} s", fontsize=9, loc="left")
+    fig.tight_layout()
     return fig
