@@ -114,7 +114,7 @@ def test_cli_compare_is_reproducible_and_writes_everything(tmp_path, spin):
     rows = list(csv.DictReader(a.splitlines()))
     assert len(rows) == 10
     assert list(rows[0]) == ["controller", "map_seed", "fitness", "collisions", "band_seconds", "distance",
-                             "coverage", "lap_time"]
+                             "coverage", "lap_time", "crash_time"]
     assert all(r["lap_time"] == "" or float(r["lap_time"]) > 0 for r in rows)
     summary = json.loads((outs[0] / "summary.json").read_text())
     assert [c["name"] for c in summary["controllers"]] == ["spin", "baseline"]

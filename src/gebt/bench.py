@@ -42,8 +42,9 @@ def _peak_rss_mb() -> float:
 
 
 def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float = 300.0, dt: float = 0.05,
-                   threads: int | None = None, seed: int = 0) -> dict:
-    """Fly n_trees baseline mutants on held-out maps 0..n_maps-1 and measure. Returns a dict of figures."""
+                   threads: int | None = None, seed: int = 0, **model) -> dict:
+    """Fly n_trees baseline mutants on held-out maps 0..n_maps-1 and measure. Returns a dict of figures.
+    `model`: `simulate`'s crash model and sensor period options."""
     t0 = time.perf_counter()
     import numba
 
@@ -61,7 +62,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float = 300.
     simulate(trees[:1], maps[:1], duration=dt, dt=dt, threads=threads)
     warmup_s = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
-    res = simulate(trees, maps, duration=duration, dt=dt, threads=threads)
+    res = simulate(trees, maps, duration=duration, dt=dt, threads=threads, **model)
     batch_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     steps = n_trees * n_maps * int(round(duration / dt))
     return {
@@ -78,6 +79,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float = 300.
         "peak_rss_mb": _peak_rss_mb(),
         "mean_fitness": float(res.fitness.mean()),
         "collision_share": float((res.collisions > 0).mean()),
+        "crash_share": float((~np.isnan(res.crash_time)).mean()),
     }
 
 

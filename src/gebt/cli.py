@@ -137,7 +137,35 @@ def _sim_options(duration_default: float | None = 300.0):
         click.option("--sensor-noise", default=0.02, type=float, show_default=True,
                      help="Range-sensor noise sigma in m."),
         click.option("--noise-seed", default=0, type=int, show_default=True, help="Seed of the sensor noise."),
+        *_model_options(),
     ]
+
+
+MODEL_HELP = {
+    "crash": "Crash model: block (a blocked move stops the drone for a tick, SPEC 2), stop (the first touch or "
+             "true range below the threshold ends the flight) or hold (no motion while the smallest reading is at "
+             "most the threshold, the Swarmulator fork's rule).",
+    "crash_threshold": "Range in m from the body centre below which stop and hold see a crash.",
+    "sensor_period": "Seconds between ranger readings, held in between (0: every tick; 0.1: the Multi-ranger).",
+}
+
+
+def _model_options(from_run: bool = False):
+    """The simulator-model options (docs/simulator.md); with `from_run` they default to the run's (None)."""
+    from .evolution import EvolveConfig
+
+    def option(flag, name, kind):
+        default = None if from_run else getattr(EvolveConfig, name)
+        return click.option(flag, name, type=kind, default=default, show_default=not from_run,
+                            help=MODEL_HELP[name] + (" [default: the run's]" if from_run else ""))
+
+    return [option("--crash", "crash", click.Choice(["block", "stop", "hold"])),
+            option("--crash-threshold", "crash_threshold", float),
+            option("--sensor-period", "sensor_period", float)]
+
+
+def _model(crash, crash_threshold, sensor_period) -> dict:
+    return {"crash": crash, "crash_threshold": crash_threshold, "sensor_period": sensor_period}
 
 
 
@@ -186,7 +214,8 @@ def map_command(seed, empty, output):
 @click.option("--gif", is_flag=True, help="Also write an animation, trajectory.gif.")
 @click.option("--trace", is_flag=True, help="Record the controller's state every tick (sgba): a `state` column "
               "in trajectory.csv and the path coloured by state in trajectory.png.")
-def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, output, gif, trace):
+def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, crash, crash_threshold,
+             sensor_period, output, gif, trace):
     """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]` or a .bt file) for one episode and write its
     trajectory and metrics."""
     from .fileio import save_figure, write_json, write_text
@@ -202,7 +231,7 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
         raise GebtError(f"--noise-seed must be 0 or more, not {noise_seed}")
     m = load_map(map_file) if map_file else empty_room() if empty else (0 if map_seed is None else map_seed)
     episode = fly(controller, m, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
-                  trace=trace)
+                  trace=trace, **_model(crash, crash_threshold, sensor_period))
     out = Path(output)
     write_text(out / "trajectory.csv", episode.to_csv())
     write_json(out / "metrics.json", {**episode.settings, "map_file": map_file, **episode.metrics})
@@ -211,10 +240,11 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
         save_trajectory_animation(episode, out / "trajectory.gif")
     mt = episode.metrics
     lap = "none" if mt["lap_time"] is None else f"{mt['lap_time']:.1f} s"
+    crashed = "none" if mt["crash_time"] is None else f"{mt['crash_time']:.2f} s"
     click.echo(f"{episode.controller} on {episode.map.generator}"
                f"{'' if episode.map.seed is None else f' seed {episode.map.seed}'}, {episode.settings['duration']:g} s: "
                f"fitness {mt['fitness']:.3f}, collisions {mt['collisions']}, band {mt['band_time']:.1f} s, "
-               f"distance {mt['distance']:.1f} m, coverage {mt['coverage']:.1%}, lap {lap}")
+               f"distance {mt['distance']:.1f} m, coverage {mt['coverage']:.1%}, lap {lap}, crash {crashed}")
     click.echo(f"wrote {out}/trajectory.csv, metrics.json, trajectory.png{', trajectory.gif' if gif else ''}")
 
 
@@ -224,13 +254,15 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
 @click.option("--maps", "n_maps", type=click.IntRange(1), default=100, show_default=True, help="Random maps.")
 @click.option("--duration", type=float, default=300.0, show_default=True, help="Episode length in s.")
 @click.option("--threads", type=int, help="Threads (default: all cores).")
+@with_options(_model_options())
 @click.option("--decode/--no-decode", default=True, show_default=True, help="Also time genotype decoding.")
 @click.option("--evolve", "with_evolve", is_flag=True, help="Also run a whole thesis-size evolution (about 10 s).")
-def bench(n_trees, n_maps, duration, threads, decode, with_evolve):
+def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_period, decode, with_evolve):
     """Measure the kernel (agent-steps per second, a thesis-size batch), decoding and whole evolutions."""
     from .bench import decode_figures, evolve_figures, format_figures, kernel_figures
 
-    f = kernel_figures(n_trees, n_maps, duration, threads=threads)
+    model = _model(crash, crash_threshold, sensor_period)
+    f = kernel_figures(n_trees, n_maps, duration, threads=threads, **model)
     click.echo(f"batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = {f['agent_steps']:,} "
                f"agent-steps on {f['threads']} threads")
     click.echo(f"wall time               {f['batch_wall_s']:.2f} s")
@@ -240,11 +272,11 @@ def bench(n_trees, n_maps, duration, threads, decode, with_evolve):
     click.echo(f"compile / cache load    {f['compile_or_cache_load_s']:.2f} s (import {f['import_s']:.2f} s)")
     click.echo(f"peak resident memory    {f['peak_rss_mb']:.0f} MB")
     click.echo(f"mean fitness            {f['mean_fitness']:.2f} (episodes with a collision: "
-               f"{f['collision_share']:.0%})")
+               f"{f['collision_share']:.0%}, with a crash: {f['crash_share']:.0%}; crash model {crash})")
     if decode:
         click.echo(format_figures(decode_figures(n=1000)))
     if with_evolve:
-        e = evolve_figures(threads=threads)
+        e = evolve_figures(threads=threads, **model)
         click.echo(f"evolve {e['population']} x {e['generations']} x {e['duration_s']:g} s: wall {e['wall_s']:.2f} s, "
                    f"kernel calls {e['kernel_s']:.2f} s, outside them {e['wall_s'] - e['kernel_s']:.2f} s "
                    f"({e['outside_share_of_kernel']:.0%} of the kernel's time; generation loop "
@@ -272,6 +304,7 @@ EVOLVE_HELP = {
     "validation_maps": "Maps for --select-final validate.",
     "reject_degenerate": "Undo variation that yields a tree without a condition.",
     "checkpoint_every": "Checkpoint every K generations.",
+    **MODEL_HELP,
 }
 
 
@@ -366,7 +399,8 @@ def plot_evolution(runs, output):
 @click.option("--threads", type=int, help="Threads for the simulator (default: all).")
 @click.option("-o", "--output", default="comparison", show_default=True, type=click.Path(file_okay=False),
               help="Directory for results.csv, summary.json and the figures.")
-def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, resamples, threads, output):
+def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
+            resamples, threads, output):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
     compare each with the first: table, bootstrap test, CI and figures (thesis Figs. 4, 5, 10)."""
     from rich.console import Console
@@ -375,7 +409,8 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, res
     from .comparison import summary_tables
 
     result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
-                         sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples, threads=threads)
+                         sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples, threads=threads,
+                         **_model(crash, crash_threshold, sensor_period))
     # piped output (logs, files) gets a fixed width wide enough for the table; a terminal keeps its own
     console = Console() if sys.stdout.isatty() else Console(width=120)
     for table in summary_tables(result):
@@ -390,7 +425,8 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, res
 @with_options(_sim_options())
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Figure file (.png or .svg; default trajectories_<seed>.png).")
-def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, output):
+def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
+                 output):
     """Draw the map with each controller's path, start and collisions marked (thesis Figs. 7-9)."""
     from .comparison import trajectories as fly_all
     from .fileio import save_figure
@@ -399,7 +435,7 @@ def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, outp
     if Path(output).suffix.lower() not in (".png", ".svg"):
         raise GebtError(f"{output}: the figure is written as .png or .svg")
     fig, episodes = fly_all(list(controllers), map_seed, duration=duration, sensor_noise=sensor_noise,
-                            noise_seed=noise_seed)
+                            noise_seed=noise_seed, **_model(crash, crash_threshold, sensor_period))
     for name, ep in episodes.items():
         m = ep.metrics
         lap = "none" if m["lap_time"] is None else f"{m['lap_time']:.1f} s"
@@ -414,14 +450,16 @@ def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, outp
 @click.option("--maps", default=100, type=int, show_default=True, help="Held-out maps for the comparison.")
 @click.option("--map-seed", default=0, type=int, show_default=True, help="Seed of the first held-out map.")
 @click.option("--duration", type=float, help="Episode length in seconds (default: the run's).")
+@with_options(_model_options(from_run=True))
 @click.option("--resamples", default=100_000, type=int, show_default=True, help="Bootstrap resamples.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="HTML file (default RUN/report.html).")
-def report(run, maps, map_seed, duration, resamples, output):
+def report(run, maps, map_seed, duration, crash, crash_threshold, sensor_period, resamples, output):
     """One self-contained HTML report of an evolve run folder: config, fitness curve, best tree, and a
     held-out comparison of its best tree against `baseline` (and `sgba`)."""
     from .report import write_report
 
-    path = write_report(run, output, maps=maps, map_seed=map_seed, duration=duration, n_resamples=resamples)
+    path = write_report(run, output, maps=maps, map_seed=map_seed, duration=duration, n_resamples=resamples,
+                        **_model(crash, crash_threshold, sensor_period))
     click.echo(f"wrote {path}", err=True)
 
 

@@ -22,7 +22,7 @@ from .errors import GebtError
 
 # results.csv columns after `controller` and `map_seed`: (csv name, BatchResult metric)
 COLUMNS = (("fitness", "fitness"), ("collisions", "collisions"), ("band_seconds", "band_time"),
-           ("distance", "distance"), ("coverage", "coverage"), ("lap_time", "lap_time"))
+           ("distance", "distance"), ("coverage", "coverage"), ("lap_time", "lap_time"), ("crash_time", "crash_time"))
 
 
 @dataclass
@@ -161,13 +161,15 @@ def _check_count(value, name: str, minimum: int) -> int:
 def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 300.0,
             sensor_noise: float = 0.02, noise_seed: int = 0, *, task: str = "wall-following",
             dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
-            threads: int | None = None) -> Comparison:
+            threads: int | None = None, crash: str = "block", crash_threshold: float = 0.1,
+            sensor_period: float = 0.0) -> Comparison:
     """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
     maps map_seed .. map_seed + maps - 1 and compare each with the first.
 
     Returns a Comparison: `rows()` is the per-map table, `summary` the summary dict (per controller:
-    mean, median, std, min, max fitness, mean collisions, collision share, mean coverage; per controller
-    after the first: mean difference against the first, bootstrap p, CI)."""
+    mean, median, std, min, max fitness, mean collisions, collision share, mean coverage, crash share and mean
+    crash time; per controller after the first: mean difference against the first, bootstrap p, CI). The
+    crash model and sensor period are `simulate`'s."""
     from .simulation import simulate
     from .world import held_out_seeds
 
@@ -182,7 +184,8 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     for s, n in zip(specs, names):
         s.name = n
     res = simulate([s.controller for s in specs], seeds, task=task, duration=duration, dt=dt,
-                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads)
+                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads, crash=crash,
+                   crash_threshold=crash_threshold, sensor_period=sensor_period)
     metrics = {n: {col: getattr(res, attr)[i].copy() for col, attr in COLUMNS} for i, n in enumerate(names)}
 
     per_controller = []
@@ -192,7 +195,8 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
                                **A.summarize(m["fitness"], m["collisions"], m["coverage"]),
                                "mean_band_seconds": float(np.mean(m["band_seconds"])),
                                "mean_distance": float(np.mean(m["distance"])),
-                               "lap_share": float(np.mean(~np.isnan(m["lap_time"])))})
+                               "lap_share": float(np.mean(~np.isnan(m["lap_time"]))),
+                               **_crash_summary(m["crash_time"])})
     pairs, nulls = [], {}
     ref = names[0]
     for n in names[1:]:
@@ -205,6 +209,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     summary = {
         "settings": {"task": res.task, "maps": maps, "map_seeds": [seeds[0], seeds[-1]], "duration": res.duration,
                      "dt": res.dt, "sensor_noise": res.sensor_noise, "noise_seed": res.noise_seed,
+                     "crash": res.crash, "crash_threshold": res.crash_threshold, "sensor_period": res.sensor_period,
                      "n_resamples": int(n_resamples), "bootstrap_seed": int(bootstrap_seed),
                      "difference": "controller minus reference (the first controller)",
                      "p_value": "share of pooled-bootstrap mean differences >= the observed one (one-sided)"},
@@ -214,6 +219,14 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     return Comparison(names, specs, seeds, metrics, summary, nulls)
 
 
+def _crash_summary(crash_time: np.ndarray) -> dict:
+    """Share of maps with a crash (a touch or a true range below the threshold) and the mean time flown before
+    it (None: no crash)."""
+    crashed = crash_time[~np.isnan(crash_time)]
+    return {"crash_share": float(crashed.size / crash_time.size),
+            "mean_crash_time": float(crashed.mean()) if crashed.size else None}
+
+
 def summary_tables(comparison: Comparison) -> list:
     """Rich tables of the summary: one row per controller, then one per controller against the first."""
     from rich.table import Table
@@ -221,13 +234,14 @@ def summary_tables(comparison: Comparison) -> list:
     s = comparison.summary
     st = s["settings"]
     per = Table(title=f"{st['maps']} held-out maps (seeds {st['map_seeds'][0]}-{st['map_seeds'][1]}), "
-                      f"{st['duration']:g} s episodes")
-    for col in ("controller", "mean", "median", "std", "min", "max", "collisions", "maps hit", "coverage"):
+                      f"{st['duration']:g} s episodes, crash model {st['crash']}")
+    for col in ("controller", "mean", "median", "std", "min", "max", "collisions", "maps hit", "crashed",
+                "coverage"):
         per.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
     for c in s["controllers"]:
         per.add_row(c["name"], f"{c['mean']:.2f}", f"{c['median']:.2f}", f"{c['std']:.2f}", f"{c['min']:.2f}",
                     f"{c['max']:.2f}", f"{c['mean_collisions']:.2f}", f"{100 * c['collision_share']:.0f}%",
-                    f"{100 * c['mean_coverage']:.1f}%")
+                    f"{100 * c['crash_share']:.0f}%", f"{100 * c['mean_coverage']:.1f}%")
     if not s["comparisons"]:
         return [per]
     level = s["comparisons"][0]["ci_level"]
@@ -252,7 +266,8 @@ def _specs(controllers, task: str) -> list[ControllerSpec]:
 
 
 def trajectories(controllers, map_seed: int, *, duration: float = 300.0, sensor_noise: float = 0.02,
-                 noise_seed: int = 0, task: str = "wall-following", dt: float = 0.05, names=None):
+                 noise_seed: int = 0, task: str = "wall-following", dt: float = 0.05, names=None,
+                 crash: str = "block", crash_threshold: float = 0.1, sensor_period: float = 0.0):
     """Fly each controller on held-out map `map_seed` (same start and noise stream for all) and draw the
     map with every path in its own colour (thesis Figs. 7-9). Returns (figure, {name: Episode})."""
     from . import plots
@@ -264,5 +279,6 @@ def trajectories(controllers, map_seed: int, *, duration: float = 300.0, sensor_
     (map_seed,) = held_out_seeds(1, _check_count(map_seed, "the map seed", 0))
     names = list(names) if names else _unique_names([s.name for s in specs])
     episodes = {n: fly(s.controller, map_seed, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise,
-                       noise_seed=noise_seed) for n, s in zip(names, specs)}
+                       noise_seed=noise_seed, crash=crash, crash_threshold=crash_threshold,
+                       sensor_period=sensor_period) for n, s in zip(names, specs)}
     return plots.trajectories_figure(episodes), episodes

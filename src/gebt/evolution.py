@@ -43,6 +43,7 @@ TIMING_FIELDS = ["generation", "seconds", "kernel_seconds"]
 LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_size", "mean_size",
                   "distinct_genotypes", "distinct_trees", "mean_codons"]
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
+ADDED_SETTINGS = ("crash", "crash_threshold", "sensor_period")  # settings newer than the first run folders
 
 
 @dataclass
@@ -57,6 +58,9 @@ class EvolveConfig:
     duration: float = 300.0
     dt: float = 0.05
     sensor_noise: float = 0.02
+    crash: str = "block"  # the simulator's crash model: block, stop or hold (docs/simulator.md)
+    crash_threshold: float = 0.1  # m from the body centre
+    sensor_period: float = 0.0  # s between ranger readings (0: every tick)
     genome_bits: int = 2000
     codon_bits: int = 8
     max_wraps: int = 2
@@ -107,9 +111,10 @@ class EvolveConfig:
         need(0 <= self.seed < 2 ** 32, f"seed must be 0 to 2**32 - 1, not {self.seed}")
         need(self.checkpoint_every >= 1, f"checkpoint every must be at least 1, not {self.checkpoint_every}")
         need(self.max_wraps >= 0 and self.max_nodes >= 1, "max wraps must be >= 0 and max nodes >= 1")
-        from .simulation import check_settings
+        from .simulation import check_model, check_settings
 
         check_settings(self.task, self.duration, self.dt, self.sensor_noise, self.seed)
+        check_model(self.crash, self.crash_threshold, self.sensor_period, self.dt)
         return self
 
     # -- TOML ---------------------------------------------------------------------------------------------
@@ -158,6 +163,10 @@ class EvolveConfig:
     def digest(self) -> str:
         """What a checkpoint must match: every setting, the grammar by its text (a copied file is the same)."""
         fields = dataclasses.asdict(self)
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        for name in ADDED_SETTINGS:  # these enter only when set, so older run folders' checkpoints still match
+            if fields[name] == defaults[name]:
+                del fields[name]
         if self.grammar:
             fields["grammar"] = hashlib.sha256(Path(self.grammar).read_bytes()).hexdigest()
         return hashlib.sha256(tomli_w.dumps(fields).encode()).hexdigest()[:16]
@@ -241,7 +250,8 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None) -> Evaluator
 
     def evaluate(flats, map_seeds):
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,
-                          sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads)
+                          sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads, crash=cfg.crash,
+                          crash_threshold=cfg.crash_threshold, sensor_period=cfg.sensor_period)
         return np.asarray(result.fitness, dtype=np.float64)
 
     return evaluate

@@ -14,6 +14,12 @@ One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
     obstacle: then the drone stays with u = v = 0, and a collision counts unless it is still in contact
     (a contact ends once the drone is one full-speed step plus CONTACT_RELEASE clear of everything).
 
+Crash models (`crash`; docs/simulator.md): CRASH_BLOCK is the above. Under every model the episode's crash time
+is the first tick at which the body touched (a blocked move) or a true range was below `crash_thr`; under
+CRASH_STOP the flight ends at that tick (nothing moves or scores after it), under CRASH_HOLD (the Swarmulator
+fork's rule) a tick whose smallest reading the controller saw is at most `crash_thr` applies no motion at all.
+Sensor period: the noisy readings are taken every `period` ticks and held in between (1: every tick).
+
 Noise. Each episode has its own splitmix64 counter stream seeded from (map noise key, noise seed) only, so
 every controller on a map sees the same noise (common random numbers) and results do not depend on how
 episodes are spread over threads. Gaussians come from a ziggurat.
@@ -61,6 +67,12 @@ LAP_RADIUS = 0.3  # m, and ends when it is back this close
 BAND = (0.2, 0.6)  # m, the wall-following band on the left
 
 CONTACT_RELEASE = 0.01  # m of clearance, beyond one full-speed step, that ends a contact
+
+# crash models (gebt.simulation.CRASH_MODELS binds names to them)
+CRASH_BLOCK = 0  # a blocked move stops the drone for that tick; it turns and flies on (SPEC 2)
+CRASH_STOP = 1  # the first touch or true range below the threshold ends the flight
+CRASH_HOLD = 2  # no motion on a tick whose smallest reading seen is at most the threshold (the fork's rule)
+CRASH_THRESHOLD = 0.1  # m from the body centre
 
 
 @njit(cache=True)
@@ -401,7 +413,7 @@ def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, p
 
 @njit(cache=True)
 def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbins, starts, keys,
-             n_ticks, dt, sigma, traj):
+             n_ticks, dt, sigma, crash, crash_thr, period, traj):
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
     s0 = map_seg[j]
     s1 = map_seg[j + 1]
@@ -427,6 +439,8 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     distance = 0.0
     away = False
     lap = np.nan
+    crash_t = np.nan
+    crashed = False  # the crash condition has held (crash_t is set)
     hits = np.zeros(map_nbins[j], np.uint8)
     tstate = np.zeros(TSTATE_SIZE)
     cstate = np.zeros(CSTATE_SIZE)
@@ -474,21 +488,27 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             away = True
         elif away and d2 < LAP_RADIUS * LAP_RADIUS and np.isnan(lap):
             lap = t
-        # 3. noisy readings and derived sensors
-        if sigma > 0.0:
-            state, g1 = _normal(state)
-            state, g2 = _normal(state)
-            state, g3 = _normal(state)
-            state, g4 = _normal(state)
-            nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
-            nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
-            nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)
-            nb = _clip(back + sigma * g4, 0.0, RANGE_MAX)
-        else:
-            nf = front
-            nl = left
-            nr = right
-            nb = back
+        near = False  # a true range below the crash threshold: the flight ends here under CRASH_STOP
+        if not crashed and (front < crash_thr or left < crash_thr or right < crash_thr or back < crash_thr):
+            crashed = True
+            near = True
+            crash_t = t
+        # 3. noisy readings (taken every `period` ticks, held in between) and derived sensors
+        if period == 1 or k % period == 0:
+            if sigma > 0.0:
+                state, g1 = _normal(state)
+                state, g2 = _normal(state)
+                state, g3 = _normal(state)
+                state, g4 = _normal(state)
+                nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
+                nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
+                nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)
+                nb = _clip(back + sigma * g4, 0.0, RANGE_MAX)
+            else:
+                nf = front
+                nl = left
+                nr = right
+                nb = back
         state = _task_sensors(task, k, nf, nl, nr, nb, tstate, sens, state)
         # 4. controller
         uc, vc, rc = _control(kind, ctrl, prog, params, cstate, sens, nf, nl, nr, nb, psi, t, dt)
@@ -514,6 +534,24 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             if traj.shape[1] > TRAJ_CTRL_STATE:
                 traj[k, TRAJ_CTRL_STATE] = cstate[0]
         # 5. dynamics
+        if crash != CRASH_BLOCK:
+            if near and crash == CRASH_STOP:
+                u = 0.0
+                v = 0.0
+                r = 0.0
+                if record:
+                    traj[k, 18] = fitness
+                    traj[k, 19] = 0.0
+                break
+            if crash == CRASH_HOLD and min(min(nf, nl), min(nr, nb)) <= crash_thr:
+                u = 0.0  # the fork keeps position and heading and zeroes the velocity
+                v = 0.0
+                r = 0.0
+                if record:
+                    traj[k, 18] = fitness
+                    traj[k, 19] = 0.0
+                continue
+        psi0 = psi
         u = _clip(u + K_V * (uc - u) * dt, -V_MAX, V_MAX)
         v = _clip(v + K_V * (vc - v) * dt, -V_MAX, V_MAX)
         r = _clip(r + K_R * (rc - r) * dt, -R_MAX, R_MAX)
@@ -552,6 +590,16 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
                     collisions += 1
                     bump = 1.0
                 contact = True
+                if not crashed:
+                    crashed = True
+                    crash_t = t
+                if crash == CRASH_STOP:  # the touch ends the flight at the pose and heading it came from
+                    r = 0.0
+                    psi = psi0
+                    if record:
+                        traj[k, 18] = fitness
+                        traj[k, 19] = bump
+                    break
             else:
                 x += mx
                 y += my
@@ -569,14 +617,14 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     for i in range(hits.shape[0]):
         covered += hits[i]
     coverage = covered / hits.shape[0] if hits.shape[0] > 0 else 0.0
-    return fitness, collisions, band_time, distance, coverage, lap, x, y, psi
+    return fitness, collisions, band_time, distance, coverage, lap, x, y, psi, crash_t
 
 
 @njit(cache=True, parallel=True)
 def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-              ep_ctrl, ep_map, n_ticks, dt, sigma):
+              ep_ctrl, ep_map, n_ticks, dt, sigma, crash, crash_thr, period):
     """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]). Returns per-episode arrays: fitness,
-    collisions, band time, distance, coverage, lap time, final pose (n, 3)."""
+    collisions, band time, distance, coverage, lap time, final pose (n, 3), crash time."""
     n = ep_ctrl.shape[0]
     fitness = np.empty(n)
     collisions = np.empty(n, np.int64)
@@ -585,11 +633,12 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     coverage = np.empty(n)
     lap = np.empty(n)
     pose = np.empty((n, 3))
+    crash_time = np.empty(n)
     no_traj = np.empty((0, N_TRAJ))
     for e in prange(n):
-        f, col, bt, dist, cov, lp, x, y, psi = _episode(
+        f, col, bt, dist, cov, lp, x, y, psi, ct = _episode(
             task, kind, ep_ctrl[e], prog, params, geo, ep_map[e], map_seg, map_circ, map_nbins, starts, keys,
-            n_ticks, dt, sigma, no_traj)
+            n_ticks, dt, sigma, crash, crash_thr, period, no_traj)
         fitness[e] = f
         collisions[e] = col
         band[e] = bt
@@ -599,15 +648,17 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
         pose[e, 0] = x
         pose[e, 1] = y
         pose[e, 2] = psi
-    return fitness, collisions, band, distance, coverage, lap, pose
+        crash_time[e] = ct
+    return fitness, collisions, band, distance, coverage, lap, pose, crash_time
 
 
 @njit(cache=True)
 def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-                 n_ticks, dt, sigma, traj):
-    """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ)."""
+                 n_ticks, dt, sigma, crash, crash_thr, period, traj):
+    """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ); under
+    CRASH_STOP the rows after the crash tick stay as they were."""
     return _episode(task, kind, ctrl, prog, params, geo, 0, map_seg, map_circ, map_nbins, starts, keys,
-                    n_ticks, dt, sigma, traj)
+                    n_ticks, dt, sigma, crash, crash_thr, period, traj)
 
 
 # --- packing ---------------------------------------------------------------------------------------------

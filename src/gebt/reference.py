@@ -5,6 +5,10 @@ thousand ticks a second); the tests check the kernel against it tick by tick.
 It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same ziggurat.
 The controller is a tree (ticked by `gebt.trees.tick`) or an `SGBAReference` (gebt.sgba's pure-Python
 wall-follower, fed the same noisy ranges and the true heading as the kernel's CTRL_SGBA).
+
+The crash models (block, stop, hold) and the sensor period are written from docs/simulator.md, as the
+kernel's are: crash time at the first touch or true range below the threshold; stop ends the flight there;
+hold applies no motion on a tick whose smallest reading seen is at most the threshold.
 """
 
 from __future__ import annotations
@@ -106,10 +110,12 @@ def check(m: Map, px: float, py: float) -> tuple[bool, float]:
 
 
 def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.0, dt: float = 0.05,
-                      sensor_noise: float = 0.02, noise_seed: int = 0) -> tuple[dict, list]:
-    """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose; one row per tick in
-    kernel.TRAJ_COLUMNS order. `tree` is a tree, or a fresh SGBAReference: then each row ends with its state
-    after the tick's control step (the kernel's TRAJ_CTRL_STATE column)."""
+                      sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = "block",
+                      crash_threshold: float = 0.1, sensor_period: float = 0.0) -> tuple[dict, list]:
+    """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose, crash time; one row
+    per tick flown in kernel.TRAJ_COLUMNS order (under crash="stop" the rows end at the crash tick). `tree`
+    is a tree, or a fresh SGBAReference: then each row ends with its state after the tick's control step
+    (the kernel's TRAJ_CTRL_STATE column). `sensor_period` in s (0: a reading every tick)."""
     sgba = isinstance(tree, SGBAReference)
     clip = lambda v, lo, hi: lo if v < lo else hi if v > hi else v  # noqa: E731
     cap = lambda d: min(d, K.RANGE_MAX)  # noqa: E731
@@ -120,6 +126,8 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
     weight = dt / K.FITNESS_DT
     fitness = theta = band = distance = 0.0
     turn_sign, collisions, contact, away, lap = 0, 0, False, False, None
+    crash_time = None
+    period = max(1, round(sensor_period / dt))
     command = Command(0.0, 0.0)
     lefts: list[float] = []
     rows = []
@@ -149,12 +157,16 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
             away = True
         elif away and d2 < 0.3 * 0.3 and lap is None:
             lap = t
-        if sensor_noise > 0.0:
-            g1, g2, g3, g4 = noise.normal(), noise.normal(), noise.normal(), noise.normal()
-            nf, nl = clip(front + sensor_noise * g1, 0.0, 4.0), clip(left + sensor_noise * g2, 0.0, 4.0)
-            nr, nb = clip(right + sensor_noise * g3, 0.0, 4.0), clip(back + sensor_noise * g4, 0.0, 4.0)
-        else:
-            nf, nl, nr, nb = front, left, right, back
+        near = crash_time is None and min(front, left, right, back) < crash_threshold
+        if near:
+            crash_time = t
+        if k % period == 0:  # a new reading; in between the last one is held
+            if sensor_noise > 0.0:
+                g1, g2, g3, g4 = noise.normal(), noise.normal(), noise.normal(), noise.normal()
+                nf, nl = clip(front + sensor_noise * g1, 0.0, 4.0), clip(left + sensor_noise * g2, 0.0, 4.0)
+                nr, nb = clip(right + sensor_noise * g3, 0.0, 4.0), clip(back + sensor_noise * g4, 0.0, 4.0)
+            else:
+                nf, nl, nr, nb = front, left, right, back
         lefts.append(nl)
         d_left = nl - lefts[max(0, k - K.D_LEFT_LAG)]
         if sgba:
@@ -163,6 +175,14 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
             command = tick(tree, (nf, nl, nr, d_left), command)
             uc, vc, rc = command.speed, 0.0, command.yaw
         row = [t, x, y, psi, u, v, r, front, left, right, back, nf, nl, nr, nb, uc, vc, rc]
+        tail = [tree.state] if sgba else []
+        if (crash == "stop" and near) or (crash == "hold" and min(nf, nl, nr, nb) <= crash_threshold):
+            u = v = r = 0.0  # stop: frozen for good; hold: position and heading stay this tick
+            rows.append(row + [fitness, 0] + tail)
+            if crash == "stop":
+                break
+            continue
+        psi_before = psi
         u = clip(u + K.K_V * (uc - u) * dt, -1.0, 1.0)
         v = clip(v + K.K_V * (vc - v) * dt, -1.0, 1.0)
         r = clip(r + K.K_R * (rc - r) * dt, -3.0, 3.0)
@@ -187,12 +207,18 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
                 collisions += 1
                 bump = 1
             contact = True
+            if crash_time is None:
+                crash_time = t
+            if crash == "stop":  # frozen at the pose and heading the blocked move came from
+                r, psi = 0.0, psi_before
+                rows.append(row + [fitness, bump] + tail)
+                break
         else:
             x, y = x + mx, y + my
             distance += math.sqrt(mx * mx + my * my)
             if free > K.V_MAX * dt + K.CONTACT_RELEASE:  # see kernel.contact_release
                 contact = False
-        rows.append(row + [fitness, bump] + ([tree.state] if sgba else []))
+        rows.append(row + [fitness, bump] + tail)
     metrics = {"fitness": fitness, "collisions": collisions, "band_time": band, "distance": distance,
-               "lap_time": lap, "final_pose": [x, y, psi]}
+               "lap_time": lap, "final_pose": [x, y, psi], "crash_time": crash_time}
     return metrics, rows

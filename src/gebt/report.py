@@ -54,17 +54,18 @@ def _comparison_section(comparison) -> str:
         p = pairs.get(c["name"])
         rows.append([c["name"], f"{c['mean']:.2f}", f"{c['median']:.2f}", f"{c['std']:.2f}", f"{c['min']:.2f}",
                      f"{c['max']:.2f}", f"{c['mean_collisions']:.2f}", f"{100 * c['collision_share']:.0f}%",
-                     f"{100 * c['mean_coverage']:.1f}%",
+                     f"{100 * c['crash_share']:.0f}%", f"{100 * c['mean_coverage']:.1f}%",
                      f"{p['mean_difference']:+.2f}" if p else "reference",
                      A.format_p(p["p_value"], n_res) if p else "",
                      f"[{p['ci_low']:+.2f}, {p['ci_high']:+.2f}]" if p else ""])
     st = s["settings"]
     parts = [
         f"<p>{st['maps']} held-out maps (seeds {st['map_seeds'][0]}&ndash;{st['map_seeds'][1]}), "
-        f"{st['duration']:g} s episodes, sensor noise {st['sensor_noise']:g} m. Differences are controller minus "
+        f"{st['duration']:g} s episodes, sensor noise {st['sensor_noise']:g} m, crash model {st['crash']} "
+        f"(threshold {st['crash_threshold']:g} m), sensor period {st['sensor_period']:g} s. Differences are controller minus "
         f"<b>{html.escape(comparison.reference)}</b>; p is the thesis's one-sided pooled bootstrap test "
         f"({n_res:,} resamples), the interval a percentile bootstrap CI.</p>",
-        _table(["controller", "mean", "median", "std", "min", "max", "collisions", "maps hit", "coverage",
+        _table(["controller", "mean", "median", "std", "min", "max", "collisions", "maps hit", "crashed", "coverage",
                 "difference", "p", "95% CI"], rows),
     ]
     for name, fig in comparison.figures().items():
@@ -80,7 +81,8 @@ def _trajectories_section(comparison) -> str:
     seed = st["map_seeds"][0]
     fig, _ = trajectories([s.controller for s in comparison.specs], seed, duration=st["duration"],
                           sensor_noise=st["sensor_noise"], noise_seed=st["noise_seed"], task=st["task"],
-                          dt=st["dt"], names=comparison.names)
+                          dt=st["dt"], names=comparison.names, crash=st["crash"],
+                          crash_threshold=st["crash_threshold"], sensor_period=st["sensor_period"])
     return (f"<figure>{_img(_png(fig), f'trajectories on map {seed}')}<figcaption>trajectories on held-out map "
             f"{seed}</figcaption></figure>")
 
@@ -93,8 +95,10 @@ td:first-child,th:first-child{text-align:left}figure{margin:1em 0}figcaption{fon
 
 
 def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | None = None,
-                 n_resamples: int = 100_000) -> str:
-    """The HTML text of the report on `run` (an evolve run folder)."""
+                 n_resamples: int = 100_000, crash: str | None = None, crash_threshold: float | None = None,
+                 sensor_period: float | None = None) -> str:
+    """The HTML text of the report on `run` (an evolve run folder); the comparison flies with the run's
+    duration, crash model and sensor period unless given."""
     from . import plots
     from .comparison import compare
     from .trees import load_tree, size
@@ -129,7 +133,10 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     controllers = ["baseline", SGBA_FOR_COMPARISON, str(run)]
     comparison = compare(controllers, maps=maps, map_seed=map_seed,
                          duration=float(duration if duration is not None else cfg.duration),
-                         sensor_noise=cfg.sensor_noise, task=task, dt=cfg.dt, n_resamples=n_resamples)
+                         sensor_noise=cfg.sensor_noise, task=task, dt=cfg.dt, n_resamples=n_resamples,
+                         crash=cfg.crash if crash is None else crash,
+                         crash_threshold=cfg.crash_threshold if crash_threshold is None else crash_threshold,
+                         sensor_period=cfg.sensor_period if sensor_period is None else sensor_period)
 
     tree_png = _png(plots.tree_figure(best, sensors, title=f"best.bt ({size(best)} nodes)"))
     body = [

@@ -32,7 +32,8 @@ MAX_TICKS = 10 ** 8  # an episode of more ticks (58 days at 20 Hz) is surely a t
 MAX_RECORDED_TICKS = 2 * 10 ** 6  # a recorded trajectory (`fly`) of 21 float columns stays under 350 MB
 MAX_DT = 0.09  # s: a move of at most sqrt(2) m/s x dt stays below the 0.14 m that would jump a thin wall
 
-METRICS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time")
+METRICS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time", "crash_time")
+CRASH_MODELS = {"block": K.CRASH_BLOCK, "stop": K.CRASH_STOP, "hold": K.CRASH_HOLD}  # docs/simulator.md
 
 
 @dataclass
@@ -45,6 +46,7 @@ class BatchResult:
     distance: np.ndarray  # m flown
     coverage: np.ndarray  # share of the outline followed within the band (0..1)
     lap_time: np.ndarray  # s until first back within 0.3 m of the start after 1 m away (NaN: never)
+    crash_time: np.ndarray  # s until the first touch or true range below the crash threshold (NaN: never)
     final_pose: np.ndarray
     names: list = field(default_factory=list)
     map_seeds: list = field(default_factory=list)
@@ -53,12 +55,16 @@ class BatchResult:
     dt: float = 0.05
     sensor_noise: float = 0.02
     noise_seed: int = 0
+    crash: str = "block"
+    crash_threshold: float = K.CRASH_THRESHOLD
+    sensor_period: float = 0.0
 
     def metrics(self, i: int, j: int) -> dict:
-        """The metrics of tree i on map j as plain numbers (JSON-ready; a missing lap time is None)."""
+        """The metrics of tree i on map j as plain numbers (JSON-ready; a missing lap or crash time is None)."""
         out = {name: getattr(self, name)[i, j].item() for name in METRICS}
-        if math.isnan(out["lap_time"]):
-            out["lap_time"] = None
+        for name in ("lap_time", "crash_time"):
+            if math.isnan(out[name]):
+                out[name] = None
         out["final_pose"] = self.final_pose[i, j].tolist()
         return out
 
@@ -128,6 +134,24 @@ def check_settings(task, duration, dt, sensor_noise, noise_seed) -> tuple[Task, 
     return task, float(duration), n_ticks, float(dt), float(sensor_noise), int(noise_seed)
 
 
+def check_model(crash, crash_threshold, sensor_period, dt) -> tuple[int, float, int]:
+    """The crash model and sensor period, checked: (kernel crash code, threshold in m, period in ticks)."""
+    if crash not in CRASH_MODELS:
+        raise GebtError(f"the crash model must be one of {', '.join(CRASH_MODELS)}, not {crash!r}")
+    for name, value in (("crash threshold", crash_threshold), ("sensor period", sensor_period)):
+        if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
+                or not math.isfinite(value):
+            raise GebtError(f"the {name} must be a finite number, not {value!r}")
+    if not 0 <= crash_threshold < K.RANGE_MAX:
+        raise GebtError(f"the crash threshold must be in [0, {K.RANGE_MAX:g}) m, not {crash_threshold:g} m")
+    if sensor_period < 0:
+        raise GebtError(f"the sensor period must be 0 (every tick) or more, not {sensor_period:g} s")
+    ticks = max(1, int(round(sensor_period / dt)))
+    if sensor_period > 0 and abs(ticks * dt - sensor_period) > 1e-9 * max(1.0, sensor_period):
+        raise GebtError(f"the sensor period must be a whole number of {dt:g} s ticks, not {sensor_period:g} s")
+    return CRASH_MODELS[crash], float(crash_threshold), ticks
+
+
 def resolve_maps(maps, task: Task) -> list[Map]:
     if isinstance(maps, (Map, int, np.integer)):
         maps = [maps]
@@ -195,11 +219,14 @@ class Threads:
 
 
 def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02, noise_seed=0,
-             threads=None) -> BatchResult:
+             threads=None, crash="block", crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0) -> BatchResult:
     """Fly every tree (Node, FlatTree, Controller or controller spec) on every map (Map or seed of the
     task's generator) for `duration` s (default: the task's, 300 s). Returns a BatchResult of
-    (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all)."""
+    (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all). `crash`: "block"
+    (SPEC 2), "stop" or "hold", with `crash_threshold` m; `sensor_period`: s between sensor readings (0: every
+    tick); docs/simulator.md."""
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
+    model = check_model(crash, crash_threshold, sensor_period, dt)
     controllers = _controllers(trees, task)
     maps = resolve_maps(maps, task)
     pack = K.pack_maps(maps, noise_seed)
@@ -215,21 +242,24 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
             ep_ctrl = np.repeat(np.arange(len(idx), dtype=np.int64), n_m)
             ep_map = np.tile(np.arange(n_m, dtype=np.int64), len(idx))
             res = K.run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
-                              pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma)
-            for name, arr in zip(METRICS, res[:6]):
+                              pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma, *model)
+            for name, arr in zip(METRICS, res[:6] + res[7:]):
                 out[name][idx] = arr.reshape(len(idx), n_m)
             pose[idx] = res[6].reshape(len(idx), n_m, 3)
     return BatchResult(**out, final_pose=pose, names=[c.name for c in controllers],
                        map_seeds=[m.seed for m in maps], task=task.name, duration=duration, dt=dt,
-                       sensor_noise=sigma, noise_seed=noise_seed)
+                       sensor_noise=sigma, noise_seed=noise_seed, crash=crash, crash_threshold=model[1],
+                       sensor_period=float(sensor_period))
 
 
 def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
-        noise_seed=0, trace=False) -> Episode:
+        noise_seed=0, trace=False, crash="block", crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0) -> Episode:
     """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in
-    `Episode.labels["state"]`); only for controllers with states (`sgba`)."""
+    `Episode.labels["state"]`); only for controllers with states (`sgba`). The crash model and sensor period
+    are `simulate`'s; under `crash="stop"` the trajectory ends at the crash tick."""
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
+    model = check_model(crash, crash_threshold, sensor_period, dt)
     if n_ticks > MAX_RECORDED_TICKS:
         raise GebtError(f"a recorded episode may have at most {MAX_RECORDED_TICKS:,} ticks "
                         f"({MAX_RECORDED_TICKS * dt:g} s at dt {dt:g} s), not {n_ticks:,}")
@@ -241,13 +271,17 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     pack = K.pack_maps([m], noise_seed)
     kind, prog, params = _kernel_inputs([controller], task)
     traj = np.zeros((n_ticks, K.N_TRAJ + (1 if trace else 0)))
-    f, col, band, dist, cov, lap, x, y, psi = K.run_recorded(
+    f, col, band, dist, cov, lap, x, y, psi, crash_t = K.run_recorded(
         task.kernel_id, kind, 0, prog, params, pack.geo, pack.map_seg, pack.map_circ, pack.map_nbins,
-        pack.starts, pack.keys, n_ticks, dt, sigma, traj)
+        pack.starts, pack.keys, n_ticks, dt, sigma, *model, traj)
+    if model[0] == K.CRASH_STOP and not math.isnan(crash_t):
+        traj = traj[:int(round(crash_t / dt)) + 1]  # the flight ended at the crash tick
     metrics = {"fitness": f, "collisions": int(col), "band_time": band, "distance": dist, "coverage": cov,
-               "lap_time": None if math.isnan(lap) else lap, "final_pose": [x, y, psi]}
+               "lap_time": None if math.isnan(lap) else lap, "final_pose": [x, y, psi],
+               "crash_time": None if math.isnan(crash_t) else crash_t}
     settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
-                "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed}
+                "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed,
+                "crash": crash, "crash_threshold": model[1], "sensor_period": float(sensor_period)}
     columns = K.TRAJ_COLUMNS + (("state",) if trace else ())
     labels = {"state": controller.state_names} if trace else {}
     return Episode(controller.name, m, metrics, traj, columns, settings, labels)

@@ -1,0 +1,227 @@
+"""The crash models (block, stop, hold) and the sensor update period: kernel against the reference, a scripted
+crash, the options through the API, the CLI and run folders (docs/simulator.md)."""
+
+import json
+import math
+import re
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from gebt import EvolveConfig, evolve, load_tree, parse_tree
+from gebt.cli import main
+from gebt.errors import GebtError
+from gebt.reference import reference_episode
+from gebt.sgba import SGBAReference, parse_sgba_spec
+from gebt.simulation import fly, simulate
+from gebt.world import Map, empty_room, random_room
+
+from test_simulator import mutants, random_trees
+
+BASELINE = load_tree("baseline")
+PUSH = parse_tree("selector\n    action speed=0.5 yaw=0.0\n")  # straight ahead, into the east wall
+PUSH_START = (5.0, 3.0, 0.0)
+
+
+def agree(controller, m, duration=12.0, **options):
+    """Fly `controller` in the kernel (recorded and batched) and in the reference; assert they agree."""
+    ref_ctrl = SGBAReference(parse_sgba_spec(controller)) if isinstance(controller, str) else controller
+    ref, rows = reference_episode(ref_ctrl, m, duration=duration, noise_seed=11, **options)
+    ep = fly(controller, m, duration=duration, noise_seed=11, trace=isinstance(controller, str), **options)
+    rows = np.array(rows)
+    assert ep.trajectory.shape == rows.shape
+    np.testing.assert_allclose(ep.trajectory, rows, rtol=0, atol=1e-9)
+    for key in ("fitness", "band_time", "distance"):
+        assert ep.metrics[key] == pytest.approx(ref[key], abs=1e-9)
+    assert ep.metrics["collisions"] == ref["collisions"]
+    assert ep.metrics["lap_time"] == ref["lap_time"]
+    assert ep.metrics["crash_time"] == ref["crash_time"]
+    np.testing.assert_allclose(ep.metrics["final_pose"], ref["final_pose"], atol=1e-9)
+    batch = simulate([controller], [m], duration=duration, noise_seed=11, **options)
+    assert batch.fitness[0, 0] == ep.metrics["fitness"]
+    assert batch.metrics(0, 0)["crash_time"] == ep.metrics["crash_time"]
+    np.testing.assert_array_equal(batch.final_pose[0, 0], ep.metrics["final_pose"])
+    return ep
+
+
+# --- a scripted crash --------------------------------------------------------------------------------------
+
+
+def test_a_scripted_crash_freezes_the_drone_under_stop_and_not_under_block():
+    m = empty_room(start=PUSH_START)
+    lap = empty_room(start=(0.4, 3.0, math.pi / 2))  # the baseline follows the walls round without a crash
+    block = fly(BASELINE, lap, duration=150.0, sensor_noise=0.0)
+    stop = fly(BASELINE, lap, duration=150.0, sensor_noise=0.0, crash="stop")
+    assert block.metrics["crash_time"] is None and block.metrics == stop.metrics
+    np.testing.assert_array_equal(block.trajectory, stop.trajectory)
+    # a push straight on reaches the threshold before the body touches
+    block = fly(PUSH, m, duration=20.0, sensor_noise=0.0)
+    stop = fly(PUSH, m, duration=20.0, sensor_noise=0.0, crash="stop")
+    t_crash = stop.metrics["crash_time"]
+    assert t_crash is not None and t_crash == block.metrics["crash_time"]
+    assert stop["front"][-1] < 0.1 <= stop["front"][-2]  # the flight ended on the first tick closer than 0.1 m
+    assert stop["t"][-1] == t_crash and len(stop["t"]) == round(t_crash / 0.05) + 1
+    assert stop.metrics["final_pose"][0] == stop["x"][-1] and stop.metrics["collisions"] == 0
+    assert 6.0 - 0.1 < stop.metrics["final_pose"][0] < 6.0 - 0.07
+    # under block the drone flies on: it reaches the wall, collides, and the episode runs its 20 s
+    assert len(block["t"]) == 400 and block.metrics["collisions"] == 1
+    assert block.metrics["final_pose"][0] > stop.metrics["final_pose"][0]
+    # the same crash in the batch kernel
+    res = simulate([PUSH], [m], duration=20.0, sensor_noise=0.0, crash="stop")
+    assert res.crash_time[0, 0] == t_crash and res.final_pose[0, 0, 0] == stop.metrics["final_pose"][0]
+
+
+def test_a_touch_without_a_near_ray_ends_the_flight_under_stop():
+    """Flying diagonally into a corner post, no ray passes within the threshold before the body touches."""
+    post = Map(6.0, 6.0, empty_room().segments, [[4.0, 4.0, 0.05]], (3.0, 3.0, math.pi / 4 + 0.3))
+    stop = agree(PUSH, post, duration=10.0, sensor_noise=0.0, crash="stop", crash_threshold=0.0)
+    assert stop.metrics["collisions"] == 1 and stop["collision"][-1] == 1
+    assert stop.metrics["crash_time"] == stop["t"][-1]
+    # frozen at the pose the blocked move came from: the last row's pose is the final one
+    np.testing.assert_array_equal(stop.metrics["final_pose"], [stop["x"][-1], stop["y"][-1], stop["psi"][-1]])
+    assert fly(PUSH, post, duration=10.0, sensor_noise=0.0).metrics["crash_time"] == stop.metrics["crash_time"]
+
+
+def test_hold_releases_on_noise_where_stop_ends_the_flight():
+    m = empty_room(start=PUSH_START)
+    hold = fly(PUSH, m, duration=20.0, sensor_noise=0.02, crash="hold")
+    stop = fly(PUSH, m, duration=20.0, sensor_noise=0.02, crash="stop")
+    held = (hold["u"][1:] == 0.0) & (hold["x"][1:] == hold["x"][:-1])
+    assert held.sum() > 10  # ticks with no motion at all...
+    first = np.argmax(held) + 1
+    assert hold["x"][-1] > hold["x"][first]  # ...from which noise released it to creep on, up to the wall
+    assert len(hold["t"]) == 400 and len(stop["t"]) < 400
+    assert hold.metrics["crash_time"] > stop.metrics["crash_time"]  # held (on noisy readings) before it got there
+
+
+# --- kernel against the reference under every model ------------------------------------------------------
+
+
+CASES = ([(BASELINE, 0, 0.02), (BASELINE, 5, 0.0), ("sgba:start=forward", 1, 0.02), ("sgba", 22, 0.02)]
+         + [(t, s, 0.02) for t, s in zip(random_trees(2, seed=3), [2, 3])]
+         + [(t, s, 0.05) for t, s in zip(mutants(2, seed=4), [6, 7])])
+
+
+@pytest.mark.parametrize("crash", ["block", "stop", "hold"])
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_kernel_matches_the_reference_under_each_crash_model(case, crash):
+    t, seed, sigma = CASES[case]
+    agree(t, random_room(seed), sensor_noise=sigma, crash=crash, crash_threshold=0.12)
+
+
+@pytest.mark.parametrize("crash", ["block", "stop", "hold"])
+def test_kernel_matches_the_reference_into_a_wall_and_a_circle(crash):
+    agree(PUSH, empty_room(start=PUSH_START), duration=8.0, sensor_noise=0.02, crash=crash)
+    circle = Map(6.0, 6.0, empty_room().segments, [[4.0, 3.0, 0.3]], (2.0, 3.0, 0.0))
+    agree(PUSH, circle, duration=8.0, sensor_noise=0.0, crash=crash, crash_threshold=0.08)
+
+
+@pytest.mark.parametrize("period", [0.1, 0.25])
+def test_kernel_matches_the_reference_with_a_sensor_period(period):
+    for t, seed in ((BASELINE, 0), (mutants(1, seed=9)[0], 4)):
+        ep = agree(t, random_room(seed), sensor_noise=0.02, sensor_period=period)
+        ticks = round(period / 0.05)
+        noisy = ep["left_noisy"]
+        # readings change only on update ticks and are held in between
+        changed = np.flatnonzero(np.diff(noisy) != 0.0) + 1
+        assert changed.size > 5 and np.all(changed % ticks == 0)
+    agree("sgba:start=forward", random_room(3), sensor_noise=0.02, sensor_period=period, crash="hold")
+
+
+# --- defaults, settings and refusals ---------------------------------------------------------------------
+
+
+def test_defaults_are_block_with_a_reading_every_tick():
+    trees = [BASELINE] + random_trees(3, seed=5)
+    plain = simulate(trees, range(6), duration=30.0)
+    same = simulate(trees, range(6), duration=30.0, crash="block", crash_threshold=0.3, sensor_period=0.05)
+    for name in ("fitness", "collisions", "band_time", "distance", "coverage", "final_pose"):
+        np.testing.assert_array_equal(getattr(plain, name), getattr(same, name))
+    # the crash time is recorded under block too; it depends on the threshold, the flight does not
+    wider = ~np.isnan(same.crash_time)
+    assert np.all(wider[~np.isnan(plain.crash_time)]) and wider.sum() > (~np.isnan(plain.crash_time)).sum() > 0
+    assert np.all(same.crash_time[~np.isnan(plain.crash_time)] <= plain.crash_time[~np.isnan(plain.crash_time)])
+    assert plain.crash == "block" and plain.sensor_period == 0.0
+    stop = simulate(trees, range(6), duration=30.0, crash="stop")
+    crashed = ~np.isnan(plain.crash_time)
+    np.testing.assert_array_equal(crashed, ~np.isnan(stop.crash_time))
+    np.testing.assert_array_equal(plain.crash_time[crashed], stop.crash_time[crashed])
+    np.testing.assert_array_equal(plain.fitness[~crashed], stop.fitness[~crashed])
+    assert np.all(stop.distance <= plain.distance + 1e-9)
+
+
+@pytest.mark.parametrize("options, message", [
+    ({"crash": "explode"}, "crash model must be one of block, stop, hold"),
+    ({"crash_threshold": -0.1}, "crash threshold must be in [0, 4)"),
+    ({"crash_threshold": math.nan}, "crash threshold must be a finite number"),
+    ({"sensor_period": 0.12}, "whole number of 0.05 s ticks"),
+    ({"sensor_period": -1.0}, "sensor period must be 0"),
+])
+def test_bad_model_options_are_refused(options, message):
+    with pytest.raises(GebtError, match=re.escape(message)):
+        simulate([BASELINE], [0], duration=1.0, **options)
+    with pytest.raises(GebtError, match=re.escape(message)):
+        EvolveConfig(**options).validate()
+
+
+def test_the_cli_takes_and_refuses_the_options(tmp_path):
+    r = CliRunner().invoke(main, ["simulate", "baseline", "--map-seed", "3", "--duration", "20", "--crash", "stop",
+                                  "--sensor-period", "0.1", "-o", str(tmp_path / "sim")])
+    assert r.exit_code == 0, r.output
+    metrics = json.loads((tmp_path / "sim" / "metrics.json").read_text())
+    assert metrics["crash"] == "stop" and metrics["sensor_period"] == 0.1 and "crash_time" in metrics
+    r = CliRunner().invoke(main, ["compare", "baseline", "sgba:start=forward", "--maps", "3", "--duration", "20",
+                                  "--crash", "stop", "--resamples", "100", "-o", str(tmp_path / "cmp")])
+    assert r.exit_code == 0, r.output
+    summary = json.loads((tmp_path / "cmp" / "summary.json").read_text())
+    assert summary["settings"]["crash"] == "stop" and "crash_share" in summary["controllers"][0]
+    assert "crash_time" in (tmp_path / "cmp" / "results.csv").read_text().splitlines()[0]
+    for args, message in ((["--crash", "explode"], "'explode' is not one of 'block', 'stop', 'hold'"),
+                          (["--sensor-period", "0.07"], "whole number of 0.05 s ticks")):
+        r = CliRunner().invoke(main, ["simulate", "baseline", "--duration", "1", "-o", str(tmp_path / "x"), *args])
+        assert r.exit_code == 2 and message in r.output and len(r.output.strip().splitlines()) == 1
+
+
+# --- run folders -----------------------------------------------------------------------------------------
+
+
+def test_run_folders_record_the_model_and_resume_with_it(tmp_path):
+    from gebt.evolution import kernel_evaluator
+
+    options = dict(population=6, generations=5, duration=10.0, checkpoint_every=1, crash="stop",
+                   crash_threshold=0.15, sensor_period=0.1, seed=3)
+    whole = evolve(out=tmp_path / "whole", **options)
+    cfg = EvolveConfig.from_toml(tmp_path / "whole" / "config.toml")
+    assert (cfg.crash, cfg.crash_threshold, cfg.sensor_period) == ("stop", 0.15, 0.1)
+    # the model matters: the same run under block differs
+    block = evolve(**{**options, "crash": "block"})
+    assert [r["max"] for r in block.logbook] != [r["max"] for r in whole.logbook]
+    # interrupted during generation 3, then resumed with the simulator the run folder describes
+    flying = kernel_evaluator(EvolveConfig(**options).validate())
+    calls = {"n": 0}
+
+    def interrupting(flats, seeds):
+        calls["n"] += 1
+        if calls["n"] == 4:
+            raise KeyboardInterrupt
+        return flying(flats, seeds)
+
+    with pytest.raises(KeyboardInterrupt):
+        evolve(out=tmp_path / "broken", evaluate=interrupting, **options)
+    resumed = evolve(out=tmp_path / "broken", resume=True)
+    assert resumed.logbook == whole.logbook
+    assert (tmp_path / "broken" / "best.bt").read_bytes() == (tmp_path / "whole" / "best.bt").read_bytes()
+
+
+def test_configs_without_the_model_keep_their_digest():
+    """Run folders written before these settings existed still resume: defaults do not enter the digest."""
+    import dataclasses
+    import hashlib
+
+    import tomli_w
+
+    cfg = EvolveConfig(population=8)
+    old = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("crash", "crash_threshold", "sensor_period")}
+    assert cfg.digest() == hashlib.sha256(tomli_w.dumps(old).encode()).hexdigest()[:16]
+    assert EvolveConfig(population=8, crash="stop").digest() != cfg.digest()
