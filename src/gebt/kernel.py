@@ -494,21 +494,21 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             near = True
             crash_t = t
         # 3. noisy readings (taken every `period` ticks, held in between) and derived sensors
-        if period == 1 or k % period == 0:
-            if sigma > 0.0:
-                state, g1 = _normal(state)
-                state, g2 = _normal(state)
-                state, g3 = _normal(state)
-                state, g4 = _normal(state)
-                nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
-                nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
-                nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)
-                nb = _clip(back + sigma * g4, 0.0, RANGE_MAX)
-            else:
-                nf = front
-                nl = left
-                nr = right
-                nb = back
+        fresh = period == 1 or k % period == 0
+        if fresh and sigma > 0.0:
+            state, g1 = _normal(state)
+            state, g2 = _normal(state)
+            state, g3 = _normal(state)
+            state, g4 = _normal(state)
+            nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
+            nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
+            nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)
+            nb = _clip(back + sigma * g4, 0.0, RANGE_MAX)
+        elif fresh:
+            nf = front
+            nl = left
+            nr = right
+            nb = back
         state = _task_sensors(task, k, nf, nl, nr, nb, tstate, sens, state)
         # 4. controller
         uc, vc, rc = _control(kind, ctrl, prog, params, cstate, sens, nf, nl, nr, nb, psi, t, dt)
@@ -534,23 +534,17 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             if traj.shape[1] > TRAJ_CTRL_STATE:
                 traj[k, TRAJ_CTRL_STATE] = cstate[0]
         # 5. dynamics
-        if crash != CRASH_BLOCK:
-            if near and crash == CRASH_STOP:
-                u = 0.0
-                v = 0.0
-                r = 0.0
-                if record:
-                    traj[k, 18] = fitness
-                    traj[k, 19] = 0.0
+        if crash != CRASH_BLOCK and ((near and crash == CRASH_STOP) or
+                                     (crash == CRASH_HOLD and min(min(nf, nl), min(nr, nb)) <= crash_thr)):
+            u = 0.0  # no motion: stop freezes the drone for good; hold (the fork) keeps position and heading
+            v = 0.0
+            r = 0.0
+            if record:
+                traj[k, 18] = fitness
+                traj[k, 19] = 0.0
+            if crash == CRASH_STOP:
                 break
-            if crash == CRASH_HOLD and min(min(nf, nl), min(nr, nb)) <= crash_thr:
-                u = 0.0  # the fork keeps position and heading and zeroes the velocity
-                v = 0.0
-                r = 0.0
-                if record:
-                    traj[k, 18] = fitness
-                    traj[k, 19] = 0.0
-                continue
+            continue
         psi0 = psi
         u = _clip(u + K_V * (uc - u) * dt, -V_MAX, V_MAX)
         v = _clip(v + K_V * (vc - v) * dt, -V_MAX, V_MAX)
