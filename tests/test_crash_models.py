@@ -175,8 +175,14 @@ def test_the_cli_takes_and_refuses_the_options(tmp_path):
                                   "--crash", "stop", "--resamples", "100", "-o", str(tmp_path / "cmp")])
     assert r.exit_code == 0, r.output
     summary = json.loads((tmp_path / "cmp" / "summary.json").read_text())
-    assert summary["settings"]["crash"] == "stop" and "crash_share" in summary["controllers"][0]
-    assert "crash_time" in (tmp_path / "cmp" / "results.csv").read_text().splitlines()[0]
+    assert summary["settings"]["crash"] == "stop"
+    import csv
+
+    rows = [r for r in csv.DictReader((tmp_path / "cmp" / "results.csv").open()) if r["controller"] == "baseline"]
+    times = [float(r["crash_time"]) if r["crash_time"] else None for r in rows]
+    base = summary["controllers"][0]
+    assert base["crash_share"] == pytest.approx(sum(t is not None for t in times) / 3)
+    assert base["mean_time_before_crash"] == pytest.approx(sum(20.0 if t is None else t for t in times) / 3)
     for args, message in ((["--crash", "explode"], "'explode' is not one of 'block', 'stop', 'hold'"),
                           (["--sensor-period", "0.07"], "whole number of 0.05 s ticks")):
         r = CliRunner().invoke(main, ["simulate", "baseline", "--duration", "1", "-o", str(tmp_path / "x"), *args])

@@ -196,7 +196,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
                                "mean_band_seconds": float(np.mean(m["band_seconds"])),
                                "mean_distance": float(np.mean(m["distance"])),
                                "lap_share": float(np.mean(~np.isnan(m["lap_time"]))),
-                               **_crash_summary(m["crash_time"])})
+                               **_crash_summary(m["crash_time"], res.duration)})
     pairs, nulls = [], {}
     ref = names[0]
     for n in names[1:]:
@@ -219,12 +219,13 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     return Comparison(names, specs, seeds, metrics, summary, nulls)
 
 
-def _crash_summary(crash_time: np.ndarray) -> dict:
-    """Share of maps with a crash (a touch or a true range below the threshold) and the mean time flown before
-    it (None: no crash)."""
-    crashed = crash_time[~np.isnan(crash_time)]
-    return {"crash_share": float(crashed.size / crash_time.size),
-            "mean_crash_time": float(crashed.mean()) if crashed.size else None}
+def _crash_summary(crash_time: np.ndarray, duration: float) -> dict:
+    """Share of maps with a crash (a touch or a true range below the threshold), the mean crash time over those
+    maps (None: no crash) and the mean time flown before a crash over all maps (the duration when none)."""
+    crashed = ~np.isnan(crash_time)
+    return {"crash_share": float(crashed.mean()),
+            "mean_crash_time": float(crash_time[crashed].mean()) if crashed.any() else None,
+            "mean_time_before_crash": float(np.where(crashed, crash_time, duration).mean())}
 
 
 def summary_tables(comparison: Comparison) -> list:
