@@ -12,37 +12,15 @@ from click.testing import CliRunner
 from gebt import EvolveConfig, evolve, load_tree, parse_tree
 from gebt.cli import main
 from gebt.errors import GebtError
-from gebt.reference import reference_episode
-from gebt.sgba import SGBAReference, parse_sgba_spec
 from gebt.simulation import fly, simulate
 from gebt.world import Map, empty_room, random_room
 
+from test_simulator import agree_with_reference as agree
 from test_simulator import mutants, random_trees
 
 BASELINE = load_tree("baseline")
 PUSH = parse_tree("selector\n    action speed=0.5 yaw=0.0\n")  # straight ahead, into the east wall
 PUSH_START = (5.0, 3.0, 0.0)
-
-
-def agree(controller, m, duration=12.0, **options):
-    """Fly `controller` in the kernel (recorded and batched) and in the reference; assert they agree."""
-    ref_ctrl = SGBAReference(parse_sgba_spec(controller)) if isinstance(controller, str) else controller
-    ref, rows = reference_episode(ref_ctrl, m, duration=duration, noise_seed=11, **options)
-    ep = fly(controller, m, duration=duration, noise_seed=11, trace=isinstance(controller, str), **options)
-    rows = np.array(rows)
-    assert ep.trajectory.shape == rows.shape
-    np.testing.assert_allclose(ep.trajectory, rows, rtol=0, atol=1e-9)
-    for key in ("fitness", "band_time", "distance"):
-        assert ep.metrics[key] == pytest.approx(ref[key], abs=1e-9)
-    assert ep.metrics["collisions"] == ref["collisions"]
-    assert ep.metrics["lap_time"] == ref["lap_time"]
-    assert ep.metrics["crash_time"] == ref["crash_time"]
-    np.testing.assert_allclose(ep.metrics["final_pose"], ref["final_pose"], atol=1e-9)
-    batch = simulate([controller], [m], duration=duration, noise_seed=11, **options)
-    assert batch.fitness[0, 0] == ep.metrics["fitness"]
-    assert batch.metrics(0, 0)["crash_time"] == ep.metrics["crash_time"]
-    np.testing.assert_array_equal(batch.final_pose[0, 0], ep.metrics["final_pose"])
-    return ep
 
 
 # --- a scripted crash --------------------------------------------------------------------------------------

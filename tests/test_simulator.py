@@ -69,22 +69,34 @@ CASES = [(BASELINE, 0, 0.02), (BASELINE, 5, 0.0), (BASELINE, "empty", 0.02)] + \
         [(t, s, 0.05) for t, s in zip(mutants(3, seed=4), [6, 7, 8])]
 
 
-@pytest.mark.parametrize("case", range(len(CASES)))
-def test_kernel_matches_the_python_reference(case):
-    t, seed, sigma = CASES[case]
-    m = empty_room() if seed == "empty" else random_room(seed)
-    ref, rows = reference_episode(t, m, duration=12.0, sensor_noise=sigma, noise_seed=11)
-    ep = fly(t, m, duration=12.0, sensor_noise=sigma, noise_seed=11)
+def agree_with_reference(controller, m, duration=12.0, noise_seed=11, **options):
+    """Fly `controller` (a tree, or an sgba spec) in the kernel, recorded and batched, and in the reference
+    with the same options; assert they agree on the whole trajectory and every metric. Returns the episode."""
+    from gebt.sgba import SGBAReference, parse_sgba_spec
+
+    sgba = isinstance(controller, str)
+    ref, rows = reference_episode(SGBAReference(parse_sgba_spec(controller)) if sgba else controller, m,
+                                  duration=duration, noise_seed=noise_seed, **options)
+    ep = fly(controller, m, duration=duration, noise_seed=noise_seed, trace=sgba, **options)
     rows = np.array(rows)
     assert ep.trajectory.shape == rows.shape
     np.testing.assert_allclose(ep.trajectory, rows, rtol=0, atol=1e-9)
     for key in ("fitness", "band_time", "distance"):
         assert ep.metrics[key] == pytest.approx(ref[key], abs=1e-9)
-    assert ep.metrics["collisions"] == ref["collisions"]
-    assert ep.metrics["lap_time"] == ref["lap_time"]
+    for key in ("collisions", "lap_time", "crash_time"):
+        assert ep.metrics[key] == ref[key]
     np.testing.assert_allclose(ep.metrics["final_pose"], ref["final_pose"], atol=1e-9)
-    batch = simulate([t], [m], duration=12.0, sensor_noise=sigma, noise_seed=11)
+    batch = simulate([controller], [m], duration=duration, noise_seed=noise_seed, **options)
     assert batch.fitness[0, 0] == ep.metrics["fitness"] and batch.collisions[0, 0] == ref["collisions"]
+    assert batch.metrics(0, 0)["crash_time"] == ep.metrics["crash_time"]
+    np.testing.assert_array_equal(batch.final_pose[0, 0], ep.metrics["final_pose"])
+    return ep
+
+
+@pytest.mark.parametrize("case", range(len(CASES)))
+def test_kernel_matches_the_python_reference(case):
+    t, seed, sigma = CASES[case]
+    agree_with_reference(t, empty_room() if seed == "empty" else random_room(seed), sensor_noise=sigma)
 
 
 def test_kernel_matches_the_reference_in_a_crash_and_a_spin():
