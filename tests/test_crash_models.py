@@ -209,3 +209,13 @@ def test_configs_without_the_model_keep_their_digest():
     old = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("crash", "crash_threshold", "sensor_period")}
     assert cfg.digest() == hashlib.sha256(tomli_w.dumps(old).encode()).hexdigest()[:16]
     assert EvolveConfig(population=8, crash="stop").digest() != cfg.digest()
+
+
+def test_report_flies_with_the_runs_model_unless_told_otherwise(tmp_path):
+    from gebt.report import build_report
+
+    evolve(out=tmp_path / "run", population=4, generations=2, duration=5.0, crash="stop", sensor_period=0.1)
+    text = build_report(tmp_path / "run", maps=2, n_resamples=50)
+    assert "crash model stop (threshold 0.1 m), sensor period 0.1 s" in text
+    text = build_report(tmp_path / "run", maps=2, n_resamples=50, crash="hold", sensor_period=0.0)
+    assert "crash model hold (threshold 0.1 m), sensor period 0 s" in text
