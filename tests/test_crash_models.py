@@ -129,6 +129,30 @@ def test_defaults_are_block_with_a_reading_every_tick():
     assert np.all(stop.distance <= plain.distance + 1e-9)
 
 
+# Flown by the code before the crash model and sensor period existed (commit c8518b7): the defaults must
+# fly exactly as it did.
+BEFORE_FITNESS = [[6.2512355590333, 5.585441262511602, 6.354692465752147],
+                  [4.804516483279428, 4.16702624763154, 4.3313603774212055],
+                  [6.214095063590865, 5.6433017408348745, 5.731435636941506],
+                  [6.2512355590333, 5.585441262511602, 6.354692465752147]]
+BEFORE_X = [[2.949381421005504, 2.695982181045516, 5.813415720074211],
+            [0.5158964962616948, 0.3782863393852909, 1.3778921849055137],
+            [3.150321686394803, 2.827161780610733, 5.781164409297914],
+            [2.949381421005504, 2.695982181045516, 5.813415720074211]]
+
+
+def test_the_defaults_fly_as_before_the_options_existed():
+    from gebt.bench import baseline_mutants
+
+    r = simulate(["baseline", "sgba:start=forward"] + baseline_mutants(3)[1:], [0, 3, 7], duration=60.0)
+    np.testing.assert_allclose(r.fitness, BEFORE_FITNESS, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(r.final_pose[:, :, 0], BEFORE_X, rtol=1e-12, atol=0)
+    assert r.collisions.tolist() == [[1, 0, 0], [0, 0, 0], [1, 0, 0], [1, 0, 0]]
+    ep = fly("baseline", 5, duration=30.0, sensor_noise=0.05, noise_seed=2)
+    assert ep.trajectory.sum() == pytest.approx(21462.469488236733, rel=1e-12)
+    assert ep["x"][-1] == pytest.approx(0.4625917768256192, rel=1e-12)
+
+
 @pytest.mark.parametrize("options, message", [
     ({"crash": "explode"}, "crash model must be one of block, stop, hold"),
     ({"crash_threshold": -0.1}, "crash threshold must be in [0, 4)"),
