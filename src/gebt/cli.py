@@ -145,7 +145,8 @@ MODEL_HELP = {
     "crash": "Crash model: block (a blocked move stops the drone for a tick, SPEC 2), stop (the first touch or "
              "true range below the threshold ends the flight) or hold (no motion while the smallest reading is at "
              "most the threshold, the Swarmulator fork's rule).",
-    "crash_threshold": "Range in m from the body centre below which stop and hold see a crash.",
+    "crash_threshold": "Crash threshold in m from the body centre (stop: a true range below it ends the flight; "
+                       "hold: a reading at or below it holds the drone).",
     "sensor_period": "Seconds between ranger readings, held in between (0: every tick; 0.1: the Multi-ranger).",
 }
 
