@@ -43,7 +43,8 @@ TIMING_FIELDS = ["generation", "seconds", "kernel_seconds"]
 LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_size", "mean_size",
                   "distinct_genotypes", "distinct_trees", "mean_codons"]
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
-ADDED_SINCE_0_1 = {"objectives": "fitness", "collision_penalty": 0.0, "final_rule": "knee"}
+ADDED_SETTINGS = ("crash", "crash_threshold", "sensor_period", "objectives", "collision_penalty",
+                  "final_rule")  # settings newer than the first run folders
 
 
 @dataclass
@@ -58,6 +59,9 @@ class EvolveConfig:
     duration: float = 300.0
     dt: float = 0.05
     sensor_noise: float = 0.02
+    crash: str = "block"  # the simulator's crash model: block, stop or hold (docs/simulator.md)
+    crash_threshold: float = 0.1  # m from the body centre
+    sensor_period: float = 0.0  # s between ranger readings (0: every tick)
     genome_bits: int = 2000
     codon_bits: int = 8
     max_wraps: int = 2
@@ -125,9 +129,10 @@ class EvolveConfig:
         else:
             need(self.final_rule == "knee", f"final rule {self.final_rule!r} chooses from a front: it needs "
                  "several objectives")
-        from .simulation import check_settings
+        from .simulation import check_model, check_settings
 
         check_settings(self.task, self.duration, self.dt, self.sensor_noise, self.seed)
+        check_model(self.crash, self.crash_threshold, self.sensor_period, self.dt)
         return self
 
     # -- TOML ---------------------------------------------------------------------------------------------
@@ -180,8 +185,9 @@ class EvolveConfig:
         fields = dataclasses.asdict(self)
         if not with_generations:
             del fields["generations"]
-        for name, default in ADDED_SINCE_0_1.items():  # at their defaults, the digests of 0.1 stay valid
-            if fields[name] == default:
+        defaults = {f.name: f.default for f in dataclasses.fields(self)}
+        for name in ADDED_SETTINGS:  # these enter only when set, so older run folders' checkpoints still match
+            if fields[name] == defaults[name]:
                 del fields[name]
         if self.grammar:
             fields["grammar"] = hashlib.sha256(Path(self.grammar).read_bytes()).hexdigest()
@@ -283,7 +289,8 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None) -> Evaluator
 
     def evaluate(flats, map_seeds):
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,
-                          sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads)
+                          sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads, crash=cfg.crash,
+                          crash_threshold=cfg.crash_threshold, sensor_period=cfg.sensor_period)
         return episode_metrics(result, names, cfg.collision_penalty)
 
     return evaluate
