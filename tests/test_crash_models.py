@@ -229,10 +229,13 @@ def test_configs_without_the_model_keep_their_digest():
 
     import tomli_w
 
+    from gebt.evolution import ADDED_SETTINGS
+
     cfg = EvolveConfig(population=8)
-    old = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ("crash", "crash_threshold", "sensor_period")}
-    assert cfg.digest() == hashlib.sha256(tomli_w.dumps(old).encode()).hexdigest()[:16]
+    old = {k: v for k, v in dataclasses.asdict(cfg).items() if k not in ADDED_SETTINGS}  # 0.1's digest
+    assert cfg.digest(with_generations=True) == hashlib.sha256(tomli_w.dumps(old).encode()).hexdigest()[:16]
     assert EvolveConfig(population=8, crash="stop").digest() != cfg.digest()
+    assert EvolveConfig(population=8, collision_penalty=1.0).digest() != cfg.digest()
 
 
 def test_report_flies_with_the_runs_model_unless_told_otherwise(tmp_path):

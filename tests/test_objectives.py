@@ -158,18 +158,3 @@ def test_collision_penalty_subtracts_per_collision_and_is_recorded(tmp_path):
     task = json.loads((tmp_path / "r/result.json").read_text())["task"]
     assert task["collision_penalty"] == 2.5 and "minus 2.5 per collision" in task["fitness"]
     assert run.config.collision_penalty == 2.5
-
-
-def test_new_settings_at_their_defaults_keep_the_digests_of_gebt_0_1():
-    """A 0.1 checkpoint's digest: every 0.1 setting, generations included."""
-    import dataclasses
-    import hashlib
-
-    import tomli_w
-
-    cfg = EvolveConfig(seed=5, population=12)
-    fields = dataclasses.asdict(cfg)
-    for name in ("objectives", "collision_penalty", "final_rule"):
-        del fields[name]
-    assert cfg.digest(with_generations=True) == hashlib.sha256(tomli_w.dumps(fields).encode()).hexdigest()[:16]
-    assert EvolveConfig(collision_penalty=1.0).digest() != EvolveConfig().digest()

@@ -554,7 +554,8 @@ def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, cras
 @with_options(_sim_options(None))
 @click.option("-o", "--output", default="replay.html", show_default=True, type=click.Path(dir_okay=False),
               help="The HTML page to write.")
-def replay(controllers, map_seed, map_file, duration, sensor_noise, noise_seed, output):
+def replay(controllers, map_seed, map_file, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
+           output):
     """One offline HTML page replaying CONTROLLERS side by side on one map: time slider and play button,
     the readings and command at each tick, a tree's diagram with its active branch (docs/replay.md)."""
     from .replay import write_replay
@@ -566,7 +567,7 @@ def replay(controllers, map_seed, map_file, duration, sensor_noise, noise_seed, 
         raise GebtError(f"--map-seed must be 0 or more, not {map_seed}")
     m = load_map(map_file) if map_file else (0 if map_seed is None else map_seed)
     path = write_replay(list(controllers), output, m, duration=duration, sensor_noise=sensor_noise,
-                        noise_seed=noise_seed)
+                        noise_seed=noise_seed, **_model(crash, crash_threshold, sensor_period))
     click.echo(f"wrote {path}", err=True)
 
 

@@ -229,9 +229,10 @@ def _readout(sensors, label_kind: str | None) -> str:
 
 
 def replay_html(controllers, map=0, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
-                noise_seed=0, names=None) -> str:
+                noise_seed=0, names=None, **model) -> str:
     """The page replaying each controller (specs as `gebt.comparison` takes them) on `map` (a Map or a seed of
-    the task's generator), all with the same start and noise."""
+    the task's generator), all with the same start and noise; `model`: the crash model and sensor period, as
+    `fly` takes them."""
     from .comparison import _specs, _unique_names
     from .controllers import BTController
     from .plots import _map_title, controller_colors
@@ -248,7 +249,7 @@ def replay_html(controllers, map=0, *, task="wall-following", duration=None, dt=
         c = spec.controller
         traced = isinstance(c, BTController) or c.state_names is not None
         ep = fly(c, m, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
-                 trace=traced)
+                 trace=traced, **model)
         data = _panel_data(name, ep, m, task.sensors)
         hits = [(data["X"][k], data["Y"][k], k) for k in data["hits"]]
         panels.append(data)
