@@ -12,7 +12,14 @@ from gebt.sgba import (
     TURN_TO_FIND_WALL, SGBAParams, SGBAReference, parse_sgba_spec, sgba_command, sgba_step, wrap_heading,
 )
 
-P = SGBAParams()  # ref 0.4, speed 0.5, rate 0.5, direction -1 (wall on the left)
+
+
+def bare(**kw):
+    """The bare follower (starting in turnToFindWall), which the state-machine scripts below drive."""
+    return SGBAParams(start=TURN_TO_FIND_WALL, **kw)
+
+
+P = bare()  # ref 0.4, speed 0.5, rate 0.5, direction -1 (wall on the left)
 FRONT_NEAR = P.ref + 0.2                   # forward / forwardAlongWall / rotateAroundWall: front < this
 DIAG_NEAR = P.ref / math.cos(0.78) + 0.2   # turnToFindWall (a): side and front < this
 LOST = P.ref + 0.3                         # forwardAlongWall: side > this; findCorner turns when side > this
@@ -63,7 +70,8 @@ class Njit:
 
 @pytest.fixture(params=["reference", "njit"])
 def make(request):
-    return SGBAReference if request.param == "reference" else Njit
+    cls = SGBAReference if request.param == "reference" else Njit
+    return lambda params=P, initial_state=None: cls(params, initial_state)
 
 
 class Driver:
@@ -136,7 +144,7 @@ def test_turn_to_find_wall_b_side_below_1_and_front_above_2_goes_to_find_corner(
 
 def test_turn_to_find_wall_later_transition_overrides_the_earlier(make):
     # With ref 1.5 both (a) and (b) can hold at once; (b) is checked later and wins, (a)'s wallAngle stays.
-    params = SGBAParams(ref=1.5)
+    params = bare(ref=1.5)
     c = make(params)
     c.step(2.1, 0.5, 0.3, 0.0)
     assert c.state == FIND_CORNER
@@ -362,7 +370,7 @@ def test_first_call_initialises_prev_heading_and_state_start(make):
 
 def test_side_reading_zero_is_defined():
     for make_ in (SGBAReference, Njit):
-        c = make_()
+        c = make_(P)
         c.step(0.5, 0.0, 0.0, 0.0)
         assert c.state == TURN_TO_ALIGN_TO_WALL
         assert c.wall_angle == pytest.approx(-(1.57 - math.pi / 2 + 0.1))
@@ -417,7 +425,7 @@ TABLE_EDGES = {(2, 3), (2, 7), (3, 4), (4, 7), (4, 6), (5, 2), (6, 2), (7, 5)}
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_njit_and_reference_agree_tick_for_tick(seed):
-    params = [P, SGBAParams(ref=0.3, speed=0.3, rate=0.7, direction=1), SGBAParams(ref=0.6, speed=0.8)][seed]
+    params = [P, bare(ref=0.3, speed=0.3, rate=0.7, direction=1), bare(ref=0.6, speed=0.8)][seed]
     rows = random_script(seed, 6000, params)
     states, _ = run_both(rows, params)
     edges = set(zip(states[:-1].tolist(), states[1:].tolist())) - {(s, s) for s in range(8)}
@@ -431,8 +439,8 @@ def test_njit_and_reference_agree_from_forward():
 
 
 def test_direction_plus_one_mirrors_minus_one():
-    left = SGBAParams(direction=-1)
-    right = SGBAParams(direction=1)
+    left = bare(direction=-1)
+    right = bare(direction=1)
     rows = random_script(7, 6000, left)
     mirrored = [(f, s, -h, t) for f, s, h, t in rows]
     states_l, cmds_l = run_both(rows, left)
@@ -445,8 +453,9 @@ def test_direction_plus_one_mirrors_minus_one():
 # -- parameters from the controller name -----------------------------------------------------------------
 
 def test_parse_sgba_spec():
-    assert parse_sgba_spec("sgba") == SGBAParams(0.4, 0.5, 0.5, -1, TURN_TO_FIND_WALL)
-    assert parse_sgba_spec("sgba:start=forward") == SGBAParams(start=FORWARD)
+    assert parse_sgba_spec("sgba") == SGBAParams(0.4, 0.5, 0.5, -1, FORWARD)
+    assert parse_sgba_spec("sgba:start=turnToFindWall") == P
+    assert parse_sgba_spec("sgba:start=forward") == SGBAParams()
     assert parse_sgba_spec("sgba:ref=0.3,speed=0.3,direction=1") == SGBAParams(0.3, 0.3, 0.5, 1)
     assert parse_sgba_spec(" sgba: max=0.2 , rate=1 ,direction=-1") == SGBAParams(0.4, 0.2, 1.0, -1)
     p = SGBAParams(0.35, 0.45, 0.6, 1)
@@ -491,7 +500,7 @@ def test_wrap_heading():
 
 def test_command_picks_the_side_ranger_and_wraps_the_heading():
     for direction, side in ((-1, "left"), (1, "right")):
-        params = SGBAParams(direction=direction)
+        params = bare(direction=direction)
         ref, fast = SGBAReference(params), Njit(params)
         ranges = {"left": 0.5, "right": 3.0} if side == "left" else {"left": 3.0, "right": 0.5}
         a = ref.command(0.5, ranges["left"], ranges["right"], 0.25 + 4 * math.pi, 0.0)
@@ -503,7 +512,7 @@ def test_command_picks_the_side_ranger_and_wraps_the_heading():
 def test_labels():
     assert SGBAParams().label() == "sgba"
     assert SGBAParams(ref=0.3, direction=1).label() == "sgba:ref=0.3,direction=1"
-    assert SGBAParams(start=FORWARD).label() == "sgba:start=forward"
+    assert P.label() == "sgba:start=turnToFindWall" and SGBAParams(start=FORWARD).label() == "sgba"
     with pytest.raises(GebtError, match="no state 8"):
         SGBAParams(start=8)
     assert parse_sgba_spec(SGBAParams(ref=0.3, direction=1).label()) == SGBAParams(ref=0.3, direction=1)

@@ -24,9 +24,9 @@ NEAR_EAST_WALL = (5.5, 3.0, 0.0)       # its mirror image about x = 3
 # --- kernel vs reference ---------------------------------------------------------------------------------
 
 CASES = [
-    ("sgba", random_room(22), 0.02),
-    ("sgba", random_room(27), 0.02),
-    ("sgba:start=forward", random_room(1), 0.02),
+    ("sgba:start=turnToFindWall", random_room(22), 0.02),
+    ("sgba:start=turnToFindWall", random_room(27), 0.02),
+    ("sgba", random_room(1), 0.02),
     ("sgba:start=forward,direction=1", random_room(2), 0.02),
     ("sgba:ref=0.3,speed=0.4,start=forward", random_room(5), 0.05),
     ("sgba", empty_room(start=NEAR_WEST_WALL), 0.02),
@@ -75,9 +75,9 @@ def test_resolve_sgba_specs():
 
 
 def test_simulate_mixes_trees_and_sgba():
-    r = simulate(["baseline", "sgba:start=forward", "sgba"], range(3), duration=10.0)
-    assert r.names == ["baseline", "sgba:start=forward", "sgba"]
-    alone = simulate(["sgba:start=forward"], range(3), duration=10.0)
+    r = simulate(["baseline", "sgba", "sgba:start=turnToFindWall"], range(3), duration=10.0)
+    assert r.names == ["baseline", "sgba", "sgba:start=turnToFindWall"]
+    alone = simulate(["sgba"], range(3), duration=10.0)
     np.testing.assert_array_equal(r.fitness[1], alone.fitness[0])
     base = simulate(["baseline"], range(3), duration=10.0)
     np.testing.assert_array_equal(r.fitness[0], base.fitness[0])
@@ -107,7 +107,7 @@ def share_at_ref(ep, side):
 @pytest.mark.parametrize("spec, start, side, turn", [
     ("sgba", NEAR_WEST_WALL, "left", -1),
     ("sgba:direction=1", NEAR_EAST_WALL, "right", 1),
-    ("sgba:start=forward", (3.0, 3.0, 0.0), "left", -1),
+    ("sgba", (3.0, 3.0, 0.0), "left", -1),
 ])
 def test_goes_round_the_empty_room_at_ref_from_the_wall(spec, start, side, turn):
     # wall on the left: round the room clockwise; on the right: counter-clockwise
@@ -137,7 +137,7 @@ def test_direction_plus_one_mirrors_minus_one_in_the_empty_room():
 def test_without_a_wall_in_reach_it_keeps_turning_to_find_one():
     # The follower alone, started in turnToFindWall in the middle of the room, never sees a wall within
     # ref/cos(0.78) + 0.2 m: it turns on the spot (what SGBA's outer FORWARD state is there to prevent).
-    ep = fly("sgba", empty_room(), duration=20.0, trace=True)
+    ep = fly("sgba:start=turnToFindWall", empty_room(), duration=20.0, trace=True)
     assert set(ep["state"].tolist()) == {2.0} and ep.metrics["distance"] == 0.0
 
 
@@ -149,15 +149,15 @@ def run(*args):
 
 def test_cli_simulate_sgba_trace(tmp_path):
     out = tmp_path / "run"
-    r = run("simulate", "sgba:start=forward", "--map-seed", 1, "--duration", 30, "--trace", "-o", out)
+    r = run("simulate", "sgba", "--map-seed", 1, "--duration", 30, "--trace", "-o", out)
     assert r.exit_code == 0, r.output
     rows = list(csv.reader((out / "trajectory.csv").open()))
     assert rows[0][-1] == "state" and len(rows) == 1 + 600
     states = [row[-1] for row in rows[1:]]
     assert set(states) <= set(STATE_NAMES) and states[0] == "forward" and len(set(states)) >= 3
-    ep = fly("sgba:start=forward", 1, duration=30.0, trace=True)
+    ep = fly("sgba", 1, duration=30.0, trace=True)
     assert states == [STATE_NAMES[int(s)] for s in ep["state"]]
-    assert json.loads((out / "metrics.json").read_text())["controller"] == "sgba:start=forward"
+    assert json.loads((out / "metrics.json").read_text())["controller"] == "sgba"
     assert (out / "trajectory.png").read_bytes()[:4] == b"\x89PNG"
     from gebt.plots import plt, trajectory_figure
 

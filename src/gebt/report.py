@@ -1,7 +1,7 @@
 """`gebt report RUN`: one self-contained HTML page about an evolve run folder (images embedded as base64).
 
 It reads only the run's plain files — config.toml, logbook.csv, best.bt, and fitness.png when present — and
-adds a held-out comparison (gebt.comparison) of best.bt against `baseline` and `sgba:start=forward`, with the
+adds a held-out comparison (gebt.comparison) of best.bt against `baseline` and `sgba`, with the
 difference of each against `baseline`.
 """
 
@@ -24,7 +24,7 @@ def read_config(run: Path):
     return read_text(path, "config file"), EvolveConfig.from_toml(path)
 
 
-SGBA_FOR_COMPARISON = "sgba:start=forward"
+SGBA_FOR_COMPARISON = "sgba"
 
 
 def _png(fig, dpi: int = 100) -> bytes:
@@ -124,8 +124,6 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     first, last = logbook[0], logbook[-1]
     gen_rows = [[f"{r['generation']:g}", f"{r['max']:.2f}", f"{r['mean']:.2f}"] for r in (first, last)]
 
-    # SGBA's wall-follower alone waits in turnToFindWall for a wall within reach; inside SGBA an outer
-    # FORWARD state brings it there, which `start=forward` stands for (docs/sgba.md)
     controllers = ["baseline", SGBA_FOR_COMPARISON, str(run)]
     comparison = compare(controllers, maps=maps, map_seed=map_seed,
                          duration=float(duration if duration is not None else cfg.duration),

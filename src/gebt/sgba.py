@@ -41,7 +41,9 @@ STATE_NAMES = (
     "forward", "hover", "turnToFindWall", "turnToAlignToWall",
     "forwardAlongWall", "rotateAroundWall", "rotateInCorner", "findCorner",
 )
-INITIAL_STATE = TURN_TO_FIND_WALL
+# `sgba` flies forward to a wall first, as the follower does inside SGBA (whose outer FORWARD state brings the
+# drone to a wall before it starts the follower); the bare follower is `sgba:start=turnToFindWall`
+INITIAL_STATE = FORWARD
 
 # atan(front / side) is taken as atan2(front, side): the same for positive ranges, and defined (pi/2, what a
 # float division to infinity gives) when the side ranger reads 0.
@@ -74,7 +76,8 @@ PARAMS_SIZE = 5
 class SGBAParams:
     """ref: distance kept from the wall (m); speed: max forward speed (m/s); rate: max turn rate (rad/s);
     direction: -1 follows the wall on the left, +1 on the right; start: the state of the first tick
-    (turnToFindWall as in SGBA; `forward` first flies straight to a wall)."""
+    (`forward`, the default, first flies straight to a wall as SGBA does; `turnToFindWall` is the bare
+    follower, which turns on the spot until a wall is within 0.76 m)."""
 
     ref: float = 0.4
     speed: float = 0.5
