@@ -199,7 +199,7 @@ def test_show_without_output_only_prints(tmp_path):
 
 def test_show_refuses_a_bad_suffix_and_a_missing_tree(tmp_path):
     out = tmp_path / "tree.jpg"
-    assert_refused(run("show", "baseline", "-o", out), "tree.jpg", ".png or .svg")
+    assert_refused(run("show", "baseline", "-o", out), "tree.jpg", ".png, .svg or .pdf")
     assert not out.exists()
     assert_refused(run("show", "no-such-tree"), "no-such-tree: no such tree file (built-in trees: baseline)")
     assert_refused(run("show", tmp_path / "missing.bt", "-o", tmp_path / "x.png"), "no such tree file")

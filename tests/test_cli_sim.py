@@ -69,7 +69,7 @@ def test_simulate_refuses_bad_input_without_writing(tmp_path):
         (["simulate", "baseline", "--map", tmp_path / "inside.json"], "inside an obstacle"),
         (["simulate", "baseline", "--map", tmp_path / "broken.json"], "not valid JSON"),
         (["simulate", "baseline", "--map", tmp_path / "none.json"], "no such map file"),
-        (["simulate", "nothing-here"], "not a controller"),
+        (["simulate", "nothing-here"], "nothing-here: no such controller file or run folder"),
         (["simulate", tmp_path / "bad.bt"], "unknown sensor 'wings'"),
         (["simulate", "baseline", "--sensor-noise", -1], "noise"),
         (["simulate", "baseline", "--duration", 0], "duration"),

@@ -44,17 +44,48 @@ def test_config_file_and_command_line_combine(tmp_path):
 
 
 @pytest.mark.parametrize("args, message", [
-    (["--population", "1"], "population must be at least 2"),
-    (["--crossover-prob", "1.5"], "crossover prob must be in [0, 1]"),
+    (["--population", "1"], "'--population': 1 is not in the range x>=2"),
+    (["--crossover-prob", "1.5"], "'--crossover-prob': 1.5 is not in the range 0<=x<=1"),
     (["--genome-bits", "4"], "shorter than one 8-bit codon"),
-    (["--task", "juggling"], "unknown task"),
+    (["--task", "juggling"], "'--task': 'juggling' is not 'wall-following'"),
+    (["--checkpoint-every", "0"], "'--checkpoint-every': 0 is not in the range x>=1"),
+    (["--elitism", "500"], "--elitism must be 0 to population - 1 (99), not 500"),
+    (["--tournament-size", "101"], "--tournament-size must be 1 to population (100), not 101"),
     (["--config", "missing.toml"], "no such config file"),
 ])
-def test_impossible_options_exit_2_with_one_line(tmp_path, args, message):
+def test_impossible_options_exit_2_with_one_line_naming_the_flag(tmp_path, args, message):
     result = CliRunner().invoke(main, ["evolve", *args, "-q", "-o", str(tmp_path / "r")])
     assert result.exit_code == 2
+    assert result.stderr.count("\n") == 1 and result.stderr.startswith("error: ")
     assert message in result.output and "Traceback" not in result.output
     assert not (tmp_path / "r").exists()
+
+
+def test_max_nodes_error_names_only_max_nodes_and_a_config_file_error_names_the_setting(tmp_path):
+    result = CliRunner().invoke(main, ["evolve", "--max-nodes", "0", "-q", "-o", str(tmp_path / "r")])
+    assert result.exit_code == 2 and "'--max-nodes'" in result.stderr and "wraps" not in result.stderr
+    (tmp_path / "c.toml").write_text("[evolve]\ncheckpoint_every = 0\n")
+    result = CliRunner().invoke(main, ["evolve", "--config", str(tmp_path / "c.toml"), "-q", "-o", str(tmp_path / "r")])
+    assert result.exit_code == 2 and "checkpoint every must be at least 1" in result.stderr
+
+
+def test_help_lists_the_choices():
+    text = CliRunner().invoke(main, ["evolve", "--help"]).output
+    for choices in ("[wall-following]", "[baseline|random]", "[last|validate]"):
+        assert choices in text
+
+
+def test_a_coarse_codon_grid_warns_that_the_baseline_is_rounded(tmp_path):
+    args = ["evolve", "--population", "4", "--generations", "1", "--duration", "2", "-q"]
+    coarse = CliRunner().invoke(main, [*args, "--codon-bits", "3", "-o", str(tmp_path / "c")])
+    assert coarse.exit_code == 0, coarse.output
+    (warning,) = [line for line in coarse.stderr.splitlines() if line.startswith("warning:")]
+    assert "3-bit codon grid rounds 19 of the baseline's nodes (front < 0.15 -> front < 0.0;" in warning
+    start = tmp_path / "c" / "generations" / "gen_0000.bt"
+    assert str(start) in warning
+    assert "front < 0.0" in start.read_text()  # the tree generation 0 really flew
+    fine = CliRunner().invoke(main, [*args, "-o", str(tmp_path / "f")])
+    assert fine.exit_code == 0 and "warning" not in fine.stderr
 
 
 def test_resume_takes_no_other_settings_and_refuses_foreign_folders(tmp_path):

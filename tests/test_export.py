@@ -510,7 +510,7 @@ def test_cli_export_formats_and_errors(tmp_path):
         (["export", "baseline", "--to", "c", "-o", str(tmp_path / "my-tree.c")], "must be an identifier"),
         (["export", "nowhere.bt", "--to", "dot"], "error: nowhere.bt: no such tree file"),
         (["transform", "baseline", "--yaw-scale", "-1", "-o", str(tmp_path / "t.bt")], "yaw scale must not"),
-        (["import", str(tmp_path / "missing.xml")], "no such file"),
+        (["import", str(tmp_path / "missing.xml")], "missing.xml: no such BehaviorTree.CPP XML file"),
     ):
         result = run(main, args)
         assert result.exit_code == 2 and message in result.output, (args, result.output)

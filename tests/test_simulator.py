@@ -227,7 +227,7 @@ def test_controllers_and_inputs():
                            (dict(task="swimming"), "unknown task"), (dict(threads=99), "threads")]:
         with pytest.raises(GebtError, match=reason):
             simulate([BASELINE], [0], **{"duration": 1.0, **kwargs})
-    with pytest.raises(GebtError, match="not a controller"):
+    with pytest.raises(GebtError, match="no such controller file or run folder"):
         resolve("no-such.bt")
     with pytest.raises(GebtError, match="no maps"):
         simulate([BASELINE], [])

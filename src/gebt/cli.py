@@ -2,6 +2,15 @@
 
 Every command turns a `GebtError` (bad input, impossible option) or an `OSError` (a path that cannot be read
 or written) into a one-line `error: ...` on stderr and exit code 2, with no traceback.
+
+Streams: data (trees, tables, figures of merit) go to stdout, messages ("wrote ...", warnings, progress) to
+stderr, so `gebt show baseline > t.bt` or `gebt compare ... > table.txt` capture only the data. A reader that
+goes away (`gebt bench | head -1`) ends the command quietly, as it ends Unix tools.
+
+Default outputs: a run and what belongs to it stay together (`evolve` makes `runs/<date-time>/`, `report`
+writes `RUN/report.html`); every other command writes, without -o, under `out/`, named after the command
+(`out/simulate/`, `out/compare/`, `out/evolution.png`, `out/trajectories_<seed>.png`); commands whose output
+is one text (show, encode, decode, export, import, transform) print it.
 """
 
 from __future__ import annotations
@@ -38,6 +47,8 @@ class _Group(click.Group):
         except GebtError as e:
             click.echo(f"error: {e}", err=True)
             sys.exit(2)
+        except BrokenPipeError:
+            raise  # click's main ends quietly when the reader of stdout has gone
         except OSError as e:  # an output path that cannot be written is bad input too, not a crash
             where = f"{e.filename}: " if e.filename else ""
             click.echo(f"error: {where}{e.strerror or e}", err=True)
@@ -48,6 +59,18 @@ class _Group(click.Group):
 @click.version_option(package_name="gebt")
 def main():
     """Evolve behavior-tree controllers for small drones with grammatical evolution."""
+
+
+FIGURE_SUFFIXES = (".png", ".svg", ".pdf")  # what every figure-writing command accepts
+
+
+def _figure_output(output, also: tuple[str, ...] = (), what: str = "the figure") -> str:
+    """`output` if its suffix is a figure format (or one of `also`), else a GebtError naming the choices."""
+    allowed = FIGURE_SUFFIXES + also
+    if Path(output).suffix.lower() not in allowed:
+        names = [s for s in allowed]
+        raise GebtError(f"{output}: {what} is written as {', '.join(names[:-1])} or {names[-1]}")
+    return output
 
 
 def _mapper(genome_bits: int, codon_bits: int, grammar: str | None):
@@ -102,14 +125,14 @@ def encode(tree, seed, output, genome_bits, codon_bits, grammar):
     text = format_genotype(mapper.encode(load_tree(tree), seed=seed))
     if output:
         write_text(output, text)
-        click.echo(f"wrote {output}")
+        click.echo(f"wrote {output}", err=True)
     else:
         click.echo(text, nl=False)
 
 
 @main.command()
 @click.argument("tree")
-@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Draw the tree to a .png or .svg file.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Draw the tree to a .png, .svg or .pdf file.")
 def show(tree, output):
     """Print TREE (a .bt file or `baseline`) and optionally draw its diagram."""
     from .trees import format_tree, load_tree, size
@@ -120,8 +143,7 @@ def show(tree, output):
         from .fileio import save_figure
         from .plots import tree_figure
 
-        if Path(output).suffix.lower() not in (".png", ".svg"):
-            raise GebtError(f"{output}: the diagram is written as .png or .svg")
+        _figure_output(output, what="the diagram")
         save_figure(tree_figure(node, title=f"{tree} ({size(node)} nodes)"), output, dpi=120)
         click.echo(f"wrote {output}", err=True)
 
@@ -132,11 +154,12 @@ def _sim_options(duration_default: float | None = 300.0):
     """The episode options every command that flies shares (None: the task's duration)."""
     duration_help = "Episode length in s" + (" (default: the task's, 300)." if duration_default is None else ".")
     return [
-        click.option("--duration", default=duration_default, type=float,
+        click.option("--duration", default=duration_default, type=click.FloatRange(0, min_open=True),
                      show_default=duration_default is not None, help=duration_help),
-        click.option("--sensor-noise", default=0.02, type=float, show_default=True,
+        click.option("--sensor-noise", default=0.02, type=click.FloatRange(0), show_default=True,
                      help="Range-sensor noise sigma in m."),
-        click.option("--noise-seed", default=0, type=int, show_default=True, help="Seed of the sensor noise."),
+        click.option("--noise-seed", default=0, type=click.IntRange(0), show_default=True,
+                     help="Seed of the sensor noise."),
     ]
 
 
@@ -145,7 +168,7 @@ def _sim_options(duration_default: float | None = 300.0):
 @click.option("--seed", type=int, help="Seed of the random room (default 0).")
 @click.option("--empty", is_flag=True, help="The empty 6 x 6 m room instead of a random one.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
-              help="Draw the map (.png, .svg) or save it (.json); without it, describe it.")
+              help="Draw the map (.png, .svg, .pdf) or save it (.json); without it, describe it.")
 def map_command(seed, empty, output):
     """Draw, save or describe a wall-following map."""
     from .world import empty_room, random_room, save_map
@@ -155,8 +178,8 @@ def map_command(seed, empty, output):
     if seed is not None and seed < 0:
         raise GebtError(f"--seed must be 0 or more, not {seed}")
     suffix = Path(output).suffix.lower() if output else None
-    if output and suffix not in (".png", ".svg", ".json"):
-        raise GebtError(f"{output}: a map is written as .json (data) or drawn as .png or .svg")
+    if output:
+        _figure_output(output, also=(".json",), what="a map")
     m = empty_room() if empty else random_room(0 if seed is None else seed)
     if suffix == ".json":
         save_map(m, output)
@@ -171,7 +194,7 @@ def map_command(seed, empty, output):
                    f"{len(m.segments)} segments (4 room walls), {len(m.circles)} circles")
         click.echo(f"start x={x:.3f} y={y:.3f} psi={psi:.3f}")
         return
-    click.echo(f"wrote {output}")
+    click.echo(f"wrote {output}", err=True)
 
 
 @main.command()
@@ -215,7 +238,8 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
                f"{'' if episode.map.seed is None else f' seed {episode.map.seed}'}, {episode.settings['duration']:g} s: "
                f"fitness {mt['fitness']:.3f}, collisions {mt['collisions']}, band {mt['band_time']:.1f} s, "
                f"distance {mt['distance']:.1f} m, coverage {mt['coverage']:.1%}, lap {lap}")
-    click.echo(f"wrote {out}/trajectory.csv, metrics.json, trajectory.png{', trajectory.gif' if gif else ''}")
+    click.echo(f"wrote {out}/trajectory.csv, metrics.json, trajectory.png{', trajectory.gif' if gif else ''}",
+               err=True)
 
 
 @main.command()
@@ -275,6 +299,39 @@ EVOLVE_HELP = {
 }
 
 
+class _TaskChoice(click.Choice):
+    """The registered tasks, read when click needs them (gebt.tasks loads the numba kernel: not at start-up)."""
+
+    def __init__(self):
+        super().__init__([])
+
+    @property
+    def choices(self):
+        from .tasks import TASKS
+
+        return tuple(TASKS)
+
+    @choices.setter
+    def choices(self, _):
+        pass
+
+
+# the bounds a flag alone can be checked against, so the error names the flag (EvolveConfig.validate checks
+# them again, and the bounds that depend on other settings, for config files and Python callers)
+EVOLVE_TYPES = {
+    "task": _TaskChoice(), "init": click.Choice(["baseline", "random"]),
+    "select_final": click.Choice(["last", "validate"]),
+    "population": click.IntRange(2), "generations": click.IntRange(1), "seed": click.IntRange(0, 2 ** 32 - 1),
+    "duration": click.FloatRange(0, min_open=True), "dt": click.FloatRange(0, min_open=True),
+    "sensor_noise": click.FloatRange(0), "genome_bits": click.IntRange(2), "codon_bits": click.IntRange(1, 16),
+    "max_wraps": click.IntRange(0), "max_nodes": click.IntRange(1), "maps_per_generation": click.IntRange(1, 2048),
+    "elitism": click.IntRange(0), "crossover_prob": click.FloatRange(0, 1), "mutation_prob": click.FloatRange(0, 1),
+    "bit_flip_prob": click.FloatRange(0, 1), "tournament_size": click.IntRange(0),
+    "hall_of_fame": click.IntRange(1), "validation_maps": click.IntRange(1, 2048),
+    "checkpoint_every": click.IntRange(1),
+}
+
+
 def _evolve_options(f):
     import dataclasses
 
@@ -287,9 +344,20 @@ def _evolve_options(f):
                              help=f"{EVOLVE_HELP[fld.name]} [default: {'on' if fld.default else 'off'}]")(f)
         else:
             shown = f" [default: {fld.default}]" if fld.default != "" else ""
-            f = click.option(flag, fld.name, type=type(fld.default), default=None,
+            f = click.option(flag, fld.name, type=EVOLVE_TYPES.get(fld.name, type(fld.default)), default=None,
                              help=f"{EVOLVE_HELP[fld.name]}{shown}")(f)
     return f
+
+
+def _flag_error(e: GebtError, given: dict) -> GebtError:
+    """A settings error about a setting given as a flag, worded with the flag ("elitism must be ..." ->
+    "--elitism must be ..."); EvolveConfig names settings in words, as a config file or Python user knows them."""
+    text = str(e)
+    for name in given:
+        words = {"codon_bits": "codon size"}.get(name, name.replace("_", " "))
+        if text.startswith(words + " "):
+            return GebtError("--" + name.replace("_", "-") + text[len(words):])
+    return e
 
 
 def _new_run_folder(base: Path) -> Path:
@@ -299,6 +367,23 @@ def _new_run_folder(base: Path) -> Path:
         k += 1
         out = base.with_name(f"{base.name}-{k}")
     return out
+
+
+def _warn_if_baseline_rounded(cfg, out: Path) -> None:
+    """--init baseline encodes the baseline on the codon grid (Mapper.quantize): on a coarse grid
+    (--codon-bits 3) its numbers move and the population starts from another tree; say so, and where it is."""
+    from .evolution import make_mapper
+    from .trees import format_tree, load_tree
+
+    mapper = make_mapper(cfg)
+    base = load_tree("baseline", mapper.sensors)
+    before, after = format_tree(base, mapper.sensors), format_tree(mapper.quantize(base), mapper.sensors)
+    changes = [f"{a.strip()} -> {b.strip()}" for a, b in zip(before.splitlines(), after.splitlines()) if a != b]
+    if changes:
+        shown = "; ".join(changes[:3]) + ("; ..." if len(changes) > 3 else "")
+        click.echo(f"warning: the {cfg.codon_bits}-bit codon grid rounds {len(changes)} of the baseline's nodes "
+                   f"({shown}); generation 0 starts from the rounded tree, written to "
+                   f"{out / 'generations' / 'gen_0000.bt'}", err=True)
 
 
 @main.command()
@@ -325,7 +410,13 @@ def evolve(config_file, output, resume, threads, quiet, **settings):
     else:
         cfg = EvolveConfig.from_toml(config_file) if config_file else EvolveConfig()
         cfg = dataclasses.replace(cfg, **given)
+        try:
+            cfg.validate()
+        except GebtError as e:
+            raise _flag_error(e, given) from None
         out = Path(output) if output else _new_run_folder(Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
+        if cfg.init == "baseline":
+            _warn_if_baseline_rounded(cfg, out)
         kwargs = {"config": cfg}
     try:
         run = run_evolution(out=out, threads=threads, progress=not quiet, **kwargs)
@@ -336,35 +427,39 @@ def evolve(config_file, output, resume, threads, quiet, **settings):
     click.echo(f"best fitness {run.best_fitness:.3f} ({run.selection['method']}); "
                f"generation max {run.logbook[0]['max']:.3f} -> {run.logbook[-1]['max']:.3f}; "
                f"{time.perf_counter() - start:.1f} s")
-    click.echo(f"wrote {out}/ (best.bt, logbook.csv, fitness.png, best.png, generations/, hall_of_fame/)")
+    click.echo(f"wrote {out}/ (best.bt, logbook.csv, fitness.png, best.png, generations/, hall_of_fame/)", err=True)
 
 
 @main.command("plot-evolution")
 @click.argument("runs", nargs=-1, required=True, type=click.Path(file_okay=False))
-@click.option("-o", "--output", default="evolution.png", show_default=True, type=click.Path(dir_okay=False))
+@click.option("-o", "--output", default="out/evolution.png", show_default=True, type=click.Path(dir_okay=False),
+              help="Figure file (.png, .svg or .pdf).")
 def plot_evolution(runs, output):
     """Max fitness per generation of several runs, each with its best-fit line (thesis Fig. 3)."""
     from .evolution import read_logbook
     from .fileio import save_figure
     from .plots import evolution_figure
 
-    if Path(output).suffix.lower() not in (".png", ".svg", ".pdf"):
-        raise GebtError(f"{output}: the figure is written as .png, .svg or .pdf")
+    _figure_output(output)
+    for r in runs:
+        if not Path(r).is_dir():
+            raise GebtError(f"{r}: no such run folder")
     data = [(Path(r).name or r, read_logbook(Path(r) / "logbook.csv")) for r in runs]
     save_figure(evolution_figure(data), output, dpi=120)
-    click.echo(f"wrote {output}")
+    click.echo(f"wrote {output}", err=True)
 
 
 # --- analysis commands (compare, trajectories, report) -----------------------------------------------------
 
 @main.command()
 @click.argument("controllers", nargs=-1, required=True)
-@click.option("--maps", default=100, type=int, show_default=True, help="Number of held-out maps.")
-@click.option("--map-seed", default=0, type=int, show_default=True, help="Seed of the first held-out map.")
+@click.option("--maps", default=100, type=click.IntRange(1), show_default=True, help="Number of held-out maps.")
+@click.option("--map-seed", default=0, type=click.IntRange(0), show_default=True,
+              help="Seed of the first held-out map.")
 @with_options(_sim_options())
-@click.option("--resamples", default=100_000, type=int, show_default=True, help="Bootstrap resamples.")
-@click.option("--threads", type=int, help="Threads for the simulator (default: all).")
-@click.option("-o", "--output", default="comparison", show_default=True, type=click.Path(file_okay=False),
+@click.option("--resamples", default=100_000, type=click.IntRange(1), show_default=True, help="Bootstrap resamples.")
+@click.option("--threads", type=click.IntRange(1), help="Threads for the simulator (default: all).")
+@click.option("-o", "--output", default="out/compare", show_default=True, type=click.Path(file_okay=False),
               help="Directory for results.csv, summary.json and the figures.")
 def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, resamples, threads, output):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
@@ -386,18 +481,16 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, res
 
 @main.command()
 @click.argument("controllers", nargs=-1, required=True)
-@click.option("--map-seed", required=True, type=int, help="Seed of the held-out map to fly on.")
+@click.option("--map-seed", required=True, type=click.IntRange(0), help="Seed of the held-out map to fly on.")
 @with_options(_sim_options())
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
-              help="Figure file (.png or .svg; default trajectories_<seed>.png).")
+              help="Figure file (.png, .svg or .pdf; default out/trajectories_<seed>.png).")
 def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, output):
     """Draw the map with each controller's path, start and collisions marked (thesis Figs. 7-9)."""
     from .comparison import trajectories as fly_all
     from .fileio import save_figure
 
-    output = output or f"trajectories_{map_seed}.png"
-    if Path(output).suffix.lower() not in (".png", ".svg"):
-        raise GebtError(f"{output}: the figure is written as .png or .svg")
+    output = _figure_output(output or f"out/trajectories_{map_seed}.png")
     fig, episodes = fly_all(list(controllers), map_seed, duration=duration, sensor_noise=sensor_noise,
                             noise_seed=noise_seed)
     for name, ep in episodes.items():
@@ -411,10 +504,13 @@ def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, outp
 
 @main.command()
 @click.argument("run", type=click.Path(file_okay=False))
-@click.option("--maps", default=100, type=int, show_default=True, help="Held-out maps for the comparison.")
-@click.option("--map-seed", default=0, type=int, show_default=True, help="Seed of the first held-out map.")
-@click.option("--duration", type=float, help="Episode length in seconds (default: the run's).")
-@click.option("--resamples", default=100_000, type=int, show_default=True, help="Bootstrap resamples.")
+@click.option("--maps", default=100, type=click.IntRange(1), show_default=True,
+              help="Held-out maps for the comparison.")
+@click.option("--map-seed", default=0, type=click.IntRange(0), show_default=True,
+              help="Seed of the first held-out map.")
+@click.option("--duration", type=click.FloatRange(0, min_open=True),
+              help="Episode length in seconds (default: the run's).")
+@click.option("--resamples", default=100_000, type=click.IntRange(1), show_default=True, help="Bootstrap resamples.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="HTML file (default RUN/report.html).")
 def report(run, maps, map_seed, duration, resamples, output):
     """One self-contained HTML report of an evolve run folder: config, fitness curve, best tree, and a
@@ -518,7 +614,7 @@ def import_(xml_file, output, sensor_set):
     sensors = _export_sensor_set(sensor_set)
     from .fileio import read_text
 
-    text = read_text(xml_file, "file")
+    text = read_text(xml_file, "BehaviorTree.CPP XML file")
     node = from_btcpp(text, sensors, source=xml_file)
     if output:
         save_tree(node, output, sensors, header=f"imported from {xml_file}")
@@ -540,12 +636,12 @@ def import_(xml_file, output, sensor_set):
                    "their sequence) by K; the thesis used 2.")
 @click.option("--speed-scale", type=float, default=1.0, show_default=True, metavar="K",
               help="Multiply every action's speed by K.")
-@click.option("-o", "--output", required=True, type=click.Path(dir_okay=False), help="The .bt file to write.")
+@click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the .bt file here (default: print).")
 @_export_sensors_option
 def transform_(tree, threshold_offset, min_threshold, yaw_scale, corner_yaw_scale, speed_scale, output, sensor_set):
-    """Apply the reality-gap adjustments of thesis IV-A to TREE and write the result (docs/crazyflie.md)."""
+    """Apply the reality-gap adjustments of thesis IV-A to TREE and print or write the result (docs/crazyflie.md)."""
     from .transform import transform
-    from .trees import load_tree, save_tree
+    from .trees import load_tree, save_tree, tree_file_text
 
     sensors = _export_sensor_set(sensor_set)
     node = transform(load_tree(tree, sensors), threshold_offset=threshold_offset, min_threshold=min_threshold,
@@ -553,8 +649,12 @@ def transform_(tree, threshold_offset, min_threshold, yaw_scale, corner_yaw_scal
                      sensors=sensors)
     options = (f"threshold_offset={threshold_offset} min_threshold={min_threshold} yaw_scale={yaw_scale} "
                f"corner_yaw_scale={corner_yaw_scale} speed_scale={speed_scale}")
-    save_tree(node, output, sensors, header=f"{tree}, transformed for the reality gap: {options}")
-    click.echo(f"wrote {output}", err=True)
+    header = f"{tree}, transformed for the reality gap: {options}"
+    if output:
+        save_tree(node, output, sensors, header=header)
+        click.echo(f"wrote {output}", err=True)
+    else:
+        click.echo(tree_file_text(node, sensors, header), nl=False)
 
 
 if __name__ == "__main__":

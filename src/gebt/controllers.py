@@ -108,7 +108,7 @@ def resolve(spec, task="wall-following") -> Controller:
         return BTController(T.load_tree(best, task.sensors), name=path.resolve().name or "run")
     if not path.is_file():
         known = ", ".join([*T.BUILTIN_TREES, *REGISTRY])
-        raise GebtError(f"{text}: not a controller (a .bt file, an evolve run folder, or one of: {known})")
+        raise GebtError(f"{text}: no such controller file or run folder (built-in controllers: {known})")
     return BTController(T.load_tree(path, task.sensors), name=path.stem)
 
 

@@ -317,10 +317,12 @@ def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING) -> N
     return parse_tree(text, sensors, source=spec)
 
 
+def tree_file_text(tree: Node, sensors: SensorSet = WALL_FOLLOWING, header: str = "") -> str:
+    """The text of a .bt file: `header` as # comment lines, then the tree."""
+    return "".join(f"# {line}\n" for line in header.splitlines()) + format_tree(tree, sensors)
+
+
 def save_tree(tree: Node, path: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING, header: str = "") -> Path:
     from .fileio import write_text
 
-    text = format_tree(tree, sensors)
-    if header:
-        text = "".join(f"# {line}\n" for line in header.splitlines()) + text
-    return write_text(path, text)
+    return write_text(path, tree_file_text(tree, sensors, header))
