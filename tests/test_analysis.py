@@ -127,6 +127,8 @@ def test_summary_and_pairwise():
     d = A.pairwise([0.0, 1.0, 2.0], [3.0, 4.0, 5.0], n_resamples=2000)
     assert d["mean_difference"] == 3.0 and d["ci_low"] <= 3.0 <= d["ci_high"]
     assert A.format_p(0.0, 100_000) == "< 1e-05"
+    assert A.format_p(0.99501, 100_000) == "0.995" and A.format_p(0.013412, 100_000) == "0.0134"
+    assert A.format_p(0.995, 1000, label=True) == "p = 0.995" and A.format_p(0.0, 1000, label=True) == "p < 1e-03"
 
 
 def test_fitness_bins_cover_every_value():

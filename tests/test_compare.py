@@ -82,9 +82,9 @@ def test_results_do_not_depend_on_threads_and_trees_can_be_passed_directly(spin)
 
     one = gebt.compare(["baseline", spin], maps=3, duration=10.0, n_resamples=500, threads=1)
     all_ = gebt.compare([load_tree("baseline"), load_tree(spin)], maps=3, duration=10.0, n_resamples=500)
-    assert all_.names == ["tree", "tree-2"]
-    np.testing.assert_array_equal(one.metrics["baseline"]["fitness"], all_.metrics["tree"]["fitness"])
-    np.testing.assert_array_equal(one.metrics["spin"]["distance"], all_.metrics["tree-2"]["distance"])
+    assert all_.names == ["baseline", "spin"]  # a loaded tree keeps the name it was loaded by
+    np.testing.assert_array_equal(one.metrics["baseline"]["fitness"], all_.metrics["baseline"]["fitness"])
+    np.testing.assert_array_equal(one.metrics["spin"]["distance"], all_.metrics["spin"]["distance"])
     assert one.summary["comparisons"][0]["p_value"] == all_.summary["comparisons"][0]["p_value"]
 
 
@@ -220,3 +220,43 @@ def test_controllers_with_the_same_name_stay_apart(tmp_path):
     rows = (out / "results.csv").read_text().splitlines()[1:]
     assert len({row.split(",")[0] for row in rows}) == 3 and len(rows) == 6
     assert len(list(out.glob("bootstrap_*.png"))) == 2
+
+
+def test_reference_option_chunked_flying_and_short_reprs(spin, monkeypatch):
+    import gebt.comparison as C
+
+    whole = gebt.compare(["baseline", spin, "sgba"], maps=5, duration=10.0, n_resamples=500, reference="sgba")
+    assert whole.reference == "sgba" and whole.summary["settings"]["reference"] == "sgba"
+    assert [(p["reference"], p["controller"]) for p in whole.pairs()] == [("sgba", "baseline"), ("sgba", "spin")]
+    assert whole.names == ["baseline", "spin", "sgba"]  # the order (and colours) stay as given
+    by_spec = gebt.compare(["baseline", spin], maps=2, duration=5.0, n_resamples=100, reference=str(spin))
+    assert by_spec.reference == "spin"
+    with pytest.raises(GebtError, match="reference 'nope' is not one of the controllers compared"):
+        gebt.compare(["baseline", spin], maps=2, duration=5.0, reference="nope")
+    # flying the maps in several simulate calls gives the same episodes as one call
+    monkeypatch.setattr(C, "_MAPS_PER_CALL", 2)
+    chunked = gebt.compare(["baseline", spin, "sgba"], maps=5, duration=10.0, n_resamples=500, reference="sgba")
+    for n in whole.names:
+        for col, _ in C.COLUMNS:
+            np.testing.assert_array_equal(whole.metrics[n][col], chunked.metrics[n][col])
+    assert whole.summary == chunked.summary
+    text = repr(whole)
+    assert text.startswith("Comparison(3 controllers x 5 maps (seeds 0-4), reference 'sgba'") and len(text) < 200
+
+
+def test_cli_reference_column_names_and_p_format(tmp_path, spin):
+    r = run("compare", spin, "baseline", "--maps", 3, "--duration", 5, "--resamples", 1000,
+            "--reference", "baseline", "-o", tmp_path / "c")
+    assert r.exit_code == 0, r.output
+    for col in ("mean_collisions", "collision_share", "mean_coverage"):
+        assert col in r.stdout
+    assert "maps hit" not in r.stdout and "share of maps with at least one collision" in " ".join(r.stdout.split())
+    summary = json.loads((tmp_path / "c" / "summary.json").read_text())
+    (pair,) = summary["comparisons"]
+    assert pair["reference"] == "baseline" and pair["controller"] == "spin"
+    from gebt.analysis import format_p
+
+    assert format_p(pair["p_value"], 1000) in r.stdout
+    r = run("compare", spin, "baseline", "--maps", 2, "--reference", "nope", "-o", tmp_path / "d")
+    assert r.exit_code == 2 and r.stderr.startswith("error: --reference 'nope' is not one of the controllers")
+    assert not (tmp_path / "d").exists()

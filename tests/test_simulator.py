@@ -197,7 +197,7 @@ def test_batch_shapes_common_random_numbers_and_order_independence():
     trees = mutants(3, seed=9) + [BASELINE]
     res = simulate(trees, [0, 1, 2], duration=15.0)
     assert res.fitness.shape == (4, 3) and res.final_pose.shape == (4, 3, 3)
-    assert res.map_seeds == [0, 1, 2] and res.names == ["tree 0", "tree 1", "tree 2", "tree 3"]
+    assert res.map_seeds == [0, 1, 2] and res.names == ["tree 0", "tree 1", "tree 2", "baseline"]
     again = simulate([BASELINE, trees[0]], [2, 0], duration=15.0)
     assert again.fitness[0, 1] == res.fitness[3, 0] and again.fitness[1, 0] == res.fitness[0, 2]
     np.testing.assert_array_equal(again.final_pose[0, 0], res.final_pose[3, 2])
@@ -320,3 +320,15 @@ def test_lap_time_of_a_lap_round_the_empty_room():
     first_away = np.argmax(d > 1.0)
     back = first_away + np.argmax(d[first_away:] < 0.3)
     assert ep["t"][back] == pytest.approx(ep.metrics["lap_time"], abs=0.051)
+
+
+def test_loaded_trees_keep_their_names_and_a_batch_prints_short():
+    from gebt.trees import load_tree
+
+    base = load_tree("baseline")
+    assert base.name == "baseline" and base == load_tree("baseline").__class__(base.children)  # name not compared
+    r = simulate([base, "sgba"], range(3), duration=2.0)
+    assert r.names == ["baseline", "sgba"]
+    text = repr(r)
+    assert text.startswith("BatchResult(2 trees x 3 maps (seeds 0-2), 2 s; arrays (2, 3): fitness,")
+    assert "array(" not in text and "baseline" in text

@@ -11,7 +11,6 @@ chunk size, and a plain loop that draws ``rng.random(m)`` once per resample repr
 
 from __future__ import annotations
 
-import math
 
 import numba
 import numpy as np
@@ -162,9 +161,8 @@ def pairwise(reference, controller, n_resamples: int = 100_000, seed: int = 0, l
     }
 
 
-def format_p(p: float, n_resamples: int) -> str:
-    """p for people: a p of 0 from n resamples is reported as below 1/n."""
-    if p == 0.0:
-        return f"< {1.0 / n_resamples:.0e}"
-    digits = max(1, int(math.ceil(-math.log10(p))) + 1) if p < 1 else 2
-    return f"{p:.{min(digits, 6)}f}"
+def format_p(p: float, n_resamples: int, label: bool = False) -> str:
+    """p for people, the one form of every table and figure: three significant digits ("0.995", "0.0134"),
+    and a p of 0 from n resamples as below 1/n ("< 1e-05"). `label` prefixes "p = " / "p "."""
+    text = f"< {1.0 / n_resamples:.0e}" if p == 0.0 else f"{p:.3g}"
+    return ("p " if text.startswith("<") else "p = ") + text if label else text

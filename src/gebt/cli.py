@@ -350,8 +350,8 @@ def _evolve_options(f):
 
 
 def _flag_error(e: GebtError, given: dict) -> GebtError:
-    """A settings error about a setting given as a flag, worded with the flag ("elitism must be ..." ->
-    "--elitism must be ..."); EvolveConfig names settings in words, as a config file or Python user knows them."""
+    """A library error about a setting given as a flag, worded with the flag ("elitism must be ..." ->
+    "--elitism must be ..."); the library names settings in words, as a config file or Python user knows them."""
     text = str(e)
     for name in given:
         words = {"codon_bits": "codon size"}.get(name, name.replace("_", " "))
@@ -461,16 +461,25 @@ def plot_evolution(runs, output):
 @click.option("--threads", type=click.IntRange(1), help="Threads for the simulator (default: all).")
 @click.option("-o", "--output", default="out/compare", show_default=True, type=click.Path(file_okay=False),
               help="Directory for results.csv, summary.json and the figures.")
-def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, resamples, threads, output):
+@click.option("--reference", metavar="NAME", help="The controller the others are compared with, by its name in "
+              "the table or as given (default: the first).")
+@click.option("-q", "--quiet", is_flag=True, help="No progress bar (none is shown when stderr is not a terminal).")
+def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, resamples, threads, output,
+            reference, quiet):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
-    compare each with the first: table, bootstrap test, CI and figures (thesis Figs. 4, 5, 10)."""
+    compare each with the reference (the first, or --reference): table, bootstrap test, CI and figures
+    (thesis Figs. 4, 5, 10)."""
     from rich.console import Console
 
     from .comparison import compare as run_compare
     from .comparison import summary_tables
 
-    result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
-                         sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples, threads=threads)
+    try:
+        result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
+                             sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
+                             threads=threads, reference=reference, progress=not quiet)
+    except GebtError as e:
+        raise _flag_error(e, {"reference": reference}) from None
     # piped output (logs, files) gets a fixed width wide enough for the table; a terminal keeps its own
     console = Console() if sys.stdout.isatty() else Console(width=120)
     for table in summary_tables(result):

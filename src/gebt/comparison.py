@@ -1,9 +1,10 @@
 """Held-out comparison of controllers (thesis III-C to III-E): fly them on the same maps, tabulate, test, plot.
 
 `compare` flies every controller on held-out maps `map_seed .. map_seed + maps - 1` in one `simulate` call,
-so each map gives every controller the same start pose and sensor-noise stream. The first controller is the
-reference: every other one gets the mean difference (controller minus reference), the thesis's bootstrap p
-and a bootstrap CI (gebt.analysis). `Comparison.write(dir)` writes results.csv, summary.json and the figures.
+so each map gives every controller the same start pose and sensor-noise stream. One controller (the first
+unless `reference` names another) is the reference: every other one gets the mean difference (controller
+minus reference), the thesis's bootstrap p and a bootstrap CI (gebt.analysis). `Comparison.write(dir)` writes
+results.csv, summary.json and the figures.
 """
 
 from __future__ import annotations
@@ -23,6 +24,20 @@ from .errors import GebtError
 # results.csv columns after `controller` and `map_seed`: (csv name, BatchResult metric)
 COLUMNS = (("fitness", "fitness"), ("collisions", "collisions"), ("band_seconds", "band_time"),
            ("distance", "distance"), ("coverage", "coverage"), ("lap_time", "lap_time"))
+
+# the summary tables' columns (terminal and report), named as in summary.json, with their formats
+SUMMARY_COLUMNS = (("mean", "{:.2f}"), ("median", "{:.2f}"), ("std", "{:.2f}"), ("min", "{:.2f}"),
+                   ("max", "{:.2f}"), ("mean_collisions", "{:.2f}"), ("collision_share", "{:.0%}"),
+                   ("mean_coverage", "{:.1%}"))
+SUMMARY_LEGEND = ("mean .. max: fitness over the maps; mean_collisions: collisions per episode; collision_share: "
+                  "share of maps with at least one collision; mean_coverage: share of the wall outline followed "
+                  "in the 0.2-0.6 m band")
+_MAPS_PER_CALL = 250  # maps flown per simulate call, so a long comparison can show its progress
+
+
+def summary_cells(controller: dict) -> list[str]:
+    """The SUMMARY_COLUMNS of one controller's summary entry, formatted."""
+    return [fmt.format(controller[key]) for key, fmt in SUMMARY_COLUMNS]
 
 
 @dataclass
@@ -89,10 +104,17 @@ class Comparison:
     metrics: dict[str, dict[str, np.ndarray]]
     summary: dict
     nulls: dict[tuple[str, str], np.ndarray] = field(default_factory=dict, repr=False)
+    reference_index: int = 0
 
     @property
     def reference(self) -> str:
-        return self.names[0]
+        return self.names[self.reference_index]
+
+    def __repr__(self) -> str:
+        means = ", ".join(f"{n} {self.metrics[n]['fitness'].mean():.2f}" for n in self.names)
+        return (f"Comparison({len(self.names)} controllers x {len(self.map_seeds)} maps "
+                f"(seeds {self.map_seeds[0]}-{self.map_seeds[-1]}), reference {self.reference!r}; "
+                f"mean fitness: {means})")
 
     @property
     def fitness(self) -> dict[str, np.ndarray]:
@@ -161,13 +183,15 @@ def _check_count(value, name: str, minimum: int) -> int:
 def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 300.0,
             sensor_noise: float = 0.02, noise_seed: int = 0, *, task: str = "wall-following",
             dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
-            threads: int | None = None) -> Comparison:
+            threads: int | None = None, reference=None, progress: bool = False) -> Comparison:
     """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
-    maps map_seed .. map_seed + maps - 1 and compare each with the first.
+    maps map_seed .. map_seed + maps - 1 and compare each with the reference: the first controller, or the
+    one `reference` names (its name in the results, or its spec as given). `progress` shows a progress bar
+    on stderr (when stderr is a terminal).
 
     Returns a Comparison: `rows()` is the per-map table, `summary` the summary dict (per controller:
     mean, median, std, min, max fitness, mean collisions, collision share, mean coverage; per controller
-    after the first: mean difference against the first, bootstrap p, CI)."""
+    but the reference: mean difference against the reference, bootstrap p, CI)."""
     from .simulation import simulate
     from .world import held_out_seeds
 
@@ -181,9 +205,32 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     names = _unique_names([s.name for s in specs])
     for s, n in zip(specs, names):
         s.name = n
-    res = simulate([s.controller for s in specs], seeds, task=task, duration=duration, dt=dt,
-                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads)
-    metrics = {n: {col: getattr(res, attr)[i].copy() for col, attr in COLUMNS} for i, n in enumerate(names)}
+    ref_index = _reference_index(reference, specs)
+    bar = _Bar(progress, maps, len(specs) - 1)
+    with bar:
+        # the noise stream and start pose come from each map's seed only, so flying the maps in several
+        # calls gives the same episodes as one call
+        parts = []
+        for lo in range(0, maps, _MAPS_PER_CALL):
+            chunk = seeds[lo:lo + _MAPS_PER_CALL]
+            parts.append(simulate([s.controller for s in specs], chunk, task=task, duration=duration, dt=dt,
+                                  sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads))
+            bar.flown(len(chunk))
+        res = parts[0]
+        metrics = {n: {col: np.concatenate([getattr(r, attr)[i] for r in parts]) for col, attr in COLUMNS}
+                   for i, n in enumerate(names)}
+        pairs, nulls = [], {}
+        ref = names[ref_index]
+        for n in names:
+            if n == ref:
+                continue
+            a, b = metrics[ref]["fitness"], metrics[n]["fitness"]
+            p, null = A.bootstrap_test(a, b, n_resamples, bootstrap_seed)
+            lo, hi = A.bootstrap_ci(a, b, n_resamples, bootstrap_seed, level)
+            nulls[(ref, n)] = null
+            pairs.append({"reference": ref, "controller": n, "mean_difference": A.mean_difference(a, b),
+                          "p_value": p, "ci_level": level, "ci_low": lo, "ci_high": hi})
+            bar.tested()
 
     per_controller = []
     for s in specs:
@@ -193,41 +240,78 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
                                "mean_band_seconds": float(np.mean(m["band_seconds"])),
                                "mean_distance": float(np.mean(m["distance"])),
                                "lap_share": float(np.mean(~np.isnan(m["lap_time"])))})
-    pairs, nulls = [], {}
-    ref = names[0]
-    for n in names[1:]:
-        a, b = metrics[ref]["fitness"], metrics[n]["fitness"]
-        p, null = A.bootstrap_test(a, b, n_resamples, bootstrap_seed)
-        lo, hi = A.bootstrap_ci(a, b, n_resamples, bootstrap_seed, level)
-        nulls[(ref, n)] = null
-        pairs.append({"reference": ref, "controller": n, "mean_difference": A.mean_difference(a, b),
-                      "p_value": p, "ci_level": level, "ci_low": lo, "ci_high": hi})
     summary = {
         "settings": {"task": res.task, "maps": maps, "map_seeds": [seeds[0], seeds[-1]], "duration": res.duration,
                      "dt": res.dt, "sensor_noise": res.sensor_noise, "noise_seed": res.noise_seed,
                      "n_resamples": int(n_resamples), "bootstrap_seed": int(bootstrap_seed),
-                     "difference": "controller minus reference (the first controller)",
+                     "reference": ref, "difference": f"controller minus reference ({ref})",
                      "p_value": "share of pooled-bootstrap mean differences >= the observed one (one-sided)"},
         "controllers": per_controller,
         "comparisons": pairs,
     }
-    return Comparison(names, specs, seeds, metrics, summary, nulls)
+    return Comparison(names, specs, seeds, metrics, summary, nulls, ref_index)
+
+
+def _reference_index(reference, specs: list[ControllerSpec]) -> int:
+    """The position of the controller `reference` names (by result name or by the spec given); None: 0."""
+    if reference is None:
+        return 0
+    for key in ("name", "spec"):
+        for i, s in enumerate(specs):
+            if str(reference) == getattr(s, key):
+                return i
+    raise GebtError(f"reference {reference!r} is not one of the controllers compared "
+                    f"({', '.join(s.name for s in specs)})")
+
+
+class _Bar:
+    """A rich progress bar on stderr over the maps flown and the bootstrap tests; nothing when disabled or
+    when stderr is not a terminal (logs and pipes get no bar)."""
+
+    def __init__(self, enabled: bool, maps: int, tests: int):
+        import sys
+
+        self.enabled = enabled and sys.stderr.isatty()
+        self.maps, self.tests, self.progress = maps, tests, None
+
+    def __enter__(self):
+        if self.enabled:
+            from rich.console import Console
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+            self.progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                                     TimeRemainingColumn(), console=Console(stderr=True), transient=True)
+            self.progress.__enter__()
+            self.fly = self.progress.add_task("maps flown", total=self.maps)
+            self.test = self.progress.add_task("bootstrap tests", total=self.tests)
+        return self
+
+    def flown(self, n: int):
+        if self.progress is not None:
+            self.progress.advance(self.fly, n)
+
+    def tested(self):
+        if self.progress is not None:
+            self.progress.advance(self.test)
+
+    def __exit__(self, *exc):
+        if self.progress is not None:
+            self.progress.__exit__(*exc)
+        return False
 
 
 def summary_tables(comparison: Comparison) -> list:
-    """Rich tables of the summary: one row per controller, then one per controller against the first."""
+    """Rich tables of the summary: one row per controller, then one per controller against the reference."""
     from rich.table import Table
 
     s = comparison.summary
     st = s["settings"]
     per = Table(title=f"{st['maps']} held-out maps (seeds {st['map_seeds'][0]}-{st['map_seeds'][1]}), "
-                      f"{st['duration']:g} s episodes")
-    for col in ("controller", "mean", "median", "std", "min", "max", "collisions", "maps hit", "coverage"):
+                      f"{st['duration']:g} s episodes", caption=SUMMARY_LEGEND)
+    for col in ("controller", *(key for key, _ in SUMMARY_COLUMNS)):
         per.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
     for c in s["controllers"]:
-        per.add_row(c["name"], f"{c['mean']:.2f}", f"{c['median']:.2f}", f"{c['std']:.2f}", f"{c['min']:.2f}",
-                    f"{c['max']:.2f}", f"{c['mean_collisions']:.2f}", f"{100 * c['collision_share']:.0f}%",
-                    f"{100 * c['mean_coverage']:.1f}%")
+        per.add_row(c["name"], *summary_cells(c))
     if not s["comparisons"]:
         return [per]
     level = s["comparisons"][0]["ci_level"]

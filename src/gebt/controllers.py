@@ -88,7 +88,7 @@ def resolve(spec, task="wall-following") -> Controller:
     if isinstance(spec, Controller):
         return spec
     if isinstance(spec, (T.Sequence, T.Selector, T.FlatTree)):
-        return BTController(spec)
+        return BTController(spec, name=getattr(spec, "name", "") or "tree")  # a loaded tree keeps its name
     if not isinstance(spec, (str, Path)):
         raise GebtError(f"cannot make a controller from {type(spec).__name__}")
     task = get_task(task)

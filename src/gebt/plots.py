@@ -347,9 +347,11 @@ def bootstrap_figure(null, observed: float, p_value: float | None = None, refere
     top = ax.get_ylim()[1]
     ax.annotate("", xy=(observed, 0), xytext=(observed, 0.6 * top),
                 arrowprops=dict(arrowstyle="-|>", color="red", lw=2))
+    from .analysis import format_p
+
     label = f"observed {observed:+.3g}"
     if p_value is not None:
-        label += f"\np = {p_value:.3g}" if p_value > 0 else f"\np < {1.0 / null.size:.0e}"
+        label += "\n" + format_p(p_value, null.size, label=True)
     lo, hi = min(null.min(), observed), max(null.max(), observed)
     # the label sits on the inner side of the arrow so it never leaves the axes
     ax.text(observed, 0.62 * top, label, color="red", va="bottom", fontsize=9,

@@ -45,6 +45,7 @@ def _table(header: list[str], rows: list[list]) -> str:
 
 def _comparison_section(comparison) -> str:
     from . import analysis as A
+    from .comparison import SUMMARY_COLUMNS, SUMMARY_LEGEND, summary_cells
 
     s = comparison.summary
     n_res = s["settings"]["n_resamples"]
@@ -52,9 +53,7 @@ def _comparison_section(comparison) -> str:
     rows = []
     for c in s["controllers"]:
         p = pairs.get(c["name"])
-        rows.append([c["name"], f"{c['mean']:.2f}", f"{c['median']:.2f}", f"{c['std']:.2f}", f"{c['min']:.2f}",
-                     f"{c['max']:.2f}", f"{c['mean_collisions']:.2f}", f"{100 * c['collision_share']:.0f}%",
-                     f"{100 * c['mean_coverage']:.1f}%",
+        rows.append([c["name"], *summary_cells(c),
                      f"{p['mean_difference']:+.2f}" if p else "reference",
                      A.format_p(p["p_value"], n_res) if p else "",
                      f"[{p['ci_low']:+.2f}, {p['ci_high']:+.2f}]" if p else ""])
@@ -63,9 +62,9 @@ def _comparison_section(comparison) -> str:
         f"<p>{st['maps']} held-out maps (seeds {st['map_seeds'][0]}&ndash;{st['map_seeds'][1]}), "
         f"{st['duration']:g} s episodes, sensor noise {st['sensor_noise']:g} m. Differences are controller minus "
         f"<b>{html.escape(comparison.reference)}</b>; p is the thesis's one-sided pooled bootstrap test "
-        f"({n_res:,} resamples), the interval a percentile bootstrap CI.</p>",
-        _table(["controller", "mean", "median", "std", "min", "max", "collisions", "maps hit", "coverage",
-                "difference", "p", "95% CI"], rows),
+        f"({n_res:,} resamples), the interval a percentile bootstrap CI. Columns: "
+        f"{html.escape(SUMMARY_LEGEND)}.</p>",
+        _table(["controller", *(key for key, _ in SUMMARY_COLUMNS), "difference", "p", "95% CI"], rows),
     ]
     for name, fig in comparison.figures().items():
         parts.append(f"<figure>{_img(_png(fig), name)}<figcaption>{html.escape(name)}</figcaption></figure>")

@@ -54,6 +54,18 @@ class BatchResult:
     sensor_noise: float = 0.02
     noise_seed: int = 0
 
+    def __repr__(self) -> str:
+        # a summary, not the arrays (a notebook prints the result of every simulate call)
+        n_trees, n_maps = self.fitness.shape
+        seeds = list(self.map_seeds)
+        if seeds and None not in seeds and seeds == list(range(seeds[0], seeds[0] + len(seeds))):
+            which = f" (seeds {seeds[0]}-{seeds[-1]})"
+        else:
+            which = "" if len(seeds) > 3 else f" ({', '.join('unseeded' if m is None else str(m) for m in seeds)})"
+        means = ", ".join(f"{n} {f:.2f}" for n, f in zip(self.names, self.fitness.mean(axis=1)))
+        return (f"BatchResult({n_trees} trees x {n_maps} maps{which}, {self.duration:g} s; arrays "
+                f"({n_trees}, {n_maps}): {', '.join(METRICS)}; mean fitness: {means})")
+
     def metrics(self, i: int, j: int) -> dict:
         """The metrics of tree i on map j as plain numbers (JSON-ready; a missing lap time is None)."""
         out = {name: getattr(self, name)[i, j].item() for name in METRICS}

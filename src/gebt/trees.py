@@ -17,7 +17,7 @@ from __future__ import annotations
 import math
 import os
 import re
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Iterator, NamedTuple, Sequence as Seq, Union
 
@@ -57,6 +57,9 @@ class Action:
 @dataclass(frozen=True, slots=True)
 class Sequence:
     children: tuple = ()
+    # what a root was loaded as (`baseline`, a file's stem), for results and legends; not part of the tree:
+    # equality, hashing and every format ignore it
+    name: str = field(default="", compare=False, repr=False)
 
     def tick(self, sensors, command: list) -> bool:
         for child in self.children:
@@ -68,6 +71,7 @@ class Sequence:
 @dataclass(frozen=True, slots=True)
 class Selector:
     children: tuple = ()
+    name: str = field(default="", compare=False, repr=False)  # as Sequence.name
 
     def tick(self, sensors, command: list) -> bool:
         for child in self.children:
@@ -308,13 +312,18 @@ def builtin_path(name: str) -> Path:
 
 
 def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING) -> Node:
-    """A tree from a `.bt` path or a built-in name (`baseline`)."""
+    """A tree from a `.bt` path or a built-in name (`baseline`); its root is named after it (`name`: the
+    built-in name or the file's stem), so results and figures can say which tree they are about."""
     from .fileio import read_text
 
     spec = str(spec)
-    path = builtin_path(spec) if spec in BUILTIN_TREES else Path(spec)
+    builtin = spec in BUILTIN_TREES
+    path = builtin_path(spec) if builtin else Path(spec)
     text = read_text(path, f"tree file (built-in trees: {', '.join(BUILTIN_TREES)})", shown=spec)
-    return parse_tree(text, sensors, source=spec)
+    tree = parse_tree(text, sensors, source=spec)
+    if isinstance(tree, (Sequence, Selector)):
+        tree = replace(tree, name=spec if builtin else path.stem)
+    return tree
 
 
 def tree_file_text(tree: Node, sensors: SensorSet = WALL_FOLLOWING, header: str = "") -> str:
