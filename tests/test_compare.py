@@ -175,9 +175,31 @@ def test_cli_report_is_self_contained(tmp_path):
     assert "http://" not in html and "https://" not in html and "<link" not in html
     images = _images(html)
     assert "sgba" in html
-    # fitness curve, tree diagram, scatter, distribution, a bootstrap figure per pair (2), trajectories
-    assert len(images) == 7 and all(img[:8] == PNG and len(img) > 3000 for img in images)
+    # fitness curve, tree diagram, scatter, distribution, a bootstrap figure per pair (2), trajectories on
+    # three maps
+    assert len(images) == 9 and all(img[:8] == PNG and len(img) > 3000 for img in images)
+    for seed in (0, 1, 2):
+        assert f"trajectories on held-out map {seed}<" in html
     assert "15 s episodes" in html  # the run's own duration by default
+    assert "No result.json" in html
+
+
+def test_report_shows_the_validation_scores_of_a_validate_run(tmp_path):
+    from gebt.evolution import evolve
+    from gebt.report import build_report
+
+    r = evolve(population=6, generations=2, duration=5.0, hall_of_fame=3, select_final="validate",
+               validation_maps=2, init="random", out=tmp_path / "v", progress=False)
+    html = build_report(tmp_path / "v", maps=2, duration=5.0, n_resamples=100)
+    assert "re-flown on 2 validation maps" in html
+    scores = r.selection["validation_scores"]
+    assert len(scores) == 4 == 1 + len(r.hall_of_fame)  # the last generation's best and the hall of fame
+    for score in scores:
+        assert f"<td>{score:.2f}</td>" in html
+    assert "<td>chosen: best.bt</td>" in html and "hall of fame #3" in html
+    last = evolve(population=6, generations=2, duration=5.0, out=tmp_path / "l", progress=False)
+    assert last.selection["method"] == "last"
+    assert "select_final = &quot;last&quot;" in build_report(tmp_path / "l", maps=2, duration=5.0, n_resamples=100)
 
 
 def test_report_embeds_fitness_png_when_present(tmp_path):

@@ -14,6 +14,17 @@ import matplotlib.pyplot as plt  # noqa: E402
 from . import trees as T  # noqa: E402
 from .sensors import WALL_FOLLOWING, SensorSet  # noqa: E402
 
+# The start pose, drawn the same in every figure and in no colour of the palettes (tab10 for controllers and
+# states): a white triangle with a black edge, pointing along the start heading.
+START_STYLE = dict(ms=11, mfc="white", mec="black", mew=1.6, ls="none", zorder=7)
+
+
+def _below(ax, ncol: int = 3, **kwargs):
+    """The legend under the axes, where it covers no data (tight_layout makes room for it)."""
+    return ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=ncol, fontsize=8, frameon=False,
+                     **kwargs)
+
+
 NODE_STYLE = {
     "selector": ("?  selector", "#cfe2f3"),
     "sequence": ("\u2192  sequence", "#d9ead3"),
@@ -94,14 +105,14 @@ def fitness_figure(logbook: list[dict], title: str | None = None):
     best = [row["max"] for row in logbook]
     mean = [row["mean"] for row in logbook]
     fit, rise = _fit_line(gens, best)
-    fig, ax = plt.subplots(figsize=(7, 4))
+    fig, ax = plt.subplots(figsize=(7, 4.4))
     ax.scatter(gens, best, s=12, color="C0", label="max fitness")
     ax.plot(gens, mean, color="C1", lw=1, label="mean fitness")
     ax.plot(gens, fit, color="C0", lw=1.5, ls="--", label=f"best fit of max (rise {rise:+.2f})")
     ax.set_xlabel("generation")
     ax.set_ylabel("fitness")
     ax.grid(alpha=0.3)
-    ax.legend(loc="lower right", fontsize=8)
+    _below(ax)
     if title:
         ax.set_title(title, fontsize=10)
     fig.tight_layout()
@@ -122,7 +133,7 @@ def evolution_figure(runs: list[tuple[str, list[dict]]], title: str | None = Non
     ax.set_xlabel("generation")
     ax.set_ylabel("max fitness")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right")
+    _below(ax, ncol=min(len(runs), 4) or 1)
     ax.set_title(title or "Evolution of the maximum fitness", fontsize=10)
     fig.tight_layout()
     return fig
@@ -142,9 +153,9 @@ def draw_map(ax, m, start: bool = True) -> None:
         ax.add_patch(Circle((cx, cy), r, fc="0.55", ec="0.15", lw=1.2, zorder=2))
     if start:
         x, y, psi = m.start
-        ax.plot([x], [y], "o", ms=7, color="tab:green", zorder=5,
-                label="start")
-        ax.plot([x, x + 0.35 * math.cos(psi)], [y, y + 0.35 * math.sin(psi)], color="tab:green", lw=1.5, zorder=5)
+        ax.plot([x, x + 0.4 * math.cos(psi)], [y, y + 0.4 * math.sin(psi)], color="black", lw=1.4, zorder=6)
+        # marker (3, 0, a): a triangle with a vertex at a + 90 degrees, so a = heading - 90 points it along psi
+        ax.plot([x], [y], marker=(3, 0, math.degrees(psi) - 90.0), label="start", **START_STYLE)
     ax.set_xlim(-0.2, m.width + 0.2)
     ax.set_ylim(-0.2, m.height + 0.2)
     ax.set_aspect("equal")
@@ -168,7 +179,7 @@ def map_figure(m, title: str | None = None):
 def trajectory_figure(episode, title: str | None = None, by_state: str | None = None):
     """The map, the flown path (coloured by time, or by the named state column `by_state` of a traced
     episode, with a legend), the start, the end and every collision (red crosses)."""
-    fig, ax = plt.subplots(figsize=(5.6, 5.2))
+    fig, ax = plt.subplots(figsize=(5.6, 6.4 if by_state else 5.9))
     draw_map(ax, episode.map)
     x, y, t = episode["x"], episode["y"], episode["t"]
     points = None
@@ -194,7 +205,7 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
     m = episode.metrics
     ax.set_title(title or f"{episode.controller} on {_map_title(episode.map)}\nfitness {m['fitness']:.2f}, "
                  f"collisions {m['collisions']}, coverage {m['coverage']:.0%}", fontsize=9, loc="left")
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    _below(ax, markerscale=0.8)
     fig.tight_layout()
     return fig
 
@@ -291,9 +302,13 @@ def _nice_width(span: float, target_bins: int = 8) -> float:
     return 10.0 * base
 
 
+DISTRIBUTION_BIN_WIDTH = 5.0  # fitness units, the thesis's Fig. 5 bins
+
+
 def fitness_bins(values, bin_width: float | None = None):
-    """Bin edges on multiples of a round width (1, 2, 2.5 or 5 times a power of ten, about eight bins)
-    covering every value; the last edge is above the maximum so every bin is half-open [lo, hi)."""
+    """Bin edges on multiples of `bin_width` (None: a round width, 1, 2, 2.5 or 5 times a power of ten,
+    about eight bins) covering every value; the last edge is above the maximum so every bin is half-open
+    [lo, hi)."""
     import numpy as np
 
     v = np.asarray(values, dtype=float)
@@ -307,15 +322,16 @@ def fitness_bins(values, bin_width: float | None = None):
     return np.arange(round((stop - start) / w) + 1) * w + start
 
 
-def distribution(fitness, bin_width: float | None = None, title: str | None = None):
-    """Share of maps per fitness bin, grouped bars per controller (thesis Fig. 5)."""
+def distribution(fitness, bin_width: float | None = DISTRIBUTION_BIN_WIDTH, title: str | None = None):
+    """Share of maps per fitness bin, grouped bars per controller (thesis Fig. 5: bins 5 wide; None: about
+    eight round bins)."""
     import numpy as np
 
     names = list(fitness)
     colors = controller_colors(names)
     edges = fitness_bins(np.concatenate([np.asarray(fitness[n], dtype=float) for n in names]), bin_width)
     n_bins = len(edges) - 1
-    fig, ax = plt.subplots(figsize=(max(6.0, 0.9 * n_bins + 2), 4.5))
+    fig, ax = plt.subplots(figsize=(min(12.0, max(6.0, 0.3 * n_bins * max(len(names), 2) / 2 + 2)), 4.8))
     width = 0.8 / max(len(names), 1)
     centers = np.arange(n_bins)
     for i, name in enumerate(names):
@@ -329,8 +345,10 @@ def distribution(fitness, bin_width: float | None = None, title: str | None = No
     ax.set_xlabel("fitness")
     ax.set_ylabel("share of maps (%)")
     ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8)
-    ax.set_title(title or "Distribution of fitness over held-out maps", fontsize=10)
+    ax.set_xlim(-0.6, n_bins - 0.4)
+    # above the axes, under the title: bars reach any height, so no corner of the axes is free for it
+    ax.legend(fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=min(len(names), 4), frameon=False)
+    ax.set_title(title or "Distribution of fitness over held-out maps", fontsize=10, pad=24)
     fig.tight_layout()
     return fig
 

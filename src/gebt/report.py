@@ -71,17 +71,49 @@ def _comparison_section(comparison) -> str:
     return "\n".join(parts)
 
 
+TRAJECTORY_MAPS = 3  # held-out maps whose trajectories the report shows
+
+
 def _trajectories_section(comparison) -> str:
-    """Every controller's path on the first held-out map (thesis Figs. 7-9)."""
+    """Every controller's path on the first few held-out maps (thesis Figs. 7-9)."""
     from .comparison import trajectories
 
     st = comparison.summary["settings"]
-    seed = st["map_seeds"][0]
-    fig, _ = trajectories([s.controller for s in comparison.specs], seed, duration=st["duration"],
-                          sensor_noise=st["sensor_noise"], noise_seed=st["noise_seed"], task=st["task"],
-                          dt=st["dt"], names=comparison.names)
-    return (f"<figure>{_img(_png(fig), f'trajectories on map {seed}')}<figcaption>trajectories on held-out map "
-            f"{seed}</figcaption></figure>")
+    parts = []
+    for seed in comparison.map_seeds[:TRAJECTORY_MAPS]:
+        fig, _ = trajectories([s.controller for s in comparison.specs], seed, duration=st["duration"],
+                              sensor_noise=st["sensor_noise"], noise_seed=st["noise_seed"], task=st["task"],
+                              dt=st["dt"], names=comparison.names)
+        parts.append(f"<figure>{_img(_png(fig), f'trajectories on map {seed}')}<figcaption>trajectories on "
+                     f"held-out map {seed}</figcaption></figure>")
+    return "\n".join(parts)
+
+
+def _selection_section(run: Path) -> str:
+    """How the final tree was chosen (result.json): for `select_final = "validate"`, every candidate's mean
+    fitness on the validation maps, the chosen one marked."""
+    import json
+
+    from .evolution import VALIDATION_GENERATION
+
+    path = run / "result.json"
+    if not path.is_file():
+        return "<p>No result.json in the run folder (an unfinished run): best.bt is the last one written.</p>"
+    from .fileio import read_text
+
+    try:
+        selection = json.loads(read_text(path, "result file"))["selection"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise GebtError(f"{path}: not a gebt result file ({type(e).__name__}: {e})") from None
+    if selection.get("method") != "validate":
+        return "<p>best.bt is the best tree of the last generation (<code>select_final = \"last\"</code>).</p>"
+    scores, seeds = selection["validation_scores"], selection["validation_map_seeds"]
+    names = ["last generation's best"] + [f"hall of fame #{i}" for i in range(1, len(scores))]
+    rows = [[n, f"{v:.2f}", "chosen: best.bt" if n == selection.get("chosen") else ""] for n, v in zip(names, scores)]
+    return (f"<p>best.bt was chosen by <code>select_final = \"validate\"</code>: the last generation's best and "
+            f"the hall of fame re-flown on {len(seeds)} validation maps (training seeds of generation "
+            f"{VALIDATION_GENERATION}, none of them a held-out map).</p>"
+            + _table(["candidate", "mean validation fitness", ""], rows))
 
 
 _STYLE = """body{font-family:system-ui,sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}
@@ -137,6 +169,7 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
         _table(["generation", "max fitness", "mean fitness"], gen_rows),
         "<h2>Best tree</h2>", f"<pre>{html.escape(best_path.read_text(encoding='utf-8'))}</pre>",
         _img(tree_png, "best tree diagram"),
+        "<h2>Final selection</h2>", _selection_section(run),
         "<h2>Held-out comparison</h2>", _comparison_section(comparison),
         "<h2>Trajectories</h2>", _trajectories_section(comparison),
     ]
