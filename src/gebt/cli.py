@@ -68,8 +68,7 @@ def _figure_output(output, also: tuple[str, ...] = (), what: str = "the figure")
     """`output` if its suffix is a figure format (or one of `also`), else a GebtError naming the choices."""
     allowed = FIGURE_SUFFIXES + also
     if Path(output).suffix.lower() not in allowed:
-        names = [s for s in allowed]
-        raise GebtError(f"{output}: {what} is written as {', '.join(names[:-1])} or {names[-1]}")
+        raise GebtError(f"{output}: {what} is written as {', '.join(allowed[:-1])} or {allowed[-1]}")
     return output
 
 
