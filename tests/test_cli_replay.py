@@ -149,8 +149,8 @@ def test_replay_refuses_bad_input_without_writing(tmp_path):
     for args, reason in [(["baseline", "-o", tmp_path / "r.png"], "name it .html"),
                          (["baseline", "--map-seed", 1, "--map", tmp_path / "m.json", "-o", tmp_path / "r.html"],
                           "choose one of --map-seed and --map"),
-                         (["nosuch.bt", "-o", tmp_path / "r.html"], "not a controller"),
-                         (["baseline", "--duration", -1, "-o", tmp_path / "r.html"], "duration must be positive")]:
+                         (["nosuch.bt", "-o", tmp_path / "r.html"], "no such controller file"),
+                         (["baseline", "--duration", -1, "-o", tmp_path / "r.html"], "--duration': -1.0 is not in the range")]:
         r = run("replay", *args)
         assert r.exit_code == 2 and r.output.startswith("error: ") and reason in r.output, r.output
     assert list(Path(tmp_path).iterdir()) == []

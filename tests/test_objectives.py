@@ -45,7 +45,7 @@ def test_bad_objective_settings_are_refused_in_one_line_before_any_folder(tmp_pa
              (["--final-rule", "collisions<=1"], "needs several objectives"),
              (["--objectives", "fitness,collisions", "--final-rule", "coverage<=1"], "not one of the run's"),
              (["--objectives", "fitness,collisions", "--final-rule", "collisions<1"], "must be 'knee' or"),
-             (["--collision-penalty", "-1"], "collision penalty must be")]
+             (["--collision-penalty", "-1"], "--collision-penalty must be")]
     for args, message in cases:
         r = CliRunner().invoke(main, ["evolve", *args, "-q", "-o", str(tmp_path / "r")])
         assert r.exit_code == 2 and message in r.output, (args, r.output)

@@ -1,9 +1,9 @@
 """`gebt report RUN`: one self-contained HTML page about an evolve run folder (images embedded as base64).
 
 It reads only the run's plain files — config.toml, logbook.csv, best.bt, and fitness.png when present — and
-adds a held-out comparison (gebt.comparison) of best.bt against `baseline` and `sgba:start=forward`, with the
-difference of each against `baseline`, and the replay of their flights on the first held-out map
-(gebt.replay, embedded as an iframe).
+adds a held-out comparison (gebt.comparison) of best.bt against `baseline` and `sgba`, with the
+difference of each against `baseline`, its trajectories on the first held-out maps, and the replay of their
+flights on the first (gebt.replay, embedded as an iframe).
 """
 
 from __future__ import annotations
@@ -25,7 +25,7 @@ def read_config(run: Path):
     return read_text(path, "config file"), EvolveConfig.from_toml(path)
 
 
-SGBA_FOR_COMPARISON = "sgba:start=forward"
+SGBA_FOR_COMPARISON = "sgba"
 
 
 def _png(fig, dpi: int = 100) -> bytes:
@@ -46,6 +46,7 @@ def _table(header: list[str], rows: list[list]) -> str:
 
 def _comparison_section(comparison) -> str:
     from . import analysis as A
+    from .comparison import SUMMARY_COLUMNS, SUMMARY_LEGEND, summary_cells
 
     s = comparison.summary
     n_res = s["settings"]["n_resamples"]
@@ -53,9 +54,7 @@ def _comparison_section(comparison) -> str:
     rows = []
     for c in s["controllers"]:
         p = pairs.get(c["name"])
-        rows.append([c["name"], f"{c['mean']:.2f}", f"{c['median']:.2f}", f"{c['std']:.2f}", f"{c['min']:.2f}",
-                     f"{c['max']:.2f}", f"{c['mean_collisions']:.2f}", f"{100 * c['collision_share']:.0f}%",
-                     f"{100 * c['crash_share']:.0f}%", f"{100 * c['mean_coverage']:.1f}%",
+        rows.append([c["name"], *summary_cells(c),
                      f"{p['mean_difference']:+.2f}" if p else "reference",
                      A.format_p(p["p_value"], n_res) if p else "",
                      f"[{p['ci_low']:+.2f}, {p['ci_high']:+.2f}]" if p else ""])
@@ -65,27 +64,66 @@ def _comparison_section(comparison) -> str:
         f"{st['duration']:g} s episodes, sensor noise {st['sensor_noise']:g} m, crash model {st['crash']} "
         f"(threshold {st['crash_threshold']:g} m), sensor period {st['sensor_period']:g} s. Differences are controller minus "
         f"<b>{html.escape(comparison.reference)}</b>; p is the thesis's one-sided pooled bootstrap test "
-        f"({n_res:,} resamples), the interval a percentile bootstrap CI.</p>",
-        _table(["controller", "mean", "median", "std", "min", "max", "collisions", "maps hit", "crashed", "coverage",
-                "difference", "p", "95% CI"], rows),
+        f"({n_res:,} resamples), the interval a percentile bootstrap CI. Columns: "
+        f"{html.escape(SUMMARY_LEGEND)}.</p>",
+        _table(["controller", *(key for key, _ in SUMMARY_COLUMNS), "difference", "p", "95% CI"], rows),
     ]
     for name, fig in comparison.figures().items():
         parts.append(f"<figure>{_img(_png(fig), name)}<figcaption>{html.escape(name)}</figcaption></figure>")
     return "\n".join(parts)
 
 
+TRAJECTORY_MAPS = 3  # held-out maps whose trajectories the report shows
+
+
 def _trajectories_section(comparison) -> str:
-    """Every controller's path on the first held-out map (thesis Figs. 7-9)."""
+    """Every controller's path on the first few held-out maps (thesis Figs. 7-9)."""
     from .comparison import trajectories
 
     st = comparison.summary["settings"]
-    seed = st["map_seeds"][0]
-    fig, _ = trajectories([s.controller for s in comparison.specs], seed, duration=st["duration"],
-                          sensor_noise=st["sensor_noise"], noise_seed=st["noise_seed"], task=st["task"],
-                          dt=st["dt"], names=comparison.names, crash=st["crash"],
-                          crash_threshold=st["crash_threshold"], sensor_period=st["sensor_period"])
-    return (f"<figure>{_img(_png(fig), f'trajectories on map {seed}')}<figcaption>trajectories on held-out map "
-            f"{seed}</figcaption></figure>")
+    parts = []
+    for seed in comparison.map_seeds[:TRAJECTORY_MAPS]:
+        fig, _ = trajectories([s.controller for s in comparison.specs], seed, duration=st["duration"],
+                              sensor_noise=st["sensor_noise"], noise_seed=st["noise_seed"], task=st["task"],
+                              dt=st["dt"], names=comparison.names, crash=st["crash"],
+                              crash_threshold=st["crash_threshold"], sensor_period=st["sensor_period"])
+        parts.append(f"<figure>{_img(_png(fig), f'trajectories on map {seed}')}<figcaption>trajectories on "
+                     f"held-out map {seed}</figcaption></figure>")
+    return "\n".join(parts)
+
+
+def _selection_section(run: Path) -> str:
+    """How the final tree was chosen (result.json): for `select_final = "validate"`, every candidate's mean
+    fitness on the validation maps, the chosen one marked."""
+    import json
+
+    from .evolution import VALIDATION_GENERATION
+
+    path = run / "result.json"
+    if not path.is_file():
+        return "<p>No result.json in the run folder (an unfinished run): best.bt is the last one written.</p>"
+    from .fileio import read_text
+
+    try:
+        selection = json.loads(read_text(path, "result file"))["selection"]
+    except (ValueError, KeyError, TypeError) as e:
+        raise GebtError(f"{path}: not a gebt result file ({type(e).__name__}: {e})") from None
+    if "objectives" in selection:  # several objectives: chosen from the front by a rule (pareto/pareto.csv)
+        values = ", ".join(f"{k} {v:.3g}" for k, v in selection["chosen_values"].items())
+        judged = "the validation maps" if selection.get("method") == "validate" else "the last generation's map"
+        return (f"<p>best.bt is <code>{html.escape(selection['chosen'])}</code>, chosen from the last "
+                f"generation's non-dominated trees over {html.escape(', '.join(selection['objectives']))} by the "
+                f"rule <code>{html.escape(selection['rule'])}</code> on {judged} ({html.escape(values)}); "
+                "pareto/pareto.csv lists the whole front.</p>")
+    if selection.get("method") != "validate":
+        return "<p>best.bt is the best tree of the last generation (<code>select_final = \"last\"</code>).</p>"
+    scores, seeds = selection["validation_scores"], selection["validation_map_seeds"]
+    names = ["last generation's best"] + [f"hall of fame #{i}" for i in range(1, len(scores))]
+    rows = [[n, f"{v:.2f}", "chosen: best.bt" if n == selection.get("chosen") else ""] for n, v in zip(names, scores)]
+    return (f"<p>best.bt was chosen by <code>select_final = \"validate\"</code>: the last generation's best and "
+            f"the hall of fame re-flown on {len(seeds)} validation maps (training seeds of generation "
+            f"{VALIDATION_GENERATION}, none of them a held-out map).</p>"
+            + _table(["candidate", "mean validation fitness", ""], rows))
 
 
 def _replay_section(comparison) -> str:
@@ -143,8 +181,6 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     first, last = logbook[0], logbook[-1]
     gen_rows = [[f"{r['generation']:g}", f"{r['max']:.2f}", f"{r['mean']:.2f}"] for r in (first, last)]
 
-    # SGBA's wall-follower alone waits in turnToFindWall for a wall within reach; inside SGBA an outer
-    # FORWARD state brings it there, which `start=forward` stands for (docs/sgba.md)
     controllers = ["baseline", SGBA_FOR_COMPARISON, str(run)]
     comparison = compare(controllers, maps=maps, map_seed=map_seed,
                          duration=float(duration if duration is not None else cfg.duration),
@@ -162,6 +198,7 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
         _table(["generation", "max fitness", "mean fitness"], gen_rows),
         "<h2>Best tree</h2>", f"<pre>{html.escape(best_path.read_text(encoding='utf-8'))}</pre>",
         _img(tree_png, "best tree diagram"),
+        "<h2>Final selection</h2>", _selection_section(run),
         "<h2>Held-out comparison</h2>", _comparison_section(comparison),
         "<h2>Trajectories</h2>", _trajectories_section(comparison),
         "<h2>Replay</h2>", "<p>The same flights tick by tick (<code>gebt replay</code>): the slider or play "
