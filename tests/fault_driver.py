@@ -6,7 +6,7 @@ PHASE names the moment, N (1-based) which occurrence of it, SIGNAL is INT or KIL
 function the run calls and signals from inside it, so the moment is exact and needs no timing:
 
   startup     encoding the initial population (`Mapper.encode`)
-  select      tournament selection (`deap.tools.selTournament`)
+  select      tournament selection (`deap.tools.selTournament`; `selTournamentDCD` with several objectives)
   vary        variation (`deap.algorithms.varAnd`)
   kernel      a generation's kernel call (`gebt.kernel.run_batch`): the signal comes from a thread the
               moment the kernel starts, so it lands while native code runs
@@ -66,6 +66,7 @@ def install(phase: str, n: int, sig: str) -> None:
         _wrap(gebt.grammar.Mapper, "encode", n, sig)
     elif phase == "select":
         _wrap(deap.tools, "selTournament", n, sig)
+        _wrap(deap.tools, "selTournamentDCD", n, sig)  # several objectives mate by this instead
     elif phase == "vary":
         _wrap(deap.algorithms, "varAnd", n, sig)
     elif phase == "kernel":

@@ -46,10 +46,30 @@ def straight(tmp_path_factory):
     return outputs(run)
 
 
+MULTI = [*ARGS, "--objectives", "fitness,collisions"]
+
+
+@pytest.fixture(scope="module")
+def straight_multi(tmp_path_factory):
+    run = tmp_path_factory.mktemp("straight_multi") / "run"
+    done = subprocess.run([sys.executable, "-m", "gebt.cli", *MULTI, "-q", "-o", str(run)], capture_output=True,
+                          text=True)
+    assert done.returncode == 0, done.stderr
+    return outputs(run)
+
+
 @pytest.mark.parametrize("phase,n,sig", CASES)
 def test_interrupted_anywhere_and_resumed_is_bit_identical(tmp_path, straight, phase, n, sig):
-    run = tmp_path / "run"
-    hit = subprocess.run([sys.executable, str(DRIVER), phase, str(n), sig, *ARGS, "-q", "-o", str(run)],
+    interrupt_and_resume(tmp_path / "run", ARGS, phase, n, sig, straight)
+
+
+@pytest.mark.parametrize("phase,n,sig", [("select", 3, "KILL"), ("kernel", 5, "INT")])
+def test_an_interrupted_multi_objective_run_resumes_bit_identical(tmp_path, straight_multi, phase, n, sig):
+    interrupt_and_resume(tmp_path / "run", MULTI, phase, n, sig, straight_multi)
+
+
+def interrupt_and_resume(run: Path, args: list, phase: str, n: int, sig: str, straight: dict) -> None:
+    hit = subprocess.run([sys.executable, str(DRIVER), phase, str(n), sig, *args, "-q", "-o", str(run)],
                          capture_output=True, text=True)
     expected = -9 if sig == "KILL" else 130
     assert hit.returncode == expected, (hit.returncode, hit.stderr)  # it really was interrupted

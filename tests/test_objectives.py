@@ -105,10 +105,18 @@ def test_a_multi_objective_run_writes_its_front_and_every_point_is_non_dominated
     assert result["selection"]["objectives"] == ["fitness", "collisions"] and result["selection"]["rule"] == "knee"
 
 
-def test_nsga2_improves_both_objectives_over_the_initial_population(tmp_path):
-    run = evolve(evaluate=two_objectives, seed=1, init="random", **dict(MO, generations=15, population=24))
-    first, last = run.logbook[0], run.logbook[-1]
-    assert last["max"] >= first["max"] and last["collisions_min"] <= first["collisions_min"]
+def test_nsga2_keeps_both_ends_of_the_front_and_improves_them(tmp_path):
+    """With map-independent objectives, NSGA-II (mu + lambda, a front's ends at infinite crowding) never loses
+    the best of either objective."""
+    def fixed(flats, map_seeds):
+        return two_objectives(flats, [0] * len(map_seeds))
+
+    run = evolve(evaluate=fixed, seed=1, init="random", **dict(MO, generations=15, population=24))
+    best_fit = [row["max"] for row in run.logbook]
+    least_col = [row["collisions_min"] for row in run.logbook]
+    assert all(b >= a for a, b in zip(best_fit, best_fit[1:]))
+    assert all(b <= a for a, b in zip(least_col, least_col[1:]))
+    assert best_fit[-1] > best_fit[0] or least_col[-1] < least_col[0]
 
 
 def test_an_interrupted_multi_objective_run_resumes_bit_identical(tmp_path):

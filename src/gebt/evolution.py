@@ -411,8 +411,7 @@ class Engine:
             stream = random.getstate()
             union = self.population + offspring
             flown = self._fly(union, generation)
-            survivors = tools.selNSGA2(union, len(self.population))
-            _assign_crowding(survivors)  # over the survivors, so a resumed run mates as a straight one
+            survivors = tools.selNSGA2(union, len(self.population), nd="log")  # sets the crowding distances
             where = {id(ind): i for i, ind in enumerate(union)}
             return self._commit(survivors, flown.select([where[id(ind)] for ind in survivors]), generation, t0,
                                 stream)
@@ -506,9 +505,9 @@ class Engine:
         return int(np.argmax([ind.fitness.values[0] * w for ind in population]))
 
     def front(self, population: list | None = None) -> list:
-        """The non-dominated individuals (DEAP's sortNondominated, first front)."""
+        """The non-dominated individuals (DEAP's non-dominated sort, first front)."""
         population = self.population if population is None else population
-        return tools.sortNondominated(population, len(population), first_front_only=True)[0]
+        return tools.sortLogNondominated(population, len(population), first_front_only=True)
 
     def best_of_generation(self) -> tuple[T.FlatTree, float]:
         i = self._best_index(self.population)
@@ -531,7 +530,9 @@ class Engine:
             "logbook": self.logbook,
             "random_state": [state[0], list(state[1]), state[2]],
         }
-        if self.multi:
+        if self.multi:  # what selTournamentDCD reads next; inf (a front's end) as null: JSON has no infinity
+            data["crowding"] = [None if math.isinf(d) else d
+                                for d in (ind.fitness.crowding_dist for ind in self.population)]
             data["fronts"] = self.fronts
         return data
 
@@ -559,7 +560,8 @@ class Engine:
             fitness = [values(x) for x in data["fitness"]]
             hof = [(unpack_bits(e["genotype"], cfg.genome_bits), values(e["fitness"])) for e in data["hall_of_fame"]]
             logbook = [dict(row) for row in data["logbook"]]
-            fronts = [[int(r[0]), *values(r[1:])] for r in data.get("fronts", [])] if self.multi else []
+            fronts = [[int(r[0]), *values(r[1:])] for r in data["fronts"]] if self.multi else []
+            crowding = [math.inf if d is None else float(d) for d in data["crowding"]] if self.multi else []
             version, internal, gauss = data["random_state"]
             if gauss is not None:
                 gauss = float(gauss)
@@ -591,8 +593,10 @@ class Engine:
             ind = _individual(g, self.individual)
             ind.fitness.values = f
             self.population.append(ind)
-        if self.multi:
-            _assign_crowding(self.population)
+        if self.multi and (len(crowding) != len(genomes) or any(math.isnan(d) or d < 0 for d in crowding)):
+            bad("corrupt checkpoint (crowding distances do not match the population)")
+        for ind, d in zip(self.population, crowding):
+            ind.fitness.crowding_dist = d
         self.hof.clear()
         for g, f in reversed(hof):  # inserting worst first rebuilds the same order, ties included
             ind = _individual(g, self.individual)
@@ -606,7 +610,7 @@ class Engine:
 
 def _assign_crowding(population: list) -> None:
     """Crowding distances within each non-dominated front (DEAP's), which selTournamentDCD reads."""
-    for front in tools.sortNondominated(population, len(population)):
+    for front in tools.sortLogNondominated(population, len(population)):
         tools.emo.assignCrowdingDist(front)
 
 
