@@ -140,6 +140,13 @@ def _sim_options(duration_default: float | None = 300.0):
     ]
 
 
+def _cluster_options(f):
+    """--scheduler / --workers: where the episodes fly (gebt.distributed; default: in this process)."""
+    f = click.option("--workers", type=click.IntRange(1),
+                     help="Fly on a local Dask cluster of N worker processes, 1 thread each.")(f)
+    return click.option("--scheduler", metavar="ADDRESS",
+                        help="Fly on the running Dask cluster whose scheduler is at ADDRESS (tcp://host:8786).")(f)
+
 
 @main.command("map")
 @click.option("--seed", type=int, help="Seed of the random room (default 0).")
@@ -308,7 +315,8 @@ def _new_run_folder(base: Path) -> Path:
 @click.option("--resume", type=click.Path(file_okay=False), help="Continue the run in this folder.")
 @click.option("--threads", type=click.IntRange(1), help="Kernel threads [default: all cores].")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
-def evolve(config_file, output, resume, threads, quiet, **settings):
+@_cluster_options
+def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **settings):
     """Evolve a behavior tree by grammatical evolution (defaults: the thesis's 100 x 100 run)."""
     import dataclasses
     import time
@@ -327,8 +335,11 @@ def evolve(config_file, output, resume, threads, quiet, **settings):
         cfg = dataclasses.replace(cfg, **given)
         out = Path(output) if output else _new_run_folder(Path("runs") / time.strftime("%Y%m%d-%H%M%S"))
         kwargs = {"config": cfg}
+    from .distributed import dask_batch
+
     try:
-        run = run_evolution(out=out, threads=threads, progress=not quiet, **kwargs)
+        with dask_batch(scheduler, workers) as run_batch:
+            run = run_evolution(out=out, threads=threads, progress=not quiet, run_batch=run_batch, **kwargs)
     except KeyboardInterrupt:
         click.echo(f"interrupted: the last checkpoint is in {out}; continue with: gebt evolve --resume {out}",
                    err=True)
@@ -366,7 +377,9 @@ def plot_evolution(runs, output):
 @click.option("--threads", type=int, help="Threads for the simulator (default: all).")
 @click.option("-o", "--output", default="comparison", show_default=True, type=click.Path(file_okay=False),
               help="Directory for results.csv, summary.json and the figures.")
-def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, resamples, threads, output):
+@_cluster_options
+def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, resamples, threads, output, scheduler,
+            workers):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
     compare each with the first: table, bootstrap test, CI and figures (thesis Figs. 4, 5, 10)."""
     from rich.console import Console
@@ -374,8 +387,12 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, res
     from .comparison import compare as run_compare
     from .comparison import summary_tables
 
-    result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
-                         sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples, threads=threads)
+    from .distributed import dask_batch
+
+    with dask_batch(scheduler, workers) as run_batch:
+        result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
+                             sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
+                             threads=threads, run_batch=run_batch)
     # piped output (logs, files) gets a fixed width wide enough for the table; a terminal keeps its own
     console = Console() if sys.stdout.isatty() else Console(width=120)
     for table in summary_tables(result):

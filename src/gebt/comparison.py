@@ -161,13 +161,14 @@ def _check_count(value, name: str, minimum: int) -> int:
 def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 300.0,
             sensor_noise: float = 0.02, noise_seed: int = 0, *, task: str = "wall-following",
             dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
-            threads: int | None = None) -> Comparison:
+            threads: int | None = None, run_batch=None) -> Comparison:
     """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
     maps map_seed .. map_seed + maps - 1 and compare each with the first.
 
     Returns a Comparison: `rows()` is the per-map table, `summary` the summary dict (per controller:
     mean, median, std, min, max fitness, mean collisions, collision share, mean coverage; per controller
-    after the first: mean difference against the first, bootstrap p, CI)."""
+    after the first: mean difference against the first, bootstrap p, CI). `run_batch`: where the episodes
+    fly, as `simulate` takes it (`gebt.distributed.DaskBatch`: over a Dask cluster)."""
     from .simulation import simulate
     from .world import held_out_seeds
 
@@ -182,7 +183,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     for s, n in zip(specs, names):
         s.name = n
     res = simulate([s.controller for s in specs], seeds, task=task, duration=duration, dt=dt,
-                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads)
+                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads, run_batch=run_batch)
     metrics = {n: {col: getattr(res, attr)[i].copy() for col, attr in COLUMNS} for i, n in enumerate(names)}
 
     per_controller = []

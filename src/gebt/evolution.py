@@ -9,7 +9,9 @@ One generation, read whole in `Engine.step`:
 The generation count includes the initial population: `generations=100` evaluates generations 0..99, so a
 100 x 100 run flies 10,000 episodes, as the thesis's. Every random draw comes from the run seed: the initial
 population from a numpy Generator, DEAP's operators from Python's `random` module (DEAP's own source of
-randomness), whose state every checkpoint stores, so a resumed run ends bit-identical to an unbroken one.
+randomness; each run points DEAP at its own `random.Random` while it varies, since other threads, such as
+Dask's, draw from the shared one at any time), whose state every checkpoint stores, so a resumed run ends
+bit-identical to an unbroken one.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ import random
 import signal
 import threading
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -31,6 +34,8 @@ from typing import Callable
 import numpy as np
 import tomli_w
 from deap import algorithms, base, creator, tools
+from deap.tools import crossover as _deap_crossover
+from deap.tools import selection as _deap_selection
 
 from . import trees as T
 from .errors import GebtError
@@ -182,7 +187,7 @@ if not hasattr(creator, "GebtFitness"):
                    __deepcopy__=lambda self, memo: clone(self))
 
 
-def mut_flip_bits(individual, indpb: float):
+def mut_flip_bits(individual, indpb: float, rng=random):
     """Flip each bit independently with probability `indpb`: the distribution of DEAP's `mutFlipBit`, drawn
     as geometric gaps between flipped bits (about 5 draws for 2,000 bits at 0.002, not 2,000), from the same
     `random` stream. DEAP's version was a third of a thesis run's time outside the kernel."""
@@ -195,18 +200,18 @@ def mut_flip_bits(individual, indpb: float):
     log_keep = math.log1p(-indpb)
     i = -1
     while True:
-        i += 1 + int(math.log(1.0 - random.random()) / log_keep)
+        i += 1 + int(math.log(1.0 - rng.random()) / log_keep)
         if i >= n:
             return (individual,)
         individual[i] = 1 - individual[i]
 
 
-def make_toolbox(cfg: EvolveConfig) -> base.Toolbox:
-    """The DEAP operators of SPEC 8, registered under DEAP's usual names."""
+def make_toolbox(cfg: EvolveConfig, rng=random) -> base.Toolbox:
+    """The DEAP operators of SPEC 8, registered under DEAP's usual names (mutation draws from `rng`)."""
     tb = base.Toolbox()
     tb.register("clone", clone)
     tb.register("mate", tools.cxOnePoint)  # cut uniform in 1..L-1
-    tb.register("mutate", mut_flip_bits, indpb=cfg.bit_flip_prob)
+    tb.register("mutate", mut_flip_bits, indpb=cfg.bit_flip_prob, rng=rng)
     tb.register("select", tools.selTournament, tournsize=cfg.tournament)
     return tb
 
@@ -232,16 +237,32 @@ def degenerate(flat: T.FlatTree) -> bool:
     return not np.any((flat.kind == T.LESS) | (flat.kind == T.GREATER))
 
 
+@contextmanager
+def _deap_draws(rng: random.Random):
+    """Point DEAP's operators (which call the `random` module they import) at `rng` for a `with` block."""
+    modules = (algorithms, _deap_selection, _deap_crossover)
+    saved = [m.random for m in modules]
+    for m in modules:
+        m.random = rng
+    try:
+        yield
+    finally:
+        for m, r in zip(modules, saved):
+            m.random = r
+
+
 Evaluator = Callable[[list, list], np.ndarray]  # (flat trees, map seeds) -> fitness (n_trees, n_maps)
 
 
-def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None) -> Evaluator:
-    """Fly trees on maps with the batched kernel: the evaluation every generation uses."""
+def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None, run_batch=None) -> Evaluator:
+    """Fly trees on maps with the batched kernel: the evaluation every generation uses (`run_batch`: where
+    the kernel's episodes fly, as `simulate` takes it)."""
     from .simulation import simulate
 
     def evaluate(flats, map_seeds):
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,
-                          sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads)
+                          sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads,
+                          run_batch=run_batch)
         return np.asarray(result.fitness, dtype=np.float64)
 
     return evaluate
@@ -269,10 +290,11 @@ class Engine:
     generation: int = -1  # the last evaluated generation
     hof: tools.HallOfFame = None
     logbook: list = field(default_factory=list)
-    random_state: tuple = None  # Python's `random` state after the last whole generation
+    random_state: tuple = None  # the state of `rng` after the last whole generation
+    rng: random.Random = field(default_factory=random.Random, repr=False)  # every DEAP draw of this run
 
     def __post_init__(self):
-        self.toolbox = make_toolbox(self.cfg)
+        self.toolbox = make_toolbox(self.cfg, self.rng)
         if self.hof is None:
             # distinct trees, not genotypes: many genotypes decode to one tree, and it flies the same
             self.hof = tools.HallOfFame(self.cfg.hall_of_fame,
@@ -299,7 +321,7 @@ class Engine:
         return pop
 
     def start(self) -> GenerationRecord:
-        random.seed(self.cfg.seed)
+        self.rng.seed(self.cfg.seed)
         return self._evaluate_generation(self.initial_population(), 0, time.perf_counter())
 
     def step(self) -> GenerationRecord:
@@ -307,8 +329,9 @@ class Engine:
         cfg, tb = self.cfg, self.toolbox
         n_elite = cfg.elitism
         elites = [tb.clone(ind) for ind in tools.selBest(self.population, n_elite)] if n_elite else []
-        parents = tb.select(self.population, len(self.population) - n_elite)
-        offspring = algorithms.varAnd(parents, tb, cfg.crossover_prob, cfg.mutation_prob)
+        with _deap_draws(self.rng):
+            parents = tb.select(self.population, len(self.population) - n_elite)
+            offspring = algorithms.varAnd(parents, tb, cfg.crossover_prob, cfg.mutation_prob)
         if cfg.reject_degenerate:
             for i, child in enumerate(offspring):
                 if degenerate(self.decoding(child)[1].flat):
@@ -354,7 +377,7 @@ class Engine:
         self.population, self.generation = population, generation
         self.hof.update(population)
         self.logbook.append(row)
-        self.random_state = random.getstate()
+        self.random_state = self.rng.getstate()
         return GenerationRecord(row, decoded[best].flat, float(f[best]), time.perf_counter() - t0, kernel_seconds)
 
     def best_of_generation(self) -> tuple[T.FlatTree, float]:
@@ -433,7 +456,7 @@ class Engine:
         self.logbook = logbook
         self.generation = generation
         self.random_state = random_state
-        random.setstate(random_state)
+        self.rng.setstate(random_state)
 
 
 # --- runs ------------------------------------------------------------------------------------------------
@@ -570,15 +593,15 @@ def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
 
 def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *, resume: bool = False,
            threads: int | None = None, progress: bool = False, evaluate: Evaluator | None = None,
-           **options) -> Run:
+           run_batch=None, **options) -> Run:
     """Run grammatical evolution (SPEC 8) and return the Run.
 
     `config` (or keyword `options` overriding EvolveConfig's defaults) says what to run; `out` is the run
     folder (None: nothing is written, no checkpoints); `resume=True` continues the run in `out` from its last
     checkpoint; `evaluate(flat_trees, map_seeds) -> fitness[n_trees, n_maps]` replaces the simulator (for
-    other tasks or tests)."""
+    other tasks or tests); `run_batch` flies each generation's episodes elsewhere, as `simulate` takes it
+    (`gebt.distributed.DaskBatch`: over a Dask cluster)."""
     out = Path(out) if out is not None else None
-    callers_random = random.getstate()  # DEAP draws from the global `random`; give the caller theirs back
     if resume:
         if out is None:
             raise GebtError("resume needs the run folder")
@@ -599,7 +622,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
             raise GebtError(f"--init baseline: the baseline tree does not fit this genome layout ({e})") from None
     if out is not None and not resume:
         cfg = _prepare_fresh(cfg, out)
-    engine = Engine(cfg, mapper, evaluate or kernel_evaluator(cfg, threads))
+    engine = Engine(cfg, mapper, evaluate or kernel_evaluator(cfg, threads, run_batch))
     timing: list[dict] = []
     if checkpoint is not None:
         engine.restore(checkpoint, str(out / "checkpoint.json"))
@@ -635,8 +658,6 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     except KeyboardInterrupt:
         save_checkpoint()
         raise
-    finally:
-        random.setstate(callers_random)
     run = _finish(engine, out, timing, threads)
     save_checkpoint()
     return run

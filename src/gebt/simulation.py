@@ -195,10 +195,13 @@ class Threads:
 
 
 def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02, noise_seed=0,
-             threads=None) -> BatchResult:
+             threads=None, run_batch=None) -> BatchResult:
     """Fly every tree (Node, FlatTree, Controller or controller spec) on every map (Map or seed of the
     task's generator) for `duration` s (default: the task's, 300 s). Returns a BatchResult of
-    (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all)."""
+    (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all). `run_batch`
+    flies the episodes: a function with `kernel.run_batch`'s arguments and results (default: that kernel,
+    here; `gebt.distributed.DaskBatch` spreads the episodes over a Dask cluster)."""
+    run_batch = run_batch or K.run_batch
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     controllers = _controllers(trees, task)
     maps = resolve_maps(maps, task)
@@ -214,7 +217,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
             kind, prog, params = _kernel_inputs([controllers[i] for i in idx], task)
             ep_ctrl = np.repeat(np.arange(len(idx), dtype=np.int64), n_m)
             ep_map = np.tile(np.arange(n_m, dtype=np.int64), len(idx))
-            res = K.run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
+            res = run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
                               pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma)
             for name, arr in zip(METRICS, res[:6]):
                 out[name][idx] = arr.reshape(len(idx), n_m)

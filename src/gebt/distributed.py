@@ -1,0 +1,136 @@
+"""Distributed evaluation on Dask.distributed: the connection to a cluster (`cluster`), and `DaskBatch`, which
+flies a kernel batch as chunks of episodes spread over the cluster's workers.
+
+    from gebt.distributed import cluster, DaskBatch
+    with cluster(workers=2) as client:                  # or cluster(scheduler="tcp://host:8786")
+        run = gebt.evolve(seed=1, run_batch=DaskBatch(client))
+
+A batch is a list of episodes (controller i, map j) over one map pack and one compiled program. `DaskBatch`
+cuts the episode list into contiguous chunks, sends each chunk with the batch's arrays (compiled trees,
+packed maps: small flat numpy arrays) to a worker, where `fly_chunk`, a plain function over arrays, runs the
+same numba kernel, and concatenates the chunks' results in order. Every episode draws its sensor noise from
+its own stream, seeded from its map and the noise seed only, so an episode's result does not depend on which
+chunk it is in or which worker flies it: results are bit-identical to an in-process run for any worker count.
+A chunk whose worker dies is re-run elsewhere by Dask (its scheduler's allowed-failures).
+
+Dask is an optional dependency (`pip install "gebt[dask]"`): this module imports it only when a cluster is
+asked for, and says how to install it when it is missing.
+"""
+
+from __future__ import annotations
+
+import logging
+import threading
+from contextlib import contextmanager
+
+import numpy as np
+
+from .errors import GebtError
+
+CONNECT_TIMEOUT = 5  # s: an unreachable scheduler is an error after this long, not a hang
+CHUNKS_PER_WORKER = 1  # chunks per worker thread and batch: one round trip per generation (measured: docs/scale.md)
+
+
+def dask_distributed():
+    """The `distributed` module, or a one-line GebtError saying how to install it."""
+    try:
+        import distributed
+    except ImportError:
+        raise GebtError("--workers and --scheduler need Dask: pip install \"gebt[dask]\" "
+                        "(or: pip install \"dask[distributed]\")") from None
+    return distributed
+
+
+@contextmanager
+def cluster(scheduler: str | None = None, workers: int | None = None):
+    """A Dask Client: of the running cluster at `scheduler`, or of a LocalCluster of `workers` worker
+    processes with one thread each (closed on exit); None (work stays in this process) when neither is given."""
+    if scheduler is not None and workers is not None:
+        raise GebtError("--scheduler and --workers exclude each other (--workers starts a cluster here)")
+    if scheduler is None and workers is None:
+        yield None
+        return
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, (int, np.integer))
+                                or workers < 1):
+        raise GebtError(f"--workers must be a whole number of at least 1, not {workers!r}")
+    d = dask_distributed()
+    if workers is not None:
+        with d.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                            dashboard_address=":0", silence_logs=logging.ERROR) as local, d.Client(local) as client:
+            yield client
+        return
+    try:
+        client = d.Client(scheduler, timeout=CONNECT_TIMEOUT)
+    except (OSError, TimeoutError, ValueError) as e:
+        raise GebtError(f"cannot reach the Dask scheduler at {scheduler!r} within {CONNECT_TIMEOUT} s "
+                        f"({type(e).__name__}: {e})") from None
+    with client:
+        yield client
+
+
+def worker_threads(client) -> int:
+    """Worker threads of the cluster now (at least 1: a cluster that is still starting has none yet)."""
+    return max(1, sum(client.nthreads().values()))
+
+
+# One kernel call at a time per worker process: numba's default threading layer (workqueue) must not be
+# entered from two threads at once, and a multi-threaded worker runs that many tasks concurrently.
+_KERNEL_LOCK = threading.Lock()
+
+
+def fly_chunk(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map,
+              n_ticks, dt, sigma):
+    """The worker side: `kernel.run_batch` on one chunk of episodes (arrays in, arrays out), on as many numba
+    threads as the worker has task threads."""
+    import numba
+
+    from . import kernel as K
+
+    try:
+        from distributed import get_worker
+
+        threads = min(get_worker().state.nthreads, numba.config.NUMBA_NUM_THREADS)
+    except (ImportError, ValueError, AttributeError):  # called outside a worker
+        threads = numba.get_num_threads()
+    with _KERNEL_LOCK:
+        before = numba.get_num_threads()
+        numba.set_num_threads(threads)
+        try:
+            return K.run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
+                               ep_ctrl, ep_map, n_ticks, dt, sigma)
+        finally:
+            numba.set_num_threads(before)
+
+
+class DaskBatch:
+    """A drop-in for `kernel.run_batch` (as `simulate(run_batch=...)`, `evolve(run_batch=...)` and
+    `compare(run_batch=...)` take it) that flies the episodes in chunks on a Dask cluster.
+
+    `chunks_per_worker` chunks per worker thread (more balance uneven episodes, each costs a task's
+    overhead); `function` is what a worker runs on a chunk (default `fly_chunk`; tests put faults there)."""
+
+    def __init__(self, client, chunks_per_worker: int = CHUNKS_PER_WORKER, function=fly_chunk):
+        if isinstance(chunks_per_worker, bool) or not isinstance(chunks_per_worker, int) or chunks_per_worker < 1:
+            raise GebtError(f"chunks per worker must be a whole number of at least 1, not {chunks_per_worker!r}")
+        self.client, self.chunks_per_worker, self.function = client, chunks_per_worker, function
+        self.chunk_counts = []  # chunks of every batch flown (for benchmarks and tests)
+
+    def __call__(self, task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl,
+                 ep_map, n_ticks, dt, sigma):
+        n = len(ep_ctrl)
+        n_chunks = max(1, min(n, worker_threads(self.client) * self.chunks_per_worker))
+        bounds = np.linspace(0, n, n_chunks + 1).round().astype(np.int64)
+        shared = (task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys)
+        futures = [self.client.submit(self.function, *shared, ep_ctrl[a:b], ep_map[a:b], n_ticks, dt, sigma,
+                                      pure=False)
+                   for a, b in zip(bounds[:-1], bounds[1:])]
+        parts = self.client.gather(futures)
+        self.chunk_counts.append(n_chunks)
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))
+
+
+@contextmanager
+def dask_batch(scheduler: str | None = None, workers: int | None = None):
+    """A `DaskBatch` on the cluster `cluster(scheduler, workers)` gives, or None (fly in this process)."""
+    with cluster(scheduler, workers) as client:
+        yield None if client is None else DaskBatch(client)

@@ -1,0 +1,133 @@
+"""Episodes flown in chunks on a Dask LocalCluster: the same results as in-process, whatever the worker count
+or chunking; a SIGKILLed worker's chunk is flown again; bad cluster options are one-line errors."""
+
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+distributed = pytest.importorskip("distributed")
+import cloudpickle  # noqa: E402  (dask's serializer; comes with it)
+
+import gebt  # noqa: E402
+from gebt.bench import baseline_mutants  # noqa: E402
+from gebt.distributed import DaskBatch, cluster, fly_chunk  # noqa: E402
+from gebt.errors import GebtError  # noqa: E402
+from gebt.simulation import METRICS, simulate  # noqa: E402
+
+# the fault-injecting chunk functions below are defined here, not in gebt: ship them to workers by value
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+
+@pytest.fixture(scope="module")
+def two_workers():
+    with cluster(workers=2) as client:
+        yield client
+
+
+def same_batch(a, b):
+    return all(np.array_equal(getattr(a, m), getattr(b, m), equal_nan=True) for m in METRICS) \
+        and np.array_equal(a.final_pose, b.final_pose)
+
+
+def test_chunked_batches_equal_in_process_for_any_chunking(two_workers):
+    trees = baseline_mutants(9) + ["sgba"]
+    kw = dict(duration=15.0, noise_seed=5)
+    ref = simulate(trees, range(4), **kw)
+    for chunks in (1, 3, 7):  # 2, 6 and 14 chunks of 36 trees' episodes, unequal sizes, any placement
+        batch = DaskBatch(two_workers, chunks_per_worker=chunks)
+        assert same_batch(simulate(trees, range(4), run_batch=batch, **kw), ref)
+        assert batch.chunk_counts == [2 * chunks, min(4, 2 * chunks)]  # trees, then sgba's 4 episodes
+    with cluster(workers=1) as one:
+        assert same_batch(simulate(trees, range(4), run_batch=DaskBatch(one), **kw), ref)
+
+
+def test_evolution_on_workers_equals_in_process(two_workers, tmp_path):
+    opts = dict(population=12, generations=5, duration=8.0, seed=4, checkpoint_every=2, select_final="validate",
+                validation_maps=3)
+    here = gebt.evolve(out=tmp_path / "here", **opts)
+    there = gebt.evolve(out=tmp_path / "there", run_batch=DaskBatch(two_workers, chunks_per_worker=2), **opts)
+    assert here.logbook == there.logbook and here.selection == there.selection
+    assert (tmp_path / "here" / "best.bt").read_text() == (tmp_path / "there" / "best.bt").read_text()
+
+
+def _first_attempt_dies(marker):
+    """A chunk function whose first call anywhere kills its worker process (SIGKILL, no clean-up); the marker
+    file, created atomically, holds the killed worker's pid."""
+
+    def chunk(*args):
+        try:
+            fd = os.open(marker, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+        except FileExistsError:
+            return fly_chunk(*args)
+        os.write(fd, str(os.getpid()).encode())
+        os.close(fd)
+        os.kill(os.getpid(), signal.SIGKILL)
+
+    return chunk
+
+
+def test_a_killed_worker_mid_evolution_changes_nothing(tmp_path):
+    opts = dict(population=10, generations=4, duration=8.0, seed=2)
+    expected = gebt.evolve(**opts)
+    marker = tmp_path / "killed"
+    with cluster(workers=2) as client:
+        batch = DaskBatch(client, function=_first_attempt_dies(str(marker)))
+        run = gebt.evolve(run_batch=batch, **opts)
+    pid = int(marker.read_text())
+    with pytest.raises(ProcessLookupError):  # the worker that took the first chunk really died
+        os.kill(pid, 0)
+    assert run.logbook == expected.logbook
+
+
+def test_compare_on_workers_equals_in_process(two_workers):
+    a = gebt.compare(["baseline", "sgba"], maps=6, duration=10.0, n_resamples=200)
+    b = gebt.compare(["baseline", "sgba"], maps=6, duration=10.0, n_resamples=200, run_batch=DaskBatch(two_workers))
+    assert a.to_csv() == b.to_csv() and a.summary == b.summary
+
+
+def test_cluster_options_are_checked():
+    with pytest.raises(GebtError, match="exclude each other"):
+        with cluster(scheduler="tcp://127.0.0.1:1", workers=2):
+            pass
+    with pytest.raises(GebtError, match="at least 1"):
+        with cluster(workers=0):
+            pass
+    with cluster() as client:
+        assert client is None
+
+
+def _gebt(*args, cwd, env=None):
+    return subprocess.run([sys.executable, "-m", "gebt.cli", *args], cwd=cwd, capture_output=True, text=True,
+                          timeout=120, env=env)
+
+
+def test_an_unreachable_scheduler_is_a_one_line_error(tmp_path):
+    # nothing listens on port 1: the connect timeout (5 s) ends it; the subprocess timeout only guards a hang
+    r = _gebt("evolve", "--population", "4", "--generations", "2", "--duration", "1", "-o", "run", "-q",
+              "--scheduler", "tcp://127.0.0.1:1", cwd=tmp_path)
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.startswith("error: cannot reach the Dask scheduler at 'tcp://127.0.0.1:1'")
+    assert len(r.stderr.strip().splitlines()) == 1 and "Traceback" not in r.stderr
+
+
+def test_without_dask_gebt_runs_and_workers_say_how_to_install(tmp_path):
+    # a Python where dask cannot be imported: gebt itself must not need it
+    blocker = tmp_path / "site"
+    blocker.mkdir()
+    (blocker / "sitecustomize.py").write_text("import sys\nsys.modules['distributed'] = None\n"
+                                              "sys.modules['dask'] = None\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(blocker), os.environ.get("PYTHONPATH", "")])}
+    ok = _gebt("evolve", "--population", "4", "--generations", "2", "--duration", "1", "-o", "run", "-q",
+               cwd=tmp_path, env=env)
+    assert ok.returncode == 0, ok.stderr
+    assert (tmp_path / "run" / "best.bt").is_file()
+    r = _gebt("compare", "baseline", "--maps", "2", "--duration", "1", "--workers", "2", cwd=tmp_path, env=env)
+    assert r.returncode == 2
+    assert r.stderr.strip() == ('error: --workers and --scheduler need Dask: pip install "gebt[dask]" '
+                                '(or: pip install "dask[distributed]")')
+    assert not Path(tmp_path / "comparison").exists()
