@@ -9,10 +9,11 @@ from .comparison import Comparison, compare
 from .errors import GebtError
 from .evolution import EvolveConfig, Run, evolve
 from .grammar import DEFAULT_GRAMMAR, Grammar, Mapper
+from .study import study
 from .trees import Action, Command, Condition, Selector, Sequence, format_tree, load_tree, parse_tree, save_tree, tick
 
 __all__ = [
-    "evolve", "EvolveConfig", "Run", "compare", "Comparison",
+    "evolve", "EvolveConfig", "Run", "compare", "Comparison", "study",
     "GebtError", "Grammar", "Mapper", "DEFAULT_GRAMMAR",
     "Action", "Condition", "Selector", "Sequence", "Command", "tick",
     "load_tree", "parse_tree", "format_tree", "save_tree",

@@ -119,6 +119,12 @@ def bootstrap_ci(a, b, n_resamples: int = 100_000, seed: int = 0, level: float =
     return float(lo), float(hi)
 
 
+def bootstrap_mean_ci(x, n_resamples: int = 100_000, seed: int = 0, level: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap confidence interval of mean(x): `bootstrap_ci` against a reference of one zero
+    (every resample of it is zero), so one resampling scheme serves differences and single means."""
+    return bootstrap_ci(np.zeros(1), x, n_resamples, seed, level)
+
+
 def summarize(fitness, collisions=None, coverage=None) -> dict:
     """Per-controller summary over its maps.
 

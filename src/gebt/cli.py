@@ -350,6 +350,30 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
     click.echo(f"wrote {out}/ (best.bt, logbook.csv, fitness.png, best.png, generations/, hall_of_fame/)")
 
 
+@main.command()
+@click.argument("study_file", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="The study folder.")
+@_cluster_options
+@click.option("-q", "--quiet", is_flag=True, help="No progress display.")
+def study(study_file, output, scheduler, workers, quiet):
+    """Run a study: the grid of evolutions STUDY_FILE gives, then every final tree, the baseline and SGBA on
+    held-out maps (study.csv, summary, figures). Running it again resumes it ([docs/scale.md])."""
+    from .study import study as run_study
+
+    try:
+        result = run_study(study_file, output, scheduler=scheduler, workers=workers, progress=not quiet)
+    except KeyboardInterrupt:
+        click.echo(f"interrupted: finished runs and checkpoints are in {output}/runs; run the same command "
+                   "again to resume", err=True)
+        sys.exit(130)
+    counts = {s: list(result.statuses.values()).count(s) for s in ("new", "resumed", "finished earlier")}
+    click.echo(f"{len(result.rows)} runs ({', '.join(f'{n} {s}' for s, n in counts.items())})")
+    for row in result.summary:
+        click.echo(f"  {row['setting']}: held-out fitness {row['heldout_mean']:.3f} "
+                   f"[{row['heldout_ci_low']:.3f}, {row['heldout_ci_high']:.3f}] over {row['runs']} runs")
+    click.echo(f"wrote {output}/ (study.csv, summary.csv, summary.json, comparison/, figures/, runs/)")
+
+
 @main.command("plot-evolution")
 @click.argument("runs", nargs=-1, required=True, type=click.Path(file_okay=False))
 @click.option("-o", "--output", default="evolution.png", show_default=True, type=click.Path(dir_okay=False))

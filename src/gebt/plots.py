@@ -127,6 +127,28 @@ def evolution_figure(runs: list[tuple[str, list[dict]]], title: str | None = Non
     fig.tight_layout()
     return fig
 
+def study_figure(settings: list[tuple[str, list[float], float, float, float]], references: dict[str, float],
+                 title: str | None = None):
+    """Held-out fitness by setting: per setting (label, each run's held-out mean, their mean, CI low, CI high)
+    a dot per run and the mean with its CI as a bar; each reference controller's mean as a dashed line."""
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(settings) + 3), 4.5))
+    for i, (label, values, mean, lo, hi) in enumerate(settings):
+        ax.scatter([i] * len(values), values, s=18, color="C0", alpha=0.6, zorder=2,
+                   label="a run (its held-out mean)" if i == 0 else None)
+        ax.errorbar([i + 0.15], [mean], yerr=[[mean - lo], [hi - mean]], fmt="s", color="k", capsize=4, zorder=3,
+                    label="mean over runs, CI" if i == 0 else None)
+    for k, (name, value) in enumerate(references.items()):
+        ax.axhline(value, color=f"C{(k + 1) % 10}", ls="--", lw=1.2, label=f"{name} ({value:.2f})", zorder=1)
+    ax.set_xticks(range(len(settings)))
+    ax.set_xticklabels([s[0] for s in settings], rotation=20, ha="right", fontsize=8)
+    ax.set_ylabel("held-out fitness (mean over maps)")
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8, loc="best")
+    ax.set_title(title or "Held-out fitness by setting", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
 # --- maps and trajectories -------------------------------------------------------------------------------
 
 
