@@ -7,6 +7,9 @@
   cores and reports agent-steps per second, the batch's wall time, peak resident memory and the time it took
   to compile or load the cached kernels. It also reports the CPU time the batch took, since on a machine
   shared with other jobs the wall time depends on how many cores were free.
+- `distributed_figures` flies one batch on a Dask LocalCluster of 1 worker x 1 thread and of N workers x 1
+  thread (scaling efficiency = t1 / (N tN); goal >= 85 %), and a whole evolution in-process against one on
+  the N-worker cluster (goal: at most 20 % slower).
 `gebt bench` prints them; `python -m gebt.bench` prints the decode figures alone.
 """
 
@@ -140,9 +143,10 @@ if __name__ == "__main__":
     print(format_figures(decode_figures()))
 
 
-def evolve_figures(seed: int = 1, threads: int | None = None, **options) -> dict:
+def evolve_figures(seed: int = 1, threads: int | None = None, run_batch=None, **options) -> dict:
     """A whole `gebt evolve` with the thesis's defaults (100 x 100 x 300 s unless `options` say otherwise)
-    in a temporary folder: wall time, time in the kernel calls, time outside them, peak memory."""
+    in a temporary folder: wall time, time in the kernel calls, time outside them, peak memory. `run_batch`:
+    where the episodes fly (as `evolve` takes it)."""
     import tempfile
     from pathlib import Path
 
@@ -151,7 +155,7 @@ def evolve_figures(seed: int = 1, threads: int | None = None, **options) -> dict
     evolve(seed=seed, generations=2, population=4, duration=1.0, threads=threads)  # compile / cache load
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        run = evolve(seed=seed, out=Path(tmp) / "run", threads=threads, **options)
+        run = evolve(seed=seed, out=Path(tmp) / "run", threads=threads, run_batch=run_batch, **options)
         wall = time.perf_counter() - t0
         rows = (Path(tmp) / "run" / "timing.csv").read_text().splitlines()[1:]
     seconds = [tuple(float(x) for x in row.split(",")[1:]) for row in rows]
@@ -164,3 +168,57 @@ def evolve_figures(seed: int = 1, threads: int | None = None, **options) -> dict
         "outside_share_of_kernel": (wall - kernel) / kernel, "peak_rss_mb": _peak_rss_mb(),
         "first_max": run.logbook[0]["max"], "last_max": run.logbook[-1]["max"],
     }
+
+
+def _warm_worker() -> None:
+    """Compile or load the kernels in a worker process before it is timed."""
+    from .simulation import simulate
+
+    simulate(["baseline"], [0], duration=0.05, threads=1)
+
+
+def distributed_figures(workers: int = 2, n_trees: int = 100, n_maps: int = 100, duration: float = 300.0,
+                        evolution: bool = True, seed: int = 0) -> dict:
+    """One batch (n_trees baseline mutants x n_maps held-out maps) on LocalClusters of 1 and of `workers`
+    worker processes, 1 thread each, and (`evolution`) the thesis's default evolution in-process and on the
+    `workers` cluster. Wall times; results checked equal."""
+    from .distributed import DaskBatch, cluster
+    from .simulation import simulate
+
+    trees = baseline_mutants(n_trees, seed)
+    out = {"workers": workers, "trees": n_trees, "maps": n_maps, "duration_s": duration,
+           "agent_steps": n_trees * n_maps * int(round(duration / 0.05))}
+    results = {}
+    for n in (1, workers):
+        with cluster(workers=n) as client:
+            client.run(_warm_worker)
+            batch = DaskBatch(client)
+            t0 = time.perf_counter()
+            results[n] = simulate(trees, range(n_maps), duration=duration, run_batch=batch).fitness
+            out[f"batch_{n}_workers_s"] = time.perf_counter() - t0
+            if evolution and n == workers:
+                out["evolve_cluster"] = evolve_figures(run_batch=batch)
+    out["same_results"] = bool(np.array_equal(results[1], results[workers]))
+    out["scaling_efficiency"] = out["batch_1_workers_s"] / (workers * out[f"batch_{workers}_workers_s"])
+    if evolution:
+        out["evolve_in_process"] = evolve_figures()
+        out["evolve_slowdown"] = out["evolve_cluster"]["wall_s"] / out["evolve_in_process"]["wall_s"] - 1
+    return out
+
+
+def format_distributed(f: dict) -> str:
+    n = f["workers"]
+    lines = [f"batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = {f['agent_steps']:,} "
+             f"agent-steps on Dask LocalClusters (worker processes x 1 thread)",
+             f"  1 worker               {f['batch_1_workers_s']:.2f} s",
+             f"  {n} workers              {f[f'batch_{n}_workers_s']:.2f} s",
+             f"  scaling efficiency     {f['scaling_efficiency']:.0%} (1-worker time / ({n} x {n}-worker time); "
+             f"results {'identical' if f['same_results'] else 'DIFFERENT'})"]
+    if "evolve_slowdown" in f:
+        here, there = f["evolve_in_process"], f["evolve_cluster"]
+        lines += [f"evolve {here['population']} x {here['generations']} x {here['duration_s']:g} s:",
+                  f"  in-process             {here['wall_s']:.2f} s (kernel calls {here['kernel_s']:.2f} s)",
+                  f"  {n} workers              {there['wall_s']:.2f} s (batches {there['kernel_s']:.2f} s)",
+                  f"  on the cluster         {f['evolve_slowdown']:+.0%} against in-process "
+                  f"(same max fitness: {here['last_max'] == there['last_max']})"]
+    return "\n".join(lines)

@@ -233,9 +233,17 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
 @click.option("--threads", type=int, help="Threads (default: all cores).")
 @click.option("--decode/--no-decode", default=True, show_default=True, help="Also time genotype decoding.")
 @click.option("--evolve", "with_evolve", is_flag=True, help="Also run a whole thesis-size evolution (about 10 s).")
-def bench(n_trees, n_maps, duration, threads, decode, with_evolve):
+@click.option("--workers", type=click.IntRange(2), help="Instead: the batch on Dask LocalClusters of 1 and of N "
+              "workers (1 thread each), and the default evolution on N workers against in-process.")
+def bench(n_trees, n_maps, duration, threads, decode, with_evolve, workers):
     """Measure the kernel (agent-steps per second, a thesis-size batch), decoding and whole evolutions."""
     from .bench import decode_figures, evolve_figures, format_figures, kernel_figures
+
+    if workers:
+        from .bench import distributed_figures, format_distributed
+
+        click.echo(format_distributed(distributed_figures(workers, n_trees, n_maps, duration)))
+        return
 
     f = kernel_figures(n_trees, n_maps, duration, threads=threads)
     click.echo(f"batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = {f['agent_steps']:,} "
