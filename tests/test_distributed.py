@@ -131,3 +131,12 @@ def test_without_dask_gebt_runs_and_workers_say_how_to_install(tmp_path):
     assert r.stderr.strip() == ('error: --workers and --scheduler need Dask: pip install "gebt[dask]" '
                                 '(or: pip install "dask[distributed]")')
     assert not Path(tmp_path / "comparison").exists()
+
+
+def test_the_distributed_benchmark_measures_both_clusters():
+    from gebt.bench import distributed_figures, format_distributed
+
+    f = distributed_figures(2, n_trees=3, n_maps=2, duration=2.0, evolution=False)
+    assert f["same_results"] and f["batch_1_workers_s"] > 0 and f["batch_2_workers_s"] > 0
+    text = format_distributed(f)
+    assert "scaling efficiency" in text and "results identical" in text
