@@ -158,3 +158,9 @@ def test_bad_study_files_are_one_line_errors_and_write_nothing(tmp_path, case):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], r.stderr
     assert not (tmp_path / "out").exists()
+
+
+def test_the_example_study_file_reads():
+    spec = StudySpec.load(Path(__file__).parent.parent / "examples" / "study.toml")
+    assert len(spec.runs) == 8 and spec.settings == ["maps_per_generation=1", "maps_per_generation=3"]
+    assert spec.runs[0].config.population == 100 and spec.heldout["maps"] == 100
