@@ -111,7 +111,8 @@ def test_an_interrupted_study_resumes_to_the_same_files(straight, tmp_path):
     out = tmp_path / "study"
     with pytest.raises(KeyboardInterrupt):
         gebt.study(SPEC, out, run_task=_faulty(str(tmp_path / "interrupted"), "interrupt"))
-    assert (out / "runs" / TARGET / "checkpoint.json").is_file() and not (out / "runs" / TARGET / "result.json").exists()
+    target = out / "runs" / TARGET
+    assert (target / "checkpoint.json").is_file() and not (target / "result.json").exists()
     result = gebt.study(SPEC, out)
     names = [r.name for r in StudySpec.from_mapping(SPEC).runs]
     before = names[: names.index(TARGET)]

@@ -15,6 +15,7 @@
 
 from __future__ import annotations
 
+import os
 import resource
 import sys
 import time
@@ -186,7 +187,8 @@ def distributed_figures(workers: int = 2, n_trees: int = 100, n_maps: int = 100,
     from .simulation import simulate
 
     trees = baseline_mutants(n_trees, seed)
-    out = {"workers": workers, "trees": n_trees, "maps": n_maps, "duration_s": duration,
+    out = {"load_before": os.getloadavg(), "workers": workers, "trees": n_trees, "maps": n_maps,
+           "duration_s": duration,
            "agent_steps": n_trees * n_maps * int(round(duration / 0.05))}
     results = {}
     for n in (1, workers):
@@ -203,6 +205,7 @@ def distributed_figures(workers: int = 2, n_trees: int = 100, n_maps: int = 100,
     if evolution:
         out["evolve_in_process"] = evolve_figures()
         out["evolve_slowdown"] = out["evolve_cluster"]["wall_s"] / out["evolve_in_process"]["wall_s"] - 1
+    out["load_after"] = os.getloadavg()  # the machine may be shared: wall times depend on it
     return out
 
 
@@ -221,4 +224,6 @@ def format_distributed(f: dict) -> str:
                   f"  {n} workers              {there['wall_s']:.2f} s (batches {there['kernel_s']:.2f} s)",
                   f"  on the cluster         {f['evolve_slowdown']:+.0%} against in-process "
                   f"(same max fitness: {here['last_max'] == there['last_max']})"]
+    load = lambda xs: " ".join(f"{x:.2f}" for x in xs)  # noqa: E731
+    lines.append(f"load average (1, 5, 15 min) before {load(f['load_before'])}, after {load(f['load_after'])}")
     return "\n".join(lines)
