@@ -340,3 +340,21 @@ def test_generation_files_and_hall_of_fame_hold_the_right_trees(tmp_path):
     assert len({T.format_tree(tree) for tree, _ in run.hall_of_fame}) == len(files)  # distinct trees
     fitnesses = [f for _, f in run.hall_of_fame]
     assert fitnesses == sorted(fitnesses, reverse=True)
+
+
+def test_draws_from_the_shared_random_module_during_a_run_change_nothing():
+    # Dask's threads (its event loop, a LocalCluster's scheduler) draw from Python's `random` at any time;
+    # a run draws DEAP's randomness from its own generator, so such draws cannot change it
+    import random
+
+    from gebt.evolution import kernel_evaluator
+
+    opts = dict(population=10, generations=4, duration=4.0, seed=6, init="random")
+    expected = evolve(**opts)
+    real = kernel_evaluator(EvolveConfig(**opts))
+
+    def noisy(flats, seeds):
+        random.random(), random.shuffle(list(range(10)))
+        return real(flats, seeds)
+
+    assert evolve(evaluate=noisy, **opts).logbook == expected.logbook

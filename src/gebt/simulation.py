@@ -218,7 +218,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
             ep_ctrl = np.repeat(np.arange(len(idx), dtype=np.int64), n_m)
             ep_map = np.tile(np.arange(n_m, dtype=np.int64), len(idx))
             res = run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
-                              pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma)
+                            pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma)
             for name, arr in zip(METRICS, res[:6]):
                 out[name][idx] = arr.reshape(len(idx), n_m)
             pose[idx] = res[6].reshape(len(idx), n_m, 3)
