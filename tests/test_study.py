@@ -128,9 +128,24 @@ def test_a_run_folder_of_another_configuration_is_refused(straight, tmp_path):
 
     out = tmp_path / "study"
     shutil.copytree(straight, out)
-    changed = {**SPEC, "base": {**SPEC["base"], "generations": 7}}
+    changed = {**SPEC, "base": {**SPEC["base"], "population": 9}}
     with pytest.raises(gebt.GebtError, match="another configuration"):
         gebt.study(changed, out)
+
+
+def test_more_generations_continue_the_finished_runs(straight, tmp_path):
+    import shutil
+
+    from gebt.evolution import read_logbook
+
+    out = tmp_path / "study"
+    shutil.copytree(straight, out)
+    longer = gebt.study({**SPEC, "base": {**SPEC["base"], "generations": 7}}, out)
+    assert set(longer.statuses.values()) == {"continued"}
+    for run in longer.statuses:
+        before = read_logbook(straight / "runs" / run / "logbook.csv")
+        after = read_logbook(out / "runs" / run / "logbook.csv")
+        assert len(after) == 7 and after[:6] == before
 
 
 BAD = {

@@ -249,8 +249,9 @@ def bench(n_trees, n_maps, duration, threads, decode, with_evolve, workers):
     click.echo(f"batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = {f['agent_steps']:,} "
                f"agent-steps on {f['threads']} threads")
     click.echo(f"wall time               {f['batch_wall_s']:.2f} s")
-    click.echo(f"agent-steps per second  {f['agent_steps_per_s'] / 1e6:.2f} million")
-    click.echo(f"per CPU-second          {f['agent_steps_per_cpu_s'] / 1e6:.2f} million "
+    # three significant figures: a tiny or loaded batch still prints what it measured, not 0.00
+    click.echo(f"agent-steps per second  {f['agent_steps_per_s'] / 1e6:.3g} million")
+    click.echo(f"per CPU-second          {f['agent_steps_per_cpu_s'] / 1e6:.3g} million "
                f"(CPU time {f['cpu_s']:.2f} s over all threads)")
     click.echo(f"compile / cache load    {f['compile_or_cache_load_s']:.2f} s (import {f['import_s']:.2f} s)")
     click.echo(f"peak resident memory    {f['peak_rss_mb']:.0f} MB")
@@ -287,6 +288,11 @@ EVOLVE_HELP = {
     "validation_maps": "Maps for --select-final validate.",
     "reject_degenerate": "Undo variation that yields a tree without a condition.",
     "checkpoint_every": "Checkpoint every K generations.",
+    "objectives": "Comma-separated metrics to optimise (fitness, collisions, coverage, lap_time, band_time, "
+                  "distance); several: NSGA-II.",
+    "collision_penalty": "Fitness subtracted per collision.",
+    "final_rule": "Several objectives: the final tree from the front, 'knee' or a constraint like "
+                  "'collisions<=0.5' (best first other objective among those meeting it).",
 }
 
 
@@ -329,15 +335,21 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
     import dataclasses
     import time
 
-    from .evolution import EvolveConfig, evolve as run_evolution
+    from .evolution import EvolveConfig, FolderInUse, evolve as run_evolution, run_status
 
     given = {k: v for k, v in settings.items() if v is not None}
     start = time.perf_counter()
     if resume:
-        if given or config_file or output:
-            raise GebtError("--resume takes every setting from the run's config.toml; give only --threads/--quiet")
+        if set(given) - {"generations"} or config_file or output:
+            raise GebtError("--resume takes every setting from the run's config.toml; give only --generations "
+                            "(to continue it), --threads or --quiet")
         out = Path(resume)
-        kwargs = {"resume": True}
+        finished, done, asked = run_status(out)
+        if finished and given.get("generations", asked) == asked:
+            click.echo(f"{out}: the run is complete ({done} generations); nothing to do. To continue it: "
+                       f"gebt evolve --resume {out} --generations N (N > {done})", err=True)
+            return
+        kwargs = {"resume": True, **given}
     else:
         cfg = EvolveConfig.from_toml(config_file) if config_file else EvolveConfig()
         cfg = dataclasses.replace(cfg, **given)
@@ -348,6 +360,8 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
     try:
         with dask_batch(scheduler, workers) as run_batch:
             run = run_evolution(out=out, threads=threads, progress=not quiet, run_batch=run_batch, **kwargs)
+    except FolderInUse:
+        raise GebtError(f"{out}: exists and is not empty; pick another -o, or continue it with --resume {out}")
     except KeyboardInterrupt:
         click.echo(f"interrupted: the last checkpoint is in {out}; continue with: gebt evolve --resume {out}",
                    err=True)
@@ -374,7 +388,7 @@ def study(study_file, output, scheduler, workers, quiet):
         click.echo(f"interrupted: finished runs and checkpoints are in {output}/runs; run the same command "
                    "again to resume", err=True)
         sys.exit(130)
-    counts = {s: list(result.statuses.values()).count(s) for s in ("new", "resumed", "finished earlier")}
+    counts = {s: list(result.statuses.values()).count(s) for s in ("new", "resumed", "continued", "finished earlier")}
     click.echo(f"{len(result.rows)} runs ({', '.join(f'{n} {s}' for s, n in counts.items())})")
     for row in result.summary:
         click.echo(f"  {row['setting']}: held-out fitness {row['heldout_mean']:.3f} "
@@ -560,7 +574,7 @@ def export_(tree, fmt, output, name, sensor_set):
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the .bt file here (default: print).")
 @_export_sensors_option
 def import_(xml_file, output, sensor_set):
-    """Read a BehaviorTree.CPP v4 XML file (as `gebt export --to btcpp` writes it) back into a .bt tree."""
+    """Read a BehaviorTree.CPP v4 XML file (as `gebt export --to btcpp` or the library writes it) into a .bt tree."""
     from .export import from_btcpp
     from .trees import format_tree, save_tree
 

@@ -189,22 +189,23 @@ _RUN_LOCK = threading.Lock()
 
 def run_one(out: str, config: dict, threads: int | None = None) -> str:
     """Make the run `config` (EvolveConfig fields) in folder `out`, or finish or skip it: 'new', 'resumed'
-    (from its last checkpoint) or 'finished earlier'. Plain data in and out: it runs on Dask workers."""
-    from .evolution import evolve
+    (from its last checkpoint), 'continued' (a finished run taken to the study's larger generation count) or
+    'finished earlier'. Plain data in and out: it runs on Dask workers."""
+    from .evolution import evolve, run_status
 
     path, cfg = Path(out), EvolveConfig(**config).validate()
     with _RUN_LOCK:
         if not (path / "config.toml").is_file():
-            evolve(cfg, path, threads=threads)
+            evolve(cfg, path, threads=threads, progress=False)
             return "new"
-        found = EvolveConfig.from_toml(path / "config.toml")
-        if found.digest() != cfg.digest():
+        if EvolveConfig.from_toml(path / "config.toml").digest() != cfg.digest():  # generations aside
             raise GebtError(f"{path}: this run folder holds another configuration than the study gives it "
                             "(was the study file changed?); move the folder away or restore the study file")
-        if (path / "result.json").is_file() and (path / "best.bt").is_file():
+        finished, _, asked = run_status(path)
+        if finished and asked == cfg.generations:
             return "finished earlier"
-        evolve(None, path, resume=True, threads=threads)
-        return "resumed"
+        evolve(None, path, resume=True, generations=cfg.generations, threads=threads, progress=False)
+        return "continued" if finished else "resumed"
 
 
 # --- the study -------------------------------------------------------------------------------------------
@@ -213,7 +214,7 @@ def run_one(out: str, config: dict, threads: int | None = None) -> str:
 class StudyResult:
     dir: Path
     spec: StudySpec
-    statuses: dict  # run -> 'new' / 'resumed' / 'finished earlier'
+    statuses: dict  # run -> 'new' / 'resumed' / 'continued' / 'finished earlier'
     rows: list[dict]  # study.csv
     summary: list[dict]  # summary.csv
 
