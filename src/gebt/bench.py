@@ -195,9 +195,12 @@ def distributed_figures(workers: int = 2, n_trees: int = 100, n_maps: int = 100,
         with cluster(workers=n) as client:
             client.run(_warm_worker)
             batch = DaskBatch(client)
+            cpu0 = client.run(time.process_time)
             t0 = time.perf_counter()
             results[n] = simulate(trees, range(n_maps), duration=duration, run_batch=batch).fitness
             out[f"batch_{n}_workers_s"] = time.perf_counter() - t0
+            # the workers' CPU seconds: on a shared machine, wall time also measures what others run
+            out[f"batch_{n}_workers_cpu_s"] = sum(client.run(time.process_time).values()) - sum(cpu0.values())
             if evolution and n == workers:
                 out["evolve_cluster"] = evolve_figures(run_batch=batch)
     out["same_results"] = bool(np.array_equal(results[1], results[workers]))
@@ -213,8 +216,9 @@ def format_distributed(f: dict) -> str:
     n = f["workers"]
     lines = [f"batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = {f['agent_steps']:,} "
              f"agent-steps on Dask LocalClusters (worker processes x 1 thread)",
-             f"  1 worker               {f['batch_1_workers_s']:.2f} s",
-             f"  {n} workers              {f[f'batch_{n}_workers_s']:.2f} s",
+             f"  1 worker               {f['batch_1_workers_s']:.2f} s (worker CPU {f['batch_1_workers_cpu_s']:.2f} s)",
+             f"  {n} workers              {f[f'batch_{n}_workers_s']:.2f} s (worker CPU "
+             f"{f[f'batch_{n}_workers_cpu_s']:.2f} s in all)",
              f"  scaling efficiency     {f['scaling_efficiency']:.0%} (1-worker time / ({n} x {n}-worker time); "
              f"results {'identical' if f['same_results'] else 'DIFFERENT'})"]
     if "evolve_slowdown" in f:
