@@ -254,7 +254,7 @@ def _execute(spec: StudySpec, out: Path, client, progress: bool, run_task) -> di
                 statuses[name] = run_task(path, cfg, None)
             bar.show(len(statuses), 0)
             return statuses
-        from .distributed import dask_distributed
+        from .distributed import dask_distributed, worker_threads
 
         d = dask_distributed()
         futures = {client.submit(run_task, path, cfg, 1, pure=False, key=f"gebt-run-{name}-{time.time_ns()}"): name
@@ -268,10 +268,10 @@ def _execute(spec: StudySpec, out: Path, client, progress: bool, run_task) -> di
                     done = set()
                 for f in done:
                     statuses[futures[f]] = f.result()  # a run's error (GebtError) surfaces here
-                if progress:
+                if progress:  # the scheduler hands workers more tasks than threads: at most a thread each runs
                     keys = {f.key for f in pending}
-                    running = sum(k in keys for ks in client.processing().values() for k in ks)
-                    bar.show(len(statuses), running)
+                    assigned = sum(k in keys for ks in client.processing().values() for k in ks)
+                    bar.show(len(statuses), min(assigned, worker_threads(client)))
         finally:
             client.cancel(list(pending))
     return {name: statuses[name] for name, _, _ in tasks}
