@@ -379,7 +379,7 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
 @click.option("-q", "--quiet", is_flag=True, help="No progress display.")
 def study(study_file, output, scheduler, workers, quiet):
     """Run a study: the grid of evolutions STUDY_FILE gives, then every final tree, the baseline and SGBA on
-    held-out maps (study.csv, summary, figures). Running it again resumes it ([docs/scale.md])."""
+    held-out maps (study.csv, summary, figures). Running it again resumes it (docs/scale.md)."""
     from .study import study as run_study
 
     try:

@@ -100,6 +100,8 @@ class StudySpec:
             raise GebtError(f"{source}: [study]: unknown option '{next(iter(study))}' (only 'name')")
         if not isinstance(name, str) or not name:
             raise GebtError(f"{source}: [study] name must be a non-empty string")
+        from .comparison import file_label
+
         base = dict(data.get("base", {}))
         EvolveConfig.from_mapping(base, f"{source}: [base]")  # unknown names and wrong types, named
         grid = _grid(data.get("grid", {}), base, source)
@@ -109,10 +111,7 @@ class StudySpec:
             values = dict(zip(grid, combo))
             cfg = EvolveConfig.from_mapping({**base, **values}, f"{source}: [grid]")
             label = ", ".join(f"{k}={v}" for k, v in values.items() if k != "seed") or "base"
-            run = "_".join(f"{k}-{v}" for k, v in values.items())
-            from .comparison import file_label
-
-            run = file_label(run)
+            run = file_label("_".join(f"{k}-{v}" for k, v in values.items()))
             if run in names:
                 raise GebtError(f"{source}: two grid combinations make the same run name {run!r}")
             names.add(run)
@@ -285,10 +284,12 @@ class _Progress:
 
     def __enter__(self):
         if self.enabled:
+            from rich.console import Console
             from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
             self.progress = Progress(TextColumn(f"study {self.name}: runs"), MofNCompleteColumn(), BarColumn(),
-                                     TextColumn("{task.fields[state]}"), TimeElapsedColumn())
+                                     TextColumn("{task.fields[state]}"), TimeElapsedColumn(),
+                                     console=Console(stderr=True))  # stdout keeps the results, as evolve's
             self.progress.__enter__()
             self.task = self.progress.add_task("study", total=self.total, state="")
         return self
