@@ -473,3 +473,21 @@ def test_a_population_this_machine_cannot_hold_is_refused_before_any_work(tmp_pa
     with pytest.raises(GebtError, match=r"population 100000000 of 2000-bit genotypes needs about \d+ GiB"):
         evolve(out=tmp_path / "r", population=100_000_000, evaluate=synthetic)
     assert not (tmp_path / "r").exists()
+
+
+def test_draws_from_the_shared_random_module_during_a_run_change_nothing():
+    # Dask (its client's sizeof, a LocalCluster's scheduler) draws from Python's `random` while a generation
+    # flies; the run sets its own stream before variation, so such draws cannot change it
+    import random
+
+    from gebt.evolution import kernel_evaluator
+
+    opts = dict(population=10, generations=4, duration=4.0, seed=6, init="random")
+    expected = evolve(**opts)
+    real = kernel_evaluator(EvolveConfig(**opts))
+
+    def noisy(flats, seeds):
+        random.random(), random.shuffle(list(range(10)))
+        return real(flats, seeds)
+
+    assert evolve(evaluate=noisy, **opts).logbook == expected.logbook

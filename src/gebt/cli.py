@@ -191,6 +191,13 @@ def _model(crash, crash_threshold, sensor_period) -> dict:
     return {"crash": crash, "crash_threshold": crash_threshold, "sensor_period": sensor_period}
 
 
+def _cluster_options(f):
+    """--scheduler / --workers: where the episodes fly (gebt.distributed; default: in this process)."""
+    f = click.option("--workers", type=click.IntRange(1),
+                     help="Fly on a local Dask cluster of N worker processes, 1 thread each.")(f)
+    return click.option("--scheduler", metavar="ADDRESS",
+                        help="Fly on the running Dask cluster whose scheduler is at ADDRESS (tcp://host:8786).")(f)
+
 
 @main.command("map")
 @click.option("--seed", type=int, help="Seed of the random room (default 0).")
@@ -367,11 +374,19 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output):
 @with_options(_model_options())
 @click.option("--decode/--no-decode", default=True, show_default=True, help="Also time genotype decoding.")
 @click.option("--evolve", "with_evolve", is_flag=True, help="Also run a whole thesis-size evolution (about 10 s).")
-def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_period, decode, with_evolve):
+@click.option("--workers", type=click.IntRange(2), help="Instead: the batch on Dask LocalClusters of 1 and of N "
+              "workers (1 thread each), and the default evolution on N workers against in-process.")
+def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_period, decode, with_evolve, workers):
     """Measure the kernel (agent-steps per second, a thesis-size batch), decoding and whole evolutions."""
     from .bench import decode_figures, evolve_figures, format_figures, kernel_figures
 
     model = _model(crash, crash_threshold, sensor_period)
+    if workers:
+        from .bench import distributed_figures, format_distributed
+
+        click.echo(format_distributed(distributed_figures(workers, n_trees, n_maps, duration, **model)))
+        return
+
     f = kernel_figures(n_trees, n_maps, duration, threads=threads, **model)
     click.echo(f"batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = {f['agent_steps']:,} "
                f"agent-steps on {f['threads']} threads")
@@ -518,7 +533,8 @@ def _warn_if_baseline_rounded(cfg, out: Path) -> None:
 @click.option("--resume", type=click.Path(file_okay=False), help="Continue the run in this folder.")
 @click.option("--threads", type=click.IntRange(1), help="Kernel threads [default: all cores].")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar.")
-def evolve(config_file, output, resume, threads, quiet, **settings):
+@_cluster_options
+def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **settings):
     """Evolve a behavior tree by grammatical evolution (defaults: the thesis's 100 x 100 run)."""
     import dataclasses
     import time
@@ -549,8 +565,11 @@ def evolve(config_file, output, resume, threads, quiet, **settings):
         if cfg.init == "baseline":
             _warn_if_baseline_rounded(cfg, out)
         kwargs = {"config": cfg}
+    from .distributed import dask_batch
+
     try:
-        run = run_evolution(out=out, threads=threads, progress=not quiet, **kwargs)
+        with dask_batch(scheduler, workers) as run_batch:
+            run = run_evolution(out=out, threads=threads, progress=not quiet, run_batch=run_batch, **kwargs)
     except FolderInUse:
         raise GebtError(f"{out}: exists and is not empty; pick another -o, or continue it with --resume {out}")
     except KeyboardInterrupt:
@@ -561,6 +580,30 @@ def evolve(config_file, output, resume, threads, quiet, **settings):
                f"generation max {run.logbook[0]['max']:.3f} -> {run.logbook[-1]['max']:.3f}; "
                f"{time.perf_counter() - start:.1f} s")
     click.echo(f"wrote {out}/ (best.bt, logbook.csv, fitness.png, best.png, generations/, hall_of_fame/)", err=True)
+
+
+@main.command()
+@click.argument("study_file", type=click.Path(dir_okay=False))
+@click.option("-o", "--output", required=True, type=click.Path(file_okay=False), help="The study folder.")
+@_cluster_options
+@click.option("-q", "--quiet", is_flag=True, help="No progress display.")
+def study(study_file, output, scheduler, workers, quiet):
+    """Run a study: the grid of evolutions STUDY_FILE gives, then every final tree, the baseline and SGBA on
+    held-out maps (study.csv, summary, figures). Running it again resumes it (docs/scale.md)."""
+    from .study import study as run_study
+
+    try:
+        result = run_study(study_file, output, scheduler=scheduler, workers=workers, progress=not quiet)
+    except KeyboardInterrupt:
+        click.echo(f"interrupted: finished runs and checkpoints are in {output}/runs; run the same command "
+                   "again to resume", err=True)
+        sys.exit(130)
+    counts = {s: list(result.statuses.values()).count(s) for s in ("new", "resumed", "continued", "finished earlier")}
+    click.echo(f"{len(result.rows)} runs ({', '.join(f'{n} {s}' for s, n in counts.items())})")
+    for row in result.summary:
+        click.echo(f"  {row['setting']}: held-out fitness {row['heldout_mean']:.3f} "
+                   f"[{row['heldout_ci_low']:.3f}, {row['heldout_ci_high']:.3f}] over {row['runs']} runs")
+    click.echo(f"wrote {output}/ (study.csv, summary.csv, summary.json, comparison/, figures/, runs/)")
 
 
 @main.command("plot-evolution")
@@ -597,8 +640,9 @@ def plot_evolution(runs, output):
 @click.option("--reference", metavar="NAME", help="The controller the others are compared with, by its name in "
               "the table or as given (default: the first).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar (none is shown when stderr is not a terminal).")
+@_cluster_options
 def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
-            resamples, threads, output, reference, quiet):
+            resamples, threads, output, reference, quiet, scheduler, workers):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
     compare each with the reference (the first, or --reference): table, bootstrap test, CI and figures
     (thesis Figs. 4, 5, 10)."""
@@ -607,13 +651,16 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, cra
     from .comparison import compare as run_compare
     from .comparison import summary_tables
 
-    try:
-        result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
-                             sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
-                             threads=threads, reference=reference, progress=not quiet,
-                             **_model(crash, crash_threshold, sensor_period))
-    except GebtError as e:
-        raise _flag_error(e, {"reference": reference}) from None
+    from .distributed import dask_batch
+
+    with dask_batch(scheduler, workers) as run_batch:
+        try:
+            result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
+                                 sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
+                                 threads=threads, reference=reference, progress=not quiet, run_batch=run_batch,
+                                 **_model(crash, crash_threshold, sensor_period))
+        except GebtError as e:
+            raise _flag_error(e, {"reference": reference}) from None
     # piped output (logs, files) gets a fixed width wide enough for the table; a terminal keeps its own
     console = Console() if sys.stdout.isatty() else Console(width=120)
     for table in summary_tables(result):

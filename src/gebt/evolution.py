@@ -280,8 +280,9 @@ def degenerate(flat: T.FlatTree) -> bool:
 Evaluator = Callable[[list, list], "dict[str, np.ndarray] | np.ndarray"]
 
 
-def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None) -> Evaluator:
-    """Fly trees on maps with the batched kernel: the evaluation every generation uses."""
+def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None, run_batch=None) -> Evaluator:
+    """Fly trees on maps with the batched kernel: the evaluation every generation uses (`run_batch`: where
+    the kernel's episodes fly, as `simulate` takes it)."""
     from .objectives import episode_metrics, parse_objectives
     from .simulation import simulate
 
@@ -290,7 +291,8 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None) -> Evaluator
     def evaluate(flats, map_seeds):
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,
                           sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads, crash=cfg.crash,
-                          crash_threshold=cfg.crash_threshold, sensor_period=cfg.sensor_period)
+                          crash_threshold=cfg.crash_threshold, sensor_period=cfg.sensor_period,
+                          run_batch=run_batch)
         return episode_metrics(result, names, cfg.collision_penalty)
 
     return evaluate
@@ -802,7 +804,7 @@ def _clean_stale_temporaries(out: Path) -> None:
 
 def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *, resume: bool = False,
            threads: int | None = None, progress: bool | None = None, evaluate: Evaluator | None = None,
-           **options) -> Run:
+           run_batch=None, **options) -> Run:
     """Run grammatical evolution (SPEC 8) and return the Run.
 
     `config` (or keyword `options` overriding EvolveConfig's defaults) says what to run; `out` is the run
@@ -811,7 +813,8 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     N generations in all, as a straight N-generation run would have gone; a finished run is loaded, not
     rewritten); `progress`: a progress bar on stderr (default: when stderr is a terminal or a notebook);
     `evaluate(flat_trees, map_seeds) -> fitness[n_trees, n_maps]` replaces the simulator (for other tasks
-    or tests)."""
+    or tests); `run_batch` flies each generation's episodes elsewhere, as `simulate` takes it
+    (`gebt.distributed.DaskBatch`: over a Dask cluster)."""
     out = Path(out) if out is not None else None
     callers_random = random.getstate()  # DEAP draws from the global `random`; give the caller theirs back
     if resume:
@@ -843,7 +846,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
             raise GebtError(f"--init baseline: the baseline tree does not fit this genome layout ({e})") from None
     if out is not None and not resume:
         cfg = _prepare_fresh(cfg, out)
-    engine = Engine(cfg, mapper, evaluate or kernel_evaluator(cfg, threads))
+    engine = Engine(cfg, mapper, evaluate or kernel_evaluator(cfg, threads, run_batch))
     timing: list[dict] = []
     if checkpoint is not None:
         engine.restore(checkpoint, str(out / "checkpoint.json"))
