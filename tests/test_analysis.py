@@ -156,3 +156,19 @@ def test_figures_are_written(tmp_path):
         path = save_figure(fig, tmp_path / name, dpi=60)
         data = path.read_bytes()
         assert data[:8] == b"\x89PNG\r\n\x1a\n" and len(data) > 5000
+
+
+def test_objective_space_puts_each_controller_at_its_means_with_its_bootstrap_cis():
+    rng = np.random.default_rng(2)
+    fitness = {"a": rng.normal(20, 5, 40), "b": rng.normal(40, 5, 40)}
+    collisions = {"a": rng.integers(0, 3, 40), "b": rng.integers(0, 6, 40)}
+    fig = plots.objective_space(fitness, collisions, n_resamples=2000)
+    ax = fig.axes[0]
+    for container, name in zip(ax.containers, ("a", "b")):
+        line, caps, (xbar, ybar) = container.lines[0], container.lines[1], container.lines[2]
+        assert line.get_xdata()[0] == pytest.approx(fitness[name].mean())
+        assert line.get_ydata()[0] == pytest.approx(collisions[name].mean())
+        lo, hi = A.bootstrap_mean_ci(fitness[name], 2000, 0)
+        (x0, _), (x1, _) = xbar.get_segments()[0]
+        assert (x0, x1) == pytest.approx((lo, hi))
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["a", "b"]

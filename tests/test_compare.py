@@ -119,7 +119,7 @@ def test_cli_compare_is_reproducible_and_writes_everything(tmp_path, spin):
     summary = json.loads((outs[0] / "summary.json").read_text())
     assert [c["name"] for c in summary["controllers"]] == ["spin", "baseline"]
     assert summary["comparisons"][0]["p_value"] < 0.01
-    for name in ("scatter.png", "distribution.png", "bootstrap_baseline_vs_spin.png"):
+    for name in ("scatter.png", "distribution.png", "objectives.png", "bootstrap_baseline_vs_spin.png"):
         data = (outs[0] / name).read_bytes()
         assert data[:8] == PNG and len(data) > 5000
 
@@ -175,9 +175,9 @@ def test_cli_report_is_self_contained(tmp_path):
     assert "http://" not in html and "https://" not in html and "<link" not in html
     images = _images(html)
     assert "sgba" in html
-    # fitness curve, tree diagram, scatter, distribution, a bootstrap figure per pair (2), trajectories on
-    # three maps
-    assert len(images) == 9 and all(img[:8] == PNG and len(img) > 3000 for img in images)
+    # fitness curve, tree diagram, scatter, distribution, objective space, a bootstrap figure per pair (2),
+    # trajectories on three maps
+    assert len(images) == 10 and all(img[:8] == PNG and len(img) > 3000 for img in images)
     for seed in (0, 1, 2):
         assert f"trajectories on held-out map {seed}<" in html
     assert "15 s episodes" in html  # the run's own duration by default

@@ -148,11 +148,16 @@ class Comparison:
         return self.summary["comparisons"]
 
     def figures(self) -> dict[str, object]:
-        """File name -> matplotlib figure: scatter, distribution, and a bootstrap figure per pair."""
+        """File name -> matplotlib figure: scatter, distribution, objective space (mean fitness against mean
+        collisions, with bootstrap CIs), and a bootstrap figure per pair."""
         from . import plots
 
         figs = {"scatter.png": plots.scatter(self.fitness, self.map_seeds),
-                "distribution.png": plots.distribution(self.fitness)}
+                "distribution.png": plots.distribution(self.fitness),
+                "objectives.png": plots.objective_space({n: self.metrics[n]["fitness"] for n in self.names},
+                                                        {n: self.metrics[n]["collisions"] for n in self.names},
+                                                        n_resamples=min(self.summary["settings"]["n_resamples"],
+                                                                        10_000))}
         for pair in self.pairs():
             ref, ctl = pair["reference"], pair["controller"]
             figs[f"bootstrap_{file_label(ctl)}_vs_{file_label(ref)}.png"] = plots.bootstrap_figure(

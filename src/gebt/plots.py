@@ -513,3 +513,27 @@ def flight_figure(log, m=None, origin=None, replay=None, title: str | None = Non
     ax.set_title(title or f"{log.source}: {log.t[-1]:.1f} s", fontsize=9, loc="left")
     fig.tight_layout()
     return fig
+
+
+def objective_space(fitness: dict, collisions: dict, n_resamples: int = 10_000, level: float = 0.95,
+                    title: str | None = None):
+    """Controllers in objective space: mean fitness per map against mean collisions per map, each with its
+    percentile bootstrap CI (gebt.analysis.bootstrap_mean_ci, seed 0). Better is right and down."""
+    from .analysis import bootstrap_mean_ci
+
+    colours = controller_colors(list(fitness))
+    fig, ax = plt.subplots(figsize=(6.4, 4.8))
+    for name, f in fitness.items():
+        c = collisions[name].astype(float)
+        fx, cy = float(f.mean()), float(c.mean())
+        (flo, fhi), (clo, chi) = (bootstrap_mean_ci(f, n_resamples, 0, level),
+                                  bootstrap_mean_ci(c, n_resamples, 0, level))
+        ax.errorbar(fx, cy, xerr=[[fx - flo], [fhi - fx]], yerr=[[cy - clo], [chi - cy]], fmt="o", ms=7,
+                    capsize=4, color=colours[name], label=name)
+    ax.set_xlabel("mean fitness per map")
+    ax.set_ylabel("mean collisions per map")
+    ax.grid(alpha=0.3)
+    ax.set_title(title or f"objective space ({100 * level:g}% bootstrap CIs; better: right and down)", fontsize=10)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, fontsize=8, frameon=False)
+    fig.tight_layout()
+    return fig
