@@ -172,3 +172,8 @@ def test_kernels_cached_tells_an_empty_numba_cache_from_a_warm_one(tmp_path):
     cold = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")})
     assert cold.stdout.strip() == "False", cold.stderr
+
+
+def test_resume_of_a_missing_folder_says_no_such_run_folder(tmp_path):
+    r = CliRunner().invoke(main, ["evolve", "--resume", str(tmp_path / "nope")])
+    assert r.exit_code == 2 and r.output.strip() == f"error: {tmp_path / 'nope'}: no such run folder"

@@ -376,7 +376,10 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output):
 @click.option("--evolve", "with_evolve", is_flag=True, help="Also run a whole thesis-size evolution (about 10 s).")
 @click.option("--workers", type=click.IntRange(2), help="Instead: the batch on Dask LocalClusters of 1 and of N "
               "workers (1 thread each), and the default evolution on N workers against in-process.")
-def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_period, decode, with_evolve, workers):
+@click.option("--objectives", default="fitness", show_default=True,
+              help="The --evolve run's objectives (several: NSGA-II), to compare its cost outside the kernel.")
+def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_period, decode, with_evolve, workers,
+          objectives):
     """Measure the kernel (agent-steps per second, a thesis-size batch), decoding and whole evolutions."""
     from .bench import decode_figures, evolve_figures, format_figures, kernel_figures
 
@@ -402,8 +405,9 @@ def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_per
     if decode:
         click.echo(format_figures(decode_figures(n=1000)))
     if with_evolve:
-        e = evolve_figures(threads=threads, **model)
-        click.echo(f"evolve {e['population']} x {e['generations']} x {e['duration_s']:g} s: wall {e['wall_s']:.2f} s, "
+        e = evolve_figures(threads=threads, objectives=objectives, **model)
+        click.echo(f"evolve {e['population']} x {e['generations']} x {e['duration_s']:g} s ({objectives}): "
+                   f"wall {e['wall_s']:.2f} s, "
                    f"kernel calls {e['kernel_s']:.2f} s, outside them {e['wall_s'] - e['kernel_s']:.2f} s "
                    f"({e['outside_share_of_kernel']:.0%} of the kernel's time; generation loop "
                    f"{e['generation_loop_outside_kernel_s']:.2f} s, set-up and outputs {e['setup_and_outputs_s']:.2f} s)")

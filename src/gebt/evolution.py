@@ -738,6 +738,8 @@ class FolderInUse(GebtError):
 
 
 def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
+    if not out.exists():
+        raise GebtError(f"{out}: no such run folder")
     if not (out / "config.toml").is_file():
         raise GebtError(f"{out}: not a gebt run folder (no config.toml)")
     cfg = EvolveConfig.from_toml(out / "config.toml").validate()
