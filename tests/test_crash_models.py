@@ -14,6 +14,7 @@ from gebt.cli import main
 from gebt.errors import GebtError
 from gebt.simulation import fly, simulate
 from gebt.world import Map, empty_room, random_room
+from helpers import interrupting
 
 from test_simulator import agree_with_reference as agree
 from test_simulator import mutants, random_trees
@@ -207,16 +208,9 @@ def test_run_folders_record_the_model_and_resume_with_it(tmp_path):
     assert [r["max"] for r in block.logbook] != [r["max"] for r in whole.logbook]
     # interrupted during generation 3, then resumed with the simulator the run folder describes
     flying = kernel_evaluator(EvolveConfig(**options).validate())
-    calls = {"n": 0}
-
-    def interrupting(flats, seeds):
-        calls["n"] += 1
-        if calls["n"] == 4:
-            raise KeyboardInterrupt
-        return flying(flats, seeds)
 
     with pytest.raises(KeyboardInterrupt):
-        evolve(out=tmp_path / "broken", evaluate=interrupting, **options)
+        evolve(out=tmp_path / "broken", evaluate=interrupting(flying), **options)
     resumed = evolve(out=tmp_path / "broken", resume=True)
     assert resumed.logbook == whole.logbook
     assert (tmp_path / "broken" / "best.bt").read_bytes() == (tmp_path / "whole" / "best.bt").read_bytes()

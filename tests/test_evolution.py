@@ -15,6 +15,7 @@ import pytest
 from gebt import trees as T
 from gebt.errors import GebtError
 from gebt.evolution import EvolveConfig, Run, evolve, read_logbook
+from helpers import interrupting
 
 SMALL = dict(population=8, generations=6, checkpoint_every=2, hall_of_fame=3)
 
@@ -85,17 +86,10 @@ def test_evolution_improves_a_synthetic_fitness():
 def test_interrupt_then_resume_is_bit_identical(tmp_path):
     straight = tmp_path / "straight"
     evolve(out=straight, evaluate=synthetic, **SMALL)
-    calls = {"n": 0}
-
-    def interrupting(flats, seeds):
-        calls["n"] += 1
-        if calls["n"] == 4:  # during generation 3: the checkpoint holds generation 2
-            raise KeyboardInterrupt
-        return synthetic(flats, seeds)
 
     broken = tmp_path / "broken"
     with pytest.raises(KeyboardInterrupt):
-        evolve(out=broken, evaluate=interrupting, **SMALL)
+        evolve(out=broken, evaluate=interrupting(synthetic), **SMALL)
     assert json.loads((broken / "checkpoint.json").read_text())["generation"] == 2
     evolve(out=broken, resume=True, evaluate=synthetic)
     for name in ("logbook.csv", "best.bt", "result.json"):
@@ -170,15 +164,8 @@ def corrupt_variants():
 def test_corrupt_or_foreign_checkpoint_is_refused_and_folder_left_alone(tmp_path, what, damage):
     out = tmp_path / "run"
     with pytest.raises(KeyboardInterrupt):
-        calls = {"n": 0}
 
-        def interrupting(flats, seeds):
-            calls["n"] += 1
-            if calls["n"] == 4:
-                raise KeyboardInterrupt
-            return synthetic(flats, seeds)
-
-        evolve(out=out, evaluate=interrupting, **SMALL)
+        evolve(out=out, evaluate=interrupting(synthetic), **SMALL)
     path = out / "checkpoint.json"
     path.write_text(damage(path.read_text()))
     before = files(out)
@@ -360,13 +347,7 @@ def test_resume_is_immune_to_draws_from_the_global_random_after_restore(tmp_path
     import random
 
     straight = evolve(out=tmp_path / "straight", evaluate=synthetic, seed=5, **SMALL)
-    calls = []
-
-    def stop_after_three(flats, map_seeds):
-        calls.append(1)
-        if len(calls) == 4:
-            raise KeyboardInterrupt
-        return synthetic(flats, map_seeds)
+    stop_after_three = interrupting(synthetic, 4)
 
     with pytest.raises(KeyboardInterrupt):
         evolve(out=tmp_path / "r", evaluate=stop_after_three, seed=5, **SMALL)
@@ -422,13 +403,7 @@ def test_continuing_from_a_foreign_checkpoint_changes_nothing(tmp_path):
 
 
 def test_resume_removes_what_a_killed_write_left_and_keeps_the_checkpoint_it_started_from(tmp_path):
-    calls = []
-
-    def stop(flats, map_seeds):
-        calls.append(1)
-        if len(calls) == 5:
-            raise KeyboardInterrupt
-        return synthetic(flats, map_seeds)
+    stop = interrupting(synthetic, 5)
 
     with pytest.raises(KeyboardInterrupt):
         evolve(out=tmp_path / "r", evaluate=stop, **SMALL)
@@ -452,13 +427,7 @@ def test_a_fresh_run_in_a_used_folder_is_refused_in_library_terms(tmp_path):
 def test_checkpoints_of_gebt_0_1_still_resume(tmp_path):
     """0.1's checkpoints digest the generation count too."""
     straight = evolve(out=tmp_path / "s", evaluate=synthetic, **SMALL)
-    calls = []
-
-    def stop(flats, map_seeds):
-        calls.append(1)
-        if len(calls) == 4:
-            raise KeyboardInterrupt
-        return synthetic(flats, map_seeds)
+    stop = interrupting(synthetic, 4)
 
     with pytest.raises(KeyboardInterrupt):
         evolve(out=tmp_path / "r", evaluate=stop, **SMALL)

@@ -13,6 +13,7 @@ from gebt.cli import main
 from gebt.errors import GebtError
 from gebt.evolution import Engine, EvolveConfig, evolve, individual_class, kernel_evaluator, make_mapper
 from gebt.objectives import choose, parse_objectives, parse_rule
+from helpers import interrupting
 
 MO = dict(population=16, generations=6, checkpoint_every=2, hall_of_fame=3, objectives="fitness,collisions")
 
@@ -121,13 +122,7 @@ def test_nsga2_keeps_both_ends_of_the_front_and_improves_them(tmp_path):
 
 def test_an_interrupted_multi_objective_run_resumes_bit_identical(tmp_path):
     straight = evolve(out=tmp_path / "s", evaluate=two_objectives, seed=4, init="random", **MO)
-    calls = []
-
-    def stop(flats, map_seeds):
-        calls.append(1)
-        if len(calls) == 4:
-            raise KeyboardInterrupt
-        return two_objectives(flats, map_seeds)
+    stop = interrupting(two_objectives, 4)
 
     with pytest.raises(KeyboardInterrupt):
         evolve(out=tmp_path / "r", evaluate=stop, seed=4, init="random", **MO)

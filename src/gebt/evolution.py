@@ -159,15 +159,10 @@ class EvolveConfig:
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "EvolveConfig":
-        import tomllib
-
-        from .fileio import read_text
+        from .fileio import read_toml
 
         path = Path(path)
-        try:
-            data = tomllib.loads(read_text(path, "config file"))
-        except tomllib.TOMLDecodeError as e:
-            raise GebtError(f"{path}: not valid TOML ({e})") from None
+        data = read_toml(path, "config file")
         if isinstance(data.get("evolve"), dict):
             others = sorted(set(data) - {"evolve"})
             if others:

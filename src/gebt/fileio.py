@@ -28,6 +28,16 @@ def read_text(path: str | os.PathLike, what: str = "file", shown: str | None = N
         raise GebtError(f"{shown}: cannot read ({e.strerror or e})") from None
 
 
+def read_toml(path: str | os.PathLike, what: str = "file") -> dict:
+    """A TOML file's tables (read_text's refusals, and one line for a file that is not TOML)."""
+    import tomllib
+
+    try:
+        return tomllib.loads(read_text(path, what))
+    except tomllib.TOMLDecodeError as e:
+        raise GebtError(f"{path}: not valid TOML ({e})") from None
+
+
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write `data` to `path` through a temporary file in the same folder and an atomic rename."""
     path = Path(path)

@@ -72,15 +72,10 @@ class StudySpec:
 
     @classmethod
     def load(cls, path: str | Path) -> "StudySpec":
-        import tomllib
-
-        from .fileio import read_text
+        from .fileio import read_toml
 
         path = Path(path)
-        try:
-            data = tomllib.loads(read_text(path, "study file"))
-        except tomllib.TOMLDecodeError as e:
-            raise GebtError(f"{path}: not valid TOML ({e})") from None
+        data = read_toml(path, "study file")
         spec = cls.from_mapping(data, str(path), default_name=path.stem)
         for r in spec.runs:  # a grammar file is named relative to the study file, as evolve's config is
             if r.config.grammar and not Path(r.config.grammar).is_absolute():
