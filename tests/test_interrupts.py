@@ -37,13 +37,18 @@ def outputs(run: Path) -> dict:
     return out
 
 
-@pytest.fixture(scope="module")
-def straight(tmp_path_factory):
-    run = tmp_path_factory.mktemp("straight") / "run"
-    done = subprocess.run([sys.executable, "-m", "gebt.cli", *ARGS, "-q", "-o", str(run)], capture_output=True,
+def straight_run(folder: Path, args: list) -> dict:
+    """The outputs of an uninterrupted run."""
+    run = folder / "run"
+    done = subprocess.run([sys.executable, "-m", "gebt.cli", *args, "-q", "-o", str(run)], capture_output=True,
                           text=True)
     assert done.returncode == 0, done.stderr
     return outputs(run)
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    return straight_run(tmp_path_factory.mktemp("straight"), ARGS)
 
 
 MULTI = [*ARGS, "--objectives", "fitness,collisions"]
@@ -51,11 +56,7 @@ MULTI = [*ARGS, "--objectives", "fitness,collisions"]
 
 @pytest.fixture(scope="module")
 def straight_multi(tmp_path_factory):
-    run = tmp_path_factory.mktemp("straight_multi") / "run"
-    done = subprocess.run([sys.executable, "-m", "gebt.cli", *MULTI, "-q", "-o", str(run)], capture_output=True,
-                          text=True)
-    assert done.returncode == 0, done.stderr
-    return outputs(run)
+    return straight_run(tmp_path_factory.mktemp("straight_multi"), MULTI)
 
 
 @pytest.mark.parametrize("phase,n,sig", CASES)
