@@ -161,3 +161,15 @@ def test_collision_penalty_subtracts_per_collision_and_is_recorded(tmp_path):
     task = json.loads((tmp_path / "r/result.json").read_text())["task"]
     assert task["collision_penalty"] == 2.5 and "minus 2.5 per collision" in task["fitness"]
     assert run.config.collision_penalty == 2.5
+
+
+def test_report_of_a_multi_objective_run_says_how_best_was_chosen(tmp_path):
+    run = tmp_path / "run"
+    r = CliRunner().invoke(main, ["evolve", "--objectives", "fitness,collisions", "--population", "8",
+                                  "--generations", "2", "--duration", "5", "-q", "-o", str(run)])
+    assert r.exit_code == 0, r.output
+    r = CliRunner().invoke(main, ["report", str(run), "--maps", "2", "--resamples", "200", "--duration", "5"])
+    assert r.exit_code == 0, r.output
+    html = (run / "report.html").read_text()
+    chosen = json.loads((run / "result.json").read_text())["selection"]["chosen"]
+    assert f"best.bt is <code>{chosen}</code>" in html and "rule <code>knee</code>" in html
