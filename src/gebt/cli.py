@@ -147,6 +147,25 @@ def show(tree, output):
         click.echo(f"wrote {output}", err=True)
 
 
+class _TaskChoice(click.Choice):
+    """The registered tasks, read when click needs them (gebt.tasks loads the numba kernel: not at start-up);
+    with `maps`, every task with a map generator (also those the kernel cannot fly yet)."""
+
+    def __init__(self, maps: bool = False):
+        self.maps = maps
+        super().__init__([])
+
+    @property
+    def choices(self):
+        from .tasks import MAP_GENERATORS, TASKS
+
+        return tuple(MAP_GENERATORS if self.maps else TASKS)
+
+    @choices.setter
+    def choices(self, _):
+        pass
+
+
 # --- simulator commands (map, simulate, bench) -------------------------------------------------------------
 
 def _sim_options(duration_default: float | None = 300.0):
@@ -193,22 +212,27 @@ def _model(crash, crash_threshold, sensor_period) -> dict:
 
 
 @main.command("map")
-@click.option("--seed", type=int, help="Seed of the random room (default 0).")
-@click.option("--empty", is_flag=True, help="The empty 6 x 6 m room instead of a random one.")
+@click.option("--task", default="wall-following", show_default=True, type=_TaskChoice(maps=True),
+              help="The task whose generator makes the map (navigation: SPEC 11's nine rooms).")
+@click.option("--seed", type=int, help="Seed of the random map (default 0).")
+@click.option("--empty", is_flag=True, help="The empty 6 x 6 m room instead of a random one (wall-following).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Draw the map (.png, .svg, .pdf) or save it (.json); without it, describe it.")
-def map_command(seed, empty, output):
-    """Draw, save or describe a wall-following map."""
-    from .world import empty_room, random_room, save_map
+def map_command(task, seed, empty, output):
+    """Draw, save or describe a map of a task (wall-following by default)."""
+    from .tasks import make_map
+    from .world import empty_room, save_map
 
     if empty and seed is not None:
         raise GebtError("--seed and --empty exclude each other")
+    if empty and task != "wall-following":
+        raise GebtError(f"--empty is the wall-following task's empty room, not a {task} map")
     if seed is not None and seed < 0:
         raise GebtError(f"--seed must be 0 or more, not {seed}")
     suffix = Path(output).suffix.lower() if output else None
     if output:
         _figure_output(output, also=(".json",), what="a map")
-    m = empty_room() if empty else random_room(0 if seed is None else seed)
+    m = empty_room() if empty else make_map(task, 0 if seed is None else seed)
     if suffix == ".json":
         save_map(m, output)
     elif output:
@@ -216,6 +240,11 @@ def map_command(seed, empty, output):
         from .plots import map_figure
 
         save_figure(map_figure(m), output, dpi=120)
+    elif m.rooms is not None:
+        from .tasks.navigation import describe
+
+        click.echo("\n".join(describe(m)))
+        return
     else:
         x, y, psi = m.start
         click.echo(f"{m.generator}{'' if m.seed is None else f' seed {m.seed}'}: {m.width:g} x {m.height:g} m, "
@@ -422,23 +451,6 @@ EVOLVE_HELP = {
                   "'collisions<=0.5' (best first other objective among those meeting it).",
     **MODEL_HELP,
 }
-
-
-class _TaskChoice(click.Choice):
-    """The registered tasks, read when click needs them (gebt.tasks loads the numba kernel: not at start-up)."""
-
-    def __init__(self):
-        super().__init__([])
-
-    @property
-    def choices(self):
-        from .tasks import TASKS
-
-        return tuple(TASKS)
-
-    @choices.setter
-    def choices(self, _):
-        pass
 
 
 # the bounds a flag alone can be checked against, so the error names the flag (EvolveConfig.validate checks

@@ -157,6 +157,16 @@ def draw_map(ax, m, start: bool = True) -> None:
         ax.plot([x0, x1], [y0, y1], color="0.15", lw=2.2, solid_capstyle="round", zorder=2)
     for cx, cy, r in m.circles:
         ax.add_patch(Circle((cx, cy), r, fc="0.55", ec="0.15", lw=1.2, zorder=2))
+    if m.rooms is not None:  # an arena of rooms: room numbers, doorways, the beacon at the start
+        for room in range(m.rooms.n_rooms):
+            x0, y0, x1, y1 = m.rooms.bounds(room)
+            ax.text((x0 + x1) / 2, (y0 + y1) / 2, str(room), color="0.6", fontsize=14, ha="center",
+                    va="center", zorder=1)
+        for i, (_, _, x0, y0, x1, y1) in enumerate(m.rooms.doorways):
+            ax.plot([x0, x1], [y0, y1], color="tab:green", lw=1.2, ls=":", zorder=2,
+                    label="doorway" if i == 0 else None)
+        ax.plot([m.start[0]], [m.start[1]], marker="*", ms=18, mfc="none", mec="tab:red", ls="none", zorder=6,
+                label="beacon")
     if start:
         x, y, psi = m.start
         ax.plot([x, x + 0.4 * math.cos(psi)], [y, y + 0.4 * math.sin(psi)], color="black", lw=1.4, zorder=6)

@@ -2,7 +2,9 @@
 
 A map is plain data: the room size, every wall as a line segment (the four room walls included), every round
 obstacle as a circle, and the start pose. The simulator reads nothing else, so any map a user writes by hand
-flies the same way as a generated one.
+flies the same way as a generated one. A map also records its task (files without one are wall-following
+maps) and, for arenas made of rooms (the navigation task's nine rooms), the room grid and its doorways
+(`RoomGrid`), which metrics and figures read; the walls alone decide the flight.
 
 Seeds: held-out (evaluation) maps use seeds below 2**32, by default 0..N-1; training maps use
 `training_seed(run_seed, generation, index)`, which is always >= 2**32 and distinct for every triple, so an
@@ -31,12 +33,14 @@ OBSTACLE_TYPES = ("horizontal", "vertical", "corner", "circle", "diagonal")
 HELD_OUT_LIMIT = 2**32
 MAP_FORMAT = "gebt-map"
 MAP_VERSION = 1
+DEFAULT_TASK = "wall-following"  # the task of a map file that names none (files from before tasks)
 
 
 @dataclass(frozen=True, eq=False)
 class Map:
     """An arena. `segments` rows are (x0, y0, x1, y1), `circles` rows (cx, cy, r), `start` is (x, y, psi).
-    `seed` is the generator seed (None for a hand-made map); `generator` names the generator."""
+    `seed` is the generator seed (None for a hand-made map); `generator` names the generator; `task` the task
+    the map is for; `rooms` the room grid of an arena made of rooms (None otherwise)."""
 
     width: float
     height: float
@@ -45,6 +49,8 @@ class Map:
     start: tuple
     seed: int | None = None
     generator: str = "custom"
+    task: str = DEFAULT_TASK
+    rooms: "RoomGrid | None" = None
 
     def __post_init__(self):
         seg = np.array(self.segments, dtype=np.float64).reshape(-1, 4) if len(self.segments) else np.zeros((0, 4))
@@ -83,16 +89,70 @@ class Map:
                 | on(s[:, 1], s[:, 3], 0.0) | on(s[:, 1], s[:, 3], self.height))
 
     def to_dict(self) -> dict:
-        return {
-            "format": MAP_FORMAT, "version": MAP_VERSION, "generator": self.generator, "seed": self.seed,
-            "width": self.width, "height": self.height,
+        d = {
+            "format": MAP_FORMAT, "version": MAP_VERSION, "task": self.task, "generator": self.generator,
+            "seed": self.seed, "width": self.width, "height": self.height,
             "segments": self.segments.tolist(), "circles": self.circles.tolist(), "start": list(self.start),
         }
+        if self.rooms is not None:
+            d["rooms"] = self.rooms.to_dict()
+        return d
 
     def same_as(self, other: "Map") -> bool:
         return (self.width == other.width and self.height == other.height and self.start == other.start
                 and self.segments.shape == other.segments.shape and np.array_equal(self.segments, other.segments)
-                and self.circles.shape == other.circles.shape and np.array_equal(self.circles, other.circles))
+                and self.circles.shape == other.circles.shape and np.array_equal(self.circles, other.circles)
+                and self.task == other.task
+                and (self.rooms is None) == (other.rooms is None)
+                and (self.rooms is None or self.rooms.same_as(other.rooms)))
+
+
+@dataclass(frozen=True, eq=False)
+class RoomGrid:
+    """Rooms on a grid: columns between `x_edges` (0 .. width), rows between `y_edges` (0 .. height),
+    numbered row by row from the south-west (room = row x columns + column: 0 is the SW room). `doorways`
+    rows are (room_a, room_b, x0, y0, x1, y1): the gap, on their shared wall line, joining two adjacent rooms
+    (room_a < room_b)."""
+
+    x_edges: tuple
+    y_edges: tuple
+    doorways: np.ndarray
+
+    def __post_init__(self):
+        object.__setattr__(self, "x_edges", tuple(float(v) for v in self.x_edges))
+        object.__setattr__(self, "y_edges", tuple(float(v) for v in self.y_edges))
+        d = np.array(self.doorways, dtype=np.float64).reshape(-1, 6) if len(self.doorways) else np.zeros((0, 6))
+        d.setflags(write=False)
+        object.__setattr__(self, "doorways", d)
+
+    @property
+    def columns(self) -> int:
+        return len(self.x_edges) - 1
+
+    @property
+    def n_rooms(self) -> int:
+        return self.columns * (len(self.y_edges) - 1)
+
+    def room_of(self, x, y):
+        """The room number of each point (an array for arrays); a point on an inner wall line belongs to the
+        room east or north of it, the outer walls to the rooms inside them."""
+        cx = np.clip(np.searchsorted(self.x_edges, x, side="right") - 1, 0, self.columns - 1)
+        cy = np.clip(np.searchsorted(self.y_edges, y, side="right") - 1, 0, len(self.y_edges) - 2)
+        room = cy * self.columns + cx
+        return int(room) if np.ndim(room) == 0 else room
+
+    def bounds(self, room: int) -> tuple[float, float, float, float]:
+        """(x_lo, y_lo, x_hi, y_hi) of a room."""
+        row, col = divmod(int(room), self.columns)
+        return self.x_edges[col], self.y_edges[row], self.x_edges[col + 1], self.y_edges[row + 1]
+
+    def to_dict(self) -> dict:
+        return {"x_edges": list(self.x_edges), "y_edges": list(self.y_edges),
+                "doorways": [[int(a), int(b), x0, y0, x1, y1] for a, b, x0, y0, x1, y1 in self.doorways.tolist()]}
+
+    def same_as(self, other: "RoomGrid") -> bool:
+        return (self.x_edges == other.x_edges and self.y_edges == other.y_edges
+                and self.doorways.shape == other.doorways.shape and np.array_equal(self.doorways, other.doorways))
 
 
 def point_clearance(segments: np.ndarray, circles: np.ndarray, x: float, y: float) -> float:
@@ -141,6 +201,45 @@ def _validate(m: Map) -> None:
         where = "inside an obstacle" if c < 0 else f"only {c:.3f} m from an obstacle"
         raise GebtError(f"{name}: the start position ({x:g}, {y:g}) is {where} "
                         f"(it must be at least {MIN_START_CLEARANCE} m clear)")
+    if not isinstance(m.task, str) or not m.task:
+        raise GebtError(f"{name}: the task must be a name")
+    if m.rooms is not None:
+        _validate_rooms(m, name)
+
+
+def _validate_rooms(m: Map, name: str) -> None:
+    """The room grid spans the map, and every doorway is an open gap in the wall between two adjacent rooms."""
+    g = m.rooms
+    for axis, edges, size in (("x", g.x_edges, m.width), ("y", g.y_edges, m.height)):
+        if len(edges) < 2 or not all(math.isfinite(v) for v in edges):
+            raise GebtError(f"{name}: rooms: {axis}_edges must be at least two finite numbers")
+        if edges[0] != 0.0 or abs(edges[-1] - size) > 1e-9 * max(1.0, size):
+            raise GebtError(f"{name}: rooms: {axis}_edges must run from 0 to the room's {size:g} m")
+        if any(b <= a for a, b in zip(edges, edges[1:])):
+            raise GebtError(f"{name}: rooms: {axis}_edges must increase")
+    if not np.all(np.isfinite(g.doorways)):
+        raise GebtError(f"{name}: rooms: doorway rows must be finite numbers")
+    tol = 1e-9 * max(1.0, m.width, m.height)
+    for i, (a, b, x0, y0, x1, y1) in enumerate(g.doorways.tolist()):
+        where = f"{name}: rooms: doorway {i}"
+        if not (a == int(a) and b == int(b) and 0 <= a < b < g.n_rooms):
+            raise GebtError(f"{where}: rooms {a:g} and {b:g} are not two rooms 0..{g.n_rooms - 1}, smaller first")
+        ra, rb = g.bounds(int(a)), g.bounds(int(b))
+        if b - a == 1 and int(a) % g.columns != g.columns - 1:  # east neighbours: a gap on x = edge
+            line, lo, hi, on = ra[2], max(ra[1], rb[1]), min(ra[3], rb[3]), (x0, x1)
+            span = (y0, y1)
+        elif b - a == g.columns:  # north neighbours: a gap on y = edge
+            line, lo, hi, on = ra[3], max(ra[0], rb[0]), min(ra[2], rb[2]), (y0, y1)
+            span = (x0, x1)
+        else:
+            raise GebtError(f"{where}: rooms {int(a)} and {int(b)} are not adjacent")
+        if abs(on[0] - line) > tol or abs(on[1] - line) > tol:
+            raise GebtError(f"{where}: the gap is not on the wall between rooms {int(a)} and {int(b)}")
+        if not (lo - tol <= min(span) < max(span) <= hi + tol):
+            raise GebtError(f"{where}: the gap does not lie within the wall between rooms {int(a)} and {int(b)}")
+        mx, my = (x0 + x1) / 2, (y0 + y1) / 2
+        if point_clearance(m.segments, np.zeros((0, 3)), mx, my) < 1e-6:
+            raise GebtError(f"{where}: a wall closes the gap at ({mx:g}, {my:g})")
 
 
 # --- file format -----------------------------------------------------------------------------------------
@@ -194,8 +293,33 @@ def map_from_dict(d, source: str = "<map>") -> Map:
     generator = d.get("generator", "custom")
     if not isinstance(generator, str):
         fail("\"generator\" must be a string")
+    task = d.get("task", DEFAULT_TASK)
+    from .tasks import MAP_GENERATORS  # gebt.tasks reads gebt.world: imported when a file is read
+
+    if task not in MAP_GENERATORS:
+        fail(f"unknown task {json.dumps(task)} (tasks: {', '.join(MAP_GENERATORS)})")
+    rooms = d.get("rooms")
+    if rooms is not None:
+        if not isinstance(rooms, dict) or set(rooms) != {"x_edges", "y_edges", "doorways"}:
+            fail("\"rooms\" must be an object with the keys x_edges, y_edges and doorways")
+        edges = {}
+        for key in ("x_edges", "y_edges"):
+            if not isinstance(rooms[key], list):
+                fail(f"rooms.{key} must be a list of numbers")
+            edges[key] = [number(v, f"rooms.{key}") for v in rooms[key]]
+        doorways = rooms["doorways"]
+        if not isinstance(doorways, list):
+            fail("rooms.doorways must be a list of [room_a, room_b, x0, y0, x1, y1] rows")
+        for i, row in enumerate(doorways):
+            if not isinstance(row, list) or len(row) != 6:
+                fail(f"rooms.doorways[{i}] must be a list of 6 numbers [room_a, room_b, x0, y0, x1, y1]")
+            for v in row[:2]:
+                if isinstance(v, bool) or not isinstance(v, int):
+                    fail(f"rooms.doorways[{i}]: the two rooms must be integers, not {json.dumps(v)}")
+            [number(v, f"rooms.doorways[{i}]") for v in row[2:]]
+        rooms = RoomGrid(edges["x_edges"], edges["y_edges"], np.array(doorways, dtype=np.float64).reshape(-1, 6))
     try:
-        return Map(width, height, segments, circles, start, seed, generator)
+        return Map(width, height, segments, circles, start, seed, generator, task, rooms)
     except GebtError as e:
         fail(str(e))
 
