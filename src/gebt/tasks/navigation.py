@@ -154,3 +154,226 @@ def describe(m: Map) -> list[str]:
     lines.append(f"beacon x={bx:.3f} y={by:.3f} (at the start)")
     return lines
 
+
+# --- the radio beacon and the direction sensors (SPEC 11) ---------------------------------------------------
+
+RSSI_AT_1M = -40.0  # dBm
+PATH_LOSS = 20.0  # dB a decade of distance
+WALL_LOSS = 3.0  # dB a wall crossed by the line of sight
+RSSI_SIGMA = 2.0  # dBm
+RSSI_MIN_RANGE = 0.1  # m: nearer reads as this near
+RSSI_WINDOW = 1.0  # s: R is the mean of one window's samples (20 at 20 Hz)
+WALL_TURNS = 4.0 * math.pi  # rad of yaw odometry one way that flip Wall_direction
+FORCED_TIME = 40.0  # s after a Wall_direction flip during which RSSI_direction reads 0
+CHANGE_LAG = 10  # ticks: d_left and d_right are changes over 10 readings (SPEC 3)
+
+
+def walls_crossed(segments: np.ndarray, ax: float, ay: float, bx: float, by: float) -> int:
+    """How many wall segments the line of sight from (ax, ay) to (bx, by) crosses: those it properly
+    crosses, each end of either strictly on its own side of the other's line (a sight line through a wall's
+    end point, or along a wall, crosses nothing: neither happens but on a set of measure zero, since the
+    beacon and the drone both keep clear of the walls)."""
+    n = 0
+    for x0, y0, x1, y1 in np.asarray(segments).tolist():
+        d1 = (x1 - x0) * (ay - y0) - (y1 - y0) * (ax - x0)
+        d2 = (x1 - x0) * (by - y0) - (y1 - y0) * (bx - x0)
+        if not (d1 < 0.0 < d2 or d2 < 0.0 < d1):
+            continue
+        d3 = (bx - ax) * (y0 - ay) - (by - ay) * (x0 - ax)
+        d4 = (bx - ax) * (y1 - ay) - (by - ay) * (x1 - ax)
+        if d3 < 0.0 < d4 or d4 < 0.0 < d3:
+            n += 1
+    return n
+
+
+def rssi_mean(d: float, walls: int) -> float:
+    """The noise-free RSSI in dBm at distance d (m) through `walls` walls."""
+    return RSSI_AT_1M - PATH_LOSS * math.log10(max(d, RSSI_MIN_RANGE)) - WALL_LOSS * walls
+
+
+def rssi(d: float, walls: int, stream) -> float:
+    """One RSSI sample: `rssi_mean` plus N(0, 2) dBm, the normal drawn from `stream` (an object whose
+    `normal()` gives a standard normal, such as gebt.reference.NoiseStream, the kernel's stream)."""
+    return rssi_mean(d, walls) + RSSI_SIGMA * stream.normal()
+
+
+def beacon_rssi(m: Map, x: float, y: float, stream) -> float:
+    """The RSSI sample the drone at (x, y) reads from the beacon at `m`'s start."""
+    bx, by = beacon(m)
+    return rssi(math.hypot(x - bx, y - by), walls_crossed(m.segments, bx, by, x, y), stream)
+
+
+def change(readings, k: int, lag: int = CHANGE_LAG) -> float:
+    """d_left / d_right at tick k: readings[k] - readings[k - lag] (early ticks: the oldest reading)."""
+    return readings[k] - readings[max(0, k - lag)]
+
+
+class RSSIDirection:
+    """RSSI_direction's internal state, +1 at the start. RSSI samples are grouped in windows of
+    round(1 s / dt) ticks (ticks 0..19 are window 0 at 20 Hz); when window j closes (its last sample added),
+    R_j is the sum of its samples, in order, over their number; D1_j = R_j - R_(j-1) from j = 1 on;
+    DD_j = D1_j - D1_(j-1) from j = 2 on; from j = 3 on the direction flips when DD turned: while
+    exploring from DD_(j-1) <= 0 to DD_j > 0, while returning from DD_(j-1) >= 0 to DD_j < 0 (the phase of
+    the tick that closes the window)."""
+
+    def __init__(self, dt: float = 0.05):
+        self.window = max(1, round(RSSI_WINDOW / dt))
+        self.direction = 1
+        self.total = 0.0  # the open window's sum
+        self.count = 0
+        self.r: float | None = None  # R, D1, DD of the last window closed
+        self.d1: float | None = None
+        self.dd: float | None = None
+
+    def add(self, sample: float, returning: bool) -> bool:
+        """Add one tick's sample; True when it closed a window and the direction flipped."""
+        self.total += sample
+        self.count += 1
+        if self.count < self.window:
+            return False
+        r = self.total / self.count
+        self.total, self.count = 0.0, 0
+        d1 = None if self.r is None else r - self.r
+        dd = None if d1 is None or self.d1 is None else d1 - self.d1
+        flip = False
+        if dd is not None and self.dd is not None:
+            flip = (self.dd >= 0.0 > dd) if returning else (self.dd <= 0.0 < dd)
+        if flip:
+            self.direction = -self.direction
+        self.r, self.d1, self.dd = r, d1, dd
+        return flip
+
+
+class WallDirection:
+    """Wall_direction, +1 (follow the wall on the left) at the start, -1 on the right: yaw odometry sums the
+    heading steps r dt since the last flip; when it reaches +-4 pi (|sum| >= 4 pi) the direction flips and
+    the sum restarts at 0."""
+
+    def __init__(self):
+        self.direction = 1
+        self.odometry = 0.0
+
+    def turn(self, yaw_step: float) -> bool:
+        """Add one move's heading step (rad); True when the direction flipped."""
+        self.odometry += yaw_step
+        if abs(self.odometry) < WALL_TURNS:
+            return False
+        self.direction = -self.direction
+        self.odometry = 0.0
+        return True
+
+
+class DirectionSensors:
+    """The two direction sensors of one episode, updated once a tick (tick k at time k dt; returning from
+    tick round(300 s / dt) on). `update(sample, yaw_step)` takes the tick's RSSI sample and the heading step
+    r dt of the move made since the last tick (0 on the first), turns the odometry first, then adds the
+    sample, and returns the readings (rssi_direction, wall_direction): rssi_direction reads 0 on the tick of
+    a Wall_direction flip and the round(40 s / dt) - 1 ticks after it (a new flip starts the 40 s again),
+    while its own state keeps following the flip rules."""
+
+    def __init__(self, dt: float = 0.05, half_time: float = HALF_TIME):
+        self.rssi = RSSIDirection(dt)
+        self.wall = WallDirection()
+        self.forced_ticks = round(FORCED_TIME / dt)
+        self.half_tick = round(half_time / dt)
+        self.k = 0
+        self.forced_until = 0  # the first tick no longer forced
+
+    def update(self, sample: float, yaw_step: float) -> tuple[float, float]:
+        k = self.k
+        self.k += 1
+        if self.wall.turn(yaw_step):
+            self.forced_until = k + self.forced_ticks
+        self.rssi.add(sample, returning=k >= self.half_tick)
+        reading = 0.0 if k < self.forced_until else float(self.rssi.direction)
+        return reading, float(self.wall.direction)
+
+
+# --- fitness (thesis Eq. 2, SPEC 11) and the episode's metrics ----------------------------------------------
+
+START_RADIUS = 0.3  # m: "at the start" is strictly nearer than this
+FOUND_BONUS = 10.0
+AT_START_REWARD = 0.001  # a tick at the start while returning
+FITNESS_DT = 0.05  # s: per-tick terms are weighted by dt / this (SPEC 2)
+
+
+def tick_fitness(front: float, left: float, right: float, v_tot: float, at_start: bool, returning: bool,
+                 found: bool, weight: float) -> tuple[float, float, bool]:
+    """One tick of Eq. 2 on true distances S0 = front, S1 = left, S2 = right and v_tot in dm/s:
+    (the weighted per-tick terms, the once-only bonus, found after this tick). The thesis's typos corrected
+    (SPEC 11): the right band uses S2, the front penalty's lower bound is on S0."""
+    f = 0.0
+    if 0.2 < left < 0.6:
+        f += 0.001 * v_tot * (0.6 - left)
+    if 0.2 < right < 0.6:
+        f += 0.001 * v_tot * (0.6 - right)
+    if 0.0 < front < 0.1:
+        f -= 0.01 * v_tot * (0.2 - front)
+    if 0.0 < left < 0.1:
+        f -= 0.01 * v_tot * (0.2 - left)
+    if 0.0 < right < 0.1:
+        f -= 0.01 * v_tot * (0.2 - right)
+    home = returning and at_start
+    if home:
+        f += AT_START_REWARD
+    bonus = FOUND_BONUS if home and not found else 0.0
+    return f * weight, bonus, found or home
+
+
+def final_fitness(x_max: float, y_max: float) -> float:
+    """The once-only end term: X_max / 20 + Y_max / 20 (m)."""
+    return x_max / 20.0 + y_max / 20.0
+
+
+def _phase(n: int, dt: float, half_time: float) -> np.ndarray:
+    """Per tick: returning (tick k >= round(half_time / dt))."""
+    return np.arange(n) >= round(half_time / dt)
+
+
+def _at_start(x, y, start) -> np.ndarray:
+    return (np.asarray(x) - start[0]) ** 2 + (np.asarray(y) - start[1]) ** 2 < START_RADIUS * START_RADIUS
+
+
+def episode_fitness(x, y, u, v, front, left, right, start, dt: float = 0.05,
+                    half_time: float = HALF_TIME) -> float:
+    """Eq. 2 summed over an episode: one entry per tick k (time k dt) of the pose (x, y) and body speeds
+    (u, v) at the tick's start and the true ranges there, as the wall-following reference reads them;
+    plus the end term over the exploring half. Summed in tick order, the weighted terms then the bonus."""
+    n = len(x)
+    returning, home = _phase(n, dt, half_time), _at_start(x, y, start)
+    weight = dt / FITNESS_DT
+    fitness, found = 0.0, False
+    for k in range(n):
+        v_tot = 10.0 * math.sqrt(u[k] * u[k] + v[k] * v[k])
+        shaped, bonus, found = tick_fitness(front[k], left[k], right[k], v_tot, bool(home[k]),
+                                            bool(returning[k]), found, weight)
+        fitness += shaped
+        fitness += bonus
+    m = episode_metrics(x, y, start, None, dt, half_time)
+    return fitness + final_fitness(m["x_max"], m["y_max"])
+
+
+def episode_metrics(x, y, start, rooms: RoomGrid | None, dt: float = 0.05,
+                    half_time: float = HALF_TIME) -> dict:
+    """The navigation metrics of one path (one (x, y) a tick, at the tick's start): whether the start was
+    found (within 0.3 m while returning) and when (s, None if not), the rooms visited (of the grid's, when
+    given), the furthest distance from the start (m, the whole episode), X_max and Y_max (m east and north
+    of the start, the furthest reached while exploring, at least 0: the start itself counts) and the seconds
+    spent at the start while returning."""
+    x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
+    n = len(x)
+    returning = _phase(n, dt, half_time)
+    home = _at_start(x, y, start) & returning
+    first = int(np.argmax(home)) if home.any() else None
+    exploring = ~returning
+    out = {
+        "start_found": first is not None,
+        "start_found_time": None if first is None else first * dt,
+        "furthest_distance": float(np.max(np.hypot(x - start[0], y - start[1]))) if n else 0.0,
+        "x_max": float(max(0.0, np.max(x[exploring] - start[0]))) if exploring.any() else 0.0,
+        "y_max": float(max(0.0, np.max(y[exploring] - start[1]))) if exploring.any() else 0.0,
+        "time_at_start": int(home.sum()) * dt,
+    }
+    if rooms is not None:
+        out["rooms_visited"] = len(set(np.atleast_1d(rooms.room_of(x, y)).tolist()))
+    return out
