@@ -459,3 +459,364 @@ def sgba_command(st, p, front, left, right, heading, t):
     if not -math.pi < heading <= math.pi:
         heading = wrap_heading_nb(heading)
     return sgba_step(st, p, front, side, heading, t)
+
+
+# -- the full SGBA around the follower, for one drone (exploration and return, SPEC 11) -------------------
+#
+# The outer state machine of reference/sgba-wall-follower.md, "SGBA around it": rotate to the wanted
+# heading, fly forward with side nudges, follow a wall (the follower above, restarted at every wall in
+# turnToFindWall on the side chosen there), leave the wall toward the wanted heading, reverse the side after
+# a loop; outbound (wanted heading pi/4) until half time, then inbound with the RSSI gradient histogram.
+# One drone: no MOVE_OUT_OF_WAY. Not yet flown by the kernel (docs/navigation.md).
+
+NAV_FORWARD = 0
+NAV_ROTATE_TO_GOAL = 1
+NAV_WALL_FOLLOWING = 2
+NAV_STATE_NAMES = ("forward", "rotateToGoal", "wallFollowing")
+NAV_BINS = 8  # heading bins of 45 degrees; bin i is centred on i x 45 degrees
+_LOOP_TURN = 3.14  # the page's constant for the reversed hit heading
+
+# Layout of the njit form's state row (the follower's state and params rows are inside it).
+NS_STATE = 0
+NS_DIRECTION = 1
+NS_WANTED = 2       # the wanted heading
+NS_HIT_X = 3        # the last hit point (FORWARD meeting a wall) and the heading there
+NS_HIT_Y = 4
+NS_HIT_HEADING = 5
+NS_HAS_HIT = 6
+NS_LOOP = 7         # a loop was seen: reverse the side at the next wall
+NS_CANNOT = 8       # cannot_go_to_goal
+NS_INBOUND = 9
+NS_SAMPLE_X = 10    # where and what the last gradient sample was (attenuation = -RSSI)
+NS_SAMPLE_Y = 11
+NS_SAMPLE_ATT = 12
+NS_STARTED = 13
+NS_FOLLOWER = 14    # the follower's state after its last tick
+NS_BINS = 15
+NS_WF = NS_BINS + NAV_BINS            # the follower's state row
+NS_WFP = NS_WF + STATE_SIZE           # the follower's params row
+NAV_STATE_SIZE = NS_WFP + PARAMS_SIZE
+
+NP_REF = 0
+NP_SPEED = 1
+NP_RATE = 2
+NP_NUDGE = 3
+NP_OUTBOUND = 4
+NP_HALF_TIME = 5
+NP_SAMPLE = 6
+NP_CAP = 7
+NP_DIRECTION = 8
+NAV_PARAMS_SIZE = 9
+
+
+@dataclass(frozen=True)
+class SGBANavParams:
+    """ref, speed, rate: the follower's and the outer machine's (0.4 m, 0.5 m/s, 0.5 rad/s); nudge: FORWARD's
+    side speed near a wall (0.2 m/s); outbound: the wanted heading while outbound (pi/4, toward the far
+    north-east corner); half_time: when inbound starts (s); sample: the distance between gradient samples
+    along walls (1.0 m); cap: a bin above this makes every positive bin lose 1 (5); direction: the wall side
+    before the first choice (-1: left)."""
+
+    ref: float = 0.4
+    speed: float = 0.5
+    rate: float = 0.5
+    nudge: float = 0.2
+    outbound: float = math.pi / 4
+    half_time: float = 300.0
+    sample: float = 1.0
+    cap: int = 5
+    direction: int = -1
+
+    def __post_init__(self):
+        SGBAParams(self.ref, self.speed, self.rate, self.direction)  # the follower's checks
+        for key in ("nudge", "half_time", "sample"):
+            value = getattr(self, key)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise GebtError(f"sgba: {key} must be a positive number, got {value!r}")
+        if not (isinstance(self.outbound, (int, float)) and -math.pi < self.outbound <= math.pi):
+            raise GebtError(f"sgba: outbound must be a heading in (-pi, pi], got {self.outbound!r}")
+        if isinstance(self.cap, bool) or not isinstance(self.cap, int) or self.cap < 1:
+            raise GebtError(f"sgba: cap must be a positive integer, got {self.cap!r}")
+
+    def follower(self, direction: int) -> SGBAParams:
+        """The follower's parameters at a wall on `direction`'s side (starting in turnToFindWall)."""
+        return SGBAParams(self.ref, self.speed, self.rate, direction, TURN_TO_FIND_WALL)
+
+    def array(self) -> np.ndarray:
+        p = np.empty(NAV_PARAMS_SIZE)
+        p[NP_REF], p[NP_SPEED], p[NP_RATE], p[NP_NUDGE] = self.ref, self.speed, self.rate, self.nudge
+        p[NP_OUTBOUND], p[NP_HALF_TIME], p[NP_SAMPLE] = self.outbound, self.half_time, self.sample
+        p[NP_CAP], p[NP_DIRECTION] = self.cap, self.direction
+        return p
+
+
+def heading_bin(heading: float) -> int:
+    """The 45-degree bin of a heading in (-pi, pi]: bin i holds [i x 45 - 22.5, i x 45 + 22.5) degrees."""
+    return int(math.floor((heading + math.pi / 8) / (math.pi / 4))) % NAV_BINS
+
+
+def update_bins(bins, heading: float, diff: float, cap: int) -> None:
+    """One gradient sample into the histogram (in place): diff > 0 (attenuation fell: toward the beacon)
+    adds 1 to the heading's bin and takes 1 from the opposite one (not below 0), diff < 0 the reverse;
+    then, when a bin exceeds `cap`, every positive bin loses 1."""
+    i = int(math.floor((heading + math.pi / 8) / (math.pi / 4))) % NAV_BINS  # heading_bin, inline for numba
+    j = (i + NAV_BINS // 2) % NAV_BINS
+    if diff > 0.0:
+        bins[i] += 1.0
+        bins[j] = max(0.0, bins[j] - 1.0)
+    elif diff < 0.0:
+        bins[i] = max(0.0, bins[i] - 1.0)
+        bins[j] += 1.0
+    over = False
+    for k in range(NAV_BINS):
+        over = over or bins[k] > cap
+    if over:
+        for k in range(NAV_BINS):
+            if bins[k] > 0.0:
+                bins[k] -= 1.0
+
+
+def bins_heading(bins, previous: float) -> float:
+    """The circular mean of the bins' centres weighted by their counts (`previous` when all are 0)."""
+    sx = sy = 0.0
+    for k in range(NAV_BINS):
+        if bins[k] > 0.0:
+            sx += bins[k] * math.cos(k * math.pi / 4)
+            sy += bins[k] * math.sin(k * math.pi / 4)
+    if sx == 0.0 and sy == 0.0:
+        return previous
+    return math.atan2(sy, sx)
+
+
+_update_bins_nb = numba.njit(cache=True)(update_bins)
+_bins_heading_nb = numba.njit(cache=True)(bins_heading)
+
+
+class SGBANavigator:
+    """The full SGBA for one drone, in plain Python; `step` is one control tick."""
+
+    def __init__(self, params: SGBANavParams | None = None):
+        self.params = params or SGBANavParams()
+        p = self.params
+        self.state = NAV_ROTATE_TO_GOAL
+        self.direction = p.direction
+        self.wanted = p.outbound
+        self.hit = (0.0, 0.0, 0.0)  # x, y, heading
+        self.has_hit = False
+        self.loop = False
+        self.cannot_go_to_goal = False
+        self.inbound = False
+        self.sample = (0.0, 0.0, 0.0)  # x, y, attenuation
+        self.bins = [0.0] * NAV_BINS
+        self.started = False
+        self.follower = SGBAReference(p.follower(self.direction))
+        self.follower_state = TURN_TO_FIND_WALL
+
+    @property
+    def state_name(self) -> str:
+        return NAV_STATE_NAMES[self.state]
+
+    def as_array(self) -> np.ndarray:
+        """The state in the njit form's layout, for comparing the two."""
+        st = np.zeros(NAV_STATE_SIZE)
+        st[NS_STATE], st[NS_DIRECTION], st[NS_WANTED] = self.state, self.direction, self.wanted
+        st[NS_HIT_X], st[NS_HIT_Y], st[NS_HIT_HEADING] = self.hit
+        st[NS_HAS_HIT], st[NS_LOOP], st[NS_CANNOT] = self.has_hit, self.loop, self.cannot_go_to_goal
+        st[NS_INBOUND] = self.inbound
+        st[NS_SAMPLE_X], st[NS_SAMPLE_Y], st[NS_SAMPLE_ATT] = self.sample
+        st[NS_STARTED], st[NS_FOLLOWER] = self.started, self.follower_state
+        st[NS_BINS:NS_BINS + NAV_BINS] = self.bins
+        st[NS_WF:NS_WF + STATE_SIZE] = self.follower.as_array()
+        st[NS_WFP:NS_WFP + PARAMS_SIZE] = self.follower.params.array()
+        return st
+
+    def _follow_wall(self, x: float, y: float, rssi: float) -> None:
+        """Enter WALL_FOLLOWING: a fresh follower on the current side; the gradient sample starts here."""
+        self.state = NAV_WALL_FOLLOWING
+        self.follower = SGBAReference(self.params.follower(self.direction))
+        self.follower_state = TURN_TO_FIND_WALL
+        self.sample = (x, y, -rssi)
+
+    def step(self, front: float, left: float, right: float, heading: float, x: float, y: float, rssi: float,
+             t: float) -> tuple[float, float, float]:
+        """One tick: the rangers (m), the heading (any angle), the position (m), the beacon's RSSI (dBm, noise
+        included) and the time (s); returns (vx, vy, yaw_rate)."""
+        p = self.params
+        if not -math.pi < heading <= math.pi:
+            heading = wrap_heading(heading)
+        if not self.started:
+            self.started = True
+        if not self.inbound and t >= p.half_time:  # inbound: turn back, the histogram starts empty
+            self.inbound = True
+            self.wanted = wrap_heading(p.outbound + math.pi)
+            self.bins = [0.0] * NAV_BINS
+            self.state = NAV_ROTATE_TO_GOAL
+
+        # transitions of the state in force, in the page's order (a later one overrides)
+        if self.state == NAV_ROTATE_TO_GOAL:
+            if _close_to(wrap_heading(heading - self.wanted), 0.0, 0.1):
+                self.state = NAV_FORWARD
+            if front < p.ref + 0.2:
+                self.cannot_go_to_goal = True
+                self._follow_wall(x, y, rssi)
+        elif self.state == NAV_FORWARD:
+            if front < p.ref + 0.2:
+                if self.loop:
+                    self.direction = -self.direction
+                    self.loop = False
+                elif left < right and left < 2.0:
+                    self.direction = -1
+                elif right < left and right < 2.0:
+                    self.direction = 1
+                elif left > 2.0 and right > 2.0:
+                    self.direction = 1
+                self.hit = (x, y, heading)
+                self.has_hit = True
+                self._follow_wall(x, y, rssi)
+        elif self.state == NAV_WALL_FOLLOWING:
+            if self.follower_state == FORWARD_ALONG_WALL:
+                self.cannot_go_to_goal = False
+            if self.inbound:
+                sx, sy, att = self.sample
+                if math.hypot(x - sx, y - sy) >= p.sample:
+                    update_bins(self.bins, heading, att - (-rssi), p.cap)
+                    self.wanted = bins_heading(self.bins, self.wanted)
+                    self.sample = (x, y, -rssi)
+            hx, hy, hh = self.hit
+            if self.has_hit and (x != hx or y != hy):
+                if abs(wrap_heading(hh + _LOOP_TURN - math.atan2(y - hy, x - hx))) < 1.0:
+                    self.loop = True
+            bearing = wrap_heading(self.wanted - heading)
+            toward = -1.5 < bearing < 0.0 if self.direction < 0 else 0.0 < bearing < 1.5
+            if (self.follower_state in (ROTATE_AROUND_WALL, FIND_CORNER) and toward
+                    and front > p.ref + 0.4 and not self.cannot_go_to_goal):
+                self.state = NAV_ROTATE_TO_GOAL
+
+        # commands of the state now in force
+        if self.state == NAV_FORWARD:
+            vy = 0.0
+            if left < p.ref:
+                vy = -p.nudge
+            if right < p.ref:
+                vy = p.nudge
+            return p.speed, vy, 0.0
+        if self.state == NAV_ROTATE_TO_GOAL:
+            return 0.0, 0.0, p.rate if wrap_heading(self.wanted - heading) > 0.0 else -p.rate
+        cmd = self.follower.command(front, left, right, heading, t)
+        self.follower_state = self.follower.state
+        return cmd
+
+
+@numba.njit(cache=True)
+def _nav_follow_wall(st, p, x, y, rssi):
+    st[NS_STATE] = NAV_WALL_FOLLOWING
+    for k in range(STATE_SIZE):
+        st[NS_WF + k] = 0.0  # a fresh follower (its state code as the Python form's before a first tick)
+    st[NS_WF + S_STATE] = TURN_TO_FIND_WALL
+    st[NS_WFP + P_REF] = p[NP_REF]
+    st[NS_WFP + P_MAX] = p[NP_SPEED]
+    st[NS_WFP + P_RATE] = p[NP_RATE]
+    st[NS_WFP + P_DIRECTION] = st[NS_DIRECTION]
+    st[NS_WFP + P_INITIAL] = TURN_TO_FIND_WALL
+    st[NS_FOLLOWER] = TURN_TO_FIND_WALL
+    st[NS_SAMPLE_X] = x
+    st[NS_SAMPLE_Y] = y
+    st[NS_SAMPLE_ATT] = -rssi
+
+
+@numba.njit(cache=True)
+def sgba_nav_init(st, p):
+    """A fresh navigator in state row `st` (the Python form's state before its first tick)."""
+    for k in range(NAV_STATE_SIZE):
+        st[k] = 0.0
+    st[NS_STATE] = NAV_ROTATE_TO_GOAL
+    st[NS_DIRECTION] = p[NP_DIRECTION]
+    st[NS_WANTED] = p[NP_OUTBOUND]
+    st[NS_FOLLOWER] = TURN_TO_FIND_WALL
+    st[NS_WF + S_STATE] = TURN_TO_FIND_WALL
+    st[NS_WFP + P_REF] = p[NP_REF]
+    st[NS_WFP + P_MAX] = p[NP_SPEED]
+    st[NS_WFP + P_RATE] = p[NP_RATE]
+    st[NS_WFP + P_DIRECTION] = p[NP_DIRECTION]
+    st[NS_WFP + P_INITIAL] = TURN_TO_FIND_WALL
+
+
+@numba.njit(cache=True)
+def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
+    """`SGBANavigator.step` on state row `st` (from `sgba_nav_init`) with params `p`; returns
+    (vx, vy, yaw_rate)."""
+    ref = p[NP_REF]
+    if not -math.pi < heading <= math.pi:
+        heading = wrap_heading_nb(heading)
+    st[NS_STARTED] = 1.0
+    if st[NS_INBOUND] == 0.0 and t >= p[NP_HALF_TIME]:
+        st[NS_INBOUND] = 1.0
+        st[NS_WANTED] = wrap_heading_nb(p[NP_OUTBOUND] + math.pi)
+        for k in range(NAV_BINS):
+            st[NS_BINS + k] = 0.0
+        st[NS_STATE] = NAV_ROTATE_TO_GOAL
+
+    state = int(st[NS_STATE])
+    if state == NAV_ROTATE_TO_GOAL:
+        if _close_to_nb(wrap_heading_nb(heading - st[NS_WANTED]), 0.0, 0.1):
+            st[NS_STATE] = NAV_FORWARD
+        if front < ref + 0.2:
+            st[NS_CANNOT] = 1.0
+            _nav_follow_wall(st, p, x, y, rssi)
+    elif state == NAV_FORWARD:
+        if front < ref + 0.2:
+            if st[NS_LOOP] != 0.0:
+                st[NS_DIRECTION] = -st[NS_DIRECTION]
+                st[NS_LOOP] = 0.0
+            elif left < right and left < 2.0:
+                st[NS_DIRECTION] = -1.0
+            elif right < left and right < 2.0:
+                st[NS_DIRECTION] = 1.0
+            elif left > 2.0 and right > 2.0:
+                st[NS_DIRECTION] = 1.0
+            st[NS_HIT_X] = x
+            st[NS_HIT_Y] = y
+            st[NS_HIT_HEADING] = heading
+            st[NS_HAS_HIT] = 1.0
+            _nav_follow_wall(st, p, x, y, rssi)
+    elif state == NAV_WALL_FOLLOWING:
+        wf = int(st[NS_FOLLOWER])
+        if wf == FORWARD_ALONG_WALL:
+            st[NS_CANNOT] = 0.0
+        if st[NS_INBOUND] != 0.0:
+            if math.hypot(x - st[NS_SAMPLE_X], y - st[NS_SAMPLE_Y]) >= p[NP_SAMPLE]:
+                bins = st[NS_BINS:NS_BINS + NAV_BINS]
+                _update_bins_nb(bins, heading, st[NS_SAMPLE_ATT] - (-rssi), int(p[NP_CAP]))
+                st[NS_WANTED] = _bins_heading_nb(bins, st[NS_WANTED])
+                st[NS_SAMPLE_X] = x
+                st[NS_SAMPLE_Y] = y
+                st[NS_SAMPLE_ATT] = -rssi
+        hx, hy = st[NS_HIT_X], st[NS_HIT_Y]
+        if st[NS_HAS_HIT] != 0.0 and (x != hx or y != hy):
+            if abs(wrap_heading_nb(st[NS_HIT_HEADING] + _LOOP_TURN - math.atan2(y - hy, x - hx))) < 1.0:
+                st[NS_LOOP] = 1.0
+        bearing = wrap_heading_nb(st[NS_WANTED] - heading)
+        if st[NS_DIRECTION] < 0.0:
+            toward = -1.5 < bearing < 0.0
+        else:
+            toward = 0.0 < bearing < 1.5
+        if ((wf == ROTATE_AROUND_WALL or wf == FIND_CORNER) and toward and front > ref + 0.4
+                and st[NS_CANNOT] == 0.0):
+            st[NS_STATE] = NAV_ROTATE_TO_GOAL
+
+    state = int(st[NS_STATE])
+    if state == NAV_FORWARD:
+        vy = 0.0
+        if left < ref:
+            vy = -p[NP_NUDGE]
+        if right < ref:
+            vy = p[NP_NUDGE]
+        return p[NP_SPEED], vy, 0.0
+    if state == NAV_ROTATE_TO_GOAL:
+        if wrap_heading_nb(st[NS_WANTED] - heading) > 0.0:
+            return 0.0, 0.0, p[NP_RATE]
+        return 0.0, 0.0, -p[NP_RATE]
+    vx, vy, yaw = sgba_command(st[NS_WF:NS_WF + STATE_SIZE], st[NS_WFP:NS_WFP + PARAMS_SIZE], front, left, right,
+                               heading, t)
+    st[NS_FOLLOWER] = st[NS_WF + S_STATE]
+    return vx, vy, yaw

@@ -1,0 +1,356 @@
+"""The full SGBA for one drone (reference/sgba-wall-follower.md, "SGBA around it"): every outer transition at
+its threshold, the side choice, loop detection and reversal, inbound and the gradient histogram, in the
+Python reference and the njit form; and the two agreeing tick by tick on long random input streams."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gebt.errors import GebtError
+from gebt.sgba import (
+    FIND_CORNER, FORWARD_ALONG_WALL, NAV_FORWARD, NAV_ROTATE_TO_GOAL, NAV_STATE_NAMES, NAV_STATE_SIZE,
+    NAV_WALL_FOLLOWING, NS_BINS, NS_CANNOT, NS_DIRECTION, NS_FOLLOWER, NS_HAS_HIT, NS_HIT_HEADING, NS_HIT_X,
+    NS_HIT_Y, NS_INBOUND, NS_LOOP, NS_STATE, NS_WANTED, ROTATE_AROUND_WALL, TURN_TO_FIND_WALL, SGBANavigator,
+    SGBANavParams, bins_heading, heading_bin, sgba_nav_init, sgba_nav_step, update_bins, wrap_heading,
+)
+
+P = SGBANavParams()
+P0 = SGBANavParams(outbound=0.0)  # wanted heading 0: exact bearings at the thresholds
+FAR = 3.0
+NEAR = 0.4 + 0.2  # front < ref + 0.2 meets a wall (0.6000000000000001 in floats)
+
+
+def below(x):
+    return math.nextafter(x, -math.inf)
+
+
+def above(x):
+    return math.nextafter(x, math.inf)
+
+
+class Njit:
+    """The njit form behind the reference's attribute names."""
+
+    def __init__(self, params=P):
+        self.params = params
+        self.p = params.array()
+        self.st = np.zeros(NAV_STATE_SIZE)
+        sgba_nav_init(self.st, self.p)
+
+    def step(self, *args):
+        return sgba_nav_step(self.st, self.p, *args)
+
+    def as_array(self):
+        return self.st.copy()
+
+    state = property(lambda self: int(self.st[NS_STATE]))
+    direction = property(lambda self: int(self.st[NS_DIRECTION]))
+    wanted = property(lambda self: self.st[NS_WANTED])
+    loop = property(lambda self: bool(self.st[NS_LOOP]))
+    cannot_go_to_goal = property(lambda self: bool(self.st[NS_CANNOT]))
+    inbound = property(lambda self: bool(self.st[NS_INBOUND]))
+    follower_state = property(lambda self: int(self.st[NS_FOLLOWER]))
+    has_hit = property(lambda self: bool(self.st[NS_HAS_HIT]))
+    hit = property(lambda self: (self.st[NS_HIT_X], self.st[NS_HIT_Y], self.st[NS_HIT_HEADING]))
+    bins = property(lambda self: self.st[NS_BINS:NS_BINS + 8].tolist())
+
+
+@pytest.fixture(params=["reference", "njit"])
+def make(request):
+    return SGBANavigator if request.param == "reference" else Njit
+
+
+class Drive:
+    """Ticks at 20 Hz with defaults for what a test does not set."""
+
+    def __init__(self, ctl):
+        self.ctl, self.k = ctl, 0
+
+    def __call__(self, front=FAR, left=FAR, right=FAR, heading=0.0, x=1.0, y=1.0, rssi=-50.0, t=None,
+                 state=None, cmd=None):
+        t = self.k * 0.05 if t is None else t
+        self.k += 1
+        out = self.ctl.step(front, left, right, heading, x, y, rssi, t)
+        if state is not None:
+            assert NAV_STATE_NAMES[self.ctl.state] == NAV_STATE_NAMES[state]
+        if cmd is not None:
+            assert out == pytest.approx(cmd, abs=1e-12)
+        return out
+
+
+# -- ROTATE_TO_GOAL ------------------------------------------------------------------------------------------
+
+def test_starts_rotating_toward_the_outbound_heading_the_short_way(make):
+    c = make(P)
+    assert c.state == NAV_ROTATE_TO_GOAL and c.wanted == pytest.approx(math.pi / 4) and c.direction == -1
+    d = Drive(c)
+    d(heading=0.0, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, 0.5))      # pi/4 is to the left
+    d(heading=1.5, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, -0.5))
+    d(heading=-3.0, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, -0.5))    # the short way crosses +-pi
+    d(heading=-2.0, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, 0.5))
+
+
+def test_rotate_to_goal_goes_forward_strictly_within_0_1_rad(make):
+    for edge in (-0.1, 0.1):
+        d = Drive(make(P0))
+        d(heading=edge, state=NAV_ROTATE_TO_GOAL)
+        d(heading=edge * below(1.0), state=NAV_FORWARD, cmd=(0.5, 0, 0))  # FORWARD's command this tick
+
+
+def test_rotate_to_goal_meets_a_wall_and_follows_it_unable_to_go_to_goal(make):
+    c = make(P0)
+    d = Drive(c)
+    d(front=NEAR, heading=1.0, state=NAV_ROTATE_TO_GOAL)
+    # below ref + 0.2: wall-following, the follower's first tick (turnToFindWall, direction -1: yaw -rate)
+    d(front=below(NEAR), heading=1.0, state=NAV_WALL_FOLLOWING, cmd=(0, 0, -0.5))
+    assert c.cannot_go_to_goal and c.follower_state == TURN_TO_FIND_WALL and not c.has_hit
+    # the later transition overrides: aligned and blocked is wall-following
+    c = make(P0)
+    Drive(c)(front=0.3, heading=0.0, state=NAV_WALL_FOLLOWING)
+
+
+# -- FORWARD -------------------------------------------------------------------------------------------------
+
+def forward(make, params=P0):
+    c = make(params)
+    d = Drive(c)
+    d(heading=0.0, state=NAV_FORWARD)
+    return c, d
+
+
+def test_forward_nudges_away_from_near_side_walls(make):
+    c, d = forward(make)
+    d(left=0.4, right=0.4, cmd=(0.5, 0, 0))           # at ref: no nudge
+    d(left=below(0.4), cmd=(0.5, -0.2, 0))
+    d(right=below(0.4), cmd=(0.5, 0.2, 0))
+    d(left=0.1, right=0.1, cmd=(0.5, 0.2, 0))          # both: the right one, checked later, wins
+    assert c.state == NAV_FORWARD
+
+
+@pytest.mark.parametrize("left, right, side", [
+    (1.0, 1.5, -1),   # left nearer and within 2 m
+    (1.5, 1.0, 1),    # right nearer and within 2 m
+    (2.5, 3.0, 1),    # both beyond 2 m
+    (1.0, 1.0, None),  # a tie: the side stays
+    (2.0, 3.0, None),  # left nearer but not within 2 m, and not both beyond: the side stays
+])
+def test_forward_picks_the_wall_side_at_a_wall(make, left, right, side):
+    for before in (-1, 1):
+        c, d = forward(make, SGBANavParams(outbound=0.0, direction=before))
+        d(front=NEAR, left=left, right=right, state=NAV_FORWARD)
+        d(front=below(NEAR), left=left, right=right, heading=0.02, x=2.0, y=3.0, state=NAV_WALL_FOLLOWING)
+        assert c.direction == (before if side is None else side)
+        assert c.has_hit and c.hit == (2.0, 3.0, 0.02) and not c.cannot_go_to_goal
+
+
+# -- WALL_FOLLOWING ------------------------------------------------------------------------------------------
+
+def at_wall(make, params=P0, heading=0.0):
+    """Forward into a wall at (1, 1) with heading 0; direction -1 (left nearer)."""
+    c, d = forward(make, params)
+    d(front=0.3, left=1.0, right=1.5, heading=heading, state=NAV_WALL_FOLLOWING)
+    assert c.direction == -1
+    return c, d
+
+
+def in_find_corner(make, params=P0, heading=0.0):
+    c, d = at_wall(make, params, heading)
+    d(front=2.5, left=0.9, heading=heading)  # the follower: turnToFindWall (b) -> findCorner
+    assert c.follower_state == FIND_CORNER and c.state == NAV_WALL_FOLLOWING
+    return c, d
+
+
+def test_wall_following_leaves_toward_the_goal_only_inside_the_bearing_window(make):
+    # direction -1: the goal bearing wrap(wanted - heading) must lie in (-1.5, 0); wanted is 0
+    for heading, leaves in [(0.0, False), (1.5, False), (below(1.5), True), (0.7, True), (-0.5, False)]:
+        c, d = in_find_corner(make)
+        d(front=2.5, left=0.9, heading=heading)
+        assert (c.state == NAV_ROTATE_TO_GOAL) == leaves, heading
+
+
+def test_wall_following_leaves_only_with_front_beyond_ref_plus_0_4_and_in_corner_states(make):
+    c, d = in_find_corner(make)
+    d(front=0.8, left=0.9, heading=0.7, state=NAV_WALL_FOLLOWING)
+    d(front=above(0.8), left=0.9, heading=0.7, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, -0.5))
+    # rotateAroundWall too: findCorner with side <= ref goes there
+    c, d = in_find_corner(make)
+    d(front=2.5, left=0.4, heading=-0.5)
+    assert c.follower_state == ROTATE_AROUND_WALL and c.state == NAV_WALL_FOLLOWING
+    d(front=2.5, left=0.4, heading=0.7, state=NAV_ROTATE_TO_GOAL)
+    # not from turnToFindWall (the follower's state on the first tick at the wall)
+    c, d = at_wall(make)
+    d(front=2.5, left=FAR, heading=0.7, state=NAV_WALL_FOLLOWING)
+
+
+def test_cannot_go_to_goal_holds_until_the_follower_flies_along_the_wall(make):
+    c = make(P0)
+    d = Drive(c)
+    d(front=0.3, heading=0.7, state=NAV_WALL_FOLLOWING)  # from ROTATE_TO_GOAL: cannot
+    d(front=2.5, left=0.9, heading=0.7)
+    assert c.follower_state == FIND_CORNER
+    d(front=2.5, left=0.9, heading=0.7, state=NAV_WALL_FOLLOWING)  # would leave, but cannot
+    # into forwardAlongWall: turnToFindWall (a) -> turnToAlignToWall -> forwardAlongWall
+    c = make(P0)
+    d = Drive(c)
+    d(front=0.5, left=0.5, heading=0.0, state=NAV_WALL_FOLLOWING)  # the follower: -> turnToAlignToWall
+    wall_angle = -(1.57 - math.atan2(0.5, 0.5) + 0.1)
+    d(front=0.5, left=0.5, heading=wall_angle)
+    assert c.follower_state == FORWARD_ALONG_WALL and c.cannot_go_to_goal
+    d(front=FAR, left=0.45, heading=wall_angle)  # the tick after: cleared
+    assert not c.cannot_go_to_goal
+
+
+def test_a_loop_around_the_hit_point_reverses_the_side_at_the_next_wall(make):
+    c, d = at_wall(make)  # hit at (1, 1), heading 0: a loop is being behind the hit point (bearing ~ pi)
+    assert c.hit == (1.0, 1.0, 0.0)
+    d(front=FAR, left=0.4, x=1.0, y=1.0)  # at the hit point itself: no bearing, no check
+    assert not c.loop
+    for angle, loop in [(0.0, False), (2.13, False), (2.15, True)]:
+        c, d = at_wall(make)
+        d(front=FAR, left=0.4, x=1.0 + math.cos(angle), y=1.0 + math.sin(angle))
+        assert c.loop == loop, angle
+    # leave the wall, go forward to the next wall: the side flips whatever the ranges say, the flag clears
+    c, d = in_find_corner(make)
+    d(front=FAR, left=0.9, x=-2.0, y=1.0, heading=0.7)
+    assert c.loop and c.state == NAV_ROTATE_TO_GOAL
+    d(heading=0.0, state=NAV_FORWARD)
+    d(front=0.3, left=1.0, right=1.5, x=-3.0, state=NAV_WALL_FOLLOWING)
+    assert c.direction == 1 and not c.loop and c.hit == (-3.0, 1.0, 0.0)
+
+
+def test_no_loop_check_before_the_first_hit(make):
+    c = make(P0)
+    d = Drive(c)
+    d(front=0.3, heading=3.0, x=5.0, y=5.0, state=NAV_WALL_FOLLOWING)  # from ROTATE_TO_GOAL: no hit point
+    d(front=FAR, heading=3.0, x=0.0, y=5.0)
+    assert not c.loop and not c.has_hit
+
+
+# -- inbound and the gradient --------------------------------------------------------------------------------
+
+def test_inbound_at_half_time_turns_back_with_an_empty_histogram(make):
+    params = SGBANavParams(half_time=10.0)
+    c = make(params)
+    d = Drive(c)
+    d(front=0.3, left=1.0, right=1.5, heading=0.0, t=0.0, state=NAV_WALL_FOLLOWING)
+    d(front=FAR, left=0.4, t=below(10.0), state=NAV_WALL_FOLLOWING)
+    assert not c.inbound
+    d(front=FAR, left=0.4, heading=0.0, t=10.0, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, -0.5))
+    assert c.inbound and c.wanted == pytest.approx(-3 * math.pi / 4) and c.bins == [0.0] * 8
+
+
+def test_inbound_gradient_samples_every_metre_along_walls(make):
+    params = SGBANavParams(outbound=0.0, half_time=1.0)
+    c = make(params)
+    d = Drive(c)
+    d(t=1.0)  # inbound: wanted wrap(0 + pi) = pi, rotating
+    d(front=0.3, heading=0.0, x=0.0, y=0.0, rssi=-60.0, t=1.05, state=NAV_WALL_FOLLOWING)  # sample here
+    d(front=FAR, left=0.4, heading=0.0, x=below(1.0), y=0.0, rssi=-58.0, t=1.1)
+    assert c.bins == [0.0] * 8 and c.wanted == pytest.approx(math.pi)
+    # 1.0 m from the sample point; attenuation 60 -> 58 fell: the heading's bin (0) gains, the wanted
+    # heading becomes its centre
+    d(front=FAR, left=0.4, heading=0.1, x=1.0, y=0.0, rssi=-58.0, t=1.15)
+    assert c.bins == [1.0] + [0.0] * 7 and c.wanted == 0.0
+    # the next metre, heading north-west (bin 3), attenuation rises: bin 3 loses (floor 0), bin 7 gains
+    d(front=FAR, left=0.4, heading=2.4, x=1.0, y=1.0, rssi=-61.0, t=1.2)
+    assert c.bins == [1.0, 0, 0, 0, 0, 0, 0, 1.0]
+    assert c.wanted == pytest.approx(-math.pi / 8)
+
+
+def test_heading_bins():
+    assert heading_bin(0.0) == 0 and heading_bin(math.pi / 8 - 1e-9) == 0 and heading_bin(math.pi / 8) == 1
+    assert heading_bin(-math.pi / 8) == 0 and heading_bin(-math.pi / 8 - 1e-9) == 7
+    assert heading_bin(math.pi) == 4 and heading_bin(above(-math.pi)) == 4
+    assert heading_bin(-3 * math.pi / 4) == 5 and heading_bin(math.pi / 2) == 2
+
+
+def test_update_bins_floor_and_cap():
+    b = [0.0] * 8
+    update_bins(b, 0.0, 0.5, 5)
+    assert b == [1.0, 0, 0, 0, 0, 0, 0, 0]
+    update_bins(b, math.pi, 3.0, 5)  # bin 4 up, bin 0 down
+    assert b == [0.0, 0, 0, 0, 1.0, 0, 0, 0]
+    update_bins(b, math.pi, -1.0, 5)  # bin 4 down, bin 0 up
+    assert b == [1.0, 0, 0, 0, 0, 0, 0, 0]
+    update_bins(b, 0.0, 0.0, 5)  # no change in attenuation: nothing
+    assert b == [1.0, 0, 0, 0, 0, 0, 0, 0]
+    b = [5.0, 2.0, 0, 0, 0, 0, 0, 0]
+    update_bins(b, 0.0, 1.0, 5)  # bin 0 would be 6 > 5: every positive bin loses 1
+    assert b == [5.0, 1.0, 0, 0, 0, 0, 0, 0]
+    b = [4.0, 0, 0, 0, 0, 0, 0, 0]
+    update_bins(b, 0.0, 1.0, 5)  # 5 is not above the cap
+    assert b == [5.0, 0, 0, 0, 0, 0, 0, 0]
+
+
+def test_bins_heading_is_the_weighted_circular_mean():
+    assert bins_heading([0.0] * 8, 1.25) == 1.25
+    assert bins_heading([0, 0, 3.0, 0, 0, 0, 0, 0], 0.0) == pytest.approx(math.pi / 2)
+    assert bins_heading([1.0, 1.0, 0, 0, 0, 0, 0, 0], 0.0) == pytest.approx(math.pi / 8)
+    assert bins_heading([0, 0, 0, 0, 1.0, 1.0, 0, 0], 0.0) == pytest.approx(-7 * math.pi / 8)
+
+
+# -- reference vs njit on long random streams ------------------------------------------------------------------
+
+OUTER_EDGES = {(NAV_ROTATE_TO_GOAL, NAV_FORWARD), (NAV_ROTATE_TO_GOAL, NAV_WALL_FOLLOWING),
+               (NAV_FORWARD, NAV_WALL_FOLLOWING), (NAV_WALL_FOLLOWING, NAV_ROTATE_TO_GOAL),
+               (NAV_FORWARD, NAV_ROTATE_TO_GOAL)}  # the last only at half time, turning inbound
+
+
+def random_stream(seed, n, params, dt=0.05):
+    """Ranges as reflected random walks with jumps near the thresholds, a pose integrated from the
+    reference's own command (plus noise), a noisy RSSI falling with distance from the origin."""
+    rng = np.random.default_rng(seed)
+    ctl = SGBANavigator(params)
+    f, l, r = 1.5, 1.5, 1.5
+    x, y, psi = 0.0, 0.0, rng.uniform(-math.pi, math.pi)
+    edges = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9, 1.0, 2.0)
+    rows = []
+    for k in range(n):
+        t = k * dt
+        h = wrap_heading(psi)
+        rssi = -40.0 - 20.0 * math.log10(max(math.hypot(x, y), 0.1)) + rng.normal(0, 2)
+        row = (f, l, r, h, x, y, rssi, t)
+        rows.append(row)
+        vx, vy, yaw = ctl.step(*row)
+        psi += yaw * dt + rng.normal(0, 0.01)
+        x += (math.cos(psi) * vx - math.sin(psi) * vy) * dt
+        y += (math.sin(psi) * vx + math.cos(psi) * vy) * dt
+        f, l, r = (float(np.clip(v + rng.normal(0, 0.03), 0.05, 3.5)) for v in (f, l, r))
+        for which in range(3):
+            if rng.random() < 0.015:
+                v = float(rng.uniform(0.05, 3.5)) if rng.random() < 0.3 else edges[rng.integers(len(edges))]
+                f, l, r = [(v if i == which else old) for i, old in enumerate((f, l, r))]
+    return rows
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_njit_and_reference_agree_tick_for_tick(seed):
+    params = [SGBANavParams(half_time=300.0), SGBANavParams(half_time=200.0, direction=1),
+              SGBANavParams(ref=0.3, speed=0.4, outbound=-1.0, half_time=250.0, sample=0.5)][seed]
+    rows = random_stream(seed, 12000, params)
+    ref, fast = SGBANavigator(params), Njit(params)
+    assert np.array_equal(ref.as_array(), fast.as_array())
+    states, loops, samples, sides = [], 0, 0, set()
+    for k, row in enumerate(rows):
+        bins_before = list(ref.bins)
+        a, b = ref.step(*row), fast.step(*row)
+        assert a == b, f"tick {k}: reference {a} njit {b}"
+        assert np.array_equal(ref.as_array(), fast.as_array()), f"tick {k}"
+        states.append(ref.state)
+        loops += ref.loop
+        samples += ref.bins != bins_before
+        sides.add(ref.direction)
+    edges = set(zip(states[:-1], states[1:])) - {(s, s) for s in range(3)}
+    assert OUTER_EDGES - {(NAV_FORWARD, NAV_ROTATE_TO_GOAL)} <= edges <= OUTER_EDGES  # all, nothing else
+    assert loops > 0 and samples > 0 and sides == {-1, 1} and ref.inbound
+
+
+def test_params_are_checked():
+    for kw, reason in [({"nudge": 0.0}, "nudge must be a positive number"),
+                       ({"half_time": -1.0}, "half_time"), ({"sample": float("nan")}, "sample"),
+                       ({"outbound": 4.0}, "outbound must be a heading"), ({"cap": 0}, "cap"),
+                       ({"cap": 2.5}, "cap"), ({"direction": 0}, "direction must be -1"),
+                       ({"speed": 2.0}, "at most 1.0")]:
+        with pytest.raises(GebtError, match=reason):
+            SGBANavParams(**kw)
