@@ -240,22 +240,55 @@ def test_inbound_at_half_time_turns_back_with_an_empty_histogram(make):
     assert c.inbound and c.wanted == pytest.approx(-3 * math.pi / 4) and c.bins == [0.0] * 8
 
 
-def test_inbound_gradient_samples_every_metre_along_walls(make):
+def test_inbound_gradient_samples_every_metre_flying_along_a_wall(make):
     params = SGBANavParams(outbound=0.0, half_time=1.0)
     c = make(params)
     d = Drive(c)
     d(t=1.0)  # inbound: wanted wrap(0 + pi) = pi, rotating
-    d(front=0.3, heading=0.0, x=0.0, y=0.0, rssi=-60.0, t=1.05, state=NAV_WALL_FOLLOWING)  # sample here
-    d(front=FAR, left=0.4, heading=0.0, x=below(1.0), y=0.0, rssi=-58.0, t=1.1)
+    assert c.wanted == pytest.approx(math.pi)
+    d(front=0.5, left=0.5, x=0.0, y=0.0, rssi=-60.0, t=1.05, state=NAV_WALL_FOLLOWING)  # -> turnToAlignToWall
+    wall_angle = -(1.57 - math.atan2(0.5, 0.5) + 0.1)
+    d(front=FAR, left=0.45, heading=wall_angle, x=0.0, y=0.0, rssi=-60.0, t=1.1)
+    assert c.follower_state == FORWARD_ALONG_WALL
+    # the first tick along the wall: the sample point (0, 0), attenuation 60
+    d(front=FAR, left=0.45, heading=0.1, x=0.0, y=0.0, rssi=-60.0, t=1.15)
+    d(front=FAR, left=0.45, heading=0.1, x=1.0, y=0.0, rssi=-58.0, t=1.2)  # 1.0 m: not farther than 1.0
     assert c.bins == [0.0] * 8 and c.wanted == pytest.approx(math.pi)
-    # 1.0 m from the sample point; attenuation 60 -> 58 fell: the heading's bin (0) gains, the wanted
-    # heading becomes its centre
-    d(front=FAR, left=0.4, heading=0.1, x=1.0, y=0.0, rssi=-58.0, t=1.15)
+    # beyond 1.0 m, attenuation 60 -> 58 fell: the heading's bin (0) gains, the wanted heading is its centre
+    d(front=FAR, left=0.45, heading=0.1, x=above(1.0), y=0.0, rssi=-58.0, t=1.25)
     assert c.bins == [1.0] + [0.0] * 7 and c.wanted == 0.0
-    # the next metre, heading north-west (bin 3), attenuation rises: bin 3 loses (floor 0), bin 7 gains
-    d(front=FAR, left=0.4, heading=2.4, x=1.0, y=1.0, rssi=-61.0, t=1.2)
+    # the next metre, heading north-west (bin 3), attenuation rises: bin 3 stays at 0, bin 7 gains
+    d(front=FAR, left=0.45, heading=2.4, x=1.0, y=1.5, rssi=-61.0, t=1.3)
+    assert c.bins == [1.0, 0, 0, 0, 0, 0, 0, 1.0] and c.wanted == pytest.approx(-math.pi / 8)
+    # out of forwardAlongWall (into rotateInCorner): no samples however far it goes
+    d(front=0.3, left=0.45, heading=2.4, x=1.0, y=1.5, rssi=-61.0, t=1.35)
+    assert c.follower_state != FORWARD_ALONG_WALL
+    d(front=0.3, left=0.45, heading=2.4, x=5.0, y=5.0, rssi=-40.0, t=1.4)
     assert c.bins == [1.0, 0, 0, 0, 0, 0, 0, 1.0]
-    assert c.wanted == pytest.approx(-math.pi / 8)
+
+
+def test_outbound_takes_no_gradient_samples(make):
+    c = make(P0)
+    d = Drive(c)
+    d(front=0.5, left=0.5, state=NAV_WALL_FOLLOWING)
+    d(front=FAR, left=0.45, heading=-(1.57 - math.atan2(0.5, 0.5) + 0.1))
+    assert c.follower_state == FORWARD_ALONG_WALL
+    for k in range(1, 6):
+        d(front=FAR, left=0.45, heading=0.0, x=1.0 + 2.0 * k, rssi=-50.0 - k)
+    assert c.bins == [0.0] * 8 and not c.inbound
+
+
+def test_a_wall_met_from_forward_empties_the_histogram(make):
+    c = make(P0)
+    if isinstance(c, Njit):
+        c.st[NS_BINS + 2] = 3.0
+        c.st[NS_STATE] = NAV_FORWARD
+    else:
+        c.bins[2] = 3.0
+        c.state = NAV_FORWARD
+    d = Drive(c)
+    d(front=0.3, left=1.0, right=1.5, state=NAV_WALL_FOLLOWING)
+    assert c.bins == [0.0] * 8
 
 
 def test_heading_bins():

@@ -1,4 +1,6 @@
-"""SGBA's wall-follower, the literature controller `sgba` (SPEC 9, reference/sgba-wall-follower.md).
+"""SGBA's wall-follower, the literature controller `sgba` (SPEC 9, reference/sgba-wall-follower.md), and
+the full SGBA around it for the navigation task (`SGBANavigator` / `sgba_nav_step`, at the end of this
+module; docs/navigation.md).
 
 It owns the state machine and its parameters in two equivalent forms:
 - `SGBAReference`: a plain-Python object, written to read like the reference page, that the fast form is
@@ -491,8 +493,9 @@ NS_SAMPLE_X = 10    # where and what the last gradient sample was (attenuation =
 NS_SAMPLE_Y = 11
 NS_SAMPLE_ATT = 12
 NS_STARTED = 13
-NS_FOLLOWER = 14    # the follower's state after its last tick
-NS_BINS = 15
+NS_SAMPLE_RESET = 14  # the next forwardAlongWall tick starts a new sample point
+NS_FOLLOWER = 15    # the follower's state after its last tick
+NS_BINS = 16
 NS_WF = NS_BINS + NAV_BINS            # the follower's state row
 NS_WFP = NS_WF + STATE_SIZE           # the follower's params row
 NAV_STATE_SIZE = NS_WFP + PARAMS_SIZE
@@ -513,8 +516,8 @@ NAV_PARAMS_SIZE = 9
 class SGBANavParams:
     """ref, speed, rate: the follower's and the outer machine's (0.4 m, 0.5 m/s, 0.5 rad/s); nudge: FORWARD's
     side speed near a wall (0.2 m/s); outbound: the wanted heading while outbound (pi/4, toward the far
-    north-east corner); half_time: when inbound starts (s); sample: the distance between gradient samples
-    along walls (1.0 m); cap: a bin above this makes every positive bin lose 1 (5); direction: the wall side
+    north-east corner); half_time: when inbound starts (s); sample: gradient samples are taken each time
+    the drone is farther than this from the last one, flying along a wall (1.0 m); cap: a bin above this makes every positive bin lose 1 (5); direction: the wall side
     before the first choice (-1: left)."""
 
     ref: float = 0.4
@@ -607,6 +610,7 @@ class SGBANavigator:
         self.cannot_go_to_goal = False
         self.inbound = False
         self.sample = (0.0, 0.0, 0.0)  # x, y, attenuation
+        self.sample_reset = False
         self.bins = [0.0] * NAV_BINS
         self.started = False
         self.follower = SGBAReference(p.follower(self.direction))
@@ -624,18 +628,18 @@ class SGBANavigator:
         st[NS_HAS_HIT], st[NS_LOOP], st[NS_CANNOT] = self.has_hit, self.loop, self.cannot_go_to_goal
         st[NS_INBOUND] = self.inbound
         st[NS_SAMPLE_X], st[NS_SAMPLE_Y], st[NS_SAMPLE_ATT] = self.sample
-        st[NS_STARTED], st[NS_FOLLOWER] = self.started, self.follower_state
+        st[NS_STARTED], st[NS_SAMPLE_RESET], st[NS_FOLLOWER] = self.started, self.sample_reset, self.follower_state
         st[NS_BINS:NS_BINS + NAV_BINS] = self.bins
         st[NS_WF:NS_WF + STATE_SIZE] = self.follower.as_array()
         st[NS_WFP:NS_WFP + PARAMS_SIZE] = self.follower.params.array()
         return st
 
-    def _follow_wall(self, x: float, y: float, rssi: float) -> None:
-        """Enter WALL_FOLLOWING: a fresh follower on the current side; the gradient sample starts here."""
+    def _follow_wall(self) -> None:
+        """Enter WALL_FOLLOWING: a fresh follower on the current side; gradient samples start afresh."""
         self.state = NAV_WALL_FOLLOWING
         self.follower = SGBAReference(self.params.follower(self.direction))
         self.follower_state = TURN_TO_FIND_WALL
-        self.sample = (x, y, -rssi)
+        self.sample_reset = True
 
     def step(self, front: float, left: float, right: float, heading: float, x: float, y: float, rssi: float,
              t: float) -> tuple[float, float, float]:
@@ -658,7 +662,7 @@ class SGBANavigator:
                 self.state = NAV_FORWARD
             if front < p.ref + 0.2:
                 self.cannot_go_to_goal = True
-                self._follow_wall(x, y, rssi)
+                self._follow_wall()
         elif self.state == NAV_FORWARD:
             if front < p.ref + 0.2:
                 if self.loop:
@@ -672,13 +676,19 @@ class SGBANavigator:
                     self.direction = 1
                 self.hit = (x, y, heading)
                 self.has_hit = True
-                self._follow_wall(x, y, rssi)
+                self.bins = [0.0] * NAV_BINS  # each wall met from forward starts a new histogram
+                self._follow_wall()
         elif self.state == NAV_WALL_FOLLOWING:
             if self.follower_state == FORWARD_ALONG_WALL:
                 self.cannot_go_to_goal = False
-            if self.inbound:
+            if self.inbound and self.follower_state != FORWARD_ALONG_WALL:
+                self.sample_reset = True  # samples are taken flying straight along a wall only
+            elif self.inbound:
+                if self.sample_reset:
+                    self.sample = (x, y, -rssi)
+                    self.sample_reset = False
                 sx, sy, att = self.sample
-                if math.hypot(x - sx, y - sy) >= p.sample:
+                if math.hypot(x - sx, y - sy) > p.sample:
                     update_bins(self.bins, heading, att - (-rssi), p.cap)
                     self.wanted = bins_heading(self.bins, self.wanted)
                     self.sample = (x, y, -rssi)
@@ -708,7 +718,7 @@ class SGBANavigator:
 
 
 @numba.njit(cache=True)
-def _nav_follow_wall(st, p, x, y, rssi):
+def _nav_follow_wall(st, p):
     st[NS_STATE] = NAV_WALL_FOLLOWING
     for k in range(STATE_SIZE):
         st[NS_WF + k] = 0.0  # a fresh follower (its state code as the Python form's before a first tick)
@@ -719,9 +729,7 @@ def _nav_follow_wall(st, p, x, y, rssi):
     st[NS_WFP + P_DIRECTION] = st[NS_DIRECTION]
     st[NS_WFP + P_INITIAL] = TURN_TO_FIND_WALL
     st[NS_FOLLOWER] = TURN_TO_FIND_WALL
-    st[NS_SAMPLE_X] = x
-    st[NS_SAMPLE_Y] = y
-    st[NS_SAMPLE_ATT] = -rssi
+    st[NS_SAMPLE_RESET] = 1.0
 
 
 @numba.njit(cache=True)
@@ -762,7 +770,7 @@ def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
             st[NS_STATE] = NAV_FORWARD
         if front < ref + 0.2:
             st[NS_CANNOT] = 1.0
-            _nav_follow_wall(st, p, x, y, rssi)
+            _nav_follow_wall(st, p)
     elif state == NAV_FORWARD:
         if front < ref + 0.2:
             if st[NS_LOOP] != 0.0:
@@ -778,13 +786,22 @@ def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
             st[NS_HIT_Y] = y
             st[NS_HIT_HEADING] = heading
             st[NS_HAS_HIT] = 1.0
-            _nav_follow_wall(st, p, x, y, rssi)
+            for k in range(NAV_BINS):
+                st[NS_BINS + k] = 0.0
+            _nav_follow_wall(st, p)
     elif state == NAV_WALL_FOLLOWING:
         wf = int(st[NS_FOLLOWER])
         if wf == FORWARD_ALONG_WALL:
             st[NS_CANNOT] = 0.0
-        if st[NS_INBOUND] != 0.0:
-            if math.hypot(x - st[NS_SAMPLE_X], y - st[NS_SAMPLE_Y]) >= p[NP_SAMPLE]:
+        if st[NS_INBOUND] != 0.0 and wf != FORWARD_ALONG_WALL:
+            st[NS_SAMPLE_RESET] = 1.0
+        elif st[NS_INBOUND] != 0.0:
+            if st[NS_SAMPLE_RESET] != 0.0:
+                st[NS_SAMPLE_X] = x
+                st[NS_SAMPLE_Y] = y
+                st[NS_SAMPLE_ATT] = -rssi
+                st[NS_SAMPLE_RESET] = 0.0
+            if math.hypot(x - st[NS_SAMPLE_X], y - st[NS_SAMPLE_Y]) > p[NP_SAMPLE]:
                 bins = st[NS_BINS:NS_BINS + NAV_BINS]
                 _update_bins_nb(bins, heading, st[NS_SAMPLE_ATT] - (-rssi), int(p[NP_CAP]))
                 st[NS_WANTED] = _bins_heading_nb(bins, st[NS_WANTED])
