@@ -517,8 +517,8 @@ class SGBANavParams:
     """ref, speed, rate: the follower's and the outer machine's (0.4 m, 0.5 m/s, 0.5 rad/s); nudge: FORWARD's
     side speed near a wall (0.2 m/s); outbound: the wanted heading while outbound (pi/4, toward the far
     north-east corner); half_time: when inbound starts (s); sample: gradient samples are taken each time
-    the drone is farther than this from the last one, flying along a wall (1.0 m); cap: a bin above this makes every positive bin lose 1 (5); direction: the wall side
-    before the first choice (-1: left)."""
+    the drone is farther than this from the last one, flying along a wall (1.0 m); cap: a bin above this
+    makes every positive bin lose 1 (5); direction: the wall side before the first choice (-1: left)."""
 
     ref: float = 0.4
     speed: float = 0.5
@@ -718,17 +718,23 @@ class SGBANavigator:
 
 
 @numba.njit(cache=True)
-def _nav_follow_wall(st, p):
-    st[NS_STATE] = NAV_WALL_FOLLOWING
+def _nav_fresh_follower(st, p, direction):
+    """A fresh follower row on `direction`'s side (its state code as the Python form's before a first tick)."""
     for k in range(STATE_SIZE):
-        st[NS_WF + k] = 0.0  # a fresh follower (its state code as the Python form's before a first tick)
+        st[NS_WF + k] = 0.0
     st[NS_WF + S_STATE] = TURN_TO_FIND_WALL
     st[NS_WFP + P_REF] = p[NP_REF]
     st[NS_WFP + P_MAX] = p[NP_SPEED]
     st[NS_WFP + P_RATE] = p[NP_RATE]
-    st[NS_WFP + P_DIRECTION] = st[NS_DIRECTION]
+    st[NS_WFP + P_DIRECTION] = direction
     st[NS_WFP + P_INITIAL] = TURN_TO_FIND_WALL
     st[NS_FOLLOWER] = TURN_TO_FIND_WALL
+
+
+@numba.njit(cache=True)
+def _nav_follow_wall(st, p):
+    st[NS_STATE] = NAV_WALL_FOLLOWING
+    _nav_fresh_follower(st, p, st[NS_DIRECTION])
     st[NS_SAMPLE_RESET] = 1.0
 
 
@@ -740,13 +746,7 @@ def sgba_nav_init(st, p):
     st[NS_STATE] = NAV_ROTATE_TO_GOAL
     st[NS_DIRECTION] = p[NP_DIRECTION]
     st[NS_WANTED] = p[NP_OUTBOUND]
-    st[NS_FOLLOWER] = TURN_TO_FIND_WALL
-    st[NS_WF + S_STATE] = TURN_TO_FIND_WALL
-    st[NS_WFP + P_REF] = p[NP_REF]
-    st[NS_WFP + P_MAX] = p[NP_SPEED]
-    st[NS_WFP + P_RATE] = p[NP_RATE]
-    st[NS_WFP + P_DIRECTION] = p[NP_DIRECTION]
-    st[NS_WFP + P_INITIAL] = TURN_TO_FIND_WALL
+    _nav_fresh_follower(st, p, p[NP_DIRECTION])
 
 
 @numba.njit(cache=True)
