@@ -17,16 +17,18 @@ import numpy as np
 
 from gebt import kernel as K
 from gebt.reference import NoiseStream, check, ray
-from gebt.sgba import SGBANavigator
+from gebt.sgba import SGBANavigator, SGBANavParams
 from gebt.tasks import navigation as N
 
 
 def fly(seed: int, duration: float = N.DURATION, dt: float = 0.05) -> dict:
+    """One flight on held-out map `seed`, returning at half of `duration` (300 s of the task's 600)."""
+    half = duration / 2
     m = N.nine_rooms(seed)
     noise = NoiseStream(K.stream_seed(m.noise_key, 0))
     x, y, psi = m.start
     u = v = r = 0.0
-    ctl = SGBANavigator()
+    ctl = SGBANavigator(SGBANavParams(half_time=half))
     xs, ys, collisions, contact = [], [], 0, False
     for k in range(int(round(duration / dt))):
         t = k * dt
@@ -52,8 +54,8 @@ def fly(seed: int, duration: float = N.DURATION, dt: float = 0.05) -> dict:
         else:
             x, y = x + mx, y + my
             contact = contact and free <= K.V_MAX * dt + K.CONTACT_RELEASE
-    out = N.episode_metrics(xs, ys, m.start, m.rooms, dt)
-    back = round(N.HALF_TIME / dt)
+    out = N.episode_metrics(xs, ys, m.start, m.rooms, dt, half)
+    back = round(half / dt)
     out["closest_return"] = float(np.min(np.hypot(np.array(xs[back:]) - m.start[0], np.array(ys[back:]) - m.start[1])))
     out["collisions"] = collisions
     return out
