@@ -492,10 +492,9 @@ NS_INBOUND = 9
 NS_SAMPLE_X = 10    # where and what the last gradient sample was (attenuation = -RSSI)
 NS_SAMPLE_Y = 11
 NS_SAMPLE_ATT = 12
-NS_STARTED = 13
-NS_SAMPLE_RESET = 14  # the next forwardAlongWall tick starts a new sample point
-NS_FOLLOWER = 15    # the follower's state after its last tick
-NS_BINS = 16
+NS_SAMPLE_RESET = 13  # the next forwardAlongWall tick starts a new sample point
+NS_FOLLOWER = 14    # the follower's state after its last tick
+NS_BINS = 15
 NS_WF = NS_BINS + NAV_BINS            # the follower's state row
 NS_WFP = NS_WF + STATE_SIZE           # the follower's params row
 NAV_STATE_SIZE = NS_WFP + PARAMS_SIZE
@@ -612,7 +611,6 @@ class SGBANavigator:
         self.sample = (0.0, 0.0, 0.0)  # x, y, attenuation
         self.sample_reset = False
         self.bins = [0.0] * NAV_BINS
-        self.started = False
         self.follower = SGBAReference(p.follower(self.direction))
         self.follower_state = TURN_TO_FIND_WALL
 
@@ -628,7 +626,7 @@ class SGBANavigator:
         st[NS_HAS_HIT], st[NS_LOOP], st[NS_CANNOT] = self.has_hit, self.loop, self.cannot_go_to_goal
         st[NS_INBOUND] = self.inbound
         st[NS_SAMPLE_X], st[NS_SAMPLE_Y], st[NS_SAMPLE_ATT] = self.sample
-        st[NS_STARTED], st[NS_SAMPLE_RESET], st[NS_FOLLOWER] = self.started, self.sample_reset, self.follower_state
+        st[NS_SAMPLE_RESET], st[NS_FOLLOWER] = self.sample_reset, self.follower_state
         st[NS_BINS:NS_BINS + NAV_BINS] = self.bins
         st[NS_WF:NS_WF + STATE_SIZE] = self.follower.as_array()
         st[NS_WFP:NS_WFP + PARAMS_SIZE] = self.follower.params.array()
@@ -648,8 +646,6 @@ class SGBANavigator:
         p = self.params
         if not -math.pi < heading <= math.pi:
             heading = wrap_heading(heading)
-        if not self.started:
-            self.started = True
         if not self.inbound and t >= p.half_time:  # inbound: turn back, the histogram starts empty
             self.inbound = True
             self.wanted = wrap_heading(p.outbound + math.pi)
@@ -756,7 +752,6 @@ def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
     ref = p[NP_REF]
     if not -math.pi < heading <= math.pi:
         heading = wrap_heading_nb(heading)
-    st[NS_STARTED] = 1.0
     if st[NS_INBOUND] == 0.0 and t >= p[NP_HALF_TIME]:
         st[NS_INBOUND] = 1.0
         st[NS_WANTED] = wrap_heading_nb(p[NP_OUTBOUND] + math.pi)
