@@ -13,12 +13,13 @@ from pathlib import Path
 import pytest
 
 DRIVER = Path(__file__).with_name("fault_driver.py")
-ARGS = ["evolve", "--seed", "7", "--population", "12", "--generations", "8", "--duration", "6",
+ARGS = ["evolve", "--seed", "7", "--population", "12", "--generations", "9", "--duration", "6",
         "--checkpoint-every", "3"]
 # (phase, occurrence, signal): every phase once, both signals over the set
 CASES = [("startup", 5, "KILL"), ("select", 4, "INT"), ("vary", 2, "KILL"), ("kernel", 5, "INT"),
          ("kernel", 4, "KILL"), ("checkpoint", 1, "KILL"), ("checkpoint", 2, "INT"), ("finish", 1, "INT"),
-         ("end", 1, "KILL")]
+         ("end", 1, "KILL"),
+         ("checkpoint", 4, "KILL")]  # the last write, after result.json: the run is finished, a temporary left
 
 
 def outputs(run: Path) -> dict:
@@ -90,13 +91,13 @@ def test_a_complete_run_says_so_and_continues_for_more_generations(tmp_path, str
 
     from gebt.cli import main
 
-    short = [a if a != "8" else "5" for a in ARGS]
+    short = [a if a != "9" else "5" for a in ARGS]
     run = tmp_path / "run"
     assert CliRunner().invoke(main, [*short, "-q", "-o", str(run)]).exit_code == 0
     again = CliRunner().invoke(main, ["evolve", "--resume", str(run), "-q"])
     assert again.exit_code == 0 and "the run is complete (5 generations); nothing to do" in again.output
     fewer = CliRunner().invoke(main, ["evolve", "--resume", str(run), "--generations", "3"])
     assert fewer.exit_code == 2 and "already has 5 generations" in fewer.output
-    more = CliRunner().invoke(main, ["evolve", "--resume", str(run), "--generations", "8", "-q"])
+    more = CliRunner().invoke(main, ["evolve", "--resume", str(run), "--generations", "9", "-q"])
     assert more.exit_code == 0, more.output
-    assert outputs(run) == straight  # as the straight 8-generation run
+    assert outputs(run) == straight  # as the straight 9-generation run

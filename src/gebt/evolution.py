@@ -825,6 +825,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
         if asked < max(done, 1):
             raise GebtError(f"{out}: the run already has {done} generations; to continue it, ask for more")
         if asked == cfg.generations and _finished(out, cfg, checkpoint):
+            _clean_stale_temporaries(out)  # a kill during the last checkpoint's write leaves one
             return Run.load(out)  # nothing to do: a finished run is not rewritten
         grown = cfg.generations != asked
         cfg = dataclasses.replace(cfg, generations=asked).validate()
