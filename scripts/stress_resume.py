@@ -83,7 +83,7 @@ def main() -> int:
                   "checkpoint": n_gen // 3 + 1, "finish": 1, "end": 1}
         trials += [(phase, n, sig) for phase in PHASES for n in range(1, counts[phase] + 1, max(1, counts[phase] // 8))
                    for sig in ("INT", "KILL")]
-    failures = 0
+    failures = skipped = 0
     for i, (phase, when, sig) in enumerate(trials):
         folder = args.work / f"trial{i:03d}"
         if folder.exists():
@@ -103,6 +103,7 @@ def main() -> int:
         if not (run / "config.toml").exists():
             print(f"{i:3d} {label}: stopped before the run folder existed (exit {code}); nothing to resume")
             shutil.rmtree(folder, ignore_errors=True)
+            skipped += 1
             continue
         resumes = resume_until_done(run, rng if args.repeat else None, length, quiet=bool(rng.getrandbits(1)))
         same = outputs(run) == expected
@@ -110,7 +111,8 @@ def main() -> int:
         print(f"{i:3d} {label}: exit {code}, {resumes} resume(s): {'identical' if same else 'DIFFERENT'}")
         if same:
             shutil.rmtree(folder)
-    print(f"{len(trials) - failures} of {len(trials)} trials identical to the straight run")
+    print(f"{len(trials) - skipped - failures} of {len(trials) - skipped} resumed trials identical to the straight run "
+          f"({skipped} stopped before the run folder existed)")
     return 1 if failures else 0
 
 
