@@ -140,3 +140,25 @@ def test_the_distributed_benchmark_measures_both_clusters():
     assert f["same_results"] and f["batch_1_workers_s"] > 0 and f["batch_2_workers_s"] > 0
     text = format_distributed(f)
     assert "scaling efficiency" in text and "results identical" in text
+
+
+def test_a_peer_that_accepts_and_never_speaks_dask_is_an_error_not_a_hang(monkeypatch):
+    """A web server (or anything) on the port: Dask's handshake waits for ever; gebt gives up in time."""
+    import socket
+    import threading
+
+    import gebt.distributed as D
+
+    monkeypatch.setattr(D, "CONNECT_TIMEOUT", 1)
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(4)
+    accepted = []
+    threading.Thread(target=lambda: accepted.append(server.accept()), daemon=True).start()
+    try:
+        with pytest.raises(GebtError, match=r"cannot reach the Dask scheduler at 'tcp://127\.0\.0\.1:\d+'"):
+            with D.cluster(scheduler=f"tcp://127.0.0.1:{server.getsockname()[1]}"):
+                pass
+    finally:
+        server.close()
+    assert accepted  # it was reached, and silent

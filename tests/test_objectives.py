@@ -46,7 +46,8 @@ def test_bad_objective_settings_are_refused_in_one_line_before_any_folder(tmp_pa
              (["--final-rule", "collisions<=1"], "needs several objectives"),
              (["--objectives", "fitness,collisions", "--final-rule", "coverage<=1"], "not one of the run's"),
              (["--objectives", "fitness,collisions", "--final-rule", "collisions<1"], "must be 'knee' or"),
-             (["--collision-penalty", "-1"], "--collision-penalty must be")]
+             (["--collision-penalty", "-1"], "--collision-penalty must be"),
+             (["--objectives", "collisions"], "a single objective is the task's fitness")]
     for args, message in cases:
         r = CliRunner().invoke(main, ["evolve", *args, "-q", "-o", str(tmp_path / "r")])
         assert r.exit_code == 2 and message in r.output, (args, r.output)
@@ -173,3 +174,10 @@ def test_report_of_a_multi_objective_run_says_how_best_was_chosen(tmp_path):
     html = (run / "report.html").read_text()
     chosen = json.loads((run / "result.json").read_text())["selection"]["chosen"]
     assert f"best.bt is <code>{chosen}</code>" in html and "rule <code>knee</code>" in html
+    assert "non-dominated trees by generation (pareto/front.png)" in html
+
+
+def test_a_run_prints_as_one_line():
+    run = evolve(evaluate=two_objectives, seed=1, init="random", **dict(MO, generations=2))
+    text = repr(run)
+    assert text.startswith("Run(not written: 2 generations, best fitness ") and "\n" not in text and len(text) < 200

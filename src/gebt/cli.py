@@ -596,7 +596,8 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
     click.echo(f"best fitness {run.best_fitness:.3f} ({run.selection['method']}); "
                f"generation max {run.logbook[0]['max']:.3f} -> {run.logbook[-1]['max']:.3f}; "
                f"{time.perf_counter() - start:.1f} s")
-    click.echo(f"wrote {out}/ (best.bt, logbook.csv, fitness.png, best.png, generations/, hall_of_fame/)", err=True)
+    click.echo(f"wrote {out}/ (best.bt, logbook.csv, fitness.png, best.png, generations/, hall_of_fame/"
+               f"{', pareto/' if (out / 'pareto').is_dir() else ''})", err=True)
 
 
 @main.command()

@@ -59,13 +59,36 @@ def cluster(scheduler: str | None = None, workers: int | None = None):
                             dashboard_address=":0", silence_logs=logging.ERROR) as local, d.Client(local) as client:
             yield client
         return
-    try:
-        client = d.Client(scheduler, timeout=CONNECT_TIMEOUT)
-    except (OSError, TimeoutError, ValueError) as e:
-        raise GebtError(f"cannot reach the Dask scheduler at {scheduler!r} within {CONNECT_TIMEOUT} s "
-                        f"({type(e).__name__}: {e})") from None
-    with client:
+    with _connect(d, scheduler) as client:
         yield client
+
+
+def _connect(d, scheduler: str):
+    """A Client of the scheduler at `scheduler`, or a one-line GebtError within CONNECT_TIMEOUT (+ 5 s).
+    Dask's own timeout does not cover a peer that accepts the connection and never speaks Dask (a web
+    server on the port hangs the handshake; some answers even crash it), so the connection is made in a
+    daemon thread the caller waits for a bounded time."""
+    import threading
+
+    result = {}
+
+    def connect():
+        try:
+            result["client"] = d.Client(scheduler, timeout=CONNECT_TIMEOUT)
+        except BaseException as e:  # anything a non-Dask peer makes the handshake raise is "not reachable"
+            result["error"] = e
+
+    thread = threading.Thread(target=connect, daemon=True, name="gebt-dask-connect")
+    thread.start()
+    thread.join(CONNECT_TIMEOUT + 5)
+    if thread.is_alive():
+        raise GebtError(f"cannot reach the Dask scheduler at {scheduler!r}: no Dask answer within "
+                        f"{CONNECT_TIMEOUT + 5} s (is it a Dask scheduler's address?)")
+    if "error" in result:
+        e = result["error"]
+        raise GebtError(f"cannot reach the Dask scheduler at {scheduler!r} within {CONNECT_TIMEOUT} s "
+                        f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''})")
+    return result["client"]
 
 
 def worker_threads(client) -> int:

@@ -127,6 +127,8 @@ class EvolveConfig:
             need(self.elitism == 0, "elitism is for one objective: NSGA-II keeps the best of parents and "
                  "offspring anyway")
         else:
+            need(names == ("fitness",), f"a single objective is the task's fitness (with --collision-penalty for "
+                 f"a collision-aware one), not {names[0]!r}; several objectives run NSGA-II")
             need(self.final_rule == "knee", f"final rule {self.final_rule!r} chooses from a front: it needs "
                  "several objectives")
         from .simulation import check_model, check_settings
@@ -625,6 +627,12 @@ class Run:
     generation_best: list[T.Node]
     hall_of_fame: list[tuple[T.Node, float]]
     selection: dict
+
+    def __repr__(self) -> str:
+        where = f"{self.dir}" if self.dir is not None else "not written"
+        return (f"Run({where}: {len(self.logbook)} generations, best fitness {self.best_fitness:.3f} "
+                f"({self.selection.get('method')}), best tree of {len(list(T.walk(self.best)))} nodes, "
+                f"hall of fame of {len(self.hall_of_fame)})")
 
     @property
     def max_fitness(self) -> list[float]:

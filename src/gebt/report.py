@@ -114,7 +114,10 @@ def _selection_section(run: Path) -> str:
         return (f"<p>best.bt is <code>{html.escape(selection['chosen'])}</code>, chosen from the last "
                 f"generation's non-dominated trees over {html.escape(', '.join(selection['objectives']))} by the "
                 f"rule <code>{html.escape(selection['rule'])}</code> on {judged} ({html.escape(values)}); "
-                "pareto/pareto.csv lists the whole front.</p>")
+                "pareto/pareto.csv lists the whole front.</p>"
+                + (f"<figure>{_img((run / 'pareto' / 'front.png').read_bytes(), 'the fronts by generation')}"
+                   "<figcaption>non-dominated trees by generation (pareto/front.png)</figcaption></figure>"
+                   if (run / "pareto" / "front.png").is_file() else ""))
     if selection.get("method") != "validate":
         return "<p>best.bt is the best tree of the last generation (<code>select_final = \"last\"</code>).</p>"
     scores, seeds = selection["validation_scores"], selection["validation_map_seeds"]
@@ -134,7 +137,8 @@ def _replay_section(comparison) -> str:
     st = comparison.summary["settings"]
     page = replay_html([s.controller for s in comparison.specs], st["map_seeds"][0], task=st["task"],
                        duration=st["duration"], dt=st["dt"], sensor_noise=st["sensor_noise"],
-                       noise_seed=st["noise_seed"], names=comparison.names)
+                       noise_seed=st["noise_seed"], names=comparison.names, crash=st["crash"],
+                       crash_threshold=st["crash_threshold"], sensor_period=st["sensor_period"])
     return (f'<iframe class="replay" title="replay on held-out map {st["map_seeds"][0]}" sandbox="allow-scripts" '
             f'srcdoc="{html.escape(page)}"></iframe>')
 
