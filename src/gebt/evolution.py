@@ -1023,10 +1023,12 @@ def _write_front(engine: Engine, out: Path, front: dict, selection: dict) -> Non
 
 def _task_description(cfg: EvolveConfig) -> dict:
     """What the run optimised, in words and settings (result.json)."""
+    from .objectives import parse_objectives
+
     task = _task(cfg)
     fitness = task.description + (f"; minus {cfg.collision_penalty:g} per collision" if cfg.collision_penalty else "")
     return {"name": task.name, "fitness": fitness, "collision_penalty": cfg.collision_penalty,
-            "objectives": cfg.objectives.split(",") if "," in cfg.objectives else [cfg.objectives]}
+            "objectives": list(parse_objectives(cfg.objectives))}
 
 
 class _DeferredInterrupt:
