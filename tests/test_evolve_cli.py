@@ -177,3 +177,20 @@ def test_kernels_cached_tells_an_empty_numba_cache_from_a_warm_one(tmp_path):
 def test_resume_of_a_missing_folder_says_no_such_run_folder(tmp_path):
     r = CliRunner().invoke(main, ["evolve", "--resume", str(tmp_path / "nope")])
     assert r.exit_code == 2 and r.output.strip() == f"error: {tmp_path / 'nope'}: no such run folder"
+
+
+def test_tree_commands_take_a_run_folder_as_its_best_tree(tmp_path):
+    from gebt import trees as T
+
+    run = tmp_path / "myrun"
+    assert CliRunner().invoke(main, ["evolve", *SMALL, "-o", str(run)]).exit_code == 0
+    best = T.load_tree(run / "best.bt")
+    assert T.load_tree(run) == best and T.load_tree(run).name == "myrun"
+    shown = CliRunner().invoke(main, ["show", str(run)])
+    assert shown.exit_code == 0 and T.format_tree(best) in shown.stdout
+    for args in (["encode", str(run)], ["export", str(run), "--to", "dot"], ["transform", str(run)]):
+        r = CliRunner().invoke(main, args)
+        assert r.exit_code == 0 and r.stdout.strip(), (args, r.output)
+    (tmp_path / "empty").mkdir()
+    r = CliRunner().invoke(main, ["show", str(tmp_path / "empty")])
+    assert r.exit_code == 2 and "must be an evolve run folder with a best.bt" in r.output

@@ -102,10 +102,8 @@ def resolve(spec, task="wall-following") -> Controller:
         return BTController(T.load_tree(text, task.sensors), name=text)
     path = Path(text)
     if path.is_dir():  # an evolve run folder flies its best tree, under the folder's name
-        best = path / "best.bt"
-        if not best.is_file():
-            raise GebtError(f"{text}: a directory must be an evolve run folder with a best.bt (none found)")
-        return BTController(T.load_tree(best, task.sensors), name=path.resolve().name or "run")
+        tree = T.load_tree(path, task.sensors)
+        return BTController(tree, name=tree.name)
     if not path.is_file():
         known = ", ".join([*T.BUILTIN_TREES, *REGISTRY])
         raise GebtError(f"{text}: no such controller file or run folder (built-in controllers: {known})")

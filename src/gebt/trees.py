@@ -312,17 +312,24 @@ def builtin_path(name: str) -> Path:
 
 
 def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING) -> Node:
-    """A tree from a `.bt` path or a built-in name (`baseline`); its root is named after it (`name`: the
-    built-in name or the file's stem), so results and figures can say which tree they are about."""
+    """A tree from a `.bt` path, an evolve run folder (its best.bt) or a built-in name (`baseline`); its root
+    is named after it (`name`: the built-in name, the file's stem or the run folder's name), so results and
+    figures can say which tree they are about."""
+    from .errors import GebtError
     from .fileio import read_text
 
     spec = str(spec)
     builtin = spec in BUILTIN_TREES
     path = builtin_path(spec) if builtin else Path(spec)
+    name = spec if builtin else path.stem
+    if not builtin and path.is_dir():
+        if not (path / "best.bt").is_file():
+            raise GebtError(f"{spec}: a directory must be an evolve run folder with a best.bt (none found)")
+        path, name = path / "best.bt", path.resolve().name or "run"
     text = read_text(path, f"tree file (built-in trees: {', '.join(BUILTIN_TREES)})", shown=spec)
-    tree = parse_tree(text, sensors, source=spec)
+    tree = parse_tree(text, sensors, source=spec if builtin else str(path))
     if isinstance(tree, (Sequence, Selector)):
-        tree = replace(tree, name=spec if builtin else path.stem)
+        tree = replace(tree, name=name)
     return tree
 
 
