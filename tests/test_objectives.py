@@ -46,7 +46,7 @@ def test_bad_objective_settings_are_refused_in_one_line_before_any_folder(tmp_pa
              (["--final-rule", "collisions<=1"], "needs several objectives"),
              (["--objectives", "fitness,collisions", "--final-rule", "coverage<=1"], "not one of the run's"),
              (["--objectives", "fitness,collisions", "--final-rule", "collisions<1"], "must be 'knee' or"),
-             (["--collision-penalty", "-1"], "--collision-penalty must be"),
+             (["--collision-penalty", "-1"], "'--collision-penalty': -1.0 is not in the range"),
              (["--objectives", "collisions"], "a single objective is the task's fitness")]
     for args, message in cases:
         r = CliRunner().invoke(main, ["evolve", *args, "-q", "-o", str(tmp_path / "r")])
@@ -181,3 +181,9 @@ def test_a_run_prints_as_one_line():
     run = evolve(evaluate=two_objectives, seed=1, init="random", **dict(MO, generations=2))
     text = repr(run)
     assert text.startswith("Run(not written: 2 generations, best fitness ") and "\n" not in text and len(text) < 200
+
+
+def test_the_library_refuses_a_negative_or_non_finite_collision_penalty():
+    for bad in (-1.0, float("nan"), float("inf")):
+        with pytest.raises(GebtError, match="collision penalty must be a finite number >= 0"):
+            EvolveConfig(collision_penalty=bad).validate()

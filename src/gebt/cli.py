@@ -485,6 +485,7 @@ EVOLVE_TYPES = {
     "bit_flip_prob": click.FloatRange(0, 1), "tournament_size": click.IntRange(0),
     "hall_of_fame": click.IntRange(1), "validation_maps": click.IntRange(1, 2048),
     "checkpoint_every": click.IntRange(1),
+    "crash": click.Choice(["block", "stop", "hold"]), "collision_penalty": click.FloatRange(0),
 }
 
 
