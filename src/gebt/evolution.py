@@ -955,8 +955,8 @@ def _choose_one(engine: Engine, hof: list) -> tuple:
     if cfg.select_final == "validate":
         candidates = [best] + [flat for flat, _ in hof]
         seeds = _validation_seeds(cfg)
-        scores = engine.means(candidates, seeds)[engine.objectives[0]]
-        i = int(np.argmax(scores * engine.population[0].fitness.weights[0]))
+        scores = engine.means(candidates, seeds)["fitness"]  # one objective is always the fitness
+        i = int(np.argmax(scores))
         best, best_fitness = candidates[i], float(scores[i])
         selection.update({"validation_map_seeds": seeds, "validation_scores": [float(s) for s in scores],
                           "chosen": "last generation's best" if i == 0 else f"hall of fame #{i}"})
