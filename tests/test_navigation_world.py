@@ -130,9 +130,10 @@ def test_the_arena_is_a_pure_function_of_its_seed():
         make_map("nowhere", 1)
 
 
-def test_navigation_is_a_map_task_but_not_yet_a_runnable_one():
-    assert set(MAP_GENERATORS) == {"wall-following", "navigation"}
-    assert "navigation" not in TASKS
+def test_both_tasks_are_runnable_map_tasks():
+    assert set(MAP_GENERATORS) == set(TASKS) == {"wall-following", "navigation"}
+    assert TASKS["navigation"].sensors.names == ("front", "left", "right", "d_left", "d_right", "rssi_direction",
+                                                "wall_direction")
 
 
 def test_map_files_record_the_task_and_rooms(tmp_path):

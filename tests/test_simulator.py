@@ -319,7 +319,8 @@ def test_d_left_is_the_change_over_ten_ticks():
     sens = np.zeros(K.N_SENSORS_MAX)
     for k in range(30):
         left = 0.1 * k
-        K._task_sensors(K.TASK_WALL_FOLLOWING, k, 1.0, left, 2.0, 3.0, tstate, sens, np.uint64(1))
+        K._task_sensors(K.TASK_WALL_FOLLOWING, k, 30, 0.05, 1.0, left, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0,
+                        np.zeros((0, 4)), 0, 0, tstate, sens, np.uint64(1))
         assert sens[1] == left and sens[3] == pytest.approx(left - 0.1 * max(0, k - 10), abs=1e-12)
 
 

@@ -15,9 +15,9 @@ import numpy as np
 
 from . import trees as T
 from .errors import GebtError
-from .kernel import CTRL_BT, CTRL_SGBA
+from .kernel import CTRL_BT, CTRL_SGBA, CTRL_SGBA_NAV
+from .sgba import NAV_STATE_NAMES, SGBANavParams, SGBAParams, nav_label, sgba_nav_params, sgba_params
 from .sgba import STATE_NAMES as SGBA_STATE_NAMES
-from .sgba import SGBAParams, sgba_params
 
 
 class Controller:
@@ -57,6 +57,28 @@ class SGBAController(Controller):
 
     def params(self) -> np.ndarray:
         return self.settings.array()
+
+
+class SGBANavController(Controller):
+    """The full SGBA (gebt.sgba's navigator: outbound, wall-following with loop detection, RSSI gradient
+    homing) for the navigation task; its half time is the episode's."""
+
+    kind = CTRL_SGBA_NAV
+    state_names = NAV_STATE_NAMES
+
+    def __init__(self, settings: SGBANavParams | None = None):
+        self.settings = settings or SGBANavParams()
+        self.name = nav_label(self.settings)
+
+    def params(self) -> np.ndarray:
+        return self.settings.array()
+
+
+def _sgba(options: dict, task) -> Controller:
+    """`sgba` is the wall-follower on the wall-following task and the full navigator on navigation."""
+    if task.name == "navigation":
+        return SGBANavController(sgba_nav_params(options))
+    return SGBAController(sgba_params(options))
 
 
 Factory = Callable[[dict, object], Controller]  # (options, task) -> Controller
@@ -110,4 +132,4 @@ def resolve(spec, task="wall-following") -> Controller:
     return BTController(T.load_tree(path, task.sensors), name=path.stem)
 
 
-register("sgba", lambda options, task: SGBAController(sgba_params(options)))
+register("sgba", _sgba)

@@ -25,8 +25,11 @@ every controller on a map sees the same noise (common random numbers) and result
 episodes are spread over threads. Gaussians come from a ziggurat.
 
 Hooks.
-- Tasks: `task` selects the branch in `_task_sensors`, `_task_fitness` and `_task_final`; geometry,
-  dynamics and controllers are shared. A task keeps its private state (histories) in `tstate`.
+- Tasks: `task` selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
+  hooks `_task_init`, `_task_sensors`, `_task_fitness`, `_task_final` and `_task_record` call; geometry,
+  dynamics and controllers are shared. A task keeps its private state (histories, metrics) in `tstate`, its
+  per-map data after the start pose in the map's `starts` row, and writes N_TASK_OUT per-episode outputs.
+  A task's random draws come after the four rangers' in a fixed number per tick (common random numbers).
 - Controllers: `kind` (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
   program of gebt.compile; CTRL_SGBA the SGBA wall-follower of gebt.sgba. A new controller is one more
   branch there: an njit function from its own module taking its parameter row `params[ctrl]`, its scratch
@@ -42,24 +45,29 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit, prange
 
+from .sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
 from .sgba import STATE_SIZE as SGBA_STATE_SIZE
-from .sgba import sgba_command
+from .tasks import navigation as NAV
+from .tasks import wall_following as WF
 from .world import BODY_RADIUS, Map
 
-# task kernel ids (gebt.tasks binds names to them)
-TASK_WALL_FOLLOWING = 0
+# task kernel ids (each task module owns its id and hooks; gebt.tasks binds names to them)
+TASK_WALL_FOLLOWING = WF.TASK_ID
+TASK_NAVIGATION = NAV.TASK_ID
+N_TASK_OUT = len(NAV.METRICS)  # per-episode task outputs (the widest task's; NaN where a task has fewer)
 
 # controller kinds (one branch each in `_control`)
 CTRL_BT = 0
 CTRL_SGBA = 1  # SGBA's wall-follower (gebt.sgba): params row = SGBAParams.array(), cstate = its state row
-CONTROLLER_KINDS = {CTRL_BT: "behavior tree", CTRL_SGBA: "SGBA wall-follower"}
+CTRL_SGBA_NAV = 2  # the full SGBA (gebt.sgba, navigation): params row = SGBANavParams.array()
+CONTROLLER_KINDS = {CTRL_BT: "behavior tree", CTRL_SGBA: "SGBA wall-follower", CTRL_SGBA_NAV: "SGBA navigator"}
 
 K_V = 2.0  # 1/s, speed response (Swarmulator's particle model)
 K_R = 10.0  # 1/s, yaw-rate response
 V_MAX = 1.0
 R_MAX = 3.0
 RANGE_MAX = 4.0
-D_LEFT_LAG = 10  # ticks
+D_LEFT_LAG = WF.CHANGE_LAG  # ticks
 FITNESS_DT = 0.05  # fitness increments are weighted by dt / FITNESS_DT
 BIN_LENGTH = 0.05  # m, wall-coverage outline bins
 LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the start
@@ -83,18 +91,22 @@ def contact_release(dt):
 SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this skip the collision test
 
 N_SENSORS_MAX = 8
-CSTATE_SIZE = 16
-assert SGBA_STATE_SIZE <= CSTATE_SIZE
-TSTATE_SIZE = 32
+CSTATE_SIZE = 40
+assert SGBA_STATE_SIZE <= CSTATE_SIZE and NAV_STATE_SIZE <= CSTATE_SIZE
+TSTATE_SIZE = 48
+assert NAV.T_STATE_SIZE <= TSTATE_SIZE and NAV.SENS_RSSI < N_SENSORS_MAX
+MAP_ROW_WIDTH = NAV.MAP_ROW + 8  # per map (`starts`): the start pose, then the task's map data (the room edges)
 
 TRAJ_COLUMNS = ("t", "x", "y", "psi", "u", "v", "r",
                 "front", "left", "right", "back",
                 "front_noisy", "left_noisy", "right_noisy", "back_noisy",
                 "cmd_u", "cmd_v", "cmd_r", "fitness", "collision")
 N_TRAJ = len(TRAJ_COLUMNS)
-# A recorded trajectory one column wider gets the controller's discrete state after each tick's control step,
-# cstate[0], in that column (the SGBA state code; kinds without states leave whatever cstate[0] holds).
-TRAJ_CTRL_STATE = N_TRAJ
+# A recorded trajectory has the task's columns after these (Task.record; navigation: the RSSI sample and the
+# two direction sensors); one column wider still gets the controller's discrete state after each tick's
+# control step, cstate[0], in its last column (the SGBA state code; kinds without states leave whatever
+# cstate[0] holds).
+TRAJ_CTRL_STATE = N_TRAJ  # the state column when the task records nothing
 
 _M64 = (1 << 64) - 1
 _GOLDEN = 0x9E3779B97F4A7C15
@@ -326,60 +338,64 @@ def _clip(v, lo, hi):
     return v
 
 
-# --- task hooks ------------------------------------------------------------------------------------------
+# --- task hooks: dispatch to the task modules (gebt.tasks.*), which own them -------------------------------
 
 
 @njit(cache=True, inline="always")
-def _task_sensors(task, k, front, left, right, back, tstate, sens, state):
-    """Fill `sens` with the task's sensor vector from the noisy ranges; returns the noise stream state (a task
-    that needs more random draws, like a noisy beacon, takes them here)."""
+def _task_init(task, tstate):
+    if task == TASK_NAVIGATION:
+        NAV.init(tstate)
+
+
+@njit(cache=True, inline="always")
+def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, seg, s0, s1, tstate, sens,
+                  state):
+    """Fill `sens` with the task's sensor vector from the noisy ranges; returns the noise stream state. A task
+    draws its own noise here, after the four rangers' and a fixed number every tick (navigation: the RSSI
+    sample's normal), so every episode on a map still draws the same sequence."""
     if task == TASK_WALL_FOLLOWING:
-        # d_left: tstate[0:10] is a ring of the last 10 noisy left readings; before 10 ticks the oldest
-        # reading available is the first one
-        slot = k % D_LEFT_LAG
-        if k >= D_LEFT_LAG:
-            old = tstate[slot]
-        elif k == 0:
-            old = left
-        else:
-            old = tstate[0]
-        tstate[slot] = left
-        sens[0] = front
-        sens[1] = left
-        sens[2] = right
-        sens[3] = left - old
+        WF.sensors(k, front, left, right, tstate, sens)
+    elif task == TASK_NAVIGATION:
+        state, g = _normal(state)
+        NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens)
     return state
 
 
 @njit(cache=True, inline="always")
-def _task_fitness(task, front, left, right, v_tot, theta):
-    """The task's fitness increment for one tick (before the dt / 0.05 weight), on true distances."""
-    f = 0.0
-    if task == TASK_WALL_FOLLOWING:  # thesis Eq. 1
-        if 0.2 < left < 0.6:
-            f += 0.01 * v_tot * (0.6 - left)
-        if 0.0 < front < 0.1:
-            f -= 0.1 * v_tot * (0.2 - front)
-        if 0.0 < left < 0.1:
-            f -= 0.1 * v_tot * (0.2 - left)
-        if 0.0 < right < 0.1:
-            f -= 0.1 * v_tot * (0.2 - right)
-        if theta > 15.0:
-            f -= 0.01
-    return f
+def _task_fitness(task, k, n_ticks, front, left, right, v_tot, theta, x, y, sx, sy, row, tstate):
+    """The task's fitness increment for tick k (before the dt / 0.05 weight) on true distances and the pose
+    at the tick's start, and its unweighted once-only bonus."""
+    if task == TASK_WALL_FOLLOWING:
+        return WF.fitness(front, left, right, v_tot, theta), 0.0
+    if task == TASK_NAVIGATION:
+        return NAV.fitness(k, n_ticks // 2, front, left, right, v_tot, x, y, sx, sy, row, tstate)
+    return 0.0, 0.0
 
 
 @njit(cache=True, inline="always")
-def _task_final(task, tstate):
-    """The task's once-per-episode fitness term at the end (none for wall-following)."""
+def _task_final(task, tstate, dt, out):
+    """The task's once-per-episode fitness term at the end; its per-episode outputs into `out`."""
+    if task == TASK_NAVIGATION:
+        NAV.outputs(tstate, dt, out)
+        return NAV.final(tstate)
     return 0.0
+
+
+@njit(cache=True, inline="always")
+def _task_record(task, sens, traj, k):
+    if task == TASK_NAVIGATION:
+        traj[k, N_TRAJ] = sens[NAV.SENS_RSSI]
+        traj[k, N_TRAJ + 1] = sens[5]
+        traj[k, N_TRAJ + 2] = sens[6]
+        return N_TRAJ + 3
+    return N_TRAJ
 
 
 # --- controllers -----------------------------------------------------------------------------------------
 
 
 @njit(cache=True, inline="always")
-def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, psi, t, dt):
+def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, psi, x, y, t, dt):
     """The command (u_c, v_c, r_c) of controller `ctrl` this tick. Add new controller kinds here."""
     if kind == CTRL_BT:
         p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
@@ -405,6 +421,9 @@ def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, p
     if kind == CTRL_SGBA:
         # heading: the true psi (the Crazyflie's estimator tracks yaw closely), ranges: the noisy ones
         return sgba_command(cstate, params[ctrl], front, left, right, psi, t)
+    if kind == CTRL_SGBA_NAV:
+        # the true position (flow-deck odometry) and the tick's raw RSSI sample, noise included
+        return sgba_nav_step(cstate, params[ctrl], front, left, right, psi, x, y, sens[NAV.SENS_RSSI], t)
     return 0.0, 0.0, 0.0
 
 
@@ -413,7 +432,7 @@ def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, p
 
 @njit(cache=True)
 def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbins, starts, keys,
-             n_ticks, dt, sigma, crash, crash_thr, period, traj):
+             n_ticks, dt, sigma, crash, crash_thr, period, traj, out):
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
     s0 = map_seg[j]
     s1 = map_seg[j + 1]
@@ -445,6 +464,11 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     tstate = np.zeros(TSTATE_SIZE)
     cstate = np.zeros(CSTATE_SIZE)
     sens = np.zeros(N_SENSORS_MAX)
+    _task_init(task, tstate)
+    if kind == CTRL_SGBA_NAV:
+        sgba_nav_init(cstate, params[ctrl])
+    row = starts[j]
+    yaw_step = 0.0  # the heading step of the last move (navigation's yaw odometry)
     nf = 0.0
     nl = 0.0
     nr = 0.0
@@ -466,7 +490,9 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             right = RANGE_MAX
         # 2. metrics and fitness on the state the sensors see
         v_tot = 10.0 * math.sqrt(u * u + v * v)
-        fitness += _task_fitness(task, front, left, right, v_tot, theta) * weight
+        shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, theta, x, y, sx, sy, row, tstate)
+        fitness += shaped * weight
+        fitness += bonus
         if BAND[0] < left < BAND[1]:
             band_time += dt
             if lk == 1:
@@ -509,9 +535,10 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             nl = left
             nr = right
             nb = back
-        state = _task_sensors(task, k, nf, nl, nr, nb, tstate, sens, state)
+        state = _task_sensors(task, k, n_ticks, dt, nf, nl, nr, x, y, sx, sy, yaw_step, seg, s0, s1, tstate, sens,
+                              state)
         # 4. controller
-        uc, vc, rc = _control(kind, ctrl, prog, params, cstate, sens, nf, nl, nr, nb, psi, t, dt)
+        uc, vc, rc = _control(kind, ctrl, prog, params, cstate, sens, nf, nl, nr, nb, psi, x, y, t, dt)
         if record:
             traj[k, 0] = t
             traj[k, 1] = x
@@ -531,14 +558,15 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             traj[k, 15] = uc
             traj[k, 16] = vc
             traj[k, 17] = rc
-            if traj.shape[1] > TRAJ_CTRL_STATE:
-                traj[k, TRAJ_CTRL_STATE] = cstate[0]
+            if traj.shape[1] > _task_record(task, sens, traj, k):
+                traj[k, traj.shape[1] - 1] = cstate[0]
         # 5. dynamics
         if crash != CRASH_BLOCK and ((near and crash == CRASH_STOP) or
                                      (crash == CRASH_HOLD and min(min(nf, nl), min(nr, nb)) <= crash_thr)):
             u = 0.0  # no motion: stop freezes the drone for good; hold (the fork) keeps position and heading
             v = 0.0
             r = 0.0
+            yaw_step = 0.0
             if record:
                 traj[k, 18] = fitness
                 traj[k, 19] = 0.0
@@ -559,7 +587,8 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
                 theta = 0.0
             theta -= r * dt
             turn_sign = -1
-        psi += r * dt
+        yaw_step = r * dt
+        psi += yaw_step
         if psi > math.pi:
             psi -= TWO_PI
         elif psi <= -math.pi:
@@ -606,7 +635,7 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
         if record:
             traj[k, 18] = fitness
             traj[k, 19] = bump
-    fitness += _task_final(task, tstate)
+    fitness += _task_final(task, tstate, dt, out)
     covered = 0
     for i in range(hits.shape[0]):
         covered += hits[i]
@@ -618,7 +647,8 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
 def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
               ep_ctrl, ep_map, n_ticks, dt, sigma, crash, crash_thr, period):
     """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]). Returns per-episode arrays: fitness,
-    collisions, band time, distance, coverage, lap time, final pose (n, 3), crash time."""
+    collisions, band time, distance, coverage, lap time, final pose (n, 3), crash time, and the task's outputs
+    (n, N_TASK_OUT; NaN where the task has none)."""
     n = ep_ctrl.shape[0]
     fitness = np.empty(n)
     collisions = np.empty(n, np.int64)
@@ -628,11 +658,12 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     lap = np.empty(n)
     pose = np.empty((n, 3))
     crash_time = np.empty(n)
+    task_out = np.full((n, N_TASK_OUT), np.nan)
     no_traj = np.empty((0, N_TRAJ))
     for e in prange(n):
         f, col, bt, dist, cov, lp, x, y, psi, ct = _episode(
             task, kind, ep_ctrl[e], prog, params, geo, ep_map[e], map_seg, map_circ, map_nbins, starts, keys,
-            n_ticks, dt, sigma, crash, crash_thr, period, no_traj)
+            n_ticks, dt, sigma, crash, crash_thr, period, no_traj, task_out[e])
         fitness[e] = f
         collisions[e] = col
         band[e] = bt
@@ -643,16 +674,17 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
         pose[e, 1] = y
         pose[e, 2] = psi
         crash_time[e] = ct
-    return fitness, collisions, band, distance, coverage, lap, pose, crash_time
+    return fitness, collisions, band, distance, coverage, lap, pose, crash_time, task_out
 
 
 @njit(cache=True)
 def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-                 n_ticks, dt, sigma, crash, crash_thr, period, traj):
-    """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ); under
-    CRASH_STOP the rows after the crash tick stay as they were."""
+                 n_ticks, dt, sigma, crash, crash_thr, period, traj, out):
+    """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ + the
+    task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
+    crash tick stay as they were."""
     return _episode(task, kind, ctrl, prog, params, geo, 0, map_seg, map_circ, map_nbins, starts, keys,
-                    n_ticks, dt, sigma, crash, crash_thr, period, traj)
+                    n_ticks, dt, sigma, crash, crash_thr, period, traj, out)
 
 
 # --- packing ---------------------------------------------------------------------------------------------
@@ -663,7 +695,7 @@ class MapPack(NamedTuple):
     map_seg: np.ndarray
     map_circ: np.ndarray
     map_nbins: np.ndarray
-    starts: np.ndarray
+    starts: np.ndarray  # per map: start pose (x, y, psi), then the task's map data (MAP_ROW_WIDTH floats)
     keys: np.ndarray
 
 
@@ -679,6 +711,11 @@ def outline_bins(m: Map) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
     base = int(seg_size.sum())
     circ_bin = (base + np.concatenate([[0], np.cumsum(circ_nb)[:-1]])).astype(np.int64) if len(circ_nb) else circ_nb
     return seg_bin, seg_nb, seg_two, circ_bin, circ_nb, base + int(circ_nb.sum())
+
+
+def _map_row(m: Map) -> list[float]:
+    """The map's row of `starts`: its start pose, then the room grid's edges (zeros for a map without rooms)."""
+    return [*m.start, *(NAV.map_row(m) if m.rooms is not None else [0.0] * (MAP_ROW_WIDTH - 3))]
 
 
 def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
@@ -705,6 +742,6 @@ def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
            cat(stwos, np.int64), cat(circs, np.float64, 3), cat(cbins, np.int64), cat(cnbs, np.int64))
     return MapPack(
         geo, np.array(map_seg, np.int64), np.array(map_circ, np.int64), np.array(nbins, np.int64),
-        np.array([m.start for m in maps], np.float64).reshape(-1, 3),
+        np.array([_map_row(m) for m in maps], np.float64).reshape(-1, MAP_ROW_WIDTH),
         np.array([stream_seed(m.noise_key, noise_seed) for m in maps], np.uint64),
     )

@@ -9,6 +9,11 @@ wall-follower, fed the same noisy ranges and the true heading as the kernel's CT
 The crash models (block, stop, hold) and the sensor period are written from docs/simulator.md, as the
 kernel's are: crash time at the first touch or true range below the threshold; stop ends the flight there;
 hold applies no motion on a tick whose smallest reading seen is at most the threshold.
+
+The navigation task (task="navigation") is flown from gebt.tasks.navigation's references: Eq. 2 per tick
+(`tick_fitness`) and at the end, the beacon's RSSI sample (its normal drawn after the four rangers'), the
+direction sensors (`DirectionSensors`) and the metrics (`episode_metrics`); its controller is a tree over
+the seven sensors or an `SGBANavigator` (the full SGBA, fed the noisy ranges, the true pose and the sample).
 """
 
 from __future__ import annotations
@@ -16,7 +21,8 @@ from __future__ import annotations
 import math
 
 from . import kernel as K
-from .sgba import SGBAReference
+from .sgba import SGBANavigator, SGBAReference
+from .tasks import navigation as NAV
 from .trees import Command, Node, tick
 from .world import BODY_RADIUS, Map
 
@@ -109,14 +115,22 @@ def check(m: Map, px: float, py: float) -> tuple[bool, float]:
     return blocked, free - BODY_RADIUS
 
 
-def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.0, dt: float = 0.05,
-                      sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = "block",
-                      crash_threshold: float = 0.1, sensor_period: float = 0.0) -> tuple[dict, list]:
-    """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose, crash time; one row
-    per tick flown in kernel.TRAJ_COLUMNS order (under crash="stop" the rows end at the crash tick). `tree`
-    is a tree, or a fresh SGBAReference: then each row ends with its state after the tick's control step
-    (the kernel's TRAJ_CTRL_STATE column). `sensor_period` in s (0: a reading every tick)."""
-    sgba = isinstance(tree, SGBAReference)
+def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, duration: float = 300.0,
+                      dt: float = 0.05, sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = "block",
+                      crash_threshold: float = 0.1, sensor_period: float = 0.0,
+                      task: str = "wall-following") -> tuple[dict, list]:
+    """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose, crash time (and the
+    navigation task's metrics); one row per tick flown in kernel.TRAJ_COLUMNS order, then the task's recorded
+    columns (under crash="stop" the rows end at the crash tick). `tree` is a tree, or a fresh SGBAReference
+    (SGBANavigator for navigation, its half_time the episode's): then each row ends with its state after the
+    tick's control step (the kernel's last column). `sensor_period` in s (0: a reading every tick)."""
+    nav = task == NAV.TASK_NAME
+    sgba = isinstance(tree, (SGBAReference, SGBANavigator))
+    n_ticks = int(round(duration / dt))
+    half = n_ticks // 2
+    directions = NAV.DirectionSensors(dt, half * dt) if nav else None
+    yaw_step = 0.0
+    rights: list[float] = []
     clip = lambda v, lo, hi: lo if v < lo else hi if v > hi else v  # noqa: E731
     cap = lambda d: min(d, K.RANGE_MAX)  # noqa: E731
     noise = NoiseStream(K.stream_seed(m.noise_key, noise_seed))
@@ -130,14 +144,22 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
     period = max(1, round(sensor_period / dt))
     command = Command(0.0, 0.0)
     lefts: list[float] = []
+    xs: list[float] = []
+    ys: list[float] = []
+    found = False
     rows = []
-    for k in range(int(round(duration / dt))):
+    for k in range(n_ticks):
         t = k * dt
         c, s = math.cos(psi), math.sin(psi)
         front, back = cap(ray(m, x, y, c, s)), cap(ray(m, x, y, -c, -s))
         left, right = cap(ray(m, x, y, -s, c)), cap(ray(m, x, y, s, -c))
-        # Eq. 1 on true distances and the current speed
         v_tot = 10.0 * math.sqrt(u * u + v * v)
+        if nav:  # Eq. 2
+            home = (x - sx) ** 2 + (y - sy) ** 2 < NAV.START_RADIUS * NAV.START_RADIUS
+            shaped, bonus, found = NAV.tick_fitness(front, left, right, v_tot, home, k >= half, found, weight)
+            fitness += shaped
+            fitness += bonus
+        # Eq. 1 on true distances and the current speed
         f = 0.0
         if 0.2 < left < 0.6:
             f += 0.01 * v_tot * (0.6 - left)
@@ -149,7 +171,8 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
             f -= 0.1 * v_tot * (0.2 - right)
         if theta > 15.0:
             f -= 0.01
-        fitness += f * weight
+        if not nav:
+            fitness += f * weight
         if 0.2 < left < 0.6:
             band += dt
         d2 = (x - sx) ** 2 + (y - sy) ** 2
@@ -169,15 +192,26 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
                 nf, nl, nr, nb = front, left, right, back
         lefts.append(nl)
         d_left = nl - lefts[max(0, k - K.D_LEFT_LAG)]
-        if sgba:
+        if nav:
+            rights.append(nr)
+            sample = NAV.beacon_rssi(m, x, y, noise)
+            rssi_direction, wall_direction = directions.update(sample, yaw_step)
+            readings = (nf, nl, nr, d_left, nr - rights[max(0, k - NAV.CHANGE_LAG)], rssi_direction, wall_direction)
+        else:
+            readings = (nf, nl, nr, d_left)
+        if isinstance(tree, SGBANavigator):
+            uc, vc, rc = tree.step(nf, nl, nr, psi, x, y, sample, t)
+        elif sgba:
             uc, vc, rc = tree.command(nf, nl, nr, psi, t)
         else:
-            command = tick(tree, (nf, nl, nr, d_left), command)
+            command = tick(tree, readings, command)
             uc, vc, rc = command.speed, 0.0, command.yaw
         row = [t, x, y, psi, u, v, r, front, left, right, back, nf, nl, nr, nb, uc, vc, rc]
-        tail = [tree.state] if sgba else []
+        tail = ([sample, rssi_direction, wall_direction] if nav else []) + ([tree.state] if sgba else [])
+        xs.append(x)
+        ys.append(y)
         if (crash == "stop" and near) or (crash == "hold" and min(nf, nl, nr, nb) <= crash_threshold):
-            u = v = r = 0.0  # stop: frozen for good; hold: position and heading stay this tick
+            u = v = r = yaw_step = 0.0  # stop: frozen for good; hold: position and heading stay this tick
             rows.append(row + [fitness, 0] + tail)
             if crash == "stop":
                 break
@@ -192,7 +226,8 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
                 theta = 0.0
             theta += abs(r) * dt
             turn_sign = sign
-        psi += r * dt
+        yaw_step = r * dt
+        psi += yaw_step
         if psi > math.pi:
             psi -= 2.0 * math.pi
         elif psi <= -math.pi:
@@ -219,6 +254,10 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
             if free > K.V_MAX * dt + K.CONTACT_RELEASE:  # see kernel.contact_release
                 contact = False
         rows.append(row + [fitness, bump] + tail)
+    extra = {}
+    if nav:
+        extra = NAV.episode_metrics(xs, ys, m.start, m.rooms, dt, half * dt)
+        fitness += NAV.final_fitness(extra["x_max"], extra["y_max"])
     metrics = {"fitness": fitness, "collisions": collisions, "band_time": band, "distance": distance,
-               "lap_time": lap, "final_pose": [x, y, psi], "crash_time": crash_time}
+               "lap_time": lap, "final_pose": [x, y, psi], "crash_time": crash_time, **extra}
     return metrics, rows

@@ -552,6 +552,40 @@ class SGBANavParams:
         return p
 
 
+_NAV_KEYS = ("ref", "speed", "rate", "nudge", "outbound", "sample", "cap", "direction")
+
+
+def sgba_nav_params(options: dict) -> SGBANavParams:
+    """SGBANavParams from {key: text} options (`sgba:outbound=0.5,cap=4` on the navigation task). The half
+    time is the episode's (gebt.simulation sets it), not an option."""
+    values: dict = {}
+    for key, text in options.items():
+        key = "speed" if key == "max" else key
+        if key not in _NAV_KEYS:
+            raise GebtError(f"sgba (navigation): unknown parameter {key!r} (known: {', '.join(_NAV_KEYS)})")
+        if key in values:
+            raise GebtError(f"sgba (navigation): parameter {key!r} given twice (max is another name for speed)")
+        try:
+            value = float(text)
+        except ValueError:
+            raise GebtError(f"sgba (navigation): {key} must be a number, got {text!r}") from None
+        if not math.isfinite(value):
+            raise GebtError(f"sgba (navigation): {key} must be a finite number, got {text!r}")
+        if key in ("cap", "direction"):
+            if value != int(value):
+                raise GebtError(f"sgba (navigation): {key} must be a whole number, got {text!r}")
+            value = int(value)
+        values[key] = value
+    return SGBANavParams(**values)
+
+
+def nav_label(p: SGBANavParams) -> str:
+    """`sgba`, followed by the navigation parameters that differ from the defaults."""
+    default = SGBANavParams()
+    changed = [f"{k}={getattr(p, k):g}" for k in _NAV_KEYS if getattr(p, k) != getattr(default, k)]
+    return "sgba" + (":" + ",".join(changed) if changed else "")
+
+
 def heading_bin(heading: float) -> int:
     """The 45-degree bin of a heading in (-pi, pi]: bin i holds [i x 45 - 22.5, i x 45 + 22.5) degrees."""
     return int(math.floor((heading + math.pi / 8) / (math.pi / 4))) % NAV_BINS

@@ -25,6 +25,7 @@ from . import trees as T
 from .compile import compile_trees
 from .controllers import BTController, Controller, resolve
 from .errors import GebtError
+from .sgba import NP_HALF_TIME
 from .tasks import Task, get_task
 from .world import Map
 
@@ -58,6 +59,19 @@ class BatchResult:
     crash: str = "block"
     crash_threshold: float = K.CRASH_THRESHOLD
     sensor_period: float = 0.0
+    extra: dict = field(default_factory=dict)  # the task's metrics (Task.metrics; navigation: start_found_time...)
+
+    def __getattr__(self, name):
+        # the task's metrics read like the common ones: res.start_found_time, res.rooms_visited
+        extra = self.__dict__.get("extra", {})
+        if name in extra:
+            return extra[name]
+        raise AttributeError(f"{type(self).__name__} has no attribute {name!r}")
+
+    @property
+    def names_of_metrics(self) -> tuple:
+        """Every per-episode metric of this result: the common METRICS, then the task's."""
+        return METRICS + tuple(self.extra)
 
     def __repr__(self) -> str:
         # a summary, not the arrays (a notebook prints the result of every simulate call)
@@ -73,9 +87,9 @@ class BatchResult:
 
     def metrics(self, i: int, j: int) -> dict:
         """The metrics of tree i on map j as plain numbers (JSON-ready; a missing lap or crash time is None)."""
-        out = {name: getattr(self, name)[i, j].item() for name in METRICS}
-        for name in ("lap_time", "crash_time"):
-            if math.isnan(out[name]):
+        out = {name: getattr(self, name)[i, j].item() for name in self.names_of_metrics}
+        for name in ("lap_time", "crash_time", "start_found_time"):
+            if name in out and math.isnan(out[name]):
                 out[name] = None
         out["final_pose"] = self.final_pose[i, j].tolist()
         return out
@@ -171,6 +185,11 @@ def resolve_maps(maps, task: Task) -> list[Map]:
     out = []
     for m in maps:
         if isinstance(m, Map):
+            if m.task != task.name:
+                raise GebtError(f"a {m.task} map ({m.generator}{'' if m.seed is None else f' seed {m.seed}'}) "
+                                f"cannot be flown in the {task.name} task")
+            if task.name == "navigation" and m.rooms is None:
+                raise GebtError("a navigation map needs its room grid (rooms)")
             out.append(m)
         elif isinstance(m, (int, np.integer)) and not isinstance(m, bool):
             out.append(task.make_map(int(m)))
@@ -195,7 +214,7 @@ def _controllers(trees, task: Task) -> list[Controller]:
     return out
 
 
-def _kernel_inputs(controllers: list[Controller], task: Task):
+def _kernel_inputs(controllers: list[Controller], task: Task, n_ticks: int, dt: float):
     """(kind, prog, params) for controllers of one kind."""
     kind = controllers[0].kind
     if kind not in K.CONTROLLER_KINDS:
@@ -207,6 +226,8 @@ def _kernel_inputs(controllers: list[Controller], task: Task):
     if any(len(r) != width for r in rows):
         raise GebtError(f"controllers of kind {kind} have parameter rows of different lengths")
     params = np.ascontiguousarray(np.array(rows, np.float64).reshape(len(rows), width))
+    if kind == K.CTRL_SGBA_NAV:  # SGBA turns inbound when the task does: at the episode's half time
+        params[:, NP_HALF_TIME] = (n_ticks // 2) * dt
     return kind, prog, params
 
 
@@ -263,12 +284,13 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     n_c, n_m = len(controllers), len(maps)
     shape = (n_c, n_m)
     out = {name: np.empty(shape, np.int64 if name == "collisions" else np.float64) for name in METRICS}
+    extra = {name: np.empty(shape) for name in task.metrics}
     pose = np.empty(shape + (3,))
     kinds = sorted({c.kind for c in controllers})
     with Threads(threads):
         for kind in kinds:  # one kernel call per controller kind
             idx = np.array([i for i, c in enumerate(controllers) if c.kind == kind], np.int64)
-            kind, prog, params = _kernel_inputs([controllers[i] for i in idx], task)
+            kind, prog, params = _kernel_inputs([controllers[i] for i in idx], task, n_ticks, dt)
             ep_ctrl = np.repeat(np.arange(len(idx), dtype=np.int64), n_m)
             ep_map = np.tile(np.arange(n_m, dtype=np.int64), len(idx))
             res = run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
@@ -276,7 +298,9 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
             for name, arr in zip(METRICS, res[:6] + res[7:]):
                 out[name][idx] = arr.reshape(len(idx), n_m)
             pose[idx] = res[6].reshape(len(idx), n_m, 3)
-    return BatchResult(**out, final_pose=pose, names=[c.name for c in controllers],
+            for col, name in enumerate(task.metrics):
+                extra[name][idx] = res[8][:, col].reshape(len(idx), n_m)
+    return BatchResult(**out, final_pose=pose, extra=extra, names=[c.name for c in controllers],
                        map_seeds=[m.seed for m in maps], task=task.name, duration=duration, dt=dt,
                        sensor_noise=sigma, noise_seed=noise_seed, crash=crash, crash_threshold=model[1],
                        sensor_period=float(sensor_period))
@@ -301,27 +325,30 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
                         f"such as sgba)")
     (m,) = resolve_maps([map], task)
     pack = K.pack_maps([m], noise_seed)
-    kind, prog, params = _kernel_inputs([controller], task)
-    traj = np.zeros((n_ticks, K.N_TRAJ + (1 if trace and not tree_trace else 0)))
+    kind, prog, params = _kernel_inputs([controller], task, n_ticks, dt)
+    traj = np.zeros((n_ticks, K.N_TRAJ + len(task.record) + (1 if trace and not tree_trace else 0)))
+    task_out = np.full(K.N_TASK_OUT, np.nan)
     f, col, band, dist, cov, lap, x, y, psi, crash_t = K.run_recorded(
         task.kernel_id, kind, 0, prog, params, pack.geo, pack.map_seg, pack.map_circ, pack.map_nbins,
-        pack.starts, pack.keys, n_ticks, dt, sigma, *model, traj)
+        pack.starts, pack.keys, n_ticks, dt, sigma, *model, traj, task_out)
     if model[0] == K.CRASH_STOP and not math.isnan(crash_t):
         traj = traj[:int(round(crash_t / dt)) + 1]  # the flight ended at the crash tick
     metrics = {"fitness": f, "collisions": int(col), "band_time": band, "distance": dist, "coverage": cov,
                "lap_time": None if math.isnan(lap) else lap, "final_pose": [x, y, psi],
                "crash_time": None if math.isnan(crash_t) else crash_t}
+    for value, name in zip(task_out.tolist(), task.metrics):
+        metrics[name] = None if math.isnan(value) else value
     settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
                 "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed,
                 "crash": crash, "crash_threshold": model[1], "sensor_period": float(sensor_period)}
     if tree_trace:  # derived by re-ticking the tree over the recorded readings, checked against the commands
         from .trace import trace_episode
 
-        episode = Episode(controller.name, m, metrics, traj, K.TRAJ_COLUMNS, settings)
+        episode = Episode(controller.name, m, metrics, traj, K.TRAJ_COLUMNS + task.record, settings)
         tr = trace_episode(episode, controller.tree, task)
         codes, names = tr.action_codes()
-        return Episode(controller.name, m, metrics, np.column_stack([traj, codes]), K.TRAJ_COLUMNS + ("action",),
-                       settings, {"action": names}, tr)
-    columns = K.TRAJ_COLUMNS + (("state",) if trace else ())
+        return Episode(controller.name, m, metrics, np.column_stack([traj, codes]),
+                       K.TRAJ_COLUMNS + task.record + ("action",), settings, {"action": names}, tr)
+    columns = K.TRAJ_COLUMNS + task.record + (("state",) if trace else ())
     labels = {"state": controller.state_names} if trace else {}
     return Episode(controller.name, m, metrics, traj, columns, settings, labels)

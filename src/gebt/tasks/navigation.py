@@ -1,8 +1,6 @@
-"""The exploration-and-return navigation task (thesis section III-F, SPEC 11): its nine-room arenas, and the
-pure-Python reference of its sensors, fitness and metrics that a kernel will be tested against.
-
-Not yet flown: gebt.kernel has no navigation branch, so the task is not in gebt.tasks.TASKS; its map
-generator is (`gebt map --task navigation`). docs/navigation.md lists every choice the SPEC leaves open.
+"""The exploration-and-return navigation task (thesis section III-F, SPEC 11): its nine-room arenas, the
+pure-Python reference of its sensors, fitness and metrics, and the kernel hooks gebt.kernel inlines for it
+(tested against those references). docs/navigation.md lists every choice the SPEC leaves open.
 
 Arena (`nine_rooms`): 18 x 18 m, a 3 x 3 grid of rooms whose column widths and row heights are drawn in
 [4, 8] m; the 12 interior wall pieces between adjacent rooms each have one doorway or none: the pieces of a
@@ -16,10 +14,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from numba import njit
 
 from ..errors import GebtError
 from ..sensors import EXPLORATION
 from ..world import START_CLEARANCE, Map, RoomGrid, _check_seed, point_clearance, room_walls
+from .task import Task
+from .wall_following import change as change_ring
 
 TASK_NAME = "navigation"
 GENERATOR = "nine-rooms"
@@ -377,3 +378,188 @@ def episode_metrics(x, y, start, rooms: RoomGrid | None, dt: float = 0.05,
     if rooms is not None:
         out["rooms_visited"] = len(set(np.atleast_1d(rooms.room_of(x, y)).tolist()))
     return out
+
+
+# --- kernel hooks (inlined into gebt.kernel, which dispatches on TASK_ID; the references above are the oracle) ---
+
+TASK_ID = 1  # the kernel's task id
+
+# the episode's task state row (kernel tstate) while flying this task
+T_DLEFT = 0  # 10 left readings (d_left)
+T_DRIGHT = 10  # 10 right readings (d_right)
+T_RSUM = 20  # RSSI_direction: the open window's sum and count, the last closed window's R, D1, DD,
+T_RCOUNT = 21  # the windows closed so far, the direction
+T_R = 22
+T_D1 = 23
+T_DD = 24
+T_WINDOWS = 25
+T_RDIR = 26
+T_WDIR = 27  # Wall_direction and its yaw odometry
+T_ODOMETRY = 28
+T_FORCED = 29  # the first tick RSSI_direction is no longer forced to 0
+T_FOUND = 30  # the tick the start was found (-1: not yet)
+T_XMAX = 31
+T_YMAX = 32
+T_FAR = 33
+T_HOME = 34  # ticks at the start while returning
+T_ROOMS = 35  # nine flags: room visited
+T_STATE_SIZE = T_ROOMS + GRID * GRID
+
+SENS_RSSI = 7  # the sensor vector's slot past the tree's seven: the tick's raw RSSI sample (SGBA reads it)
+MAP_ROW = 3  # the kernel's per-map row: (x, y, psi) of the start, then the column edges, then the row edges
+RECORD = ("rssi", "rssi_direction", "wall_direction")  # extra columns of a recorded trajectory
+METRICS = ("start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max", "time_at_start")
+
+
+def map_row(m: Map) -> list[float]:
+    """The room grid's edges as the kernel reads them after the start pose."""
+    return [*m.rooms.x_edges, *m.rooms.y_edges]
+
+
+@njit(cache=True, inline="always")
+def init(tstate):
+    tstate[T_RDIR] = 1.0
+    tstate[T_WDIR] = 1.0
+    tstate[T_FOUND] = -1.0
+
+
+@njit(cache=True, inline="always")
+def _walls_crossed(seg, s0, s1, ax, ay, bx, by):
+    """`walls_crossed` on the kernel's segment rows (x0, y0, ex, ey)."""
+    n = 0
+    for i in range(s0, s1):
+        x0 = seg[i, 0]
+        y0 = seg[i, 1]
+        ex = seg[i, 2]
+        ey = seg[i, 3]
+        d1 = ex * (ay - y0) - ey * (ax - x0)
+        d2 = ex * (by - y0) - ey * (bx - x0)
+        if not (d1 < 0.0 < d2 or d2 < 0.0 < d1):
+            continue
+        d3 = (bx - ax) * (y0 - ay) - (by - ay) * (x0 - ax)
+        d4 = (bx - ax) * (y0 + ey - ay) - (by - ay) * (x0 + ex - ax)
+        if d3 < 0.0 < d4 or d4 < 0.0 < d3:
+            n += 1
+    return n
+
+
+@njit(cache=True, inline="always")
+def _rssi_add(tstate, sample, returning, window):
+    """RSSIDirection.add on the task state."""
+    tstate[T_RSUM] += sample
+    tstate[T_RCOUNT] += 1.0
+    if tstate[T_RCOUNT] < window:
+        return
+    r = tstate[T_RSUM] / tstate[T_RCOUNT]
+    tstate[T_RSUM] = 0.0
+    tstate[T_RCOUNT] = 0.0
+    n = tstate[T_WINDOWS]  # windows closed before this one
+    d1 = r - tstate[T_R]
+    dd = d1 - tstate[T_D1]
+    if n >= 3.0:
+        prev = tstate[T_DD]
+        if (prev >= 0.0 > dd) if returning else (prev <= 0.0 < dd):
+            tstate[T_RDIR] = -tstate[T_RDIR]
+    tstate[T_R] = r
+    tstate[T_D1] = d1
+    tstate[T_DD] = dd
+    tstate[T_WINDOWS] = n + 1.0
+
+
+@njit(cache=True, inline="always")
+def sensors(k, half, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens):
+    """The seven sensors from the noisy ranges, the beacon's RSSI sample (g: its standard normal) and the
+    heading step of the last move; `half`: the first returning tick."""
+    sens[0] = front
+    sens[1] = left
+    sens[2] = right
+    sens[3] = change_ring(tstate, T_DLEFT, k, left)
+    sens[4] = change_ring(tstate, T_DRIGHT, k, right)
+    d = math.hypot(x - sx, y - sy)
+    sample = rssi_mean_nb(d, _walls_crossed(seg, s0, s1, sx, sy, x, y)) + RSSI_SIGMA * g
+    tstate[T_ODOMETRY] += yaw_step
+    if abs(tstate[T_ODOMETRY]) >= WALL_TURNS:
+        tstate[T_WDIR] = -tstate[T_WDIR]
+        tstate[T_ODOMETRY] = 0.0
+        tstate[T_FORCED] = k + np.rint(FORCED_TIME / dt)
+    _rssi_add(tstate, sample, k >= half, max(1.0, np.rint(RSSI_WINDOW / dt)))
+    sens[5] = 0.0 if k < tstate[T_FORCED] else tstate[T_RDIR]
+    sens[6] = tstate[T_WDIR]
+    sens[SENS_RSSI] = sample
+
+
+@njit(cache=True, inline="always")
+def rssi_mean_nb(d, walls):
+    return RSSI_AT_1M - PATH_LOSS * math.log10(max(d, RSSI_MIN_RANGE)) - WALL_LOSS * walls
+
+
+@njit(cache=True, inline="always")
+def fitness(k, half, front, left, right, v_tot, x, y, sx, sy, row, tstate):
+    """Eq. 2's increment for tick k (before the dt / 0.05 weight) and its once-only bonus, on the true ranges
+    and the pose at the tick's start; also the episode's metrics so far (row: the map's kernel row)."""
+    f = 0.0
+    if 0.2 < left < 0.6:
+        f += 0.001 * v_tot * (0.6 - left)
+    if 0.2 < right < 0.6:
+        f += 0.001 * v_tot * (0.6 - right)
+    if 0.0 < front < 0.1:
+        f -= 0.01 * v_tot * (0.2 - front)
+    if 0.0 < left < 0.1:
+        f -= 0.01 * v_tot * (0.2 - left)
+    if 0.0 < right < 0.1:
+        f -= 0.01 * v_tot * (0.2 - right)
+    dx = x - sx
+    dy = y - sy
+    bonus = 0.0
+    if k >= half:
+        if dx * dx + dy * dy < START_RADIUS * START_RADIUS:
+            f += AT_START_REWARD
+            tstate[T_HOME] += 1.0
+            if tstate[T_FOUND] < 0.0:
+                tstate[T_FOUND] = k
+                bonus = FOUND_BONUS
+    else:
+        if dx > tstate[T_XMAX]:
+            tstate[T_XMAX] = dx
+        if dy > tstate[T_YMAX]:
+            tstate[T_YMAX] = dy
+    far = math.hypot(dx, dy)
+    if far > tstate[T_FAR]:
+        tstate[T_FAR] = far
+    col = 0
+    for i in range(1, GRID):
+        if x >= row[MAP_ROW + i]:
+            col = i
+    line = 0
+    for i in range(1, GRID):
+        if y >= row[MAP_ROW + GRID + 1 + i]:
+            line = i
+    tstate[T_ROOMS + line * GRID + col] = 1.0
+    return f, bonus
+
+
+@njit(cache=True, inline="always")
+def final(tstate):
+    """The once-only end term: X_max / 20 + Y_max / 20."""
+    return tstate[T_XMAX] / 20.0 + tstate[T_YMAX] / 20.0
+
+
+@njit(cache=True, inline="always")
+def outputs(tstate, dt, out):
+    """The episode's METRICS into `out`."""
+    out[0] = tstate[T_FOUND] * dt if tstate[T_FOUND] >= 0.0 else np.nan
+    rooms = 0.0
+    for i in range(GRID * GRID):
+        rooms += tstate[T_ROOMS + i]
+    out[1] = rooms
+    out[2] = tstate[T_FAR]
+    out[3] = tstate[T_XMAX]
+    out[4] = tstate[T_YMAX]
+    out[5] = tstate[T_HOME] * dt
+
+
+NAVIGATION_TASK = Task(
+    TASK_NAME, SENSORS, DURATION, nine_rooms, TASK_ID,
+    "explore nine rooms for the first half, then find the start by a noisy radio beacon (thesis Eq. 2)",
+    METRICS, RECORD,
+)

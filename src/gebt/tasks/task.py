@@ -17,3 +17,5 @@ class Task:
     make_map: Callable[[int], Map]  # seed -> map
     kernel_id: int
     description: str = ""
+    metrics: tuple = ()  # the names of the kernel's per-episode task outputs (BatchResult.extra)
+    record: tuple = ()  # the extra columns of a recorded trajectory

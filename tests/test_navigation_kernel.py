@@ -1,0 +1,201 @@
+"""The navigation task in the kernel (issue 12): whole episodes against the pure-Python reference (trees over the
+seven sensors and the full SGBA), the direction sensors' kernel form against their references on scripted
+samples, common random numbers for the beacon's noise, and the batch API."""
+
+import math
+
+import numpy as np
+import pytest
+
+from gebt import kernel as K
+from gebt.errors import GebtError
+from gebt.grammar import Mapper
+from gebt.reference import reference_episode
+from gebt.sensors import EXPLORATION
+from gebt.sgba import SGBANavigator, SGBANavParams, sgba_nav_params
+from gebt.simulation import fly, simulate
+from gebt.tasks import make_map
+from gebt.tasks import navigation as N
+from gebt.trees import parse_tree
+from gebt.world import random_room
+
+NAV = "navigation"
+NAV_METRICS = N.METRICS
+
+
+def random_nav_trees(n, seed=0):
+    rng = np.random.default_rng(seed)
+    mapper = Mapper(sensors=EXPLORATION)
+    return [mapper.decode(rng.integers(0, 2, 2000)).tree for _ in range(n)]
+
+
+WALL_FOLLOWER = parse_tree("""selector
+    sequence
+        wall_direction < 0.0
+        selector
+            sequence
+                right < 0.5
+                action speed=0.3 yaw=0.6
+            action speed=0.3 yaw=-0.8
+    sequence
+        front < 0.6
+        action speed=0.1 yaw=-1.5
+    sequence
+        rssi_direction > 0.5
+        left > 0.9
+        action speed=0.4 yaw=0.9
+    sequence
+        left > 0.5
+        action speed=0.3 yaw=0.8
+    action speed=0.3 yaw=-0.4
+""", EXPLORATION)
+SPIN = parse_tree("selector\n    action speed=0.05 yaw=1.5\n", EXPLORATION)
+
+
+def agree(controller, m, duration, **options):
+    """Kernel (recorded and batched) against the reference on the whole trajectory and every metric."""
+    nav_sgba = isinstance(controller, str)
+    n_ticks = int(round(duration / options.get("dt", 0.05)))
+    ref_ctrl = (SGBANavigator(SGBANavParams(half_time=(n_ticks // 2) * options.get("dt", 0.05)))
+                if nav_sgba else controller)
+    ref, rows = reference_episode(ref_ctrl, m, duration=duration, task=NAV, **options)
+    ep = fly(controller, m, task=NAV, duration=duration, trace=nav_sgba, **options)
+    rows = np.array(rows)
+    assert ep.columns[K.N_TRAJ:K.N_TRAJ + 3] == ("rssi", "rssi_direction", "wall_direction")
+    assert ep.trajectory.shape == rows.shape
+    np.testing.assert_allclose(ep.trajectory, rows, rtol=0, atol=1e-9)
+    assert ep.metrics["fitness"] == pytest.approx(ref["fitness"], abs=1e-9)
+    for key in ("collisions", "crash_time", "start_found_time", "rooms_visited", "time_at_start"):
+        assert ep.metrics[key] == ref[key], key
+    for key in ("furthest_distance", "x_max", "y_max", "distance"):
+        assert ep.metrics[key] == pytest.approx(ref[key], abs=1e-9), key
+    batch = simulate([controller], [m], task=NAV, duration=duration, **options)
+    assert batch.fitness[0, 0] == ep.metrics["fitness"]
+    for key in NAV_METRICS:
+        got = batch.metrics(0, 0)[key]
+        assert got == ep.metrics[key], key
+    return ep, ref
+
+
+@pytest.mark.parametrize("case", range(6))
+def test_trees_fly_as_the_reference_does(case):
+    trees = random_nav_trees(3, seed=case) + [WALL_FOLLOWER, SPIN]
+    options = [{}, {"sensor_noise": 0.0}, {"crash": "stop"}, {"crash": "hold", "crash_threshold": 0.2},
+               {"sensor_period": 0.15, "noise_seed": 5}, {"dt": 0.04}][case]
+    m = make_map(NAV, 100 + case)
+    for t in trees[case % 3:case % 3 + 1] + trees[3:]:
+        agree(t, m, 50.0, **options)
+
+
+def test_a_spin_flips_wall_direction_and_forces_rssi_direction_for_40_s():
+    ep, _ = agree(SPIN, make_map(NAV, 7), 90.0)
+    wall, rssi_dir, t = ep["wall_direction"], ep["rssi_direction"], ep["t"]
+    flips = np.flatnonzero(np.diff(wall) != 0) + 1
+    assert len(flips) >= 2
+    first = flips[0]
+    # yaw odometry: the heading steps since the start reach 4 pi at the first flip, not before
+    steps = np.diff(ep["psi"])
+    steps = (steps + math.pi) % (2 * math.pi) - math.pi
+    assert abs(steps[:first - 1].sum()) < N.WALL_TURNS <= abs(steps[:first].sum()) + 1e-9
+    # forced: rssi_direction reads 0 from the flip tick on for 800 ticks (restarted by a later flip)
+    end = min(first + 800, flips[1]) if flips[1] < first + 800 else first + 800
+    assert np.all(rssi_dir[first:end] == 0.0) and rssi_dir[first - 1] != 0.0
+    assert t[first] > 0
+
+
+def test_the_full_sgba_flies_as_its_python_navigator_does():
+    for seed, options in ((1, {}), (2, {"crash": "stop"}), (3, {"sensor_noise": 0.0, "noise_seed": 3})):
+        ep, ref = agree("sgba", make_map(NAV, seed), 80.0, **options)
+        states = set(ep["state"].astype(int).tolist())
+        assert len(states) >= 2  # it leaves rotateToGoal
+
+
+def test_sgba_turns_inbound_at_the_episodes_half_time():
+    ep = fly("sgba", make_map(NAV, 4), task=NAV, duration=60.0, trace=True)
+    names = ep.labels["state"]
+    k_half = 600
+    # at the half-time tick the navigator starts inbound in rotateToGoal
+    assert names[int(ep["state"][k_half])] in ("rotateToGoal", "wallFollowing")
+    assert names[int(ep["state"][0])] in ("rotateToGoal", "forward", "wallFollowing")
+
+
+def test_direction_sensors_in_the_kernel_follow_their_references_on_scripted_samples():
+    rng = np.random.default_rng(4)
+    n, dt = 4000, 0.05
+    half = n // 2
+    samples = np.cumsum(rng.normal(0, 0.4, n)) - 60.0
+    steps = rng.choice([0.0, 0.15, -0.1], n) * rng.uniform(0.5, 1.5, n)
+    steps[0] = 0.0
+    ref = N.DirectionSensors(dt, half * dt)
+    tstate = np.zeros(K.TSTATE_SIZE)
+    sens = np.zeros(K.N_SENSORS_MAX)
+    K._task_init(K.TASK_NAVIGATION, tstate)
+    base = N.rssi_mean(0.0, 0)  # at the beacon: the sample is the mean plus 2 g
+    seen_forced = seen_flip = 0
+    for k in range(n):
+        g = (samples[k] - base) / N.RSSI_SIGMA
+        sample = base + N.RSSI_SIGMA * g
+        want = ref.update(sample, steps[k])
+        N.sensors(k, half, dt, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, steps[k], g, np.zeros((0, 4)), 0, 0, tstate, sens)
+        assert (sens[5], sens[6]) == want, k
+        assert sens[N.SENS_RSSI] == sample
+        seen_forced += sens[5] == 0.0
+        seen_flip += k > 0 and want[0] != 0 and want[0] != prev
+        prev = want[0]
+    assert seen_forced > 0 and seen_flip > 0
+
+
+def test_walls_crossed_in_the_kernel_is_the_reference_count():
+    m = make_map(NAV, 9)
+    geo = K.pack_maps([m], 0).geo
+    rng = np.random.default_rng(0)
+    for _ in range(300):
+        ax, ay, bx, by = rng.uniform(0, 18, 4)
+        assert N._walls_crossed(geo[0], 0, len(geo[0]), ax, ay, bx, by) == N.walls_crossed(m.segments, ax, ay, bx, by)
+
+
+def test_every_controller_on_a_map_hears_the_same_beacon_noise():
+    m = make_map(NAV, 12)
+    noises = []
+    for t in random_nav_trees(2, seed=3) + [WALL_FOLLOWER]:
+        ep = fly(t, m, task=NAV, duration=30.0)
+        walls = [N.walls_crossed(m.segments, m.start[0], m.start[1], x, y) for x, y in zip(ep["x"], ep["y"])]
+        d = np.hypot(ep["x"] - m.start[0], ep["y"] - m.start[1])
+        mean = np.array([N.rssi_mean(di, w) for di, w in zip(d, walls)])
+        noises.append((ep["rssi"] - mean) / N.RSSI_SIGMA)
+    for other in noises[1:]:
+        np.testing.assert_allclose(other, noises[0], atol=1e-9)
+    assert 0.8 < np.std(noises[0]) < 1.2
+
+
+def test_batches_are_per_episode_results_in_any_order_and_thread_count():
+    trees = random_nav_trees(3, seed=8) + [WALL_FOLLOWER]
+    maps = [make_map(NAV, s) for s in (1, 2)]
+    res = simulate(trees + ["sgba"], maps, task=NAV, duration=20.0)
+    back = simulate(["sgba"] + trees[::-1], maps[::-1], task=NAV, duration=20.0, threads=1)
+    # back's rows are sgba, t3, t2, t1, t0 and its maps reversed
+    for name in ("fitness", "collisions") + NAV_METRICS:
+        a, b = getattr(res, name), getattr(back, name)
+        np.testing.assert_array_equal(a, np.vstack([b[1:][::-1, ::-1], b[:1, ::-1]]), err_msg=name)
+    for i in (0, 4):
+        ep = fly((trees + ["sgba"])[i], maps[1], task=NAV, duration=20.0)
+        assert ep.metrics["fitness"] == res.fitness[i, 1]
+        assert ep.metrics["rooms_visited"] == res.rooms_visited[i, 1]
+    assert res.start_found_time.shape == (5, 2) and set(res.extra) == set(NAV_METRICS)
+
+
+def test_a_wall_following_map_is_refused_in_the_navigation_task_and_back():
+    with pytest.raises(GebtError, match="wall-following map .* navigation task"):
+        simulate([WALL_FOLLOWER], [random_room(1)], task=NAV, duration=1.0)
+    with pytest.raises(GebtError, match="navigation map .* wall-following task"):
+        simulate(["baseline"], [make_map(NAV, 1)], duration=1.0)
+
+
+def test_sgba_navigation_options():
+    assert sgba_nav_params({"outbound": "0.5", "cap": "4"}) == SGBANavParams(outbound=0.5, cap=4)
+    for bad, msg in (({"half_time": "3"}, "unknown parameter 'half_time'"), ({"cap": "1.5"}, "whole number"),
+                     ({"ref": "x"}, "must be a number")):
+        with pytest.raises(GebtError, match=msg):
+            sgba_nav_params(bad)
+    res = simulate(["sgba:outbound=0.5"], [make_map(NAV, 2)], task=NAV, duration=5.0)
+    assert res.names == ["sgba:outbound=0.5"]
