@@ -72,10 +72,60 @@ def _figure_output(output, also: tuple[str, ...] = (), what: str = "the figure")
     return output
 
 
-def _mapper(genome_bits: int, codon_bits: int, grammar: str | None):
+class _TaskChoice(click.Choice):
+    """The registered tasks, read when click needs them (gebt.tasks loads the numba kernel: not at start-up);
+    with `maps`, every task with a map generator (also those the kernel cannot fly yet)."""
+
+    def __init__(self, maps: bool = False):
+        self.maps = maps
+        super().__init__([])
+
+    @property
+    def choices(self):
+        from .tasks import MAP_GENERATORS, TASKS
+
+        return tuple(MAP_GENERATORS if self.maps else TASKS)
+
+    @choices.setter
+    def choices(self, _):
+        pass
+
+
+def _task_option(what: str = "fly in"):
+    """--task for a command that can infer it: from the run folders (and map files) it is given, else
+    wall-following (gebt.tasks.infer_task)."""
+    return click.option("--task", type=_TaskChoice(), default=None,
+                        help=f"The task to {what} [default: the one the run folders given record, else "
+                             "wall-following].")
+
+
+_sensors_option = click.option(
+    "--sensors", "sensor_set", default=None,
+    help="The sensor set the tree reads (wall-following, exploration) [default: the task's].")
+
+
+def _sensor_set(sensor_set: str | None, task: str | None, trees=()):
+    """The sensor set a tree command reads: the task's (--task, or the one the run folders among `trees`
+    record), or --sensors when neither is given, else wall-following's; --sensors and a task of another set
+    are refused."""
+    from .sensors import SENSOR_SETS
+    from .tasks import TASKS, infer_task, run_task
+
+    if sensor_set is not None and sensor_set not in SENSOR_SETS:
+        raise GebtError(f"unknown sensor set '{sensor_set}' (known: {', '.join(SENSOR_SETS)})")
+    if sensor_set is not None and task is None and all(run_task(t) is None for t in trees):
+        return SENSOR_SETS[sensor_set]
+    name = infer_task(task, trees)
+    sensors = TASKS[name].sensors
+    if sensor_set is not None and sensor_set != sensors.name:
+        raise GebtError(f"--sensors {sensor_set}: the {name} task's trees read the {sensors.name} sensors")
+    return sensors
+
+
+def _mapper(genome_bits: int, codon_bits: int, grammar: str | None, sensors):
     from .grammar import DEFAULT_GRAMMAR, Grammar, Mapper
 
-    return Mapper(Grammar.load(grammar) if grammar else DEFAULT_GRAMMAR, genome_bits=genome_bits,
+    return Mapper(Grammar.load(grammar) if grammar else DEFAULT_GRAMMAR, sensors, genome_bits=genome_bits,
                   codon_bits=codon_bits)
 
 
@@ -97,16 +147,19 @@ def with_options(options):
 @main.command()
 @click.argument("genotype", type=click.Path(dir_okay=False, allow_dash=True))
 @with_options(genome_options)
-def decode(genotype, genome_bits, codon_bits, grammar):
+@_task_option("decode for (its sensors: the grammar's sensor choices)")
+@_sensors_option
+def decode(genotype, genome_bits, codon_bits, grammar, task, sensor_set):
     """Print the tree a genotype file (0/1 characters; - reads standard input) decodes to, in .bt format."""
     from .grammar import read_genotype
     from .trees import format_tree
 
-    mapper = _mapper(genome_bits, codon_bits, grammar)
+    sensors = _sensor_set(sensor_set, task)
+    mapper = _mapper(genome_bits, codon_bits, grammar, sensors)
     decoded = mapper.decode(read_genotype(genotype, genome_bits))
     click.echo(f"# codons used {decoded.codons_used}, wraps {decoded.wraps}, "
                f"completion forced: {'yes' if decoded.forced else 'no'}")
-    click.echo(format_tree(decoded.tree), nl=False)
+    click.echo(format_tree(decoded.tree, sensors), nl=False)
 
 
 @main.command()
@@ -114,14 +167,17 @@ def decode(genotype, genome_bits, codon_bits, grammar):
 @click.option("--seed", default=0, show_default=True, help="Seed for redundant codons and the unused tail.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the genotype here.")
 @with_options(genome_options)
-def encode(tree, seed, output, genome_bits, codon_bits, grammar):
-    """Write a genotype that decodes to TREE (a .bt file or `baseline`)."""
+@_task_option("encode for (its sensors: the grammar's sensor choices)")
+@_sensors_option
+def encode(tree, seed, output, genome_bits, codon_bits, grammar, task, sensor_set):
+    """Write a genotype that decodes to TREE (a .bt file, a run folder or `baseline`)."""
     from .fileio import write_text
     from .grammar import format_genotype
     from .trees import load_tree
 
-    mapper = _mapper(genome_bits, codon_bits, grammar)
-    text = format_genotype(mapper.encode(load_tree(tree), seed=seed))
+    sensors = _sensor_set(sensor_set, task, [tree])
+    mapper = _mapper(genome_bits, codon_bits, grammar, sensors)
+    text = format_genotype(mapper.encode(load_tree(tree, sensors), seed=seed))
     if output:
         write_text(output, text)
         click.echo(f"wrote {output}", err=True)
@@ -132,45 +188,30 @@ def encode(tree, seed, output, genome_bits, codon_bits, grammar):
 @main.command()
 @click.argument("tree")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Draw the tree to a .png, .svg or .pdf file.")
-def show(tree, output):
-    """Print TREE (a .bt file or `baseline`) and optionally draw its diagram."""
+@_task_option("read the tree in")
+@_sensors_option
+def show(tree, output, task, sensor_set):
+    """Print TREE (a .bt file, a run folder or `baseline`) and optionally draw its diagram."""
     from .trees import format_tree, load_tree, size
 
-    node = load_tree(tree)
-    click.echo(format_tree(node), nl=False)
+    sensors = _sensor_set(sensor_set, task, [tree])
+    node = load_tree(tree, sensors)
+    click.echo(format_tree(node, sensors), nl=False)
     if output:
         from .fileio import save_figure
         from .plots import tree_figure
 
         _figure_output(output, what="the diagram")
-        save_figure(tree_figure(node, title=f"{tree} ({size(node)} nodes)"), output, dpi=120)
+        save_figure(tree_figure(node, sensors, title=f"{tree} ({size(node)} nodes)"), output, dpi=120)
         click.echo(f"wrote {output}", err=True)
-
-
-class _TaskChoice(click.Choice):
-    """The registered tasks, read when click needs them (gebt.tasks loads the numba kernel: not at start-up);
-    with `maps`, every task with a map generator (also those the kernel cannot fly yet)."""
-
-    def __init__(self, maps: bool = False):
-        self.maps = maps
-        super().__init__([])
-
-    @property
-    def choices(self):
-        from .tasks import MAP_GENERATORS, TASKS
-
-        return tuple(MAP_GENERATORS if self.maps else TASKS)
-
-    @choices.setter
-    def choices(self, _):
-        pass
 
 
 # --- simulator commands (map, simulate, bench) -------------------------------------------------------------
 
 def _sim_options(duration_default: float | None = 300.0):
     """The episode options every command that flies shares (None: the task's duration)."""
-    duration_help = "Episode length in s" + (" (default: the task's, 300)." if duration_default is None else ".")
+    duration_help = "Episode length in s" + (" (default: the task's: 300, navigation 600)." if duration_default is None
+                                             else ".")
     return [
         click.option("--duration", default=duration_default, type=click.FloatRange(0, min_open=True),
                      show_default=duration_default is not None, help=duration_help),
@@ -266,6 +307,7 @@ def map_command(task, seed, empty, output):
 @click.option("--map-seed", type=int, help="Fly on the random room with this seed (default 0).")
 @click.option("--map", "map_file", type=click.Path(dir_okay=False), help="Fly on this map file (.json).")
 @click.option("--empty", is_flag=True, help="Fly in the empty room.")
+@_task_option()
 @with_options(_sim_options(None))
 @click.option("--dt", type=float, default=0.05, show_default=True, help="Time step in s.")
 @click.option("-o", "--output", type=click.Path(file_okay=False), default="out/simulate", show_default=True,
@@ -276,13 +318,14 @@ def map_command(task, seed, empty, output):
 @click.option("--trace", is_flag=True, help="Record the controller's state every tick: sgba's state, or a tree's "
               "action in force (and every node's result in trace.csv), as a column in trajectory.csv and the path "
               "coloured by it in trajectory.png.")
-def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, crash, crash_threshold,
-             sensor_period, output, gif, log_csv, trace):
-    """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]` or a .bt file) for one episode and write its
-    trajectory and metrics."""
+def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_noise, noise_seed, crash,
+             crash_threshold, sensor_period, output, gif, log_csv, trace):
+    """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]`, a .bt file or a run folder) for one episode and
+    write its trajectory and metrics."""
     from .fileio import save_figure, write_json, write_text
     from .plots import save_trajectory_animation, trajectory_figure
     from .simulation import fly
+    from .tasks import infer_task
     from .world import empty_room, load_map
 
     if sum(x is not None and x is not False for x in (map_seed, map_file, empty or None)) > 1:
@@ -292,7 +335,10 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
     if noise_seed < 0:
         raise GebtError(f"--noise-seed must be 0 or more, not {noise_seed}")
     m = load_map(map_file) if map_file else empty_room() if empty else (0 if map_seed is None else map_seed)
-    episode = fly(controller, m, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
+    task = infer_task(task, [controller], [m])
+    if log_csv and task != "wall-following":
+        raise GebtError(f"--log-csv writes the gebt app's wall-following log; not for the {task} task")
+    episode = fly(controller, m, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
                   trace=trace, **_model(crash, crash_threshold, sensor_period))
     out = Path(output)
     write_text(out / "trajectory.csv", episode.to_csv())
@@ -311,10 +357,17 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
     mt = episode.metrics
     lap = "none" if mt["lap_time"] is None else f"{mt['lap_time']:.1f} s"
     crashed = "none" if mt["crash_time"] is None else f"{mt['crash_time']:.2f} s"
+    if task == "navigation":
+        from .tasks.navigation import outcome
+
+        how = (f"distance {mt['distance']:.1f} m, furthest {mt['furthest_distance']:.1f} m, {outcome(mt)}, "
+               f"crash {crashed}")
+    else:
+        how = (f"band {mt['band_time']:.1f} s, distance {mt['distance']:.1f} m, coverage {mt['coverage']:.1%}, "
+               f"lap {lap}, crash {crashed}")
     click.echo(f"{episode.controller} on {episode.map.generator}"
                f"{'' if episode.map.seed is None else f' seed {episode.map.seed}'}, {episode.settings['duration']:g} s: "
-               f"fitness {mt['fitness']:.3f}, collisions {mt['collisions']}, band {mt['band_time']:.1f} s, "
-               f"distance {mt['distance']:.1f} m, coverage {mt['coverage']:.1%}, lap {lap}, crash {crashed}")
+               f"fitness {mt['fitness']:.3f}, collisions {mt['collisions']}, {how}")
     click.echo(f"wrote {out}/trajectory.csv, metrics.json, trajectory.png{', trajectory.gif' if gif else ''}"
                f"{', trace.csv' if episode.trace is not None else ''}", err=True)
 
@@ -344,7 +397,9 @@ def _origin(text: str | None):
 @click.option("--end", type=float, help="Use the log up to this time (s from its first row).")
 @click.option("-o", "--output", type=click.Path(file_okay=False), default="out/flight", show_default=True,
               help="Folder for flight.png, summary.json (and commands.csv with --tree).")
-def flight(log_file, map_file, map_seed, origin, tree, start, end, output):
+@click.option("--task", type=_TaskChoice(), default="wall-following", show_default=True,
+              help="The task flown (only wall-following: the gebt app logs the four ranges, not the RSSI).")
+def flight(log_file, map_file, map_seed, origin, tree, start, end, output, task):
     """Read a Crazyflie client flight log (CSV): the path over a map, the lap time, the closest approach, and
     where a tree's commands on the logged ranges differ from the logged ones (docs/crazyflie.md)."""
     from .fileio import save_figure, write_json, write_text
@@ -352,6 +407,9 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output):
     from .plots import flight_figure
     from .world import load_map, random_room
 
+    if task != "wall-following":
+        raise GebtError(f"flight logs are of wall-following flights; the gebt app does not log the {task} task's "
+                        "RSSI and direction sensors")
     if map_file and map_seed is not None:
         raise GebtError("choose one of --map and --map-seed")
     if map_seed is not None and map_seed < 0:
@@ -360,6 +418,8 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output):
     if pose is not None and not (map_file or map_seed is not None):
         raise GebtError("--origin places the path on a map: give --map or --map-seed too")
     m = load_map(map_file) if map_file else random_room(map_seed) if map_seed is not None else None
+    if m is not None and m.task != task:
+        raise GebtError(f"{map_file}: a {m.task} map; flight logs are of wall-following flights")
     controller = None
     if tree:
         from .controllers import BTController, resolve
@@ -629,18 +689,22 @@ def study(study_file, output, scheduler, workers, quiet):
 @click.argument("runs", nargs=-1, required=True, type=click.Path(file_okay=False))
 @click.option("-o", "--output", default="out/evolution.png", show_default=True, type=click.Path(dir_okay=False),
               help="Figure file (.png, .svg or .pdf).")
-def plot_evolution(runs, output):
+@_task_option("plot the runs of (runs of several tasks are refused: their fitness scales differ)")
+def plot_evolution(runs, output, task):
     """Max fitness per generation of several runs, each with its best-fit line (thesis Fig. 3)."""
     from .evolution import read_logbook
     from .fileio import save_figure
     from .plots import evolution_figure
+    from .tasks import infer_task
 
     _figure_output(output)
     for r in runs:
         if not Path(r).is_dir():
             raise GebtError(f"{r}: no such run folder")
+    task = infer_task(task, runs)
     data = [(Path(r).name or r, read_logbook(Path(r) / "logbook.csv")) for r in runs]
-    save_figure(evolution_figure(data), output, dpi=120)
+    title = None if task == "wall-following" else f"Evolution of the maximum fitness ({task})"
+    save_figure(evolution_figure(data, title), output, dpi=120)
     click.echo(f"wrote {output}", err=True)
 
 
@@ -651,7 +715,8 @@ def plot_evolution(runs, output):
 @click.option("--maps", default=100, type=click.IntRange(1), show_default=True, help="Number of held-out maps.")
 @click.option("--map-seed", default=0, type=click.IntRange(0), show_default=True,
               help="Seed of the first held-out map.")
-@with_options(_sim_options())
+@_task_option()
+@with_options(_sim_options(None))
 @click.option("--resamples", default=100_000, type=click.IntRange(1), show_default=True, help="Bootstrap resamples.")
 @click.option("--threads", type=click.IntRange(1), help="Threads for the simulator (default: all).")
 @click.option("-o", "--output", default="out/compare", show_default=True, type=click.Path(file_okay=False),
@@ -660,7 +725,7 @@ def plot_evolution(runs, output):
               "the table or as given (default: the first).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar (none is shown when stderr is not a terminal).")
 @_cluster_options
-def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
+def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
             resamples, threads, output, reference, quiet, scheduler, workers):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
     compare each with the reference (the first, or --reference): table, bootstrap test, CI and figures
@@ -674,7 +739,7 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, cra
 
     with dask_batch(scheduler, workers) as run_batch:
         try:
-            result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
+            result = run_compare(list(controllers), maps=maps, map_seed=map_seed, task=task, duration=duration,
                                  sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
                                  threads=threads, reference=reference, progress=not quiet, run_batch=run_batch,
                                  **_model(crash, crash_threshold, sensor_period))
@@ -691,23 +756,29 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, cra
 @main.command()
 @click.argument("controllers", nargs=-1, required=True)
 @click.option("--map-seed", required=True, type=click.IntRange(0), help="Seed of the held-out map to fly on.")
-@with_options(_sim_options())
+@_task_option()
+@with_options(_sim_options(None))
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Figure file (.png, .svg or .pdf; default out/trajectories_<seed>.png).")
-def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
-                 output):
+def trajectories(controllers, map_seed, task, duration, sensor_noise, noise_seed, crash, crash_threshold,
+                 sensor_period, output):
     """Draw the map with each controller's path, start and collisions marked (thesis Figs. 7-9)."""
     from .comparison import trajectories as fly_all
     from .fileio import save_figure
 
     output = _figure_output(output or f"out/trajectories_{map_seed}.png")
-    fig, episodes = fly_all(list(controllers), map_seed, duration=duration, sensor_noise=sensor_noise,
+    fig, episodes = fly_all(list(controllers), map_seed, task=task, duration=duration, sensor_noise=sensor_noise,
                             noise_seed=noise_seed, **_model(crash, crash_threshold, sensor_period))
     for name, ep in episodes.items():
         m = ep.metrics
         lap = "none" if m["lap_time"] is None else f"{m['lap_time']:.1f} s"
-        click.echo(f"{name}: fitness {m['fitness']:.2f}, collisions {m['collisions']}, "
-                   f"coverage {100 * m['coverage']:.1f}%, distance {m['distance']:.1f} m, lap {lap}")
+        if ep.settings["task"] == "navigation":
+            from .tasks.navigation import outcome
+
+            how = f"distance {m['distance']:.1f} m, {outcome(m)}"
+        else:
+            how = f"coverage {100 * m['coverage']:.1f}%, distance {m['distance']:.1f} m, lap {lap}"
+        click.echo(f"{name}: fitness {m['fitness']:.2f}, collisions {m['collisions']}, {how}")
     save_figure(fig, output, dpi=120)
     click.echo(f"wrote {output}", err=True)
 
@@ -716,10 +787,11 @@ def trajectories(controllers, map_seed, duration, sensor_noise, noise_seed, cras
 @click.argument("controllers", nargs=-1, required=True)
 @click.option("--map-seed", type=int, help="Fly on the random room with this seed (default 0).")
 @click.option("--map", "map_file", type=click.Path(dir_okay=False), help="Fly on this map file (.json).")
+@_task_option()
 @with_options(_sim_options(None))
 @click.option("-o", "--output", default="replay.html", show_default=True, type=click.Path(dir_okay=False),
               help="The HTML page to write.")
-def replay(controllers, map_seed, map_file, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
+def replay(controllers, map_seed, map_file, task, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
            output):
     """One offline HTML page replaying CONTROLLERS side by side on one map: time slider and play button,
     the readings and command at each tick, a tree's diagram with its active branch (docs/replay.md)."""
@@ -731,7 +803,7 @@ def replay(controllers, map_seed, map_file, duration, sensor_noise, noise_seed, 
     if map_seed is not None and map_seed < 0:
         raise GebtError(f"--map-seed must be 0 or more, not {map_seed}")
     m = load_map(map_file) if map_file else (0 if map_seed is None else map_seed)
-    path = write_replay(list(controllers), output, m, duration=duration, sensor_noise=sensor_noise,
+    path = write_replay(list(controllers), output, m, task=task, duration=duration, sensor_noise=sensor_noise,
                         noise_seed=noise_seed, **_model(crash, crash_threshold, sensor_period))
     click.echo(f"wrote {path}", err=True)
 
@@ -747,11 +819,16 @@ def replay(controllers, map_seed, map_file, duration, sensor_noise, noise_seed, 
 @with_options(_model_options(from_run=True))
 @click.option("--resamples", default=100_000, type=click.IntRange(1), show_default=True, help="Bootstrap resamples.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="HTML file (default RUN/report.html).")
-def report(run, maps, map_seed, duration, crash, crash_threshold, sensor_period, resamples, output):
+@click.option("--task", type=_TaskChoice(), default=None,
+              help="The task the run must be of [default: the run's, from its config.toml].")
+def report(run, maps, map_seed, duration, crash, crash_threshold, sensor_period, resamples, output, task):
     """One self-contained HTML report of an evolve run folder: config, fitness curve, best tree, and a
     held-out comparison of its best tree against `baseline` (and `sgba`)."""
     from .report import write_report
+    from .tasks import infer_task
 
+    if task is not None and Path(run).is_dir():
+        infer_task(task, [run])
     path = write_report(run, output, maps=maps, map_seed=map_seed, duration=duration, n_resamples=resamples,
                         **_model(crash, crash_threshold, sensor_period))
     click.echo(f"wrote {path}", err=True)
@@ -759,14 +836,6 @@ def report(run, maps, map_seed, duration, crash, crash_threshold, sensor_period,
 
 
 # --- export commands (export, import, transform) -----------------------------------------------------------
-
-
-def _export_sensor_set(name: str):
-    from .sensors import SENSOR_SETS
-
-    if name not in SENSOR_SETS:
-        raise GebtError(f"unknown sensor set '{name}' (known: {', '.join(SENSOR_SETS)})")
-    return SENSOR_SETS[name]
 
 
 def _export_tree_name(tree: str, name: str | None) -> str:
@@ -786,10 +855,6 @@ def _export_write_files(files: dict, folder: Path) -> None:
         click.echo(f"wrote {folder / filename}", err=True)
 
 
-_export_sensors_option = click.option("--sensors", "sensor_set", default="wall-following", show_default=True,
-                              help="The sensor set the tree reads (wall-following, exploration).")
-
-
 @main.command("export")
 @click.argument("tree")
 @click.option("--to", "fmt", required=True, help="btcpp (BehaviorTree.CPP v4 / Groot2 XML), pytrees (a py_trees "
@@ -797,16 +862,17 @@ _export_sensors_option = click.option("--sensors", "sensor_set", default="wall-f
 @click.option("-o", "--output", type=click.Path(), help="Write here (default: print). For c: a directory gets a "
               "complete Crazyflie app; a NAME.c path gets NAME.c and NAME.h only.")
 @click.option("--name", help="Tree ID / graph / C file name (default: from TREE's file name).")
-@_export_sensors_option
-def export_(tree, fmt, output, name, sensor_set):
-    """Export TREE (a .bt file or `baseline`) to another tool's format (docs/export.md)."""
+@_task_option("read the tree in (navigation: the exploration sensors)")
+@_sensors_option
+def export_(tree, fmt, output, name, task, sensor_set):
+    """Export TREE (a .bt file, a run folder or `baseline`) to another tool's format (docs/export.md)."""
     from . import export as X
     from .fileio import write_text
     from .trees import load_tree
 
     if fmt not in X.FORMATS:
         raise GebtError(f"unknown export format '{fmt}' (known: {', '.join(X.FORMATS)})")
-    sensors = _export_sensor_set(sensor_set)
+    sensors = _sensor_set(sensor_set, task, [tree])
     node = load_tree(tree, sensors)
     if fmt == "c":
         if not output:
@@ -841,13 +907,14 @@ def export_(tree, fmt, output, name, sensor_set):
 @main.command("import")
 @click.argument("xml_file", metavar="FILE.xml")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the .bt file here (default: print).")
-@_export_sensors_option
-def import_(xml_file, output, sensor_set):
+@_task_option("read the tree in (navigation: the exploration sensors)")
+@_sensors_option
+def import_(xml_file, output, task, sensor_set):
     """Read a BehaviorTree.CPP v4 XML file (as `gebt export --to btcpp` or the library writes it) into a .bt tree."""
     from .export import from_btcpp
     from .trees import format_tree, save_tree
 
-    sensors = _export_sensor_set(sensor_set)
+    sensors = _sensor_set(sensor_set, task)
     from .fileio import read_text
 
     text = read_text(xml_file, "BehaviorTree.CPP XML file")
@@ -873,13 +940,15 @@ def import_(xml_file, output, sensor_set):
 @click.option("--speed-scale", type=float, default=1.0, show_default=True, metavar="K",
               help="Multiply every action's speed by K.")
 @click.option("-o", "--output", type=click.Path(dir_okay=False), help="Write the .bt file here (default: print).")
-@_export_sensors_option
-def transform_(tree, threshold_offset, min_threshold, yaw_scale, corner_yaw_scale, speed_scale, output, sensor_set):
+@_task_option("read the tree in (navigation: the exploration sensors)")
+@_sensors_option
+def transform_(tree, threshold_offset, min_threshold, yaw_scale, corner_yaw_scale, speed_scale, output, task,
+               sensor_set):
     """Apply the reality-gap adjustments of thesis IV-A to TREE and print or write the result (docs/crazyflie.md)."""
     from .transform import transform
     from .trees import load_tree, save_tree, tree_file_text
 
-    sensors = _export_sensor_set(sensor_set)
+    sensors = _sensor_set(sensor_set, task, [tree])
     node = transform(load_tree(tree, sensors), threshold_offset=threshold_offset, min_threshold=min_threshold,
                      yaw_scale=yaw_scale, speed_scale=speed_scale, corner_yaw_scale=corner_yaw_scale,
                      sensors=sensors)

@@ -33,12 +33,52 @@ SUMMARY_LEGEND = ("mean .. max: fitness over the maps; mean_collisions: collisio
                   "share of maps with at least one collision; crash_share: share of maps with a crash under the crash "
                   "model (docs/crash.md); mean_coverage: share of the wall outline followed "
                   "in the 0.2-0.6 m band")
+# a task's own metrics (Task.metrics) follow COLUMNS in results.csv; in the summary each gets its mean over
+# the maps where it is defined, and those whose NaN means "never" also the share of maps where it happened
+NEVER_SHARES = {"start_found_time": "start_found_share"}
+NAVIGATION_SUMMARY_COLUMNS = (*SUMMARY_COLUMNS[:-1], ("start_found_share", "{:.0%}"),
+                              ("mean_rooms_visited", "{:.2f}"))
+NAVIGATION_SUMMARY_LEGEND = ("mean .. max: fitness over the maps (Eq. 2); mean_collisions: collisions per episode; "
+                             "collision_share: share of maps with at least one collision; crash_share: share of maps "
+                             "with a crash under the crash model (docs/crash.md); start_found_share: share of maps "
+                             "where the drone found the start while returning; mean_rooms_visited: rooms entered, "
+                             "of nine")
 _MAPS_PER_CALL = 250  # maps flown per simulate call, so a long comparison can show its progress
 
 
-def summary_cells(controller: dict) -> list[str]:
-    """The SUMMARY_COLUMNS of one controller's summary entry, formatted."""
-    return [fmt.format(controller[key]) for key, fmt in SUMMARY_COLUMNS]
+def summary_cells(controller: dict, columns=SUMMARY_COLUMNS) -> list[str]:
+    """The summary columns (SUMMARY_COLUMNS, or a task's: `summary_columns`) of one controller's summary entry,
+    formatted."""
+    return [fmt.format(controller[key]) for key, fmt in columns]
+
+
+def summary_columns(task: str) -> tuple[tuple, str]:
+    """The summary tables' columns for `task` and their legend (navigation: start found and rooms visited
+    instead of the wall-following coverage)."""
+    if task == "navigation":
+        return NAVIGATION_SUMMARY_COLUMNS, NAVIGATION_SUMMARY_LEGEND
+    return SUMMARY_COLUMNS, SUMMARY_LEGEND
+
+
+def result_columns(task: str) -> tuple:
+    """results.csv's columns after `controller` and `map_seed` for `task`: COLUMNS, then the task's metrics."""
+    from .tasks import get_task
+
+    return COLUMNS + tuple((name, name) for name in get_task(task).metrics)
+
+
+def _task_summary(m: dict, task: str) -> dict:
+    """Per task metric, its mean over the maps where it is defined (None: none) and, for NEVER_SHARES, the share
+    of maps where it is."""
+    from .tasks import get_task
+
+    out = {}
+    for name in get_task(task).metrics:
+        defined = ~np.isnan(m[name])
+        if name in NEVER_SHARES:
+            out[NEVER_SHARES[name]] = float(defined.mean())
+        out[f"mean_{name}"] = float(m[name][defined].mean()) if defined.any() else None
+    return out
 
 
 @dataclass
@@ -118,6 +158,15 @@ class Comparison:
                 f"mean fitness: {means})")
 
     @property
+    def task(self) -> str:
+        return self.summary["settings"]["task"]
+
+    @property
+    def columns(self) -> tuple:
+        """results.csv's columns after controller and map_seed, as (csv name, metric) pairs."""
+        return result_columns(self.task)
+
+    @property
     def fitness(self) -> dict[str, np.ndarray]:
         return {n: self.metrics[n]["fitness"] for n in self.names}
 
@@ -128,7 +177,7 @@ class Comparison:
             m = self.metrics[n]
             for j, seed in enumerate(self.map_seeds):
                 row = {"controller": n, "map_seed": seed}
-                for col, _ in COLUMNS:
+                for col, _ in self.columns:
                     v = m[col][j].item()
                     row[col] = None if isinstance(v, float) and math.isnan(v) else v
                 out.append(row)
@@ -137,11 +186,12 @@ class Comparison:
     def to_csv(self) -> str:
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
-        w.writerow(["controller", "map_seed", *(c for c, _ in COLUMNS)])
+        columns = self.columns
+        w.writerow(["controller", "map_seed", *(c for c, _ in columns)])
         for row in self.rows():
             # repr gives the shortest exact form of a float, so the file round-trips and is reproducible
             w.writerow([row["controller"], row["map_seed"],
-                        *("" if row[c] is None else repr(row[c]) for c, _ in COLUMNS)])
+                        *("" if row[c] is None else repr(row[c]) for c, _ in columns)])
         return buf.getvalue()
 
     def pairs(self) -> list[dict]:
@@ -186,15 +236,16 @@ def _check_count(value, name: str, minimum: int) -> int:
     return int(value)
 
 
-def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 300.0,
-            sensor_noise: float = 0.02, noise_seed: int = 0, *, task: str = "wall-following",
+def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | None = None,
+            sensor_noise: float = 0.02, noise_seed: int = 0, *, task: str | None = None,
             dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
             threads: int | None = None, crash: str = "block", crash_threshold: float = 0.1,
             sensor_period: float = 0.0, reference=None, progress: bool = False, run_batch=None) -> Comparison:
     """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
     maps map_seed .. map_seed + maps - 1 and compare each with the reference: the first controller, or the
     one `reference` names (its name in the results, or its spec as given). `progress` shows a progress bar
-    on stderr (when stderr is a terminal).
+    on stderr (when stderr is a terminal). `task`: the task to fly (None: the one the run folders among the
+    controllers record, else wall-following; gebt.tasks.infer_task); `duration` None: the task's.
 
     Returns a Comparison: `rows()` is the per-map table, `summary` the summary dict (per controller:
     mean, median, std, min, max fitness, mean collisions, collision share, mean coverage, crash share and mean
@@ -204,7 +255,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     from .simulation import simulate
     from .world import held_out_seeds
 
-    specs = _specs(controllers, task)
+    task, specs = _specs(controllers, task)
     _check_count(n_resamples, "the number of bootstrap resamples", 1)  # before the flying, not after
     if not 0 < level < 1:
         raise GebtError(f"the confidence level must be between 0 and 1, not {level}")
@@ -228,7 +279,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
                                   run_batch=run_batch))
             bar.flown(len(chunk))
         res = parts[0]
-        metrics = {n: {col: np.concatenate([getattr(r, attr)[i] for r in parts]) for col, attr in COLUMNS}
+        metrics = {n: {col: np.concatenate([getattr(r, attr)[i] for r in parts]) for col, attr in result_columns(task)}
                    for i, n in enumerate(names)}
         pairs, nulls = [], {}
         ref = names[ref_index]
@@ -251,7 +302,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
                                "mean_band_seconds": float(np.mean(m["band_seconds"])),
                                "mean_distance": float(np.mean(m["distance"])),
                                "lap_share": float(np.mean(~np.isnan(m["lap_time"]))),
-                               **_crash_summary(m["crash_time"], res.duration)})
+                               **_crash_summary(m["crash_time"], res.duration), **_task_summary(m, task)})
     summary = {
         "settings": {"task": res.task, "maps": maps, "map_seeds": [seeds[0], seeds[-1]], "duration": res.duration,
                      "dt": res.dt, "sensor_noise": res.sensor_noise, "noise_seed": res.noise_seed,
@@ -328,12 +379,14 @@ def summary_tables(comparison: Comparison) -> list:
 
     s = comparison.summary
     st = s["settings"]
+    columns, legend = summary_columns(st["task"])
+    task = "" if st["task"] == "wall-following" else f", task {st['task']}"
     per = Table(title=f"{st['maps']} held-out maps (seeds {st['map_seeds'][0]}-{st['map_seeds'][1]}), "
-                      f"{st['duration']:g} s episodes, crash model {st['crash']}", caption=SUMMARY_LEGEND)
-    for col in ("controller", *(key for key, _ in SUMMARY_COLUMNS)):
+                      f"{st['duration']:g} s episodes, crash model {st['crash']}{task}", caption=legend)
+    for col in ("controller", *(key for key, _ in columns)):
         per.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
     for c in s["controllers"]:
-        per.add_row(c["name"], *summary_cells(c))
+        per.add_row(c["name"], *summary_cells(c, columns))
     if not s["comparisons"]:
         return [per]
     level = s["comparisons"][0]["ci_level"]
@@ -347,27 +400,34 @@ def summary_tables(comparison: Comparison) -> list:
     return [per, pairs]
 
 
-def _specs(controllers, task: str) -> list[ControllerSpec]:
+def _specs(controllers, task: str | None) -> tuple[str, list[ControllerSpec]]:
+    """The task (`task`, or the one the run folders among the controllers record: gebt.tasks.infer_task) and
+    the controllers resolved in it."""
+    from .tasks import infer_task
+
     if isinstance(controllers, (str, Path)):
         controllers = [controllers]
+    task = infer_task(task, controllers)
     specs = [resolve_controller(c, task) if isinstance(c, (str, Path)) else _object_spec(c, task)
              for c in controllers]
     if not specs:
         raise GebtError("no controllers given")
-    return specs
+    return task, specs
 
 
-def trajectories(controllers, map_seed: int, *, duration: float = 300.0, sensor_noise: float = 0.02,
-                 noise_seed: int = 0, task: str = "wall-following", dt: float = 0.05, names=None,
+def trajectories(controllers, map_seed: int, *, duration: float | None = None, sensor_noise: float = 0.02,
+                 noise_seed: int = 0, task: str | None = None, dt: float = 0.05, names=None,
                  crash: str = "block", crash_threshold: float = 0.1, sensor_period: float = 0.0):
     """Fly each controller on held-out map `map_seed` (same start and noise stream for all) and draw the
-    map with every path in its own colour (thesis Figs. 7-9). Returns (figure, {name: Episode})."""
+    map with every path in its own colour (thesis Figs. 7-9; navigation: the outbound and return halves, and
+    where the start was found). `task` and `duration` as `compare` takes them. Returns (figure,
+    {name: Episode})."""
     from . import plots
     from .simulation import fly
 
     from .world import held_out_seeds
 
-    specs = _specs(controllers, task)
+    task, specs = _specs(controllers, task)
     (map_seed,) = held_out_seeds(1, _check_count(map_seed, "the map seed", 0))
     names = list(names) if names else _unique_names([s.name for s in specs])
     episodes = {n: fly(s.controller, map_seed, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise,

@@ -124,6 +124,9 @@ def resolve(spec, task="wall-following") -> Controller:
         return BTController(T.load_tree(text, task.sensors), name=text)
     path = Path(text)
     if path.is_dir():  # an evolve run folder flies its best tree, under the folder's name
+        from .tasks import infer_task
+
+        infer_task(task.name, [path])  # a run of another task: its tree reads other sensors
         tree = T.load_tree(path, task.sensors)
         return BTController(tree, name=tree.name)
     if not path.is_file():

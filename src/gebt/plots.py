@@ -17,6 +17,11 @@ from .sensors import WALL_FOLLOWING, SensorSet  # noqa: E402
 # The start pose, drawn the same in every figure and in no colour of the palettes (tab10 for controllers and
 # states): a white triangle with a black edge, pointing along the start heading.
 START_STYLE = dict(ms=11, mfc="white", mec="black", mew=1.6, ls="none", zorder=7)
+# Navigation: the outbound half and the return half of a path (one episode's figure: these two colours; several
+# controllers: each controller's colour, and a darker shade of it dashed for the return), and where the start
+# was found (a gold diamond).
+OUTBOUND_COLOUR, RETURN_COLOUR = "tab:blue", "tab:purple"
+FOUND_STYLE = dict(marker="D", ms=9, mfc="gold", mew=1.6, ls="none", zorder=8)
 
 
 def _below(ax, ncol: int = 3, **kwargs):
@@ -205,6 +210,37 @@ def _map_title(m) -> str:
     return f"{m.generator}" + ("" if m.seed is None else f" seed {m.seed}")
 
 
+def return_row(episode) -> int | None:
+    """The first trajectory row of a navigation episode's returning half (tick n_ticks // 2, as the kernel
+    turns), or None for a task without halves."""
+    st = episode.settings
+    if st.get("task") != "navigation":
+        return None
+    return int(round(st["duration"] / st["dt"])) // 2
+
+
+def found_point(episode) -> tuple[float, float] | None:
+    """(x, y) at the tick the start was found (metrics start_found_time), or None: not found or no such metric."""
+    t = episode.metrics.get("start_found_time")
+    if t is None:
+        return None
+    k = min(int(round(t / episode.settings["dt"])), len(episode["x"]) - 1)
+    return float(episode["x"][k]), float(episode["y"][k])
+
+
+def _draw_halves(ax, episode, outbound, returning, label: str | None = None, return_style: str = "-", **line):
+    """A navigation path in two colours, outbound then return (the return line starts at the last outbound
+    point, so the path is unbroken), and the found marker; the outbound line carries `label`."""
+    half = return_row(episode)
+    x, y = episode["x"], episode["y"]
+    ax.plot(x[:half + 1], y[:half + 1], color=outbound, label=label, gid="outbound", **line)
+    if len(x) > half:
+        ax.plot(x[half:], y[half:], color=returning, ls=return_style, gid="return", **line)
+    found = found_point(episode)
+    if found is not None:
+        ax.plot([found[0]], [found[1]], mec="black" if label is None else outbound, gid="found", **FOUND_STYLE)
+
+
 def map_figure(m, title: str | None = None):
     """A map drawn to scale."""
     fig, ax = plt.subplots(figsize=(5.2, 5.2))
@@ -216,12 +252,21 @@ def map_figure(m, title: str | None = None):
 
 def trajectory_figure(episode, title: str | None = None, by_state: str | None = None):
     """The map, the flown path (coloured by time, or by the named state column `by_state` of a traced
-    episode, with a legend), the start, the end and every collision (red crosses)."""
+    episode, with a legend; navigation: the outbound half and the return half in two colours, and where the
+    start was found), the start, the end and every collision (red crosses)."""
     fig, ax = plt.subplots(figsize=(5.6, 6.4 if by_state else 5.9))
     draw_map(ax, episode.map)
     x, y, t = episode["x"], episode["y"], episode["t"]
     points = None
-    if by_state is None:
+    half = return_row(episode)
+    if half is not None and by_state is None:
+        when = half * episode.settings["dt"]
+        _draw_halves(ax, episode, OUTBOUND_COLOUR, RETURN_COLOUR, label=f"outbound (t < {when:g} s)", lw=1.0,
+                     zorder=3)
+        ax.plot([], [], color=RETURN_COLOUR, lw=1.0, label="return")
+        if found_point(episode) is not None:
+            ax.plot([], [], mec="black", label="start found", **FOUND_STYLE)
+    elif by_state is None:
         points = ax.scatter(x, y, c=t, s=1.5, cmap="viridis", zorder=3, linewidths=0)
     else:
         codes = episode[by_state].astype(int)
@@ -231,7 +276,10 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
             on = codes == code
             ax.scatter(x[on], y[on], s=2.5, color=colours(code % 10), zorder=3, linewidths=0)
             ax.plot([], [], "o", ms=5, color=colours(code % 10), label=f"{names[code]} ({on.mean():.0%})")
-    ax.plot(x, y, color="tab:blue", lw=0.4, alpha=0.5, zorder=3)
+        if half is not None and found_point(episode) is not None:
+            ax.plot(*found_point(episode), mec="black", label="start found", gid="found", **FOUND_STYLE)
+    if half is None or by_state is not None:
+        ax.plot(x, y, color="tab:blue", lw=0.4, alpha=0.5, zorder=3)
     fx, fy, _ = episode.metrics["final_pose"]
     ax.plot([fx], [fy], "s", color="tab:orange", ms=6, zorder=5, label="end")
     hits = episode.collision_points()
@@ -241,8 +289,14 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
     if points is not None:
         fig.colorbar(points, ax=ax, fraction=0.046, pad=0.03, label="t (s)")
     m = episode.metrics
+    if half is None:
+        how = f"coverage {m['coverage']:.0%}"
+    else:
+        from .tasks.navigation import outcome
+
+        how = outcome(m)
     ax.set_title(title or f"{episode.controller} on {_map_title(episode.map)}\nfitness {m['fitness']:.2f}, "
-                 f"collisions {m['collisions']}, coverage {m['coverage']:.0%}", fontsize=9, loc="left")
+                 f"collisions {m['collisions']}, {how}", fontsize=9, loc="left")
     _below(ax, markerscale=0.8)
     fig.tight_layout()
     return fig
@@ -424,17 +478,28 @@ def bootstrap_figure(null, observed: float, p_value: float | None = None, refere
 
 def trajectories_figure(episodes, title: str | None = None):
     """Several controllers' episodes on one map (thesis Figs. 7-9): the map (`draw_map`), each path in its
-    controller's colour, its end (a square) and its collisions (crosses); `episodes` maps name -> Episode."""
+    controller's colour, its end (a square) and its collisions (crosses); navigation: the return half dashed
+    in a darker shade, and where the start was found (a diamond). `episodes` maps name -> Episode."""
+    from matplotlib.colors import to_rgb
+
     names = list(episodes)
     colors = controller_colors(names)
     m = episodes[names[0]].map
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
     draw_map(ax, m)
+    halves = return_row(episodes[names[0]]) is not None
+    if halves:
+        from .tasks.navigation import outcome
     for name in names:
         ep = episodes[name]
         c = colors[name]
-        ax.plot(ep["x"], ep["y"], color=c, lw=1.0, alpha=0.85, zorder=3,
-                label=f"{name}: fitness {ep.metrics['fitness']:.2f}, {ep.metrics['collisions']} collisions")
+        label = f"{name}: fitness {ep.metrics['fitness']:.2f}, {ep.metrics['collisions']} collisions"
+        if halves:
+            darker = tuple(0.55 * v for v in to_rgb(c))
+            _draw_halves(ax, ep, c, darker, label=f"{label}, {outcome(ep.metrics)}", return_style="--",
+                         lw=1.0, alpha=0.85, zorder=3)
+        else:
+            ax.plot(ep["x"], ep["y"], color=c, lw=1.0, alpha=0.85, zorder=3, label=label)
         fx, fy, _ = ep.metrics["final_pose"]
         ax.plot([fx], [fy], "s", color=c, mec="k", mew=0.6, ms=6, zorder=5)
         hits = ep.collision_points()
@@ -442,8 +507,8 @@ def trajectories_figure(episodes, title: str | None = None):
             ax.plot(hits[:, 0], hits[:, 1], "X", color=c, mec="k", mew=0.8, ms=9, zorder=6)
     seed = "" if m.seed is None else f" seed {m.seed}"
     duration = episodes[names[0]].settings.get("duration", 0.0)
-    ax.set_title(title or f"{m.generator}{seed}, {duration:g} s (X: collision, square: end)", fontsize=9,
-                 loc="left")
+    key = "X: collision, square: end" + (";\ndashed, darker: the return half; diamond: start found" if halves else "")
+    ax.set_title(title or f"{m.generator}{seed}, {duration:g} s ({key})", fontsize=9, loc="left")
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.1), fontsize=8, ncol=1, frameon=False)
     fig.tight_layout()
     return fig

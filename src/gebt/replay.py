@@ -93,13 +93,12 @@ def _round(a, nd: int) -> list:
 
 def _panel_data(name: str, episode, m, sensors) -> dict:
     """What the page's script needs of one flight, per tick."""
-    from .trace import sensor_rows
+    from .trace import episode_sensor_rows
 
     x, y = episode["x"], episode["y"]
     X, Y = PAD + x * SCALE, PAD + (m.height - y) * SCALE
     step = np.hypot(np.diff(X), np.diff(Y))
-    readings = sensor_rows(episode.settings["task"], episode["front_noisy"], episode["left_noisy"],
-                           episode["right_noisy"])
+    readings = episode_sensor_rows(episode, episode.settings["task"])
     data = {
         "name": name,
         "X": _round(X, 1), "Y": _round(Y, 1), "cum": _round(np.concatenate(([0.0], np.cumsum(step))), 1),
@@ -218,7 +217,7 @@ _SCRIPT = r"""
 
 
 def _readout(sensors, label_kind: str | None) -> str:
-    rows = [(s, f"{s} (m)") for s in sensors.names]
+    rows = [(s, s if s.endswith("_direction") else f"{s} (m)") for s in sensors.names]  # the directions are +-1
     rows += [("back", "back (m)"), ("speed", "command: speed"), ("side", "command: sideways"),
              ("yaw", "command: yaw rate")]
     if label_kind:
@@ -228,7 +227,7 @@ def _readout(sensors, label_kind: str | None) -> str:
                                                f"</tr>" for field, text in rows) + "</table>")
 
 
-def replay_html(controllers, map=0, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
+def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor_noise=0.02,
                 noise_seed=0, names=None, **model) -> str:
     """The page replaying each controller (specs as `gebt.comparison` takes them) on `map` (a Map or a seed of
     the task's generator), all with the same start and noise; `model`: the crash model and sensor period, as
@@ -239,8 +238,10 @@ def replay_html(controllers, map=0, *, task="wall-following", duration=None, dt=
     from .simulation import fly, resolve_maps
     from .tasks import get_task
 
-    task = get_task(task)
-    specs = _specs(controllers, task.name)
+    from .tasks import infer_task
+
+    task_name, specs = _specs(controllers, infer_task(task, controllers, [map]))
+    task = get_task(task_name)
     names = list(names) if names else _unique_names([s.name for s in specs])
     (m,) = resolve_maps([map], task)
     colours = controller_colors(names)
@@ -255,13 +256,18 @@ def replay_html(controllers, map=0, *, task="wall-following", duration=None, dt=
         panels.append(data)
         mt = ep.metrics
         lap = "no lap" if mt["lap_time"] is None else f"lap {mt['lap_time']:.1f} s"
+        how = f"coverage {mt['coverage']:.0%}, {lap}"
+        if task.name == "navigation":
+            from .tasks.navigation import outcome
+
+            how = outcome(mt)
         tree = ""
         if ep.trace is not None:
             tree = f'<div class="treebox">{_tree_svg(ep.trace.tree, task.sensors)}</div>'
         blocks.append(
             f'<div class="panel" data-index="{i}" data-name="{html.escape(name)}"><h2 style="color:'
             f'{_hex(colours[name])}">{html.escape(name)}</h2><div class="summary">fitness {mt["fitness"]:.2f}, '
-            f'{mt["collisions"]} collisions, coverage {mt["coverage"]:.0%}, {lap}</div>'
+            f'{mt["collisions"]} collisions, {how}</div>'
             f'<div class="cols"><div>{_map_svg(m, _hex(colours[name]), hits)}'
             f'{_readout(task.sensors, data.get("labelKind"))}</div>{tree}</div></div>')
     n = len(panels[0]["X"])

@@ -46,15 +46,16 @@ def _table(header: list[str], rows: list[list]) -> str:
 
 def _comparison_section(comparison) -> str:
     from . import analysis as A
-    from .comparison import SUMMARY_COLUMNS, SUMMARY_LEGEND, summary_cells
+    from .comparison import summary_cells, summary_columns
 
     s = comparison.summary
+    columns, legend = summary_columns(s["settings"]["task"])
     n_res = s["settings"]["n_resamples"]
     pairs = {p["controller"]: p for p in s["comparisons"]}
     rows = []
     for c in s["controllers"]:
         p = pairs.get(c["name"])
-        rows.append([c["name"], *summary_cells(c),
+        rows.append([c["name"], *summary_cells(c, columns),
                      f"{p['mean_difference']:+.2f}" if p else "reference",
                      A.format_p(p["p_value"], n_res) if p else "",
                      f"[{p['ci_low']:+.2f}, {p['ci_high']:+.2f}]" if p else ""])
@@ -65,8 +66,8 @@ def _comparison_section(comparison) -> str:
         f"(threshold {st['crash_threshold']:g} m), sensor period {st['sensor_period']:g} s. Differences are controller minus "
         f"<b>{html.escape(comparison.reference)}</b>; p is the thesis's one-sided pooled bootstrap test "
         f"({n_res:,} resamples), the interval a percentile bootstrap CI. Columns: "
-        f"{html.escape(SUMMARY_LEGEND)}.</p>",
-        _table(["controller", *(key for key, _ in SUMMARY_COLUMNS), "difference", "p", "95% CI"], rows),
+        f"{html.escape(legend)}.</p>",
+        _table(["controller", *(key for key, _ in columns), "difference", "p", "95% CI"], rows),
     ]
     for name, fig in comparison.figures().items():
         parts.append(f"<figure>{_img(_png(fig), name)}<figcaption>{html.escape(name)}</figcaption></figure>")

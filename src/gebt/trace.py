@@ -145,17 +145,33 @@ def trace_tree(tree, rows, sensors: SensorSet = WALL_FOLLOWING, command=(0.0, 0.
     return TreeTrace(node, sensors, status, out, writer)
 
 
-def sensor_rows(task, front, left, right, back=None) -> np.ndarray:
+def sensor_rows(task, front, left, right, back=None, rssi_direction=None, wall_direction=None) -> np.ndarray:
     """The task's sensor vectors from per-tick range readings (m), as the kernel's `_task_sensors` derives
-    them: for wall-following (front, left, right, d_left), d_left = left(k) - left(max(0, k - 10))."""
+    them: for wall-following (front, left, right, d_left), d_left = left(k) - left(max(0, k - 10)); for
+    navigation (front, left, right, d_left, d_right, rssi_direction, wall_direction), d_right like d_left, and
+    the two direction sensors as given (a recorded trajectory's columns: they depend on the RSSI samples and
+    the yaw odometry, which the ranges do not hold)."""
     from .tasks import get_task
 
     task = get_task(task)
-    if task.kernel_id != K.TASK_WALL_FOLLOWING:
-        raise GebtError(f"task {task.name}: no sensor derivation for traces")
-    left = np.asarray(left, np.float64)
+    left, right = np.asarray(left, np.float64), np.asarray(right, np.float64)
     back_idx = np.maximum(np.arange(len(left)) - K.D_LEFT_LAG, 0)
-    return np.column_stack([front, left, right, left - left[back_idx]]).astype(np.float64)
+    columns = [front, left, right, left - left[back_idx]]
+    if task.kernel_id == K.TASK_NAVIGATION:
+        if rssi_direction is None or wall_direction is None:
+            raise GebtError("navigation sensor rows need the recorded rssi_direction and wall_direction")
+        columns += [right - right[back_idx], rssi_direction, wall_direction]
+    elif task.kernel_id != K.TASK_WALL_FOLLOWING:
+        raise GebtError(f"task {task.name}: no sensor derivation for traces")
+    return np.column_stack(columns).astype(np.float64)
+
+
+def episode_sensor_rows(episode, task) -> np.ndarray:
+    """The sensor vectors a recorded episode's controller read, tick by tick (its noisy ranges and, for tasks
+    that record them, its direction sensors)."""
+    extra = {c: episode[c] for c in ("rssi_direction", "wall_direction") if c in episode.columns}
+    return sensor_rows(task, episode["front_noisy"], episode["left_noisy"], episode["right_noisy"],
+                       episode["back_noisy"], **extra)
 
 
 def trace_episode(episode, tree, task="wall-following") -> TreeTrace:
@@ -164,8 +180,7 @@ def trace_episode(episode, tree, task="wall-following") -> TreeTrace:
     from .tasks import get_task
 
     task = get_task(task)
-    rows = sensor_rows(task, episode["front_noisy"], episode["left_noisy"], episode["right_noisy"],
-                       episode["back_noisy"])
+    rows = episode_sensor_rows(episode, task)
     tr = trace_tree(tree, rows, task.sensors)
     recorded = np.column_stack([episode["cmd_u"], episode["cmd_r"]])
     bad = np.flatnonzero((tr.command != recorded).any(axis=1))

@@ -10,8 +10,11 @@ a module here with those parts, one dispatch line per hook in gebt.kernel, and a
 
 from __future__ import annotations
 
+import os
+from pathlib import Path
+
 from ..errors import GebtError
-from ..world import Map
+from ..world import DEFAULT_TASK, Map
 from .task import Task
 from .navigation import NAVIGATION_TASK
 from .wall_following import WALL_FOLLOWING_TASK
@@ -38,4 +41,46 @@ def get_task(task: str | Task) -> Task:
         raise GebtError(f"unknown task {task!r} (tasks: {', '.join(TASKS)})") from None
 
 
-__all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "make_map"]
+def run_task(path) -> str | None:
+    """The task an evolve run folder records (config.toml's `task`; a run from before tasks: wall-following);
+    None when `path` is not a folder with a config.toml."""
+    from ..fileio import read_toml
+
+    config = Path(path) / "config.toml"
+    if not Path(path).is_dir() or not config.is_file():
+        return None
+    data = read_toml(config, "config file")
+    table = data.get("evolve", data)
+    task = table.get("task", DEFAULT_TASK) if isinstance(table, dict) else DEFAULT_TASK
+    if task not in TASKS:
+        raise GebtError(f"{config}: unknown task {task!r} (tasks: {', '.join(TASKS)})")
+    return task
+
+
+def infer_task(task=None, controllers=(), maps=()) -> str:
+    """The task a command flies in: `task` when given (a name or None), else the one every run folder among
+    `controllers` (specs) and every Map among `maps` records, else wall-following. A run folder or map of
+    another task than `task`, or run folders and maps of different tasks, are refused (GebtError naming
+    them): their trees read another task's sensors, their maps are another task's arenas."""
+    found = []  # (what, its task)
+    for c in controllers:
+        if isinstance(c, (str, os.PathLike)) and (t := run_task(c)) is not None:
+            found.append((f"run folder {c}", t))
+    for m in maps:
+        if isinstance(m, Map):
+            found.append((f"map {m.generator}{'' if m.seed is None else f' seed {m.seed}'}", m.task))
+    if task is not None:
+        task = get_task(task).name
+        for what, t in found:
+            if t != task:
+                raise GebtError(f"{what} is of the {t} task, not {task}; give things of one task")
+        return task
+    tasks = dict.fromkeys(t for _, t in found)
+    if len(tasks) > 1:
+        raise GebtError("mixed tasks: " + ", ".join(f"{what} is {t}" for what, t in found)
+                        + "; give things of one task")
+    return next(iter(tasks), DEFAULT_TASK)
+
+
+__all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_task",
+           "make_map", "run_task"]

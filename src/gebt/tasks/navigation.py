@@ -558,6 +558,13 @@ def outputs(tstate, dt, out):
     out[5] = tstate[T_HOME] * dt
 
 
+def outcome(metrics: dict) -> str:
+    """An episode's navigation metrics (as `fly` gives them) in a few words, for figure titles and summaries."""
+    t = metrics.get("start_found_time")
+    found = "start not found" if t is None else f"start found at {t:.1f} s"
+    return f"{found}, rooms {metrics['rooms_visited']:.0f} of {GRID * GRID}"
+
+
 NAVIGATION_TASK = Task(
     TASK_NAME, SENSORS, DURATION, nine_rooms, TASK_ID,
     "explore nine rooms for the first half, then find the start by a noisy radio beacon (thesis Eq. 2)",
