@@ -507,10 +507,12 @@ def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_per
 # --- evolution commands (evolve, plot-evolution) -----------------------------------------------------------
 
 EVOLVE_HELP = {
-    "task": "Task to evolve for.", "population": "Individuals per generation.",
+    "task": "Task to evolve for (it sets the episode length unless --duration is given: navigation 600 s).",
+    "population": "Individuals per generation.",
     "generations": "Generations, the initial one included.", "seed": "Run seed: every random draw follows it.",
     "init": "Initial population: 'baseline' (all decode to the baseline tree) or 'random' bits.",
-    "duration": "Seconds each episode flies.", "dt": "Control tick (s).", "sensor_noise": "Ranger noise sigma (m).",
+    "duration": "Seconds each episode flies (navigation's default: 600).", "dt": "Control tick (s).",
+    "sensor_noise": "Ranger noise sigma (m).",
     "genome_bits": "Genotype length in bits.", "codon_bits": "Bits per codon (1-16).",
     "max_wraps": "Times decoding may wrap the genome.", "max_nodes": "Tree size that forces completion.",
     "grammar": "Grammar file (default: Table I).", "maps_per_generation": "Training maps per generation (mean).",
@@ -634,6 +636,11 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
         kwargs = {"resume": True, **given}
     else:
         cfg = EvolveConfig.from_toml(config_file) if config_file else EvolveConfig()
+        if "task" in given and "duration" not in given:
+            from .tasks import get_task
+
+            if cfg.duration == get_task(cfg.task).duration:  # at its task's length: the new task's length
+                given = {**given, "duration": get_task(given["task"]).duration}
         cfg = dataclasses.replace(cfg, **given)
         try:
             cfg.validate()
@@ -725,8 +732,8 @@ def plot_evolution(runs, output, task):
               "the table or as given (default: the first).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar (none is shown when stderr is not a terminal).")
 @_cluster_options
-def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
-            resamples, threads, output, reference, quiet, scheduler, workers):
+def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_seed, crash, crash_threshold,
+            sensor_period, resamples, threads, output, reference, quiet, scheduler, workers):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
     compare each with the reference (the first, or --reference): table, bootstrap test, CI and figures
     (thesis Figs. 4, 5, 10)."""
@@ -791,8 +798,8 @@ def trajectories(controllers, map_seed, task, duration, sensor_noise, noise_seed
 @with_options(_sim_options(None))
 @click.option("-o", "--output", default="replay.html", show_default=True, type=click.Path(dir_okay=False),
               help="The HTML page to write.")
-def replay(controllers, map_seed, map_file, task, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
-           output):
+def replay(controllers, map_seed, map_file, task, duration, sensor_noise, noise_seed, crash, crash_threshold,
+           sensor_period, output):
     """One offline HTML page replaying CONTROLLERS side by side on one map: time slider and play button,
     the readings and command at each tick, a tree's diagram with its active branch (docs/replay.md)."""
     from .replay import write_replay

@@ -249,7 +249,8 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
 
     Returns a Comparison: `rows()` is the per-map table, `summary` the summary dict (per controller:
     mean, median, std, min, max fitness, mean collisions, collision share, mean coverage, crash share and mean
-    crash time; per controller but the reference: mean difference against the reference, bootstrap p, CI).
+    crash time; navigation adds the start-found share and the mean of each of its metrics; per controller but
+    the reference: mean difference against the reference, bootstrap p, CI).
     The crash model and sensor period are `simulate`'s; `run_batch`: where the episodes fly, as `simulate`
     takes it (`gebt.distributed.DaskBatch`: over a Dask cluster)."""
     from .simulation import simulate

@@ -157,7 +157,7 @@ class EvolveConfig:
             if type(value) is not kind:
                 raise GebtError(f"{source}: '{key}' must be {kind.__name__}, not {type(value).__name__} ({value!r})")
             out[name] = value
-        return cls(**out)
+        return cls(**_task_duration(out))
 
     @classmethod
     def from_toml(cls, path: str | Path) -> "EvolveConfig":
@@ -666,6 +666,15 @@ def _generation_files(folder: Path) -> list[Path]:
     return sorted(folder.glob("gen_*.bt"), key=lambda p: int(p.stem.split("_")[1]))
 
 
+def _task_duration(settings: dict) -> dict:
+    """`settings` with its task's episode length when it names a task but no duration (navigation: 600 s)."""
+    if "task" in settings and "duration" not in settings:
+        from .tasks import get_task
+
+        return {**settings, "duration": get_task(settings["task"]).duration}
+    return settings
+
+
 def _task(cfg: EvolveConfig):
     from .tasks import get_task
 
@@ -838,7 +847,8 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
         grown = cfg.generations != asked
         cfg = dataclasses.replace(cfg, generations=asked).validate()
     else:
-        cfg = (dataclasses.replace(config, **options) if config else EvolveConfig(**options)).validate()
+        cfg = dataclasses.replace(config, **options) if config else EvolveConfig(**_task_duration(options))
+        cfg = cfg.validate()
         checkpoint = None
     from .simulation import Threads
 

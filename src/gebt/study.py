@@ -37,7 +37,8 @@ import numpy as np
 from .errors import GebtError
 from .evolution import EvolveConfig
 
-HELDOUT_DEFAULTS = {"references": ["baseline", "sgba"], "maps": 100, "map_seed": 0, "duration": 300.0,
+# duration None: each task's own (wall-following 300 s, navigation 600 s)
+HELDOUT_DEFAULTS = {"references": ["baseline", "sgba"], "maps": 100, "map_seed": 0, "duration": None,
                     "sensor_noise": 0.02, "noise_seed": 0, "resamples": 100_000, "bootstrap_seed": 0,
                     "level": 0.95}
 TABLES = ("study", "base", "grid", "heldout")
@@ -45,6 +46,7 @@ RUN_FIELDS = ["run", "setting", "task", "seed"]
 METRIC_FIELDS = ["training_fitness", "last_generation_max", "heldout_mean", "heldout_ci_low", "heldout_ci_high",
                  "heldout_median", "heldout_std", "collisions", "collision_share", "coverage", "band_seconds",
                  "distance", "lap_share", "reference_difference", "reference_p"]
+NAVIGATION_FIELDS = ["start_found_share", "rooms_visited"]  # study.csv's too when a run is of navigation
 SUMMARY_FIELDS = ["setting", "runs", "heldout_mean", "heldout_ci_low", "heldout_ci_high", "heldout_min",
                   "heldout_max", "training_fitness", "collisions", "coverage"]
 
@@ -168,8 +170,9 @@ def _heldout(table: dict, source: str) -> dict:
     if isinstance(level, bool) or not isinstance(level, (int, float)) or not 0 < level < 1:
         raise GebtError(f"{source}: [heldout] level must be between 0 and 1, not {level!r}")
     try:
-        _, out["duration"], _, _, out["sensor_noise"], out["noise_seed"] = check_settings(
+        _, duration, _, _, out["sensor_noise"], out["noise_seed"] = check_settings(
             "wall-following", out["duration"], 0.05, out["sensor_noise"], out["noise_seed"])
+        out["duration"] = None if out["duration"] is None else duration
     except GebtError as e:
         raise GebtError(f"{source}: [heldout]: {e}") from None
     return out
@@ -309,14 +312,17 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
     from .evolution import Run, _csv_text
     from .fileio import save_figure, write_json, write_text
     from .plots import evolution_figure, study_figure
+    from .tasks import get_task
 
     h = spec.heldout
     runs = {r.name: Run.load(out / "runs" / r.name) for r in spec.runs}
     rows, references = [], {}
-    for task in dict.fromkeys(r.config.task for r in spec.runs):
+    tasks = list(dict.fromkeys(r.config.task for r in spec.runs))
+    durations = {task: get_task(task).duration if h["duration"] is None else h["duration"] for task in tasks}
+    for task in tasks:
         members = [r for r in spec.runs if r.config.task == task]
         cmp = compare(h["references"] + [str(out / "runs" / r.name) for r in members], maps=h["maps"],
-                      map_seed=h["map_seed"], duration=h["duration"], sensor_noise=h["sensor_noise"],
+                      map_seed=h["map_seed"], duration=durations[task], sensor_noise=h["sensor_noise"],
                       noise_seed=h["noise_seed"], task=task, n_resamples=h["resamples"],
                       bootstrap_seed=h["bootstrap_seed"], level=h["level"], run_batch=run_batch)
         cmp.write(out / "comparison" / file_label(task))
@@ -337,11 +343,14 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
                          "collision_share": c["collision_share"], "coverage": c["mean_coverage"],
                          "band_seconds": c["mean_band_seconds"], "distance": c["mean_distance"],
                          "lap_share": c["lap_share"], "reference_difference": pairs[name]["mean_difference"],
-                         "reference_p": pairs[name]["p_value"]})
+                         "reference_p": pairs[name]["p_value"],
+                         **({"start_found_share": c["start_found_share"], "rooms_visited": c["mean_rooms_visited"]}
+                            if task == "navigation" else {})})
     order = {r.name: i for i, r in enumerate(spec.runs)}
     rows.sort(key=lambda row: order[row["run"]])
     grid_fields = [k for k in spec.grid if k not in ("task", "seed")]
-    write_text(out / "study.csv", _csv_text(RUN_FIELDS + grid_fields + METRIC_FIELDS, rows))
+    nav_fields = NAVIGATION_FIELDS if "navigation" in tasks else []
+    write_text(out / "study.csv", _csv_text(RUN_FIELDS + grid_fields + METRIC_FIELDS + nav_fields, rows))
 
     summary, figure_rows = [], []
     for setting in spec.settings:
@@ -357,7 +366,10 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
         figure_rows.append((setting, means, summary[-1]["heldout_mean"], lo, hi))
     write_text(out / "summary.csv", _csv_text(SUMMARY_FIELDS, summary))
     write_json(out / "summary.json", {
-        "study": spec.name, "runs": len(rows), "grid": spec.grid, "heldout": h, "references": references,
+        "study": spec.name, "runs": len(rows), "grid": spec.grid,
+        # the duration flown: one number when the tasks share it, else by task
+        "heldout": {**h, "duration": durations[tasks[0]] if len(set(durations.values())) == 1 else durations},
+        "references": references,
         "settings": summary,
         "ci": f"percentile bootstrap of the mean ({h['resamples']} resamples, seed {h['bootstrap_seed']}, "
               f"level {h['level']}): over maps in study.csv, over the runs (seeds) of a setting here"})

@@ -73,7 +73,7 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
         task = get_task(task).name
         for what, t in found:
             if t != task:
-                raise GebtError(f"{what} is of the {t} task, not {task}; give things of one task")
+                raise GebtError(f"{what} is of the {t} task, not the {task} task asked for")
         return task
     tasks = dict.fromkeys(t for _, t in found)
     if len(tasks) > 1:
