@@ -44,7 +44,7 @@ def test_config_file_and_command_line_combine(tmp_path):
     (["--population", "1"], "'--population': 1 is not in the range x>=2"),
     (["--crossover-prob", "1.5"], "'--crossover-prob': 1.5 is not in the range 0<=x<=1"),
     (["--genome-bits", "4"], "shorter than one 8-bit codon"),
-    (["--task", "juggling"], "'--task': 'juggling' is not 'wall-following'"),
+    (["--task", "juggling"], "'--task': 'juggling' is not one of 'wall-following', 'navigation'"),
     (["--checkpoint-every", "0"], "'--checkpoint-every': 0 is not in the range x>=1"),
     (["--elitism", "500"], "--elitism must be 0 to population - 1 (99), not 500"),
     (["--tournament-size", "101"], "--tournament-size must be 1 to population (100), not 101"),
@@ -68,7 +68,7 @@ def test_max_nodes_error_names_only_max_nodes_and_a_config_file_error_names_the_
 
 def test_help_lists_the_choices():
     text = CliRunner().invoke(main, ["evolve", "--help"]).output
-    for choices in ("[wall-following]", "[baseline|random]", "[last|validate]"):
+    for choices in ("[wall-following|navigation]", "[baseline|random]", "[last|validate]"):
         assert choices in text
 
 

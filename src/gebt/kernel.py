@@ -745,3 +745,26 @@ def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
         np.array([_map_row(m) for m in maps], np.float64).reshape(-1, MAP_ROW_WIDTH),
         np.array([stream_seed(m.noise_key, noise_seed) for m in maps], np.uint64),
     )
+
+
+def _key_caches_on_inlined_sources() -> None:
+    """numba keys a cached function on its own source file only, but the kernel inlines the task modules' hooks
+    and gebt.sgba's controllers: an edit there alone would load a stale compiled kernel. So the kernel's caches
+    are keyed on all those files (numba's cache internals; without them, the files' own stamps stay)."""
+    import os
+
+    from . import sgba, world
+    from .tasks import navigation, wall_following
+
+    files = (__file__, sgba.__file__, world.__file__, navigation.__file__, wall_following.__file__)
+    try:
+        stamp = tuple((os.stat(f).st_mtime, os.stat(f).st_size) for f in files)
+    except OSError:  # sources not on disk (a frozen install): nothing to go stale
+        return
+    for obj in list(globals().values()):
+        cache_file = getattr(getattr(obj, "_cache", None), "_cache_file", None)
+        if cache_file is not None and hasattr(cache_file, "_source_stamp"):
+            cache_file._source_stamp = stamp
+
+
+_key_caches_on_inlined_sources()
