@@ -314,13 +314,13 @@ def test_a_flight_into_a_circle_matches_the_reference_and_stops_at_its_surface()
 def test_d_left_is_the_change_over_ten_ticks():
     """SPEC 3, checked apart from the reference (which shares the kernel's constant)."""
     from gebt import kernel as K
+    from gebt.tasks import wall_following as WF
 
     tstate = np.zeros(K.TSTATE_SIZE)
     sens = np.zeros(K.N_SENSORS_MAX)
     for k in range(30):
         left = 0.1 * k
-        K._task_sensors(K.TASK_WALL_FOLLOWING, k, 30, 0.05, 1.0, left, 2.0, 0.0, 0.0, 0.0, 0.0, 0.0,
-                        np.zeros((0, 4)), 0, 0, tstate, sens, np.uint64(1))
+        WF.sensors(k, 1.0, left, 2.0, tstate, sens)
         assert sens[1] == left and sens[3] == pytest.approx(left - 0.1 * max(0, k - 10), abs=1e-12)
 
 

@@ -24,6 +24,12 @@ Noise. Each episode has its own splitmix64 counter stream seeded from (map noise
 every controller on a map sees the same noise (common random numbers) and results do not depend on how
 episodes are spread over threads. Gaussians come from a ziggurat.
 
+Reference counts. numba counts references to an array each time an inlined function binds it as an
+argument (an atomic increment and decrement), and its pruning pass cannot remove the pairs in a loop body
+this large: so the tick loop binds as few arrays as it can. The tree's leaf program is unpacked once and
+its tick written out in the loop, and wall-following's hooks are called at the call site with only the
+arrays they use (with 7 program arrays bound a tick, the kernel was about 25 % slower).
+
 Hooks.
 - Tasks: `task` selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
   hooks `_task_init`, `_task_sensors`, `_task_fitness`, `_task_final` and `_task_record` call; geometry,
@@ -352,23 +358,20 @@ def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_st
                   state):
     """Fill `sens` with the task's sensor vector from the noisy ranges; returns the noise stream state. A task
     draws its own noise here, after the four rangers' and a fixed number every tick (navigation: the RSSI
-    sample's normal), so every episode on a map still draws the same sequence."""
-    if task == TASK_WALL_FOLLOWING:
-        WF.sensors(k, front, left, right, tstate, sens)
-    elif task == TASK_NAVIGATION:
+    sample's normal), so every episode on a map still draws the same sequence. (Wall-following's hook is
+    called in the loop.)"""
+    if task == TASK_NAVIGATION:
         state, g = _normal(state)
         NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens)
     return state
 
 
 @njit(cache=True, inline="always")
-def _task_fitness(task, k, n_ticks, front, left, right, v_tot, theta, x, y, sx, sy, row, tstate):
+def _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate):
     """The task's fitness increment for tick k (before the dt / 0.05 weight) on true distances and the pose
-    at the tick's start, and its unweighted once-only bonus."""
-    if task == TASK_WALL_FOLLOWING:
-        return WF.fitness(front, left, right, v_tot, theta), 0.0
+    at the tick's start, and its unweighted once-only bonus (wall-following's Eq. 1 is called in the loop)."""
     if task == TASK_NAVIGATION:
-        return NAV.fitness(k, n_ticks // 2, front, left, right, v_tot, x, y, sx, sy, row, tstate)
+        return NAV.fitness(k, n_ticks // 2, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate)
     return 0.0, 0.0
 
 
@@ -395,29 +398,9 @@ def _task_record(task, sens, traj, k):
 
 
 @njit(cache=True, inline="always")
-def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, psi, x, y, t, dt):
-    """The command (u_c, v_c, r_c) of controller `ctrl` this tick. Add new controller kinds here."""
-    if kind == CTRL_BT:
-        p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
-        speed = cstate[0]  # the blackboard: the previous command holds when no action runs
-        yaw = cstate[1]
-        pc = p_entry[ctrl]
-        while pc >= 0:
-            kk = p_kind[pc]
-            if kk == 4:  # ACTION
-                speed = p_a[pc]
-                yaw = p_b[pc]
-                pc = p_ok[pc]
-            else:
-                val = sens[p_sensor[pc]]
-                if kk == 2:  # LESS
-                    ok = val < p_a[pc]
-                else:  # GREATER
-                    ok = val > p_a[pc]
-                pc = p_ok[pc] if ok else p_ko[pc]
-        cstate[0] = speed
-        cstate[1] = yaw
-        return speed, 0.0, yaw
+def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x, y, t, dt):
+    """The command (u_c, v_c, r_c) of controller `ctrl` this tick, for every kind but CTRL_BT (whose tick is
+    written out in `_episode`'s loop). Add new controller kinds here."""
     if kind == CTRL_SGBA:
         # heading: the true psi (the Crazyflie's estimator tracks yaw closely), ranges: the noisy ones
         return sgba_command(cstate, params[ctrl], front, left, right, psi, t)
@@ -467,7 +450,8 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     _task_init(task, tstate)
     if kind == CTRL_SGBA_NAV:
         sgba_nav_init(cstate, params[ctrl])
-    row = starts[j]
+    p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
+    entry = p_entry[ctrl] if kind == CTRL_BT else -1
     yaw_step = 0.0  # the heading step of the last move (navigation's yaw odometry)
     nf = 0.0
     nl = 0.0
@@ -490,9 +474,13 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             right = RANGE_MAX
         # 2. metrics and fitness on the state the sensors see
         v_tot = 10.0 * math.sqrt(u * u + v * v)
-        shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, theta, x, y, sx, sy, row, tstate)
-        fitness += shaped * weight
-        fitness += bonus
+        if task == TASK_WALL_FOLLOWING:
+            fitness += WF.fitness(front, left, right, v_tot, theta) * weight
+        else:
+            shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
+                                          tstate)
+            fitness += shaped * weight
+            fitness += bonus
         if BAND[0] < left < BAND[1]:
             band_time += dt
             if lk == 1:
@@ -535,10 +523,36 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             nl = left
             nr = right
             nb = back
-        state = _task_sensors(task, k, n_ticks, dt, nf, nl, nr, x, y, sx, sy, yaw_step, seg, s0, s1, tstate, sens,
-                              state)
-        # 4. controller
-        uc, vc, rc = _control(kind, ctrl, prog, params, cstate, sens, nf, nl, nr, nb, psi, x, y, t, dt)
+        if task == TASK_WALL_FOLLOWING:
+            WF.sensors(k, nf, nl, nr, tstate, sens)
+        else:
+            state = _task_sensors(task, k, n_ticks, dt, nf, nl, nr, x, y, sx, sy, yaw_step, seg, s0, s1, tstate,
+                                  sens, state)
+        # 4. controller: a tree's leaf program right here (see "Reference counts" above), other kinds by `_control`
+        if kind == CTRL_BT:
+            speed = cstate[0]  # the blackboard: the previous command holds when no action runs
+            yaw = cstate[1]
+            pc = entry
+            while pc >= 0:
+                kk = p_kind[pc]
+                if kk == 4:  # ACTION
+                    speed = p_a[pc]
+                    yaw = p_b[pc]
+                    pc = p_ok[pc]
+                else:
+                    val = sens[p_sensor[pc]]
+                    if kk == 2:  # LESS
+                        ok = val < p_a[pc]
+                    else:  # GREATER
+                        ok = val > p_a[pc]
+                    pc = p_ok[pc] if ok else p_ko[pc]
+            cstate[0] = speed
+            cstate[1] = yaw
+            uc = speed
+            vc = 0.0
+            rc = yaw
+        else:
+            uc, vc, rc = _control(kind, ctrl, params, cstate, sens, nf, nl, nr, nb, psi, x, y, t, dt)
         if record:
             traj[k, 0] = t
             traj[k, 1] = x

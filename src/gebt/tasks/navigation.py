@@ -494,9 +494,9 @@ def rssi_mean_nb(d, walls):
 
 
 @njit(cache=True, inline="always")
-def fitness(k, half, front, left, right, v_tot, x, y, sx, sy, row, tstate):
+def fitness(k, half, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate):
     """Eq. 2's increment for tick k (before the dt / 0.05 weight) and its once-only bonus, on the true ranges
-    and the pose at the tick's start; also the episode's metrics so far (row: the map's kernel row)."""
+    and the pose at the tick's start; also the episode's metrics so far (starts[j]: the map's kernel row)."""
     f = 0.0
     if 0.2 < left < 0.6:
         f += 0.001 * v_tot * (0.6 - left)
@@ -528,11 +528,11 @@ def fitness(k, half, front, left, right, v_tot, x, y, sx, sy, row, tstate):
         tstate[T_FAR] = far
     col = 0
     for i in range(1, GRID):
-        if x >= row[MAP_ROW + i]:
+        if x >= starts[j, MAP_ROW + i]:
             col = i
     line = 0
     for i in range(1, GRID):
-        if y >= row[MAP_ROW + GRID + 1 + i]:
+        if y >= starts[j, MAP_ROW + GRID + 1 + i]:
             line = i
     tstate[T_ROOMS + line * GRID + col] = 1.0
     return f, bonus
