@@ -354,16 +354,17 @@ def _task_init(task, tstate):
 
 
 @njit(cache=True, inline="always")
-def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, seg, s0, s1, tstate, sens,
-                  state):
-    """Fill `sens` with the task's sensor vector from the noisy ranges; returns the noise stream state. A task
-    draws its own noise here, after the four rangers' and a fixed number every tick (navigation: the RSSI
-    sample's normal), so every episode on a map still draws the same sequence. (Wall-following's hook is
-    called in the loop.)"""
+def _task_normals(task):
+    """The standard normals a task draws every tick, after the rangers' (navigation: the RSSI sample's)."""
+    return 1 if task == TASK_NAVIGATION else 0
+
+
+@njit(cache=True, inline="always")
+def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens):
+    """Fill `sens` with the task's sensor vector from the noisy ranges and the task's normal of this tick, g
+    (wall-following's hook is called in the loop)."""
     if task == TASK_NAVIGATION:
-        state, g = _normal(state)
         NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens)
-    return state
 
 
 @njit(cache=True, inline="always")
@@ -414,7 +415,7 @@ def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x,
 
 
 @njit(cache=True)
-def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbins, starts, keys,
+def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbins, starts, keys, noise,
              n_ticks, dt, sigma, crash, crash_thr, period, traj, out):
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
     s0 = map_seg[j]
@@ -431,6 +432,9 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     v = 0.0
     r = 0.0
     state = keys[j]
+    tabled = noise.shape[0] > 0  # the map's normals drawn beforehand (`_map_normals`), read in order from cur
+    cur = 0
+    task_normals = _task_normals(task)
     weight = dt / FITNESS_DT
     fitness = 0.0
     theta = 0.0
@@ -510,10 +514,17 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
         # 3. noisy readings (taken every `period` ticks, held in between) and derived sensors
         fresh = period == 1 or k % period == 0
         if fresh and sigma > 0.0:
-            state, g1 = _normal(state)
-            state, g2 = _normal(state)
-            state, g3 = _normal(state)
-            state, g4 = _normal(state)
+            if tabled:
+                g1 = noise[j, cur]
+                g2 = noise[j, cur + 1]
+                g3 = noise[j, cur + 2]
+                g4 = noise[j, cur + 3]
+                cur += 4
+            else:
+                state, g1 = _normal(state)
+                state, g2 = _normal(state)
+                state, g3 = _normal(state)
+                state, g4 = _normal(state)
             nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
             nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
             nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)
@@ -526,8 +537,14 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
         if task == TASK_WALL_FOLLOWING:
             WF.sensors(k, nf, nl, nr, tstate, sens)
         else:
-            state = _task_sensors(task, k, n_ticks, dt, nf, nl, nr, x, y, sx, sy, yaw_step, seg, s0, s1, tstate,
-                                  sens, state)
+            g = 0.0
+            if task_normals > 0:
+                if tabled:
+                    g = noise[j, cur]
+                    cur += 1
+                else:
+                    state, g = _normal(state)
+            _task_sensors(task, k, n_ticks, dt, nf, nl, nr, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens)
         # 4. controller: a tree's leaf program right here (see "Reference counts" above), other kinds by `_control`
         if kind == CTRL_BT:
             speed = cstate[0]  # the blackboard: the previous command holds when no action runs
@@ -657,6 +674,25 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     return fitness, collisions, band_time, distance, coverage, lap, x, y, psi, crash_t
 
 
+NOISE_TABLE_MAX = 8 * 2 ** 20  # normals (64 MB): a batch whose maps' normals need more draws them per episode
+
+
+@njit(cache=True)
+def _map_normals(state, n_ticks, period, ranged, task_normals, out):
+    """A map's noise stream drawn in the order every episode on it draws it (every one draws the same
+    sequence: the rangers' four normals on each fresh tick when the noise is on, then the task's), so the
+    episodes can read it instead of each drawing it again."""
+    c = 0
+    for k in range(n_ticks):
+        if ranged and (period == 1 or k % period == 0):
+            for _ in range(4):
+                state, out[c] = _normal(state)
+                c += 1
+        for _ in range(task_normals):
+            state, out[c] = _normal(state)
+            c += 1
+
+
 @njit(cache=True, parallel=True)
 def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
               ep_ctrl, ep_map, n_ticks, dt, sigma, crash, crash_thr, period):
@@ -674,10 +710,24 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     crash_time = np.empty(n)
     task_out = np.full((n, N_TASK_OUT), np.nan)
     no_traj = np.empty((0, N_TRAJ))
+    # common random numbers: every episode on a map draws the same normals, so with more episodes than maps
+    # each map's are drawn once, into a table the episodes read (the same numbers in the same order)
+    n_maps = keys.shape[0]
+    ranged = sigma > 0.0
+    per_map = (4 * ((n_ticks + period - 1) // period) if ranged else 0) + _task_normals(task) * n_ticks
+    tabled = n > n_maps and n_maps * per_map <= NOISE_TABLE_MAX
+    noise = np.empty((n_maps if tabled else 0, per_map))
+    if tabled:
+        used = np.zeros(n_maps, np.bool_)
+        for e in range(n):
+            used[ep_map[e]] = True
+        for m in prange(n_maps):
+            if used[m]:
+                _map_normals(keys[m], n_ticks, period, ranged, _task_normals(task), noise[m])
     for e in prange(n):
         f, col, bt, dist, cov, lp, x, y, psi, ct = _episode(
             task, kind, ep_ctrl[e], prog, params, geo, ep_map[e], map_seg, map_circ, map_nbins, starts, keys,
-            n_ticks, dt, sigma, crash, crash_thr, period, no_traj, task_out[e])
+            noise, n_ticks, dt, sigma, crash, crash_thr, period, no_traj, task_out[e])
         fitness[e] = f
         collisions[e] = col
         band[e] = bt
@@ -698,7 +748,7 @@ def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbi
     task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
     crash tick stay as they were."""
     return _episode(task, kind, ctrl, prog, params, geo, 0, map_seg, map_circ, map_nbins, starts, keys,
-                    n_ticks, dt, sigma, crash, crash_thr, period, traj, out)
+                    np.empty((0, 0)), n_ticks, dt, sigma, crash, crash_thr, period, traj, out)
 
 
 # --- packing ---------------------------------------------------------------------------------------------
