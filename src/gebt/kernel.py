@@ -24,6 +24,12 @@ Noise. Each episode has its own splitmix64 counter stream seeded from (map noise
 every controller on a map sees the same noise (common random numbers) and results do not depend on how
 episodes are spread over threads. Gaussians come from a ziggurat.
 
+Reference counts. numba counts references to an array each time an inlined function binds it as an
+argument (an atomic increment and decrement), and its pruning pass cannot remove the pairs in a loop body
+this large: so the tick loop binds as few arrays as it can. The tree's leaf program is unpacked once and
+its tick written out in the loop, and wall-following's hooks are called at the call site with only the
+arrays they use (with 7 program arrays bound a tick, the kernel was about 25 % slower).
+
 Hooks.
 - Tasks: `task` selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
   hooks `_task_init`, `_task_sensors`, `_task_fitness`, `_task_final` and `_task_record` call; geometry,
@@ -348,27 +354,25 @@ def _task_init(task, tstate):
 
 
 @njit(cache=True, inline="always")
-def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, seg, s0, s1, tstate, sens,
-                  state):
-    """Fill `sens` with the task's sensor vector from the noisy ranges; returns the noise stream state. A task
-    draws its own noise here, after the four rangers' and a fixed number every tick (navigation: the RSSI
-    sample's normal), so every episode on a map still draws the same sequence."""
-    if task == TASK_WALL_FOLLOWING:
-        WF.sensors(k, front, left, right, tstate, sens)
-    elif task == TASK_NAVIGATION:
-        state, g = _normal(state)
-        NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens)
-    return state
+def _task_normals(task):
+    """The standard normals a task draws every tick, after the rangers' (navigation: the RSSI sample's)."""
+    return 1 if task == TASK_NAVIGATION else 0
 
 
 @njit(cache=True, inline="always")
-def _task_fitness(task, k, n_ticks, front, left, right, v_tot, theta, x, y, sx, sy, row, tstate):
-    """The task's fitness increment for tick k (before the dt / 0.05 weight) on true distances and the pose
-    at the tick's start, and its unweighted once-only bonus."""
-    if task == TASK_WALL_FOLLOWING:
-        return WF.fitness(front, left, right, v_tot, theta), 0.0
+def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens):
+    """Fill `sens` with the task's sensor vector from the noisy ranges and the task's normal of this tick, g
+    (wall-following's hook is called in the loop)."""
     if task == TASK_NAVIGATION:
-        return NAV.fitness(k, n_ticks // 2, front, left, right, v_tot, x, y, sx, sy, row, tstate)
+        NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens)
+
+
+@njit(cache=True, inline="always")
+def _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate):
+    """The task's fitness increment for tick k (before the dt / 0.05 weight) on true distances and the pose
+    at the tick's start, and its unweighted once-only bonus (wall-following's Eq. 1 is called in the loop)."""
+    if task == TASK_NAVIGATION:
+        return NAV.fitness(k, n_ticks // 2, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate)
     return 0.0, 0.0
 
 
@@ -395,29 +399,9 @@ def _task_record(task, sens, traj, k):
 
 
 @njit(cache=True, inline="always")
-def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, psi, x, y, t, dt):
-    """The command (u_c, v_c, r_c) of controller `ctrl` this tick. Add new controller kinds here."""
-    if kind == CTRL_BT:
-        p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
-        speed = cstate[0]  # the blackboard: the previous command holds when no action runs
-        yaw = cstate[1]
-        pc = p_entry[ctrl]
-        while pc >= 0:
-            kk = p_kind[pc]
-            if kk == 4:  # ACTION
-                speed = p_a[pc]
-                yaw = p_b[pc]
-                pc = p_ok[pc]
-            else:
-                val = sens[p_sensor[pc]]
-                if kk == 2:  # LESS
-                    ok = val < p_a[pc]
-                else:  # GREATER
-                    ok = val > p_a[pc]
-                pc = p_ok[pc] if ok else p_ko[pc]
-        cstate[0] = speed
-        cstate[1] = yaw
-        return speed, 0.0, yaw
+def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x, y, t, dt):
+    """The command (u_c, v_c, r_c) of controller `ctrl` this tick, for every kind but CTRL_BT (whose tick is
+    written out in `_episode`'s loop). Add new controller kinds here."""
     if kind == CTRL_SGBA:
         # heading: the true psi (the Crazyflie's estimator tracks yaw closely), ranges: the noisy ones
         return sgba_command(cstate, params[ctrl], front, left, right, psi, t)
@@ -431,7 +415,7 @@ def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, p
 
 
 @njit(cache=True)
-def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbins, starts, keys,
+def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbins, starts, keys, noise,
              n_ticks, dt, sigma, crash, crash_thr, period, traj, out):
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
     s0 = map_seg[j]
@@ -448,6 +432,9 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     v = 0.0
     r = 0.0
     state = keys[j]
+    tabled = noise.shape[0] > 0  # the map's normals drawn beforehand (`_map_normals`), read in order from cur
+    cur = 0
+    task_normals = _task_normals(task)
     weight = dt / FITNESS_DT
     fitness = 0.0
     theta = 0.0
@@ -467,7 +454,8 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     _task_init(task, tstate)
     if kind == CTRL_SGBA_NAV:
         sgba_nav_init(cstate, params[ctrl])
-    row = starts[j]
+    p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
+    entry = p_entry[ctrl] if kind == CTRL_BT else -1
     yaw_step = 0.0  # the heading step of the last move (navigation's yaw odometry)
     nf = 0.0
     nl = 0.0
@@ -490,9 +478,13 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             right = RANGE_MAX
         # 2. metrics and fitness on the state the sensors see
         v_tot = 10.0 * math.sqrt(u * u + v * v)
-        shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, theta, x, y, sx, sy, row, tstate)
-        fitness += shaped * weight
-        fitness += bonus
+        if task == TASK_WALL_FOLLOWING:
+            fitness += WF.fitness(front, left, right, v_tot, theta) * weight
+        else:
+            shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
+                                          tstate)
+            fitness += shaped * weight
+            fitness += bonus
         if BAND[0] < left < BAND[1]:
             band_time += dt
             if lk == 1:
@@ -522,10 +514,17 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
         # 3. noisy readings (taken every `period` ticks, held in between) and derived sensors
         fresh = period == 1 or k % period == 0
         if fresh and sigma > 0.0:
-            state, g1 = _normal(state)
-            state, g2 = _normal(state)
-            state, g3 = _normal(state)
-            state, g4 = _normal(state)
+            if tabled:
+                g1 = noise[j, cur]
+                g2 = noise[j, cur + 1]
+                g3 = noise[j, cur + 2]
+                g4 = noise[j, cur + 3]
+                cur += 4
+            else:
+                state, g1 = _normal(state)
+                state, g2 = _normal(state)
+                state, g3 = _normal(state)
+                state, g4 = _normal(state)
             nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
             nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
             nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)
@@ -535,10 +534,42 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             nl = left
             nr = right
             nb = back
-        state = _task_sensors(task, k, n_ticks, dt, nf, nl, nr, x, y, sx, sy, yaw_step, seg, s0, s1, tstate, sens,
-                              state)
-        # 4. controller
-        uc, vc, rc = _control(kind, ctrl, prog, params, cstate, sens, nf, nl, nr, nb, psi, x, y, t, dt)
+        if task == TASK_WALL_FOLLOWING:
+            WF.sensors(k, nf, nl, nr, tstate, sens)
+        else:
+            g = 0.0
+            if task_normals > 0:
+                if tabled:
+                    g = noise[j, cur]
+                    cur += 1
+                else:
+                    state, g = _normal(state)
+            _task_sensors(task, k, n_ticks, dt, nf, nl, nr, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens)
+        # 4. controller: a tree's leaf program right here (see "Reference counts" above), other kinds by `_control`
+        if kind == CTRL_BT:
+            speed = cstate[0]  # the blackboard: the previous command holds when no action runs
+            yaw = cstate[1]
+            pc = entry
+            while pc >= 0:
+                kk = p_kind[pc]
+                if kk == 4:  # ACTION
+                    speed = p_a[pc]
+                    yaw = p_b[pc]
+                    pc = p_ok[pc]
+                else:
+                    val = sens[p_sensor[pc]]
+                    if kk == 2:  # LESS
+                        ok = val < p_a[pc]
+                    else:  # GREATER
+                        ok = val > p_a[pc]
+                    pc = p_ok[pc] if ok else p_ko[pc]
+            cstate[0] = speed
+            cstate[1] = yaw
+            uc = speed
+            vc = 0.0
+            rc = yaw
+        else:
+            uc, vc, rc = _control(kind, ctrl, params, cstate, sens, nf, nl, nr, nb, psi, x, y, t, dt)
         if record:
             traj[k, 0] = t
             traj[k, 1] = x
@@ -643,6 +674,25 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     return fitness, collisions, band_time, distance, coverage, lap, x, y, psi, crash_t
 
 
+NOISE_TABLE_MAX = 8 * 2 ** 20  # normals (64 MB): a batch whose maps' normals need more draws them per episode
+
+
+@njit(cache=True)
+def _map_normals(state, n_ticks, period, ranged, task_normals, out):
+    """A map's noise stream drawn in the order every episode on it draws it (every one draws the same
+    sequence: the rangers' four normals on each fresh tick when the noise is on, then the task's), so the
+    episodes can read it instead of each drawing it again."""
+    c = 0
+    for k in range(n_ticks):
+        if ranged and (period == 1 or k % period == 0):
+            for _ in range(4):
+                state, out[c] = _normal(state)
+                c += 1
+        for _ in range(task_normals):
+            state, out[c] = _normal(state)
+            c += 1
+
+
 @njit(cache=True, parallel=True)
 def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
               ep_ctrl, ep_map, n_ticks, dt, sigma, crash, crash_thr, period):
@@ -660,10 +710,24 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     crash_time = np.empty(n)
     task_out = np.full((n, N_TASK_OUT), np.nan)
     no_traj = np.empty((0, N_TRAJ))
+    # common random numbers: every episode on a map draws the same normals, so with more episodes than maps
+    # each map's are drawn once, into a table the episodes read (the same numbers in the same order)
+    n_maps = keys.shape[0]
+    ranged = sigma > 0.0
+    per_map = (4 * ((n_ticks + period - 1) // period) if ranged else 0) + _task_normals(task) * n_ticks
+    tabled = n > n_maps and n_maps * per_map <= NOISE_TABLE_MAX
+    noise = np.empty((n_maps if tabled else 0, per_map))
+    if tabled:
+        used = np.zeros(n_maps, np.bool_)
+        for e in range(n):
+            used[ep_map[e]] = True
+        for m in prange(n_maps):
+            if used[m]:
+                _map_normals(keys[m], n_ticks, period, ranged, _task_normals(task), noise[m])
     for e in prange(n):
         f, col, bt, dist, cov, lp, x, y, psi, ct = _episode(
             task, kind, ep_ctrl[e], prog, params, geo, ep_map[e], map_seg, map_circ, map_nbins, starts, keys,
-            n_ticks, dt, sigma, crash, crash_thr, period, no_traj, task_out[e])
+            noise, n_ticks, dt, sigma, crash, crash_thr, period, no_traj, task_out[e])
         fitness[e] = f
         collisions[e] = col
         band[e] = bt
@@ -684,7 +748,7 @@ def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbi
     task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
     crash tick stay as they were."""
     return _episode(task, kind, ctrl, prog, params, geo, 0, map_seg, map_circ, map_nbins, starts, keys,
-                    n_ticks, dt, sigma, crash, crash_thr, period, traj, out)
+                    np.empty((0, 0)), n_ticks, dt, sigma, crash, crash_thr, period, traj, out)
 
 
 # --- packing ---------------------------------------------------------------------------------------------
@@ -745,3 +809,26 @@ def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
         np.array([_map_row(m) for m in maps], np.float64).reshape(-1, MAP_ROW_WIDTH),
         np.array([stream_seed(m.noise_key, noise_seed) for m in maps], np.uint64),
     )
+
+
+def _key_caches_on_inlined_sources() -> None:
+    """numba keys a cached function on its own source file only, but the kernel inlines the task modules' hooks
+    and gebt.sgba's controllers: an edit there alone would load a stale compiled kernel. So the kernel's caches
+    are keyed on all those files (numba's cache internals; without them, the files' own stamps stay)."""
+    import os
+
+    from . import sgba, world
+    from .tasks import navigation, wall_following
+
+    files = (__file__, sgba.__file__, world.__file__, navigation.__file__, wall_following.__file__)
+    try:
+        stamp = tuple((os.stat(f).st_mtime, os.stat(f).st_size) for f in files)
+    except OSError:  # sources not on disk (a frozen install): nothing to go stale
+        return
+    for obj in list(globals().values()):
+        cache_file = getattr(getattr(obj, "_cache", None), "_cache_file", None)
+        if cache_file is not None and hasattr(cache_file, "_source_stamp"):
+            cache_file._source_stamp = stamp
+
+
+_key_caches_on_inlined_sources()
