@@ -97,3 +97,4 @@ def test_bench_prints_its_figures():
     assert "2 trees x 2 maps x 2 s = 160 agent-steps" in r.output
     steps = float(re.search(r"agent-steps per second\s+([\d.e+-]+) million", r.output)[1])
     assert steps > 0.0
+    assert float(re.search(r"per-episode path\s+([\d.e+-]+) million per CPU-second", r.output)[1]) > 0.0

@@ -427,6 +427,9 @@ def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_per
     click.echo(f"agent-steps per second  {f['agent_steps_per_s'] / 1e6:.3g} million")
     click.echo(f"per CPU-second          {f['agent_steps_per_cpu_s'] / 1e6:.3g} million "
                f"(CPU time {f['cpu_s']:.2f} s over all threads)")
+    click.echo(f"  per-episode path      {f['per_episode_agent_steps_per_cpu_s'] / 1e6:.3g} million per CPU-second "
+               f"(one episode a map, each drawing its own noise; shared: "
+               f"{f['agent_steps_per_cpu_s'] / f['per_episode_agent_steps_per_cpu_s']:.2f}x)")
     click.echo(f"compile / cache load    {f['compile_or_cache_load_s']:.2f} s (import {f['import_s']:.2f} s)")
     click.echo(f"peak resident memory    {f['peak_rss_mb']:.0f} MB")
     click.echo(f"mean fitness            {f['mean_fitness']:.2f} (episodes with a collision: "
