@@ -35,7 +35,7 @@ def test_every_marked_span_shows_its_figure(tool, stored):
     assert {"baseline.collisions", "sgba.table", "export.first_condition", "baseline.thesis_ratio"} <= seen
 
 
-@pytest.mark.parametrize("group", ["baseline", "sgba", "export"])
+@pytest.mark.parametrize("group", ["baseline", "sgba", "export", "navigation"])
 def test_the_cheap_figures_have_not_drifted(tool, stored, group):
     fresh = tool.GROUPS[group]()
     drifted = {k: (stored.get(k), v) for k, v in fresh.items() if stored.get(k) != v}

@@ -75,6 +75,29 @@ def sgba_figures() -> dict[str, str]:
             "sgba.bare_stuck": _pct(np.mean(r.distance[1] < 1.0))}
 
 
+def navigation_figures() -> dict[str, str]:
+    """docs/navigation.md's baseline table: the navigation baseline, the full SGBA and the wall-following
+    baseline's tree on held-out navigation maps 0..99 (600 s, the task's defaults)."""
+    import numpy as np
+
+    from gebt.simulation import simulate
+    from gebt.trees import load_tree
+
+    rows = {"baseline": "baseline", "sgba": "sgba", "wall-following baseline tree": load_tree("baseline")}
+    r = simulate(list(rows.values()), range(100), task="navigation")
+    found = ~np.isnan(r.start_found_time)
+    lines = ["| controller | start found | mean fitness | rooms visited | furthest from the start (m) | "
+             "collisions / episode | episodes with a collision |", "|---|---|---|---|---|---|---|"]
+    for i, name in enumerate(rows):
+        lines.append(f"| {name} | {_pct(found[i].mean())} | {r.fitness[i].mean():.2f} | "
+                     f"{r.rooms_visited[i].mean():.2f} | {r.furthest_distance[i].mean():.1f} | "
+                     f"{r.collisions[i].mean():.2f} | {_pct(np.mean(r.collisions[i] > 0))} |")
+    return {"navigation.table": "\n" + "\n".join(lines) + "\n",
+            "navigation.baseline_found": _pct(found[0].mean()),
+            "navigation.baseline_mean": f"{r.fitness[0].mean():.2f}",
+            "navigation.baseline_rooms": f"{r.rooms_visited[0].mean():.2f}"}
+
+
 def export_figures() -> dict[str, str]:
     """docs/export.md's BehaviorTree.CPP example: the head of the baseline's real export."""
     from gebt.export import to_btcpp
@@ -130,7 +153,8 @@ def evolved_figures() -> dict[str, str]:
     return out
 
 
-GROUPS = {"baseline": baseline_figures, "sgba": sgba_figures, "export": export_figures}
+GROUPS = {"baseline": baseline_figures, "sgba": sgba_figures, "export": export_figures,
+          "navigation": navigation_figures}
 EXPENSIVE = {"evolved": evolved_figures}
 
 

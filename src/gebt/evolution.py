@@ -375,7 +375,7 @@ class Engine:
         rng = np.random.default_rng([cfg.seed, 0])
         if cfg.init == "random":
             return [_individual(rng.integers(0, 2, cfg.genome_bits), self.individual) for _ in range(cfg.population)]
-        baseline = T.load_tree("baseline")
+        baseline = T.load_tree("baseline", self.mapper.sensors)
         pop, seen = [], set()
         while len(pop) < cfg.population:
             bits = self.mapper.encode(baseline, seed=int(rng.integers(2 ** 63)))
@@ -847,7 +847,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     mapper = make_mapper(cfg)
     if cfg.init == "baseline" and checkpoint is None:
         try:
-            mapper.encode(T.load_tree("baseline"))
+            mapper.encode(T.load_tree("baseline", mapper.sensors))
         except GebtError as e:
             raise GebtError(f"--init baseline: the baseline tree does not fit this genome layout ({e})") from None
     if out is not None and not resume:

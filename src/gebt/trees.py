@@ -304,23 +304,31 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
     return root
 
 
-BUILTIN_TREES = {"baseline": "baseline.bt"}
+# built-in trees by name, one file per sensor set: `baseline` is the wall-following tree (thesis Fig. 1) over
+# the wall-following sensors and the navigation tree (thesis III-F) over the exploration ones
+BUILTIN_TREES = {"baseline": {"wall-following": "baseline.bt", "exploration": "baseline_navigation.bt"}}
 
 
-def builtin_path(name: str) -> Path:
-    return Path(__file__).with_name("data") / BUILTIN_TREES[name]
+def builtin_path(name: str, sensors: SensorSet = WALL_FOLLOWING) -> Path:
+    """The file of built-in tree `name` over `sensors`."""
+    files = BUILTIN_TREES[name]
+    if sensors.name not in files:
+        raise GebtError(f"the built-in tree {name!r} has no version over the {sensors.name} sensors "
+                        f"(it has: {', '.join(files)})")
+    return Path(__file__).with_name("data") / files[sensors.name]
 
 
 def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING) -> Node:
-    """A tree from a `.bt` path, an evolve run folder (its best.bt) or a built-in name (`baseline`); its root
-    is named after it (`name`: the built-in name, the file's stem or the run folder's name), so results and
-    figures can say which tree they are about."""
+    """A tree from a `.bt` path, an evolve run folder (its best.bt) or a built-in name (`baseline`: the file
+    for `sensors`, so the navigation task's baseline is its own tree); its root is named after it (`name`: the
+    built-in name, the file's stem or the run folder's name), so results and figures can say which tree they
+    are about."""
     from .errors import GebtError
     from .fileio import read_text
 
     spec = str(spec)
     builtin = spec in BUILTIN_TREES
-    path = builtin_path(spec) if builtin else Path(spec)
+    path = builtin_path(spec, sensors) if builtin else Path(spec)
     name = spec if builtin else path.stem
     if not builtin and path.is_dir():
         if not (path / "best.bt").is_file():
