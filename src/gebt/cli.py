@@ -210,6 +210,10 @@ def _model(crash, crash_threshold, sensor_period) -> dict:
     return {"crash": crash, "crash_threshold": crash_threshold, "sensor_period": sensor_period}
 
 
+PERTURB_HELP = ("Reality-gap perturbations: a preset (crazyflie, none), a TOML file or name=value / name=lo:hi "
+                "pairs (docs/simulator.md#perturbations) [default: none].")
+
+
 def _cluster_options(f):
     """--scheduler / --workers: where the episodes fly (gebt.distributed; default: in this process)."""
     f = click.option("--workers", type=click.IntRange(1),
@@ -276,8 +280,9 @@ def map_command(task, seed, empty, output):
 @click.option("--trace", is_flag=True, help="Record the controller's state every tick: sgba's state, or a tree's "
               "action in force (and every node's result in trace.csv), as a column in trajectory.csv and the path "
               "coloured by it in trajectory.png.")
+@click.option("--perturb", metavar="PRESET|FILE", help=PERTURB_HELP)
 def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, crash, crash_threshold,
-             sensor_period, output, gif, log_csv, trace):
+             sensor_period, output, gif, log_csv, trace, perturb):
     """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]` or a .bt file) for one episode and write its
     trajectory and metrics."""
     from .fileio import save_figure, write_json, write_text
@@ -293,7 +298,7 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
         raise GebtError(f"--noise-seed must be 0 or more, not {noise_seed}")
     m = load_map(map_file) if map_file else empty_room() if empty else (0 if map_seed is None else map_seed)
     episode = fly(controller, m, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
-                  trace=trace, **_model(crash, crash_threshold, sensor_period))
+                  trace=trace, perturb=perturb, **_model(crash, crash_threshold, sensor_period))
     out = Path(output)
     write_text(out / "trajectory.csv", episode.to_csv())
     write_json(out / "metrics.json", {**episode.settings, "map_file": map_file, **episode.metrics})
@@ -659,9 +664,10 @@ def plot_evolution(runs, output):
 @click.option("--reference", metavar="NAME", help="The controller the others are compared with, by its name in "
               "the table or as given (default: the first).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar (none is shown when stderr is not a terminal).")
+@click.option("--perturb", metavar="PRESET|FILE", help=PERTURB_HELP)
 @_cluster_options
 def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
-            resamples, threads, output, reference, quiet, scheduler, workers):
+            resamples, threads, output, reference, quiet, perturb, scheduler, workers):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
     compare each with the reference (the first, or --reference): table, bootstrap test, CI and figures
     (thesis Figs. 4, 5, 10)."""
@@ -677,7 +683,7 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, cra
             result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
                                  sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
                                  threads=threads, reference=reference, progress=not quiet, run_batch=run_batch,
-                                 **_model(crash, crash_threshold, sensor_period))
+                                 perturb=perturb, **_model(crash, crash_threshold, sensor_period))
         except GebtError as e:
             raise _flag_error(e, {"reference": reference}) from None
     # piped output (logs, files) gets a fixed width wide enough for the table; a terminal keeps its own

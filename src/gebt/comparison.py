@@ -190,7 +190,8 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
             sensor_noise: float = 0.02, noise_seed: int = 0, *, task: str = "wall-following",
             dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
             threads: int | None = None, crash: str = "block", crash_threshold: float = 0.1,
-            sensor_period: float = 0.0, reference=None, progress: bool = False, run_batch=None) -> Comparison:
+            sensor_period: float = 0.0, reference=None, progress: bool = False, run_batch=None,
+            perturb=None) -> Comparison:
     """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
     maps map_seed .. map_seed + maps - 1 and compare each with the reference: the first controller, or the
     one `reference` names (its name in the results, or its spec as given). `progress` shows a progress bar
@@ -199,7 +200,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
     Returns a Comparison: `rows()` is the per-map table, `summary` the summary dict (per controller:
     mean, median, std, min, max fitness, mean collisions, collision share, mean coverage, crash share and mean
     crash time; per controller but the reference: mean difference against the reference, bootstrap p, CI).
-    The crash model and sensor period are `simulate`'s; `run_batch`: where the episodes fly, as `simulate`
+    The crash model, sensor period and perturbation are `simulate`'s; `run_batch`: where the episodes fly, as `simulate`
     takes it (`gebt.distributed.DaskBatch`: over a Dask cluster)."""
     from .simulation import simulate
     from .world import held_out_seeds
@@ -225,7 +226,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
             parts.append(simulate([s.controller for s in specs], chunk, task=task, duration=duration, dt=dt,
                                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads, crash=crash,
                                   crash_threshold=crash_threshold, sensor_period=sensor_period,
-                                  run_batch=run_batch))
+                                  perturb=perturb, run_batch=run_batch))
             bar.flown(len(chunk))
         res = parts[0]
         metrics = {n: {col: np.concatenate([getattr(r, attr)[i] for r in parts]) for col, attr in COLUMNS}
@@ -262,6 +263,8 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float = 3
         "controllers": per_controller,
         "comparisons": pairs,
     }
+    if res.perturb:  # only then: a nominal comparison's summary is as it was
+        summary["settings"]["perturb"] = res.perturb
     return Comparison(names, specs, seeds, metrics, summary, nulls, ref_index)
 
 

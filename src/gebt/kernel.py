@@ -20,6 +20,14 @@ CRASH_STOP the flight ends at that tick (nothing moves or scores after it), unde
 fork's rule) a tick whose smallest reading the controller saw is at most `crash_thr` applies no motion at all.
 Sensor period: the noisy readings are taken every `period` ticks and held in between (1: every tick).
 
+Perturbations (gebt.perturb; docs/simulator.md#perturbations): `perturb` is one flat float64 array of (lo, hi)
+per parameter in gebt.perturb.PARAMS order, empty when every parameter is nominal (then nothing below runs and
+the episode is today's, bit for bit). Its draws come from a second splitmix64 stream per episode, seeded from
+the noise stream's seed and PERTURB_SALT, so the sensor noise stream is untouched; the draws are a fixed
+sequence for a given `perturb` whatever the controller does (common random numbers): at the start one uniform
+per ranged parameter, then on every fresh reading 4 dropout uniforms (when dropout's hi > 0) and on every tick
+2 drift normals (when drift's hi > 0).
+
 Noise. Each episode has its own splitmix64 counter stream seeded from (map noise key, noise seed) only, so
 every controller on a map sees the same noise (common random numbers) and results do not depend on how
 episodes are spread over threads. Gaussians come from a ziggurat.
@@ -65,6 +73,13 @@ BIN_LENGTH = 0.05  # m, wall-coverage outline bins
 LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the start
 LAP_RADIUS = 0.3  # m, and ends when it is back this close
 BAND = (0.2, 0.6)  # m, the wall-following band on the left
+
+# perturbation parameters: their row in the `perturb` array (gebt.perturb.PARAMS has the same order)
+P_CMD_LATENCY, P_SENSE_LATENCY, P_BIAS, P_SCALE, P_DROPOUT, P_YAW_GAIN, P_SPEED_GAIN, P_KV, P_KR, P_DRIFT = range(10)
+N_PERTURB = 10
+LATENCY_MAX = 20  # ticks (gebt.perturb refuses more)
+PERTURB_SALT = 0x5EED0F9A7B3C2D1E  # the perturbation stream's seed is mix64(noise stream seed ^ this)
+U_PERTURB_SALT = np.uint64(PERTURB_SALT)
 
 CONTACT_RELEASE = 0.01  # m of clearance, beyond one full-speed step, that ends a contact
 
@@ -120,6 +135,11 @@ def mix64(z: int) -> int:
 def stream_seed(map_key: int, noise_seed: int) -> int:
     """The first state of an episode's noise stream: a function of the map's noise key and the noise seed."""
     return mix64(mix64(map_key & _M64) ^ (noise_seed & _M64))
+
+
+def perturb_seed(noise_stream_seed: int) -> int:
+    """The first state of an episode's perturbation stream, from its noise stream's first state."""
+    return mix64((noise_stream_seed ^ PERTURB_SALT) & _M64)
 
 
 @njit(cache=True, inline="always")
@@ -192,6 +212,22 @@ def _normal(state):
     if abs(u) < ZIG_RATIO[i]:
         return state, u * ZIG_X[i]
     return _normal_slow(state, i, u)
+
+
+@njit(cache=True, inline="always")
+def _perturb_value(perturb, i, pstate):
+    """Parameter i's value for this episode: lo when fixed, else a uniform draw in [lo, hi] (latencies: a
+    whole number of ticks, each equally likely); gebt.perturb.draw is the same in Python."""
+    lo = perturb[2 * i]
+    hi = perturb[2 * i + 1]
+    if hi > lo:
+        pstate, w, _ = _uniform(pstate)
+        if i <= P_SENSE_LATENCY:
+            value = float(math.floor(lo + w * (hi - lo + 1.0)))
+        else:
+            value = lo + w * (hi - lo)
+        return pstate, min(value, hi)
+    return pstate, lo
 
 
 # --- geometry --------------------------------------------------------------------------------------------
@@ -413,7 +449,7 @@ def _control(kind, ctrl, prog, params, cstate, sens, front, left, right, back, p
 
 @njit(cache=True)
 def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbins, starts, keys,
-             n_ticks, dt, sigma, crash, crash_thr, period, traj):
+             n_ticks, dt, sigma, crash, crash_thr, period, perturb, traj):
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
     s0 = map_seg[j]
     s1 = map_seg[j + 1]
@@ -452,6 +488,43 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     c = math.cos(psi)
     s = math.sin(psi)
     _, free = _check(x, y, seg, il2, s0, s1, circ, c0, c1)  # free: lower bound of clearance - body radius
+    # perturbations (nominal unless `perturb` is non-empty): this episode's values, from its own stream
+    pert = perturb.shape[0] > 0
+    kv = K_V
+    kr = K_R
+    cmd_lat = 0
+    sense_lat = 0
+    bias = 0.0
+    scale = 1.0
+    dropout = 0.0
+    yaw_gain = 1.0
+    speed_gain = 1.0
+    drift = 0.0
+    draw_dropout = False
+    draw_drift = False
+    pstate = state
+    gx = 0.0
+    gy = 0.0
+    if pert:
+        _, pstate = _splitmix(state ^ U_PERTURB_SALT)
+        pstate, pv = _perturb_value(perturb, P_CMD_LATENCY, pstate)
+        cmd_lat = int(pv)
+        pstate, pv = _perturb_value(perturb, P_SENSE_LATENCY, pstate)
+        sense_lat = int(pv)
+        pstate, bias = _perturb_value(perturb, P_BIAS, pstate)
+        pstate, pv = _perturb_value(perturb, P_SCALE, pstate)
+        scale = 1.0 + pv
+        pstate, dropout = _perturb_value(perturb, P_DROPOUT, pstate)
+        pstate, yaw_gain = _perturb_value(perturb, P_YAW_GAIN, pstate)
+        pstate, speed_gain = _perturb_value(perturb, P_SPEED_GAIN, pstate)
+        pstate, kv = _perturb_value(perturb, P_KV, pstate)
+        pstate, kr = _perturb_value(perturb, P_KR, pstate)
+        pstate, drift = _perturb_value(perturb, P_DRIFT, pstate)
+        drift *= math.sqrt(dt)
+        draw_dropout = perturb[2 * P_DROPOUT + 1] > 0.0  # the draws depend on the range, not the value drawn
+        draw_drift = perturb[2 * P_DRIFT + 1] > 0.0
+    # rings of the last LATENCY_MAX + 1 readings (4 each) and commands (3 each), slot k % (LATENCY_MAX + 1)
+    ring = np.zeros(7 * (LATENCY_MAX + 1) if pert else 0)
     for k in range(n_ticks):
         t = k * dt
         # 1. true ranges (c, s: the heading's cosine and sine)
@@ -495,23 +568,80 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             crash_t = t
         # 3. noisy readings (taken every `period` ticks, held in between) and derived sensors
         fresh = period == 1 or k % period == 0
+        mf = front  # what the rangers measure before noise: the true ranges unless perturbed
+        ml = left
+        mr = right
+        mb = back
+        if pert:
+            mf = front * scale + bias
+            ml = left * scale + bias
+            mr = right * scale + bias
+            mb = back * scale + bias
         if fresh and sigma > 0.0:
             state, g1 = _normal(state)
             state, g2 = _normal(state)
             state, g3 = _normal(state)
             state, g4 = _normal(state)
-            nf = _clip(front + sigma * g1, 0.0, RANGE_MAX)
-            nl = _clip(left + sigma * g2, 0.0, RANGE_MAX)
-            nr = _clip(right + sigma * g3, 0.0, RANGE_MAX)
-            nb = _clip(back + sigma * g4, 0.0, RANGE_MAX)
+            nf = _clip(mf + sigma * g1, 0.0, RANGE_MAX)
+            nl = _clip(ml + sigma * g2, 0.0, RANGE_MAX)
+            nr = _clip(mr + sigma * g3, 0.0, RANGE_MAX)
+            nb = _clip(mb + sigma * g4, 0.0, RANGE_MAX)
         elif fresh:
-            nf = front
-            nl = left
-            nr = right
-            nb = back
-        state = _task_sensors(task, k, nf, nl, nr, nb, tstate, sens, state)
+            nf = _clip(mf, 0.0, RANGE_MAX)  # the true ranges are in [0, RANGE_MAX] already
+            nl = _clip(ml, 0.0, RANGE_MAX)
+            nr = _clip(mr, 0.0, RANGE_MAX)
+            nb = _clip(mb, 0.0, RANGE_MAX)
+        sf = nf  # what the controller sees: the latest reading, or with sensing latency an older one
+        sl = nl
+        sr = nr
+        sb = nb
+        if pert:
+            if fresh and draw_dropout:  # 4 uniforms on every fresh reading, whatever the values
+                pstate, w1, _ = _uniform(pstate)
+                pstate, w2, _ = _uniform(pstate)
+                pstate, w3, _ = _uniform(pstate)
+                pstate, w4, _ = _uniform(pstate)
+                if w1 < dropout:
+                    nf = RANGE_MAX
+                if w2 < dropout:
+                    nl = RANGE_MAX
+                if w3 < dropout:
+                    nr = RANGE_MAX
+                if w4 < dropout:
+                    nb = RANGE_MAX
+            slot = 7 * (k % (LATENCY_MAX + 1))
+            ring[slot] = nf
+            ring[slot + 1] = nl
+            ring[slot + 2] = nr
+            ring[slot + 3] = nb
+            old = 7 * ((k - sense_lat) % (LATENCY_MAX + 1)) if k >= sense_lat else 0  # before: tick 0's
+            sf = ring[old]
+            sl = ring[old + 1]
+            sr = ring[old + 2]
+            sb = ring[old + 3]
+        state = _task_sensors(task, k, sf, sl, sr, sb, tstate, sens, state)
         # 4. controller
-        uc, vc, rc = _control(kind, ctrl, prog, params, cstate, sens, nf, nl, nr, nb, psi, t, dt)
+        uc, vc, rc = _control(kind, ctrl, prog, params, cstate, sens, sf, sl, sr, sb, psi, t, dt)
+        ua = uc  # the command the drone acts on: this tick's, or with command latency an older one
+        va = vc
+        ra = rc
+        if pert:
+            slot = 7 * (k % (LATENCY_MAX + 1))
+            ring[slot + 4] = uc
+            ring[slot + 5] = vc
+            ring[slot + 6] = rc
+            if k >= cmd_lat:
+                old = 7 * ((k - cmd_lat) % (LATENCY_MAX + 1))
+                ua = ring[old + 4] * speed_gain
+                va = ring[old + 5] * speed_gain
+                ra = ring[old + 6] * yaw_gain
+            else:  # before the first command arrives the drone holds the start command (at rest)
+                ua = 0.0
+                va = 0.0
+                ra = 0.0
+            if draw_drift:  # 2 normals every tick, also on ticks without motion
+                pstate, gx = _normal(pstate)
+                pstate, gy = _normal(pstate)
         if record:
             traj[k, 0] = t
             traj[k, 1] = x
@@ -524,10 +654,10 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
             traj[k, 8] = left
             traj[k, 9] = right
             traj[k, 10] = back
-            traj[k, 11] = nf
-            traj[k, 12] = nl
-            traj[k, 13] = nr
-            traj[k, 14] = nb
+            traj[k, 11] = sf
+            traj[k, 12] = sl
+            traj[k, 13] = sr
+            traj[k, 14] = sb
             traj[k, 15] = uc
             traj[k, 16] = vc
             traj[k, 17] = rc
@@ -535,7 +665,7 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
                 traj[k, TRAJ_CTRL_STATE] = cstate[0]
         # 5. dynamics
         if crash != CRASH_BLOCK and ((near and crash == CRASH_STOP) or
-                                     (crash == CRASH_HOLD and min(min(nf, nl), min(nr, nb)) <= crash_thr)):
+                                     (crash == CRASH_HOLD and min(min(sf, sl), min(sr, sb)) <= crash_thr)):
             u = 0.0  # no motion: stop freezes the drone for good; hold (the fork) keeps position and heading
             v = 0.0
             r = 0.0
@@ -546,9 +676,9 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
                 break
             continue
         psi0 = psi
-        u = _clip(u + K_V * (uc - u) * dt, -V_MAX, V_MAX)
-        v = _clip(v + K_V * (vc - v) * dt, -V_MAX, V_MAX)
-        r = _clip(r + K_R * (rc - r) * dt, -R_MAX, R_MAX)
+        u = _clip(u + kv * (ua - u) * dt, -V_MAX, V_MAX)
+        v = _clip(v + kv * (va - v) * dt, -V_MAX, V_MAX)
+        r = _clip(r + kr * (ra - r) * dt, -R_MAX, R_MAX)
         if r > 0.0:
             if turn_sign < 0:
                 theta = 0.0
@@ -568,6 +698,9 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
         s = math.sin(psi)
         mx = (c * u - s * v) * dt
         my = (s * u + c * v) * dt
+        if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
+            mx += drift * gx
+            my += drift * gy
         step = math.sqrt(mx * mx + my * my)
         bump = 0.0
         if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
@@ -616,9 +749,10 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
 
 @njit(cache=True, parallel=True)
 def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-              ep_ctrl, ep_map, n_ticks, dt, sigma, crash, crash_thr, period):
+              ep_ctrl, ep_map, n_ticks, dt, sigma, crash, crash_thr, period, perturb):
     """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]). Returns per-episode arrays: fitness,
-    collisions, band time, distance, coverage, lap time, final pose (n, 3), crash time."""
+    collisions, band time, distance, coverage, lap time, final pose (n, 3), crash time. `perturb`: the
+    perturbation array (gebt.perturb.Perturbation.array; empty: none)."""
     n = ep_ctrl.shape[0]
     fitness = np.empty(n)
     collisions = np.empty(n, np.int64)
@@ -632,7 +766,7 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     for e in prange(n):
         f, col, bt, dist, cov, lp, x, y, psi, ct = _episode(
             task, kind, ep_ctrl[e], prog, params, geo, ep_map[e], map_seg, map_circ, map_nbins, starts, keys,
-            n_ticks, dt, sigma, crash, crash_thr, period, no_traj)
+            n_ticks, dt, sigma, crash, crash_thr, period, perturb, no_traj)
         fitness[e] = f
         collisions[e] = col
         band[e] = bt
@@ -648,11 +782,11 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
 
 @njit(cache=True)
 def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-                 n_ticks, dt, sigma, crash, crash_thr, period, traj):
+                 n_ticks, dt, sigma, crash, crash_thr, period, perturb, traj):
     """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ); under
     CRASH_STOP the rows after the crash tick stay as they were."""
     return _episode(task, kind, ctrl, prog, params, geo, 0, map_seg, map_circ, map_nbins, starts, keys,
-                    n_ticks, dt, sigma, crash, crash_thr, period, traj)
+                    n_ticks, dt, sigma, crash, crash_thr, period, perturb, traj)
 
 
 # --- packing ---------------------------------------------------------------------------------------------

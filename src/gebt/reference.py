@@ -9,6 +9,9 @@ wall-follower, fed the same noisy ranges and the true heading as the kernel's CT
 The crash models (block, stop, hold) and the sensor period are written from docs/simulator.md, as the
 kernel's are: crash time at the first touch or true range below the threshold; stop ends the flight there;
 hold applies no motion on a tick whose smallest reading seen is at most the threshold.
+
+The perturbations (gebt.perturb) are written from docs/simulator.md#perturbations: the episode's values and
+its dropout coins and drift steps come from a second NoiseStream, seeded as the kernel seeds it.
 """
 
 from __future__ import annotations
@@ -16,6 +19,8 @@ from __future__ import annotations
 import math
 
 from . import kernel as K
+from .perturb import draw as draw_perturbation
+from .perturb import resolve as resolve_perturbation
 from .sgba import SGBAReference
 from .trees import Command, Node, tick
 from .world import BODY_RADIUS, Map
@@ -111,15 +116,26 @@ def check(m: Map, px: float, py: float) -> tuple[bool, float]:
 
 def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.0, dt: float = 0.05,
                       sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = "block",
-                      crash_threshold: float = 0.1, sensor_period: float = 0.0) -> tuple[dict, list]:
+                      crash_threshold: float = 0.1, sensor_period: float = 0.0,
+                      perturb=None) -> tuple[dict, list]:
     """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose, crash time; one row
     per tick flown in kernel.TRAJ_COLUMNS order (under crash="stop" the rows end at the crash tick). `tree`
     is a tree, or a fresh SGBAReference: then each row ends with its state after the tick's control step
-    (the kernel's TRAJ_CTRL_STATE column). `sensor_period` in s (0: a reading every tick)."""
+    (the kernel's TRAJ_CTRL_STATE column). `sensor_period` in s (0: a reading every tick). `perturb`: as
+    `simulate` takes it; the noisy columns are then what the controller saw, the command columns what it chose."""
     sgba = isinstance(tree, SGBAReference)
     clip = lambda v, lo, hi: lo if v < lo else hi if v > hi else v  # noqa: E731
     cap = lambda d: min(d, K.RANGE_MAX)  # noqa: E731
     noise = NoiseStream(K.stream_seed(m.noise_key, noise_seed))
+    pert = resolve_perturbation(perturb)
+    pert.array(dt)  # the same refusals as the kernel's callers
+    extra = NoiseStream(K.perturb_seed(noise.state))
+    (cmd_lat, sense_lat, bias, scale_error, dropout, yaw_gain, speed_gain, k_v, k_r,
+     drift) = draw_perturbation(pert, lambda: extra.uniform()[0])
+    cmd_lat, sense_lat = int(cmd_lat), int(sense_lat)
+    draw_dropout, draw_drift = pert["ranger_dropout"][1] > 0.0, pert["position_drift"][1] > 0.0
+    seen: list[tuple] = []  # every tick's readings, for the sensing latency
+    chosen: list[tuple] = []  # every tick's command, for the command latency
     x, y, psi = m.start
     sx, sy = x, y
     u = v = r = 0.0
@@ -161,31 +177,40 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
         if near:
             crash_time = t
         if k % period == 0:  # a new reading; in between the last one is held
+            measured = [d * (1.0 + scale_error) + bias for d in (front, left, right, back)]
             if sensor_noise > 0.0:
-                g1, g2, g3, g4 = noise.normal(), noise.normal(), noise.normal(), noise.normal()
-                nf, nl = clip(front + sensor_noise * g1, 0.0, 4.0), clip(left + sensor_noise * g2, 0.0, 4.0)
-                nr, nb = clip(right + sensor_noise * g3, 0.0, 4.0), clip(back + sensor_noise * g4, 0.0, 4.0)
+                g = [noise.normal() for _ in range(4)]
+                nf, nl, nr, nb = (clip(d + sensor_noise * gi, 0.0, 4.0) for d, gi in zip(measured, g))
             else:
-                nf, nl, nr, nb = front, left, right, back
-        lefts.append(nl)
-        d_left = nl - lefts[max(0, k - K.D_LEFT_LAG)]
+                nf, nl, nr, nb = (clip(d, 0.0, 4.0) for d in measured)
+            if draw_dropout:  # four coins on every fresh reading
+                coins = [extra.uniform()[0] for _ in range(4)]
+                nf, nl, nr, nb = (4.0 if w < dropout else d for w, d in zip(coins, (nf, nl, nr, nb)))
+        seen.append((nf, nl, nr, nb))
+        sf, sl, sr, sb = seen[k - sense_lat] if k >= sense_lat else seen[0]
+        lefts.append(sl)
+        d_left = sl - lefts[max(0, k - K.D_LEFT_LAG)]
         if sgba:
-            uc, vc, rc = tree.command(nf, nl, nr, psi, t)
+            uc, vc, rc = tree.command(sf, sl, sr, psi, t)
         else:
-            command = tick(tree, (nf, nl, nr, d_left), command)
+            command = tick(tree, (sf, sl, sr, d_left), command)
             uc, vc, rc = command.speed, 0.0, command.yaw
-        row = [t, x, y, psi, u, v, r, front, left, right, back, nf, nl, nr, nb, uc, vc, rc]
+        chosen.append((uc, vc, rc))
+        ua, va, ra = chosen[k - cmd_lat] if k >= cmd_lat else (0.0, 0.0, 0.0)
+        ua, va, ra = ua * speed_gain, va * speed_gain, ra * yaw_gain
+        gx, gy = (extra.normal(), extra.normal()) if draw_drift else (0.0, 0.0)  # every tick
+        row = [t, x, y, psi, u, v, r, front, left, right, back, sf, sl, sr, sb, uc, vc, rc]
         tail = [tree.state] if sgba else []
-        if (crash == "stop" and near) or (crash == "hold" and min(nf, nl, nr, nb) <= crash_threshold):
+        if (crash == "stop" and near) or (crash == "hold" and min(sf, sl, sr, sb) <= crash_threshold):
             u = v = r = 0.0  # stop: frozen for good; hold: position and heading stay this tick
             rows.append(row + [fitness, 0] + tail)
             if crash == "stop":
                 break
             continue
         psi_before = psi
-        u = clip(u + K.K_V * (uc - u) * dt, -1.0, 1.0)
-        v = clip(v + K.K_V * (vc - v) * dt, -1.0, 1.0)
-        r = clip(r + K.K_R * (rc - r) * dt, -3.0, 3.0)
+        u = clip(u + k_v * (ua - u) * dt, -1.0, 1.0)
+        v = clip(v + k_v * (va - v) * dt, -1.0, 1.0)
+        r = clip(r + k_r * (ra - r) * dt, -3.0, 3.0)
         if r != 0.0:
             sign = 1 if r > 0.0 else -1
             if sign != turn_sign and turn_sign != 0:
@@ -199,6 +224,8 @@ def reference_episode(tree: Node | SGBAReference, m: Map, duration: float = 300.
             psi += 2.0 * math.pi
         c, s = math.cos(psi), math.sin(psi)
         mx, my = (c * u - s * v) * dt, (s * u + c * v) * dt
+        if draw_drift:
+            mx, my = mx + drift * math.sqrt(dt) * gx, my + drift * math.sqrt(dt) * gy
         bump = 0
         blocked, free = check(m, x + mx, y + my)
         if blocked:

@@ -8,7 +8,8 @@ trajectory (`fly`).
 
 Trees are Node or FlatTree objects, controllers (gebt.controllers) or controller specs (`baseline`, a `.bt`
 path). Maps are `Map` objects or integer seeds of the task's generator. Every tree on a map sees the same
-start pose and the same sensor noise (the stream is seeded from the map and `noise_seed` only).
+start pose and the same sensor noise (the stream is seeded from the map and `noise_seed` only), and the same
+perturbations when `perturb` is given (gebt.perturb: drawn per episode from a second stream of the map's).
 """
 
 from __future__ import annotations
@@ -25,6 +26,8 @@ from . import trees as T
 from .compile import compile_trees
 from .controllers import BTController, Controller, resolve
 from .errors import GebtError
+from .perturb import Perturbation
+from .perturb import resolve as resolve_perturbation
 from .tasks import Task, get_task
 from .world import Map
 
@@ -58,6 +61,7 @@ class BatchResult:
     crash: str = "block"
     crash_threshold: float = K.CRASH_THRESHOLD
     sensor_period: float = 0.0
+    perturb: dict = field(default_factory=dict)  # the perturbation flown (gebt.perturb.Perturbation.to_dict)
 
     def __repr__(self) -> str:
         # a summary, not the arrays (a notebook prints the result of every simulate call)
@@ -165,6 +169,13 @@ def check_model(crash, crash_threshold, sensor_period, dt) -> tuple[int, float, 
     return CRASH_MODELS[crash], float(crash_threshold), ticks
 
 
+def check_perturb(perturb, dt: float) -> tuple[Perturbation, np.ndarray]:
+    """The perturbation (a preset name, file, text, dict or Perturbation; None: none), checked, and its kernel
+    array for this time step."""
+    p = resolve_perturbation(perturb)
+    return p, p.array(dt)
+
+
 def resolve_maps(maps, task: Task) -> list[Map]:
     if isinstance(maps, (Map, int, np.integer)):
         maps = [maps]
@@ -246,17 +257,19 @@ class Threads:
 
 def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02, noise_seed=0,
              threads=None, crash="block", crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
-             run_batch=None) -> BatchResult:
+             perturb=None, run_batch=None) -> BatchResult:
     """Fly every tree (Node, FlatTree, Controller or controller spec) on every map (Map or seed of the
     task's generator) for `duration` s (default: the task's, 300 s). Returns a BatchResult of
     (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all). `crash`: "block"
     (SPEC 2), "stop" or "hold", with `crash_threshold` m; `sensor_period`: s between sensor readings (0: every
-    tick); docs/simulator.md. `run_batch` flies the episodes: a function with `kernel.run_batch`'s arguments
+    tick); `perturb`: the reality-gap perturbations (a preset name like "crazyflie", a TOML file, a dict or a
+    gebt.perturb.Perturbation; None: none); docs/simulator.md. `run_batch` flies the episodes: a function with `kernel.run_batch`'s arguments
     and results (default: that kernel, here; `gebt.distributed.DaskBatch` spreads the episodes over a Dask
     cluster)."""
     run_batch = run_batch or K.run_batch
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     model = check_model(crash, crash_threshold, sensor_period, dt)
+    pert, pert_array = check_perturb(perturb, dt)
     controllers = _controllers(trees, task)
     maps = resolve_maps(maps, task)
     pack = K.pack_maps(maps, noise_seed)
@@ -272,25 +285,30 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
             ep_ctrl = np.repeat(np.arange(len(idx), dtype=np.int64), n_m)
             ep_map = np.tile(np.arange(n_m, dtype=np.int64), len(idx))
             res = run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
-                            pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma, *model)
+                            pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma, *model,
+                            pert_array)
             for name, arr in zip(METRICS, res[:6] + res[7:]):
                 out[name][idx] = arr.reshape(len(idx), n_m)
             pose[idx] = res[6].reshape(len(idx), n_m, 3)
     return BatchResult(**out, final_pose=pose, names=[c.name for c in controllers],
                        map_seeds=[m.seed for m in maps], task=task.name, duration=duration, dt=dt,
                        sensor_noise=sigma, noise_seed=noise_seed, crash=crash, crash_threshold=model[1],
-                       sensor_period=float(sensor_period))
+                       sensor_period=float(sensor_period), perturb=pert.to_dict())
 
 
 def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
-        noise_seed=0, trace=False, crash="block", crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0) -> Episode:
+        noise_seed=0, trace=False, crash="block", crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
+        perturb=None) -> Episode:
     """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in
     `Episode.labels["state"]`) for controllers with states (`sgba`); for a tree, the action in force as an
     `action` column and the whole trace in `Episode.trace` (gebt.trace). The crash model and sensor period
-    are `simulate`'s; under `crash="stop"` the trajectory ends at the crash tick."""
+    and `perturb` are `simulate`'s; under `crash="stop"` the trajectory ends at the crash tick. With a
+    perturbation the `*_noisy` columns are what the controller saw (latency and dropouts included) and `cmd_*`
+    what it chose (the drone acts on it `command_latency` ticks later)."""
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     model = check_model(crash, crash_threshold, sensor_period, dt)
+    pert, pert_array = check_perturb(perturb, dt)
     if n_ticks > MAX_RECORDED_TICKS:
         raise GebtError(f"a recorded episode may have at most {MAX_RECORDED_TICKS:,} ticks "
                         f"({MAX_RECORDED_TICKS * dt:g} s at dt {dt:g} s), not {n_ticks:,}")
@@ -305,7 +323,7 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     traj = np.zeros((n_ticks, K.N_TRAJ + (1 if trace and not tree_trace else 0)))
     f, col, band, dist, cov, lap, x, y, psi, crash_t = K.run_recorded(
         task.kernel_id, kind, 0, prog, params, pack.geo, pack.map_seg, pack.map_circ, pack.map_nbins,
-        pack.starts, pack.keys, n_ticks, dt, sigma, *model, traj)
+        pack.starts, pack.keys, n_ticks, dt, sigma, *model, pert_array, traj)
     if model[0] == K.CRASH_STOP and not math.isnan(crash_t):
         traj = traj[:int(round(crash_t / dt)) + 1]  # the flight ended at the crash tick
     metrics = {"fitness": f, "collisions": int(col), "band_time": band, "distance": dist, "coverage": cov,
@@ -314,6 +332,8 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
                 "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed,
                 "crash": crash, "crash_threshold": model[1], "sensor_period": float(sensor_period)}
+    if not pert.nominal:  # only then: a nominal episode's settings stay as they were
+        settings["perturb"] = pert.to_dict()
     if tree_trace:  # derived by re-ticking the tree over the recorded readings, checked against the commands
         from .trace import trace_episode
 
