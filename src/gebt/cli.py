@@ -473,6 +473,9 @@ EVOLVE_HELP = {
     "collision_penalty": "Fitness subtracted per collision.",
     "final_rule": "Several objectives: the final tree from the front, 'knee' or a constraint like "
                   "'collisions<=0.5' (best first other objective among those meeting it).",
+    "randomize": "Domain randomisation: every training episode draws its perturbations from these ranges, a preset "
+                 "(crazyflie), a TOML file or name=lo:hi pairs (docs/simulator.md#perturbations); config.toml "
+                 "records the ranges.",
     **MODEL_HELP,
 }
 

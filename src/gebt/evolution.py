@@ -44,7 +44,7 @@ LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_s
                   "distinct_genotypes", "distinct_trees", "mean_codons"]
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
 ADDED_SETTINGS = ("crash", "crash_threshold", "sensor_period", "objectives", "collision_penalty",
-                  "final_rule")  # settings newer than the first run folders
+                  "final_rule", "randomize")  # settings newer than the first run folders
 
 
 @dataclass
@@ -81,6 +81,9 @@ class EvolveConfig:
     objectives: str = "fitness"  # one: the thesis's GE; several ("fitness,collisions"): NSGA-II (gebt.objectives)
     collision_penalty: float = 0.0  # subtracted from the task's fitness per collision
     final_rule: str = "knee"  # several objectives: how the final tree is chosen from the front (gebt.objectives)
+    # domain randomisation: the perturbation ranges every training episode draws from (gebt.perturb; a preset
+    # name or file is turned into its ranges by `validate`, so config.toml records the ranges themselves)
+    randomize: str = ""
 
     @property
     def tournament(self) -> int:
@@ -135,6 +138,14 @@ class EvolveConfig:
 
         check_settings(self.task, self.duration, self.dt, self.sensor_noise, self.seed)
         check_model(self.crash, self.crash_threshold, self.sensor_period, self.dt)
+        from .perturb import resolve
+
+        try:
+            randomize = resolve(self.randomize)
+            randomize.array(self.dt)
+        except GebtError as e:
+            raise GebtError(f"randomize is not valid: {e}") from None
+        self.randomize = randomize.to_text()
         return self
 
     # -- TOML ---------------------------------------------------------------------------------------------
@@ -289,7 +300,7 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None, run_batch=No
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,
                           sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads, crash=cfg.crash,
                           crash_threshold=cfg.crash_threshold, sensor_period=cfg.sensor_period,
-                          run_batch=run_batch)
+                          perturb=cfg.randomize, run_batch=run_batch)
         return episode_metrics(result, names, cfg.collision_penalty)
 
     return evaluate
