@@ -699,6 +699,52 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, cra
 
 @main.command()
 @click.argument("controllers", nargs=-1, required=True)
+@click.option("--maps", default=100, type=click.IntRange(1), show_default=True, help="Number of held-out maps.")
+@click.option("--map-seed", default=0, type=click.IntRange(0), show_default=True,
+              help="Seed of the first held-out map.")
+@with_options(_sim_options())
+@click.option("--perturb", "sweep_file", type=click.Path(dir_okay=False), help="A sweep file: [sweep] name = "
+              "[sizes...] (each alone), [combined] a perturbation, scales = [...] (docs/simulator.md#robustness).")
+@click.option("--preset", help="Sweep this preset's perturbations, each alone and combined [default: crazyflie].")
+@click.option("--threads", type=click.IntRange(1), help="Threads for the simulator (default: all).")
+@click.option("-o", "--output", default="out/robustness", show_default=True, type=click.Path(file_okay=False),
+              help="Directory for results.csv, summary.json, fitness_kept.png and collisions.png.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
+@_cluster_options
+def robustness(controllers, maps, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold,
+               sensor_period, sweep_file, preset, threads, output, quiet, scheduler, workers):
+    """Fly CONTROLLERS on held-out maps under a sweep of perturbations (each alone, and a preset combined) and
+    report the fitness each keeps (perturbed / nominal) and its collisions."""
+    from .distributed import dask_batch
+    from .robustness import robustness as run_robustness
+
+    def progress(done, total):  # on a terminal only: a log gets the table, not a line per perturbation
+        if not quiet and sys.stderr.isatty():
+            click.echo(f"\r{done}/{total} perturbations flown", err=True, nl=done == total)
+
+    with dask_batch(scheduler, workers) as run_batch:
+        result = run_robustness(list(controllers), maps=maps, map_seed=map_seed, perturb=sweep_file, preset=preset,
+                                duration=duration, sensor_noise=sensor_noise, noise_seed=noise_seed,
+                                threads=threads, run_batch=run_batch, progress=progress,
+                                **_model(crash, crash_threshold, sensor_period))
+    summary = result.summary["controllers"]
+    width = max(10, *(len(n) for n in result.names))
+    full = result.sweep.combined is not None
+    click.echo(f"{'controller':<{width}}  {'nominal':>8}  {'collisions':>10}"
+               + (f"  {'kept under ' + result.sweep.combined_name:>22}  {'collisions':>10}" if full else ""))
+    for n in result.names:
+        line = f"{n:<{width}}  {summary[n]['nominal_fitness']:8.2f}  {summary[n]['nominal_collisions']:10.2f}"
+        if full:
+            at = summary[n]["combined"][-1]  # the largest scale
+            kept = "n/a" if at["fitness_kept"] is None else f"{at['fitness_kept']:.0%}"
+            line += f"  {kept:>22}  {at['mean_collisions']:10.2f}"
+        click.echo(line)
+    paths = result.write(output)
+    click.echo(f"wrote {len(paths)} files to {output}/: " + ", ".join(p.name for p in paths), err=True)
+
+
+@main.command()
+@click.argument("controllers", nargs=-1, required=True)
 @click.option("--map-seed", required=True, type=click.IntRange(0), help="Seed of the held-out map to fly on.")
 @with_options(_sim_options())
 @click.option("-o", "--output", type=click.Path(dir_okay=False),

@@ -547,3 +547,41 @@ def objective_space(fitness: dict, collisions: dict, n_resamples: int = 10_000, 
     ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, fontsize=8, frameon=False)
     fig.tight_layout()
     return fig
+
+
+def robustness_figure(summary: dict, metric: str = "fitness_kept"):
+    """`gebt robustness`: one panel per perturbation swept (and the combined one, against its scale), `metric`
+    (fitness_kept or mean_collisions) against the perturbation's size, one line per controller."""
+    import math
+
+    from matplotlib.ticker import MaxNLocator
+
+    controllers = summary["controllers"]
+    names = list(controllers)
+    first = controllers[names[0]]
+    panels = [k for k, v in first.items() if isinstance(v, list)]
+    cols = min(4, len(panels))
+    rows = math.ceil(len(panels) / cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows + 0.6), squeeze=False)
+    colors = controller_colors(names)
+    combined = (summary["sweep"].get("combined") or {}).get("name", "combined")
+    for ax, panel in zip(axes.flat, panels):
+        for name in names:
+            points = controllers[name][panel]
+            ys = [p[metric] for p in points]
+            ax.plot([p["size"] for p in points], [math.nan if y is None else y for y in ys], "o-", ms=3,
+                    color=colors[name], label=name)
+        if metric == "fitness_kept":
+            ax.axhline(1.0, color="0.6", lw=0.8, ls="--")
+            ax.axhline(0.8, color="0.8", lw=0.8, ls=":")
+        ax.set_title(f"{combined} (scale)" if panel == "combined" else panel.replace("_", " "), fontsize=9)
+        ax.tick_params(labelsize=7)
+        ax.xaxis.set_major_locator(MaxNLocator(5))
+    for ax in list(axes.flat)[len(panels):]:
+        ax.axis("off")
+    label = {"fitness_kept": "fitness kept (perturbed / nominal)", "mean_collisions": "collisions per episode"}
+    fig.supylabel(label.get(metric, metric), fontsize=9)
+    handles, labels = axes.flat[0].get_legend_handles_labels()
+    fig.legend(handles, labels, loc="lower center", ncol=min(6, len(names)), fontsize=8, frameon=False)
+    fig.tight_layout(rect=(0, 0.06, 1, 1))
+    return fig
