@@ -97,3 +97,7 @@ def test_bench_prints_its_figures():
     assert "2 trees x 2 maps x 2 s = 160 agent-steps" in r.output
     steps = float(re.search(r"agent-steps per second\s+([\d.e+-]+) million", r.output)[1])
     assert steps > 0.0
+    r = run("bench", "--trees", 2, "--maps", 2, "--duration", 2, "--perturb", "crazyflie")
+    assert r.exit_code == 0, r.output
+    assert "perturbation crazyflie: 160 agent-steps a batch" in r.output
+    assert re.search(r"perturbed / nominal  [\d.]+ \(best\)", r.output)

@@ -7,6 +7,8 @@
   cores and reports agent-steps per second, the batch's wall time, peak resident memory and the time it took
   to compile or load the cached kernels. It also reports the CPU time the batch took, since on a machine
   shared with other jobs the wall time depends on how many cores were free.
+- `perturbation_figures` flies one batch nominal and under a perturbation (gebt.perturb), alternating in one
+  process, and reports both rates and their ratio (goal: the crazyflie preset within 25 % of nominal).
 - `distributed_figures` flies one batch on a Dask LocalCluster of 1 worker x 1 thread and of N workers x 1
   thread (scaling efficiency = t1 / (N tN); goal >= 85 %), and a whole evolution in-process against one on
   the N-worker cluster (goal: at most 20 % slower).
@@ -85,6 +87,33 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float = 300.
         "collision_share": float((res.collisions > 0).mean()),
         "crash_share": float((~np.isnan(res.crash_time)).mean()),
     }
+
+
+def perturbation_figures(perturb="crazyflie", n_trees: int = 30, n_maps: int = 30, duration: float = 300.0,
+                         rounds: int = 6, threads: int | None = 1, seed: int = 0, **model) -> dict:
+    """The cost of a perturbation: the same batch flown nominal and perturbed, alternating in one process for
+    `rounds` rounds (so load changes hit both alike), agent-steps per CPU-second of each; best and median
+    over the rounds, and perturbed / nominal of the bests."""
+    from .simulation import simulate
+    from .world import random_room
+
+    trees = baseline_mutants(n_trees, seed)
+    maps = [random_room(s) for s in range(n_maps)]
+    steps = n_trees * n_maps * int(round(duration / 0.05))
+    for p in (None, perturb):  # compile or load both variants before timing
+        simulate(trees[:1], maps[:1], duration=1.0, threads=threads, perturb=p, **model)
+    rates: dict = {"nominal": [], "perturbed": []}
+    for _ in range(rounds):
+        for name, p in (("nominal", None), ("perturbed", perturb)):
+            c0 = time.process_time()
+            simulate(trees, maps, duration=duration, threads=threads, perturb=p, **model)
+            rates[name].append(steps / (time.process_time() - c0))
+    out = {"perturb": str(perturb), "agent_steps": steps, "rounds": rounds, "threads": threads}
+    for name, r in rates.items():
+        out[f"{name}_best"], out[f"{name}_median"] = float(np.max(r)), float(np.median(r))
+    out["ratio_best"] = out["perturbed_best"] / out["nominal_best"]
+    out["ratio_median"] = out["perturbed_median"] / out["nominal_median"]
+    return out
 
 
 MUTATION_RATE = 0.002  # SPEC 8's per-bit flip probability

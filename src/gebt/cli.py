@@ -412,8 +412,10 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output):
               "workers (1 thread each), and the default evolution on N workers against in-process.")
 @click.option("--objectives", default="fitness", show_default=True,
               help="The --evolve run's objectives (several: NSGA-II), to compare its cost outside the kernel.")
+@click.option("--perturb", metavar="PRESET|FILE", help="Instead: the batch nominal and under this perturbation, "
+              "alternating for 6 rounds (one thread unless --threads), and the ratio of their rates.")
 def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_period, decode, with_evolve, workers,
-          objectives):
+          objectives, perturb):
     """Measure the kernel (agent-steps per second, a thesis-size batch), decoding and whole evolutions."""
     from .bench import decode_figures, evolve_figures, format_figures, kernel_figures
 
@@ -422,6 +424,16 @@ def bench(n_trees, n_maps, duration, threads, crash, crash_threshold, sensor_per
         from .bench import distributed_figures, format_distributed
 
         click.echo(format_distributed(distributed_figures(workers, n_trees, n_maps, duration, **model)))
+        return
+    if perturb:
+        from .bench import perturbation_figures
+
+        f = perturbation_figures(perturb, n_trees, n_maps, duration, threads=threads or 1, **model)
+        click.echo(f"perturbation {f['perturb']}: {f['agent_steps']:,} agent-steps a batch, {f['rounds']} rounds "
+                   f"alternating, {f['threads']} thread(s); million agent-steps per CPU-second, best / median:")
+        click.echo(f"nominal    {f['nominal_best'] / 1e6:.3g} / {f['nominal_median'] / 1e6:.3g}")
+        click.echo(f"perturbed  {f['perturbed_best'] / 1e6:.3g} / {f['perturbed_median'] / 1e6:.3g}")
+        click.echo(f"perturbed / nominal  {f['ratio_best']:.3f} (best), {f['ratio_median']:.3f} (median)")
         return
 
     f = kernel_figures(n_trees, n_maps, duration, threads=threads, **model)
