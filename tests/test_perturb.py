@@ -43,6 +43,21 @@ def test_kernel_matches_the_reference_under_perturbations(case):
     agree(controller, random_room(seed), duration=20.0, perturb=perturb, **options)
 
 
+@pytest.mark.parametrize("controller, perturb", [
+    ("wall follower", "crazyflie"),
+    ("sgba", {"command_latency": 3, "sensing_latency": [1, 4], "position_drift": 0.02, "ranger_dropout": 0.1}),
+])
+def test_the_navigation_task_flies_perturbed_as_its_reference_does(controller, perturb):
+    from test_navigation_kernel import WALL_FOLLOWER
+    from test_navigation_kernel import agree as agree_navigation
+
+    from gebt.tasks import make_map
+
+    ep, _ = agree_navigation(WALL_FOLLOWER if controller == "wall follower" else controller,
+                             make_map("navigation", 104), 40.0, perturb=perturb)
+    assert ep.settings["perturb"]
+
+
 def test_mutants_agree_with_the_reference_under_the_preset():
     for t in mutants(3, seed=5):
         agree(t, random_room(11), duration=15.0, perturb="crazyflie")

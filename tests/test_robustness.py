@@ -82,6 +82,18 @@ def test_the_cli_writes_the_study_and_prints_the_table(sweep_file, tmp_path):
     assert (tmp_path / "out" / "fitness_kept.png").stat().st_size > 1000
 
 
+def test_the_navigation_task(sweep_file, tmp_path):
+    r = CliRunner().invoke(main, ["robustness", "sgba", "--task", "navigation", "--maps", "2", "--duration", "20",
+                                  "--perturb", str(sweep_file), "-o", str(tmp_path / "nav")])
+    assert r.exit_code == 0, r.output
+    summary = json.loads((tmp_path / "nav" / "summary.json").read_text())
+    assert summary["settings"]["task"] == "navigation"
+    nominal = simulate(["sgba"], range(2), task="navigation", duration=20.0)
+    assert summary["controllers"]["sgba"]["nominal_fitness"] == nominal.fitness.mean()
+    late = simulate(["sgba"], range(2), task="navigation", duration=20.0, perturb={"command_latency": 3})
+    assert summary["controllers"]["sgba"]["command_latency"][1]["mean_fitness"] == late.fitness.mean()
+
+
 @pytest.mark.parametrize("text, words", [
     ("[sweep]\nyaw_gian = [1.0]\n", "unknown perturbation 'yaw_gian'"),
     ("[sweep]\nyaw_gain = 1.0\n", "'yaw_gain' takes a list of sizes"),

@@ -718,13 +718,15 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, cra
 @click.option("--perturb", "sweep_file", type=click.Path(dir_okay=False), help="A sweep file: [sweep] name = "
               "[sizes...] (each alone), [combined] a perturbation, scales = [...] (docs/simulator.md#robustness).")
 @click.option("--preset", help="Sweep this preset's perturbations, each alone and combined [default: crazyflie].")
+@click.option("--task", type=_TaskChoice(), default="wall-following", show_default=True,
+              help="The task flown (its maps, sensors and fitness).")
 @click.option("--threads", type=click.IntRange(1), help="Threads for the simulator (default: all).")
 @click.option("-o", "--output", default="out/robustness", show_default=True, type=click.Path(file_okay=False),
               help="Directory for results.csv, summary.json, fitness_kept.png and collisions.png.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
 @_cluster_options
 def robustness(controllers, maps, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold,
-               sensor_period, sweep_file, preset, threads, output, quiet, scheduler, workers):
+               sensor_period, sweep_file, preset, task, threads, output, quiet, scheduler, workers):
     """Fly CONTROLLERS on held-out maps under a sweep of perturbations (each alone, and a preset combined) and
     report the fitness each keeps (perturbed / nominal) and its collisions."""
     from .distributed import dask_batch
@@ -736,7 +738,7 @@ def robustness(controllers, maps, map_seed, duration, sensor_noise, noise_seed, 
 
     with dask_batch(scheduler, workers) as run_batch:
         result = run_robustness(list(controllers), maps=maps, map_seed=map_seed, perturb=sweep_file, preset=preset,
-                                duration=duration, sensor_noise=sensor_noise, noise_seed=noise_seed,
+                                task=task, duration=duration, sensor_noise=sensor_noise, noise_seed=noise_seed,
                                 threads=threads, run_batch=run_batch, progress=progress,
                                 **_model(crash, crash_threshold, sensor_period))
     summary = result.summary["controllers"]
