@@ -566,11 +566,11 @@ def robustness_figure(summary: dict, metric: str = "fitness_kept"):
     colors = controller_colors(names)
     combined = (summary["sweep"].get("combined") or {}).get("name", "combined")
     for ax, panel in zip(axes.flat, panels):
-        for name in names:
+        for i, name in enumerate(names):  # tab10 repeats after ten controllers: then dashed lines
             points = controllers[name][panel]
             ys = [p[metric] for p in points]
-            ax.plot([p["size"] for p in points], [math.nan if y is None else y for y in ys], "o-", ms=3,
-                    color=colors[name], label=name)
+            ax.plot([p["size"] for p in points], [math.nan if y is None else y for y in ys], "o-" if i < 10 else
+                    "o--", ms=3, color=colors[name], label=name)
         if metric == "fitness_kept":
             ax.axhline(1.0, color="0.6", lw=0.8, ls="--")
             ax.axhline(0.8, color="0.8", lw=0.8, ls=":")
