@@ -46,6 +46,14 @@ def test_chunked_batches_equal_in_process_for_any_chunking(two_workers):
         assert same_batch(simulate(trees, range(4), run_batch=DaskBatch(one), **kw), ref)
 
 
+def test_a_perturbed_batch_on_workers_equals_in_process(two_workers):
+    trees = baseline_mutants(3) + ["sgba"]
+    kw = dict(duration=10.0, perturb="crazyflie")
+    ref = simulate(trees, range(3), **kw)
+    assert not same_batch(ref, simulate(trees, range(3), duration=10.0))  # the perturbation reached the kernel
+    assert same_batch(simulate(trees, range(3), run_batch=DaskBatch(two_workers), **kw), ref)
+
+
 def test_evolution_on_workers_equals_in_process(two_workers, tmp_path):
     opts = dict(population=12, generations=5, duration=8.0, seed=4, checkpoint_every=2, select_final="validate",
                 validation_maps=3)

@@ -166,18 +166,24 @@ class Comparison:
 
     def write(self, directory, dpi: int = 110) -> list[Path]:
         """Write results.csv, summary.json and the figures into `directory` (each file atomically)."""
-        import matplotlib.pyplot as plt
+        return write_results(directory, self.to_csv(), self.summary, self.figures, dpi)
 
-        from .fileio import save_figure, write_json, write_text
 
-        out = Path(directory)
-        if out.exists() and not out.is_dir():
-            raise GebtError(f"{out}: exists and is not a directory")
-        paths = [write_text(out / "results.csv", self.to_csv()), write_json(out / "summary.json", self.summary)]
-        for name, fig in self.figures().items():
-            paths.append(save_figure(fig, out / name, dpi=dpi))
-            plt.close(fig)
-        return paths
+def write_results(directory, csv_text: str, summary: dict, figures, dpi: int = 110) -> list[Path]:
+    """results.csv, summary.json and the figures `figures()` makes (file name -> figure) in `directory`, each
+    atomically (a comparison's or a robustness study's folder)."""
+    import matplotlib.pyplot as plt
+
+    from .fileio import save_figure, write_json, write_text
+
+    out = Path(directory)
+    if out.exists() and not out.is_dir():
+        raise GebtError(f"{out}: exists and is not a directory")
+    paths = [write_text(out / "results.csv", csv_text), write_json(out / "summary.json", summary)]
+    for name, fig in figures().items():
+        paths.append(save_figure(fig, out / name, dpi=dpi))
+        plt.close(fig)
+    return paths
 
 
 def _check_count(value, name: str, minimum: int) -> int:

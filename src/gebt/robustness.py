@@ -205,18 +205,9 @@ class Robustness:
 
     def write(self, directory, dpi: int = 110) -> list[Path]:
         """results.csv, summary.json, fitness_kept.png and collisions.png in `directory`, each atomically."""
-        import matplotlib.pyplot as plt
+        from .comparison import write_results
 
-        from .fileio import save_figure, write_json, write_text
-
-        out = Path(directory)
-        if out.exists() and not out.is_dir():
-            raise GebtError(f"{out}: exists and is not a directory")
-        paths = [write_text(out / "results.csv", self.to_csv()), write_json(out / "summary.json", self.summary)]
-        for name, fig in self.figures().items():
-            paths.append(save_figure(fig, out / name, dpi=dpi))
-            plt.close(fig)
-        return paths
+        return write_results(directory, self.to_csv(), self.summary, self.figures, dpi)
 
 
 def _fmt(v) -> str:
