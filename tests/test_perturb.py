@@ -197,6 +197,21 @@ def test_drawn_values_spread_over_the_range():
 # --- forms and refusals ------------------------------------------------------------------------------------
 
 
+def test_the_kernel_reads_the_parameters_in_their_order():
+    from gebt import kernel as K
+    from gebt.perturb import LATENCY_MAX, PARAMS
+
+    assert len(PARAMS) == K.N_PERTURB and LATENCY_MAX == K.LATENCY_MAX
+    for name, index in (("command_latency", K.P_CMD_LATENCY), ("sensing_latency", K.P_SENSE_LATENCY),
+                        ("ranger_bias", K.P_BIAS), ("ranger_scale_error", K.P_SCALE),
+                        ("ranger_dropout", K.P_DROPOUT), ("yaw_gain", K.P_YAW_GAIN),
+                        ("speed_gain", K.P_SPEED_GAIN), ("k_v", K.P_KV), ("k_r", K.P_KR),
+                        ("position_drift", K.P_DRIFT)):
+        assert NAMES[index] == name
+    assert [p.nominal for p in PARAMS][K.P_KV:K.P_KR + 1] == [K.K_V, K.K_R]
+    assert [p.integer for p in PARAMS] == [True, True] + [False] * 8  # the kernel floors indices <= 1
+
+
 def test_text_form_round_trips_and_presets_are_valid():
     p = resolve("crazyflie")
     assert from_text(p.to_text()) == p and set(p.changed()) == set(NAMES)
@@ -245,3 +260,10 @@ def test_the_cli_refuses_a_bad_range_in_one_line(tmp_path):
         lines = [line for line in r.output.splitlines() if line.strip()]
         assert len(lines) == 1 and lines[0].startswith("error:") and "Traceback" not in r.output
     assert not (tmp_path / "s").exists() and not (tmp_path / "c").exists()
+
+
+def test_a_traced_perturbed_flight_re_ticks_to_the_commands_it_chose():
+    """The trace re-ticks the tree over the recorded readings (what the controller saw, latency included) and
+    checks the commands: it must hold under perturbations too."""
+    ep = fly(BASELINE, 2, duration=30.0, trace=True, perturb="crazyflie")
+    assert ep.trace is not None and "action" in ep.columns

@@ -63,3 +63,10 @@ def test_bad_randomisation_is_refused_in_one_line(tmp_path):
         assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "run").exists()
     with pytest.raises(GebtError, match="randomize is not valid"):
         evolve(population=4, generations=2, randomize={"k_r": 100.0})
+
+
+def test_a_randomised_navigation_run():
+    opts = dict(task="navigation", population=4, generations=2, duration=10.0, init="random")
+    randomised, nominal = evolve(randomize="crazyflie", **opts), evolve(**opts)
+    assert [r["max"] for r in randomised.logbook] != [r["max"] for r in nominal.logbook]
+    assert [r["max"] for r in evolve(randomize="crazyflie", **opts).logbook] == [r["max"] for r in randomised.logbook]

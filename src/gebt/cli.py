@@ -715,8 +715,9 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, cra
 @click.option("--map-seed", default=0, type=click.IntRange(0), show_default=True,
               help="Seed of the first held-out map.")
 @with_options(_sim_options())
-@click.option("--perturb", "sweep_file", type=click.Path(dir_okay=False), help="A sweep file: [sweep] name = "
-              "[sizes...] (each alone), [combined] a perturbation, scales = [...] (docs/simulator.md#robustness).")
+@click.option("--perturb", "sweep_file", type=click.Path(dir_okay=False),
+              help="A sweep file: [sweep] name = [sizes...] (each alone), [combined] a perturbation, "
+                   "scales = [...] (docs/simulator.md#robustness-gebt-robustness).")
 @click.option("--preset", help="Sweep this preset's perturbations, each alone and combined [default: crazyflie].")
 @click.option("--task", type=_TaskChoice(), default="wall-following", show_default=True,
               help="The task flown (its maps, sensors and fitness).")

@@ -284,9 +284,9 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all). `crash`: "block"
     (SPEC 2), "stop" or "hold", with `crash_threshold` m; `sensor_period`: s between sensor readings (0: every
     tick); `perturb`: the reality-gap perturbations (a preset name like "crazyflie", a TOML file, a dict or a
-    gebt.perturb.Perturbation; None: none); docs/simulator.md. `run_batch` flies the episodes: a function with `kernel.run_batch`'s arguments
-    and results (default: that kernel, here; `gebt.distributed.DaskBatch` spreads the episodes over a Dask
-    cluster)."""
+    gebt.perturb.Perturbation; None: none); docs/simulator.md. `run_batch` flies the episodes: a function with
+    `kernel.run_batch`'s arguments and results (default: that kernel, here; `gebt.distributed.DaskBatch`
+    spreads the episodes over a Dask cluster)."""
     run_batch = run_batch or K.run_batch
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     model = check_model(crash, crash_threshold, sensor_period, dt)
