@@ -267,3 +267,14 @@ def test_a_traced_perturbed_flight_re_ticks_to_the_commands_it_chose():
     checks the commands: it must hold under perturbations too."""
     ep = fly(BASELINE, 2, duration=30.0, trace=True, perturb="crazyflie")
     assert ep.trace is not None and "action" in ep.columns
+
+
+def test_perturbed_episodes_read_the_shared_noise_table_as_they_draw_it():
+    """With more episodes than maps the kernel reads each map's sensor normals from a table; the perturbation
+    draws stay per episode. A batch equals each tree flown alone (drawing its own noise)."""
+    trees = mutants(3, seed=2)
+    together = simulate(trees, range(2), duration=20.0, perturb="crazyflie")
+    for i, t in enumerate(trees):
+        alone = simulate([t], range(2), duration=20.0, perturb="crazyflie")
+        np.testing.assert_array_equal(together.fitness[i], alone.fitness[0])
+        np.testing.assert_array_equal(together.final_pose[i], alone.final_pose[0])
