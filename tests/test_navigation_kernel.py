@@ -119,6 +119,13 @@ def test_sgba_turns_inbound_at_the_episodes_half_time():
     assert names[int(ep["state"][0])] in ("rotateToGoal", "forward", "wallFollowing")
 
 
+def test_a_drone_that_never_leaves_the_start_room_finds_nothing():
+    hover = parse_tree("selector\n    action speed=0.0 yaw=0.0\n", EXPLORATION)
+    res = simulate([hover, WALL_FOLLOWER], [make_map(NAV, s) for s in range(3)], task=NAV, duration=60.0)
+    assert np.all(np.isnan(res.start_found_time[0])) and np.all(res.time_at_start[0] == 0.0)
+    assert np.all(res.rooms_visited[0] == 1.0) and np.all(np.abs(res.fitness[0]) < 1e-12)
+
+
 def test_direction_sensors_in_the_kernel_follow_their_references_on_scripted_samples():
     rng = np.random.default_rng(4)
     n, dt = 4000, 0.05

@@ -199,25 +199,27 @@ def test_the_returning_rule_starts_at_the_half_time_tick():
 def test_tick_fitness_bands_and_penalties():
     tf = N.tick_fitness
     far = 3.0
-    assert tf(far, far, far, 5.0, False, False, False, 1.0) == (0.0, 0.0, False)
-    assert tf(far, 0.4, far, 5.0, False, False, False, 1.0)[0] == pytest.approx(0.001 * 5 * 0.2)
-    assert tf(far, far, 0.4, 5.0, False, False, False, 1.0)[0] == pytest.approx(0.001 * 5 * 0.2)  # S2, typo fixed
-    assert tf(far, 0.2, 0.6, 5.0, False, False, False, 1.0)[0] == 0.0  # strict band edges
-    assert tf(0.05, far, far, 5.0, False, False, False, 1.0)[0] == pytest.approx(-0.01 * 5 * 0.15)
-    assert tf(0.0, far, far, 5.0, False, False, False, 1.0)[0] == 0.0
-    assert tf(0.1, far, far, 5.0, False, False, False, 1.0)[0] == 0.0
-    assert tf(far, 0.05, far, 5.0, False, False, False, 1.0)[0] == pytest.approx(-0.01 * 5 * 0.15)
+    assert tf(far, far, far, 5.0, False, False, False, 1.0, True) == (0.0, 0.0, False)
+    assert tf(far, 0.4, far, 5.0, False, False, False, 1.0, True)[0] == pytest.approx(0.001 * 5 * 0.2)
+    assert tf(far, far, 0.4, 5.0, False, False, False, 1.0, True)[0] == pytest.approx(0.001 * 5 * 0.2)  # S2, typo fixed
+    assert tf(far, 0.2, 0.6, 5.0, False, False, False, 1.0, True)[0] == 0.0  # strict band edges
+    assert tf(0.05, far, far, 5.0, False, False, False, 1.0, True)[0] == pytest.approx(-0.01 * 5 * 0.15)
+    assert tf(0.0, far, far, 5.0, False, False, False, 1.0, True)[0] == 0.0
+    assert tf(0.1, far, far, 5.0, False, False, False, 1.0, True)[0] == 0.0
+    assert tf(far, 0.05, far, 5.0, False, False, False, 1.0, True)[0] == pytest.approx(-0.01 * 5 * 0.15)
     # left 0.05 is in the penalty, right 0.3 in the band
-    assert tf(far, 0.05, 0.3, 5.0, False, False, False, 2.0)[0] == pytest.approx(2 * (0.0015 - 0.0075))
+    assert tf(far, 0.05, 0.3, 5.0, False, False, False, 2.0, True)[0] == pytest.approx(2 * (0.0015 - 0.0075))
 
 
 def test_tick_fitness_start_terms_only_while_returning_and_the_bonus_once():
     tf = N.tick_fitness
-    assert tf(3, 3, 3, 0.0, True, False, False, 1.0) == (0.0, 0.0, False)  # exploring: nothing
-    shaped, bonus, found = tf(3, 3, 3, 0.0, True, True, False, 0.5)
+    # never out of the start room: the start terms do not count (a drone that never leaves finds nothing)
+    assert tf(3, 3, 3, 0.0, True, True, False, 1.0, False) == (0.0, 0.0, False)
+    assert tf(3, 3, 3, 0.0, True, False, False, 1.0, True) == (0.0, 0.0, False)  # exploring: nothing
+    shaped, bonus, found = tf(3, 3, 3, 0.0, True, True, False, 0.5, True)
     assert shaped == pytest.approx(0.0005) and bonus == 10.0 and found
-    assert tf(3, 3, 3, 0.0, True, True, True, 0.5)[1:] == (0.0, True)
-    assert tf(3, 3, 3, 0.0, False, True, True, 1.0) == (0.0, 0.0, True)
+    assert tf(3, 3, 3, 0.0, True, True, True, 0.5, True)[1:] == (0.0, True)
+    assert tf(3, 3, 3, 0.0, False, True, True, 1.0, True) == (0.0, 0.0, True)
 
 
 def scripted_path(dt=0.05, half=10.0, total=20.0):
@@ -257,6 +259,23 @@ def test_episode_metrics_on_a_scripted_path():
     # a start reached only while exploring is not "found"
     m3 = N.episode_metrics(np.full(100, 1.0), np.full(100, 1.0), (1.0, 1.0, 0.0), None, dt, half)
     assert not m3["start_found"] and m3["x_max"] == 0.0
+
+
+def test_the_start_is_found_only_after_leaving_the_start_room():
+    dt, half = 0.05, 10.0
+    x, y, _ = scripted_path(dt, half)  # 2 m east and back
+    near = RoomGrid((0, 3.5, 12, 18), (0, 6, 12, 18), [])  # the excursion (x 1 to 3 m) stays in room 0
+    far = RoomGrid((0, 2.0, 12, 18), (0, 6, 12, 18), [])  # it crosses into room 1
+    assert not N.episode_metrics(x, y, (1.0, 1.0, 0.0), near, dt, half)["start_found"]
+    m = N.episode_metrics(x, y, (1.0, 1.0, 0.0), far, dt, half)
+    assert m["start_found"] and m["time_at_start"] == N.episode_metrics(x, y, (1.0, 1.0, 0.0), None, dt,
+                                                                        half)["time_at_start"]
+    np.testing.assert_array_equal(N.away_from_start(x, y, far), np.maximum.accumulate(x) >= 2.0)
+    f_near = N.episode_fitness(x, y, *[np.zeros(len(x))] * 2, *[np.full(len(x), 3.0)] * 3, (1.0, 1.0, 0.0), dt,
+                               half, near)
+    f_far = N.episode_fitness(x, y, *[np.zeros(len(x))] * 2, *[np.full(len(x), 3.0)] * 3, (1.0, 1.0, 0.0), dt,
+                              half, far)
+    assert f_far - f_near == pytest.approx(10.0 + 0.001 * round(m["time_at_start"] / dt), abs=1e-9)
 
 
 def test_rooms_visited_and_x_max_y_max_in_the_nine_rooms():

@@ -162,7 +162,7 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
     lefts: list[float] = []
     xs: list[float] = []
     ys: list[float] = []
-    found = False
+    found = out_of_start_room = False
     rows = []
     for k in range(n_ticks):
         t = k * dt
@@ -172,7 +172,9 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         v_tot = 10.0 * math.sqrt(u * u + v * v)
         if nav:  # Eq. 2
             home = (x - sx) ** 2 + (y - sy) ** 2 < NAV.START_RADIUS * NAV.START_RADIUS
-            shaped, bonus, found = NAV.tick_fitness(front, left, right, v_tot, home, k >= half, found, weight)
+            out_of_start_room = out_of_start_room or m.rooms.room_of(x, y) != NAV.START_ROOM
+            shaped, bonus, found = NAV.tick_fitness(front, left, right, v_tot, home, k >= half, found, weight,
+                                                    out_of_start_room)
             fitness += shaped
             fitness += bonus
         # Eq. 1 on true distances and the current speed

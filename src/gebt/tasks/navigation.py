@@ -299,10 +299,11 @@ FITNESS_DT = 0.05  # s: per-tick terms are weighted by dt / this (SPEC 2)
 
 
 def tick_fitness(front: float, left: float, right: float, v_tot: float, at_start: bool, returning: bool,
-                 found: bool, weight: float) -> tuple[float, float, bool]:
+                 found: bool, weight: float, away: bool) -> tuple[float, float, bool]:
     """One tick of Eq. 2 on true distances S0 = front, S1 = left, S2 = right and v_tot in dm/s:
     (the weighted per-tick terms, the once-only bonus, found after this tick). The thesis's typos corrected
-    (SPEC 11): the right band uses S2, the front penalty's lower bound is on S0."""
+    (SPEC 11): the right band uses S2, the front penalty's lower bound is on S0. The start terms count only
+    once the drone has been `away` (out of the start room): a drone that never leaves finds nothing."""
     f = 0.0
     if 0.2 < left < 0.6:
         f += 0.001 * v_tot * (0.6 - left)
@@ -314,7 +315,7 @@ def tick_fitness(front: float, left: float, right: float, v_tot: float, at_start
         f -= 0.01 * v_tot * (0.2 - left)
     if 0.0 < right < 0.1:
         f -= 0.01 * v_tot * (0.2 - right)
-    home = returning and at_start
+    home = returning and at_start and away
     if home:
         f += AT_START_REWARD
     bonus = FOUND_BONUS if home and not found else 0.0
@@ -335,36 +336,45 @@ def _at_start(x, y, start) -> np.ndarray:
     return (np.asarray(x) - start[0]) ** 2 + (np.asarray(y) - start[1]) ** 2 < START_RADIUS * START_RADIUS
 
 
+def away_from_start(x, y, rooms: RoomGrid | None) -> np.ndarray:
+    """Per tick: whether the drone has been out of the start room by then (that tick included); without a
+    room grid (scripted checks of the other terms) it counts as away from the first tick."""
+    if rooms is None:
+        return np.ones(len(x), bool)
+    return np.logical_or.accumulate(np.atleast_1d(rooms.room_of(np.asarray(x), np.asarray(y))) != START_ROOM)
+
+
 def episode_fitness(x, y, u, v, front, left, right, start, dt: float = 0.05,
-                    half_time: float = HALF_TIME) -> float:
+                    half_time: float = HALF_TIME, rooms: RoomGrid | None = None) -> float:
     """Eq. 2 summed over an episode: one entry per tick k (time k dt) of the pose (x, y) and body speeds
     (u, v) at the tick's start and the true ranges there, as the wall-following reference reads them;
     plus the end term over the exploring half. Summed in tick order, the weighted terms then the bonus."""
     n = len(x)
     returning, home = _phase(n, dt, half_time), _at_start(x, y, start)
+    away = away_from_start(x, y, rooms)
     weight = dt / FITNESS_DT
     fitness, found = 0.0, False
     for k in range(n):
         v_tot = 10.0 * math.sqrt(u[k] * u[k] + v[k] * v[k])
         shaped, bonus, found = tick_fitness(front[k], left[k], right[k], v_tot, bool(home[k]),
-                                            bool(returning[k]), found, weight)
+                                            bool(returning[k]), found, weight, bool(away[k]))
         fitness += shaped
         fitness += bonus
-    m = episode_metrics(x, y, start, None, dt, half_time)
+    m = episode_metrics(x, y, start, rooms, dt, half_time)
     return fitness + final_fitness(m["x_max"], m["y_max"])
 
 
 def episode_metrics(x, y, start, rooms: RoomGrid | None, dt: float = 0.05,
                     half_time: float = HALF_TIME) -> dict:
     """The navigation metrics of one path (one (x, y) a tick, at the tick's start): whether the start was
-    found (within 0.3 m while returning) and when (s, None if not), the rooms visited (of the grid's, when
+    found (within 0.3 m while returning, having been out of the start room) and when (s, None if not), the rooms visited (of the grid's, when
     given), the furthest distance from the start (m, the whole episode), X_max and Y_max (m east and north
     of the start, the furthest reached while exploring, at least 0: the start itself counts) and the seconds
     spent at the start while returning."""
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     n = len(x)
     returning = _phase(n, dt, half_time)
-    home = _at_start(x, y, start) & returning
+    home = _at_start(x, y, start) & returning & away_from_start(x, y, rooms)
     first = int(np.argmax(home)) if home.any() else None
     exploring = ~returning
     out = {
@@ -403,7 +413,8 @@ T_YMAX = 32
 T_FAR = 33
 T_HOME = 34  # ticks at the start while returning
 T_ROOMS = 35  # nine flags: room visited
-T_STATE_SIZE = T_ROOMS + GRID * GRID
+T_AWAY = T_ROOMS + GRID * GRID  # out of the start room by now
+T_STATE_SIZE = T_AWAY + 1
 
 SENS_RSSI = 7  # the sensor vector's slot past the tree's seven: the tick's raw RSSI sample (SGBA reads it)
 MAP_ROW = 3  # the kernel's per-map row: (x, y, psi) of the start, then the column edges, then the row edges
@@ -510,9 +521,21 @@ def fitness(k, half, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate)
         f -= 0.01 * v_tot * (0.2 - right)
     dx = x - sx
     dy = y - sy
+    col = 0
+    for i in range(1, GRID):
+        if x >= starts[j, MAP_ROW + i]:
+            col = i
+    line = 0
+    for i in range(1, GRID):
+        if y >= starts[j, MAP_ROW + GRID + 1 + i]:
+            line = i
+    room = line * GRID + col
+    tstate[T_ROOMS + room] = 1.0
+    if room != START_ROOM:
+        tstate[T_AWAY] = 1.0
     bonus = 0.0
     if k >= half:
-        if dx * dx + dy * dy < START_RADIUS * START_RADIUS:
+        if dx * dx + dy * dy < START_RADIUS * START_RADIUS and tstate[T_AWAY] != 0.0:
             f += AT_START_REWARD
             tstate[T_HOME] += 1.0
             if tstate[T_FOUND] < 0.0:
@@ -526,15 +549,6 @@ def fitness(k, half, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate)
     far = math.hypot(dx, dy)
     if far > tstate[T_FAR]:
         tstate[T_FAR] = far
-    col = 0
-    for i in range(1, GRID):
-        if x >= starts[j, MAP_ROW + i]:
-            col = i
-    line = 0
-    for i in range(1, GRID):
-        if y >= starts[j, MAP_ROW + GRID + 1 + i]:
-            line = i
-    tstate[T_ROOMS + line * GRID + col] = 1.0
     return f, bonus
 
 
