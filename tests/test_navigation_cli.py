@@ -2,6 +2,7 @@
 map files it is given, refuses mixed tasks in one line; navigation figures, tables, traces and studies."""
 
 import csv
+import dataclasses
 import json
 
 import numpy as np
@@ -33,7 +34,7 @@ NAV_TREE = """selector
         front > 0.0
         action speed=0.3 yaw=0.0
 """
-STILL = "selector\n    action speed=0.0 yaw=0.0\n"  # stays at the start: finds it on the returning half's first tick
+STILL = "selector\n    action speed=0.0 yaw=0.0\n"  # stays at the start: never leaves the start room, finds nothing
 
 
 def run(*args):
@@ -158,12 +159,13 @@ def test_compare_navigation_tables_and_refusals(runs, tmp_path):
     assert list(rows[0])[-6:] == ["start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max",
                                   "time_at_start"]
     still = [row for row in rows if row["controller"] == "still"]
-    assert [float(row["start_found_time"]) for row in still] == [10.0, 10.0]  # found at the half time
+    assert [row["start_found_time"] for row in still] == ["", ""]  # at the start, but never away: not found
+    assert [float(row["rooms_visited"]) for row in still] == [1.0, 1.0]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["settings"]["task"] == "navigation"
     by_name = {c["name"]: c for c in summary["controllers"]}
-    assert by_name["still"]["start_found_share"] == 1.0 and by_name["still"]["mean_rooms_visited"] == 1.0
-    assert by_name["still"]["mean_start_found_time"] == 10.0
+    assert by_name["still"]["start_found_share"] == 0.0 and by_name["still"]["mean_rooms_visited"] == 1.0
+    assert by_name["still"]["mean_start_found_time"] is None and by_name["still"]["mean_furthest_distance"] == 0.0
     assert [p["controller"] for p in summary["comparisons"]] == ["nav", "still"]
     # the run folder alone gives the task
     r = run("compare", "baseline", runs["nav"], "--maps", 1, "--duration", 10, "--resamples", 100, "-o", out)
@@ -172,6 +174,19 @@ def test_compare_navigation_tables_and_refusals(runs, tmp_path):
             "wall-following", "navigation")
     refused(run("compare", "baseline", runs["nav"], "--task", "wall-following", "--maps", 1, "-o", tmp_path / "x"))
     assert not (tmp_path / "x").exists()
+
+
+def test_the_summary_of_a_task_metric_is_its_mean_where_defined_and_the_share_where_it_happened():
+    from gebt.comparison import _task_summary
+
+    nan = float("nan")
+    m = {"start_found_time": np.array([nan, 5.0, 7.0]), "rooms_visited": np.array([1.0, 3.0, 5.0]),
+         "furthest_distance": np.zeros(3), "x_max": np.zeros(3), "y_max": np.zeros(3),
+         "time_at_start": np.array([0.0, 1.0, 2.0])}
+    out = _task_summary(m, "navigation")
+    assert out["start_found_share"] == pytest.approx(2 / 3) and out["mean_start_found_time"] == 6.0
+    assert out["mean_rooms_visited"] == 3.0 and out["mean_time_at_start"] == 1.0
+    assert _task_summary({}, "wall-following") == {}
 
 
 def test_wall_following_results_keep_their_columns(tmp_path):
@@ -208,10 +223,12 @@ def test_a_navigation_trajectory_figure_draws_the_halves_the_doorways_and_where_
     doorways = [line for line in ax.lines if line.get_linestyle() == ":"]
     assert len(doorways) == len(sgba.map.rooms.doorways)
     assert ("found" in lines) == (sgba.metrics["start_found_time"] is not None)
-    # the tree that stays put finds the start at the half time: the marker sits at the start
-    lines = {line.get_gid(): line for line in plots.trajectory_figure(still).axes[0].lines if line.get_gid()}
-    (fx,), (fy,) = lines["found"].get_data()
-    assert np.hypot(fx - still.map.start[0], fy - still.map.start[1]) < 0.3
+    assert "found" not in {line.get_gid() for line in plots.trajectory_figure(still).axes[0].lines}
+    # found at 30 s (the metric set by hand: no short flight here leaves the start room and comes back): the
+    # marker sits where the drone was at that tick
+    found = dataclasses.replace(sgba, metrics={**sgba.metrics, "start_found_time": 30.0})
+    lines = {line.get_gid(): line for line in plots.trajectory_figure(found).axes[0].lines if line.get_gid()}
+    assert lines["found"].get_data() == ([sgba["x"][600]], [sgba["y"][600]])
     # several controllers: each in its colour outbound, a darker shade dashed on the return
     fig = plots.trajectories_figure(eps)
     colours = plots.controller_colors(list(eps))
@@ -222,6 +239,9 @@ def test_a_navigation_trajectory_figure_draws_the_halves_the_doorways_and_where_
     assert all(sum(to_rgba(b.get_color())[:3]) < sum(to_rgba(o.get_color())[:3]) for o, b in zip(outbound, back))
     assert sum(line.get_gid() == "found" for line in fig.axes[0].lines) == sum(
         ep.metrics["start_found_time"] is not None for ep in eps.values())
+    fig = plots.trajectories_figure({**eps, "found": found})
+    (marker,) = [line for line in fig.axes[0].lines if line.get_gid() == "found"]
+    assert to_rgba(marker.get_markeredgecolor()) == to_rgba(plots.controller_colors([*eps, "found"])["found"])
 
 
 def test_a_wall_following_trajectory_figure_has_no_halves():
