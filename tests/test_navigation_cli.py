@@ -330,3 +330,12 @@ def test_a_navigation_evolution_flies_the_tasks_600_s_unless_told(tmp_path):
     r = run("evolve", "--config", tmp_path / "c.toml", "--task", "navigation", "--population", 2, "--generations",
             1, "-o", tmp_path / "b", "-q")
     assert r.exit_code == 0 and "duration = 15.0" in (tmp_path / "b" / "config.toml").read_text()
+
+
+def test_robustness_reads_the_task_from_the_run_folder(runs, tmp_path):
+    (tmp_path / "sweep.toml").write_text("[sweep]\nranger_bias = [0.05]\n")
+    r = run("robustness", runs["nav"], "sgba", "--maps", 1, "--duration", 10, "--perturb", tmp_path / "sweep.toml",
+            "-o", tmp_path / "rob")
+    assert r.exit_code == 0, r.output
+    assert json.loads((tmp_path / "rob" / "summary.json").read_text())["settings"]["task"] == "navigation"
+    refused(run("robustness", runs["nav"], runs["wf"], "--maps", 1, "-o", tmp_path / "x"), "mixed tasks")

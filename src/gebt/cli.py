@@ -789,13 +789,12 @@ def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_see
 @click.option("--maps", default=100, type=click.IntRange(1), show_default=True, help="Number of held-out maps.")
 @click.option("--map-seed", default=0, type=click.IntRange(0), show_default=True,
               help="Seed of the first held-out map.")
-@with_options(_sim_options())
+@with_options(_sim_options(None))
 @click.option("--perturb", "sweep_file", type=click.Path(dir_okay=False),
               help="A sweep file: [sweep] name = [sizes...] (each alone), [combined] a perturbation, "
                    "scales = [...] (docs/simulator.md#robustness-gebt-robustness).")
 @click.option("--preset", help="Sweep this preset's perturbations, each alone and combined [default: crazyflie].")
-@click.option("--task", type=_TaskChoice(), default="wall-following", show_default=True,
-              help="The task flown (its maps, sensors and fitness).")
+@_task_option()
 @click.option("--threads", type=click.IntRange(1), help="Threads for the simulator (default: all).")
 @click.option("-o", "--output", default="out/robustness", show_default=True, type=click.Path(file_okay=False),
               help="Directory for results.csv, summary.json, fitness_kept.png and collisions.png.")

@@ -215,14 +215,15 @@ def _fmt(v) -> str:
 
 
 def robustness(controllers, maps: int = 100, *, perturb=None, preset=None, map_seed: int = 0,
-               task: str = "wall-following", duration: float | None = None, dt: float = 0.05,
+               task: str | None = None, duration: float | None = None, dt: float = 0.05,
                sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = "block", crash_threshold: float = 0.1,
                sensor_period: float = 0.0, threads: int | None = None, run_batch=None,
                progress=None) -> Robustness:
     """Fly `controllers` (as `gebt.compare` takes them) on held-out maps map_seed .. map_seed + maps - 1, nominal
     and under every condition of the sweep (`perturb`: a sweep file; else `preset`'s sweep, default crazyflie).
     Every controller on a map meets the same perturbation draw. `progress(done, total)` is called after each
-    condition. The other options are `simulate`'s."""
+    condition. `task` None: the one the run folders among the controllers record, else wall-following
+    (gebt.tasks.infer_task). The other options are `simulate`'s."""
     from .comparison import _check_count, _specs, _unique_names
     from .simulation import simulate
     from .world import held_out_seeds
