@@ -23,14 +23,16 @@ import time
 import numpy as np
 
 
-def baseline_mutants(n: int, seed: int = 0, flips: int = 4) -> list:
-    """n trees decoded from baseline genotypes with `flips` random bit flips each (the thesis's mutation
-    flips about 4 bits), like an early evolution population; the first is the baseline itself."""
+def baseline_mutants(n: int, seed: int = 0, flips: int = 4, task: str = "wall-following") -> list:
+    """n trees decoded from `task`'s baseline genotypes with `flips` random bit flips each (the thesis's
+    mutation flips about 4 bits), like an early evolution population; the first is the baseline itself."""
     from .grammar import Mapper
+    from .tasks import get_task
     from .trees import load_tree
 
-    mapper = Mapper()
-    baseline = load_tree("baseline")
+    sensors = get_task(task).sensors
+    mapper = Mapper(sensors=sensors)
+    baseline = load_tree("baseline", sensors)
     rng = np.random.default_rng(seed)
     out = [baseline]
     while len(out) < n:
@@ -45,32 +47,34 @@ def _peak_rss_mb() -> float:
     return peak / (1024 * 1024) if sys.platform == "darwin" else peak / 1024
 
 
-def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float = 300.0, dt: float = 0.05,
-                   threads: int | None = None, seed: int = 0, **model) -> dict:
-    """Fly n_trees baseline mutants on held-out maps 0..n_maps-1 and measure. Returns a dict of figures.
-    `model`: `simulate`'s crash model and sensor period options."""
+def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None = None, dt: float = 0.05,
+                   threads: int | None = None, seed: int = 0, task: str = "wall-following", **model) -> dict:
+    """Fly n_trees mutants of `task`'s baseline on its held-out maps 0..n_maps-1 for `duration` s (None: the
+    task's) and measure. Returns a dict of figures. `model`: `simulate`'s crash model and sensor period
+    options."""
     t0 = time.perf_counter()
     import numba
 
     from .simulation import simulate
+    from .tasks import get_task
 
     import_s = time.perf_counter() - t0
-    trees = baseline_mutants(n_trees, seed)
-    from .world import random_room
-
+    task = get_task(task)
+    duration = task.duration if duration is None else duration
+    trees = baseline_mutants(n_trees, seed, task=task.name)
     t0 = time.perf_counter()
-    maps = [random_room(s) for s in range(n_maps)]
+    maps = [task.make_map(s) for s in range(n_maps)]
     maps_s = time.perf_counter() - t0
     # the first call compiles the kernels or loads them from numba's cache
     t0 = time.perf_counter()
-    simulate(trees[:1], maps[:1], duration=dt, dt=dt, threads=threads)
+    simulate(trees[:1], maps[:1], task=task, duration=dt, dt=dt, threads=threads)
     warmup_s = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
-    res = simulate(trees, maps, duration=duration, dt=dt, threads=threads, **model)
+    res = simulate(trees, maps, task=task, duration=duration, dt=dt, threads=threads, **model)
     batch_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     steps = n_trees * n_maps * int(round(duration / dt))
     return {
-        "trees": n_trees, "maps": n_maps, "duration_s": duration, "dt_s": dt,
+        "task": task.name, "trees": n_trees, "maps": n_maps, "duration_s": duration, "dt_s": dt,
         "threads": threads or numba.config.NUMBA_NUM_THREADS,
         "agent_steps": steps,
         "batch_wall_s": batch_s,
@@ -147,15 +151,19 @@ if __name__ == "__main__":
 
 
 def evolve_figures(seed: int = 1, threads: int | None = None, run_batch=None, **options) -> dict:
-    """A whole `gebt evolve` with the thesis's defaults (100 x 100 x 300 s unless `options` say otherwise)
-    in a temporary folder: wall time, time in the kernel calls, time outside them, peak memory. `run_batch`:
+    """A whole `gebt evolve` with the thesis's defaults (100 x 100 x the task's episode length unless
+    `options` say otherwise: `task=`, `duration=`, ...) in a temporary folder: wall time, time in the kernel calls, time outside them, peak memory. `run_batch`:
     where the episodes fly (as `evolve` takes it)."""
     import tempfile
     from pathlib import Path
 
     from .evolution import evolve
 
-    evolve(seed=seed, generations=2, population=4, duration=1.0, threads=threads)  # compile / cache load
+    from .tasks import get_task
+
+    task = options.setdefault("task", "wall-following")
+    options.setdefault("duration", get_task(task).duration)  # EvolveConfig's default is wall-following's 300 s
+    evolve(seed=seed, generations=2, population=4, duration=1.0, threads=threads, task=task)  # compile / cache load
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
         run = evolve(seed=seed, out=Path(tmp) / "run", threads=threads, run_batch=run_batch, **options)
@@ -165,7 +173,7 @@ def evolve_figures(seed: int = 1, threads: int | None = None, run_batch=None, **
     loop = sum(s for s, _ in seconds)
     kernel = sum(k for _, k in seconds)
     return {
-        "population": run.config.population, "generations": run.config.generations,
+        "task": run.config.task, "population": run.config.population, "generations": run.config.generations,
         "duration_s": run.config.duration, "wall_s": wall, "kernel_s": kernel,
         "generation_loop_outside_kernel_s": loop - kernel, "setup_and_outputs_s": wall - loop,
         "outside_share_of_kernel": (wall - kernel) / kernel, "peak_rss_mb": _peak_rss_mb(),

@@ -423,15 +423,31 @@ def init(tstate):
     tstate[T_FOUND] = -1.0
 
 
+BOX_MARGIN = 1e-9  # m: see _walls_crossed
+
+
 @njit(cache=True, inline="always")
 def _walls_crossed(seg, s0, s1, ax, ay, bx, by):
-    """`walls_crossed` on the kernel's segment rows (x0, y0, ex, ey)."""
+    """`walls_crossed` on the kernel's segment rows (x0, y0, ex, ey). A segment whose bounding box lies more
+    than BOX_MARGIN beyond the sight line's is skipped before the four cross products (most walls of an
+    18 m arena are). Skipping changes no count: two segments that properly cross meet inside both boxes, and
+    the products' rounding (~1e-13 for coordinates of tens of metres) can only mistake a crossing within
+    about that distance of the boxes, far inside the margin."""
+    x_lo = min(ax, bx) - BOX_MARGIN
+    x_hi = max(ax, bx) + BOX_MARGIN
+    y_lo = min(ay, by) - BOX_MARGIN
+    y_hi = max(ay, by) + BOX_MARGIN
     n = 0
     for i in range(s0, s1):
         x0 = seg[i, 0]
         y0 = seg[i, 1]
         ex = seg[i, 2]
         ey = seg[i, 3]
+        x1 = x0 + ex
+        y1 = y0 + ey
+        if (x0 < x_lo and x1 < x_lo) or (x0 > x_hi and x1 > x_hi) or (y0 < y_lo and y1 < y_lo) or \
+                (y0 > y_hi and y1 > y_hi):
+            continue
         d1 = ex * (ay - y0) - ey * (ax - x0)
         d2 = ex * (by - y0) - ey * (bx - x0)
         if not (d1 < 0.0 < d2 or d2 < 0.0 < d1):
