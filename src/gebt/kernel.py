@@ -67,6 +67,7 @@ K_R = 10.0  # 1/s, yaw-rate response
 V_MAX = 1.0
 R_MAX = 3.0
 RANGE_MAX = 4.0
+CULL = RANGE_MAX + 1e-9  # m: _sense skips segments wholly farther than this in x or in y
 D_LEFT_LAG = WF.CHANGE_LAG  # ticks
 FITNESS_DT = 0.05  # fitness increments are weighted by dt / FITNESS_DT
 BIN_LENGTH = 0.05  # m, wall-coverage outline bins
@@ -214,7 +215,10 @@ def _sense(px, py, c, s, seg, s0, s1, circ, c0, c1):
     """The four true ranges from (px, py) at heading (cos, sin) = (c, s), uncapped (inf: no hit): two lines
     cast both ways, front/back along (c, s) and left/right along (-s, c), in one pass over the obstacles.
     Also what the left ray hit: kind (0 none, 1 segment, 2 circle), index and the segment parameter of
-    the hit (0..1) or the circle's hit angle (for the coverage bins)."""
+    the hit (0..1) or the circle's hit angle (for the coverage bins). A segment lying wholly more than
+    RANGE_MAX (+ 1e-9 m for rounding) away in x or in y is skipped: its hits would be capped to RANGE_MAX
+    anyway, so a range beyond RANGE_MAX may read inf instead, and the capped ranges and the hit info of a
+    left range below RANGE_MAX are exactly as without the skip."""
     ms = -s
     front = np.inf
     back = np.inf
@@ -228,6 +232,9 @@ def _sense(px, py, c, s, seg, s0, s1, circ, c0, c1):
         ey = seg[i, 3]
         wx = seg[i, 0] - px
         wy = seg[i, 1] - py
+        if (wx > CULL and wx + ex > CULL) or (wx < -CULL and wx + ex < -CULL) or \
+                (wy > CULL and wy + ey > CULL) or (wy < -CULL and wy + ey < -CULL):
+            continue
         nt = wx * ey - wy * ex  # the hit's distance along a line is nt / den
         # front/back line
         den = c * ey - s * ex
