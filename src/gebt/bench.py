@@ -3,9 +3,10 @@
 - `decode_figures` times `Mapper.decode` (bits -> codons -> numba derivation -> flat tree) one call at a time,
   after a warm-up, on random genotypes, baseline genotypes (an initial population) and mutated ones (offspring).
   Target: median <= 100 us for a 2,000-bit genotype (one 100 x 100 evolution decodes 10,000).
-- `kernel_figures` flies a thesis-size batch (100 baseline-derived trees x 100 random maps x 300 s) on all
-  cores and reports agent-steps per second, the batch's wall time, peak resident memory and the time it took
-  to compile or load the cached kernels. It also reports the CPU time the batch took, since on a machine
+- `kernel_figures` flies a thesis-size batch (100 trees derived from the task's baseline x 100 random maps
+  of the task x its episode length: wall-following 300 s, navigation 600 s) on all cores and reports
+  agent-steps per second, the batch's wall time, peak resident memory and the time it took to compile or
+  load the cached kernels. It also reports the CPU time the batch took, since on a machine
   shared with other jobs the wall time depends on how many cores were free, and the agent-steps per
   CPU-second of the per-episode path (one episode a map: every episode draws its own noise) beside it.
 - `distributed_figures` flies one batch on a Dask LocalCluster of 1 worker x 1 thread and of N workers x 1
@@ -172,13 +173,12 @@ if __name__ == "__main__":
 
 def evolve_figures(seed: int = 1, threads: int | None = None, run_batch=None, **options) -> dict:
     """A whole `gebt evolve` with the thesis's defaults (100 x 100 x the task's episode length unless
-    `options` say otherwise: `task=`, `duration=`, ...) in a temporary folder: wall time, time in the kernel calls, time outside them, peak memory. `run_batch`:
-    where the episodes fly (as `evolve` takes it)."""
+    `options` say otherwise: `task=`, `duration=`, ...) in a temporary folder: wall time, time in the kernel
+    calls, time outside them, peak memory. `run_batch`: where the episodes fly (as `evolve` takes it)."""
     import tempfile
     from pathlib import Path
 
     from .evolution import evolve
-
     from .tasks import get_task
 
     task = options.setdefault("task", "wall-following")
