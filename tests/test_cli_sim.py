@@ -98,3 +98,7 @@ def test_bench_prints_its_figures():
     steps = float(re.search(r"agent-steps per second\s+([\d.e+-]+) million", r.output)[1])
     assert steps > 0.0
     assert float(re.search(r"per-episode path\s+([\d.e+-]+) million per CPU-second", r.output)[1]) > 0.0
+    r = run("bench", "--trees", 2, "--maps", 2, "--duration", 2, "--perturb", "crazyflie")
+    assert r.exit_code == 0, r.output
+    assert "perturbation crazyflie: 160 agent-steps a batch" in r.output
+    assert re.search(r"perturbed / nominal  [\d.]+ \(best\)", r.output)

@@ -39,9 +39,11 @@ def test_bench_navigation_prints_both_batches_and_their_ratio():
     assert r.output.count("load average") == 2
 
 
-def test_bench_workers_is_wall_following_only():
+def test_bench_workers_and_perturb_are_wall_following_only():
     r = run("bench", "--task", "navigation", "--workers", 2)
     assert r.exit_code == 2 and "error: --workers measures the wall-following batch only" in r.output
+    r = run("bench", "--task", "navigation", "--perturb", "crazyflie")
+    assert r.exit_code == 2 and "error: --perturb measures the wall-following batch only" in r.output
 
 
 def test_evolve_figures_run_the_task():

@@ -210,6 +210,10 @@ def _model(crash, crash_threshold, sensor_period) -> dict:
     return {"crash": crash, "crash_threshold": crash_threshold, "sensor_period": sensor_period}
 
 
+PERTURB_HELP = ("Reality-gap perturbations: a preset (crazyflie, none), a TOML file or name=value / name=lo:hi "
+                "pairs (docs/simulator.md#perturbations) [default: none].")
+
+
 def _cluster_options(f):
     """--scheduler / --workers: where the episodes fly (gebt.distributed; default: in this process)."""
     f = click.option("--workers", type=click.IntRange(1),
@@ -276,8 +280,9 @@ def map_command(task, seed, empty, output):
 @click.option("--trace", is_flag=True, help="Record the controller's state every tick: sgba's state, or a tree's "
               "action in force (and every node's result in trace.csv), as a column in trajectory.csv and the path "
               "coloured by it in trajectory.png.")
+@click.option("--perturb", metavar="PRESET|FILE", help=PERTURB_HELP)
 def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, noise_seed, crash, crash_threshold,
-             sensor_period, output, gif, log_csv, trace):
+             sensor_period, output, gif, log_csv, trace, perturb):
     """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]` or a .bt file) for one episode and write its
     trajectory and metrics."""
     from .fileio import save_figure, write_json, write_text
@@ -293,7 +298,7 @@ def simulate(controller, map_seed, map_file, empty, duration, dt, sensor_noise, 
         raise GebtError(f"--noise-seed must be 0 or more, not {noise_seed}")
     m = load_map(map_file) if map_file else empty_room() if empty else (0 if map_seed is None else map_seed)
     episode = fly(controller, m, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
-                  trace=trace, **_model(crash, crash_threshold, sensor_period))
+                  trace=trace, perturb=perturb, **_model(crash, crash_threshold, sensor_period))
     out = Path(output)
     write_text(out / "trajectory.csv", episode.to_csv())
     write_json(out / "metrics.json", {**episode.settings, "map_file": map_file, **episode.metrics})
@@ -411,20 +416,33 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output):
               "workers (1 thread each), and the default evolution on N workers against in-process.")
 @click.option("--objectives", default="fitness", show_default=True,
               help="The --evolve run's objectives (several: NSGA-II), to compare its cost outside the kernel.")
+@click.option("--perturb", metavar="PRESET|FILE", help="Instead: the batch nominal and under this perturbation, "
+              "alternating for 6 rounds (one thread unless --threads), and the ratio of their rates.")
 def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sensor_period, decode, with_evolve,
-          workers, objectives):
+          workers, objectives, perturb):
     """Measure the kernel (agent-steps per second, a thesis-size batch), decoding and whole evolutions."""
     import os
 
     from .bench import decode_figures, evolve_figures, format_figures, kernel_figures
 
     model = _model(crash, crash_threshold, sensor_period)
+    if (workers or perturb) and task != "wall-following":
+        raise GebtError(f"--{'workers' if workers else 'perturb'} measures the wall-following batch only; "
+                        "leave out --task")
     if workers:
-        if task != "wall-following":
-            raise GebtError("--workers measures the wall-following batch only; leave out --task")
         from .bench import distributed_figures, format_distributed
 
         click.echo(format_distributed(distributed_figures(workers, n_trees, n_maps, duration or 300.0, **model)))
+        return
+    if perturb:
+        from .bench import perturbation_figures
+
+        f = perturbation_figures(perturb, n_trees, n_maps, duration or 300.0, threads=threads or 1, **model)
+        click.echo(f"perturbation {f['perturb']}: {f['agent_steps']:,} agent-steps a batch, {f['rounds']} rounds "
+                   f"alternating, {f['threads']} thread(s); million agent-steps per CPU-second, best / median:")
+        click.echo(f"nominal    {f['nominal_best'] / 1e6:.3g} / {f['nominal_median'] / 1e6:.3g}")
+        click.echo(f"perturbed  {f['perturbed_best'] / 1e6:.3g} / {f['perturbed_median'] / 1e6:.3g}")
+        click.echo(f"perturbed / nominal  {f['ratio_best']:.3f} (best), {f['ratio_median']:.3f} (median)")
         return
 
     load = lambda: " ".join(f"{x:.2f}" for x in os.getloadavg())  # noqa: E731 -- others' jobs slow the wall time
@@ -488,6 +506,9 @@ EVOLVE_HELP = {
     "collision_penalty": "Fitness subtracted per collision.",
     "final_rule": "Several objectives: the final tree from the front, 'knee' or a constraint like "
                   "'collisions<=0.5' (best first other objective among those meeting it).",
+    "randomize": "Domain randomisation: every training episode draws its perturbations from these ranges, a preset "
+                 "(crazyflie), a TOML file or name=lo:hi pairs (docs/simulator.md#perturbations); config.toml "
+                 "records the ranges.",
     **MODEL_HELP,
 }
 
@@ -679,9 +700,10 @@ def plot_evolution(runs, output):
 @click.option("--reference", metavar="NAME", help="The controller the others are compared with, by its name in "
               "the table or as given (default: the first).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar (none is shown when stderr is not a terminal).")
+@click.option("--perturb", metavar="PRESET|FILE", help=PERTURB_HELP)
 @_cluster_options
 def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold, sensor_period,
-            resamples, threads, output, reference, quiet, scheduler, workers):
+            resamples, threads, output, reference, quiet, perturb, scheduler, workers):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
     compare each with the reference (the first, or --reference): table, bootstrap test, CI and figures
     (thesis Figs. 4, 5, 10)."""
@@ -697,13 +719,62 @@ def compare(controllers, maps, map_seed, duration, sensor_noise, noise_seed, cra
             result = run_compare(list(controllers), maps=maps, map_seed=map_seed, duration=duration,
                                  sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
                                  threads=threads, reference=reference, progress=not quiet, run_batch=run_batch,
-                                 **_model(crash, crash_threshold, sensor_period))
+                                 perturb=perturb, **_model(crash, crash_threshold, sensor_period))
         except GebtError as e:
             raise _flag_error(e, {"reference": reference}) from None
     # piped output (logs, files) gets a fixed width wide enough for the table; a terminal keeps its own
     console = Console() if sys.stdout.isatty() else Console(width=120)
     for table in summary_tables(result):
         console.print(table)
+    paths = result.write(output)
+    click.echo(f"wrote {len(paths)} files to {output}/: " + ", ".join(p.name for p in paths), err=True)
+
+
+@main.command()
+@click.argument("controllers", nargs=-1, required=True)
+@click.option("--maps", default=100, type=click.IntRange(1), show_default=True, help="Number of held-out maps.")
+@click.option("--map-seed", default=0, type=click.IntRange(0), show_default=True,
+              help="Seed of the first held-out map.")
+@with_options(_sim_options())
+@click.option("--perturb", "sweep_file", type=click.Path(dir_okay=False),
+              help="A sweep file: [sweep] name = [sizes...] (each alone), [combined] a perturbation, "
+                   "scales = [...] (docs/simulator.md#robustness-gebt-robustness).")
+@click.option("--preset", help="Sweep this preset's perturbations, each alone and combined [default: crazyflie].")
+@click.option("--task", type=_TaskChoice(), default="wall-following", show_default=True,
+              help="The task flown (its maps, sensors and fitness).")
+@click.option("--threads", type=click.IntRange(1), help="Threads for the simulator (default: all).")
+@click.option("-o", "--output", default="out/robustness", show_default=True, type=click.Path(file_okay=False),
+              help="Directory for results.csv, summary.json, fitness_kept.png and collisions.png.")
+@click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
+@_cluster_options
+def robustness(controllers, maps, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold,
+               sensor_period, sweep_file, preset, task, threads, output, quiet, scheduler, workers):
+    """Fly CONTROLLERS on held-out maps under a sweep of perturbations (each alone, and a preset combined) and
+    report the fitness each keeps (perturbed / nominal) and its collisions."""
+    from .distributed import dask_batch
+    from .robustness import robustness as run_robustness
+
+    def progress(done, total):  # on a terminal only: a log gets the table, not a line per perturbation
+        if not quiet and sys.stderr.isatty():
+            click.echo(f"\r{done}/{total} perturbations flown", err=True, nl=done == total)
+
+    with dask_batch(scheduler, workers) as run_batch:
+        result = run_robustness(list(controllers), maps=maps, map_seed=map_seed, perturb=sweep_file, preset=preset,
+                                task=task, duration=duration, sensor_noise=sensor_noise, noise_seed=noise_seed,
+                                threads=threads, run_batch=run_batch, progress=progress,
+                                **_model(crash, crash_threshold, sensor_period))
+    summary = result.summary["controllers"]
+    width = max(10, *(len(n) for n in result.names))
+    full = result.sweep.combined is not None
+    click.echo(f"{'controller':<{width}}  {'nominal':>8}  {'collisions':>10}"
+               + (f"  {'kept under ' + result.sweep.combined_name:>22}  {'collisions':>10}" if full else ""))
+    for n in result.names:
+        line = f"{n:<{width}}  {summary[n]['nominal_fitness']:8.2f}  {summary[n]['nominal_collisions']:10.2f}"
+        if full:
+            at = summary[n]["combined"][-1]  # the largest scale
+            kept = "n/a" if at["fitness_kept"] is None else f"{at['fitness_kept']:.0%}"
+            line += f"  {kept:>22}  {at['mean_collisions']:10.2f}"
+        click.echo(line)
     paths = result.write(output)
     click.echo(f"wrote {len(paths)} files to {output}/: " + ", ".join(p.name for p in paths), err=True)
 

@@ -14,6 +14,9 @@ The navigation task (task="navigation") is flown from gebt.tasks.navigation's re
 (`tick_fitness`) and at the end, the beacon's RSSI sample (its normal drawn after the four rangers'), the
 direction sensors (`DirectionSensors`) and the metrics (`episode_metrics`); its controller is a tree over
 the seven sensors or an `SGBANavigator` (the full SGBA, fed the noisy ranges, the true pose and the sample).
+
+The perturbations (gebt.perturb) are written from docs/simulator.md#perturbations: the episode's values and
+its dropout coins and drift steps come from a second NoiseStream, seeded as the kernel seeds it.
 """
 
 from __future__ import annotations
@@ -21,6 +24,8 @@ from __future__ import annotations
 import math
 
 from . import kernel as K
+from .perturb import draw as draw_perturbation
+from .perturb import resolve as resolve_perturbation
 from .sgba import SGBANavigator, SGBAReference
 from .tasks import navigation as NAV
 from .trees import Command, Node, tick
@@ -118,12 +123,14 @@ def check(m: Map, px: float, py: float) -> tuple[bool, float]:
 def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, duration: float = 300.0,
                       dt: float = 0.05, sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = "block",
                       crash_threshold: float = 0.1, sensor_period: float = 0.0,
-                      task: str = "wall-following") -> tuple[dict, list]:
+                      task: str = "wall-following", perturb=None) -> tuple[dict, list]:
     """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose, crash time (and the
     navigation task's metrics); one row per tick flown in kernel.TRAJ_COLUMNS order, then the task's recorded
     columns (under crash="stop" the rows end at the crash tick). `tree` is a tree, or a fresh SGBAReference
     (SGBANavigator for navigation, its half_time the episode's): then each row ends with its state after the
-    tick's control step (the kernel's last column). `sensor_period` in s (0: a reading every tick)."""
+    tick's control step (the kernel's last column). `sensor_period` in s (0: a reading every tick). `perturb`:
+    as `simulate` takes it; the noisy columns are then what the controller saw, the command columns what it
+    chose."""
     nav = task == NAV.TASK_NAME
     sgba = isinstance(tree, (SGBAReference, SGBANavigator))
     n_ticks = int(round(duration / dt))
@@ -134,6 +141,15 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
     clip = lambda v, lo, hi: lo if v < lo else hi if v > hi else v  # noqa: E731
     cap = lambda d: min(d, K.RANGE_MAX)  # noqa: E731
     noise = NoiseStream(K.stream_seed(m.noise_key, noise_seed))
+    pert = resolve_perturbation(perturb)
+    pert.array(dt)  # the same refusals as the kernel's callers
+    extra = NoiseStream(K.perturb_seed(noise.state))
+    (cmd_lat, sense_lat, bias, scale_error, dropout, yaw_gain, speed_gain, k_v, k_r,
+     drift) = draw_perturbation(pert, lambda: extra.uniform()[0])
+    cmd_lat, sense_lat = int(cmd_lat), int(sense_lat)
+    draw_dropout, draw_drift = pert["ranger_dropout"][1] > 0.0, pert["position_drift"][1] > 0.0
+    seen: list[tuple] = []  # every tick's readings, for the sensing latency
+    chosen: list[tuple] = []  # every tick's command, for the command latency
     x, y, psi = m.start
     sx, sy = x, y
     u = v = r = 0.0
@@ -146,7 +162,7 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
     lefts: list[float] = []
     xs: list[float] = []
     ys: list[float] = []
-    found = False
+    found = out_of_start_room = False
     rows = []
     for k in range(n_ticks):
         t = k * dt
@@ -156,7 +172,9 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         v_tot = 10.0 * math.sqrt(u * u + v * v)
         if nav:  # Eq. 2
             home = (x - sx) ** 2 + (y - sy) ** 2 < NAV.START_RADIUS * NAV.START_RADIUS
-            shaped, bonus, found = NAV.tick_fitness(front, left, right, v_tot, home, k >= half, found, weight)
+            out_of_start_room = out_of_start_room or m.rooms.room_of(x, y) != NAV.START_ROOM
+            shaped, bonus, found = NAV.tick_fitness(front, left, right, v_tot, home, k >= half, found, weight,
+                                                    out_of_start_room)
             fitness += shaped
             fitness += bonus
         # Eq. 1 on true distances and the current speed
@@ -184,42 +202,51 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         if near:
             crash_time = t
         if k % period == 0:  # a new reading; in between the last one is held
+            measured = [d * (1.0 + scale_error) + bias for d in (front, left, right, back)]
             if sensor_noise > 0.0:
-                g1, g2, g3, g4 = noise.normal(), noise.normal(), noise.normal(), noise.normal()
-                nf, nl = clip(front + sensor_noise * g1, 0.0, 4.0), clip(left + sensor_noise * g2, 0.0, 4.0)
-                nr, nb = clip(right + sensor_noise * g3, 0.0, 4.0), clip(back + sensor_noise * g4, 0.0, 4.0)
+                g = [noise.normal() for _ in range(4)]
+                nf, nl, nr, nb = (clip(d + sensor_noise * gi, 0.0, 4.0) for d, gi in zip(measured, g))
             else:
-                nf, nl, nr, nb = front, left, right, back
-        lefts.append(nl)
-        d_left = nl - lefts[max(0, k - K.D_LEFT_LAG)]
+                nf, nl, nr, nb = (clip(d, 0.0, 4.0) for d in measured)
+            if draw_dropout:  # four coins on every fresh reading
+                coins = [extra.uniform()[0] for _ in range(4)]
+                nf, nl, nr, nb = (4.0 if w < dropout else d for w, d in zip(coins, (nf, nl, nr, nb)))
+        seen.append((nf, nl, nr, nb))
+        sf, sl, sr, sb = seen[k - sense_lat] if k >= sense_lat else seen[0]
+        lefts.append(sl)
+        d_left = sl - lefts[max(0, k - K.D_LEFT_LAG)]
         if nav:
-            rights.append(nr)
+            rights.append(sr)
             sample = NAV.beacon_rssi(m, x, y, noise)
             rssi_direction, wall_direction = directions.update(sample, yaw_step)
-            readings = (nf, nl, nr, d_left, nr - rights[max(0, k - NAV.CHANGE_LAG)], rssi_direction, wall_direction)
+            readings = (sf, sl, sr, d_left, sr - rights[max(0, k - NAV.CHANGE_LAG)], rssi_direction, wall_direction)
         else:
-            readings = (nf, nl, nr, d_left)
+            readings = (sf, sl, sr, d_left)
         if isinstance(tree, SGBANavigator):
-            uc, vc, rc = tree.step(nf, nl, nr, psi, x, y, sample, t)
+            uc, vc, rc = tree.step(sf, sl, sr, psi, x, y, sample, t)
         elif sgba:
-            uc, vc, rc = tree.command(nf, nl, nr, psi, t)
+            uc, vc, rc = tree.command(sf, sl, sr, psi, t)
         else:
             command = tick(tree, readings, command)
             uc, vc, rc = command.speed, 0.0, command.yaw
-        row = [t, x, y, psi, u, v, r, front, left, right, back, nf, nl, nr, nb, uc, vc, rc]
+        chosen.append((uc, vc, rc))
+        ua, va, ra = chosen[k - cmd_lat] if k >= cmd_lat else (0.0, 0.0, 0.0)
+        ua, va, ra = ua * speed_gain, va * speed_gain, ra * yaw_gain
+        gx, gy = (extra.normal(), extra.normal()) if draw_drift else (0.0, 0.0)  # every tick
+        row = [t, x, y, psi, u, v, r, front, left, right, back, sf, sl, sr, sb, uc, vc, rc]
         tail = ([sample, rssi_direction, wall_direction] if nav else []) + ([tree.state] if sgba else [])
         xs.append(x)
         ys.append(y)
-        if (crash == "stop" and near) or (crash == "hold" and min(nf, nl, nr, nb) <= crash_threshold):
+        if (crash == "stop" and near) or (crash == "hold" and min(sf, sl, sr, sb) <= crash_threshold):
             u = v = r = yaw_step = 0.0  # stop: frozen for good; hold: position and heading stay this tick
             rows.append(row + [fitness, 0] + tail)
             if crash == "stop":
                 break
             continue
         psi_before = psi
-        u = clip(u + K.K_V * (uc - u) * dt, -1.0, 1.0)
-        v = clip(v + K.K_V * (vc - v) * dt, -1.0, 1.0)
-        r = clip(r + K.K_R * (rc - r) * dt, -3.0, 3.0)
+        u = clip(u + k_v * (ua - u) * dt, -1.0, 1.0)
+        v = clip(v + k_v * (va - v) * dt, -1.0, 1.0)
+        r = clip(r + k_r * (ra - r) * dt, -3.0, 3.0)
         if r != 0.0:
             sign = 1 if r > 0.0 else -1
             if sign != turn_sign and turn_sign != 0:
@@ -234,6 +261,8 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
             psi += 2.0 * math.pi
         c, s = math.cos(psi), math.sin(psi)
         mx, my = (c * u - s * v) * dt, (s * u + c * v) * dt
+        if draw_drift:
+            mx, my = mx + drift * math.sqrt(dt) * gx, my + drift * math.sqrt(dt) * gy
         bump = 0
         blocked, free = check(m, x + mx, y + my)
         if blocked:
