@@ -100,7 +100,8 @@ def test_simulate_refuses_a_run_or_map_of_another_task_in_one_line(runs, tmp_pat
     refused(run("simulate", runs["wf"], "--task", "navigation", "--duration", 5, "-o", out), "wall-following")
     refused(run("simulate", "baseline", "--map", runs["map"], "--task", "wall-following", "-o", out), "navigation")
     refused(run("simulate", runs["nav"], "--empty", "-o", out), "mixed tasks")
-    refused(run("simulate", runs["tree"], "--duration", 5, "-o", out), "unknown sensor")  # wall-following sensors
+    refused(run("simulate", runs["tree"], "--duration", 5, "-o", out), "unknown sensor",  # wall-following sensors
+            "--task navigation")
     assert not out.exists()
 
 

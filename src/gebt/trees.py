@@ -225,6 +225,17 @@ _CONDITION = re.compile(rf"^(\S+)\s*([<>])\s*({_NUMBER})$")
 _ACTION = re.compile(rf"^action\s+speed\s*=\s*({_NUMBER})\s+yaw\s*=\s*({_NUMBER})$")
 
 
+def _unknown_sensor(name: str, sensors: SensorSet) -> str:
+    """The error for a sensor outside `sensors`, pointing at the task whose sensors have it."""
+    from .sensors import SENSOR_SETS
+
+    text = f"unknown sensor '{name}' (the {sensors.name} sensors are {', '.join(sensors.names)})"
+    other = [s.name for s in SENSOR_SETS.values() if s is not sensors and name in s.names]
+    if "exploration" in other:
+        text += "; a navigation tree? (--task navigation, or task=\"navigation\")"
+    return text
+
+
 def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<text>") -> Node:
     """Read a `.bt` text. Anything malformed raises GebtError naming the source, line and reason."""
 
@@ -261,13 +272,13 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
             if not m:
                 name = re.split(r"[\s<>]", stripped, maxsplit=1)[0]
                 if name and name not in sensors.names:
-                    fail(lineno, f"unknown sensor '{name}' (the {sensors.name} sensors are {', '.join(sensors.names)})")
+                    fail(lineno, _unknown_sensor(name, sensors))
                 fail(lineno, "a condition is written '<sensor> < <number>' or '<sensor> > <number>'")
             name, op, value = m.group(1), m.group(2), float(m.group(3))
             if not math.isfinite(value):
                 fail(lineno, "a condition threshold must be a finite number")
             if name not in sensors.names:
-                fail(lineno, f"unknown sensor '{name}' (the {sensors.name} sensors are {', '.join(sensors.names)})")
+                fail(lineno, _unknown_sensor(name, sensors))
             entries.append((lineno, depth, Condition(sensors.index(name), op, value)))
 
     if not entries:
