@@ -15,6 +15,7 @@ is one text (show, encode, decode, export, import, transform) print it.
 
 from __future__ import annotations
 
+import os
 import sys
 from pathlib import Path
 
@@ -23,10 +24,52 @@ import click
 from .errors import GebtError
 
 
+class _Stdout:
+    """stdout that keeps a command running when its reader has gone (`gebt compare ... | head`): the rest of
+    the output goes nowhere and the command still writes its files, instead of losing what it flew."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def _gone(self):
+        os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            self._gone()
+            return len(text)
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except BrokenPipeError:
+            self._gone()
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _interrupted(e: BaseException) -> bool:
+    """Whether an exception came from Ctrl-C: numba's parallel kernels turn it into a chain of SystemErrors."""
+    while e is not None:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
+
+
 class _Group(click.Group):
     def main(self, *args, **kwargs):
         # click's own usage errors (a missing option, a value out of range) also get one line; the usage and
         # the pointer to --help are for the --help text itself
+        if not isinstance(sys.stdout, _Stdout) and hasattr(sys.stdout, "fileno"):
+            try:
+                sys.stdout.fileno()
+                sys.stdout = _Stdout(sys.stdout)
+            except (OSError, ValueError):  # no real file behind it (a test runner's capture)
+                pass
         try:
             rv = super().main(*args, standalone_mode=False, **kwargs)
         except click.exceptions.NoArgsIsHelpError as e:
@@ -49,6 +92,10 @@ class _Group(click.Group):
             sys.exit(2)
         except BrokenPipeError:
             raise  # click's main ends quietly when the reader of stdout has gone
+        except SystemError as e:
+            if _interrupted(e):  # Ctrl-C inside a kernel call: "aborted", as anywhere else
+                raise KeyboardInterrupt from None
+            raise
         except OSError as e:  # an output path that cannot be written is bad input too, not a crash
             where = f"{e.filename}: " if e.filename else ""
             click.echo(f"error: {where}{e.strerror or e}", err=True)
