@@ -391,8 +391,9 @@ def summary_tables(comparison: Comparison) -> list:
     st = s["settings"]
     columns, legend = summary_columns(st["task"])
     task = "" if st["task"] == "wall-following" else f", task {st['task']}"
+    perturbed = f", perturbed ({', '.join(st['perturb'])})" if st.get("perturb") else ""
     per = Table(title=f"{st['maps']} held-out maps (seeds {st['map_seeds'][0]}-{st['map_seeds'][1]}), "
-                      f"{st['duration']:g} s episodes, crash model {st['crash']}{task}", caption=legend)
+                      f"{st['duration']:g} s episodes, crash model {st['crash']}{task}{perturbed}", caption=legend)
     for col in ("controller", *(key for key, _ in columns)):
         per.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
     for c in s["controllers"]:

@@ -85,11 +85,16 @@ def read_sweep(path) -> Sweep:
     from .fileio import read_toml
 
     where = str(path)
+    from .perturb import PRESETS
+
+    if str(path) in PRESETS and not Path(path).exists():
+        raise GebtError(f"{path}: a preset, not a sweep file; give --preset {path} (or preset={path!r})")
     data = read_toml(path, "perturbation sweep file")
     unknown = sorted(set(data) - {"sweep", "combined", "scales"})
     if unknown:
         raise GebtError(f"{where}: '{unknown[0]}' is not part of a sweep file (it has [sweep], [combined] and "
-                        f"scales)")
+                        f"scales; a perturbation's parameters go under [combined], sizes to sweep under "
+                        f"[sweep])")
     singles = data.get("sweep", {})
     if not isinstance(singles, dict) or not isinstance(data.get("combined", {}), dict):
         raise GebtError(f"{where}: [sweep] and [combined] are tables")

@@ -112,6 +112,13 @@ class Episode:
     labels: dict = field(default_factory=dict)  # column -> names of its integer codes (the traced `state`)
     trace: object = None  # a tree's gebt.trace.TreeTrace, when flown with trace=True
 
+    def __repr__(self) -> str:
+        # a summary, not the map and trajectory arrays
+        seed = "" if self.map.seed is None else f" seed {self.map.seed}"
+        return (f"Episode({self.controller!r} on {self.map.generator}{seed}, {len(self.trajectory)} ticks; "
+                f"fitness {self.metrics['fitness']:.2f}, {self.metrics['collisions']} collisions; "
+                f"columns: {', '.join(self.columns)})")
+
     def __getitem__(self, column: str) -> np.ndarray:
         try:
             return self.trajectory[:, self.columns.index(column)]

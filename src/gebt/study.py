@@ -215,6 +215,13 @@ class StudyResult:
     rows: list[dict]  # study.csv
     summary: list[dict]  # summary.csv
 
+    def __repr__(self) -> str:
+        counts = {}
+        for status in self.statuses.values():
+            counts[status] = counts.get(status, 0) + 1
+        return (f"StudyResult({self.dir}: {len(self.rows)} runs ({', '.join(f'{n} {s}' for s, n in counts.items())}), "
+                f"{len(self.summary)} settings in summary.csv)")
+
 
 def study(spec, out, *, scheduler: str | None = None, workers: int | None = None, client=None,
           progress: bool = False, run_task=run_one) -> StudyResult:

@@ -225,7 +225,7 @@ _CONDITION = re.compile(rf"^(\S+)\s*([<>])\s*({_NUMBER})$")
 _ACTION = re.compile(rf"^action\s+speed\s*=\s*({_NUMBER})\s+yaw\s*=\s*({_NUMBER})$")
 
 
-def _unknown_sensor(name: str, sensors: SensorSet) -> str:
+def unknown_sensor(name: str, sensors: SensorSet) -> str:
     """The error for a sensor outside `sensors`, pointing at the task whose sensors have it."""
     from .sensors import SENSOR_SETS
 
@@ -272,13 +272,13 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
             if not m:
                 name = re.split(r"[\s<>]", stripped, maxsplit=1)[0]
                 if name and name not in sensors.names:
-                    fail(lineno, _unknown_sensor(name, sensors))
+                    fail(lineno, unknown_sensor(name, sensors))
                 fail(lineno, "a condition is written '<sensor> < <number>' or '<sensor> > <number>'")
             name, op, value = m.group(1), m.group(2), float(m.group(3))
             if not math.isfinite(value):
                 fail(lineno, "a condition threshold must be a finite number")
             if name not in sensors.names:
-                fail(lineno, _unknown_sensor(name, sensors))
+                fail(lineno, unknown_sensor(name, sensors))
             entries.append((lineno, depth, Condition(sensors.index(name), op, value)))
 
     if not entries:
@@ -329,11 +329,16 @@ def builtin_path(name: str, sensors: SensorSet = WALL_FOLLOWING) -> Path:
     return Path(__file__).with_name("data") / files[sensors.name]
 
 
-def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING) -> Node:
+def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING, task=None) -> Node:
     """A tree from a `.bt` path, an evolve run folder (its best.bt) or a built-in name (`baseline`: the file
     for `sensors`, so the navigation task's baseline is its own tree); its root is named after it (`name`: the
     built-in name, the file's stem or the run folder's name), so results and figures can say which tree they
-    are about."""
+    are about. `task` (a task name) reads it over that task's sensors instead of `sensors`:
+    `load_tree("baseline", task="navigation")` is the navigation baseline."""
+    if task is not None:
+        from .tasks import get_task
+
+        sensors = get_task(task).sensors
     from .errors import GebtError
     from .fileio import read_text
 

@@ -336,8 +336,7 @@ def _leaf(element: _Element, kind: str, sensors: SensorSet, fail) -> T.Node:
     if kind == "condition":
         values = _check_ports(element, CONDITION_PORTS, fail)
         if values["sensor"] not in sensors.names:
-            fail(element, f"unknown sensor '{values['sensor']}' (the {sensors.name} sensors are "
-                          f"{', '.join(sensors.names)})")
+            fail(element, T.unknown_sensor(values['sensor'], sensors))
         if values["comparison"] not in ("<", ">"):
             fail(element, f"comparison must be '<' or '>', not {values['comparison']!r}")
         return T.Condition(sensors.index(values["sensor"]), values["comparison"],
