@@ -26,12 +26,15 @@ from .errors import GebtError
 
 class _Stdout:
     """stdout that keeps a command running when its reader has gone (`gebt compare ... | head`): the rest of
-    the output goes nowhere and the command still writes its files, instead of losing what it flew."""
+    the output goes nowhere and the command still writes its files, instead of losing what it flew. The
+    command still ends with status 1, click's for a closed stdout: what it printed was not read."""
 
     def __init__(self, stream):
         self._stream = stream
+        self.broken = False
 
     def _gone(self):
+        self.broken = True
         os.dup2(os.open(os.devnull, os.O_WRONLY), self._stream.fileno())
 
     def write(self, text):
@@ -82,6 +85,8 @@ class _Group(click.Group):
         except click.exceptions.Abort:
             click.echo("aborted", err=True)
             sys.exit(130)
+        if getattr(sys.stdout, "broken", False):
+            sys.exit(1)
         sys.exit(rv if isinstance(rv, int) else 0)
 
     def invoke(self, ctx):
