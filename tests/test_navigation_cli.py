@@ -268,7 +268,12 @@ def test_encode_decode_export_show_read_navigation_trees(runs, tmp_path):
     r = run("decode", genotype, "--task", "navigation")
     assert r.exit_code == 0 and r.output.split("\n", 1)[1] == NAV_TREE
     assert run("decode", genotype, "--sensors", "exploration").output == r.output
-    assert run("decode", genotype).output != r.output  # the sensor codon chooses among 4, not 7
+    assert genotype.read_text().startswith("# sensors exploration\n")  # the file names its sensors,
+    assert run("decode", genotype).output == r.output  # so decode needs no flag
+    refused(run("decode", genotype, "--task", "wall-following"), "exploration", "wall-following")
+    bare = tmp_path / "bare.txt"  # without the line, the bits decode over the wall-following sensors
+    bare.write_text(genotype.read_text().split("\n", 1)[1])
+    assert run("decode", bare).output != r.output  # the sensor codon chooses among 4, not 7
     refused(run("encode", runs["tree"]), "unknown sensor")
     refused(run("decode", genotype, "--task", "navigation", "--sensors", "wall-following"), "exploration")
     # a run folder gives its task: no flag needed

@@ -202,13 +202,22 @@ def with_options(options):
 @_task_option("decode for (its sensors: the grammar's sensor choices)")
 @_sensors_option
 def decode(genotype, genome_bits, codon_bits, grammar, task, sensor_set):
-    """Print the tree a genotype file (0/1 characters; - reads standard input) decodes to, in .bt format."""
-    from .grammar import read_genotype
+    """Print the tree a genotype file (0/1 characters; - reads standard input) decodes to, in .bt format. A
+    file `gebt encode` wrote for the navigation task names its sensors, and decodes over them."""
+    from .grammar import read_genotype_file
     from .trees import format_tree
 
+    bits, named = read_genotype_file(genotype)  # its length is the mapper's to check, after the layout
+    if named is not None and task is None and sensor_set is None:
+        sensor_set = named
     sensors = _sensor_set(sensor_set, task)
+    if named is not None and named != sensors.name:
+        raise GebtError(f"{genotype}: a genotype of the {named} sensors, not the {sensors.name} ones asked for")
     mapper = _mapper(genome_bits, codon_bits, grammar, sensors)
-    decoded = mapper.decode(read_genotype(genotype, genome_bits))
+    if len(bits) != mapper.genome_bits:
+        where = "<stdin>" if str(genotype) == "-" else genotype
+        raise GebtError(f"{where}: genotype has {len(bits)} bits, expected {mapper.genome_bits}")
+    decoded = mapper.decode(bits)
     click.echo(f"# codons used {decoded.codons_used}, wraps {decoded.wraps}, "
                f"completion forced: {'yes' if decoded.forced else 'no'}")
     click.echo(format_tree(decoded.tree, sensors), nl=False)
@@ -230,6 +239,8 @@ def encode(tree, seed, output, genome_bits, codon_bits, grammar, task, sensor_se
     sensors = _sensor_set(sensor_set, task, [tree])
     mapper = _mapper(genome_bits, codon_bits, grammar, sensors)
     text = format_genotype(mapper.encode(load_tree(tree, sensors), seed=seed))
+    if sensors.name != "wall-following":  # decode reads the sensor set back (wall-following files stay bare)
+        text = f"# sensors {sensors.name}\n" + text
     if output:
         write_text(output, text)
         click.echo(f"wrote {output}", err=True)

@@ -623,16 +623,32 @@ class Mapper:
 
 
 def read_genotype(path: str | os.PathLike, genome_bits: int | None = None) -> np.ndarray:
-    """A genotype file (`-`: standard input): 0/1 characters, whitespace ignored."""
+    """A genotype file (`-`: standard input): 0/1 characters, whitespace and `#` comment lines ignored."""
+    return read_genotype_file(path, genome_bits)[0]
+
+
+def read_genotype_file(path: str | os.PathLike, genome_bits: int | None = None) -> tuple[np.ndarray, str | None]:
+    """(bits, sensor set) of a genotype file: the sensor set its `# sensors NAME` line names (as `gebt
+    encode` writes for a task other than wall-following), else None."""
     from .fileio import read_text
 
     if str(path) == "-":
         import sys
 
-        path, text = "<stdin>", "".join(sys.stdin.read().split())
+        path, raw = "<stdin>", sys.stdin.read()
     else:
         path = Path(path)
-        text = "".join(read_text(path, "genotype file").split())
+        raw = read_text(path, "genotype file")
+    sensors = None
+    lines = []
+    for line in raw.splitlines():
+        if line.lstrip().startswith("#"):
+            words = line.lstrip()[1:].split()
+            if len(words) == 2 and words[0] == "sensors":
+                sensors = words[1]
+            continue
+        lines.append(line)
+    text = "".join("".join(lines).split())
     bad = set(text) - {"0", "1"}
     if bad:
         raise GebtError(f"{path}: a genotype holds only 0 and 1, found {sorted(bad)[0]!r}")
@@ -640,7 +656,7 @@ def read_genotype(path: str | os.PathLike, genome_bits: int | None = None) -> np
         raise GebtError(f"{path}: the genotype file is empty")
     if genome_bits is not None and len(text) != genome_bits:
         raise GebtError(f"{path}: genotype has {len(text)} bits, expected {genome_bits}")
-    return np.frombuffer(text.encode(), dtype=np.uint8) - ord("0")
+    return np.frombuffer(text.encode(), dtype=np.uint8) - ord("0"), sensors
 
 
 def format_genotype(bits, width: int = 80) -> str:
