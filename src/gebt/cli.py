@@ -204,7 +204,7 @@ def with_options(options):
 def decode(genotype, genome_bits, codon_bits, grammar, task, sensor_set):
     """Print the tree a genotype file (0/1 characters; - reads standard input) decodes to, in .bt format. A
     file `gebt encode` wrote for the navigation task names its sensors, and decodes over them."""
-    from .grammar import read_genotype_file
+    from .grammar import check_genotype_length, read_genotype_file
     from .trees import format_tree
 
     bits, named = read_genotype_file(genotype)  # its length is the mapper's to check, after the layout
@@ -214,9 +214,7 @@ def decode(genotype, genome_bits, codon_bits, grammar, task, sensor_set):
     if named is not None and named != sensors.name:
         raise GebtError(f"{genotype}: a genotype of the {named} sensors, not the {sensors.name} ones asked for")
     mapper = _mapper(genome_bits, codon_bits, grammar, sensors)
-    if len(bits) != mapper.genome_bits:
-        where = "<stdin>" if str(genotype) == "-" else genotype
-        raise GebtError(f"{where}: genotype has {len(bits)} bits, expected {mapper.genome_bits}")
+    check_genotype_length("<stdin>" if str(genotype) == "-" else genotype, len(bits), mapper.genome_bits)
     decoded = mapper.decode(bits)
     click.echo(f"# codons used {decoded.codons_used}, wraps {decoded.wraps}, "
                f"completion forced: {'yes' if decoded.forced else 'no'}")

@@ -26,7 +26,7 @@ class Controller:
 
     name: str = "controller"
     kind: int = -1
-    state_names: tuple | None = None  # names of the discrete states a kind records (kernel TRAJ_CTRL_STATE)
+    state_names: tuple | None = None  # names of the discrete states a kind records (a recorded trajectory's last column)
 
     def params(self) -> np.ndarray:
         return np.zeros(0)

@@ -654,9 +654,14 @@ def read_genotype_file(path: str | os.PathLike, genome_bits: int | None = None) 
         raise GebtError(f"{path}: a genotype holds only 0 and 1, found {sorted(bad)[0]!r}")
     if not text:
         raise GebtError(f"{path}: the genotype file is empty")
-    if genome_bits is not None and len(text) != genome_bits:
-        raise GebtError(f"{path}: genotype has {len(text)} bits, expected {genome_bits}")
+    check_genotype_length(path, len(text), genome_bits)
     return np.frombuffer(text.encode(), dtype=np.uint8) - ord("0"), sensors
+
+
+def check_genotype_length(where, n_bits: int, genome_bits: int | None) -> None:
+    """Refuse a genotype of another length than `genome_bits` (None: any), naming where it came from."""
+    if genome_bits is not None and n_bits != genome_bits:
+        raise GebtError(f"{where}: genotype has {n_bits} bits, expected {genome_bits}")
 
 
 def format_genotype(bits, width: int = 80) -> str:

@@ -128,7 +128,6 @@ N_TRAJ = len(TRAJ_COLUMNS)
 # two direction sensors); one column wider still gets the controller's discrete state after each tick's
 # control step, cstate[0], in its last column (the SGBA state code; kinds without states leave whatever
 # cstate[0] holds).
-TRAJ_CTRL_STATE = N_TRAJ  # the state column when the task records nothing
 
 _M64 = (1 << 64) - 1
 _GOLDEN = 0x9E3779B97F4A7C15

@@ -177,19 +177,18 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
                                                     out_of_start_room)
             fitness += shaped
             fitness += bonus
-        # Eq. 1 on true distances and the current speed
-        f = 0.0
-        if 0.2 < left < 0.6:
-            f += 0.01 * v_tot * (0.6 - left)
-        if 0.0 < front < 0.1:
-            f -= 0.1 * v_tot * (0.2 - front)
-        if 0.0 < left < 0.1:
-            f -= 0.1 * v_tot * (0.2 - left)
-        if 0.0 < right < 0.1:
-            f -= 0.1 * v_tot * (0.2 - right)
-        if theta > 15.0:
-            f -= 0.01
-        if not nav:
+        else:  # Eq. 1 on true distances and the current speed
+            f = 0.0
+            if 0.2 < left < 0.6:
+                f += 0.01 * v_tot * (0.6 - left)
+            if 0.0 < front < 0.1:
+                f -= 0.1 * v_tot * (0.2 - front)
+            if 0.0 < left < 0.1:
+                f -= 0.1 * v_tot * (0.2 - left)
+            if 0.0 < right < 0.1:
+                f -= 0.1 * v_tot * (0.2 - right)
+            if theta > 15.0:
+                f -= 0.01
             fitness += f * weight
         if 0.2 < left < 0.6:
             band += dt

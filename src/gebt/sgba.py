@@ -153,6 +153,17 @@ def parse_sgba_spec(spec: str) -> SGBAParams:
     return sgba_params(options)
 
 
+def _option_number(prefix: str, key: str, text: str) -> float:
+    """A controller option's value as a finite number (`prefix` names the controller in the error)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise GebtError(f"{prefix}: {key} must be a number, got {text!r}") from None
+    if not math.isfinite(value):
+        raise GebtError(f"{prefix}: {key} must be a finite number, got {text!r}")
+    return value
+
+
 def sgba_params(options: dict) -> SGBAParams:
     """SGBAParams from {key: text} options (as gebt.controllers splits a controller name)."""
     values: dict[str, float] = {}
@@ -168,13 +179,7 @@ def sgba_params(options: dict) -> SGBAParams:
                 raise GebtError(f"sgba: start must be a state name ({', '.join(STATE_NAMES)}), got {text!r}")
             values["start"] = STATE_NAMES.index(text)
             continue
-        try:
-            value = float(text)
-        except ValueError:
-            raise GebtError(f"sgba: {key} must be a number, got {text!r}") from None
-        if not math.isfinite(value):
-            raise GebtError(f"sgba: {key} must be a finite number, got {text!r}")
-        values[field] = value
+        values[field] = _option_number("sgba", key, text)
     if "direction" in values:
         d = values["direction"]
         if d not in (-1.0, 1.0):
@@ -565,12 +570,7 @@ def sgba_nav_params(options: dict) -> SGBANavParams:
             raise GebtError(f"sgba (navigation): unknown parameter {key!r} (known: {', '.join(_NAV_KEYS)})")
         if key in values:
             raise GebtError(f"sgba (navigation): parameter {key!r} given twice (max is another name for speed)")
-        try:
-            value = float(text)
-        except ValueError:
-            raise GebtError(f"sgba (navigation): {key} must be a number, got {text!r}") from None
-        if not math.isfinite(value):
-            raise GebtError(f"sgba (navigation): {key} must be a finite number, got {text!r}")
+        value = _option_number("sgba (navigation)", key, text)
         if key in ("cap", "direction"):
             if value != int(value):
                 raise GebtError(f"sgba (navigation): {key} must be a whole number, got {text!r}")

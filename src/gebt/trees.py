@@ -24,7 +24,7 @@ from typing import Iterator, NamedTuple, Sequence as Seq, Union
 import numpy as np
 
 from .errors import GebtError
-from .sensors import WALL_FOLLOWING, SensorSet
+from .sensors import SENSOR_SETS, WALL_FOLLOWING, SensorSet
 
 
 class Command(NamedTuple):
@@ -227,8 +227,6 @@ _ACTION = re.compile(rf"^action\s+speed\s*=\s*({_NUMBER})\s+yaw\s*=\s*({_NUMBER}
 
 def unknown_sensor(name: str, sensors: SensorSet) -> str:
     """The error for a sensor outside `sensors`, pointing at the task whose sensors have it."""
-    from .sensors import SENSOR_SETS
-
     text = f"unknown sensor '{name}' (the {sensors.name} sensors are {', '.join(sensors.names)})"
     other = [s.name for s in SENSOR_SETS.values() if s is not sensors and name in s.names]
     if "exploration" in other:
