@@ -8,7 +8,7 @@
   agent-steps per second, the batch's wall time, peak resident memory and the time it took to compile or
   load the cached kernels. It also reports the CPU time the batch took, since on a machine
   shared with other jobs the wall time depends on how many cores were free, and the agent-steps per
-  CPU-second of the per-episode path (one episode a map: every episode draws its own noise) beside it.
+  CPU-second of the per-episode path (every episode alone: no lockstep group, its own noise draws) beside it.
 - `perturbation_figures` flies one batch nominal and under a perturbation (gebt.perturb), alternating in one
   process, and reports both rates and their ratio (goal: the crazyflie preset within 25 % of nominal).
 - `distributed_figures` flies one batch on a Dask LocalCluster of 1 worker x 1 thread and of N workers x 1
@@ -77,24 +77,17 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     res = simulate(trees, maps, task=task, duration=duration, dt=dt, threads=threads, **model)
     batch_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     steps = n_trees * n_maps * int(round(duration / dt))
-    # the per-episode path (each episode draws its own noise): the kernel called with one episode a map, on a
-    # tenth of the trees (at least one) right after, in the same process, inputs packed beforehand
-    from . import kernel as K
-    from .simulation import Threads, _controllers, _kernel_inputs, check_model
+    # the per-episode path (every episode a group of its own: no lockstep, its own noise draws): all the trees
+    # on a tenth of the maps (at least one) right after, in the same process
+    import functools
 
-    n_ticks = int(round(duration / dt))
-    some = max(1, n_trees // 10)
-    kind, prog, params = _kernel_inputs(_controllers(trees[:some], task), task, n_ticks, dt)
-    pack = K.pack_maps(maps, 0)
-    crash = check_model(model.get("crash", "block"), model.get("crash_threshold", K.CRASH_THRESHOLD),
-                        model.get("sensor_period", 0.0), dt)
-    with Threads(threads):
-        c0 = time.process_time()
-        for i in range(some):
-            K.run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ, pack.map_nbins,
-                        pack.starts, pack.keys, np.full(n_maps, i, np.int64), np.arange(n_maps, dtype=np.int64),
-                        n_ticks, dt, 0.02, *crash, np.zeros(0))
-        per_episode_cpu_s = time.process_time() - c0
+    from . import kernel as K
+
+    some = max(1, n_maps // 10)
+    alone = functools.partial(K.run_batch, group_max=1)
+    c0 = time.process_time()
+    simulate(trees, maps[:some], task=task, duration=duration, dt=dt, threads=threads, run_batch=alone, **model)
+    per_episode_cpu_s = time.process_time() - c0
     return {
         "task": task.name, "trees": n_trees, "maps": n_maps, "duration_s": duration, "dt_s": dt,
         "threads": threads or numba.config.NUMBA_NUM_THREADS,
@@ -103,7 +96,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
         "agent_steps_per_s": steps / batch_s,
         "cpu_s": cpu_s,  # CPU time of all threads: on a machine shared with other jobs, wall time suffers
         "agent_steps_per_cpu_s": steps / cpu_s,
-        "per_episode_agent_steps_per_cpu_s": some * n_maps * n_ticks / per_episode_cpu_s,
+        "per_episode_agent_steps_per_cpu_s": n_trees * some * int(round(duration / dt)) / per_episode_cpu_s,
         "compile_or_cache_load_s": warmup_s,
         "import_s": import_s,
         "map_generation_s": maps_s,

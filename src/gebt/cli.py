@@ -580,7 +580,7 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
         click.echo(f"per CPU-second          {f['agent_steps_per_cpu_s'] / 1e6:.3g} million "
                    f"(CPU time {f['cpu_s']:.2f} s over all threads)")
         click.echo(f"  per-episode path      {f['per_episode_agent_steps_per_cpu_s'] / 1e6:.3g} million per CPU-second "
-                   f"(one episode a map, each drawing its own noise; shared: "
+                   f"(every episode alone, on a tenth of the maps; lockstep: "
                    f"{f['agent_steps_per_cpu_s'] / f['per_episode_agent_steps_per_cpu_s']:.2f}x)")
         click.echo(f"compile / cache load    {f['compile_or_cache_load_s']:.2f} s (import {f['import_s']:.2f} s)")
         click.echo(f"peak resident memory    {f['peak_rss_mb']:.0f} MB")

@@ -1,9 +1,17 @@
-"""The numba kernel: flies a batch of episodes (controller i on map j) in one call, in parallel over episodes.
+"""The numba kernel: flies a batch of episodes (controller i on map j) in one call, in parallel over lockstep
+groups of episodes.
 
 Layout. Maps are packed into flat arrays (`pack_maps`): every map's segments as rows (x0, y0, ex, ey) with
 ex, ey the segment's direction vector, their 1/|e|^2, circles as rows (cx, cy, r), and per map the index
 ranges into them, the start pose and the noise key. The outline bins of the wall-coverage metric (about
 5 cm each; obstacle segments have two faces, room walls one) are numbered per map.
+
+Lockstep. `run_batch` cuts each map's episodes into groups (`_groups`, up to GROUP_MAX) and `_fly` flies a
+group tick by tick, its episodes as lanes: the lanes' rays are cast at once (`_sense`, vectorised over the
+lanes from VECTOR_MIN on), the map's random draws of the tick are drawn once for all, the lanes' trees tick
+side by side, and each lane's state between ticks is a column of `st`. A lane does exactly what the episode
+alone would (a group of one: recorded flights, `group_max=1`), so results do not depend on the grouping,
+the thread count or the batch's shape (tests/test_lockstep.py).
 
 One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
  1. true ranges at the current pose: two lines (front/back, left/right) cast in one pass over the obstacles;
@@ -26,17 +34,17 @@ the episode is today's, bit for bit). Its draws come from a second splitmix64 st
 the noise stream's seed and PERTURB_SALT, so the sensor noise stream is untouched; the draws are a fixed
 sequence for a given `perturb` whatever the controller does (common random numbers): at the start one uniform
 per ranged parameter, then on every fresh reading 4 dropout uniforms (when dropout's hi > 0) and on every tick
-2 drift normals (when drift's hi > 0).
+2 drift normals (when drift's hi > 0). Every episode on a map gets the same draws, so a group draws them once.
 
-Noise. Each episode has its own splitmix64 counter stream seeded from (map noise key, noise seed) only, so
-every controller on a map sees the same noise (common random numbers) and results do not depend on how
-episodes are spread over threads. Gaussians come from a ziggurat.
+Noise. Each episode's splitmix64 counter stream is seeded from (map noise key, noise seed) only, so every
+controller on a map sees the same noise (common random numbers), and a group draws its map's stream once for
+all its lanes: each would draw the same numbers in the same order alone. Gaussians come from a ziggurat.
 
-Reference counts. numba counts references to an array each time an inlined function binds it as an
-argument (an atomic increment and decrement), and its pruning pass cannot remove the pairs in a loop body
-this large: so the tick loop binds as few arrays as it can. The tree's leaf program is unpacked once and
-its tick written out in the loop, and wall-following's hooks are called at the call site with only the
-arrays they use (with 7 program arrays bound a tick, the kernel was about 25 % slower).
+Reference counts. numba counts references to an array each time a function binds it (an atomic increment
+and decrement), and in a tick loop this large its pruning pass cannot remove the pairs: with the tree's
+program arrays bound every tick, the kernel was about 25 % slower. So `_fly` and `_sense` are compiled
+without numba's runtime (`_nrt=False`): they allocate nothing (their scratch arrays come from the caller)
+and count no references, and the task hooks and the lanes' rows (`tstate[g]`) cost nothing to bind.
 
 Hooks.
 - Tasks: `task` selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
@@ -45,8 +53,8 @@ Hooks.
   per-map data after the start pose in the map's `starts` row, and writes N_TASK_OUT per-episode outputs.
   A task's random draws come after the four rangers' in a fixed number per tick (common random numbers).
 - Controllers: `kind` (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
-  program of gebt.compile; CTRL_SGBA the SGBA wall-follower of gebt.sgba. A new controller is one more
-  branch there: an njit function from its own module taking its parameter row `params[ctrl]`, its scratch
+  programs of gebt.compile (in `_fly`, every lane's tree a leaf a sweep); CTRL_SGBA the SGBA wall-follower of
+  gebt.sgba. A new controller is one more branch there: an njit function from its own module taking its parameter row `params[ctrl]`, its scratch
   state `cstate` (CSTATE_SIZE floats, zero at the start), the noisy ranges, heading and time, and
   returning (u_c, v_c, r_c); plus its kind number below and its entry in gebt.controllers.
 """
@@ -56,6 +64,7 @@ from __future__ import annotations
 import math
 from typing import NamedTuple
 
+import numba
 import numpy as np
 from numba import njit, prange
 
@@ -252,93 +261,6 @@ def _perturb_value(perturb, i, pstate):
 
 
 @njit(cache=True, inline="always")
-def _sense(px, py, c, s, seg, s0, s1, circ, c0, c1):
-    """The four true ranges from (px, py) at heading (cos, sin) = (c, s), uncapped (inf: no hit): two lines
-    cast both ways, front/back along (c, s) and left/right along (-s, c), in one pass over the obstacles.
-    Also what the left ray hit: kind (0 none, 1 segment, 2 circle), index and the segment parameter of
-    the hit (0..1) or the circle's hit angle (for the coverage bins). A segment lying wholly more than
-    RANGE_MAX (+ 1e-9 m for rounding) away in x or in y is skipped: its hits would be capped to RANGE_MAX
-    anyway, so a range beyond RANGE_MAX may read inf instead, and the capped ranges and the hit info of a
-    left range below RANGE_MAX are exactly as without the skip."""
-    ms = -s
-    front = np.inf
-    back = np.inf
-    left = np.inf
-    right = np.inf
-    hit_kind = 0
-    hit_i = -1
-    hit_s = 0.0
-    for i in range(s0, s1):
-        ex = seg[i, 2]
-        ey = seg[i, 3]
-        wx = seg[i, 0] - px
-        wy = seg[i, 1] - py
-        if (wx > CULL and wx + ex > CULL) or (wx < -CULL and wx + ex < -CULL) or \
-                (wy > CULL and wy + ey > CULL) or (wy < -CULL and wy + ey < -CULL):
-            continue
-        nt = wx * ey - wy * ex  # the hit's distance along a line is nt / den
-        # front/back line
-        den = c * ey - s * ex
-        if den != 0.0:
-            ns = wx * s - wy * c  # the hit's segment parameter is ns / den: tested without dividing
-            if (0.0 <= ns <= den) if den > 0.0 else (den <= ns <= 0.0):
-                t = nt / den
-                if t > 0.0:
-                    if t < front:
-                        front = t
-                elif t < 0.0:
-                    if -t < back:
-                        back = -t
-        # left/right line
-        den = ms * ey - c * ex
-        if den != 0.0:
-            ns = wx * c - wy * ms
-            if (0.0 <= ns <= den) if den > 0.0 else (den <= ns <= 0.0):
-                t = nt / den
-                if t > 0.0:
-                    if t < left:
-                        left = t
-                        hit_kind = 1
-                        hit_i = i
-                        hit_s = ns / den
-                elif t < 0.0:
-                    if -t < right:
-                        right = -t
-    for i in range(c0, c1):
-        wx = px - circ[i, 0]
-        wy = py - circ[i, 1]
-        cc = wx * wx + wy * wy - circ[i, 2] * circ[i, 2]
-        for line in range(2):
-            if line == 0:
-                b = wx * c + wy * s
-            else:
-                b = wx * ms + wy * c
-            disc = b * b - cc
-            if disc < 0.0:
-                continue
-            sq = math.sqrt(disc)
-            t1 = -b - sq
-            t2 = -b + sq
-            ahead = t1 if t1 > 0.0 else (t2 if t2 > 0.0 else np.inf)
-            behind = -t2 if t2 < 0.0 else (-t1 if t1 < 0.0 else np.inf)
-            if line == 0:
-                if ahead < front:
-                    front = ahead
-                if behind < back:
-                    back = behind
-            else:
-                if ahead < left:
-                    left = ahead
-                    hit_kind = 2
-                    hit_i = i
-                if behind < right:
-                    right = behind
-    if hit_kind == 2:
-        hit_s = math.atan2(py + left * c - circ[hit_i, 1], px + left * ms - circ[hit_i, 0])
-    return front, back, left, right, hit_kind, hit_i, hit_s
-
-
-@njit(cache=True, inline="always")
 def _check(px, py, seg, il2, s0, s1, circ, c0, c1):
     """(blocked, free): blocked when the body centre at (px, py) is closer than the body radius to any
     obstacle (the exact SPEC test, on squared distances); free = clearance - body radius, a distance the
@@ -453,60 +375,249 @@ def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x,
     return 0.0, 0.0, 0.0
 
 
-# --- one episode -----------------------------------------------------------------------------------------
+# --- a group of episodes on one map, in lockstep ---------------------------------------------------------
+
+# A lane's state between ticks: row L_* of the group's `st` (N_LANE, n), one column per lane. The sensing
+# reads rows L_X..L_SIN of every lane at once; the rest is loaded and stored once a lane-tick.
+(L_X, L_Y, L_COS, L_SIN, L_PSI, L_U, L_V, L_R, L_FITNESS, L_THETA, L_TURN, L_COLLISIONS, L_CONTACT, L_BAND,
+ L_DISTANCE, L_AWAY, L_LAP, L_CRASH_T, L_CRASHED, L_NF, L_NL, L_NR, L_NB, L_FREE, L_YAW_STEP, L_LIVE,
+ L_SF, L_SL, L_SR, L_SB, L_NEAR, L_UC, L_VC, L_RC) = range(34)
+N_LANE = 34
+# The rays of one tick: row R_* of the group's `rays` (N_RAYS, n): the four uncapped true ranges and what the
+# left ray hit, coded as one float: -1 nothing, i >= 0 segment i, -2 - i circle i
+R_FRONT, R_BACK, R_LEFT, R_RIGHT, R_HIT = range(5)
+N_RAYS = 5
+N_RESULTS = 10  # per lane: fitness, collisions, band time, distance, coverage, lap, x, y, psi, crash time
+VECTOR_MIN = 16  # lanes: below this a group casts lane by lane (LLVM's vector loop needs 16 iterations)
 
 
-@njit(cache=True)
-def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbins, starts, keys, noise,
-             n_ticks, dt, sigma, crash, crash_thr, period, perturb, traj, out):
+@njit(cache=True, inline="always")
+def _cast_one(px, py, c, s, seg, s0, s1, circ, c0, c1):
+    """One lane's four true ranges from (px, py) at heading (cos, sin) = (c, s), uncapped (inf: no hit), and
+    the left ray's hit (R_HIT's code): `_sense`'s form for small groups, with branches. The same float
+    operations in the same order as `_sense`'s vector form, so the two agree bit for bit (tested)."""
+    ms = -s
+    front = np.inf
+    back = np.inf
+    left = np.inf
+    right = np.inf
+    hit = -1.0
+    for i in range(s0, s1):
+        ex = seg[i, 2]
+        ey = seg[i, 3]
+        wx = seg[i, 0] - px
+        wy = seg[i, 1] - py
+        if (wx > CULL and wx + ex > CULL) or (wx < -CULL and wx + ex < -CULL) or \
+                (wy > CULL and wy + ey > CULL) or (wy < -CULL and wy + ey < -CULL):
+            continue
+        nt = wx * ey - wy * ex  # the hit's distance along a line is nt / den
+        # front/back line
+        den = c * ey - s * ex
+        if den != 0.0:
+            ns = wx * s - wy * c  # the hit's segment parameter is ns / den: tested without dividing
+            if (0.0 <= ns <= den) if den > 0.0 else (den <= ns <= 0.0):
+                t = nt / den
+                if t > 0.0:
+                    if t < front:
+                        front = t
+                elif t < 0.0:
+                    if -t < back:
+                        back = -t
+        # left/right line
+        den = ms * ey - c * ex
+        if den != 0.0:
+            ns = wx * c - wy * ms
+            if (0.0 <= ns <= den) if den > 0.0 else (den <= ns <= 0.0):
+                t = nt / den
+                if t > 0.0:
+                    if t < left:
+                        left = t
+                        hit = float(i)
+                elif t < 0.0:
+                    if -t < right:
+                        right = -t
+    for i in range(c0, c1):
+        wx = px - circ[i, 0]
+        wy = py - circ[i, 1]
+        cc = wx * wx + wy * wy - circ[i, 2] * circ[i, 2]
+        for line in range(2):
+            b = wx * c + wy * s if line == 0 else wx * ms + wy * c
+            disc = b * b - cc
+            if disc < 0.0:
+                continue
+            sq = math.sqrt(disc)
+            t1 = -b - sq
+            t2 = -b + sq
+            ahead = t1 if t1 > 0.0 else (t2 if t2 > 0.0 else np.inf)
+            behind = -t2 if t2 < 0.0 else (-t1 if t1 < 0.0 else np.inf)
+            if line == 0:
+                if ahead < front:
+                    front = ahead
+                if behind < back:
+                    back = behind
+            else:
+                if ahead < left:
+                    left = ahead
+                    hit = -2.0 - i
+                if behind < right:
+                    right = behind
+    return front, back, left, right, hit
+
+
+@njit(cache=True, error_model="numpy", _nrt=False)
+def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
+    """The true ranges of lanes 0..n-1 (rows L_X, L_Y, L_COS, L_SIN of `st`: position and heading) into
+    `rays`: two lines cast both ways, front/back along (cos, sin) and left/right along (-sin, cos), in one
+    pass over the obstacles.
+
+    From VECTOR_MIN lanes on, the obstacles are the outer loop and the lanes the inner one, branch-free
+    (selects, a division by zero masked: hence error_model="numpy"; the hit code is blended arithmetically,
+    because LLVM does not vectorise two selects on one mask here), so LLVM vectorises over the lanes: 2.5x
+    faster a lane than `_cast_one`, which smaller groups use. Both keep the first obstacle on ties and do
+    the same float operations in the same order, so a lane's ranges do not depend on its group.
+
+    A segment lying wholly more than CULL (RANGE_MAX + 1e-9 m for rounding) away in x or in y is skipped:
+    its hits would be capped to RANGE_MAX anyway, so an uncapped range beyond RANGE_MAX may read inf instead
+    (the kernel caps them), and capped ranges and the hit of a left range below RANGE_MAX are exactly as
+    without the skip. In the vector form a segment is culled against the lanes' bounding box, which skips
+    less than per lane (float subtraction is monotone, so it never skips one a lane needs)."""
+    if n < VECTOR_MIN:
+        for g in range(n):
+            front, back, left, right, hit = _cast_one(st[L_X, g], st[L_Y, g], st[L_COS, g], st[L_SIN, g], seg,
+                                                      s0, s1, circ, c0, c1)
+            rays[R_FRONT, g] = front
+            rays[R_BACK, g] = back
+            rays[R_LEFT, g] = left
+            rays[R_RIGHT, g] = right
+            rays[R_HIT, g] = hit
+        return
+    xlo = np.inf
+    xhi = -np.inf
+    ylo = np.inf
+    yhi = -np.inf
+    for g in range(n):
+        rays[R_FRONT, g] = np.inf
+        rays[R_BACK, g] = np.inf
+        rays[R_LEFT, g] = np.inf
+        rays[R_RIGHT, g] = np.inf
+        rays[R_HIT, g] = -1.0
+        xlo = min(xlo, st[L_X, g])
+        xhi = max(xhi, st[L_X, g])
+        ylo = min(ylo, st[L_Y, g])
+        yhi = max(yhi, st[L_Y, g])
+    for i in range(s0, s1):
+        x0 = seg[i, 0]
+        y0 = seg[i, 1]
+        ex = seg[i, 2]
+        ey = seg[i, 3]
+        if (x0 - xhi > CULL and x0 - xhi + ex > CULL) or (x0 - xlo < -CULL and x0 - xlo + ex < -CULL) or \
+                (y0 - yhi > CULL and y0 - yhi + ey > CULL) or (y0 - ylo < -CULL and y0 - ylo + ey < -CULL):
+            continue
+        for g in range(n):
+            c = st[L_COS, g]
+            s = st[L_SIN, g]
+            wx = x0 - st[L_X, g]
+            wy = y0 - st[L_Y, g]
+            nt = wx * ey - wy * ex
+            den = c * ey - s * ex
+            ns = wx * s - wy * c
+            on = ((den > 0.0) & (0.0 <= ns) & (ns <= den)) | ((den < 0.0) & (den <= ns) & (ns <= 0.0))
+            t = nt / den
+            front = rays[R_FRONT, g]
+            rays[R_FRONT, g] = t if on & (t > 0.0) & (t < front) else front
+            back = rays[R_BACK, g]
+            rays[R_BACK, g] = -t if on & (t < 0.0) & (-t < back) else back
+            ms = -s
+            den = ms * ey - c * ex
+            ns = wx * c - wy * ms
+            on = ((den > 0.0) & (0.0 <= ns) & (ns <= den)) | ((den < 0.0) & (den <= ns) & (ns <= 0.0))
+            t = nt / den
+            left = rays[R_LEFT, g]
+            nearer = on & (t > 0.0) & (t < left)
+            rays[R_LEFT, g] = t if nearer else left
+            hit = rays[R_HIT, g]
+            rays[R_HIT, g] = hit + (float(i) - hit) * nearer  # exact: whole numbers
+            right = rays[R_RIGHT, g]
+            rays[R_RIGHT, g] = -t if on & (t < 0.0) & (-t < right) else right
+    for i in range(c0, c1):
+        cx = circ[i, 0]
+        cy = circ[i, 1]
+        rr = circ[i, 2] * circ[i, 2]
+        code = -2.0 - i
+        for g in range(n):
+            c = st[L_COS, g]
+            s = st[L_SIN, g]
+            wx = st[L_X, g] - cx
+            wy = st[L_Y, g] - cy
+            cc = wx * wx + wy * wy - rr
+            b = wx * c + wy * s
+            disc = b * b - cc
+            meets = disc >= 0.0
+            sq = math.sqrt(disc)  # NaN where the line misses (masked by `meets`)
+            t1 = -b - sq
+            t2 = -b + sq
+            ahead = t1 if t1 > 0.0 else (t2 if t2 > 0.0 else np.inf)
+            behind = -t2 if t2 < 0.0 else (-t1 if t1 < 0.0 else np.inf)
+            front = rays[R_FRONT, g]
+            rays[R_FRONT, g] = ahead if meets & (ahead < front) else front
+            back = rays[R_BACK, g]
+            rays[R_BACK, g] = behind if meets & (behind < back) else back
+            b = wx * -s + wy * c
+            disc = b * b - cc
+            meets = disc >= 0.0
+            sq = math.sqrt(disc)
+            t1 = -b - sq
+            t2 = -b + sq
+            ahead = t1 if t1 > 0.0 else (t2 if t2 > 0.0 else np.inf)
+            behind = -t2 if t2 < 0.0 else (-t1 if t1 < 0.0 else np.inf)
+            left = rays[R_LEFT, g]
+            nearer = meets & (ahead < left)
+            rays[R_LEFT, g] = ahead if nearer else left
+            hit = rays[R_HIT, g]
+            rays[R_HIT, g] = hit + (code - hit) * nearer
+            right = rays[R_RIGHT, g]
+            rays[R_RIGHT, g] = behind if meets & (behind < right) else right
+
+
+@njit(cache=True, _nrt=False)
+def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
+         crash_thr, period, perturb, traj, st, rays, pcs, hits, tstate, cstate, sens, ring, results, task_out):
+    """Fly controllers ctrls[0..n-1] on map j together, one tick of every lane after another: the group's
+    rays are cast at once (`_sense`), the map's random draws of a tick are drawn once for every lane (each
+    lane would draw the same ones alone: common random numbers), then each live lane runs the rest of its
+    tick. Per lane g: results[g] (N_RESULTS) and task_out[g] (N_TASK_OUT). `traj` (n == 1 only; else empty)
+    gets every tick. The scratch arrays come from the caller, zeroed (hits: the map's outline bins; ring: 7
+    x (LATENCY_MAX + 1) when perturbed), as this function allocates nothing and so counts no references
+    (compiled without numba's runtime, _nrt=False: see "Reference counts" above)."""
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
+    n = ctrls.shape[0]
     s0 = map_seg[j]
     s1 = map_seg[j + 1]
     c0 = map_circ[j]
     c1 = map_circ[j + 1]
     record = traj.shape[0] > 0
-    x = starts[j, 0]
-    y = starts[j, 1]
-    psi = starts[j, 2]
-    sx = x
-    sy = y
-    u = 0.0
-    v = 0.0
-    r = 0.0
-    state = keys[j]
-    tabled = noise.shape[0] > 0  # the map's normals drawn beforehand (`_map_normals`), read in order from cur
-    cur = 0
+    sx = starts[j, 0]  # the start pose, every lane's
+    sy = starts[j, 1]
+    state = keys[j]  # the map's noise stream
     task_normals = _task_normals(task)
     weight = dt / FITNESS_DT
-    fitness = 0.0
-    theta = 0.0
-    turn_sign = 0
-    collisions = 0
-    contact = False
-    band_time = 0.0
-    distance = 0.0
-    away = False
-    lap = np.nan
-    crash_t = np.nan
-    crashed = False  # the crash condition has held (crash_t is set)
-    hits = np.zeros(map_nbins[j], np.uint8)
-    tstate = np.zeros(TSTATE_SIZE)
-    cstate = np.zeros(CSTATE_SIZE)
-    sens = np.zeros(N_SENSORS_MAX)
-    _task_init(task, tstate)
-    if kind == CTRL_SGBA_NAV:
-        sgba_nav_init(cstate, params[ctrl])
     p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
-    entry = p_entry[ctrl] if kind == CTRL_BT else -1
-    yaw_step = 0.0  # the heading step of the last move (navigation's yaw odometry)
-    nf = 0.0
-    nl = 0.0
-    nr = 0.0
-    nb = 0.0
-    c = math.cos(psi)
-    s = math.sin(psi)
-    _, free = _check(x, y, seg, il2, s0, s1, circ, c0, c1)  # free: lower bound of clearance - body radius
-    # perturbations (nominal unless `perturb` is non-empty): this episode's values, from its own stream
+    for g in range(n):
+        psi = starts[j, 2]
+        st[L_X, g] = sx
+        st[L_Y, g] = sy
+        st[L_PSI, g] = psi
+        st[L_COS, g] = math.cos(psi)
+        st[L_SIN, g] = math.sin(psi)
+        st[L_LAP, g] = np.nan
+        st[L_CRASH_T, g] = np.nan
+        st[L_FREE, g] = _check(sx, sy, seg, il2, s0, s1, circ, c0, c1)[1]  # clearance - body radius, a bound
+        st[L_LIVE, g] = 1.0
+        _task_init(task, tstate[g])
+        if kind == CTRL_SGBA_NAV:
+            sgba_nav_init(cstate[g], params[ctrls[g]])
+    # perturbations (nominal unless `perturb` is non-empty): drawn from the map's second stream, so every lane
+    # gets the same values and the same draws each tick
     pert = perturb.shape[0] > 0
     kv = K_V
     kr = K_R
@@ -521,8 +632,6 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
     draw_dropout = False
     draw_drift = False
     pstate = state
-    gx = 0.0
-    gy = 0.0
     if pert:
         _, pstate = _splitmix(state ^ U_PERTURB_SALT)
         pstate, pv = _perturb_value(perturb, P_CMD_LATENCY, pstate)
@@ -541,304 +650,424 @@ def _episode(task, kind, ctrl, prog, params, geo, j, map_seg, map_circ, map_nbin
         drift *= math.sqrt(dt)
         draw_dropout = perturb[2 * P_DROPOUT + 1] > 0.0  # the draws depend on the range, not the value drawn
         draw_drift = perturb[2 * P_DRIFT + 1] > 0.0
-    # rings of the last LATENCY_MAX + 1 readings (4 each) and commands (3 each), slot k % (LATENCY_MAX + 1)
-    ring = np.zeros(7 * (LATENCY_MAX + 1) if pert else 0)
+    g1 = g2 = g3 = g4 = gt = 0.0
+    w1 = w2 = w3 = w4 = 1.0
+    gx = gy = 0.0
+    live = n
     for k in range(n_ticks):
+        if live == 0:
+            break
         t = k * dt
-        # 1. true ranges (c, s: the heading's cosine and sine)
-        front, back, left, right, lk, li, ls = _sense(x, y, c, s, seg, s0, s1, circ, c0, c1)
-        if front > RANGE_MAX:
-            front = RANGE_MAX
-        if back > RANGE_MAX:
-            back = RANGE_MAX
-        if left > RANGE_MAX:
-            left = RANGE_MAX
-        if right > RANGE_MAX:
-            right = RANGE_MAX
-        # 2. metrics and fitness on the state the sensors see
-        v_tot = 10.0 * math.sqrt(u * u + v * v)
-        if task == TASK_WALL_FOLLOWING:
-            fitness += WF.fitness(front, left, right, v_tot, theta) * weight
-        else:
-            shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
-                                          tstate)
-            fitness += shaped * weight
-            fitness += bonus
-        if BAND[0] < left < BAND[1]:
-            band_time += dt
-            if lk == 1:
-                nbin = seg_nb[li]
-                b = int(ls * nbin)
-                if b >= nbin:
-                    b = nbin - 1
-                if seg_two[li] and seg[li, 2] * (y - seg[li, 1]) - seg[li, 3] * (x - seg[li, 0]) < 0.0:
-                    b += nbin
-                hits[seg_bin[li] + b] = 1
-            elif lk == 2:
-                nbin = circ_nb[li]
-                b = int((ls + math.pi) / TWO_PI * nbin)
-                if b >= nbin:
-                    b = nbin - 1
-                hits[circ_bin[li] + b] = 1
-        d2 = (x - sx) * (x - sx) + (y - sy) * (y - sy)
-        if d2 > LAP_AWAY * LAP_AWAY:
-            away = True
-        elif away and d2 < LAP_RADIUS * LAP_RADIUS and np.isnan(lap):
-            lap = t
-        near = False  # a true range below the crash threshold: the flight ends here under CRASH_STOP
-        if not crashed and (front < crash_thr or left < crash_thr or right < crash_thr or back < crash_thr):
-            crashed = True
-            near = True
-            crash_t = t
-        # 3. noisy readings (taken every `period` ticks, held in between) and derived sensors
         fresh = period == 1 or k % period == 0
-        mf = front  # what the rangers measure before noise: the true ranges unless perturbed
-        ml = left
-        mr = right
-        mb = back
-        if pert:
-            mf = front * scale + bias
-            ml = left * scale + bias
-            mr = right * scale + bias
-            mb = back * scale + bias
+        # the tick's draws, every lane's: the rangers' normals on a fresh reading, the task's normals, then the
+        # perturbation stream's dropout uniforms and drift normals
         if fresh and sigma > 0.0:
-            if tabled:
-                g1 = noise[j, cur]
-                g2 = noise[j, cur + 1]
-                g3 = noise[j, cur + 2]
-                g4 = noise[j, cur + 3]
-                cur += 4
+            state, g1 = _normal(state)
+            state, g2 = _normal(state)
+            state, g3 = _normal(state)
+            state, g4 = _normal(state)
+        if task_normals > 0:
+            state, gt = _normal(state)
+        if fresh and draw_dropout:
+            pstate, w1, _ = _uniform(pstate)
+            pstate, w2, _ = _uniform(pstate)
+            pstate, w3, _ = _uniform(pstate)
+            pstate, w4, _ = _uniform(pstate)
+        if draw_drift:
+            pstate, gx = _normal(pstate)
+            pstate, gy = _normal(pstate)
+        # 1. true ranges of every lane at its current pose
+        _sense(st, n, seg, s0, s1, circ, c0, c1, rays)
+        # 2.-3. per lane: metrics and fitness, then the noisy readings and the task's sensors
+        for g in range(n):
+            if st[L_LIVE, g] == 0.0:
+                continue
+            x = st[L_X, g]
+            y = st[L_Y, g]
+            c = st[L_COS, g]
+            s = st[L_SIN, g]
+            u = st[L_U, g]
+            v = st[L_V, g]
+            crashed = st[L_CRASHED, g] != 0.0
+            front = min(rays[R_FRONT, g], RANGE_MAX)
+            back = min(rays[R_BACK, g], RANGE_MAX)
+            left = min(rays[R_LEFT, g], RANGE_MAX)
+            right = min(rays[R_RIGHT, g], RANGE_MAX)
+            ts = tstate[g]
+            # 2. metrics and fitness on the state the sensors see
+            v_tot = 10.0 * math.sqrt(u * u + v * v)
+            if task == TASK_WALL_FOLLOWING:
+                st[L_FITNESS, g] += WF.fitness(front, left, right, v_tot, st[L_THETA, g]) * weight
             else:
-                state, g1 = _normal(state)
-                state, g2 = _normal(state)
-                state, g3 = _normal(state)
-                state, g4 = _normal(state)
-            nf = _clip(mf + sigma * g1, 0.0, RANGE_MAX)
-            nl = _clip(ml + sigma * g2, 0.0, RANGE_MAX)
-            nr = _clip(mr + sigma * g3, 0.0, RANGE_MAX)
-            nb = _clip(mb + sigma * g4, 0.0, RANGE_MAX)
-        elif fresh:
-            nf = _clip(mf, 0.0, RANGE_MAX)  # the true ranges are in [0, RANGE_MAX] already
-            nl = _clip(ml, 0.0, RANGE_MAX)
-            nr = _clip(mr, 0.0, RANGE_MAX)
-            nb = _clip(mb, 0.0, RANGE_MAX)
-        sf = nf  # what the controller sees: the latest reading, or with sensing latency an older one
-        sl = nl
-        sr = nr
-        sb = nb
-        if pert:
-            if fresh and draw_dropout:  # 4 uniforms on every fresh reading, whatever the values
-                pstate, w1, _ = _uniform(pstate)
-                pstate, w2, _ = _uniform(pstate)
-                pstate, w3, _ = _uniform(pstate)
-                pstate, w4, _ = _uniform(pstate)
-                if w1 < dropout:
-                    nf = RANGE_MAX
-                if w2 < dropout:
-                    nl = RANGE_MAX
-                if w3 < dropout:
-                    nr = RANGE_MAX
-                if w4 < dropout:
-                    nb = RANGE_MAX
-            slot = 7 * (k % (LATENCY_MAX + 1))
-            ring[slot] = nf
-            ring[slot + 1] = nl
-            ring[slot + 2] = nr
-            ring[slot + 3] = nb
-            old = 7 * ((k - sense_lat) % (LATENCY_MAX + 1)) if k >= sense_lat else 0  # before: tick 0's
-            sf = ring[old]
-            sl = ring[old + 1]
-            sr = ring[old + 2]
-            sb = ring[old + 3]
-        if task == TASK_WALL_FOLLOWING:
-            WF.sensors(k, sf, sl, sr, tstate, sens)
-        else:
-            g = 0.0
-            if task_normals > 0:
-                if tabled:
-                    g = noise[j, cur]
-                    cur += 1
-                else:
-                    state, g = _normal(state)
-            _task_sensors(task, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens)
-        # 4. controller: a tree's leaf program right here (see "Reference counts" above), other kinds by `_control`
+                shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
+                                              ts)
+                st[L_FITNESS, g] += shaped * weight
+                st[L_FITNESS, g] += bonus
+            if BAND[0] < left < BAND[1]:
+                st[L_BAND, g] += dt
+                hit = int(rays[R_HIT, g])
+                if hit >= 0:  # segment `hit`: its outline bin from the hit's segment parameter
+                    x0 = seg[hit, 0]
+                    y0 = seg[hit, 1]
+                    ex = seg[hit, 2]
+                    ey = seg[hit, 3]
+                    nbin = seg_nb[hit]
+                    b = int(((x0 - x) * c - (y0 - y) * -s) / (-s * ey - c * ex) * nbin)
+                    if b >= nbin:
+                        b = nbin - 1
+                    if seg_two[hit] and ex * (y - y0) - ey * (x - x0) < 0.0:
+                        b += nbin
+                    hits[g, seg_bin[hit] + b] = 1
+                elif hit <= -2:  # circle -2 - hit: its bin from the hit's angle
+                    ci = -2 - hit
+                    nbin = circ_nb[ci]
+                    angle = math.atan2(y + left * c - circ[ci, 1], x - left * s - circ[ci, 0])
+                    b = int((angle + math.pi) / TWO_PI * nbin)
+                    if b >= nbin:
+                        b = nbin - 1
+                    hits[g, circ_bin[ci] + b] = 1
+            d2 = (x - sx) * (x - sx) + (y - sy) * (y - sy)
+            if d2 > LAP_AWAY * LAP_AWAY:
+                st[L_AWAY, g] = 1.0
+            elif st[L_AWAY, g] != 0.0 and d2 < LAP_RADIUS * LAP_RADIUS and np.isnan(st[L_LAP, g]):
+                st[L_LAP, g] = t
+            # a true range below the crash threshold: the flight ends here under CRASH_STOP
+            near = not crashed and (front < crash_thr or left < crash_thr or right < crash_thr or back < crash_thr)
+            if near:
+                st[L_CRASHED, g] = 1.0
+                st[L_CRASH_T, g] = t
+            # 3. noisy readings (taken every `period` ticks, held in between) and derived sensors
+            nf = st[L_NF, g]
+            nl = st[L_NL, g]
+            nr = st[L_NR, g]
+            nb = st[L_NB, g]
+            mf = front  # what the rangers measure before noise: the true ranges unless perturbed
+            ml = left
+            mr = right
+            mb = back
+            if pert:
+                mf = front * scale + bias
+                ml = left * scale + bias
+                mr = right * scale + bias
+                mb = back * scale + bias
+            if fresh and sigma > 0.0:
+                nf = _clip(mf + sigma * g1, 0.0, RANGE_MAX)
+                nl = _clip(ml + sigma * g2, 0.0, RANGE_MAX)
+                nr = _clip(mr + sigma * g3, 0.0, RANGE_MAX)
+                nb = _clip(mb + sigma * g4, 0.0, RANGE_MAX)
+            elif fresh:
+                nf = _clip(mf, 0.0, RANGE_MAX)  # the true ranges are in [0, RANGE_MAX] already
+                nl = _clip(ml, 0.0, RANGE_MAX)
+                nr = _clip(mr, 0.0, RANGE_MAX)
+                nb = _clip(mb, 0.0, RANGE_MAX)
+            sf = nf  # what the controller sees: the latest reading, or with sensing latency an older one
+            sl = nl
+            sr = nr
+            sb = nb
+            if pert:
+                if fresh and draw_dropout:
+                    if w1 < dropout:
+                        nf = RANGE_MAX
+                    if w2 < dropout:
+                        nl = RANGE_MAX
+                    if w3 < dropout:
+                        nr = RANGE_MAX
+                    if w4 < dropout:
+                        nb = RANGE_MAX
+                slot = 7 * (k % (LATENCY_MAX + 1))
+                ring[g, slot] = nf
+                ring[g, slot + 1] = nl
+                ring[g, slot + 2] = nr
+                ring[g, slot + 3] = nb
+                old = 7 * ((k - sense_lat) % (LATENCY_MAX + 1)) if k >= sense_lat else 0  # before: tick 0's
+                sf = ring[g, old]
+                sl = ring[g, old + 1]
+                sr = ring[g, old + 2]
+                sb = ring[g, old + 3]
+            st[L_NF, g] = nf
+            st[L_NL, g] = nl
+            st[L_NR, g] = nr
+            st[L_NB, g] = nb
+            st[L_SF, g] = sf
+            st[L_SL, g] = sl
+            st[L_SR, g] = sr
+            st[L_SB, g] = sb
+            st[L_NEAR, g] = 1.0 if near else 0.0
+            if task == TASK_WALL_FOLLOWING:
+                WF.sensors(k, sf, sl, sr, ts, sens[g])
+            else:
+                _task_sensors(task, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt, seg, s0, s1,
+                              ts, sens[g])
+        # 4. controllers. Trees tick side by side, one leaf of every lane still ticking a sweep, with no branch
+        # but the sweep's: the lanes' trees differ, so a tree's branches would mispredict lane after lane; and
+        # the lanes' chains of loads overlap. pcs[0, :m]: the lanes still ticking, pcs[1, :m]: their leaves
         if kind == CTRL_BT:
-            speed = cstate[0]  # the blackboard: the previous command holds when no action runs
-            yaw = cstate[1]
-            pc = entry
-            while pc >= 0:
-                kk = p_kind[pc]
-                if kk == 4:  # ACTION
-                    speed = p_a[pc]
-                    yaw = p_b[pc]
-                    pc = p_ok[pc]
-                else:
-                    val = sens[p_sensor[pc]]
-                    if kk == 2:  # LESS
-                        ok = val < p_a[pc]
-                    else:  # GREATER
-                        ok = val > p_a[pc]
-                    pc = p_ok[pc] if ok else p_ko[pc]
-            cstate[0] = speed
-            cstate[1] = yaw
-            uc = speed
-            vc = 0.0
-            rc = yaw
+            for g in range(n):
+                if st[L_LIVE, g] == 0.0:
+                    continue
+                speed = cstate[g, 0]
+                yaw = cstate[g, 1]
+                pc = p_entry[ctrls[g]]
+                while pc >= 0:
+                    kk = p_kind[pc]
+                    if kk == 4:  # ACTION
+                        speed = p_a[pc]
+                        yaw = p_b[pc]
+                        pc = p_ok[pc]
+                    else:
+                        val = sens[g, p_sensor[pc]]
+                        if kk == 2:  # LESS
+                            ok = val < p_a[pc]
+                        else:  # GREATER
+                            ok = val > p_a[pc]
+                        pc = p_ok[pc] if ok else p_ko[pc]
+                cstate[g, 0] = speed
+                cstate[g, 1] = yaw
+                st[L_UC, g] = speed
+                st[L_VC, g] = 0.0
+                st[L_RC, g] = yaw
         else:
-            uc, vc, rc = _control(kind, ctrl, params, cstate, sens, sf, sl, sr, sb, psi, x, y, t, dt)
-        ua = uc  # the command the drone acts on: this tick's, or with command latency an older one
-        va = vc
-        ra = rc
-        if pert:
-            slot = 7 * (k % (LATENCY_MAX + 1))
-            ring[slot + 4] = uc
-            ring[slot + 5] = vc
-            ring[slot + 6] = rc
-            if k >= cmd_lat:
-                old = 7 * ((k - cmd_lat) % (LATENCY_MAX + 1))
-                ua = ring[old + 4] * speed_gain
-                va = ring[old + 5] * speed_gain
-                ra = ring[old + 6] * yaw_gain
-            else:  # before the first command arrives the drone holds the start command (at rest)
-                ua = 0.0
-                va = 0.0
-                ra = 0.0
-            if draw_drift:  # 2 normals every tick, also on ticks without motion
-                pstate, gx = _normal(pstate)
-                pstate, gy = _normal(pstate)
-        if record:
-            traj[k, 0] = t
-            traj[k, 1] = x
-            traj[k, 2] = y
-            traj[k, 3] = psi
-            traj[k, 4] = u
-            traj[k, 5] = v
-            traj[k, 6] = r
-            traj[k, 7] = front
-            traj[k, 8] = left
-            traj[k, 9] = right
-            traj[k, 10] = back
-            traj[k, 11] = sf
-            traj[k, 12] = sl
-            traj[k, 13] = sr
-            traj[k, 14] = sb
-            traj[k, 15] = uc
-            traj[k, 16] = vc
-            traj[k, 17] = rc
-            if traj.shape[1] > _task_record(task, sens, traj, k):
-                traj[k, traj.shape[1] - 1] = cstate[0]
-        # 5. dynamics
-        if crash != CRASH_BLOCK and ((near and crash == CRASH_STOP) or
-                                     (crash == CRASH_HOLD and min(min(sf, sl), min(sr, sb)) <= crash_thr)):
-            u = 0.0  # no motion: stop freezes the drone for good; hold (the fork) keeps position and heading
-            v = 0.0
-            r = 0.0
-            yaw_step = 0.0
+            for g in range(n):
+                if st[L_LIVE, g] != 0.0:
+                    st[L_UC, g], st[L_VC, g], st[L_RC, g] = _control(
+                        kind, ctrls[g], params, cstate[g], sens[g], st[L_SF, g], st[L_SL, g], st[L_SR, g],
+                        st[L_SB, g], st[L_PSI, g], st[L_X, g], st[L_Y, g], t, dt)
+        # 5. per lane: the command's latency, then the dynamics
+        for g in range(n):
+            if st[L_LIVE, g] == 0.0:
+                continue
+            x = st[L_X, g]
+            y = st[L_Y, g]
+            c = st[L_COS, g]
+            s = st[L_SIN, g]
+            psi = st[L_PSI, g]
+            u = st[L_U, g]
+            v = st[L_V, g]
+            r = st[L_R, g]
+            theta = st[L_THETA, g]
+            turn_sign = st[L_TURN, g]
+            contact = st[L_CONTACT, g] != 0.0
+            crashed = st[L_CRASHED, g] != 0.0
+            free = st[L_FREE, g]
+            sf = st[L_SF, g]
+            sl = st[L_SL, g]
+            sr = st[L_SR, g]
+            sb = st[L_SB, g]
+            uc = st[L_UC, g]
+            vc = st[L_VC, g]
+            rc = st[L_RC, g]
+            ua = uc  # the command the drone acts on: this tick's, or with command latency an older one
+            va = vc
+            ra = rc
+            if pert:
+                slot = 7 * (k % (LATENCY_MAX + 1))
+                ring[g, slot + 4] = uc
+                ring[g, slot + 5] = vc
+                ring[g, slot + 6] = rc
+                if k >= cmd_lat:
+                    old = 7 * ((k - cmd_lat) % (LATENCY_MAX + 1))
+                    ua = ring[g, old + 4] * speed_gain
+                    va = ring[g, old + 5] * speed_gain
+                    ra = ring[g, old + 6] * yaw_gain
+                else:  # before the first command arrives the drone holds the start command (at rest)
+                    ua = 0.0
+                    va = 0.0
+                    ra = 0.0
             if record:
-                traj[k, 18] = fitness
-                traj[k, 19] = 0.0
-            if crash == CRASH_STOP:
-                break
-            continue
-        psi0 = psi
-        u = _clip(u + kv * (ua - u) * dt, -V_MAX, V_MAX)
-        v = _clip(v + kv * (va - v) * dt, -V_MAX, V_MAX)
-        r = _clip(r + kr * (ra - r) * dt, -R_MAX, R_MAX)
-        if r > 0.0:
-            if turn_sign < 0:
-                theta = 0.0
-            theta += r * dt
-            turn_sign = 1
-        elif r < 0.0:
-            if turn_sign > 0:
-                theta = 0.0
-            theta -= r * dt
-            turn_sign = -1
-        yaw_step = r * dt
-        psi += yaw_step
-        if psi > math.pi:
-            psi -= TWO_PI
-        elif psi <= -math.pi:
-            psi += TWO_PI
-        c = math.cos(psi)  # also the next tick's sensing direction
-        s = math.sin(psi)
-        mx = (c * u - s * v) * dt
-        my = (s * u + c * v) * dt
-        if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
-            mx += drift * gx
-            my += drift * gy
-        step = math.sqrt(mx * mx + my * my)
-        bump = 0.0
-        if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
-            x += mx
-            y += my
-            distance += step
-            free -= step
-        else:
-            blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
-            if blocked:
-                u = 0.0
+                traj[k, 0] = t
+                traj[k, 1] = x
+                traj[k, 2] = y
+                traj[k, 3] = psi
+                traj[k, 4] = u
+                traj[k, 5] = v
+                traj[k, 6] = r
+                traj[k, 7] = min(rays[R_FRONT, g], RANGE_MAX)
+                traj[k, 8] = min(rays[R_LEFT, g], RANGE_MAX)
+                traj[k, 9] = min(rays[R_RIGHT, g], RANGE_MAX)
+                traj[k, 10] = min(rays[R_BACK, g], RANGE_MAX)
+                traj[k, 11] = sf
+                traj[k, 12] = sl
+                traj[k, 13] = sr
+                traj[k, 14] = sb
+                traj[k, 15] = uc
+                traj[k, 16] = vc
+                traj[k, 17] = rc
+                if traj.shape[1] > _task_record(task, sens[g], traj, k):
+                    traj[k, traj.shape[1] - 1] = cstate[g, 0]
+            # 5. dynamics
+            bump = 0.0
+            yaw_step = 0.0  # the heading step of this move (navigation's yaw odometry)
+            if crash != CRASH_BLOCK and ((st[L_NEAR, g] != 0.0 and crash == CRASH_STOP) or
+                                         (crash == CRASH_HOLD and min(min(sf, sl), min(sr, sb)) <= crash_thr)):
+                u = 0.0  # no motion: stop freezes the drone for good; hold (the fork) keeps position and heading
                 v = 0.0
-                if not contact:
-                    collisions += 1
-                    bump = 1.0
-                contact = True
-                if not crashed:
-                    crashed = True
-                    crash_t = t
-                if crash == CRASH_STOP:  # the touch ends the flight at the pose and heading it came from
-                    r = 0.0
-                    psi = psi0
-                    if record:
-                        traj[k, 18] = fitness
-                        traj[k, 19] = bump
-                    break
+                r = 0.0
+                if crash == CRASH_STOP:
+                    st[L_LIVE, g] = 0.0
+                    live -= 1
             else:
-                x += mx
-                y += my
-                distance += step
-                free = free_there
-                # a contact lasts until the drone is clear of everything by `contact_release`, so a drone
-                # scraping or pushing against an obstacle counts one collision, not one per creeping step
-                if free_there > contact_release(dt):
-                    contact = False
-        if record:
-            traj[k, 18] = fitness
-            traj[k, 19] = bump
-    fitness += _task_final(task, tstate, dt, out)
-    covered = 0
-    for i in range(hits.shape[0]):
-        covered += hits[i]
-    coverage = covered / hits.shape[0] if hits.shape[0] > 0 else 0.0
-    return fitness, collisions, band_time, distance, coverage, lap, x, y, psi, crash_t
+                psi0 = psi
+                u = _clip(u + kv * (ua - u) * dt, -V_MAX, V_MAX)
+                v = _clip(v + kv * (va - v) * dt, -V_MAX, V_MAX)
+                r = _clip(r + kr * (ra - r) * dt, -R_MAX, R_MAX)
+                if r > 0.0:
+                    if turn_sign < 0.0:
+                        theta = 0.0
+                    theta += r * dt
+                    turn_sign = 1.0
+                elif r < 0.0:
+                    if turn_sign > 0.0:
+                        theta = 0.0
+                    theta -= r * dt
+                    turn_sign = -1.0
+                yaw_step = r * dt
+                psi += yaw_step
+                if psi > math.pi:
+                    psi -= TWO_PI
+                elif psi <= -math.pi:
+                    psi += TWO_PI
+                c = math.cos(psi)  # also the next tick's sensing direction
+                s = math.sin(psi)
+                mx = (c * u - s * v) * dt
+                my = (s * u + c * v) * dt
+                if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
+                    mx += drift * gx
+                    my += drift * gy
+                step = math.sqrt(mx * mx + my * my)
+                if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
+                    x += mx
+                    y += my
+                    st[L_DISTANCE, g] += step
+                    free -= step
+                else:
+                    blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
+                    if blocked:
+                        u = 0.0
+                        v = 0.0
+                        if not contact:
+                            st[L_COLLISIONS, g] += 1.0
+                            bump = 1.0
+                        contact = True
+                        if not crashed:
+                            crashed = True
+                            st[L_CRASH_T, g] = t
+                        if crash == CRASH_STOP:  # the touch ends the flight at the pose and heading it came from
+                            r = 0.0
+                            psi = psi0
+                            st[L_LIVE, g] = 0.0
+                            live -= 1
+                    else:
+                        x += mx
+                        y += my
+                        st[L_DISTANCE, g] += step
+                        free = free_there
+                        # a contact lasts until the drone is clear of everything by `contact_release`, so a
+                        # drone scraping or pushing against an obstacle counts one collision, not one per
+                        # creeping step
+                        if free_there > contact_release(dt):
+                            contact = False
+            if record:
+                traj[k, 18] = st[L_FITNESS, g]
+                traj[k, 19] = bump
+            st[L_X, g] = x
+            st[L_Y, g] = y
+            st[L_COS, g] = c
+            st[L_SIN, g] = s
+            st[L_PSI, g] = psi
+            st[L_U, g] = u
+            st[L_V, g] = v
+            st[L_R, g] = r
+            st[L_THETA, g] = theta
+            st[L_TURN, g] = turn_sign
+            st[L_CONTACT, g] = 1.0 if contact else 0.0
+            st[L_CRASHED, g] = 1.0 if crashed else 0.0
+            st[L_FREE, g] = free
+            st[L_YAW_STEP, g] = yaw_step
+    for g in range(n):
+        covered = 0
+        for i in range(hits.shape[1]):
+            covered += hits[g, i]
+        results[g, 0] = st[L_FITNESS, g] + _task_final(task, tstate[g], dt, task_out[g])
+        results[g, 1] = st[L_COLLISIONS, g]
+        results[g, 2] = st[L_BAND, g]
+        results[g, 3] = st[L_DISTANCE, g]
+        results[g, 4] = covered / hits.shape[1] if hits.shape[1] > 0 else 0.0
+        results[g, 5] = st[L_LAP, g]
+        results[g, 6] = st[L_X, g]
+        results[g, 7] = st[L_Y, g]
+        results[g, 8] = st[L_PSI, g]
+        results[g, 9] = st[L_CRASH_T, g]
 
 
-NOISE_TABLE_MAX = 8 * 2 ** 20  # normals (64 MB): a batch whose maps' normals need more draws them per episode
+GROUP_MAX = 32  # episodes a lockstep group: enough lanes for the vectorised cast, few enough for the cache
+GROUP_MIN = 8  # a map's episodes are cut into smaller groups (down to this) when there are fewer than threads
 
 
 @njit(cache=True)
-def _map_normals(state, n_ticks, period, ranged, task_normals, out):
-    """A map's noise stream drawn in the order every episode on it draws it (every one draws the same
-    sequence: the rangers' four normals on each fresh tick when the noise is on, then the task's), so the
-    episodes can read it instead of each drawing it again."""
-    c = 0
-    for k in range(n_ticks):
-        if ranged and (period == 1 or k % period == 0):
-            for _ in range(4):
-                state, out[c] = _normal(state)
-                c += 1
-        for _ in range(task_normals):
-            state, out[c] = _normal(state)
-            c += 1
+def _groups(ep_map, n_maps, group_max, threads):
+    """The episodes in lockstep groups: `order` (the episode indices, map by map, each map's in batch order)
+    and group g = order[bounds[g]:bounds[g + 1]], all on one map. Each map's episodes are cut into near-equal
+    groups of at most `group_max`, into more (down to GROUP_MIN episodes, or `group_max` when smaller) while
+    there are fewer groups than `threads`."""
+    n = ep_map.shape[0]
+    count = np.zeros(n_maps, np.int64)
+    for e in range(n):
+        count[ep_map[e]] += 1
+    size = group_max
+    floor = min(GROUP_MIN, group_max)
+    while True:
+        n_groups = 0
+        for m in range(n_maps):
+            n_groups += (count[m] + size - 1) // size
+        if n_groups >= threads or size <= floor:
+            break
+        size = max(floor, size // 2)
+    first = np.zeros(n_maps + 1, np.int64)
+    for m in range(n_maps):
+        first[m + 1] = first[m] + count[m]
+    order = np.empty(n, np.int64)
+    at = first[:-1].copy()
+    for e in range(n):
+        order[at[ep_map[e]]] = e
+        at[ep_map[e]] += 1
+    bounds = np.empty(n_groups + 1, np.int64)
+    bounds[0] = 0
+    g = 0
+    for m in range(n_maps):
+        parts = (count[m] + size - 1) // size
+        for p in range(parts):  # near-equal parts: the first count % parts get one more
+            bounds[g + 1] = bounds[g] + count[m] // parts + (1 if p < count[m] % parts else 0)
+            g += 1
+    return order, bounds
 
 
-@njit(cache=True, parallel=True)
-def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-              ep_ctrl, ep_map, n_ticks, dt, sigma, crash, crash_thr, period, perturb):
+@njit(cache=True)
+def _scratch(n, nbins, pert):
+    """A group's zeroed scratch arrays for `_fly`: st, rays, pcs, hits, tstate, cstate, sens, ring, results,
+    task_out."""
+    return (np.zeros((N_LANE, n)), np.empty((N_RAYS, n)), np.empty((2, n), np.int64), np.zeros((n, nbins), np.uint8),
+            np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
+            np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.empty((n, N_RESULTS)),
+            np.full((n, N_TASK_OUT), np.nan))
+
+
+def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks,
+              dt, sigma, crash, crash_thr, period, perturb, group_max=GROUP_MAX):
     """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]). Returns per-episode arrays: fitness,
     collisions, band time, distance, coverage, lap time, final pose (n, 3), crash time, and the task's outputs
     (n, N_TASK_OUT; NaN where the task has none). `perturb`: the perturbation array
-    (gebt.perturb.Perturbation.array; empty: none)."""
+    (gebt.perturb.Perturbation.array; empty: none). The episodes of a map fly in lockstep groups of up to
+    `group_max` (`_groups`, for numba's current thread count; 1: each alone); an episode's results do not
+    depend on its group."""
+    order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), numba.get_num_threads())
+    return _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map,
+                       n_ticks, dt, sigma, crash, crash_thr, period, perturb, order, bounds)
+
+
+@njit(cache=True, parallel=True)
+def _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map,
+                n_ticks, dt, sigma, crash, crash_thr, period, perturb, order, bounds):
+    """`run_batch`'s kernel: group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map."""
     n = ep_ctrl.shape[0]
     fitness = np.empty(n)
     collisions = np.empty(n, np.int64)
@@ -848,36 +1077,29 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     lap = np.empty(n)
     pose = np.empty((n, 3))
     crash_time = np.empty(n)
-    task_out = np.full((n, N_TASK_OUT), np.nan)
+    task_out = np.empty((n, N_TASK_OUT))
     no_traj = np.empty((0, N_TRAJ))
-    # common random numbers: every episode on a map draws the same normals, so with more episodes than maps
-    # each map's are drawn once, into a table the episodes read (the same numbers in the same order)
-    n_maps = keys.shape[0]
-    ranged = sigma > 0.0
-    per_map = (4 * ((n_ticks + period - 1) // period) if ranged else 0) + _task_normals(task) * n_ticks
-    tabled = n > n_maps and n_maps * per_map <= NOISE_TABLE_MAX
-    noise = np.empty((n_maps if tabled else 0, per_map))
-    if tabled:
-        used = np.zeros(n_maps, np.bool_)
-        for e in range(n):
-            used[ep_map[e]] = True
-        for m in prange(n_maps):
-            if used[m]:
-                _map_normals(keys[m], n_ticks, period, ranged, _task_normals(task), noise[m])
-    for e in prange(n):
-        f, col, bt, dist, cov, lp, x, y, psi, ct = _episode(
-            task, kind, ep_ctrl[e], prog, params, geo, ep_map[e], map_seg, map_circ, map_nbins, starts, keys,
-            noise, n_ticks, dt, sigma, crash, crash_thr, period, perturb, no_traj, task_out[e])
-        fitness[e] = f
-        collisions[e] = col
-        band[e] = bt
-        distance[e] = dist
-        coverage[e] = cov
-        lap[e] = lp
-        pose[e, 0] = x
-        pose[e, 1] = y
-        pose[e, 2] = psi
-        crash_time[e] = ct
+    for grp in prange(bounds.shape[0] - 1):
+        eps = order[bounds[grp]:bounds[grp + 1]]
+        j = ep_map[eps[0]]
+        ctrls = ep_ctrl[eps]
+        st, rays, pcs, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
+                                                                              perturb.shape[0] > 0)
+        _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
+             crash_thr, period, perturb, no_traj, st, rays, pcs, hits, tstate, cstate, sens, ring, res, out)
+        for g in range(eps.shape[0]):
+            e = eps[g]
+            fitness[e] = res[g, 0]
+            collisions[e] = int(res[g, 1])
+            band[e] = res[g, 2]
+            distance[e] = res[g, 3]
+            coverage[e] = res[g, 4]
+            lap[e] = res[g, 5]
+            pose[e, 0] = res[g, 6]
+            pose[e, 1] = res[g, 7]
+            pose[e, 2] = res[g, 8]
+            crash_time[e] = res[g, 9]
+            task_out[e] = out[g]
     return fitness, collisions, band, distance, coverage, lap, pose, crash_time, task_out
 
 
@@ -886,9 +1108,15 @@ def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbi
                  n_ticks, dt, sigma, crash, crash_thr, period, perturb, traj, out):
     """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ + the
     task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
-    crash tick stay as they were."""
-    return _episode(task, kind, ctrl, prog, params, geo, 0, map_seg, map_circ, map_nbins, starts, keys,
-                    np.empty((0, 0)), n_ticks, dt, sigma, crash, crash_thr, period, perturb, traj, out)
+    crash tick stay as they were. Returns fitness, collisions, band time, distance, coverage, lap time, final
+    x, y, psi and crash time."""
+    st, rays, pcs, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0], perturb.shape[0] > 0)
+    _fly(task, kind, prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks,
+         dt, sigma, crash, crash_thr, period, perturb, traj, st, rays, pcs, hits, tstate, cstate, sens, ring, res,
+         task_out)
+    out[:] = task_out[0]
+    return (res[0, 0], int(res[0, 1]), res[0, 2], res[0, 3], res[0, 4], res[0, 5], res[0, 6], res[0, 7],
+            res[0, 8], res[0, 9])
 
 
 # --- packing ---------------------------------------------------------------------------------------------

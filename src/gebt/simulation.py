@@ -257,7 +257,7 @@ def kernels_cached() -> bool:
 
     try:  # numba's cache index for the current source stamp; empty when the source changed
         return all(len(f._cache._cache_file._load_index()) > 0
-                   for f in (K.run_batch, C._compile_kernel, _decode_kernel))
+                   for f in (K._run_groups, C._compile_kernel, _decode_kernel))
     except Exception:  # a numba without these internals: assume cached rather than warn wrongly
         return True
 
@@ -311,16 +311,17 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
         for kind in kinds:  # one kernel call per controller kind
             idx = np.array([i for i, c in enumerate(controllers) if c.kind == kind], np.int64)
             kind, prog, params = _kernel_inputs([controllers[i] for i in idx], task, n_ticks, dt)
-            ep_ctrl = np.repeat(np.arange(len(idx), dtype=np.int64), n_m)
-            ep_map = np.tile(np.arange(n_m, dtype=np.int64), len(idx))
+            # map by map, so a chunk of the batch (gebt.distributed) holds whole maps: lockstep groups
+            ep_map = np.repeat(np.arange(n_m, dtype=np.int64), len(idx))
+            ep_ctrl = np.tile(np.arange(len(idx), dtype=np.int64), n_m)
             res = run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
                             pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma, *model,
                             pert_array)
             for name, arr in zip(METRICS, res[:6] + res[7:]):
-                out[name][idx] = arr.reshape(len(idx), n_m)
-            pose[idx] = res[6].reshape(len(idx), n_m, 3)
+                out[name][idx] = arr.reshape(n_m, len(idx)).T
+            pose[idx] = res[6].reshape(n_m, len(idx), 3).transpose(1, 0, 2)
             for col, name in enumerate(task.metrics):
-                extra[name][idx] = res[8][:, col].reshape(len(idx), n_m)
+                extra[name][idx] = res[8][:, col].reshape(n_m, len(idx)).T
     return BatchResult(**out, final_pose=pose, extra=extra, names=[c.name for c in controllers],
                        map_seeds=[m.seed for m in maps], task=task.name, duration=duration, dt=dt,
                        sensor_noise=sigma, noise_seed=noise_seed, crash=crash, crash_threshold=model[1],
