@@ -678,7 +678,21 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             pstate, gy = _normal(pstate)
         # 1. true ranges of every lane at its current pose
         _sense(st, n, seg, s0, s1, circ, c0, c1, rays)
-        # 2.-3. per lane: metrics and fitness, then the noisy readings and the task's sensors
+        # 2. metrics and fitness on the state the sensors see; Eq. 1 for every lane at once (it vectorises; a
+        # stopped lane adds +0.0, which changes no fitness: one is never -0.0)
+        for g in range(n):
+            rays[R_FRONT, g] = min(rays[R_FRONT, g], RANGE_MAX)
+            rays[R_BACK, g] = min(rays[R_BACK, g], RANGE_MAX)
+            rays[R_LEFT, g] = min(rays[R_LEFT, g], RANGE_MAX)
+            rays[R_RIGHT, g] = min(rays[R_RIGHT, g], RANGE_MAX)
+        if task == TASK_WALL_FOLLOWING:
+            for g in range(n):
+                u = st[L_U, g]
+                v = st[L_V, g]
+                f = WF.fitness(rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g], 10.0 * math.sqrt(u * u + v * v),
+                               st[L_THETA, g]) * weight
+                st[L_FITNESS, g] += f if st[L_LIVE, g] != 0.0 else 0.0
+        # 2.-3. per lane: the other metrics, then the noisy readings and the task's sensors
         for g in range(n):
             if st[L_LIVE, g] == 0.0:
                 continue
@@ -686,19 +700,16 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             y = st[L_Y, g]
             c = st[L_COS, g]
             s = st[L_SIN, g]
-            u = st[L_U, g]
-            v = st[L_V, g]
             crashed = st[L_CRASHED, g] != 0.0
-            front = min(rays[R_FRONT, g], RANGE_MAX)
-            back = min(rays[R_BACK, g], RANGE_MAX)
-            left = min(rays[R_LEFT, g], RANGE_MAX)
-            right = min(rays[R_RIGHT, g], RANGE_MAX)
+            front = rays[R_FRONT, g]
+            back = rays[R_BACK, g]
+            left = rays[R_LEFT, g]
+            right = rays[R_RIGHT, g]
             ts = tstate[g]
-            # 2. metrics and fitness on the state the sensors see
-            v_tot = 10.0 * math.sqrt(u * u + v * v)
-            if task == TASK_WALL_FOLLOWING:
-                st[L_FITNESS, g] += WF.fitness(front, left, right, v_tot, st[L_THETA, g]) * weight
-            else:
+            if task != TASK_WALL_FOLLOWING:
+                u = st[L_U, g]
+                v = st[L_V, g]
+                v_tot = 10.0 * math.sqrt(u * u + v * v)
                 shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
                                               ts)
                 st[L_FITNESS, g] += shaped * weight
@@ -881,10 +892,10 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
                 traj[k, 4] = u
                 traj[k, 5] = v
                 traj[k, 6] = r
-                traj[k, 7] = min(rays[R_FRONT, g], RANGE_MAX)
-                traj[k, 8] = min(rays[R_LEFT, g], RANGE_MAX)
-                traj[k, 9] = min(rays[R_RIGHT, g], RANGE_MAX)
-                traj[k, 10] = min(rays[R_BACK, g], RANGE_MAX)
+                traj[k, 7] = rays[R_FRONT, g]
+                traj[k, 8] = rays[R_LEFT, g]
+                traj[k, 9] = rays[R_RIGHT, g]
+                traj[k, 10] = rays[R_BACK, g]
                 traj[k, 11] = sf
                 traj[k, 12] = sl
                 traj[k, 13] = sr
@@ -1060,8 +1071,9 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     `group_max` (`_groups`, for numba's current thread count; 1: each alone); an episode's results do not
     depend on its group."""
     order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), numba.get_num_threads())
-    return _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map,
-                       n_ticks, dt, sigma, crash, crash_thr, period, perturb, order, bounds)
+    with numba.parallel_chunksize(1):  # the groups handed out one at a time: their costs differ by map
+        return _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl,
+                           ep_map, n_ticks, dt, sigma, crash, crash_thr, period, perturb, order, bounds)
 
 
 @njit(cache=True, parallel=True)
