@@ -143,7 +143,7 @@ def test_direction_sensors_in_the_kernel_follow_their_references_on_scripted_sam
         g = (samples[k] - base) / N.RSSI_SIGMA
         sample = base + N.RSSI_SIGMA * g
         want = ref.update(sample, steps[k])
-        N.sensors(k, half, dt, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, steps[k], g, np.zeros((0, 4)), 0, 0, tstate, sens)
+        N.sensors(k, half, dt, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, steps[k], g, 0.0, tstate, sens)
         assert (sens[5], sens[6]) == want, k
         assert sens[N.SENS_RSSI] == sample
         seen_forced += sens[5] == 0.0
@@ -159,6 +159,15 @@ def test_walls_crossed_in_the_kernel_is_the_reference_count():
     for _ in range(300):
         ax, ay, bx, by = rng.uniform(0, 18, 4)
         assert N._walls_crossed(geo[0], 0, len(geo[0]), ax, ay, bx, by) == N.walls_crossed(m.segments, ax, ay, bx, by)
+    # a lockstep group's form: the sight lines from one point to many, vectorised or point by point
+    ax, ay = m.start[:2]
+    bx, by = rng.uniform(0, 18, (2, 40))
+    bx[:3], by[:3] = ax, [ay, 0.0, 18.0]  # from the point itself, and along its own x
+    want = [N.walls_crossed(m.segments, ax, ay, x, y) for x, y in zip(bx, by)]
+    for vector in (True, False):
+        out = np.full(40, -1.0)
+        N.walls_crossed_lanes(geo[0], 0, len(geo[0]), ax, ay, bx, by, 40, vector, out)
+        assert out.tolist() == want
 
 
 def test_every_controller_on_a_map_hears_the_same_beacon_noise():

@@ -324,11 +324,19 @@ def _task_normals(task):
 
 
 @njit(cache=True, inline="always")
-def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens):
-    """Fill `sens` with the task's sensor vector from the noisy ranges and the task's normal of this tick, g
-    (wall-following's hook is called in the loop)."""
+def _task_geometry(task, seg, s0, s1, sx, sy, st, n, rays):
+    """The task's own geometry of this tick for every lane at once, into row R_TASK of `rays` (navigation: the
+    walls between each lane and the beacon at the start)."""
     if task == TASK_NAVIGATION:
-        NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens)
+        NAV.walls_crossed_lanes(seg, s0, s1, sx, sy, st[L_X], st[L_Y], n, n >= VECTOR_MIN, rays[R_TASK])
+
+
+@njit(cache=True, inline="always")
+def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens):
+    """Fill `sens` with the task's sensor vector from the noisy ranges, the task's normal of this tick, g, and
+    its geometry (`_task_geometry`; wall-following's hook is called in the loop)."""
+    if task == TASK_NAVIGATION:
+        NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens)
 
 
 @njit(cache=True, inline="always")
@@ -383,10 +391,11 @@ def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x,
  L_DISTANCE, L_AWAY, L_LAP, L_CRASH_T, L_CRASHED, L_NF, L_NL, L_NR, L_NB, L_FREE, L_YAW_STEP, L_LIVE,
  L_SF, L_SL, L_SR, L_SB, L_NEAR, L_UC, L_VC, L_RC) = range(34)
 N_LANE = 34
-# The rays of one tick: row R_* of the group's `rays` (N_RAYS, n): the four uncapped true ranges and what the
-# left ray hit, coded as one float: -1 nothing, i >= 0 segment i, -2 - i circle i
-R_FRONT, R_BACK, R_LEFT, R_RIGHT, R_HIT = range(5)
-N_RAYS = 5
+# The rays of one tick: row R_* of the group's `rays` (N_RAYS, n): the four true ranges (uncapped from
+# `_sense`, then capped), what the left ray hit, coded as one float (-1 nothing, i >= 0 segment i, -2 - i
+# circle i), and the task's geometry (`_task_geometry`)
+R_FRONT, R_BACK, R_LEFT, R_RIGHT, R_HIT, R_TASK = range(6)
+N_RAYS = 6
 N_RESULTS = 10  # per lane: fitness, collisions, band time, distance, coverage, lap, x, y, psi, crash time
 VECTOR_MIN = 16  # lanes: below this a group casts lane by lane (LLVM's vector loop needs 16 iterations)
 
@@ -678,6 +687,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             pstate, gy = _normal(pstate)
         # 1. true ranges of every lane at its current pose
         _sense(st, n, seg, s0, s1, circ, c0, c1, rays)
+        _task_geometry(task, seg, s0, s1, sx, sy, st, n, rays)
         # 2. metrics and fitness on the state the sensors see; Eq. 1 for every lane at once (it vectorises; a
         # stopped lane adds +0.0, which changes no fitness: one is never -0.0)
         for g in range(n):
@@ -807,8 +817,8 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             if task == TASK_WALL_FOLLOWING:
                 WF.sensors(k, sf, sl, sr, ts, sens[g])
             else:
-                _task_sensors(task, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt, seg, s0, s1,
-                              ts, sens[g])
+                _task_sensors(task, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt,
+                              rays[R_TASK, g], ts, sens[g])
         # 4. controllers. Trees tick side by side, one leaf of every lane still ticking a sweep, with no branch
         # but the sweep's: the lanes' trees differ, so a tree's branches would mispredict lane after lane; and
         # the lanes' chains of loads overlap. pcs[0, :m]: the lanes still ticking, pcs[1, :m]: their leaves

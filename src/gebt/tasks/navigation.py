@@ -470,6 +470,32 @@ def _walls_crossed(seg, s0, s1, ax, ay, bx, by):
     return n
 
 
+@njit(cache=True, _nrt=False)
+def walls_crossed_lanes(seg, s0, s1, ax, ay, bx, by, n, vector, out):
+    """`_walls_crossed` from (ax, ay) to each of the n points (bx[g], by[g]) into out[:n] (the kernel's lanes).
+    With `vector` the segments are the outer loop and the points the inner one, branch-free and with no box
+    skip, so LLVM vectorises it over the points; the same four cross products give the same count (the skip
+    changes none). Without, point by point (`_walls_crossed`, which the skip makes faster alone)."""
+    if not vector:
+        for g in range(n):
+            out[g] = _walls_crossed(seg, s0, s1, ax, ay, bx[g], by[g])
+        return
+    for g in range(n):
+        out[g] = 0.0
+    for i in range(s0, s1):
+        x0 = seg[i, 0]
+        y0 = seg[i, 1]
+        ex = seg[i, 2]
+        ey = seg[i, 3]
+        d1 = ex * (ay - y0) - ey * (ax - x0)
+        for g in range(n):
+            d2 = ex * (by[g] - y0) - ey * (bx[g] - x0)
+            d3 = (bx[g] - ax) * (y0 - ay) - (by[g] - ay) * (x0 - ax)
+            d4 = (bx[g] - ax) * (y0 + ey - ay) - (by[g] - ay) * (x0 + ex - ax)
+            out[g] += ((((d1 < 0.0) & (0.0 < d2)) | ((d2 < 0.0) & (0.0 < d1))) &
+                       (((d3 < 0.0) & (0.0 < d4)) | ((d4 < 0.0) & (0.0 < d3))))
+
+
 @njit(cache=True, inline="always")
 def _rssi_add(tstate, sample, returning, window):
     """RSSIDirection.add on the task state."""
@@ -494,16 +520,17 @@ def _rssi_add(tstate, sample, returning, window):
 
 
 @njit(cache=True, inline="always")
-def sensors(k, half, dt, front, left, right, x, y, sx, sy, yaw_step, g, seg, s0, s1, tstate, sens):
-    """The seven sensors from the noisy ranges, the beacon's RSSI sample (g: its standard normal) and the
-    heading step of the last move; `half`: the first returning tick."""
+def sensors(k, half, dt, front, left, right, x, y, sx, sy, yaw_step, g, walls, tstate, sens):
+    """The seven sensors from the noisy ranges, the beacon's RSSI sample (g: its standard normal; walls: the
+    walls between the drone and the beacon, `walls_crossed_lanes`) and the heading step of the last move;
+    `half`: the first returning tick."""
     sens[0] = front
     sens[1] = left
     sens[2] = right
     sens[3] = change_ring(tstate, T_DLEFT, k, left)
     sens[4] = change_ring(tstate, T_DRIGHT, k, right)
     d = math.hypot(x - sx, y - sy)
-    sample = rssi_mean_nb(d, _walls_crossed(seg, s0, s1, sx, sy, x, y)) + RSSI_SIGMA * g
+    sample = rssi_mean_nb(d, walls) + RSSI_SIGMA * g
     tstate[T_ODOMETRY] += yaw_step
     if abs(tstate[T_ODOMETRY]) >= WALL_TURNS:
         tstate[T_WDIR] = -tstate[T_WDIR]
