@@ -269,9 +269,9 @@ def test_a_traced_perturbed_flight_re_ticks_to_the_commands_it_chose():
     assert ep.trace is not None and "action" in ep.columns
 
 
-def test_perturbed_episodes_read_the_shared_noise_table_as_they_draw_it():
-    """With more episodes than maps the kernel reads each map's sensor normals from a table; the perturbation
-    draws stay per episode. A batch equals each tree flown alone (drawing its own noise)."""
+def test_perturbed_episodes_in_a_group_meet_what_they_would_alone():
+    """A lockstep group draws its map's noise and perturbation streams once for all its lanes. A batch equals
+    each tree flown alone (drawing its own)."""
     trees = mutants(3, seed=2)
     together = simulate(trees, range(2), duration=20.0, perturb="crazyflie")
     for i, t in enumerate(trees):

@@ -53,7 +53,7 @@ Hooks.
   per-map data after the start pose in the map's `starts` row, and writes N_TASK_OUT per-episode outputs.
   A task's random draws come after the four rangers' in a fixed number per tick (common random numbers).
 - Controllers: `kind` (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
-  programs of gebt.compile (in `_fly`, every lane's tree a leaf a sweep); CTRL_SGBA the SGBA wall-follower of
+  programs of gebt.compile (`_fly` runs them itself, lane after lane); CTRL_SGBA the SGBA wall-follower of
   gebt.sgba. A new controller is one more branch there: an njit function from its own module taking its parameter row `params[ctrl]`, its scratch
   state `cstate` (CSTATE_SIZE floats, zero at the start), the noisy ranges, heading and time, and
   returning (u_c, v_c, r_c); plus its kind number below and its entry in gebt.controllers.
@@ -372,8 +372,8 @@ def _task_record(task, sens, traj, k):
 
 @njit(cache=True, inline="always")
 def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x, y, t, dt):
-    """The command (u_c, v_c, r_c) of controller `ctrl` this tick, for every kind but CTRL_BT (whose tick is
-    written out in `_episode`'s loop). Add new controller kinds here."""
+    """The command (u_c, v_c, r_c) of controller `ctrl` this tick, for every kind but CTRL_BT (whose leaf
+    programs `_fly` runs itself). Add new controller kinds here."""
     if kind == CTRL_SGBA:
         # heading: the true psi (the Crazyflie's estimator tracks yaw closely), ranges: the noisy ones
         return sgba_command(cstate, params[ctrl], front, left, right, psi, t)
@@ -385,8 +385,9 @@ def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x,
 
 # --- a group of episodes on one map, in lockstep ---------------------------------------------------------
 
-# A lane's state between ticks: row L_* of the group's `st` (N_LANE, n), one column per lane. The sensing
-# reads rows L_X..L_SIN of every lane at once; the rest is loaded and stored once a lane-tick.
+# A lane's state: row L_* of the group's `st` (N_LANE, n), one column per lane; from L_SF on, what one step
+# of a tick hands the next (the readings the controller sees, the crash test's outcome, the command). The
+# sensing reads rows L_X..L_SIN of every lane at once.
 (L_X, L_Y, L_COS, L_SIN, L_PSI, L_U, L_V, L_R, L_FITNESS, L_THETA, L_TURN, L_COLLISIONS, L_CONTACT, L_BAND,
  L_DISTANCE, L_AWAY, L_LAP, L_CRASH_T, L_CRASHED, L_NF, L_NL, L_NR, L_NB, L_FREE, L_YAW_STEP, L_LIVE,
  L_SF, L_SL, L_SR, L_SB, L_NEAR, L_UC, L_VC, L_RC) = range(34)
@@ -590,13 +591,15 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
 
 @njit(cache=True, _nrt=False)
 def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-         crash_thr, period, perturb, traj, st, rays, pcs, hits, tstate, cstate, sens, ring, results, task_out):
-    """Fly controllers ctrls[0..n-1] on map j together, one tick of every lane after another: the group's
-    rays are cast at once (`_sense`), the map's random draws of a tick are drawn once for every lane (each
-    lane would draw the same ones alone: common random numbers), then each live lane runs the rest of its
-    tick. Per lane g: results[g] (N_RESULTS) and task_out[g] (N_TASK_OUT). `traj` (n == 1 only; else empty)
-    gets every tick. The scratch arrays come from the caller, zeroed (hits: the map's outline bins; ring: 7
-    x (LATENCY_MAX + 1) when perturbed), as this function allocates nothing and so counts no references
+         crash_thr, period, perturb, traj, st, rays, hits, tstate, cstate, sens, ring, results, task_out):
+    """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
+    before the next step: the map's random draws of the tick, once for all lanes (each lane would draw the
+    same ones alone: common random numbers); the rays (`_sense`) and the task's geometry, at once; Eq. 1, at
+    once; the other metrics, the noisy readings and the task's sensors, lane by lane; the controllers; the
+    command's latency and the dynamics, lane by lane. A lane's state between steps is its column of `st`.
+    Per lane g: results[g] (N_RESULTS) and task_out[g] (N_TASK_OUT). `traj` (n == 1 only; else empty) gets
+    every tick. The scratch arrays come from the caller, zeroed (hits: the map's outline bins; ring: 7 x
+    (LATENCY_MAX + 1) when perturbed), as this function allocates nothing and so counts no references
     (compiled without numba's runtime, _nrt=False: see "Reference counts" above)."""
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
     n = ctrls.shape[0]
@@ -819,9 +822,8 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             else:
                 _task_sensors(task, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt,
                               rays[R_TASK, g], ts, sens[g])
-        # 4. controllers. Trees tick side by side, one leaf of every lane still ticking a sweep, with no branch
-        # but the sweep's: the lanes' trees differ, so a tree's branches would mispredict lane after lane; and
-        # the lanes' chains of loads overlap. pcs[0, :m]: the lanes still ticking, pcs[1, :m]: their leaves
+        # 4. controllers, lane after lane in a loop of their own (the trees' walks back to back: faster than
+        # between the other steps' branches, and than a branch-free sweep of all the lanes' leaves)
         if kind == CTRL_BT:
             for g in range(n):
                 if st[L_LIVE, g] == 0.0:
@@ -1064,9 +1066,9 @@ def _groups(ep_map, n_maps, group_max, threads):
 
 @njit(cache=True)
 def _scratch(n, nbins, pert):
-    """A group's zeroed scratch arrays for `_fly`: st, rays, pcs, hits, tstate, cstate, sens, ring, results,
+    """A group's zeroed scratch arrays for `_fly`: st, rays, hits, tstate, cstate, sens, ring, results,
     task_out."""
-    return (np.zeros((N_LANE, n)), np.empty((N_RAYS, n)), np.empty((2, n), np.int64), np.zeros((n, nbins), np.uint8),
+    return (np.zeros((N_LANE, n)), np.empty((N_RAYS, n)), np.zeros((n, nbins), np.uint8),
             np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
             np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.empty((n, N_RESULTS)),
             np.full((n, N_TASK_OUT), np.nan))
@@ -1105,10 +1107,10 @@ def _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, sta
         eps = order[bounds[grp]:bounds[grp + 1]]
         j = ep_map[eps[0]]
         ctrls = ep_ctrl[eps]
-        st, rays, pcs, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
-                                                                              perturb.shape[0] > 0)
+        st, rays, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
+                                                                         perturb.shape[0] > 0)
         _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-             crash_thr, period, perturb, no_traj, st, rays, pcs, hits, tstate, cstate, sens, ring, res, out)
+             crash_thr, period, perturb, no_traj, st, rays, hits, tstate, cstate, sens, ring, res, out)
         for g in range(eps.shape[0]):
             e = eps[g]
             fitness[e] = res[g, 0]
@@ -1132,9 +1134,9 @@ def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbi
     task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
     crash tick stay as they were. Returns fitness, collisions, band time, distance, coverage, lap time, final
     x, y, psi and crash time."""
-    st, rays, pcs, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0], perturb.shape[0] > 0)
+    st, rays, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0], perturb.shape[0] > 0)
     _fly(task, kind, prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks,
-         dt, sigma, crash, crash_thr, period, perturb, traj, st, rays, pcs, hits, tstate, cstate, sens, ring, res,
+         dt, sigma, crash, crash_thr, period, perturb, traj, st, rays, hits, tstate, cstate, sens, ring, res,
          task_out)
     out[:] = task_out[0]
     return (res[0, 0], int(res[0, 1]), res[0, 2], res[0, 3], res[0, 4], res[0, 5], res[0, 6], res[0, 7],
