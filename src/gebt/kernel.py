@@ -390,8 +390,11 @@ def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x,
 # sensing reads rows L_X..L_SIN of every lane at once.
 (L_X, L_Y, L_COS, L_SIN, L_PSI, L_U, L_V, L_R, L_FITNESS, L_THETA, L_TURN, L_COLLISIONS, L_CONTACT, L_BAND,
  L_DISTANCE, L_AWAY, L_LAP, L_CRASH_T, L_CRASHED, L_NF, L_NL, L_NR, L_NB, L_FREE, L_YAW_STEP, L_LIVE,
- L_SF, L_SL, L_SR, L_SB, L_NEAR, L_UC, L_VC, L_RC) = range(34)
-N_LANE = 34
+ L_SF, L_SL, L_SR, L_SB, L_NEAR, L_UC, L_VC, L_RC, L_MOVE) = range(35)
+N_LANE = 35
+# The dynamics' new values, row D_* of the group's `dyn` (N_DYN, n)
+D_U, D_V, D_R, D_THETA, D_TURN, D_YAW_STEP, D_PSI = range(7)
+N_DYN = 7
 # The rays of one tick: row R_* of the group's `rays` (N_RAYS, n): the four true ranges (uncapped from
 # `_sense`, then capped), what the left ray hit, coded as one float (-1 nothing, i >= 0 segment i, -2 - i
 # circle i), and the task's geometry (`_task_geometry`)
@@ -591,7 +594,7 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
 
 @njit(cache=True, _nrt=False)
 def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-         crash_thr, period, perturb, traj, st, rays, hits, tstate, cstate, sens, ring, results, task_out):
+         crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out):
     """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
     before the next step: the map's random draws of the tick, once for all lanes (each lane would draw the
     same ones alone: common random numbers); the rays (`_sense`) and the task's geometry, at once; Eq. 1, at
@@ -855,140 +858,135 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
                     st[L_UC, g], st[L_VC, g], st[L_RC, g] = _control(
                         kind, ctrls[g], params, cstate[g], sens[g], st[L_SF, g], st[L_SL, g], st[L_SR, g],
                         st[L_SB, g], st[L_PSI, g], st[L_X, g], st[L_Y, g], t, dt)
-        # 5. per lane: the command's latency, then the dynamics
+        # 5a. per lane: the command's latency, the recording, and the crash models' halt (no motion)
         for g in range(n):
             if st[L_LIVE, g] == 0.0:
                 continue
-            x = st[L_X, g]
-            y = st[L_Y, g]
-            c = st[L_COS, g]
-            s = st[L_SIN, g]
-            psi = st[L_PSI, g]
-            u = st[L_U, g]
-            v = st[L_V, g]
-            r = st[L_R, g]
-            theta = st[L_THETA, g]
-            turn_sign = st[L_TURN, g]
-            contact = st[L_CONTACT, g] != 0.0
-            crashed = st[L_CRASHED, g] != 0.0
-            free = st[L_FREE, g]
-            sf = st[L_SF, g]
-            sl = st[L_SL, g]
-            sr = st[L_SR, g]
-            sb = st[L_SB, g]
             uc = st[L_UC, g]
             vc = st[L_VC, g]
             rc = st[L_RC, g]
-            ua = uc  # the command the drone acts on: this tick's, or with command latency an older one
-            va = vc
-            ra = rc
-            if pert:
+            if pert:  # the command the drone acts on: with command latency an older one
                 slot = 7 * (k % (LATENCY_MAX + 1))
                 ring[g, slot + 4] = uc
                 ring[g, slot + 5] = vc
                 ring[g, slot + 6] = rc
                 if k >= cmd_lat:
                     old = 7 * ((k - cmd_lat) % (LATENCY_MAX + 1))
-                    ua = ring[g, old + 4] * speed_gain
-                    va = ring[g, old + 5] * speed_gain
-                    ra = ring[g, old + 6] * yaw_gain
+                    st[L_UC, g] = ring[g, old + 4] * speed_gain
+                    st[L_VC, g] = ring[g, old + 5] * speed_gain
+                    st[L_RC, g] = ring[g, old + 6] * yaw_gain
                 else:  # before the first command arrives the drone holds the start command (at rest)
-                    ua = 0.0
-                    va = 0.0
-                    ra = 0.0
+                    st[L_UC, g] = 0.0
+                    st[L_VC, g] = 0.0
+                    st[L_RC, g] = 0.0
             if record:
                 traj[k, 0] = t
-                traj[k, 1] = x
-                traj[k, 2] = y
-                traj[k, 3] = psi
-                traj[k, 4] = u
-                traj[k, 5] = v
-                traj[k, 6] = r
+                traj[k, 1] = st[L_X, g]
+                traj[k, 2] = st[L_Y, g]
+                traj[k, 3] = st[L_PSI, g]
+                traj[k, 4] = st[L_U, g]
+                traj[k, 5] = st[L_V, g]
+                traj[k, 6] = st[L_R, g]
                 traj[k, 7] = rays[R_FRONT, g]
                 traj[k, 8] = rays[R_LEFT, g]
                 traj[k, 9] = rays[R_RIGHT, g]
                 traj[k, 10] = rays[R_BACK, g]
-                traj[k, 11] = sf
-                traj[k, 12] = sl
-                traj[k, 13] = sr
-                traj[k, 14] = sb
+                traj[k, 11] = st[L_SF, g]
+                traj[k, 12] = st[L_SL, g]
+                traj[k, 13] = st[L_SR, g]
+                traj[k, 14] = st[L_SB, g]
                 traj[k, 15] = uc
                 traj[k, 16] = vc
                 traj[k, 17] = rc
                 if traj.shape[1] > _task_record(task, sens[g], traj, k):
                     traj[k, traj.shape[1] - 1] = cstate[g, 0]
-            # 5. dynamics
-            bump = 0.0
-            yaw_step = 0.0  # the heading step of this move (navigation's yaw odometry)
+            st[L_MOVE, g] = 1.0
             if crash != CRASH_BLOCK and ((st[L_NEAR, g] != 0.0 and crash == CRASH_STOP) or
-                                         (crash == CRASH_HOLD and min(min(sf, sl), min(sr, sb)) <= crash_thr)):
-                u = 0.0  # no motion: stop freezes the drone for good; hold (the fork) keeps position and heading
-                v = 0.0
-                r = 0.0
+                                         (crash == CRASH_HOLD and min(min(st[L_SF, g], st[L_SL, g]),
+                                                                      min(st[L_SR, g], st[L_SB, g])) <= crash_thr)):
+                st[L_MOVE, g] = 0.0  # stop freezes the drone for good; hold (the fork) keeps position and heading
+                st[L_U, g] = 0.0
+                st[L_V, g] = 0.0
+                st[L_R, g] = 0.0
+                st[L_YAW_STEP, g] = 0.0
+                if record:
+                    traj[k, 18] = st[L_FITNESS, g]
+                    traj[k, 19] = 0.0
                 if crash == CRASH_STOP:
                     st[L_LIVE, g] = 0.0
                     live -= 1
+        # 5b. every lane at once (it vectorises; `dyn` is used by lanes that move only): first-order response,
+        # theta (the heading turned since the turn direction last changed) and the new heading
+        for g in range(n):
+            u = st[L_U, g]
+            v = st[L_V, g]
+            r = _clip(st[L_R, g] + kr * (st[L_RC, g] - st[L_R, g]) * dt, -R_MAX, R_MAX)
+            dyn[D_U, g] = _clip(u + kv * (st[L_UC, g] - u) * dt, -V_MAX, V_MAX)
+            dyn[D_V, g] = _clip(v + kv * (st[L_VC, g] - v) * dt, -V_MAX, V_MAX)
+            dyn[D_R, g] = r
+            pos = r > 0.0
+            neg = r < 0.0
+            theta = st[L_THETA, g]
+            turn_sign = st[L_TURN, g]
+            base = 0.0 if (pos & (turn_sign < 0.0)) | (neg & (turn_sign > 0.0)) else theta
+            dyn[D_THETA, g] = base + r * dt if pos else (base - r * dt if neg else theta)
+            dyn[D_TURN, g] = 1.0 if pos else (-1.0 if neg else turn_sign)
+            yaw_step = r * dt
+            dyn[D_YAW_STEP, g] = yaw_step
+            psi = st[L_PSI, g] + yaw_step
+            dyn[D_PSI, g] = psi - TWO_PI if psi > math.pi else (psi + TWO_PI if psi <= -math.pi else psi)
+        # 5c. per lane that moves: the heading's cos and sin, the move and its collision test
+        for g in range(n):
+            if st[L_LIVE, g] == 0.0 or st[L_MOVE, g] == 0.0:
+                continue
+            x = st[L_X, g]
+            y = st[L_Y, g]
+            u = dyn[D_U, g]
+            v = dyn[D_V, g]
+            r = dyn[D_R, g]
+            psi = dyn[D_PSI, g]
+            contact = st[L_CONTACT, g] != 0.0
+            free = st[L_FREE, g]
+            bump = 0.0
+            c = math.cos(psi)  # also the next tick's sensing direction
+            s = math.sin(psi)
+            mx = (c * u - s * v) * dt
+            my = (s * u + c * v) * dt
+            if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
+                mx += drift * gx
+                my += drift * gy
+            step = math.sqrt(mx * mx + my * my)
+            if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
+                x += mx
+                y += my
+                st[L_DISTANCE, g] += step
+                free -= step
             else:
-                psi0 = psi
-                u = _clip(u + kv * (ua - u) * dt, -V_MAX, V_MAX)
-                v = _clip(v + kv * (va - v) * dt, -V_MAX, V_MAX)
-                r = _clip(r + kr * (ra - r) * dt, -R_MAX, R_MAX)
-                if r > 0.0:
-                    if turn_sign < 0.0:
-                        theta = 0.0
-                    theta += r * dt
-                    turn_sign = 1.0
-                elif r < 0.0:
-                    if turn_sign > 0.0:
-                        theta = 0.0
-                    theta -= r * dt
-                    turn_sign = -1.0
-                yaw_step = r * dt
-                psi += yaw_step
-                if psi > math.pi:
-                    psi -= TWO_PI
-                elif psi <= -math.pi:
-                    psi += TWO_PI
-                c = math.cos(psi)  # also the next tick's sensing direction
-                s = math.sin(psi)
-                mx = (c * u - s * v) * dt
-                my = (s * u + c * v) * dt
-                if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
-                    mx += drift * gx
-                    my += drift * gy
-                step = math.sqrt(mx * mx + my * my)
-                if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
+                blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
+                if blocked:
+                    u = 0.0
+                    v = 0.0
+                    if not contact:
+                        st[L_COLLISIONS, g] += 1.0
+                        bump = 1.0
+                    contact = True
+                    if st[L_CRASHED, g] == 0.0:
+                        st[L_CRASHED, g] = 1.0
+                        st[L_CRASH_T, g] = t
+                    if crash == CRASH_STOP:  # the touch ends the flight at the pose and heading it came from
+                        r = 0.0
+                        psi = st[L_PSI, g]
+                        st[L_LIVE, g] = 0.0
+                        live -= 1
+                else:
                     x += mx
                     y += my
                     st[L_DISTANCE, g] += step
-                    free -= step
-                else:
-                    blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
-                    if blocked:
-                        u = 0.0
-                        v = 0.0
-                        if not contact:
-                            st[L_COLLISIONS, g] += 1.0
-                            bump = 1.0
-                        contact = True
-                        if not crashed:
-                            crashed = True
-                            st[L_CRASH_T, g] = t
-                        if crash == CRASH_STOP:  # the touch ends the flight at the pose and heading it came from
-                            r = 0.0
-                            psi = psi0
-                            st[L_LIVE, g] = 0.0
-                            live -= 1
-                    else:
-                        x += mx
-                        y += my
-                        st[L_DISTANCE, g] += step
-                        free = free_there
-                        # a contact lasts until the drone is clear of everything by `contact_release`, so a
-                        # drone scraping or pushing against an obstacle counts one collision, not one per
-                        # creeping step
-                        if free_there > contact_release(dt):
-                            contact = False
+                    free = free_there
+                    # a contact lasts until the drone is clear of everything by `contact_release`, so a drone
+                    # scraping or pushing against an obstacle counts one collision, not one per creeping step
+                    if free_there > contact_release(dt):
+                        contact = False
             if record:
                 traj[k, 18] = st[L_FITNESS, g]
                 traj[k, 19] = bump
@@ -1000,12 +998,11 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             st[L_U, g] = u
             st[L_V, g] = v
             st[L_R, g] = r
-            st[L_THETA, g] = theta
-            st[L_TURN, g] = turn_sign
+            st[L_THETA, g] = dyn[D_THETA, g]
+            st[L_TURN, g] = dyn[D_TURN, g]
             st[L_CONTACT, g] = 1.0 if contact else 0.0
-            st[L_CRASHED, g] = 1.0 if crashed else 0.0
             st[L_FREE, g] = free
-            st[L_YAW_STEP, g] = yaw_step
+            st[L_YAW_STEP, g] = dyn[D_YAW_STEP, g]
     for g in range(n):
         covered = 0
         for i in range(hits.shape[1]):
@@ -1066,9 +1063,9 @@ def _groups(ep_map, n_maps, group_max, threads):
 
 @njit(cache=True)
 def _scratch(n, nbins, pert):
-    """A group's zeroed scratch arrays for `_fly`: st, rays, hits, tstate, cstate, sens, ring, results,
+    """A group's zeroed scratch arrays for `_fly`: st, rays, dyn, hits, tstate, cstate, sens, ring, results,
     task_out."""
-    return (np.zeros((N_LANE, n)), np.empty((N_RAYS, n)), np.zeros((n, nbins), np.uint8),
+    return (np.zeros((N_LANE, n)), np.empty((N_RAYS, n)), np.empty((N_DYN, n)), np.zeros((n, nbins), np.uint8),
             np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
             np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.empty((n, N_RESULTS)),
             np.full((n, N_TASK_OUT), np.nan))
@@ -1107,10 +1104,10 @@ def _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, sta
         eps = order[bounds[grp]:bounds[grp + 1]]
         j = ep_map[eps[0]]
         ctrls = ep_ctrl[eps]
-        st, rays, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
-                                                                         perturb.shape[0] > 0)
+        st, rays, dyn, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
+                                                                              perturb.shape[0] > 0)
         _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-             crash_thr, period, perturb, no_traj, st, rays, hits, tstate, cstate, sens, ring, res, out)
+             crash_thr, period, perturb, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, out)
         for g in range(eps.shape[0]):
             e = eps[g]
             fitness[e] = res[g, 0]
@@ -1134,10 +1131,11 @@ def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbi
     task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
     crash tick stay as they were. Returns fitness, collisions, band time, distance, coverage, lap time, final
     x, y, psi and crash time."""
-    st, rays, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0], perturb.shape[0] > 0)
+    st, rays, dyn, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0],
+                                                                              perturb.shape[0] > 0)
     _fly(task, kind, prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks,
-         dt, sigma, crash, crash_thr, period, perturb, traj, st, rays, hits, tstate, cstate, sens, ring, res,
-         task_out)
+         dt, sigma, crash, crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring,
+         res, task_out)
     out[:] = task_out[0]
     return (res[0, 0], int(res[0, 1]), res[0, 2], res[0, 3], res[0, 4], res[0, 5], res[0, 6], res[0, 7],
             res[0, 8], res[0, 9])
