@@ -708,7 +708,30 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
                 f = WF.fitness(rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g], 10.0 * math.sqrt(u * u + v * v),
                                st[L_THETA, g]) * weight
                 st[L_FITNESS, g] += f if st[L_LIVE, g] != 0.0 else 0.0
-        # 2.-3. per lane: the other metrics, then the noisy readings and the task's sensors
+        # 3. the noisy readings (taken every `period` ticks, held in between) of every lane at once: what the
+        # rangers measure (the true ranges, perturbed: x scale + bias; nominal: x 1 + 0, the same numbers), the
+        # map's normals, and the dropouts (the same draws for every lane)
+        if fresh:
+            scale_k = scale if pert else 1.0
+            bias_k = bias if pert else 0.0
+            noise_f = sigma * g1 if sigma > 0.0 else 0.0  # nominal: + 0.0, the same numbers
+            noise_l = sigma * g2 if sigma > 0.0 else 0.0
+            noise_r = sigma * g3 if sigma > 0.0 else 0.0
+            noise_b = sigma * g4 if sigma > 0.0 else 0.0
+            drop_f = draw_dropout and w1 < dropout
+            drop_l = draw_dropout and w2 < dropout
+            drop_r = draw_dropout and w3 < dropout
+            drop_b = draw_dropout and w4 < dropout
+            for g in range(n):
+                nf = _clip(rays[R_FRONT, g] * scale_k + bias_k + noise_f, 0.0, RANGE_MAX)
+                nl = _clip(rays[R_LEFT, g] * scale_k + bias_k + noise_l, 0.0, RANGE_MAX)
+                nr = _clip(rays[R_RIGHT, g] * scale_k + bias_k + noise_r, 0.0, RANGE_MAX)
+                nb = _clip(rays[R_BACK, g] * scale_k + bias_k + noise_b, 0.0, RANGE_MAX)
+                st[L_NF, g] = RANGE_MAX if drop_f else nf
+                st[L_NL, g] = RANGE_MAX if drop_l else nl
+                st[L_NR, g] = RANGE_MAX if drop_r else nr
+                st[L_NB, g] = RANGE_MAX if drop_b else nb
+        # 2.-3. per lane: the other metrics, then the readings the controller sees and the task's sensors
         for g in range(n):
             if st[L_LIVE, g] == 0.0:
                 continue
@@ -763,58 +786,23 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             if near:
                 st[L_CRASHED, g] = 1.0
                 st[L_CRASH_T, g] = t
-            # 3. noisy readings (taken every `period` ticks, held in between) and derived sensors
-            nf = st[L_NF, g]
-            nl = st[L_NL, g]
-            nr = st[L_NR, g]
-            nb = st[L_NB, g]
-            mf = front  # what the rangers measure before noise: the true ranges unless perturbed
-            ml = left
-            mr = right
-            mb = back
+            # 3. what the controller sees: the latest readings, or with sensing latency older ones; then the
+            # task's sensors
+            sf = st[L_NF, g]
+            sl = st[L_NL, g]
+            sr = st[L_NR, g]
+            sb = st[L_NB, g]
             if pert:
-                mf = front * scale + bias
-                ml = left * scale + bias
-                mr = right * scale + bias
-                mb = back * scale + bias
-            if fresh and sigma > 0.0:
-                nf = _clip(mf + sigma * g1, 0.0, RANGE_MAX)
-                nl = _clip(ml + sigma * g2, 0.0, RANGE_MAX)
-                nr = _clip(mr + sigma * g3, 0.0, RANGE_MAX)
-                nb = _clip(mb + sigma * g4, 0.0, RANGE_MAX)
-            elif fresh:
-                nf = _clip(mf, 0.0, RANGE_MAX)  # the true ranges are in [0, RANGE_MAX] already
-                nl = _clip(ml, 0.0, RANGE_MAX)
-                nr = _clip(mr, 0.0, RANGE_MAX)
-                nb = _clip(mb, 0.0, RANGE_MAX)
-            sf = nf  # what the controller sees: the latest reading, or with sensing latency an older one
-            sl = nl
-            sr = nr
-            sb = nb
-            if pert:
-                if fresh and draw_dropout:
-                    if w1 < dropout:
-                        nf = RANGE_MAX
-                    if w2 < dropout:
-                        nl = RANGE_MAX
-                    if w3 < dropout:
-                        nr = RANGE_MAX
-                    if w4 < dropout:
-                        nb = RANGE_MAX
                 slot = 7 * (k % (LATENCY_MAX + 1))
-                ring[g, slot] = nf
-                ring[g, slot + 1] = nl
-                ring[g, slot + 2] = nr
-                ring[g, slot + 3] = nb
+                ring[g, slot] = sf
+                ring[g, slot + 1] = sl
+                ring[g, slot + 2] = sr
+                ring[g, slot + 3] = sb
                 old = 7 * ((k - sense_lat) % (LATENCY_MAX + 1)) if k >= sense_lat else 0  # before: tick 0's
                 sf = ring[g, old]
                 sl = ring[g, old + 1]
                 sr = ring[g, old + 2]
                 sb = ring[g, old + 3]
-            st[L_NF, g] = nf
-            st[L_NL, g] = nl
-            st[L_NR, g] = nr
-            st[L_NB, g] = nb
             st[L_SF, g] = sf
             st[L_SL, g] = sl
             st[L_SR, g] = sr
