@@ -597,9 +597,11 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
          crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out):
     """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
     before the next step: the map's random draws of the tick, once for all lanes (each lane would draw the
-    same ones alone: common random numbers); the rays (`_sense`) and the task's geometry, at once; Eq. 1, at
-    once; the other metrics, the noisy readings and the task's sensors, lane by lane; the controllers; the
-    command's latency and the dynamics, lane by lane. A lane's state between steps is its column of `st`.
+    same ones alone: common random numbers); the rays (`_sense`) and the task's geometry, Eq. 1 and the noisy
+    readings, at once; the other metrics, the readings the controller sees and the task's sensors, lane by
+    lane; the controllers; the command's latency and the crash models' halt, lane by lane; the response,
+    theta and heading, at once (`dyn`); the move, lane by lane. The steps done "at once" are loops over the
+    lanes that LLVM vectorises. A lane's state between steps is its column of `st`.
     Per lane g: results[g] (N_RESULTS) and task_out[g] (N_TASK_OUT). `traj` (n == 1 only; else empty) gets
     every tick. The scratch arrays come from the caller, zeroed (hits: the map's outline bins; ring: 7 x
     (LATENCY_MAX + 1) when perturbed), as this function allocates nothing and so counts no references
