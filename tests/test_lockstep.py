@@ -62,6 +62,17 @@ def test_sgba_flies_the_same_in_a_group(task):
     _assert_same(together, alone, slice(-2, None))
 
 
+@pytest.mark.parametrize("task", ["wall-following", "navigation"])
+def test_a_small_group_padded_for_the_vector_cast_flies_as_alone(task):
+    n = K.PAD_MIN + 3  # cast as VECTOR_MIN lanes, the extra ones copies of the first
+    assert K.PAD_MIN <= n < K.VECTOR_MIN
+    trees = baseline_mutants(n, seed=4, task=task)
+    maps = [make_map(task, 21), make_map(task, 22)]
+    together = simulate(trees, maps, task=task, duration=30.0, threads=1, crash="stop")
+    alone = simulate(trees, maps, task=task, duration=30.0, threads=1, crash="stop", run_batch=_alone())
+    _assert_same(together, alone)
+
+
 def test_the_vector_cast_equals_the_lane_by_lane_cast():
     """`_sense` from VECTOR_MIN lanes on against `_cast_one`, over random poses on maps with circles: the same
     capped ranges, and the same left hit wherever the left range is below RANGE_MAX."""

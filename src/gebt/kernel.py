@@ -402,6 +402,7 @@ R_FRONT, R_BACK, R_LEFT, R_RIGHT, R_HIT, R_TASK = range(6)
 N_RAYS = 6
 N_RESULTS = 10  # per lane: fitness, collisions, band time, distance, coverage, lap, x, y, psi, crash time
 VECTOR_MIN = 16  # lanes: below this a group casts lane by lane (LLVM's vector loop needs 16 iterations)
+PAD_MIN = 8  # lanes: a group of PAD_MIN..VECTOR_MIN - 1 casts VECTOR_MIN, its extra columns copies of lane 0
 
 
 @njit(cache=True, inline="always")
@@ -486,7 +487,8 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
     From VECTOR_MIN lanes on, the obstacles are the outer loop and the lanes the inner one, branch-free
     (selects, a division by zero masked: hence error_model="numpy"; the hit code is blended arithmetically,
     because LLVM does not vectorise two selects on one mask here), so LLVM vectorises over the lanes: 2.5x
-    faster a lane than `_cast_one`, which smaller groups use. Both keep the first obstacle on ties and do
+    faster a lane than `_cast_one`, which smaller groups use (`_fly` pads groups of PAD_MIN lanes or more to
+    VECTOR_MIN: casting 16 lanes costs less than casting 8 one by one). Both keep the first obstacle on ties and do
     the same float operations in the same order, so a lane's ranges do not depend on its group.
 
     A segment lying wholly more than CULL (RANGE_MAX + 1e-9 m for rounding) away in x or in y is skipped:
@@ -608,6 +610,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
     (compiled without numba's runtime, _nrt=False: see "Reference counts" above)."""
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
     n = ctrls.shape[0]
+    cast = st.shape[1]  # n, or VECTOR_MIN for a small group: the vector cast is faster from PAD_MIN lanes
     s0 = map_seg[j]
     s1 = map_seg[j + 1]
     c0 = map_circ[j]
@@ -694,8 +697,13 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             pstate, gx = _normal(pstate)
             pstate, gy = _normal(pstate)
         # 1. true ranges of every lane at its current pose
-        _sense(st, n, seg, s0, s1, circ, c0, c1, rays)
-        _task_geometry(task, seg, s0, s1, sx, sy, st, n, rays)
+        for g in range(n, cast):  # padding lanes for the vector cast, where lane 0 is (they change no box)
+            st[L_X, g] = st[L_X, 0]
+            st[L_Y, g] = st[L_Y, 0]
+            st[L_COS, g] = st[L_COS, 0]
+            st[L_SIN, g] = st[L_SIN, 0]
+        _sense(st, cast, seg, s0, s1, circ, c0, c1, rays)
+        _task_geometry(task, seg, s0, s1, sx, sy, st, cast, rays)
         # 2. metrics and fitness on the state the sensors see; Eq. 1 for every lane at once (it vectorises; a
         # stopped lane adds +0.0, which changes no fitness: one is never -0.0)
         for g in range(n):
@@ -1055,7 +1063,8 @@ def _groups(ep_map, n_maps, group_max, threads):
 def _scratch(n, nbins, pert):
     """A group's zeroed scratch arrays for `_fly`: st, rays, dyn, hits, tstate, cstate, sens, ring, results,
     task_out."""
-    return (np.zeros((N_LANE, n)), np.empty((N_RAYS, n)), np.empty((N_DYN, n)), np.zeros((n, nbins), np.uint8),
+    cast = VECTOR_MIN if PAD_MIN <= n < VECTOR_MIN else n  # the lanes `_sense` casts (st and rays' width)
+    return (np.zeros((N_LANE, cast)), np.empty((N_RAYS, cast)), np.empty((N_DYN, n)), np.zeros((n, nbins), np.uint8),
             np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
             np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.empty((n, N_RESULTS)),
             np.full((n, N_TASK_OUT), np.nan))
