@@ -138,6 +138,25 @@ N_TRAJ = len(TRAJ_COLUMNS)
 # control step, cstate[0], in its last column (the SGBA state code; kinds without states leave whatever
 # cstate[0] holds).
 
+# A lane's state: row L_* of the group's `st` (N_LANE, n), one column per lane; from L_SF on, what one step
+# of a tick hands the next (the readings the controller sees, the crash test's outcome, the command). The
+# sensing reads rows L_X..L_SIN of every lane at once.
+(L_X, L_Y, L_COS, L_SIN, L_PSI, L_U, L_V, L_R, L_FITNESS, L_THETA, L_TURN, L_COLLISIONS, L_CONTACT, L_BAND,
+ L_DISTANCE, L_AWAY, L_LAP, L_CRASH_T, L_CRASHED, L_NF, L_NL, L_NR, L_NB, L_FREE, L_YAW_STEP, L_LIVE,
+ L_SF, L_SL, L_SR, L_SB, L_NEAR, L_UC, L_VC, L_RC, L_MOVE) = range(35)
+N_LANE = 35
+# The dynamics' new values, row D_* of the group's `dyn` (N_DYN, n)
+D_U, D_V, D_R, D_THETA, D_TURN, D_YAW_STEP, D_PSI = range(7)
+N_DYN = 7
+# The rays of one tick: row R_* of the group's `rays` (N_RAYS, n): the four true ranges (uncapped from
+# `_sense`, then capped), what the left ray hit, coded as one float (-1 nothing, i >= 0 segment i, -2 - i
+# circle i), and the task's geometry (`_task_geometry`)
+R_FRONT, R_BACK, R_LEFT, R_RIGHT, R_HIT, R_TASK = range(6)
+N_RAYS = 6
+N_RESULTS = 10  # per lane: fitness, collisions, band time, distance, coverage, lap, x, y, psi, crash time
+VECTOR_MIN = 16  # lanes: below this a group casts lane by lane (LLVM's vector loop needs 16 iterations)
+PAD_MIN = 8  # lanes: a group of PAD_MIN..VECTOR_MIN - 1 casts VECTOR_MIN, its extra columns copies of lane 0
+
 _M64 = (1 << 64) - 1
 _GOLDEN = 0x9E3779B97F4A7C15
 _MIX1 = 0xBF58476D1CE4E5B9
@@ -383,26 +402,7 @@ def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x,
     return 0.0, 0.0, 0.0
 
 
-# --- a group of episodes on one map, in lockstep ---------------------------------------------------------
-
-# A lane's state: row L_* of the group's `st` (N_LANE, n), one column per lane; from L_SF on, what one step
-# of a tick hands the next (the readings the controller sees, the crash test's outcome, the command). The
-# sensing reads rows L_X..L_SIN of every lane at once.
-(L_X, L_Y, L_COS, L_SIN, L_PSI, L_U, L_V, L_R, L_FITNESS, L_THETA, L_TURN, L_COLLISIONS, L_CONTACT, L_BAND,
- L_DISTANCE, L_AWAY, L_LAP, L_CRASH_T, L_CRASHED, L_NF, L_NL, L_NR, L_NB, L_FREE, L_YAW_STEP, L_LIVE,
- L_SF, L_SL, L_SR, L_SB, L_NEAR, L_UC, L_VC, L_RC, L_MOVE) = range(35)
-N_LANE = 35
-# The dynamics' new values, row D_* of the group's `dyn` (N_DYN, n)
-D_U, D_V, D_R, D_THETA, D_TURN, D_YAW_STEP, D_PSI = range(7)
-N_DYN = 7
-# The rays of one tick: row R_* of the group's `rays` (N_RAYS, n): the four true ranges (uncapped from
-# `_sense`, then capped), what the left ray hit, coded as one float (-1 nothing, i >= 0 segment i, -2 - i
-# circle i), and the task's geometry (`_task_geometry`)
-R_FRONT, R_BACK, R_LEFT, R_RIGHT, R_HIT, R_TASK = range(6)
-N_RAYS = 6
-N_RESULTS = 10  # per lane: fitness, collisions, band time, distance, coverage, lap, x, y, psi, crash time
-VECTOR_MIN = 16  # lanes: below this a group casts lane by lane (LLVM's vector loop needs 16 iterations)
-PAD_MIN = 8  # lanes: a group of PAD_MIN..VECTOR_MIN - 1 casts VECTOR_MIN, its extra columns copies of lane 0
+# --- a group of episodes on one map, in lockstep (its arrays' rows: L_*, D_*, R_* above) -----------------
 
 
 @njit(cache=True, inline="always")
