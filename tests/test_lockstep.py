@@ -84,7 +84,8 @@ def test_the_vector_cast_equals_the_lane_by_lane_cast():
     n = 3 * K.VECTOR_MIN + 1
     for j, m in enumerate(maps):
         st = np.zeros((K.N_LANE, n))
-        lo, hi = np.min(seg[pack.map_seg[j]:pack.map_seg[j + 1], :2], 0), np.max(seg[pack.map_seg[j]:pack.map_seg[j + 1], :2], 0)
+        ends = seg[pack.map_seg[j]:pack.map_seg[j + 1], :2]
+        lo, hi = ends.min(0), ends.max(0)
         st[K.L_X] = rng.uniform(lo[0], hi[0], n)
         st[K.L_Y] = rng.uniform(lo[1], hi[1], n)
         heading = rng.uniform(-np.pi, np.pi, n)

@@ -54,9 +54,10 @@ Hooks.
   A task's random draws come after the four rangers' in a fixed number per tick (common random numbers).
 - Controllers: `kind` (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
   programs of gebt.compile (`_fly` runs them itself, lane after lane); CTRL_SGBA the SGBA wall-follower of
-  gebt.sgba. A new controller is one more branch there: an njit function from its own module taking its parameter row `params[ctrl]`, its scratch
-  state `cstate` (CSTATE_SIZE floats, zero at the start), the noisy ranges, heading and time, and
-  returning (u_c, v_c, r_c); plus its kind number below and its entry in gebt.controllers.
+  gebt.sgba. A new controller is one more branch there: an njit function from its own module taking its
+  parameter row `params[ctrl]`, its scratch state `cstate` (CSTATE_SIZE floats, zero at the start), the
+  noisy ranges, heading and time, and returning (u_c, v_c, r_c); plus its kind number below and its entry in
+  gebt.controllers.
 """
 
 from __future__ import annotations
@@ -488,8 +489,8 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
     (selects, a division by zero masked: hence error_model="numpy"; the hit code is blended arithmetically,
     because LLVM does not vectorise two selects on one mask here), so LLVM vectorises over the lanes: 2.5x
     faster a lane than `_cast_one`, which smaller groups use (`_fly` pads groups of PAD_MIN lanes or more to
-    VECTOR_MIN: casting 16 lanes costs less than casting 8 one by one). Both keep the first obstacle on ties and do
-    the same float operations in the same order, so a lane's ranges do not depend on its group.
+    VECTOR_MIN: casting 16 lanes costs less than casting 8 one by one). Both keep the first obstacle on ties
+    and do the same float operations in the same order, so a lane's ranges do not depend on its group.
 
     A segment lying wholly more than CULL (RANGE_MAX + 1e-9 m for rounding) away in x or in y is skipped:
     its hits would be capped to RANGE_MAX anyway, so an uncapped range beyond RANGE_MAX may read inf instead
@@ -715,8 +716,8 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             for g in range(n):
                 u = st[L_U, g]
                 v = st[L_V, g]
-                f = WF.fitness(rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g], 10.0 * math.sqrt(u * u + v * v),
-                               st[L_THETA, g]) * weight
+                v_tot = 10.0 * math.sqrt(u * u + v * v)
+                f = WF.fitness(rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g], v_tot, st[L_THETA, g]) * weight
                 st[L_FITNESS, g] += f if st[L_LIVE, g] != 0.0 else 0.0
         # 3. the noisy readings (taken every `period` ticks, held in between) of every lane at once: what the
         # rangers measure (the true ranges, perturbed: x scale + bias; nominal: x 1 + 0, the same numbers), the
@@ -899,9 +900,10 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
                 if traj.shape[1] > _task_record(task, sens[g], traj, k):
                     traj[k, traj.shape[1] - 1] = cstate[g, 0]
             st[L_MOVE, g] = 1.0
-            if crash != CRASH_BLOCK and ((st[L_NEAR, g] != 0.0 and crash == CRASH_STOP) or
-                                         (crash == CRASH_HOLD and min(min(st[L_SF, g], st[L_SL, g]),
-                                                                      min(st[L_SR, g], st[L_SB, g])) <= crash_thr)):
+            halt = crash == CRASH_STOP and st[L_NEAR, g] != 0.0
+            if crash == CRASH_HOLD:  # the smallest reading the controller saw
+                halt = min(min(st[L_SF, g], st[L_SL, g]), min(st[L_SR, g], st[L_SB, g])) <= crash_thr
+            if halt:
                 st[L_MOVE, g] = 0.0  # stop freezes the drone for good; hold (the fork) keeps position and heading
                 st[L_U, g] = 0.0
                 st[L_V, g] = 0.0
@@ -1064,7 +1066,8 @@ def _scratch(n, nbins, pert):
     """A group's zeroed scratch arrays for `_fly`: st, rays, dyn, hits, tstate, cstate, sens, ring, results,
     task_out."""
     cast = VECTOR_MIN if PAD_MIN <= n < VECTOR_MIN else n  # the lanes `_sense` casts (st and rays' width)
-    return (np.zeros((N_LANE, cast)), np.empty((N_RAYS, cast)), np.empty((N_DYN, n)), np.zeros((n, nbins), np.uint8),
+    return (np.zeros((N_LANE, cast)), np.empty((N_RAYS, cast)), np.empty((N_DYN, n)),
+            np.zeros((n, nbins), np.uint8),
             np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
             np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.empty((n, N_RESULTS)),
             np.full((n, N_TASK_OUT), np.nan))
