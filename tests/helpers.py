@@ -13,3 +13,22 @@ def interrupting(evaluate, at_call: int = 4):
         return evaluate(flats, seeds)
 
     return wrapped
+
+
+def require(*names: str, install: str) -> str:
+    """The path of the first of `names` on PATH. A tool pip cannot install (a browser, a C++ toolchain) is
+    optional on a developer's machine, whose tests then skip with one line saying what to install, and
+    required in CI (CI=true), whose .ci/run installs it: there a missing tool fails the test."""
+    import os
+    import shutil
+
+    import pytest
+
+    for name in names:
+        path = shutil.which(name)
+        if path:
+            return path
+    message = f"{names[0]} not found: {install}"
+    if os.environ.get("CI") == "true":
+        pytest.fail(message + " (required under CI=true)")
+    pytest.skip(message)

@@ -3,15 +3,14 @@ tools/build_btcpp.sh into a cache outside the repository): it loads the export, 
 does over long sensor streams with values on the thresholds, accepts its numbers in its own XSD, writes the
 same TreeNodesModel, refuses what the exporter refuses, and writes files (`WriteTreeToXML`) that import back.
 
-The C++ side is tests/btcpp/harness.cpp. Without the library source (outside CI only) the tests skip with
-the reason; in CI (CI=true) a library that cannot be built fails them.
+The C++ side is tests/btcpp/harness.cpp. The library's source is in third_party/; without cmake and g++ (outside
+CI only) the tests skip, saying what to install; in CI (CI=true) a library that cannot be built fails them.
 """
 
 from __future__ import annotations
 
 import hashlib
 import os
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -26,6 +25,7 @@ from gebt.export.btcpp import LIBRARY_BUILTIN_NODES, MAX_EXPORT_DEPTH
 from gebt.grammar import Mapper
 from gebt.sensors import WALL_FOLLOWING
 from gebt.trees import Condition, format_tree, size, walk
+from helpers import require
 from test_export import NESTED, THESIS_LIKE, reference
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,13 +36,15 @@ N_TICKS = 10_000
 
 @pytest.fixture(scope="session")
 def btcpp_prefix() -> Path:
-    """The library's install prefix, built by the same script .ci/run calls (a no-op once built)."""
-    proc = subprocess.run(["bash", str(BUILD_SCRIPT)], capture_output=True, text=True)
+    """The library's install prefix, built from third_party/ by the same script .ci/run calls (a no-op once
+    built). Its build tools are no pip package: without them the tests skip, saying what to install (under
+    CI=true, which installs them, they fail)."""
+    for tool in ("cmake", "make", "g++"):
+        require(tool, install=f"install {tool} (apt-get install cmake make g++) to build BehaviorTree.CPP "
+                              "for the tests that load gebt's XML in the real library")
+    proc = subprocess.run(["bash", str(BUILD_SCRIPT), "--no-install"], capture_output=True, text=True)
     if proc.returncode != 0:
-        message = f"{BUILD_SCRIPT.name} could not build BehaviorTree.CPP: {proc.stderr.strip()[-3000:]}"
-        if os.environ.get("CI") != "true" and "source not found" in proc.stderr:
-            pytest.skip(message)
-        pytest.fail(message)
+        pytest.fail(f"{BUILD_SCRIPT.name} could not build BehaviorTree.CPP: {proc.stderr.strip()[-3000:]}")
     return Path(proc.stdout.strip().splitlines()[-1])
 
 
@@ -52,9 +54,7 @@ def harness(btcpp_prefix) -> Path:
     source = HARNESS.read_bytes()
     exe = btcpp_prefix / "gebt-harness" / hashlib.sha256(source).hexdigest()[:16] / "harness"
     if not exe.exists():
-        cxx = shutil.which("g++") or shutil.which("c++")
-        if cxx is None:
-            pytest.fail("no C++ compiler (g++) to build tests/btcpp/harness.cpp")
+        cxx = require("g++", "c++", install="install g++ (apt-get install g++) to build tests/btcpp/harness.cpp")
         exe.parent.mkdir(parents=True, exist_ok=True)
         tmp = exe.with_name(f"harness.{os.getpid()}.tmp")
         lib = btcpp_prefix / "lib"

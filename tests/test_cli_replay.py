@@ -20,6 +20,7 @@ from gebt.cli import main
 from gebt.replay import PAD, SCALE
 from gebt.simulation import fly
 from gebt.world import random_room
+from helpers import require
 from test_compile import ODD  # a tree with empty composites
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -27,24 +28,19 @@ CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic
                   "--window-size=1400,1000"]
 
 
-def _find(name, *candidates):
-    for c in candidates:
-        path = shutil.which(c)
-        if path:
-            return path
-    pytest.fail(f"{name} not found: install Debian's chromium and chromium-driver (.ci/run does)")
+BROWSER = "install Debian's chromium and chromium-driver (apt-get install chromium chromium-driver) to run the browser tests"
 
 
 @pytest.fixture(scope="module")
 def browser():
     options = webdriver.ChromeOptions()
-    options.binary_location = _find("chromium", "chromium", "chromium-browser")
+    options.binary_location = require("chromium", "chromium-browser", install=BROWSER)
     profile = tempfile.mkdtemp(prefix="gebt-chromium-")
     for flag in CHROMIUM_FLAGS + [f"--user-data-dir={profile}"]:
         options.add_argument(flag)
     options.set_capability("goog:loggingPrefs", {"browser": "ALL"})
     # the system chromedriver, named explicitly, so selenium never looks for (or downloads) a driver
-    driver = webdriver.Chrome(service=Service(_find("chromedriver", "chromedriver")), options=options)
+    driver = webdriver.Chrome(service=Service(require("chromedriver", install=BROWSER)), options=options)
     yield driver
     driver.quit()
     shutil.rmtree(profile, ignore_errors=True)

@@ -26,8 +26,20 @@ from gebt.grammar import Mapper
 from gebt.sensors import SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE
 from gebt.transform import transform
 from gebt.trees import format_tree, parse_tree, size, walk
+from helpers import require
 
 CC = shutil.which("cc") or shutil.which("gcc")
+
+
+@pytest.fixture
+def c_compiler():
+    require("cc", "gcc", install="install a C compiler (apt-get install gcc) to compile the C exports")
+
+
+@pytest.fixture
+def binutils():
+    require("nm", install="install binutils (apt-get install binutils) to inspect the C export's object")
+    require("objdump", install="install binutils (apt-get install binutils) to inspect the C export's object")
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic"]
 N_TICKS = 10_000
 
@@ -159,7 +171,7 @@ def build_c(tree, folder):
     return exe
 
 
-@pytest.mark.skipif(CC is None, reason="needs a C compiler")
+@pytest.mark.usefixtures("c_compiler")
 @pytest.mark.parametrize("name", list(TREES))
 def test_c_export_compiles_and_ticks_exactly_like_python(name, tmp_path):
     tree = TREES[name]
@@ -380,7 +392,7 @@ def world_rows(rng, n, tree, fly=-1, decks=(1, 1), z=0.4):
     return rows
 
 
-@pytest.mark.skipif(CC is None, reason="needs a C compiler")
+@pytest.mark.usefixtures("c_compiler")
 def test_crazyflie_app_flies_the_tree_once_at_height(tmp_path):
     tree = load_tree("baseline")
     files, exe = build_app(tree, "baseline", tmp_path)
@@ -417,7 +429,7 @@ def test_crazyflie_app_flies_the_tree_once_at_height(tmp_path):
     assert relaxed == [landing + 39] and setpoints[landing + 39][:3] == (0, 0, 0)  # motors off
 
 
-@pytest.mark.skipif(CC is None, reason="needs a C compiler")
+@pytest.mark.usefixtures("c_compiler")
 def test_crazyflie_app_needs_both_decks_and_the_flight_height(tmp_path):
     _, exe = build_app(load_tree("baseline"), "baseline", tmp_path)
     calm = [1000, 1000, 1000, 1000, 1000]
@@ -464,7 +476,7 @@ def test_crazyflie_app_reserved_names_are_what_it_includes_and_writes():
         to_c(load_tree("baseline"), WALL_FOLLOWING, "math")
 
 
-@pytest.mark.skipif(CC is None, reason="needs a C compiler")
+@pytest.mark.usefixtures("c_compiler")
 @pytest.mark.parametrize("name, error", [("commander", "setpoint_t"), ("debug", "DEBUG_PRINT"),
                                          ("crazyflie_app", "bt_tick")])
 def test_reserved_app_names_really_break_the_build(name, error, tmp_path, monkeypatch):
@@ -823,8 +835,7 @@ def test_pytrees_module_builds_a_real_py_trees_tree(tmp_path, monkeypatch):
     assert composites and all(not n.memory for n in composites)  # memoryless, as gebt ticks
 
 
-@pytest.mark.skipif(CC is None or shutil.which("nm") is None or shutil.which("objdump") is None,
-                    reason="needs a C compiler and binutils")
+@pytest.mark.usefixtures("c_compiler", "binutils")
 @pytest.mark.parametrize("name", ["baseline", "nested"])
 def test_c_object_holds_only_the_tick_and_the_held_command(name, tmp_path):
     """Checked on the compiled object, not the source text: its only data are the two held floats, its only

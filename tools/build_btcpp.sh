@@ -5,19 +5,16 @@
 #
 #   tools/build_btcpp.sh            # prints the install prefix on stdout (the build log goes to stderr)
 #
-# BTCPP_TARBALL  the source (default: vendor/BehaviorTree.CPP-4.10.0.tar.gz in the shared/ folder beside the
-#                repository, or beside the folder of worktrees it is in)
+#   tools/build_btcpp.sh --no-install  # never apt-get the build tools; exit 3 naming them when missing (tests)
+#
+# BTCPP_TARBALL  the source (default: third_party/BehaviorTree.CPP-4.10.0.tar.gz in the repository)
 # BTCPP_PREFIX   the install prefix (default ${XDG_CACHE_HOME:-~/.cache}/gebt/btcpp-4.10.0)
 set -euo pipefail
 version=4.10.0
 repo=$(cd "$(dirname "$0")/.." && pwd)
-tarball=${BTCPP_TARBALL:-}
-if [[ -z $tarball ]]; then
-    for shared in "$repo/../shared" "$repo/../../shared"; do
-        tarball=$shared/vendor/BehaviorTree.CPP-$version.tar.gz
-        [[ -f $tarball ]] && break
-    done
-fi
+tarball=${BTCPP_TARBALL:-$repo/third_party/BehaviorTree.CPP-$version.tar.gz}
+install=1
+[[ ${1:-} == --no-install ]] && install=0
 prefix=${BTCPP_PREFIX:-${XDG_CACHE_HOME:-$HOME/.cache}/gebt/btcpp-$version}
 stamp=$prefix/.gebt-built
 
@@ -38,11 +35,11 @@ if ! built; then
         tools=()
         for tool in cmake make g++; do command -v "$tool" >/dev/null || tools+=("$tool"); done
         if ((${#tools[@]})); then  # Debian's packages of the same names; as root (CI), install them
-            if [[ $(id -u) == 0 ]] && command -v apt-get >/dev/null; then
+            if ((install)) && [[ $(id -u) == 0 ]] && command -v apt-get >/dev/null; then
                 apt-get update -qq >&2 && DEBIAN_FRONTEND=noninteractive apt-get install -y -qq "${tools[@]}" >&2
             else
-                echo "error: building BehaviorTree.CPP needs ${tools[*]} (apt-get install ${tools[*]})" >&2
-                exit 1
+                echo "error: building BehaviorTree.CPP needs ${tools[*]}: install ${tools[*]} (Debian: apt-get install ${tools[*]})" >&2
+                exit 3
             fi
         fi
         echo "building BehaviorTree.CPP $version into $prefix (a few minutes, once)" >&2
