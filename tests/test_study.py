@@ -161,6 +161,10 @@ BAD = {
     "a wrong type": ("[grid]\npopulation = [\"ten\"]\n", "'population' must be int"),
     "an unknown reference": ("[grid]\nseed = [1]\n[heldout]\nreferences = [\"nope\"]\n", "nope"),
     "not TOML": ("[grid\n", "not valid TOML"),
+    "a reference one task of the grid does not know": (
+        "[grid]\ntask = [\"wall-following\", \"navigation\"]\n[heldout]\n"
+        "references = [\"baseline\", \"sgba:start=forward\"]\n",
+        "'sgba:start=forward' on the navigation runs: sgba (navigation): unknown parameter 'start'"),
 }
 
 
@@ -174,6 +178,22 @@ def test_bad_study_files_are_one_line_errors_and_write_nothing(tmp_path, case):
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("error: ") and message in lines[0], r.stderr
     assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("kind", ["an evolve run folder", "a folder of other files"])
+def test_a_folder_that_is_not_a_study_is_refused_before_any_run(tmp_path, kind):
+    path = tmp_path / "study.toml"
+    path.write_text("[base]\npopulation = 4\ngenerations = 1\nduration = 2.0\n[grid]\nseed = [1]\n")
+    out = tmp_path / "out"
+    if kind == "an evolve run folder":
+        gebt.evolve(EvolveConfig(population=4, generations=1, duration=2.0), out)
+    else:
+        out.mkdir()
+        (out / "notes.txt").write_text("mine")
+    before = sorted(p.relative_to(out) for p in out.rglob("*"))
+    r = CliRunner().invoke(main, ["study", str(path), "-o", str(out), "-q"])
+    assert r.exit_code == 2 and "not a study folder" in r.stderr and len(r.stderr.strip().splitlines()) == 1
+    assert sorted(p.relative_to(out) for p in out.rglob("*")) == before
 
 
 def test_the_example_study_file_reads():

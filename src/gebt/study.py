@@ -117,7 +117,21 @@ class StudySpec:
             except GebtError as e:
                 raise GebtError(f"{source}: run {run}: {e}") from None
             runs.append(StudyRun(run, label, values, cfg))
+        _check_references(heldout["references"], runs, source)
         return cls(name, grid, runs, heldout)
+
+
+def _check_references(references: list[str], runs: list, source: str) -> None:
+    """Every reference controller resolves on every task of the grid: a spec one task does not know (SGBA's
+    wall-follower options on navigation) fails now, not after hours of runs."""
+    from .comparison import resolve_controller
+
+    for task in dict.fromkeys(r.config.task for r in runs):
+        for ref in references:
+            try:
+                resolve_controller(ref, task)
+            except GebtError as e:
+                raise GebtError(f"{source}: [heldout] references: {ref!r} on the {task} runs: {e}") from None
 
 
 def _grid(grid: dict, base: dict, source: str) -> dict:
@@ -143,7 +157,6 @@ def _grid(grid: dict, base: dict, source: str) -> dict:
 
 
 def _heldout(table: dict, source: str) -> dict:
-    from .comparison import resolve_controller
     from .simulation import check_settings
 
     out = dict(HELDOUT_DEFAULTS)
@@ -156,8 +169,6 @@ def _heldout(table: dict, source: str) -> dict:
     if not isinstance(refs, list) or not refs or not all(isinstance(r, str) and r for r in refs):
         raise GebtError(f"{source}: [heldout] references must be a non-empty list of controllers, "
                         f"e.g. [\"baseline\", \"sgba\"]")
-    for r in refs:
-        resolve_controller(r)  # an unknown controller now, not after the runs
     for name in ("maps", "resamples"):
         v = out[name]
         if isinstance(v, bool) or not isinstance(v, int) or v < 1:
@@ -237,8 +248,7 @@ def study(spec, out, *, scheduler: str | None = None, workers: int | None = None
     elif not isinstance(spec, StudySpec):
         raise GebtError(f"a study is a study file, a dict or a StudySpec, not {type(spec).__name__}")
     out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise GebtError(f"{out}: exists and is not a folder")
+    _check_study_folder(out)
     if client is not None and (scheduler is not None or workers is not None):
         raise GebtError("give a client, or a scheduler / workers, not both")
     from .distributed import DaskBatch, cluster
@@ -246,6 +256,25 @@ def study(spec, out, *, scheduler: str | None = None, workers: int | None = None
     with cluster(scheduler, workers) if client is None else nullcontext(client) as c:
         statuses = _execute(spec, out, c, progress, run_task)
         return _analyse(spec, out, statuses, None if c is None else DaskBatch(c))
+
+
+STUDY_ENTRIES = {"runs", "comparison", "figures", "study.csv", "summary.csv", "summary.json"}
+
+
+def _check_study_folder(out: Path) -> None:
+    """A study writes into a new folder or one of its own (to resume it), never beside other files: an
+    evolve run folder, or any folder with files a study would not write, is refused before any work."""
+    if out.exists() and not out.is_dir():
+        raise GebtError(f"{out}: exists and is not a folder")
+    if not out.is_dir():
+        return
+    if (out / "config.toml").is_file():
+        raise GebtError(f"{out}: is an evolve run folder, not a study folder; choose another folder for the study")
+    foreign = sorted(p.name for p in out.iterdir() if p.name not in STUDY_ENTRIES and not p.name.startswith("."))
+    if foreign:
+        raise GebtError(f"{out}: exists and is not a study folder (it holds {', '.join(foreign[:3])}"
+                        f"{', ...' if len(foreign) > 3 else ''}); choose a new or empty folder, or the folder of "
+                        "the study to resume")
 
 
 def _execute(spec: StudySpec, out: Path, client, progress: bool, run_task) -> dict:
