@@ -124,6 +124,17 @@ def test_cli_compare_is_reproducible_and_writes_everything(tmp_path, spin):
         assert data[:8] == PNG and len(data) > 5000
 
 
+@pytest.mark.parametrize("command", [["compare", "baseline", "sgba"], ["robustness", "baseline"]])
+def test_more_maps_than_memory_can_hold_are_refused_before_any_flight(tmp_path, command):
+    out = tmp_path / "out"
+    r = run(*command, "--maps", 100_000_000, "-o", out)
+    assert r.exit_code == 2 and r.stderr.count("\n") == 1, r.output
+    assert "100,000,000 maps needs about" in r.stderr and "GiB of memory; this machine has" in r.stderr
+    assert not out.exists()
+    r = run(*command, "--maps", 1_000, "--duration", 0.05, "-o", out)  # what the machine holds still flies
+    assert r.exit_code == 0, r.output
+
+
 def test_cli_bad_controller_is_a_one_line_error(tmp_path):
     out = tmp_path / "out"
     for spec in ("no-such-controller", tmp_path):  # tmp_path: a directory without best.bt

@@ -161,6 +161,9 @@ BAD = {
     "a wrong type": ("[grid]\npopulation = [\"ten\"]\n", "'population' must be int"),
     "an unknown reference": ("[grid]\nseed = [1]\n[heldout]\nreferences = [\"nope\"]\n", "nope"),
     "not TOML": ("[grid\n", "not valid TOML"),
+    "more held-out maps than memory holds": ("[grid]\nseed = [1]\n[heldout]\nmaps = 100000000\n",
+                                             "[heldout] maps: the wall-following comparison of 3 controllers on "
+                                             "100,000,000 maps needs about"),
     "a reference one task of the grid does not know": (
         "[grid]\ntask = [\"wall-following\", \"navigation\"]\n[heldout]\n"
         "references = [\"baseline\", \"sgba:start=forward\"]\n",

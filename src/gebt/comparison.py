@@ -44,6 +44,20 @@ NAVIGATION_SUMMARY_LEGEND = ("mean .. max: fitness over the maps (Eq. 2); mean_c
                              "where the drone found the start while returning; mean_rooms_visited: rooms entered, "
                              "of nine")
 _MAPS_PER_CALL = 250  # maps flown per simulate call, so a long comparison can show its progress
+# measured (tracemalloc, both tasks): a (controller, map) episode's metrics, per-map row and CSV line take
+# under 1 kB at the end of a comparison; the bound is kept generous, so only hopeless sizes are refused
+BYTES_PER_EPISODE = 2048
+
+
+def check_size(episodes_per_map: int, maps: int, what: str) -> None:
+    """Refuse a comparison (`what` it is) whose per-map table this machine cannot hold, before any flight."""
+    from .errors import check_memory
+
+    check_memory(episodes_per_map * maps * BYTES_PER_EPISODE, f"{what} on {maps:,} maps")
+
+
+def _count(n: int, noun: str) -> str:
+    return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
 def summary_cells(controller: dict, columns=SUMMARY_COLUMNS) -> list[str]:
@@ -269,6 +283,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
         raise GebtError(f"the confidence level must be between 0 and 1, not {level}")
     maps = _check_count(maps, "the number of maps", 1)
     map_seed = _check_count(map_seed, "the first map seed", 0)
+    check_size(len(specs), maps, f"a comparison of {_count(len(specs), 'controller')}")
     seeds = held_out_seeds(maps, map_seed)
     names = _unique_names([s.name for s in specs])
     for s, n in zip(specs, names):

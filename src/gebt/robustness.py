@@ -229,15 +229,18 @@ def robustness(controllers, maps: int = 100, *, perturb=None, preset=None, map_s
     Every controller on a map meets the same perturbation draw. `progress(done, total)` is called after each
     condition. `task` None: the one the run folders among the controllers record, else wall-following
     (gebt.tasks.infer_task). The other options are `simulate`'s."""
-    from .comparison import _check_count, _specs, _unique_names
+    from .comparison import _check_count, _count, _specs, _unique_names, check_size
     from .simulation import simulate
     from .world import held_out_seeds
 
     sweep = resolve_sweep(perturb, preset)
     task, specs = _specs(controllers, task)
     names = _unique_names([s.name for s in specs])
-    seeds = held_out_seeds(_check_count(maps, "the number of maps", 1), _check_count(map_seed, "the first map seed", 0))
+    maps, map_seed = _check_count(maps, "the number of maps", 1), _check_count(map_seed, "the first map seed", 0)
     conditions = sweep.conditions()
+    check_size(len(specs) * (len(conditions) + 1), maps,  # every condition's results are kept to the end
+               f"{_count(len(specs), 'controller')} under {_count(len(conditions) + 1, 'condition')}")
+    seeds = held_out_seeds(maps, map_seed)
     for c in conditions:  # every perturbation refused before anything flies
         c.perturbation.array(dt)
     shape = (len(conditions), len(specs), len(seeds))

@@ -117,16 +117,23 @@ class StudySpec:
             except GebtError as e:
                 raise GebtError(f"{source}: run {run}: {e}") from None
             runs.append(StudyRun(run, label, values, cfg))
-        _check_references(heldout["references"], runs, source)
+        _check_heldout(heldout, runs, source)
         return cls(name, grid, runs, heldout)
 
 
-def _check_references(references: list[str], runs: list, source: str) -> None:
-    """Every reference controller resolves on every task of the grid: a spec one task does not know (SGBA's
-    wall-follower options on navigation) fails now, not after hours of runs."""
-    from .comparison import resolve_controller
+def _check_heldout(heldout: dict, runs: list, source: str) -> None:
+    """Every reference controller resolves on every task of the grid, and each task's comparison fits in
+    memory: a spec one task does not know (SGBA's wall-follower options on navigation) fails now, not after
+    hours of runs."""
+    from .comparison import check_size, resolve_controller
 
+    references = heldout["references"]
     for task in dict.fromkeys(r.config.task for r in runs):
+        n = len(references) + sum(r.config.task == task for r in runs)
+        try:
+            check_size(n, heldout["maps"], f"the {task} comparison of {n} controllers")
+        except GebtError as e:
+            raise GebtError(f"{source}: [heldout] maps: {e}") from None
         for ref in references:
             try:
                 resolve_controller(ref, task)
