@@ -160,6 +160,7 @@ def test_the_defaults_fly_as_before_the_options_existed():
     ({"crash_threshold": math.nan}, "crash threshold must be a finite number"),
     ({"sensor_period": 0.12}, "whole number of 0.05 s ticks"),
     ({"sensor_period": -1.0}, "sensor period must be 0"),
+    ({"sensor_period": 1e9}, "sensor period must be at most the flight's duration"),
 ])
 def test_bad_model_options_are_refused(options, message):
     with pytest.raises(GebtError, match=re.escape(message)):

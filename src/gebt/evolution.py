@@ -136,8 +136,8 @@ class EvolveConfig:
                  "several objectives")
         from .simulation import check_model, check_settings
 
-        check_settings(self.task, self.duration, self.dt, self.sensor_noise, self.seed)
-        check_model(self.crash, self.crash_threshold, self.sensor_period, self.dt)
+        _, duration, *_ = check_settings(self.task, self.duration, self.dt, self.sensor_noise, self.seed)
+        check_model(self.crash, self.crash_threshold, self.sensor_period, self.dt, duration)
         from .perturb import resolve
 
         try:

@@ -172,8 +172,9 @@ def check_settings(task, duration, dt, sensor_noise, noise_seed) -> tuple[Task, 
     return task, float(duration), n_ticks, float(dt), float(sensor_noise), int(noise_seed)
 
 
-def check_model(crash, crash_threshold, sensor_period, dt) -> tuple[int, float, int]:
-    """The crash model and sensor period, checked: (kernel crash code, threshold in m, period in ticks)."""
+def check_model(crash, crash_threshold, sensor_period, dt, duration=None) -> tuple[int, float, int]:
+    """The crash model and sensor period, checked (a period longer than the flight's `duration` would read
+    the sensors once): (kernel crash code, threshold in m, period in ticks)."""
     if crash not in CRASH_MODELS:
         raise GebtError(f"the crash model must be one of {', '.join(CRASH_MODELS)}, not {crash!r}")
     for name, value in (("crash threshold", crash_threshold), ("sensor period", sensor_period)):
@@ -184,6 +185,9 @@ def check_model(crash, crash_threshold, sensor_period, dt) -> tuple[int, float, 
         raise GebtError(f"the crash threshold must be in [0, {K.RANGE_MAX:g}) m, not {crash_threshold:g} m")
     if sensor_period < 0:
         raise GebtError(f"the sensor period must be 0 (every tick) or more, not {sensor_period:g} s")
+    if duration is not None and sensor_period > duration:
+        raise GebtError(f"the sensor period must be at most the flight's duration ({duration:g} s), "
+                        f"not {sensor_period:g} s")
     ticks = max(1, int(round(sensor_period / dt)))
     if sensor_period > 0 and abs(ticks * dt - sensor_period) > 1e-9 * max(1.0, sensor_period):
         raise GebtError(f"the sensor period must be a whole number of {dt:g} s ticks, not {sensor_period:g} s")
@@ -296,7 +300,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     spreads the episodes over a Dask cluster)."""
     run_batch = run_batch or K.run_batch
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
-    model = check_model(crash, crash_threshold, sensor_period, dt)
+    model = check_model(crash, crash_threshold, sensor_period, dt, duration)
     pert, pert_array = check_perturb(perturb, dt)
     controllers = _controllers(trees, task)
     maps = resolve_maps(maps, task)
@@ -339,7 +343,7 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     perturbation the `*_noisy` columns are what the controller saw (latency and dropouts included) and `cmd_*`
     what it chose (the drone acts on it `command_latency` ticks later)."""
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
-    model = check_model(crash, crash_threshold, sensor_period, dt)
+    model = check_model(crash, crash_threshold, sensor_period, dt, duration)
     pert, pert_array = check_perturb(perturb, dt)
     if n_ticks > MAX_RECORDED_TICKS:
         raise GebtError(f"a recorded episode may have at most {MAX_RECORDED_TICKS:,} ticks "
