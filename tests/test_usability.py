@@ -31,3 +31,26 @@ def test_robustness_tells_a_preset_from_a_sweep_file(tmp_path):
 def test_an_episode_prints_as_one_line():
     text = repr(fly("sgba", 3, task="navigation", duration=2.0))
     assert "\n" not in text and text.startswith("Episode('sgba' on nine-rooms seed 3, 40 ticks")
+
+
+@pytest.mark.parametrize("text, problem", [("", "is empty"), ('population = 4\n', "has no [evolve] table"),
+                                           ('[evolve]\ntask = "navigation"\n', "lacks population, generations, seed")])
+def test_a_damaged_run_config_is_named_by_every_command(tmp_path, text, problem):
+    """A run folder whose config.toml was emptied or cut is refused as damaged, not read as the defaults (which
+    would call its checkpoint foreign, or fly its navigation tree in wall-following)."""
+    from click.testing import CliRunner
+
+    from gebt.cli import main
+    from gebt.evolution import EvolveConfig
+
+    run = tmp_path / "run"
+    gebt.evolve(EvolveConfig(task="navigation", population=4, generations=2, duration=2.0), run)
+    (run / "config.toml").write_text(text)
+    before = {p: p.read_bytes() for p in run.rglob("*") if p.is_file()}
+    for args in (["evolve", "--resume", run], ["simulate", run, "-o", tmp_path / "sim"],
+                 ["compare", run, "--maps", 2, "-o", tmp_path / "cmp"], ["report", run], ["show", run]):
+        r = CliRunner().invoke(main, [str(a) for a in args])
+        assert r.exit_code == 2 and r.stderr.count("\n") == 1, (args, r.output)
+        assert f"config.toml: {problem}" in r.stderr and "the run folder is damaged" in r.stderr, r.stderr
+    assert {p: p.read_bytes() for p in run.rglob("*") if p.is_file()} == before
+    assert not (tmp_path / "sim").exists() and not (tmp_path / "cmp").exists()

@@ -186,6 +186,17 @@ class EvolveConfig:
             cfg = dataclasses.replace(cfg, grammar=str(path.parent / cfg.grammar))
         return cfg
 
+    @classmethod
+    def from_run(cls, folder: str | Path) -> "EvolveConfig":
+        """The configuration an evolve run folder records (fileio.read_run_config's checks)."""
+        from .fileio import read_run_config
+
+        path = Path(folder) / "config.toml"
+        cfg = cls.from_mapping(read_run_config(folder), str(path))
+        if cfg.grammar and not Path(cfg.grammar).is_absolute():  # relative to the config file, as written
+            cfg = dataclasses.replace(cfg, grammar=str(path.parent / cfg.grammar))
+        return cfg
+
     def digest(self, with_generations: bool = False) -> str:
         """What a checkpoint must match: every setting but the generation count (a run can be continued for
         more generations: nothing before the last generation depends on it), the grammar by its text (a
@@ -652,7 +663,7 @@ class Run:
     @classmethod
     def load(cls, directory: str | Path) -> "Run":
         directory = Path(directory)
-        cfg = EvolveConfig.from_toml(directory / "config.toml")
+        cfg = EvolveConfig.from_run(directory)
         sensors = _task(cfg).sensors
         result_path = directory / "result.json"
         if not result_path.is_file() or not (directory / "best.bt").is_file():
@@ -763,9 +774,7 @@ class FolderInUse(GebtError):
 def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
     if not out.exists():
         raise GebtError(f"{out}: no such run folder")
-    if not (out / "config.toml").is_file():
-        raise GebtError(f"{out}: not a gebt run folder (no config.toml)")
-    cfg = EvolveConfig.from_toml(out / "config.toml").validate()
+    cfg = EvolveConfig.from_run(out).validate()
     from .fileio import read_text
 
     path = out / "checkpoint.json"

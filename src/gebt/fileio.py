@@ -38,6 +38,32 @@ def read_toml(path: str | os.PathLike, what: str = "file") -> dict:
         raise GebtError(f"{path}: not valid TOML ({e})") from None
 
 
+RUN_CONFIG_CORE = ("population", "generations", "seed")  # in every config.toml gebt evolve has written
+
+
+def read_run_config(folder: str | os.PathLike) -> dict:
+    """The settings an evolve run folder's config.toml records: its [evolve] table, which gebt has always
+    written whole. An empty, truncated or foreign file is named as such, not read as the defaults (which
+    would fly the run's tree in another task or call its checkpoint foreign)."""
+    path = Path(folder) / "config.toml"
+    if not path.is_file():
+        raise GebtError(f"{folder}: not a gebt run folder (no config.toml)")
+    data = read_toml(path, "config file")
+    table = data.get("evolve")
+    if not data:
+        problem = "is empty"
+    elif not isinstance(table, dict):
+        problem = "has no [evolve] table"
+    elif set(data) != {"evolve"}:
+        problem = f"has other tables than [evolve] ({', '.join(sorted(set(data) - {'evolve'}))})"
+    elif missing := [k for k in RUN_CONFIG_CORE if k not in table]:
+        problem = f"lacks {', '.join(missing)}"
+    else:
+        return table
+    raise GebtError(f"{path}: {problem}, so it is not the configuration gebt evolve wrote (an [evolve] table of "
+                    "every setting); the run folder is damaged: restore its config.toml, or start a new run")
+
+
 def write_bytes(path: str | os.PathLike, data: bytes) -> Path:
     """Write `data` to `path` through a temporary file in the same folder and an atomic rename."""
     path = Path(path)

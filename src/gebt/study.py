@@ -213,7 +213,7 @@ def run_one(out: str, config: dict, threads: int | None = None) -> str:
         if not (path / "config.toml").is_file():
             evolve(cfg, path, threads=threads, progress=False)
             return "new"
-        if EvolveConfig.from_toml(path / "config.toml").digest() != cfg.digest():  # generations aside
+        if EvolveConfig.from_run(path).digest() != cfg.digest():  # generations aside
             raise GebtError(f"{path}: this run folder holds another configuration than the study gives it "
                             "(was the study file changed?); move the folder away or restore the study file")
         finished, _, asked = run_status(path)

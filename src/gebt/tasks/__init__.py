@@ -44,14 +44,12 @@ def get_task(task: str | Task) -> Task:
 def run_task(path) -> str | None:
     """The task an evolve run folder records (config.toml's `task`; a run from before tasks: wall-following);
     None when `path` is not a folder with a config.toml."""
-    from ..fileio import read_toml
+    from ..fileio import read_run_config
 
-    config = Path(path) / "config.toml"
-    if not Path(path).is_dir() or not config.is_file():
+    if not Path(path).is_dir() or not (Path(path) / "config.toml").is_file():
         return None
-    data = read_toml(config, "config file")
-    table = data.get("evolve", data)
-    task = table.get("task", DEFAULT_TASK) if isinstance(table, dict) else DEFAULT_TASK
+    config = Path(path) / "config.toml"
+    task = read_run_config(path).get("task", DEFAULT_TASK)
     if task not in TASKS:
         raise GebtError(f"{config}: unknown task {task!r} (tasks: {', '.join(TASKS)})")
     return task
