@@ -328,20 +328,25 @@ int main(void)
 """
 
 
-def build_app(tree, name, folder):
-    """The app folder as gebt writes it and the firmware (stubs and host model) in a folder of its own on
-    the include path, as in the firmware's out-of-tree build; compiled and linked into one program."""
+def build_app(tree, name, folder, firmware=None, config=None, host=""):
+    """The app folder as gebt writes it and the firmware (stubs and host model) in folders of their own, on
+    the include path after the app folder, as in the firmware's out-of-tree build (`firmware`: stubs to
+    replace or add; `config`: headers in a folder apart from the stubs, as the firmware's config and port
+    headers are apart from FreeRTOS.h; `host`: more host code); compiled and linked into one program."""
     files = crazyflie_app(tree, WALL_FOLLOWING, name)
     (folder / "app").mkdir()
-    (folder / "firmware").mkdir()
+    (folder / "firmware" / "config").mkdir(parents=True)
     for filename, text in files.items():
         (folder / "app" / filename).write_text(text)
-    for filename, text in {**FIRMWARE_STUBS, "host.c": FIRMWARE_HOST}.items():
+    for filename, text in {**FIRMWARE_STUBS, **(firmware or {}), "host.c": FIRMWARE_HOST + host}.items():
         (folder / "firmware" / filename).write_text(text)
+    for filename, text in (config or {}).items():
+        (folder / "firmware" / "config" / filename).write_text(text)
     exe = folder / "app.exe"
     sources = sorted(str(folder / "app" / f) for f in files if f.endswith(".c"))
     # -Wno-unused: the stubs' LOG/PARAM registrations are dummies
-    subprocess.run([CC, *CFLAGS, "-Wno-unused", "-I", str(folder / "firmware"), "-o", str(exe), *sources,
+    subprocess.run([CC, *CFLAGS, "-Wno-unused", "-I", str(folder / "app"), "-I", str(folder / "firmware"),
+                    "-I", str(folder / "firmware" / "config"), "-o", str(exe), *sources,
                     str(folder / "firmware" / "host.c")], check=True, capture_output=True, text=True)
     return files, exe
 
@@ -396,8 +401,8 @@ def world_rows(rng, n, tree, fly=-1, decks=(1, 1), z=0.4):
 def test_crazyflie_app_flies_the_tree_once_at_height(tmp_path):
     tree = load_tree("baseline")
     files, exe = build_app(tree, "baseline", tmp_path)
-    assert set(files) == {"baseline.h", "baseline.c", "crazyflie_app.c", "Makefile", "Kbuild", "app-config"}
-    assert "tools/make/oot.mk" in files["Makefile"] and "baseline.o" in files["Kbuild"]
+    assert set(files) == {"gebt_tree.h", "gebt_tree.c", "gebt_app.c", "Makefile", "Kbuild", "app-config"}
+    assert "tools/make/oot.mk" in files["Makefile"] and "gebt_tree.o" in files["Kbuild"]
     rng = np.random.default_rng(3)
     idle, climb, below, flight = 5, 40, 15, 3000
     world = ([[0, 1, 1, 1000, 1000, 1000, 1000, 1000, 0.0]] * (1 + idle)  # start-up delay, then idle
@@ -454,39 +459,58 @@ def test_crazyflie_app_needs_both_decks_and_the_flight_height(tmp_path):
     assert relaxed == [61 + 39]
 
 
-@pytest.mark.parametrize("name", ["commander", "debug", "crazyflie_app", "Commander", "FreeRTOS", "stdint",
-                                  "math", "log", "param", "task", "app"])
-def test_crazyflie_app_refuses_names_of_headers_it_includes_and_of_its_own_files(name, tmp_path):
-    with pytest.raises(GebtError, match=f"tree name '{name}' cannot go into the Crazyflie app: its "):
-        crazyflie_app(load_tree("baseline"), WALL_FOLLOWING, name)
+# Firmware, FreeRTOS and C library headers that a tree's file of the same name would stand in for (the
+# out-of-tree build puts the app folder first on the include path), or whose include guard NAME_H a tree
+# header NAME.h would take: the names issue 24 found breaking the real firmware's build.
+FIRMWARE_HEADERS = ["FreeRTOSConfig", "portmacro", "console", "eprintf", "crtp", "imu_types", "lighthouse_types",
+                    "list", "portable", "projdefs", "mpu_wrappers", "deprecated_definitions"]
+LIBC_HEADERS = ["stdarg", "stddef", "stdint", "stdbool", "string", "math"]
+
+
+@pytest.mark.usefixtures("c_compiler")
+@pytest.mark.parametrize("name", FIRMWARE_HEADERS + LIBC_HEADERS + ["commander", "debug", "crazyflie_app", "app",
+                                                                 "gebt_app", "task", "Commander"])
+def test_any_tree_name_builds_as_an_app_whose_files_no_header_can_collide_with(name, tmp_path):
+    """The app's C files are gebt_app.c and gebt_tree.c/.h whatever the tree is called (the name is in their
+    comments), built here against firmware headers of every clashing name, each guarded by NAME_H and
+    included from FreeRTOS.h as the real firmware's are."""
+    config = {f"{h}.h": f"#ifndef {h.upper()}_H\n#define {h.upper()}_H\nextern int firmware_{h.lower()};\n#endif\n"
+              for h in FIRMWARE_HEADERS}
+    reads = "".join(f"#include \"{h}.h\"\n" for h in FIRMWARE_HEADERS) + (
+        "static inline int firmware_headers_read(void) { return "
+        + " + ".join(f"firmware_{h.lower()}" for h in FIRMWARE_HEADERS) + "; }\n")
+    host = "".join(f"int firmware_{h.lower()} = 0;\n" for h in FIRMWARE_HEADERS)
+    files, exe = build_app(load_tree("baseline"), name, tmp_path, firmware={"FreeRTOS.h": FIRMWARE_STUBS["FreeRTOS.h"] + reads},
+                           config=config, host=host)
+    assert {f for f in files if f.endswith((".c", ".h"))} == {"gebt_app.c", "gebt_tree.c", "gebt_tree.h"}
+    quoted = {h for text in files.values() for h in re.findall(r'#include "(\w+)\.h"', text)}
+    assert {h for h in quoted if h.startswith("gebt_")} == {"gebt_tree"}
+    assert "#ifndef GEBT_TREE_H" in files["gebt_tree.h"] and f"tree ({name})" in files["gebt_tree.h"]
+    assert f"behavior tree {name} (gebt_tree.c)" in files["gebt_app.c"]
+    calm = [1000, 1000, 1000, 1000, 1000]
+    setpoints, _, _ = fly_app(exe, [[0, 1, 1, *calm, 0.0]] + [[1, 1, 1, *calm, 0.4]] * 60)
+    assert setpoints  # it took off: the app built from these files runs
     bt = tmp_path / f"{name}.bt"
     bt.write_text(format_tree(load_tree("baseline")))
-    result = CliRunner().invoke(main, ["export", str(bt), "--to", "c", "-o", str(tmp_path / "app")])
-    assert result.exit_code == 2 and not (tmp_path / "app").exists()
-    assert len(result.output.strip().splitlines()) == 1 and "choose another name (--name)" in result.output
+    result = CliRunner().invoke(main, ["export", str(bt), "--to", "c", "-o", str(tmp_path / "cli")])
+    assert result.exit_code == 0 and (tmp_path / "cli" / "gebt_tree.h").is_file(), result.output
 
 
-def test_crazyflie_app_reserved_names_are_what_it_includes_and_writes():
-    from gebt.export.c import app_reserved_names
-
-    app = crazyflie_app(load_tree("baseline"), WALL_FOLLOWING, "baseline")["crazyflie_app.c"]
-    included = {h.lower() for h in re.findall(r'#include [<"](\w+)\.h[>"]', app)} - {"baseline"}
-    assert set(app_reserved_names()) == included | {"math", "crazyflie_app"}
+def test_a_plain_c_export_may_not_shadow_the_header_it_includes():
     with pytest.raises(GebtError, match="C file name 'math'"):
         to_c(load_tree("baseline"), WALL_FOLLOWING, "math")
 
 
 @pytest.mark.usefixtures("c_compiler")
-@pytest.mark.parametrize("name, error", [("commander", "setpoint_t"), ("debug", "DEBUG_PRINT"),
-                                         ("crazyflie_app", "bt_tick")])
-def test_reserved_app_names_really_break_the_build(name, error, tmp_path, monkeypatch):
-    """Why the names are refused: with the check off, the build fails as the issue saw with the firmware."""
-    import gebt.export.c as C
-
-    monkeypatch.setattr(C, "check_app_name", lambda name: name)
-    with pytest.raises(subprocess.CalledProcessError) as info:
-        build_app(load_tree("baseline"), name, tmp_path)
-    assert error in info.value.stderr
+def test_a_command_beyond_float_range_compiles_as_infinity_with_its_header(tmp_path):
+    tree = Selector((Sequence((Condition(0, "<", 1e39), Action(0.1, 1e39))), Action(-1e39, 0.0)))
+    header, source = to_c(tree, WALL_FOLLOWING, "tree")
+    assert "held_yaw_rate = INFINITY;" in source and "held_speed = -INFINITY;" in source
+    assert "#include <math.h>" in source
+    exe = build_c(tree, tmp_path)
+    stdin = "1.0 0.0 0.0 0.0\n"
+    out = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, check=True).stdout.split()
+    assert (np.float32(out[0]), float(out[1])) == (np.float32(0.1), math.inf)  # %.9g names a float32
 
 
 def test_crazyflie_app_refuses_sensors_it_cannot_read():
@@ -792,7 +816,7 @@ def test_cli_export_formats_and_errors(tmp_path):
     result = run(main, ["export", "baseline", "--to", "c", "-o", str(tmp_path / "app")])
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in (tmp_path / "app").iterdir()) == [
-        "Kbuild", "Makefile", "app-config", "baseline.c", "baseline.h", "crazyflie_app.c"]
+        "Kbuild", "Makefile", "app-config", "gebt_app.c", "gebt_tree.c", "gebt_tree.h"]
     result = run(main, ["export", "baseline", "--to", "c", "-o", str(tmp_path / "src" / "wall_bt.c")])
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in (tmp_path / "src").iterdir()) == ["wall_bt.c", "wall_bt.h"]
