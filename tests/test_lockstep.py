@@ -15,9 +15,11 @@ from gebt.simulation import fly, simulate
 from gebt.tasks import get_task, make_map
 
 FIELDS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time", "crash_time", "final_pose")
-OPTIONS = [{}, {"sensor_noise": 0.0}, {"crash": "stop", "noise_seed": 3}, {"crash": "hold", "sensor_period": 0.1},
-           {"sensor_period": 0.15, "sensor_noise": 0.1}, {"dt": 0.04, "crash": "stop"}, {"perturb": "crazyflie"},
-           {"perturb": "crazyflie", "crash": "hold", "crash_threshold": 0.2, "sensor_period": 0.1}]
+OPTIONS = [{"crash": "block"}, {"sensor_noise": 0.0, "crash": "block"}, {"crash": "stop", "noise_seed": 3},
+           {"crash": "hold", "sensor_period": 0.1}, {"sensor_period": 0.15, "sensor_noise": 0.1, "crash": "block"},
+           {"dt": 0.04, "crash": "stop"}, {"perturb": "crazyflie", "crash": "block"},
+           {"perturb": "crazyflie", "crash": "hold", "crash_threshold": 0.2, "sensor_period": 0.1},
+           {"crash": "predict"}, {"crash": "predict", "perturb": "crazyflie", "noise_seed": 2}]
 
 
 def _alone():
@@ -34,7 +36,7 @@ def _assert_same(a, b, rows_a=slice(None), rows_b=slice(None)):
         np.testing.assert_array_equal(getattr(a, name)[rows_a], getattr(b, name)[rows_b], err_msg=name)
 
 
-@pytest.mark.parametrize("case", range(8))
+@pytest.mark.parametrize("case", range(len(OPTIONS)))
 def test_an_episode_gives_the_same_bits_in_any_group(case):
     rng = np.random.default_rng(200 + case)
     task = ("wall-following", "navigation")[case % 2]
@@ -57,8 +59,8 @@ def test_an_episode_gives_the_same_bits_in_any_group(case):
 def test_sgba_flies_the_same_in_a_group(task):
     maps = [make_map(task, 7), make_map(task, 8)]
     specs = ["sgba"] * 17 + (["sgba:outbound=0.5"] if task == "navigation" else ["sgba:speed=0.4"])
-    together = simulate(specs, maps, task=task, duration=30.0)
-    alone = simulate(specs[-2:], maps, task=task, duration=30.0, run_batch=_alone())
+    together = simulate(specs, maps, task=task, duration=30.0, crash="block")
+    alone = simulate(specs[-2:], maps, task=task, duration=30.0, crash="block", run_batch=_alone())
     _assert_same(together, alone, slice(-2, None))
 
 

@@ -77,11 +77,13 @@ def agree(controller, m, duration, **options):
     return ep, ref
 
 
-@pytest.mark.parametrize("case", range(6))
+@pytest.mark.parametrize("case", range(8))
 def test_trees_fly_as_the_reference_does(case):
     trees = random_nav_trees(3, seed=case) + [WALL_FOLLOWER, SPIN]
-    options = [{}, {"sensor_noise": 0.0}, {"crash": "stop"}, {"crash": "hold", "crash_threshold": 0.2},
-               {"sensor_period": 0.15, "noise_seed": 5}, {"dt": 0.04}][case]
+    options = [{"crash": "block"}, {"sensor_noise": 0.0, "crash": "block"}, {"crash": "stop"},
+               {"crash": "hold", "crash_threshold": 0.2}, {"sensor_period": 0.15, "noise_seed": 5, "crash": "block"},
+               {"dt": 0.04, "crash": "block"}, {"crash": "predict"},
+               {"crash": "predict", "perturb": "crazyflie", "sensor_period": 0.1}][case]
     m = make_map(NAV, 100 + case)
     for t in trees[case % 3:case % 3 + 1] + trees[3:]:
         agree(t, m, 50.0, **options)
@@ -104,7 +106,8 @@ def test_a_spin_flips_wall_direction_and_forces_rssi_direction_for_40_s():
 
 
 def test_the_full_sgba_flies_as_its_python_navigator_does():
-    for seed, options in ((1, {}), (2, {"crash": "stop"}), (3, {"sensor_noise": 0.0, "noise_seed": 3})):
+    for seed, options in ((1, {"crash": "block"}), (2, {"crash": "stop"}),
+                          (3, {"sensor_noise": 0.0, "noise_seed": 3, "crash": "block"}), (4, {"crash": "predict"})):
         ep, ref = agree("sgba", make_map(NAV, seed), 80.0, **options)
         states = set(ep["state"].astype(int).tolist())
         assert len(states) >= 2  # it leaves rotateToGoal

@@ -22,6 +22,7 @@ from pathlib import Path
 import click
 
 from .errors import GebtError
+from .world import CRASH_MODEL_NAMES  # light, and loaded anyway: the options' defaults come from EvolveConfig
 
 
 class _Stdout:
@@ -285,9 +286,10 @@ def _sim_options(duration_default: float | None = 300.0):
 
 
 MODEL_HELP = {
-    "crash": "Crash model: block (a blocked move stops the drone for a tick, SPEC 2), stop (the first touch or "
-             "true range below the threshold ends the flight) or hold (no motion while the smallest reading is at "
-             "most the threshold, the Swarmulator fork's rule).",
+    "crash": "Crash model: stop (the first touch or true range below the threshold ends the flight), block (a "
+             "blocked move stops the drone for a tick, SPEC 2), hold (no motion while the smallest reading is at "
+             "most the threshold, the Swarmulator fork's rule) or predict (no motion while the next second at the "
+             "drone's velocity would meet an obstacle, upstream Swarmulator's rule).",
     "crash_threshold": "Crash threshold in m from the body centre (stop: a true range below it ends the flight; "
                        "hold: a reading at or below it holds the drone).",
     "sensor_period": "Seconds between ranger readings, held in between (0: every tick; 0.1: the Multi-ranger).",
@@ -303,7 +305,7 @@ def _model_options(from_run: bool = False):
         return click.option(flag, name, type=kind, default=default, show_default=not from_run,
                             help=MODEL_HELP[name] + (" [default: the run's]" if from_run else ""))
 
-    return [option("--crash", "crash", click.Choice(["block", "stop", "hold"])),
+    return [option("--crash", "crash", click.Choice(CRASH_MODEL_NAMES)),
             option("--crash-threshold", "crash_threshold", float),
             option("--sensor-period", "sensor_period", float)]
 
@@ -649,7 +651,7 @@ EVOLVE_TYPES = {
     "bit_flip_prob": click.FloatRange(0, 1), "tournament_size": click.IntRange(0),
     "hall_of_fame": click.IntRange(1), "validation_maps": click.IntRange(1, 2048),
     "checkpoint_every": click.IntRange(1),
-    "crash": click.Choice(["block", "stop", "hold"]), "collision_penalty": click.FloatRange(0),
+    "crash": click.Choice(CRASH_MODEL_NAMES), "collision_penalty": click.FloatRange(0),
 }
 
 
@@ -720,7 +722,7 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
     import dataclasses
     import time
 
-    from .evolution import EvolveConfig, FolderInUse, evolve as run_evolution, run_status
+    from .evolution import EvolveConfig, FolderInUse, evolve as run_evolution, is_run_config, run_status
 
     given = {k: v for k, v in settings.items() if v is not None}
     start = time.perf_counter()
@@ -737,7 +739,9 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
             return
         kwargs = {"resume": True, **given}
     else:
-        cfg = EvolveConfig.from_toml(config_file) if config_file else EvolveConfig()
+        # a run folder's own config.toml is read as the run recorded it (a missing crash model was block)
+        cfg = (EvolveConfig.from_toml(config_file, recorded=is_run_config(config_file)) if config_file
+               else EvolveConfig())
         if "task" in given and "duration" not in given:
             from .tasks import get_task
 

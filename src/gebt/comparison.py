@@ -20,6 +20,7 @@ import numpy as np
 
 from . import analysis as A
 from .errors import GebtError
+from .world import DEFAULT_CRASH
 
 # results.csv columns after `controller` and `map_seed`: (csv name, BatchResult metric)
 COLUMNS = (("fitness", "fitness"), ("collisions", "collisions"), ("band_seconds", "band_time"),
@@ -245,7 +246,7 @@ def _check_count(value, name: str, minimum: int) -> int:
 def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | None = None,
             sensor_noise: float = 0.02, noise_seed: int = 0, *, task: str | None = None,
             dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
-            threads: int | None = None, crash: str = "block", crash_threshold: float = 0.1,
+            threads: int | None = None, crash: str = DEFAULT_CRASH, crash_threshold: float = 0.1,
             sensor_period: float = 0.0, reference=None, progress: bool = False, run_batch=None,
             perturb=None) -> Comparison:
     """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
@@ -428,7 +429,7 @@ def _specs(controllers, task: str | None) -> tuple[str, list[ControllerSpec]]:
 
 def trajectories(controllers, map_seed: int, *, duration: float | None = None, sensor_noise: float = 0.02,
                  noise_seed: int = 0, task: str | None = None, dt: float = 0.05, names=None,
-                 crash: str = "block", crash_threshold: float = 0.1, sensor_period: float = 0.0):
+                 crash: str = DEFAULT_CRASH, crash_threshold: float = 0.1, sensor_period: float = 0.0):
     """Fly each controller on held-out map `map_seed` (same start and noise stream for all) and draw the
     map with every path in its own colour (thesis Figs. 7-9; navigation: the outbound and return halves, and
     where the start was found). `task` and `duration` as `compare` takes them. Returns (figure,

@@ -36,6 +36,7 @@ from . import trees as T
 from .errors import GebtError
 from .fileio import write_json, write_text
 from .grammar import DEFAULT_GRAMMAR, Grammar, Mapper
+from .world import DEFAULT_CRASH, RECORDED_CRASH
 
 CHECKPOINT_FORMAT = "gebt-checkpoint"
 CHECKPOINT_VERSION = 1
@@ -45,6 +46,9 @@ LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_s
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
 ADDED_SETTINGS = ("crash", "crash_threshold", "sensor_period", "objectives", "collision_penalty",
                   "final_rule", "randomize")  # settings newer than the first run folders
+# What a run folder's config.toml that lacks a setting was run with, where that differs from today's default
+# (the crash model became `stop` after run folders had been written without one, under `block`)
+RECORDED_DEFAULTS = {"crash": RECORDED_CRASH}
 
 
 @dataclass
@@ -59,7 +63,7 @@ class EvolveConfig:
     duration: float = 300.0
     dt: float = 0.05
     sensor_noise: float = 0.02
-    crash: str = "block"  # the simulator's crash model: block, stop or hold (docs/simulator.md)
+    crash: str = DEFAULT_CRASH  # the simulator's crash model: stop, block, hold or predict (docs/simulator.md)
     crash_threshold: float = 0.1  # m from the body centre
     sensor_period: float = 0.0  # s between ranger readings (0: every tick)
     genome_bits: int = 2000
@@ -154,7 +158,9 @@ class EvolveConfig:
         return tomli_w.dumps({"evolve": dataclasses.asdict(self)})
 
     @classmethod
-    def from_mapping(cls, values: dict, source: str) -> "EvolveConfig":
+    def from_mapping(cls, values: dict, source: str, recorded: bool = False) -> "EvolveConfig":
+        """`values` checked against the settings' types; `recorded`: they are a run folder's, so a setting they
+        lack is what the run was made with (RECORDED_DEFAULTS), not today's default."""
         known = {f.name: f for f in dataclasses.fields(cls)}
         out = {}
         for key, value in values.items():
@@ -168,10 +174,13 @@ class EvolveConfig:
             if type(value) is not kind:
                 raise GebtError(f"{source}: '{key}' must be {kind.__name__}, not {type(value).__name__} ({value!r})")
             out[name] = value
+        if recorded:
+            out = {**RECORDED_DEFAULTS, **out}
         return cls(**_task_duration(out))
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "EvolveConfig":
+    def from_toml(cls, path: str | Path, recorded: bool = False) -> "EvolveConfig":
+        """A config file's settings; `recorded`: a run folder's config.toml (see `from_mapping`)."""
         from .fileio import read_toml
 
         path = Path(path)
@@ -181,7 +190,7 @@ class EvolveConfig:
             if others:
                 raise GebtError(f"{path}: only an [evolve] table is read; '{others[0]}' is not an evolve setting")
             data = data["evolve"]
-        cfg = cls.from_mapping(data, str(path))
+        cfg = cls.from_mapping(data, str(path), recorded)
         if cfg.grammar and not Path(cfg.grammar).is_absolute():  # relative to the config file, as written
             cfg = dataclasses.replace(cfg, grammar=str(path.parent / cfg.grammar))
         return cfg
@@ -193,8 +202,9 @@ class EvolveConfig:
         fields = dataclasses.asdict(self)
         if not with_generations:
             del fields["generations"]
-        defaults = {f.name: f.default for f in dataclasses.fields(self)}
-        for name in ADDED_SETTINGS:  # these enter only when set, so older run folders' checkpoints still match
+        defaults = {**{f.name: f.default for f in dataclasses.fields(self)}, **RECORDED_DEFAULTS}
+        # these enter only when they differ from what a run folder without them ran, so its checkpoints match
+        for name in ADDED_SETTINGS:
             if fields[name] == defaults[name]:
                 del fields[name]
         if self.grammar:
@@ -652,7 +662,7 @@ class Run:
     @classmethod
     def load(cls, directory: str | Path) -> "Run":
         directory = Path(directory)
-        cfg = EvolveConfig.from_toml(directory / "config.toml")
+        cfg = EvolveConfig.from_toml(directory / "config.toml", recorded=True)
         sensors = _task(cfg).sensors
         result_path = directory / "result.json"
         if not result_path.is_file() or not (directory / "best.bt").is_file():
@@ -760,12 +770,19 @@ class FolderInUse(GebtError):
     """A fresh run was asked for in a folder that holds something (the CLI words it with its flags)."""
 
 
+def is_run_config(path: str | Path) -> bool:
+    """Whether `path` is the config.toml of a run folder (beside what a run writes), not a settings file."""
+    path = Path(path)
+    return path.name == "config.toml" and any((path.parent / name).is_file()
+                                              for name in ("logbook.csv", "checkpoint.json", "result.json"))
+
+
 def _load_resume(out: Path) -> tuple[EvolveConfig, dict]:
     if not out.exists():
         raise GebtError(f"{out}: no such run folder")
     if not (out / "config.toml").is_file():
         raise GebtError(f"{out}: not a gebt run folder (no config.toml)")
-    cfg = EvolveConfig.from_toml(out / "config.toml").validate()
+    cfg = EvolveConfig.from_toml(out / "config.toml", recorded=True).validate()
     from .fileio import read_text
 
     path = out / "checkpoint.json"
@@ -883,7 +900,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
         if checkpoint is not None:  # kept as it was, so a resume that went wrong can be examined
             write_text(out / "checkpoint.prev.json", (out / "checkpoint.json").read_text(encoding="utf-8"))
         if grown:
-            on_disk = EvolveConfig.from_toml(out / "config.toml")  # keeps the grammar's name as written
+            on_disk = EvolveConfig.from_toml(out / "config.toml", recorded=True)  # the grammar's name as written
             write_text(out / "config.toml", dataclasses.replace(on_disk, generations=cfg.generations).to_toml())
 
     def save_checkpoint():

@@ -25,7 +25,9 @@ One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
 Crash models (`crash`; docs/simulator.md): CRASH_BLOCK is the above. Under every model the episode's crash time
 is the first tick at which the body touched (a blocked move) or a true range was below `crash_thr`; under
 CRASH_STOP the flight ends at that tick (nothing moves or scores after it), under CRASH_HOLD (the Swarmulator
-fork's rule) a tick whose smallest reading the controller saw is at most `crash_thr` applies no motion at all.
+fork's rule) a tick whose smallest reading the controller saw is at most `crash_thr` applies no motion at all,
+under CRASH_PREDICT (upstream Swarmulator's rule) nor does a tick whose move, continued for PREDICT_HORIZON at the
+new velocity, would bring the body within its radius of an obstacle.
 Sensor period: the noisy readings are taken every `period` ticks and held in between (1: every tick).
 
 Perturbations (gebt.perturb; docs/simulator.md#perturbations): `perturb` is one flat float64 array of (lo, hi)
@@ -112,7 +114,9 @@ CONTACT_RELEASE = 0.01  # m of clearance, beyond one full-speed step, that ends 
 CRASH_BLOCK = 0  # a blocked move stops the drone for that tick; it turns and flies on (SPEC 2)
 CRASH_STOP = 1  # the first touch or true range below the threshold ends the flight
 CRASH_HOLD = 2  # no motion on a tick whose smallest reading seen is at most the threshold (the fork's rule)
+CRASH_PREDICT = 3  # no motion on a tick whose move and the next PREDICT_HORIZON at its velocity meet an obstacle
 CRASH_THRESHOLD = 0.1  # m from the body centre
+PREDICT_HORIZON = 1.0  # s: upstream Swarmulator looks one second ahead at the updated velocity
 
 
 @njit(cache=True)
@@ -317,6 +321,57 @@ def _check(px, py, seg, il2, s0, s1, circ, c0, c1):
         if fc < free:
             free = fc
     return blocked, free - BODY_RADIUS
+
+
+@njit(cache=True, inline="always")
+def _sweep_blocked(ax, ay, bx, by, seg, il2, s0, s1, circ, c0, c1):
+    """True when the body, swept along the straight line from (ax, ay) to (bx, by), comes closer than its radius
+    to a segment or circle (strictly, as `_check`): the line meets the obstacle, or the distance between them,
+    reached at an end of the line or of the segment, is below the body radius."""
+    rr = BODY_RADIUS * BODY_RADIUS
+    dx = bx - ax
+    dy = by - ay
+    d2 = dx * dx + dy * dy
+    inv = 1.0 / d2 if d2 > 0.0 else 0.0
+    for i in range(s0, s1):
+        x0 = seg[i, 0]
+        y0 = seg[i, 1]
+        ex = seg[i, 2]
+        ey = seg[i, 3]
+        den = dx * ey - dy * ex
+        if den != 0.0:
+            wx = x0 - ax
+            wy = y0 - ay
+            along = (wx * ey - wy * ex) / den  # where the line meets the segment's line, along the line
+            on = (wx * dy - wy * dx) / den  # and along the segment
+            if 0.0 <= along <= 1.0 and 0.0 <= on <= 1.0:
+                return True
+        if (_dist2_to_segment(ax, ay, x0, y0, ex, ey, il2[i]) < rr
+                or _dist2_to_segment(bx, by, x0, y0, ex, ey, il2[i]) < rr
+                or _dist2_to_segment(x0, y0, ax, ay, dx, dy, inv) < rr
+                or _dist2_to_segment(x0 + ex, y0 + ey, ax, ay, dx, dy, inv) < rr):
+            return True
+    for i in range(c0, c1):
+        rb = circ[i, 2] + BODY_RADIUS
+        if _dist2_to_segment(circ[i, 0], circ[i, 1], ax, ay, dx, dy, inv) < rb * rb:
+            return True
+    return False
+
+
+@njit(cache=True, inline="always")
+def _dist2_to_segment(px, py, x0, y0, ex, ey, il2):
+    """Squared distance from (px, py) to the segment from (x0, y0) along (ex, ey) (il2 = 1 / |e|^2, 0 for a
+    point), in `_check`'s order of operations."""
+    wx = px - x0
+    wy = py - y0
+    s = (wx * ex + wy * ey) * il2
+    if s < 0.0:
+        s = 0.0
+    elif s > 1.0:
+        s = 1.0
+    qx = wx - s * ex
+    qy = wy - s * ey
+    return qx * qx + qy * qy
 
 
 @njit(cache=True, inline="always")
@@ -950,8 +1005,25 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             bump = 0.0
             c = math.cos(psi)  # also the next tick's sensing direction
             s = math.sin(psi)
-            mx = (c * u - s * v) * dt
-            my = (s * u + c * v) * dt
+            vx = c * u - s * v
+            vy = s * u + c * v
+            if crash == CRASH_PREDICT:
+                # upstream Swarmulator's rule: the new state is not applied while the line of this move and
+                # the second after it meets an obstacle; within the known free distance nothing can be met
+                reach = dt + PREDICT_HORIZON
+                ahead = math.sqrt(vx * vx + vy * vy) * reach
+                if not ahead < free - SAFE_MARGIN and _sweep_blocked(
+                        x, y, x + vx * reach, y + vy * reach, seg, il2, s0, s1, circ, c0, c1):
+                    st[L_U, g] = 0.0  # frozen as under hold: position and heading stay, theta is not turned
+                    st[L_V, g] = 0.0
+                    st[L_R, g] = 0.0
+                    st[L_YAW_STEP, g] = 0.0
+                    if record:
+                        traj[k, 18] = st[L_FITNESS, g]
+                        traj[k, 19] = 0.0
+                    continue
+            mx = vx * dt
+            my = vy * dt
             if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
                 mx += drift * gx
                 my += drift * gy

@@ -6,9 +6,10 @@ It draws the same noise as the kernel: the same splitmix64 stream from the same 
 The controller is a tree (ticked by `gebt.trees.tick`) or an `SGBAReference` (gebt.sgba's pure-Python
 wall-follower, fed the same noisy ranges and the true heading as the kernel's CTRL_SGBA).
 
-The crash models (block, stop, hold) and the sensor period are written from docs/simulator.md, as the
-kernel's are: crash time at the first touch or true range below the threshold; stop ends the flight there;
-hold applies no motion on a tick whose smallest reading seen is at most the threshold.
+The crash models (block, stop, hold, predict) and the sensor period are written from docs/simulator.md, as
+the kernel's are: crash time at the first touch or true range below the threshold; stop ends the flight there;
+hold applies no motion on a tick whose smallest reading seen is at most the threshold; predict none on a tick
+whose move, continued for a second at the new velocity, would bring the body within its radius of an obstacle.
 
 The navigation task (task="navigation") is flown from gebt.tasks.navigation's references: Eq. 2 per tick
 (`tick_fitness`) and at the end, the beacon's RSSI sample (its normal drawn after the four rangers'), the
@@ -29,7 +30,7 @@ from .perturb import resolve as resolve_perturbation
 from .sgba import SGBANavigator, SGBAReference
 from .tasks import navigation as NAV
 from .trees import Command, Node, tick
-from .world import BODY_RADIUS, Map
+from .world import BODY_RADIUS, DEFAULT_CRASH, Map
 
 _M64 = (1 << 64) - 1
 
@@ -120,8 +121,41 @@ def check(m: Map, px: float, py: float) -> tuple[bool, float]:
     return blocked, free - BODY_RADIUS
 
 
+def segment_distance2(px: float, py: float, x0: float, y0: float, x1: float, y1: float) -> float:
+    """Squared distance from (px, py) to the segment (x0, y0)-(x1, y1) (a point when they coincide)."""
+    ex, ey = x1 - x0, y1 - y0
+    e2 = ex * ex + ey * ey
+    wx, wy = px - x0, py - y0
+    s = min(1.0, max(0.0, (wx * ex + wy * ey) * (1.0 / e2 if e2 > 0.0 else 0.0)))
+    qx, qy = wx - s * ex, wy - s * ey
+    return qx * qx + qy * qy
+
+
+def sweep_blocked(m: Map, ax: float, ay: float, bx: float, by: float) -> bool:
+    """True when the body swept along the line (ax, ay)-(bx, by) comes closer than its radius to a segment or
+    circle: the line crosses the segment, or one of the four end-to-segment distances is below the radius
+    (where two segments do not cross, their distance is reached at an end of one of them)."""
+    rr = BODY_RADIUS * BODY_RADIUS
+    dx, dy = bx - ax, by - ay
+    for x0, y0, x1, y1 in m.segments.tolist():
+        ex, ey = x1 - x0, y1 - y0
+        den = dx * ey - dy * ex
+        if den != 0.0:
+            wx, wy = x0 - ax, y0 - ay
+            if 0.0 <= (wx * ey - wy * ex) / den <= 1.0 and 0.0 <= (wx * dy - wy * dx) / den <= 1.0:
+                return True
+        if min(segment_distance2(ax, ay, x0, y0, x1, y1), segment_distance2(bx, by, x0, y0, x1, y1),
+               segment_distance2(x0, y0, ax, ay, bx, by), segment_distance2(x0 + ex, y0 + ey, ax, ay, bx, by)) < rr:
+            return True
+    for cx, cy, r in m.circles.tolist():
+        rb = r + BODY_RADIUS
+        if segment_distance2(cx, cy, ax, ay, bx, by) < rb * rb:
+            return True
+    return False
+
+
 def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, duration: float = 300.0,
-                      dt: float = 0.05, sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = "block",
+                      dt: float = 0.05, sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = DEFAULT_CRASH,
                       crash_threshold: float = 0.1, sensor_period: float = 0.0,
                       task: str = "wall-following", perturb=None) -> tuple[dict, list]:
     """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose, crash time (and the
@@ -242,7 +276,7 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
             if crash == "stop":
                 break
             continue
-        psi_before = psi
+        psi_before, theta_before, sign_before = psi, theta, turn_sign
         u = clip(u + k_v * (ua - u) * dt, -1.0, 1.0)
         v = clip(v + k_v * (va - v) * dt, -1.0, 1.0)
         r = clip(r + k_r * (ra - r) * dt, -3.0, 3.0)
@@ -259,7 +293,14 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         elif psi <= -math.pi:
             psi += 2.0 * math.pi
         c, s = math.cos(psi), math.sin(psi)
-        mx, my = (c * u - s * v) * dt, (s * u + c * v) * dt
+        vx, vy = c * u - s * v, s * u + c * v
+        reach = dt + K.PREDICT_HORIZON
+        if crash == "predict" and sweep_blocked(m, x, y, x + vx * reach, y + vy * reach):
+            u = v = r = yaw_step = 0.0  # this tick's new state is not applied: pose and theta stay
+            psi, theta, turn_sign = psi_before, theta_before, sign_before
+            rows.append(row + [fitness, 0] + tail)
+            continue
+        mx, my = vx * dt, vy * dt
         if draw_drift:
             mx, my = mx + drift * math.sqrt(dt) * gx, my + drift * math.sqrt(dt) * gy
         bump = 0

@@ -22,7 +22,7 @@ def read_config(run: Path):
     path = run / "config.toml"
     if not path.is_file():
         raise GebtError(f"{run}: not an evolve run folder (no config.toml)")
-    return read_text(path, "config file"), EvolveConfig.from_toml(path)
+    return read_text(path, "config file"), EvolveConfig.from_toml(path, recorded=True)
 
 
 SGBA_FOR_COMPARISON = "sgba"

@@ -21,6 +21,7 @@ import numpy as np
 
 from . import perturb as P
 from .errors import GebtError
+from .world import DEFAULT_CRASH
 
 COMBINED_SCALES = (0.0, 0.25, 0.5, 0.75, 1.0)
 NOMINAL = "nominal"
@@ -221,7 +222,7 @@ def _fmt(v) -> str:
 
 def robustness(controllers, maps: int = 100, *, perturb=None, preset=None, map_seed: int = 0,
                task: str | None = None, duration: float | None = None, dt: float = 0.05,
-               sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = "block", crash_threshold: float = 0.1,
+               sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = DEFAULT_CRASH, crash_threshold: float = 0.1,
                sensor_period: float = 0.0, threads: int | None = None, run_batch=None,
                progress=None) -> Robustness:
     """Fly `controllers` (as `gebt.compare` takes them) on held-out maps map_seed .. map_seed + maps - 1, nominal

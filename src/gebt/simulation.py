@@ -30,14 +30,14 @@ from .perturb import Perturbation
 from .perturb import resolve as resolve_perturbation
 from .sgba import NP_HALF_TIME
 from .tasks import Task, get_task
-from .world import Map
+from .world import CRASH_MODEL_NAMES, DEFAULT_CRASH, Map
 
 MAX_TICKS = 10 ** 8  # an episode of more ticks (58 days at 20 Hz) is surely a typo
 MAX_RECORDED_TICKS = 2 * 10 ** 6  # a recorded trajectory (`fly`) of 21 float columns stays under 350 MB
 MAX_DT = 0.09  # s: a move of at most sqrt(2) m/s x dt stays below the 0.14 m that would jump a thin wall
 
 METRICS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time", "crash_time")
-CRASH_MODELS = {"block": K.CRASH_BLOCK, "stop": K.CRASH_STOP, "hold": K.CRASH_HOLD}  # docs/simulator.md
+CRASH_MODELS = dict(zip(CRASH_MODEL_NAMES, (K.CRASH_BLOCK, K.CRASH_STOP, K.CRASH_HOLD, K.CRASH_PREDICT)))
 
 
 @dataclass
@@ -59,7 +59,7 @@ class BatchResult:
     dt: float = 0.05
     sensor_noise: float = 0.02
     noise_seed: int = 0
-    crash: str = "block"
+    crash: str = DEFAULT_CRASH
     crash_threshold: float = K.CRASH_THRESHOLD
     sensor_period: float = 0.0
     perturb: dict = field(default_factory=dict)  # the perturbation flown (gebt.perturb.Perturbation.to_dict)
@@ -284,15 +284,16 @@ class Threads:
 
 
 def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02, noise_seed=0,
-             threads=None, crash="block", crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
+             threads=None, crash=DEFAULT_CRASH, crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
              perturb=None, run_batch=None) -> BatchResult:
     """Fly every tree (Node, FlatTree, Controller or controller spec) on every map (Map or seed of the
     task's generator) for `duration` s (default: the task's, 300 s). Returns a BatchResult of
-    (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all). `crash`: "block"
-    (SPEC 2), "stop" or "hold", with `crash_threshold` m; `sensor_period`: s between sensor readings (0: every
-    tick); `perturb`: the reality-gap perturbations (a preset name like "crazyflie", a TOML file, a dict or a
-    gebt.perturb.Perturbation; None: none); docs/simulator.md. `run_batch` flies the episodes: a function with
-    `kernel.run_batch`'s arguments and results (default: that kernel, here; `gebt.distributed.DaskBatch`
+    (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all). `crash`: "stop" (the
+    default: the first crash ends the flight), "block" (SPEC 2), "hold" or "predict", with `crash_threshold` m;
+    `sensor_period`: s between sensor readings (0: every tick); `perturb`: the reality-gap perturbations (a
+    preset name like "crazyflie", a TOML file, a dict or a gebt.perturb.Perturbation; None: none);
+    docs/simulator.md. `run_batch` flies the episodes: a function with `kernel.run_batch`'s arguments and
+    results (default: that kernel, here; `gebt.distributed.DaskBatch`
     spreads the episodes over a Dask cluster)."""
     run_batch = run_batch or K.run_batch
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
@@ -329,7 +330,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
 
 
 def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
-        noise_seed=0, trace=False, crash="block", crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
+        noise_seed=0, trace=False, crash=DEFAULT_CRASH, crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
         perturb=None) -> Episode:
     """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in

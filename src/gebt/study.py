@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+import json
 import threading
 import time
 from contextlib import nullcontext
@@ -37,10 +38,11 @@ import numpy as np
 from .errors import GebtError
 from .evolution import EvolveConfig
 
-# duration None: each task's own (wall-following 300 s, navigation 600 s)
+# duration None: each task's own (wall-following 300 s, navigation 600 s); crash None: the runs' model when they
+# share one, else the default (a study folder's summary.json keeps the model its comparison flew: `_heldout_crash`)
 HELDOUT_DEFAULTS = {"references": ["baseline", "sgba"], "maps": 100, "map_seed": 0, "duration": None,
                     "sensor_noise": 0.02, "noise_seed": 0, "resamples": 100_000, "bootstrap_seed": 0,
-                    "level": 0.95}
+                    "level": 0.95, "crash": None}
 TABLES = ("study", "base", "grid", "heldout")
 RUN_FIELDS = ["run", "setting", "task", "seed"]
 METRIC_FIELDS = ["training_fitness", "last_generation_max", "heldout_mean", "heldout_ci_low", "heldout_ci_high",
@@ -67,6 +69,7 @@ class StudySpec:
     grid: dict  # key -> values, in the file's order
     runs: list[StudyRun]
     heldout: dict
+    named: frozenset = frozenset()  # the evolve settings the file gives ([base] and [grid])
 
     @property
     def settings(self) -> list[str]:
@@ -117,7 +120,8 @@ class StudySpec:
             except GebtError as e:
                 raise GebtError(f"{source}: run {run}: {e}") from None
             runs.append(StudyRun(run, label, values, cfg))
-        return cls(name, grid, runs, heldout)
+        named = frozenset(k.replace("-", "_") for k in base) | frozenset(grid)
+        return cls(name, grid, runs, heldout, named)
 
 
 def _grid(grid: dict, base: dict, source: str) -> dict:
@@ -166,6 +170,11 @@ def _heldout(table: dict, source: str) -> dict:
         v = out[name]
         if isinstance(v, bool) or not isinstance(v, int) or v < 0:
             raise GebtError(f"{source}: [heldout] {name} must be a whole number of 0 or more, not {v!r}")
+    from .world import CRASH_MODEL_NAMES
+
+    if out["crash"] is not None and out["crash"] not in CRASH_MODEL_NAMES:
+        raise GebtError(f"{source}: [heldout] crash must be one of {', '.join(CRASH_MODEL_NAMES)}, "
+                        f"not {out['crash']!r}")
     level = out["level"]
     if isinstance(level, bool) or not isinstance(level, (int, float)) or not 0 < level < 1:
         raise GebtError(f"{source}: [heldout] level must be between 0 and 1, not {level!r}")
@@ -195,7 +204,7 @@ def run_one(out: str, config: dict, threads: int | None = None) -> str:
         if not (path / "config.toml").is_file():
             evolve(cfg, path, threads=threads, progress=False)
             return "new"
-        if EvolveConfig.from_toml(path / "config.toml").digest() != cfg.digest():  # generations aside
+        if EvolveConfig.from_toml(path / "config.toml", recorded=True).digest() != cfg.digest():  # generations aside
             raise GebtError(f"{path}: this run folder holds another configuration than the study gives it "
                             "(was the study file changed?); move the folder away or restore the study file")
         finished, _, asked = run_status(path)
@@ -243,9 +252,41 @@ def study(spec, out, *, scheduler: str | None = None, workers: int | None = None
         raise GebtError("give a client, or a scheduler / workers, not both")
     from .distributed import DaskBatch, cluster
 
+    spec = _keep_recorded_crash(spec, out)
     with cluster(scheduler, workers) if client is None else nullcontext(client) as c:
         statuses = _execute(spec, out, c, progress, run_task)
         return _analyse(spec, out, statuses, None if c is None else DaskBatch(c))
+
+
+def _keep_recorded_crash(spec: StudySpec, out: Path) -> StudySpec:
+    """A study file that names no crash model continues a study folder under the model its runs were made with:
+    the default was `block` before it became `stop`, and a study written then keeps its runs and results."""
+    if "crash" in spec.named:
+        return spec
+    recorded = {EvolveConfig.from_toml(p, recorded=True).crash for r in spec.runs
+                if (p := out / "runs" / r.name / "config.toml").is_file()}
+    if len(recorded) != 1:  # a new study; or runs that disagree, which `run_one` refuses by name
+        return spec
+    (crash,) = recorded
+    runs = [dataclasses.replace(r, config=dataclasses.replace(r.config, crash=crash)) for r in spec.runs]
+    return dataclasses.replace(spec, runs=runs)
+
+
+def _heldout_crash(spec: StudySpec, out: Path) -> str:
+    """The crash model the held-out comparison flies: [heldout] crash; else the one a study folder's summary.json
+    records (none: `block`, the only model comparisons flew before the option); else the runs' when they share
+    one, as trees are best judged under the model they were evolved under; else the default."""
+    from .world import DEFAULT_CRASH, RECORDED_CRASH
+
+    if spec.heldout["crash"] is not None:
+        return spec.heldout["crash"]
+    try:
+        held = json.loads((out / "summary.json").read_text(encoding="utf-8"))["heldout"]
+        return held.get("crash", RECORDED_CRASH) if isinstance(held, dict) else RECORDED_CRASH
+    except (OSError, ValueError, KeyError, TypeError):
+        pass
+    models = {r.config.crash for r in spec.runs}
+    return models.pop() if len(models) == 1 else DEFAULT_CRASH
 
 
 def _execute(spec: StudySpec, out: Path, client, progress: bool, run_task) -> dict:
@@ -321,7 +362,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
     from .plots import evolution_figure, study_figure
     from .tasks import get_task
 
-    h = spec.heldout
+    h = {**spec.heldout, "crash": _heldout_crash(spec, out)}
     runs = {r.name: Run.load(out / "runs" / r.name) for r in spec.runs}
     rows, references = [], {}
     tasks = list(dict.fromkeys(r.config.task for r in spec.runs))
@@ -330,7 +371,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
         members = [r for r in spec.runs if r.config.task == task]
         cmp = compare(h["references"] + [str(out / "runs" / r.name) for r in members], maps=h["maps"],
                       map_seed=h["map_seed"], duration=durations[task], sensor_noise=h["sensor_noise"],
-                      noise_seed=h["noise_seed"], task=task, n_resamples=h["resamples"],
+                      noise_seed=h["noise_seed"], task=task, crash=h["crash"], n_resamples=h["resamples"],
                       bootstrap_seed=h["bootstrap_seed"], level=h["level"], run_batch=run_batch)
         cmp.write(out / "comparison" / file_label(task))
         per = cmp.summary["controllers"]

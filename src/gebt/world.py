@@ -34,6 +34,12 @@ HELD_OUT_LIMIT = 2**32
 MAP_FORMAT = "gebt-map"
 MAP_VERSION = 1
 DEFAULT_TASK = "wall-following"  # the task of a map file that names none (files from before tasks)
+# The crash model a flight or run flies when none is named: a real Crazyflie that touches a wall falls, and under
+# `block` evolution learns to bump along walls (docs/crash.md). A run folder whose config.toml names none was
+# written before the crash models existed, when every flight was `block`: read so, it keeps its results.
+DEFAULT_CRASH = "stop"
+RECORDED_CRASH = "block"
+CRASH_MODEL_NAMES = ("block", "stop", "hold", "predict")  # gebt.simulation.CRASH_MODELS: their kernel codes
 
 
 @dataclass(frozen=True, eq=False)
