@@ -117,7 +117,8 @@ def test_trace_of_sgba_and_of_a_tree_on_navigation(runs, tmp_path):
     rows = list(csv.DictReader((tmp_path / "s" / "trajectory.csv").open()))
     assert {row["state"] for row in rows} >= {"rotateToGoal"}
     # a tree: re-ticked over the derived sensor rows, its commands must equal the flown ones (else refused)
-    r = run("simulate", runs["tree"], "--task", "navigation", "--duration", 120, "--trace", "-o", tmp_path / "t")
+    r = run("simulate", runs["tree"], "--task", "navigation", "--duration", 120, "--trace", "--crash", "block",
+            "-o", tmp_path / "t")
     assert r.exit_code == 0, r.output
     trace = list(csv.DictReader((tmp_path / "t" / "trace.csv").open()))
     assert len(trace) == 2400
@@ -128,7 +129,7 @@ def test_navigation_sensor_rows_need_the_recorded_directions():
     from gebt.trace import episode_sensor_rows, sensor_rows, trace_tree
 
     tree = load_tree_text(NAV_TREE)
-    ep = fly(tree, 1, task="navigation", duration=120)
+    ep = fly(tree, 1, task="navigation", duration=120, crash="block")  # on after its crashes, to the flip
     rows = episode_sensor_rows(ep, "navigation")
     assert rows.shape == (len(ep["t"]), 7)
     assert np.array_equal(rows[:, 5], ep["rssi_direction"]) and np.array_equal(rows[:, 6], ep["wall_direction"])

@@ -2,6 +2,7 @@
 perturbations, each perturbation's effect on scripted flights, nominal = today bit for bit, common random
 numbers, bad ranges refused in one line."""
 
+import functools
 import math
 
 import numpy as np
@@ -12,7 +13,7 @@ from gebt import load_tree, parse_tree
 from gebt.cli import main
 from gebt.errors import GebtError
 from gebt.perturb import NAMES, PRESETS, Perturbation, from_text, resolve
-from gebt.simulation import fly, simulate
+from gebt import simulation
 from gebt.world import empty_room, random_room
 
 from test_simulator import agree_with_reference as agree
@@ -22,6 +23,9 @@ BASELINE = load_tree("baseline")
 AHEAD = parse_tree("selector\n    action speed=0.3 yaw=0.0\n")
 TURN = parse_tree("selector\n    action speed=0.0 yaw=1.0\n")
 CENTRE = empty_room(start=(3.0, 3.0, 0.0))  # 3 m to every wall: front/left/right/back read 2.93..3 m
+# written against block, the physics the perturbations act on; the default, stop, would end flights at a crash
+fly = functools.partial(simulation.fly, crash="block")
+simulate = functools.partial(simulation.simulate, crash="block")
 
 
 # --- kernel against the reference ------------------------------------------------------------------------
@@ -81,7 +85,7 @@ def test_a_nominal_perturbation_flies_exactly_as_none():
 
 def test_nominal_figures_from_before_the_model_still_come_out():
     """Figures main flew before the perturbation model existed (commit ba4471c), to the last digit."""
-    res = simulate([BASELINE, "sgba"], range(3), duration=60.0)
+    res = simulate([BASELINE, "sgba"], range(3), duration=60.0)  # block: then the only model
     assert res.fitness.tolist() == (
         [[6.2512355590333, 5.889819156408266, 6.480345244112598],
          [4.804516483279428, 5.444255078817281, 1.417231048372904]])

@@ -1,6 +1,7 @@
 """The `sgba` controller in the simulator: kernel vs Python reference, the empty room, mirroring, the CLI."""
 
 import csv
+import functools
 import json
 import math
 
@@ -12,10 +13,14 @@ from gebt.cli import main
 from gebt.controllers import SGBAController, resolve
 from gebt.errors import GebtError
 from gebt.kernel import CTRL_SGBA
-from gebt.reference import reference_episode
+from gebt import reference, simulation
 from gebt.sgba import FORWARD_ALONG_WALL, STATE_NAMES, SGBAParams, SGBAReference, parse_sgba_spec
-from gebt.simulation import fly, simulate
 from gebt.world import empty_room, random_room
+
+# SGBA's flights as SPEC 2 flies them (block: on after a contact); the default, stop, ends one at its crash
+fly = functools.partial(simulation.fly, crash="block")
+simulate = functools.partial(simulation.simulate, crash="block")
+reference_episode = functools.partial(reference.reference_episode, crash="block")
 
 NEAR_WEST_WALL = (0.5, 3.0, math.pi)   # 0.5 m from the west wall, facing it
 NEAR_EAST_WALL = (5.5, 3.0, 0.0)       # its mirror image about x = 3

@@ -1,3 +1,4 @@
+import functools
 import math
 
 import numba
@@ -9,11 +10,17 @@ from gebt.compile import compile_trees, run_program
 from gebt.controllers import BTController, Controller, resolve
 from gebt.errors import GebtError
 from gebt.grammar import Mapper
-from gebt.reference import NoiseStream, reference_episode
-from gebt.simulation import fly, simulate
+from gebt import reference, simulation
+from gebt.reference import NoiseStream
 from gebt.tasks import get_task
 from gebt.trees import Action, Selector, Sequence, tick, to_flat
 from gebt.world import Map, empty_room, random_room
+
+# SPEC 2's physics (blocked moves, contacts, collisions counted after them) is the block model's: every flight
+# here is block unless a test names another (the default, stop, ends a flight at its first crash).
+fly = functools.partial(simulation.fly, crash="block")
+simulate = functools.partial(simulation.simulate, crash="block")
+reference_episode = functools.partial(reference.reference_episode, crash="block")
 
 BASELINE = load_tree("baseline")
 
@@ -294,7 +301,8 @@ def test_one_push_against_a_wall_is_one_collision_wherever_it_was_stopped():
     from gebt.world import empty_room
 
     push = parse_tree("selector\n    action speed=0.5 yaw=0.0\n")
-    counts = [fly(push, empty_room(start=(x, 3.0, 0.0)), duration=20, sensor_noise=0.0).metrics["collisions"]
+    counts = [fly(push, empty_room(start=(x, 3.0, 0.0)), duration=20, sensor_noise=0.0,
+                  crash="block").metrics["collisions"]
               for x in (2.99, 3.0, 3.004, 3.007, 3.013, 3.02)]
     assert counts == [1] * 6
 

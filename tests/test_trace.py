@@ -111,11 +111,11 @@ def test_the_check_catches_a_trace_of_another_tree():
 def test_cli_simulate_tree_trace(tmp_path):
     out = tmp_path / "o"
     r = CliRunner().invoke(main, ["simulate", "baseline", "--map-seed", "1", "--duration", "20", "--trace",
-                                  "-o", str(out)])
+                                  "--crash", "block", "-o", str(out)])  # flies on after its crash: 400 rows
     assert r.exit_code == 0, r.output
     assert "trace.csv" in r.output
     rows = list(csv.reader((out / "trace.csv").open()))
-    ep = fly("baseline", 1, duration=20.0, trace=True)
+    ep = fly("baseline", 1, duration=20.0, trace=True, crash="block")
     assert rows[0][:4] == ["t", "speed", "yaw", "action"] and rows[0][4:] == ep.trace.labels()
     assert len(rows) == 1 + 400
     letters = {"": IDLE, "S": SUCCESS, "F": FAILURE}

@@ -32,7 +32,7 @@ def _pct(x: float) -> str:
 
 def baseline_figures() -> dict[str, str]:
     """docs/baseline.md: the baseline on held-out maps 0..99 (300 s, noise 0.02 m, noise seed 0) and in the
-    empty room."""
+    empty room, under the default crash model (stop) and under SPEC 2's block."""
     import numpy as np
 
     from gebt.simulation import fly, simulate
@@ -40,13 +40,21 @@ def baseline_figures() -> dict[str, str]:
 
     r = simulate(["baseline"], range(100), duration=300.0)
     f, c, d = r.fitness[0], r.collisions[0], r.distance[0]
+    crashed = ~np.isnan(r.crash_time[0])
     quiet = simulate(["baseline"], range(100), duration=300.0, sensor_noise=0.0)
+    block = simulate(["baseline"], range(100), duration=300.0, crash="block")
     e = fly("baseline", empty_room(), duration=300.0).metrics
     return {
+        "baseline.crash_share": _pct(crashed.mean()),
+        "baseline.crash_time": f"{r.crash_time[0][crashed].mean():.0f}",
+        "baseline.block_mean": f"{block.fitness[0].mean():.2f}",
+        "baseline.block_collision_share": _pct(np.mean(block.collisions[0] > 0)),
+        "baseline.block_collisions": f"{block.collisions[0].mean():.2f}",
+        "baseline.block_max_collisions": f"{block.collisions[0].max()}",
         "baseline.mean": f"{f.mean():.2f}", "baseline.mean_1": f"{f.mean():.1f}", "baseline.sd": f"{f.std(ddof=1):.1f}",
         "baseline.median": f"{np.median(f):.1f}", "baseline.min": f"{f.min():.2f}", "baseline.max": f"{f.max():.1f}",
         "baseline.collision_share": _pct(np.mean(c > 0)), "baseline.collisions": f"{c.mean():.2f}",
-        "baseline.max_collisions": f"{c.max()}", "baseline.below_5": f"{np.sum(f < 5)}",
+        "baseline.below_5": f"{np.sum(f < 5)}",
         "baseline.under_10m": f"{np.sum(d < 10)}", "baseline.band": f"{r.band_time[0].mean():.0f}",
         "baseline.coverage": _pct(r.coverage[0].mean()),
         "baseline.noiseless_mean": f"{quiet.fitness[0].mean():.2f}",
@@ -119,7 +127,7 @@ def export_figures() -> dict[str, str]:
 
 def evolved_figures() -> dict[str, str]:
     """README and docs/evolution.md: four thesis-setup runs and four recommended runs (seeds 1-4), their best
-    trees on held-out maps 0..99 against the baseline."""
+    trees on held-out maps 0..99 against the baseline, all under the default crash model (stop)."""
     import tempfile
 
     import numpy as np
@@ -150,6 +158,12 @@ def evolved_figures() -> dict[str, str]:
             out[f"evolved.{setup}.p_range"] = (f"{format_p(max(ps), 100_000)} to {format_p(min(ps), 100_000)}"
                                                if len(set(ps)) > 1 else format_p(ps[0], 100_000))
             out[f"evolved.{setup}.all_better"] = "yes" if all(m > np.mean(c.fitness["baseline"]) for m in means) else "no"
+            base = np.mean(c.fitness["baseline"])
+            out[f"evolved.{setup}.ratio_range"] = f"{min(means) / base:.2f}-{max(means) / base:.2f}"
+            out[f"evolved.{setup}.significant"] = f"{sum(p < 0.05 for p in ps)} of {len(ps)}"
+            crashes = [np.mean(~np.isnan(c.metrics[n]["crash_time"])) for n in c.names]
+            out[f"evolved.{setup}.crash_range"] = f"{100 * min(crashes[1:]):.0f}-{_pct(max(crashes[1:]))}"
+            out["evolved.baseline_crash_share"] = _pct(crashes[0])
     return out
 
 
