@@ -4,6 +4,7 @@ checked, never a speed (no test may depend on machine load)."""
 
 import re
 
+import numpy as np
 from click.testing import CliRunner
 
 from gebt.bench import baseline_mutants, evolve_figures, kernel_figures
@@ -24,9 +25,19 @@ def test_navigation_mutants_come_from_the_navigation_baseline():
 
 
 def test_kernel_figures_fly_the_task_for_its_duration():
-    f = kernel_figures(2, 2, task="navigation")
+    f = kernel_figures(2, 2, task="navigation", crash="block")
     assert f["task"] == "navigation" and f["duration_s"] == 600.0 and f["agent_steps"] == 2 * 2 * 12000
     assert f["agent_steps_per_cpu_s"] > 0
+    # under the default, stop, the steps a crash cut short are not flown, so they are not counted
+    from gebt.bench import flown_steps
+    from gebt.simulation import simulate
+
+    res = simulate(baseline_mutants(2, task="navigation"), range(2), task="navigation")
+    crashed = ~np.isnan(res.crash_time)
+    assert crashed.any()
+    ticks = np.where(crashed, np.round(res.crash_time / 0.05) + 1, 12000)
+    assert flown_steps(res) == ticks.sum() < 2 * 2 * 12000
+    assert kernel_figures(2, 2, task="navigation")["agent_steps"] == flown_steps(res)
 
 
 def test_bench_navigation_prints_both_batches_and_their_ratio():

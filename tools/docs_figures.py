@@ -85,7 +85,8 @@ def sgba_figures() -> dict[str, str]:
 
 def navigation_figures() -> dict[str, str]:
     """docs/navigation.md's baseline table: the navigation baseline, the full SGBA and the wall-following
-    baseline's tree on held-out navigation maps 0..99 (600 s, the task's defaults)."""
+    baseline's tree on held-out navigation maps 0..99 (600 s, the task's defaults; the baseline under block
+    too, the model it was tuned under)."""
     import numpy as np
 
     from gebt.simulation import simulate
@@ -100,7 +101,12 @@ def navigation_figures() -> dict[str, str]:
         lines.append(f"| {name} | {_pct(found[i].mean())} | {r.fitness[i].mean():.2f} | "
                      f"{r.rooms_visited[i].mean():.2f} | {r.furthest_distance[i].mean():.1f} | "
                      f"{r.collisions[i].mean():.2f} | {_pct(np.mean(r.collisions[i] > 0))} |")
+    block = simulate(["baseline"], range(100), task="navigation", crash="block")
     return {"navigation.table": "\n" + "\n".join(lines) + "\n",
+            "navigation.sgba_rooms": f"{r.rooms_visited[1].mean():.1f}",
+            "navigation.block_found": _pct(np.mean(~np.isnan(block.start_found_time[0]))),
+            "navigation.block_mean": f"{block.fitness[0].mean():.2f}",
+            "navigation.block_rooms": f"{block.rooms_visited[0].mean():.2f}",
             "navigation.baseline_found": _pct(found[0].mean()),
             "navigation.baseline_mean": f"{r.fitness[0].mean():.2f}",
             "navigation.baseline_rooms": f"{r.rooms_visited[0].mean():.2f}"}
@@ -152,7 +158,7 @@ def evolved_figures() -> dict[str, str]:
             ps = [p["p_value"] for p in c.pairs()]
             out[f"evolved.{setup}.means"] = ", ".join(f"{m:.1f}" for m in means)
             out[f"evolved.{setup}.range"] = f"{min(means):.0f}-{max(means):.0f}"
-            out[f"evolved.{setup}.lowest"] = f"{min(lows):.1f}"
+            out[f"evolved.{setup}.lowest"] = f"{min(lows):.2f}"
             from gebt.analysis import format_p
 
             out[f"evolved.{setup}.p_range"] = (f"{format_p(max(ps), 100_000)} to {format_p(min(ps), 100_000)}"

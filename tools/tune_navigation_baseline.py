@@ -120,8 +120,9 @@ def tuning_maps(n: int) -> list[int]:
 
 def score(trees: list, maps: list[int]) -> list[tuple[float, float, float, float]]:
     """Per tree: (start-found share, mean fitness, mean rooms visited, mean collisions) on `maps` (600 s,
-    the task's defaults: sensor noise 0.02 m, noise seed 0)."""
-    r = simulate(trees, maps, task="navigation")
+    the task's defaults: sensor noise 0.02 m, noise seed 0; crash model block, the default the baseline was
+    tuned under, so that this search still finds it)."""
+    r = simulate(trees, maps, task="navigation", crash="block")
     found = ~np.isnan(r.start_found_time)
     return [(float(found[i].mean()), float(r.fitness[i].mean()), float(r.rooms_visited[i].mean()),
              float(r.collisions[i].mean())) for i in range(len(trees))]

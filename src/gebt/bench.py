@@ -51,6 +51,17 @@ def _peak_rss_mb() -> float:
     return peak / (1024 * 1024) if sys.platform == "darwin" else peak / 1024
 
 
+def flown_steps(res) -> int:
+    """The agent-steps a batch (a BatchResult) flew: every episode's ticks, under `stop` only up to the tick its
+    crash ended it on, so that a rate is of steps flown under every crash model (the default, stop, would
+    otherwise be credited with the ticks after each crash)."""
+    n_ticks = int(round(res.duration / res.dt))
+    if res.crash != "stop":
+        return res.fitness.size * n_ticks
+    ended = np.where(np.isnan(res.crash_time), n_ticks, np.round(res.crash_time / res.dt) + 1)
+    return int(np.minimum(ended, n_ticks).sum())
+
+
 def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None = None, dt: float = 0.05,
                    threads: int | None = None, seed: int = 0, task: str = "wall-following", **model) -> dict:
     """Fly n_trees mutants of `task`'s baseline on its held-out maps 0..n_maps-1 for `duration` s (None: the
@@ -76,7 +87,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     t0, c0 = time.perf_counter(), time.process_time()
     res = simulate(trees, maps, task=task, duration=duration, dt=dt, threads=threads, **model)
     batch_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
-    steps = n_trees * n_maps * int(round(duration / dt))
+    steps = flown_steps(res)
     # the per-episode path (every episode a group of its own: no lockstep, its own noise draws): all the trees
     # on a tenth of the maps (at least one) right after, in the same process
     import functools
@@ -86,7 +97,8 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     some = max(1, n_maps // 10)
     alone = functools.partial(K.run_batch, group_max=1)
     c0 = time.process_time()
-    simulate(trees, maps[:some], task=task, duration=duration, dt=dt, threads=threads, run_batch=alone, **model)
+    few = simulate(trees, maps[:some], task=task, duration=duration, dt=dt, threads=threads, run_batch=alone,
+                   **model)
     per_episode_cpu_s = time.process_time() - c0
     return {
         "task": task.name, "trees": n_trees, "maps": n_maps, "duration_s": duration, "dt_s": dt,
@@ -96,7 +108,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
         "agent_steps_per_s": steps / batch_s,
         "cpu_s": cpu_s,  # CPU time of all threads: on a machine shared with other jobs, wall time suffers
         "agent_steps_per_cpu_s": steps / cpu_s,
-        "per_episode_agent_steps_per_cpu_s": n_trees * some * int(round(duration / dt)) / per_episode_cpu_s,
+        "per_episode_agent_steps_per_cpu_s": flown_steps(few) / per_episode_cpu_s,
         "compile_or_cache_load_s": warmup_s,
         "import_s": import_s,
         "map_generation_s": maps_s,
@@ -117,16 +129,18 @@ def perturbation_figures(perturb="crazyflie", n_trees: int = 30, n_maps: int = 3
 
     trees = baseline_mutants(n_trees, seed)
     maps = [random_room(s) for s in range(n_maps)]
-    steps = n_trees * n_maps * int(round(duration / 0.05))
+    steps = {}
     for p in (None, perturb):  # compile or load both variants before timing
         simulate(trees[:1], maps[:1], duration=1.0, threads=threads, perturb=p, **model)
     rates: dict = {"nominal": [], "perturbed": []}
     for _ in range(rounds):
         for name, p in (("nominal", None), ("perturbed", perturb)):
             c0 = time.process_time()
-            simulate(trees, maps, duration=duration, threads=threads, perturb=p, **model)
-            rates[name].append(steps / (time.process_time() - c0))
-    out = {"perturb": str(perturb), "agent_steps": steps, "rounds": rounds, "threads": threads}
+            res = simulate(trees, maps, duration=duration, threads=threads, perturb=p, **model)
+            cpu = time.process_time() - c0
+            steps[name] = flown_steps(res)
+            rates[name].append(steps[name] / cpu)
+    out = {"perturb": str(perturb), "agent_steps": steps["nominal"], "rounds": rounds, "threads": threads}
     for name, r in rates.items():
         out[f"{name}_best"], out[f"{name}_median"] = float(np.max(r)), float(np.median(r))
     out["ratio_best"] = out["perturbed_best"] / out["nominal_best"]
@@ -240,8 +254,7 @@ def distributed_figures(workers: int = 2, n_trees: int = 100, n_maps: int = 100,
 
     trees = baseline_mutants(n_trees, seed)
     out = {"load_before": os.getloadavg(), "workers": workers, "trees": n_trees, "maps": n_maps,
-           "duration_s": duration,
-           "agent_steps": n_trees * n_maps * int(round(duration / 0.05))}
+           "duration_s": duration}
     results = {}
     for n in (1, workers):
         with cluster(workers=n) as client:
@@ -249,7 +262,9 @@ def distributed_figures(workers: int = 2, n_trees: int = 100, n_maps: int = 100,
             batch = DaskBatch(client)
             cpu0 = client.run(time.process_time)
             t0 = time.perf_counter()
-            results[n] = simulate(trees, range(n_maps), duration=duration, run_batch=batch, **model).fitness
+            res = simulate(trees, range(n_maps), duration=duration, run_batch=batch, **model)
+            results[n] = res.fitness
+            out["agent_steps"] = flown_steps(res)
             out[f"batch_{n}_workers_s"] = time.perf_counter() - t0
             # the workers' CPU seconds: on a shared machine, wall time also measures what others run
             out[f"batch_{n}_workers_cpu_s"] = sum(client.run(time.process_time).values()) - sum(cpu0.values())

@@ -575,7 +575,8 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
     for name in tasks:
         f = figures[name] = kernel_figures(n_trees, n_maps, duration, threads=threads, task=name, **model)
         click.echo(f"{name} batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = "
-                   f"{f['agent_steps']:,} agent-steps on {f['threads']} threads")
+                   f"{f['agent_steps']:,} agent-steps{' flown (each flight to its crash)' if crash == 'stop' else ''}"
+                   f" on {f['threads']} threads")
         click.echo(f"wall time               {f['batch_wall_s']:.2f} s")
         # three significant figures: a tiny or loaded batch still prints what it measured, not 0.00
         click.echo(f"agent-steps per second  {f['agent_steps_per_s'] / 1e6:.3g} million")
