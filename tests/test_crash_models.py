@@ -261,6 +261,36 @@ def test_the_cli_takes_and_refuses_the_options(tmp_path):
         assert r.exit_code == 2 and message in r.output and len(r.output.strip().splitlines()) == 1
 
 
+def test_every_command_that_flies_takes_predict(tmp_path):
+    """simulate, compare, trajectories, robustness, replay, bench, evolve, report and a study: each takes the
+    new model and records it where it records one."""
+    def ok(*args):
+        r = CliRunner().invoke(main, [str(a) for a in args])
+        assert r.exit_code == 0, (args, r.output)
+
+    short = ["--duration", 6, "--crash", "predict"]
+    ok("simulate", "baseline", "--map-seed", 2, *short, "-o", tmp_path / "sim")
+    assert json.loads((tmp_path / "sim" / "metrics.json").read_text())["crash"] == "predict"
+    ok("compare", "baseline", "sgba", "--maps", 2, "--resamples", 50, *short, "-o", tmp_path / "cmp")
+    assert json.loads((tmp_path / "cmp" / "summary.json").read_text())["settings"]["crash"] == "predict"
+    ok("trajectories", "baseline", "--map-seed", 2, *short, "-o", tmp_path / "t.png")
+    ok("robustness", "baseline", "--maps", 2, *short, "-o", tmp_path / "rob")
+    ok("replay", "baseline", "--map-seed", 2, *short, "-o", tmp_path / "r.html")
+    ok("bench", "--trees", 2, "--maps", 2, "--no-decode", *short)
+    ok("evolve", "--population", 4, "--generations", 2, "-q", *short, "-o", tmp_path / "run")
+    assert EvolveConfig.from_toml(tmp_path / "run" / "config.toml").crash == "predict"
+    ok("report", tmp_path / "run", "--maps", 2, "--resamples", 50, "-o", tmp_path / "report.html")
+    assert "crash model predict" in (tmp_path / "report.html").read_text()
+    import gebt
+
+    spec = {"base": {"population": 4, "generations": 2, "duration": 6.0, "crash": "predict"},
+            "grid": {"seed": [1]}, "heldout": {"maps": 2, "resamples": 50, "duration": 6.0}}
+    gebt.study(spec, tmp_path / "study")
+    assert json.loads((tmp_path / "study" / "summary.json").read_text())["heldout"]["crash"] == "predict"
+    with pytest.raises(GebtError, match="crash must be one of block, stop, hold, predict"):
+        StudySpec.from_mapping({**spec, "heldout": {"crash": "explode"}})
+
+
 # --- run folders -----------------------------------------------------------------------------------------
 
 
