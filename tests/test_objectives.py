@@ -1,7 +1,9 @@
 """Multi-objective and collision-aware GE: objectives by name, DEAP's NSGA-II, fronts, final rules, the
 collision penalty, resume and determinism."""
 
+import csv
 import json
+import re
 
 import numpy as np
 import pytest
@@ -105,6 +107,34 @@ def test_a_multi_objective_run_writes_its_front_and_every_point_is_non_dominated
     assert header[-4:] == ["collisions_min", "collisions_mean", "collisions_max", "front_size"]
     result = json.loads((out / "result.json").read_text())
     assert result["selection"]["objectives"] == ["fitness", "collisions"] and result["selection"]["rule"] == "knee"
+
+
+def test_tree_file_headers_name_each_value_as_a_plain_number(tmp_path):
+    evolve(out=tmp_path / "r", evaluate=two_objectives, seed=3, init="random", select_final="validate",
+           validation_maps=3, **MO)
+    out = tmp_path / "r"
+    number = r"-?\d+\.\d+(?:e-?\d+)?"
+
+    def header(path):
+        return path.read_text().splitlines()[0]
+
+    table = {r["file"]: r for r in csv.DictReader((out / "pareto/pareto.csv").open())}
+    for name, row in table.items():
+        line = header(out / "pareto" / name)
+        assert re.fullmatch(rf"# front #\d+ of {len(table)}: fitness ({number}), collisions ({number}) on the last "
+                            rf"generation's training map; fitness ({number}), collisions ({number}) on the "
+                            "validation maps", line), line
+        values = [float(v) for v in re.findall(number, line.split(":", 1)[1])]
+        assert values == [float(row[k]) for k in ("train_fitness", "train_collisions", "validation_fitness",
+                                                   "validation_collisions")]
+    for path in sorted((out / "hall_of_fame").iterdir()):
+        line = header(path)
+        assert re.fullmatch(rf"# hall of fame #\d+: fitness {number}, collisions {number} on its generation's map",
+                            line), line
+    chosen = json.loads((out / "result.json").read_text())["selection"]["chosen_values"]
+    assert header(out / "best.bt") == (f"# gebt evolve, seed 3: best tree (validate), fitness {chosen['fitness']!r}, "
+                                       f"collisions {chosen['collisions']!r} on the validation maps")
+    assert all("np." not in header(p) for p in out.rglob("*.bt"))
 
 
 def test_nsga2_keeps_both_ends_of_the_front_and_improves_them(tmp_path):

@@ -899,7 +899,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
         if out is not None:
             T.save_tree(T.from_flat(rec.best), out / "generations" / f"gen_{rec.row['generation']:04d}.bt",
                         mapper.sensors, header=f"best of generation {rec.row['generation']}: fitness "
-                        f"{rec.best_fitness!r} on map {rec.row['map_seed']}")
+                        f"{float(rec.best_fitness)!r} on map {rec.row['map_seed']}")
         bar.advance(rec.row)
         if (rec.row["generation"] + 1) % cfg.checkpoint_every == 0:
             save_checkpoint()
@@ -934,13 +934,18 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
     generation_best = []
     if out is not None:
         sensors = mapper.sensors
+        chosen = selection.get("chosen_values", {"fitness": best_fitness})
+        judged = " on the validation maps" if selection["method"] == "validate" else ""
         T.save_tree(best_tree, out / "best.bt", sensors,
-                    header=f"gebt evolve, seed {cfg.seed}: best tree ({selection['method']}), fitness {best_fitness!r}")
+                    header=f"gebt evolve, seed {cfg.seed}: best tree ({selection['method']}), "
+                    f"{_named_values(chosen.keys(), chosen.values())}{judged}")
         hof_entries = []
         for rank, (flat, fit) in enumerate(hof, 1):
             name = f"rank_{rank:02d}.bt"
+            values = fit if engine.multi else [fit]
             T.save_tree(T.from_flat(flat), out / "hall_of_fame" / name, sensors,
-                        header=f"hall of fame #{rank}: fitness {fit!r} on its generation's map")
+                        header=f"hall of fame #{rank}: {_named_values(engine.objectives, values)} on its "
+                        "generation's map")
             hof_entries.append({"file": name, "fitness": fit})
         write_text(out / "logbook.csv", _csv_text(engine.log_fields, engine.logbook))
         write_text(out / "timing.csv", _csv_text(TIMING_FIELDS, timing))
@@ -1015,6 +1020,12 @@ def _choose_from_front(engine: Engine) -> tuple:
     return flats[i], float(judged["fitness"][i]), selection, front
 
 
+def _named_values(names, values) -> str:
+    """A tree file header's values, each after its name, each a plain float's repr (the exact value; a numpy
+    scalar's repr would read np.float64(...))."""
+    return ", ".join(f"{n} {float(v)!r}" for n, v in zip(names, values))
+
+
 def _write_front(engine: Engine, out: Path, front: dict, selection: dict) -> None:
     """pareto/: the front's trees, pareto.csv (their metrics, training and validation), fronts.csv (every
     generation's front) and front.png."""
@@ -1026,8 +1037,10 @@ def _write_front(engine: Engine, out: Path, front: dict, selection: dict) -> Non
     for i, flat in enumerate(front["flats"]):
         name = f"front_{i + 1:02d}.bt"
         T.save_tree(T.from_flat(flat), folder / name, engine.mapper.sensors,
-                    header=f"front #{i + 1} of {len(front['flats'])}: " + ", ".join(
-                        f"{n} {front['train'][n][i]!r}" for n in front["train"]))
+                    header=f"front #{i + 1} of {len(front['flats'])}: " + "; ".join(
+                        f"{_named_values(part, [part[n][i] for n in part])} on {where}" for part, where in
+                        ((front["train"], "the last generation's training map" + "s" * (engine.cfg.maps_per_generation > 1)),
+                         (front.get("validation"), "the validation maps")) if part is not None))
         row = {"file": name, "chosen": int(i == front["chosen"])}
         for part in ("train", "validation"):
             for n, v in front.get(part, {}).items():
