@@ -166,3 +166,25 @@ def test_cli_flight_reads_a_one_row_log(tmp_path):
     assert r.exit_code == 0, r.output
     assert "1 rows, 0.0 s, 0.0 m flown, lap none" in r.output and "nearest range reading 0.100 m (front)" in r.output
     assert json.loads((tmp_path / "o" / "summary.json").read_text())["period_ms"] is None
+
+
+def test_the_flight_figure_counts_the_differing_rows_and_keeps_its_legend_off_the_map(flown):
+    from figure_checks import assert_readable
+
+    from gebt.plots import flight_figure, plt
+
+    ep, text = flown
+    log = parse_flight_log(text)
+    rep = replay_commands(log, T.load_tree("baseline"))
+    n = int((~rep.agree).sum())
+    assert 0 < n < 0.01 * len(log.t)  # a few rows: the case a whole percent rounds to 0%
+    fig = flight_figure(log, random_room(3), None, rep)
+    ax = fig.axes[0]
+    labels = [t.get_text() for t in ax.get_legend().get_texts()]
+    assert f"tree differs ({n} of {len(log.t):,} rows, {100 * n / len(log.t):.1f}%)" in labels
+    assert_readable(fig, "flight.png")
+    renderer = fig.canvas.get_renderer()
+    for a in [a for a in fig.axes if a.get_legend() is not None]:  # the map's and the commands'
+        box, area = a.get_legend().get_window_extent(renderer), a.get_window_extent(renderer)
+        assert box.y1 <= area.y0 + 1 or box.y0 >= area.y1 - 1  # under or over the axes, not on the data
+    plt.close(fig)

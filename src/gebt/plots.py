@@ -549,12 +549,14 @@ def flight_figure(log, m=None, origin=None, replay=None, title: str | None = Non
     `origin`, default the map's start), coloured by time, with its closest approach; with a command `replay`,
     the rows where the tree's command differs from the logged one (red), and both commands over time."""
     if replay is None:
-        fig, ax = plt.subplots(figsize=(5.8, 5.2))
+        fig, ax = plt.subplots(figsize=(5.8, 6.0))
     else:
-        fig = plt.figure(figsize=(11.5, 5.4))
+        fig = plt.figure(figsize=(11.5, 6.2))
         grid = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.15))
         ax = fig.add_subplot(grid[:, 0])
-        ax_speed, ax_yaw = fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, 1])
+        ax_yaw = fig.add_subplot(grid[1, 1])
+        ax_speed = fig.add_subplot(grid[0, 1], sharex=ax_yaw)
+        ax_speed.tick_params(labelbottom=False)
     if m is not None:
         from .flight import closest_approach
 
@@ -575,19 +577,25 @@ def flight_figure(log, m=None, origin=None, replay=None, title: str | None = Non
         bad = ~replay.agree
         if bad.any():
             ax.plot(x[bad], y[bad], ".", color="tab:red", ms=4, zorder=4,
-                    label=f"tree differs ({bad.mean():.0%} of rows)")
+                    label=f"tree differs ({differing_rows(int(bad.sum()), bad.size)})")
         for a, col, unit in ((ax_speed, 0, "speed (m/s)"), (ax_yaw, 1, "yaw rate (rad/s)")):
             a.plot(log.t, replay.logged[:, col], color="0.2", lw=1.0, label="logged")
             a.plot(log.t, replay.trace.command[:, col], color="tab:orange", lw=1.0, ls="--", label="tree")
             if bad.any():
                 a.plot(log.t[bad], replay.logged[bad, col], ".", color="tab:red", ms=3, label="differs")
             a.set_ylabel(unit)
-            a.legend(loc="upper right", fontsize=7, framealpha=0.8)
+        # one key for both command panels, above them: the commands fill the panels' every corner
+        ax_speed.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, fontsize=8, frameon=False)
         ax_yaw.set_xlabel("t (s)")
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    _below(ax, ncol=2)
     ax.set_title(title or f"{log.source}: {log.t[-1]:.1f} s", fontsize=9, loc="left")
     fig.tight_layout()
     return fig
+
+
+def differing_rows(n: int, total: int) -> str:
+    """'28 of 6,000 rows, 0.5%': the share to one decimal, so a few rows never read as 0%."""
+    return f"{n:,} of {total:,} rows, {100.0 * n / total:.1f}%"
 
 
 def objective_space(fitness: dict, collisions: dict, n_resamples: int = 10_000, level: float = 0.95,
