@@ -118,3 +118,23 @@ def test_a_file_and_a_preset_together_or_an_unknown_preset_are_refused(sweep_fil
     with pytest.raises(GebtError, match="unknown preset 'crazyfly'"):
         gebt.robustness(["baseline"], maps=1, preset="crazyfly")
     assert read_sweep(sweep_file).scales == (0.5, 1.0)
+
+
+def test_every_panel_names_its_parameter_and_unit(result):
+    from figure_checks import assert_readable
+
+    from gebt.plots import PERTURBATION_TITLES, perturbation_axis_label, plt
+
+    for name, fig in result.figures().items():
+        assert_readable(fig, name)
+        panels = [ax for ax in fig.axes if ax.axison]
+        assert [(ax.get_title(), ax.get_xlabel()) for ax in panels] == [
+            ("command latency", "command_latency (ticks)"),
+            ("ranger dropout", "ranger_dropout (probability per reading)"),
+            ("gap: all at once", "scale (0 nominal, 1 the gap ranges)")]
+        plt.close(fig)
+    # every parameter a sweep may name has a title and a unit on its axis, "k v" none
+    for p in gebt.perturb.PARAMS:
+        assert PERTURBATION_TITLES[p.name] and "_" not in PERTURBATION_TITLES[p.name]
+        assert perturbation_axis_label(p.name).startswith(f"{p.name} (") and "()" not in perturbation_axis_label(p.name)
+    assert perturbation_axis_label("k_v") == "k_v (1/s)" and PERTURBATION_TITLES["k_v"] == "speed response constant"

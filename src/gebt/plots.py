@@ -622,6 +622,25 @@ def objective_space(fitness: dict, collisions: dict, n_resamples: int = 10_000, 
     return fig
 
 
+# A robustness panel's title (what the parameter is) and what its x axis reads: the parameter's name as a sweep
+# file spells it and its unit (gebt.perturb's; a dimensionless one says what its number is).
+PERTURBATION_TITLES = {
+    "command_latency": "command latency", "sensing_latency": "sensing latency", "ranger_bias": "ranger bias",
+    "ranger_scale_error": "ranger scale error", "ranger_dropout": "ranger dropout", "yaw_gain": "yaw gain",
+    "speed_gain": "speed gain", "k_v": "speed response constant", "k_r": "yaw-rate response constant",
+    "position_drift": "position drift",
+}
+DIMENSIONLESS_UNITS = {"ranger_scale_error": "fraction of the range", "ranger_dropout": "probability per reading",
+                       "yaw_gain": "x commanded", "speed_gain": "x commanded"}
+
+
+def perturbation_axis_label(name: str) -> str:
+    """`k_v (1/s)`, `ranger_dropout (probability per reading)`: what a sweep's x axis reads."""
+    from .perturb import BY_NAME
+
+    return f"{name} ({BY_NAME[name].unit or DIMENSIONLESS_UNITS[name]})"
+
+
 def robustness_figure(summary: dict, metric: str = "fitness_kept"):
     """`gebt robustness`: one panel per perturbation swept (and the combined one, against its scale), `metric`
     (fitness_kept or mean_collisions) against the perturbation's size, one line per controller."""
@@ -635,7 +654,7 @@ def robustness_figure(summary: dict, metric: str = "fitness_kept"):
     panels = [k for k, v in first.items() if isinstance(v, list)]
     cols = min(4, len(panels))
     rows = math.ceil(len(panels) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows + 0.6), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.9 * rows + 0.6), squeeze=False)
     colors = controller_colors(names)
     combined = (summary["sweep"].get("combined") or {}).get("name", "combined")
     for ax, panel in zip(axes.flat, panels):
@@ -647,7 +666,12 @@ def robustness_figure(summary: dict, metric: str = "fitness_kept"):
         if metric == "fitness_kept":
             ax.axhline(1.0, color="0.6", lw=0.8, ls="--")
             ax.axhline(0.8, color="0.8", lw=0.8, ls=":")
-        ax.set_title(f"{combined} (scale)" if panel == "combined" else panel.replace("_", " "), fontsize=9)
+        if panel == "combined":
+            ax.set_title(f"{combined}: all at once", fontsize=9)
+            ax.set_xlabel(f"scale (0 nominal, 1 the {combined} ranges)", fontsize=8)
+        else:
+            ax.set_title(PERTURBATION_TITLES.get(panel, panel.replace("_", " ")), fontsize=9)
+            ax.set_xlabel(perturbation_axis_label(panel), fontsize=8)
         ax.tick_params(labelsize=7)
         ax.xaxis.set_major_locator(MaxNLocator(5))
     for ax in list(axes.flat)[len(panels):]:
