@@ -80,18 +80,26 @@ def assert_readable(fig, name: str = "figure") -> None:
     assert not problems, "\n".join(problems)
 
 
+class _Checked(list):
+    """The names of the figures checked, in order; `figures`: name -> the Figure itself."""
+
+    def __init__(self):
+        super().__init__()
+        self.figures = {}
+
+
 @contextmanager
 def checked_figures():
     """Inside the block every figure gebt renders is checked by `figure_problems` just before it is rendered,
     and every warning raised is an error. Yields the list of what was checked: the file it was saved to (a
-    Path) or "embedded" (rendered to bytes, as the report's images are) or "animation"; a problem fails at
-    once, naming the figure."""
+    Path) or "embedded" (rendered to bytes, as the report's images are) or "animation", and (`.figures`)
+    each saved figure by its path; a problem fails at once, naming the figure."""
     import matplotlib.animation as animation
     import pytest
 
     from gebt import fileio
 
-    seen: list = []
+    seen = _Checked()
     saving: list = []
     real_bytes, real_save, real_anim_save = fileio.figure_bytes, fileio.save_figure, animation.Animation.save
 
@@ -99,6 +107,7 @@ def checked_figures():
         name = saving[-1] if saving else "embedded"
         assert_readable(fig, str(name))
         seen.append(name)
+        seen.figures[name] = fig  # closed once rendered, but its artists stay readable
         return real_bytes(fig, format, **kwargs)
 
     def save_figure(fig, path, **kwargs):

@@ -180,3 +180,29 @@ def test_the_example_study_file_reads():
     spec = StudySpec.load(Path(__file__).parent.parent / "examples" / "study.toml")
     assert len(spec.runs) == 8 and spec.settings == ["maps_per_generation=1", "maps_per_generation=3"]
     assert spec.runs[0].config.population == 100 and spec.heldout["maps"] == 100
+
+
+def test_a_two_task_study_draws_a_panel_per_task_with_its_own_references(tmp_path):
+    import csv
+    import json
+
+    from figure_checks import checked_figures
+
+    spec = {"study": {"name": "two tasks"}, "base": {"population": 8, "generations": 2, "duration": 10.0},
+            "grid": {"seed": [1, 2], "task": ["wall-following", "navigation"]},
+            "heldout": {"maps": 3, "duration": 20.0, "resamples": 300}}
+    out = tmp_path / "study"
+    with checked_figures() as checked:
+        gebt.study(spec, out)
+    fig = checked.figures[out / "figures" / "heldout.png"]
+    panels = [ax for ax in fig.axes if ax.axison]
+    assert [ax.get_title() for ax in panels] == ["wall-following", "navigation"]
+    references = json.loads((out / "summary.json").read_text())["references"]
+    runs = list(csv.DictReader((out / "study.csv").open()))
+    for ax, task in zip(panels, ("wall-following", "navigation")):
+        dashed = {line.get_label() for line in ax.get_lines() if line.get_linestyle() == "--"}
+        assert dashed == {f"{c['name']} ({c['mean']:.2f})" for c in references[task]}
+        lo, hi = ax.get_ylim()  # its own scale: every value of its task in view
+        values = [c["mean"] for c in references[task]] + [float(r["heldout_mean"]) for r in runs if r["task"] == task]
+        assert all(lo <= v <= hi for v in values)
+        assert [t.get_text() for t in ax.get_xticklabels()] == [f"task={task}"]

@@ -149,24 +149,34 @@ def evolution_figure(runs: list[tuple[str, list[dict]]], title: str | None = Non
     fig.tight_layout()
     return fig
 
-def study_figure(settings: list[tuple[str, list[float], float, float, float]], references: dict[str, float],
-                 title: str | None = None):
-    """Held-out fitness by setting: per setting (label, each run's held-out mean, their mean, CI low, CI high)
-    a dot per run and the mean with its CI as a bar; each reference controller's mean as a dashed line."""
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(settings) + 3), 4.5))
-    for i, (label, values, mean, lo, hi) in enumerate(settings):
-        ax.scatter([i] * len(values), values, s=18, color="C0", alpha=0.6, zorder=2,
-                   label="a run (its held-out mean)" if i == 0 else None)
-        ax.errorbar([i + 0.15], [mean], yerr=[[mean - lo], [hi - mean]], fmt="s", color="k", capsize=4, zorder=3,
-                    label="mean over runs, CI" if i == 0 else None)
-    for k, (name, value) in enumerate(references.items()):
-        ax.axhline(value, color=f"C{(k + 1) % 10}", ls="--", lw=1.2, label=f"{name} ({value:.2f})", zorder=1)
-    ax.set_xticks(range(len(settings)))
-    ax.set_xticklabels([s[0] for s in settings], rotation=20, ha="right", fontsize=8)
-    ax.set_ylabel("held-out fitness (mean over maps)")
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    ax.set_title(title or "Held-out fitness by setting", fontsize=10)
+def study_figure(tasks: dict, title: str | None = None):
+    """Held-out fitness by setting, a panel per task (fitnesses of different tasks share no scale): `tasks` maps
+    a task to (settings, references); per setting (label, each run's held-out mean, their mean, CI low, CI
+    high) a dot per run and the mean with its CI as a bar; each of the task's reference controllers' mean as
+    a dashed line across its panel."""
+    import math
+
+    widths = [max(len(settings), 1) for settings, _ in tasks.values()]
+    fig, axes = plt.subplots(1, len(tasks), figsize=(max(6.0, sum(1.1 * w + 2.6 for w in widths)), 4.6),
+                             squeeze=False, gridspec_kw={"width_ratios": [w + 1.5 for w in widths]})
+    for ax, (task, (settings, references)) in zip(axes[0], tasks.items()):
+        for i, (label, values, mean, lo, hi) in enumerate(settings):
+            ax.scatter([i] * len(values), values, s=18, color="C0", alpha=0.6, zorder=2,
+                       label="a run (its held-out mean)" if i == 0 else None)
+            ax.errorbar([i + 0.15], [mean], yerr=[[mean - lo], [hi - mean]], fmt="s", color="k", capsize=4,
+                        zorder=3, label="mean over runs, CI" if i == 0 else None)
+        for k, (name, value) in enumerate(references.items()):
+            ax.axhline(value, color=f"C{(k + 1) % 10}", ls="--", lw=1.2, label=f"{name} ({value:.2f})", zorder=1)
+        ax.set_xticks(range(len(settings)))
+        ax.set_xticklabels([s[0] for s in settings], rotation=20, ha="right", fontsize=8)
+        ax.set_xlim(-0.5, len(settings) - 0.35)
+        ax.set_xlabel("setting")
+        ax.set_ylabel("held-out fitness (mean over maps)")
+        ax.grid(axis="y", alpha=0.3)
+        # the key above the axes, under the task's name: below, it would meet the rotated setting labels
+        ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, fontsize=8, frameon=False)
+        ax.set_title(task, fontsize=10, pad=12 + 12 * math.ceil((2 + len(references)) / 2))
+    fig.suptitle(title or "Held-out fitness by setting", fontsize=10)
     fig.tight_layout()
     return fig
 

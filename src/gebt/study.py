@@ -370,7 +370,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
                         "training_fitness": float(np.mean([row["training_fitness"] for row in members])),
                         "collisions": float(np.mean([row["collisions"] for row in members])),
                         "coverage": float(np.mean([row["coverage"] for row in members]))})
-        figure_rows.append((setting, means, summary[-1]["heldout_mean"], lo, hi))
+        figure_rows.append((members[0]["task"], (setting, means, summary[-1]["heldout_mean"], lo, hi)))
     write_text(out / "summary.csv", _csv_text(SUMMARY_FIELDS, summary))
     write_json(out / "summary.json", {
         "study": spec.name, "runs": len(rows), "grid": spec.grid,
@@ -380,9 +380,9 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
         "settings": summary,
         "ci": f"percentile bootstrap of the mean ({h['resamples']} resamples, seed {h['bootstrap_seed']}, "
               f"level {h['level']}): over maps in study.csv, over the runs (seeds) of a setting here"})
-    ref_means = {f"{c['name']}" + (f" ({task})" if len(references) > 1 else ""): c["mean"]
-                 for task, cs in references.items() for c in cs}
-    figures = {"heldout.png": study_figure(figure_rows, ref_means, title=f"{spec.name}: held-out fitness by setting")}
+    by_task = {task: ([row for t, row in figure_rows if t == task], {c["name"]: c["mean"] for c in references[task]})
+               for task in tasks}
+    figures = {"heldout.png": study_figure(by_task, title=f"{spec.name}: held-out fitness by setting")}
     for setting in spec.settings:
         members = [r for r in spec.runs if r.setting == setting]
         figures[f"fitness_{file_label(setting)}.png"] = evolution_figure(
