@@ -217,3 +217,53 @@ def test_the_library_refuses_a_negative_or_non_finite_collision_penalty():
     for bad in (-1.0, float("nan"), float("inf")):
         with pytest.raises(GebtError, match="collision penalty must be a finite number >= 0"):
             EvolveConfig(collision_penalty=bad).validate()
+
+
+def _starred(ax):
+    return [c for c in ax.collections if c.get_paths() and len(c.get_paths()[0].vertices) == 11]  # a 5-point star
+
+
+def test_the_front_figure_keeps_training_and_validation_apart(tmp_path):
+    from figure_checks import checked_figures
+
+    out = tmp_path / "r"
+    with checked_figures() as checked:
+        evolve(out=out, evaluate=two_objectives, seed=3, init="random", select_final="validate", validation_maps=3,
+               **MO)
+    fig = checked.figures[out / "pareto" / "front.png"]
+    train, valid = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert train.get_title().startswith("training: each generation's front, on its generation's training map")
+    assert valid.get_title().startswith("validation: the final front on the 3 validation maps")
+    table = list(csv.DictReader((out / "pareto/pareto.csv").open()))
+    chosen = next(r for r in table if r["chosen"] == "1")
+    # the validation panel holds validation values only, the chosen tree starred there and not on training values
+    assert not _starred(train)
+    (star,) = _starred(valid)
+    assert star.get_offsets().tolist() == [[float(chosen["validation_fitness"]), float(chosen["validation_collisions"])]]
+    (ring,) = [c for c in valid.collections if c not in _starred(valid)]
+    assert sorted(map(tuple, ring.get_offsets().tolist())) == sorted(
+        (float(r["validation_fitness"]), float(r["validation_collisions"])) for r in table)
+    assert ring.get_zorder() > star.get_zorder()  # the final front's ring shows over the star
+    rings = [c for c in train.collections if c.get_facecolor().size == 0]
+    assert sorted(map(tuple, rings[0].get_offsets().tolist())) == sorted(
+        (float(r["train_fitness"]), float(r["train_collisions"])) for r in table)
+
+
+def test_a_far_outlier_does_not_squash_the_front():
+    from figure_checks import assert_readable
+
+    from gebt.plots import front_figure, plt
+
+    rng = np.random.default_rng(1)
+    fronts = [[g, rng.uniform(0, 10), float(rng.integers(0, 3))] for g in range(15) for _ in range(3)]
+    fronts.append([4, 3.0, 32.0])
+    train = np.array([[9.0, 2.0], [6.0, 0.0]])
+    fig = front_figure(fronts, ["fitness", "collisions"], train, 1)
+    assert_readable(fig, "front.png")
+    ax = fig.axes[0]
+    assert 2.0 < ax.get_ylim()[1] < 4.0  # the view is the bulk's (0-2 collisions), not 0-32
+    assert "1 beyond the view (collisions up to 32)" in ax.get_title()
+    (edge,) = [c for c in ax.collections if c.get_offsets().tolist() == [[3.0, ax.get_ylim()[1]]]]
+    assert not edge.get_clip_on()  # drawn on the top edge, where it passed out of view
+    assert len(_starred(ax)) == 1  # select_final last: the chosen tree on the training panel
+    plt.close(fig)

@@ -1049,9 +1049,14 @@ def _write_front(engine: Engine, out: Path, front: dict, selection: dict) -> Non
     write_text(folder / "pareto.csv", _csv_text(list(rows[0]), rows))
     fields = ["generation", *names]
     write_text(folder / "fronts.csv", _csv_text(fields, [dict(zip(fields, r)) for r in engine.fronts]))
-    judged = front.get("validation", front["train"])
-    save_figure(front_figure(engine.fronts, names, np.column_stack([judged[n] for n in names]), front["chosen"],
-                             "validation" if "validation" in front else "last generation's map"),
+    def values(part):
+        return None if part not in front else np.column_stack([front[part][n] for n in names])
+
+    cfg = engine.cfg
+    per = "map" if cfg.maps_per_generation == 1 else f"{cfg.maps_per_generation} maps"
+    save_figure(front_figure(engine.fronts, names, values("train"), front["chosen"], values("validation"),
+                             train_maps=f"its generation's training {per}",
+                             validation_maps=f"the {cfg.validation_maps} validation maps"),
                 folder / "front.png", dpi=110)
 
 

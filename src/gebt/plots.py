@@ -524,33 +524,108 @@ def trajectories_figure(episodes, title: str | None = None):
     return fig
 
 
-def front_figure(fronts: list, names, final, chosen: int, judged_on: str):
-    """Multi-objective runs: every generation's non-dominated points (rows [generation, values...]) in each
-    pair of objectives, coloured by generation; the final front (as judged on `judged_on`) ringed, the
-    chosen tree starred."""
+def view_limits(values, margin: float = 0.06) -> tuple[float, float]:
+    """Axis limits that keep a few far outliers from squashing the rest: the 5th-95th percentile range widened
+    by half its width each side, unless everything fits in twice that (then all of it); padded by `margin`."""
+    import numpy as np
+
+    v = np.asarray(values, np.float64)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return 0.0, 1.0
+    lo, hi = float(v.min()), float(v.max())
+    p5, p95 = (float(q) for q in np.percentile(v, [5, 95]))
+    w = p95 - p5
+    if w > 0 and hi - lo > 4 * w:
+        lo, hi = max(lo, p5 - 0.5 * w), min(hi, p95 + 0.5 * w)
+    pad = margin * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
+    return lo - pad, hi + pad
+
+
+def _clamped(ax, x, y, name_x: str, name_y: str):
+    """Set the axes to `view_limits` of (x, y) and draw the points beyond them on the edge they passed, as
+    open triangles pointing out; returns how many and a note on how far they go."""
+    import numpy as np
+
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    (x0, x1), (y0, y1) = view_limits(x), view_limits(y)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    out = (x < x0) | (x > x1) | (y < y0) | (y > y1)
+    if not out.any():
+        return 0, ""
+    cx, cy = np.clip(x[out], x0, x1), np.clip(y[out], y0, y1)
+    markers = np.where(y[out] > y1, "^", np.where(y[out] < y0, "v", np.where(x[out] > x1, ">", "<")))
+    for mk in sorted(set(markers.tolist())):
+        on = markers == mk
+        ax.scatter(cx[on], cy[on], marker=mk, s=40, facecolors="none", edgecolors="0.3", clip_on=False, zorder=4)
+    far = []
+    for v, lo, hi, name in ((x[out], x0, x1, name_x), (y[out], y0, y1, name_y)):
+        if (v > hi).any():
+            far.append(f"{name} up to {v.max():.3g}")
+        if (v < lo).any():
+            far.append(f"{name} down to {v.min():.3g}")
+    return int(out.sum()), ", ".join(far)
+
+
+def front_figure(fronts: list, names, train, chosen: int, validation=None, *,
+                 train_maps: str = "its generation's training map", validation_maps: str = "the validation maps"):
+    """Multi-objective runs, a row per pair of objectives: on the left every generation's non-dominated points
+    (rows [generation, values...], each scored on `train_maps`), coloured by generation, the final front
+    ringed; on the right, with `validation` (the final front re-flown there), the final front on
+    `validation_maps` with the chosen tree starred (without, it is starred on the left). Each panel has one
+    scale, and a far outlier is drawn on the edge instead of squashing the rest."""
     import itertools
 
     import numpy as np
+    from matplotlib.lines import Line2D
 
     rows = np.asarray(fronts, np.float64).reshape(-1, 1 + len(names))
-    final = np.asarray(final, np.float64)
+    train = np.asarray(train, np.float64)
+    judged = train if validation is None else np.asarray(validation, np.float64)
     pairs = list(itertools.combinations(range(len(names)), 2))
-    fig, axes = plt.subplots(1, len(pairs), figsize=(5.2 * len(pairs), 4.4), squeeze=False)
+    cols = 1 if validation is None else 2
+    fig, axes = plt.subplots(len(pairs), cols, figsize=(5.4 * cols + 0.8, 4.3 * len(pairs) + 1.0), squeeze=False)
     last = max(1.0, rows[:, 0].max()) if len(rows) else 1.0
-    for ax, (a, b) in zip(axes[0], pairs):
+    beyond = 0
+    for row, (a, b) in zip(axes, pairs):
+        ax = row[0]
         points = ax.scatter(rows[:, 1 + a], rows[:, 1 + b], c=rows[:, 0], cmap="viridis", vmin=0, vmax=last,
-                            s=12, alpha=0.7, linewidths=0)
-        ax.scatter(final[:, a], final[:, b], s=60, facecolors="none", edgecolors="black",
-                   label=f"final front ({judged_on})")
-        ax.scatter(final[chosen, a], final[chosen, b], s=220, marker="*", color="#d62728", edgecolors="black",
-                   zorder=5, label="chosen (best.bt)")
-        ax.set_xlabel(names[a])
-        ax.set_ylabel(names[b])
-        ax.grid(alpha=0.3)
-    axes[0][0].legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, fontsize=8, frameon=False)
-    fig.subplots_adjust(bottom=0.22)
-    fig.colorbar(points, ax=axes[0].tolist(), label="generation")
-    fig.suptitle("non-dominated trees by generation")
+                            s=14, alpha=0.75, linewidths=0, zorder=2)
+        ax.scatter(train[:, a], train[:, b], s=70, facecolors="none", edgecolors="black", lw=1.2, zorder=6)
+        n, far = _clamped(ax, np.concatenate([rows[:, 1 + a], train[:, a]]),
+                          np.concatenate([rows[:, 1 + b], train[:, b]]), names[a], names[b])
+        beyond += n
+        ax.set_title(f"training: each generation's front, on {train_maps}" + (f"\n{n} beyond the view ({far})"
+                                                                              if n else ""), fontsize=9)
+        fig.colorbar(points, ax=ax, label="generation", fraction=0.05, pad=0.03)
+        target = ax
+        if validation is not None:
+            target = row[1]
+            target.scatter(judged[:, a], judged[:, b], s=70, facecolors="none", edgecolors="black", lw=1.2,
+                           zorder=6)
+            n, far = _clamped(target, judged[:, a], judged[:, b], names[a], names[b])
+            beyond += n
+            target.set_title(f"validation: the final front on {validation_maps}"
+                             + (f"\n{n} beyond the view ({far})" if n else ""), fontsize=9)
+        # the star under its ring (zorder 5 < 6), small enough that the ring shows around it
+        target.scatter([judged[chosen, a]], [judged[chosen, b]], s=150, marker="*", color="#d62728",
+                       edgecolors="black", lw=0.6, zorder=5)
+        for ax in row:
+            ax.set_xlabel(names[a])
+            ax.set_ylabel(names[b])
+            ax.grid(alpha=0.3)
+    key = [Line2D([], [], ls="none", marker="o", ms=5, color="tab:green", alpha=0.75,
+                  label="a generation's non-dominated tree (colour: generation)"),
+           Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec="black", label="the final front"),
+           Line2D([], [], ls="none", marker="*", ms=13, color="#d62728", mec="black", label="chosen (best.bt)")]
+    if beyond:
+        key.append(Line2D([], [], ls="none", marker="^", ms=7, mfc="none", mec="0.3",
+                          label="beyond the view, drawn on its edge"))
+    fig.legend(handles=key, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.suptitle("non-dominated trees: training and validation" if validation is not None else
+                 "non-dominated trees by generation", fontsize=11)
+    fig.tight_layout(rect=(0, 0.09 if beyond else 0.07, 1, 1))
     return fig
 
 
