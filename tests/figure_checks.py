@@ -75,6 +75,16 @@ def figure_problems(fig, name: str = "figure") -> list[str]:
     return problems
 
 
+def renderer_of(fig):
+    """A renderer for measuring `fig`, closed or not (closing swaps its canvas for one that cannot draw)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    if not hasattr(fig.canvas, "get_renderer"):
+        FigureCanvasAgg(fig)
+        fig.canvas.draw()
+    return fig.canvas.get_renderer()
+
+
 def assert_readable(fig, name: str = "figure") -> None:
     problems = figure_problems(fig, name)
     assert not problems, "\n".join(problems)

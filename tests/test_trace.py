@@ -126,3 +126,37 @@ def test_cli_simulate_tree_trace(tmp_path):
     legend = {t.get_text().split(" (")[0] for t in fig.axes[0].get_legend().get_texts()}
     plt.close(fig)
     assert {row["action"] for row in traj} <= legend
+
+
+@pytest.fixture(scope="module")
+def evolved_trees(tmp_path_factory):
+    """Per task the best tree of a small evolved run: mutated from the baseline, it has many actions in use."""
+    root = tmp_path_factory.mktemp("evolved")
+    out = {}
+    for task, duration in (("wall-following", 60), ("navigation", 120)):
+        r = CliRunner().invoke(main, ["evolve", "--task", task, "--population", "30", "--generations", "15",
+                                      "--duration", str(duration), "-o", str(root / task)])
+        assert r.exit_code == 0, r.output
+        out[task] = root / task
+    return out
+
+
+@pytest.mark.parametrize("task", ["wall-following", "navigation"])
+def test_the_trace_figure_of_an_evolved_tree_keeps_its_key_and_map_whole(evolved_trees, task, tmp_path):
+    from figure_checks import checked_figures, renderer_of
+
+    with checked_figures() as checked:  # every warning an error: "Tight layout not applied" among them
+        for traced in (["--trace"], []):
+            r = CliRunner().invoke(main, ["simulate", str(evolved_trees[task]), "--task", task, "--map-seed", "3",
+                                          *traced, "-o", str(tmp_path / str(bool(traced)))])
+            assert r.exception is None or isinstance(r.exception, SystemExit), r.exception
+    fig = checked.figures[tmp_path / "True" / "trajectory.png"]
+    ax = fig.axes[0]
+    legend = ax.get_legend()
+    actions = [t.get_text() for t in legend.get_texts() if t.get_text().startswith("n")]
+    assert len(actions) >= 4  # a tree of many actions, the case that spilled
+    renderer = renderer_of(fig)
+    key, area = legend.get_window_extent(renderer), ax.get_window_extent(renderer)
+    assert 0 <= key.x0 and key.x1 <= fig.bbox.width and key.y1 <= area.y0  # under the map, inside the figure
+    # the map keeps the figure's width (the figure grows with the key instead of the map shrinking)
+    assert area.width >= 0.75 * fig.bbox.width

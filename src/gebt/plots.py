@@ -260,11 +260,65 @@ def map_figure(m, title: str | None = None):
     return fig
 
 
+def share_text(p: float) -> str:
+    """A share as a whole percent, but '<1%' for a share that is there yet rounds to 0%."""
+    return "<1%" if 0 < p < 0.005 else f"{p:.0%}"
+
+
+def _state_colours(codes_used, n_names: int) -> dict:
+    """A colour per state code flown: tab10 by code while the names fit it (sgba's states keep their colours
+    in every figure), else tab20 by rank among the codes flown, so a tree of many actions repeats none of
+    the first 20."""
+    if n_names <= 10:
+        cmap = plt.get_cmap("tab10")
+        return {c: cmap(c % 10) for c in codes_used}
+    cmap = plt.get_cmap("tab20")
+    return {c: cmap(i % 20) for i, c in enumerate(sorted(codes_used))}
+
+
+KEY_FONT = 8  # pt, the key under a map
+
+
+def _map_with_key(fig, ax, m, title_lines: int, colorbar=None, colorbar_label: str = "") -> None:
+    """Size `fig` around `ax` (map `m` to scale, at the figure's width) and the key of ax's artists under it,
+    in as many columns as fit the width: the figure grows with the key instead of shrinking the map, and
+    no entry reaches past the edge."""
+    width = fig.get_figwidth()
+    left, right = 0.75, 0.25 + (0.85 if colorbar is not None else 0.0)
+    aw = width - left - right
+    ah = aw * (m.height + 0.4) / (m.width + 0.4)  # draw_map's limits
+    top, under = 0.2 + 0.19 * title_lines, 0.55  # in: the title; the ticks and x label
+    handles, labels = ax.get_legend_handles_labels()
+    renderer = fig.canvas.get_renderer()
+    legend, key_h = None, 0.0
+    for ncol in range(min(3, len(labels)), 0, -1):
+        # ax's own legend (ax.get_legend() finds it), placed in figure coordinates
+        legend = ax.legend(handles, labels, loc="upper center", ncol=ncol, fontsize=KEY_FONT, frameon=False,
+                           markerscale=0.8, columnspacing=1.2, handletextpad=0.4, bbox_to_anchor=(0.5, 0.0),
+                           bbox_transform=fig.transFigure)
+        box = legend.get_window_extent(renderer)
+        key_h = box.height / fig.dpi
+        if box.width / fig.dpi <= width - 0.2:
+            break
+    height = top + ah + under + key_h + 0.15
+    fig.set_size_inches(width, height)
+    ax.set_position([left / width, (under + key_h + 0.15) / height, aw / width, ah / height])
+    if legend is not None:
+        legend.set_bbox_to_anchor((0.5, (key_h + 0.1) / height), transform=fig.transFigure)
+    if colorbar is not None:
+        cax = fig.add_axes([(left + aw + 0.2) / width, (under + key_h + 0.15) / height, 0.16 / width, ah / height],
+                           label="<colorbar>")
+        fig.colorbar(colorbar, cax=cax, label=colorbar_label)
+
+
 def trajectory_figure(episode, title: str | None = None, by_state: str | None = None):
     """The map, the flown path (coloured by time, or by the named state column `by_state` of a traced
-    episode, with a legend; navigation: the outbound half and the return half in two colours, and where the
-    start was found), the start, the end and every collision (red crosses)."""
-    fig, ax = plt.subplots(figsize=(5.6, 6.4 if by_state else 5.9))
+    episode, each state's share in the key; navigation: the outbound half and the return half in two
+    colours, and where the start was found), the start, the end and every collision (red crosses). The key
+    sits under the map in as many columns as fit; a tree of many actions makes the figure taller, not the
+    map smaller."""
+    fig = plt.figure(figsize=(5.6, 6.0))
+    ax = fig.add_axes([0.1, 0.1, 0.8, 0.8])
     draw_map(ax, episode.map)
     x, y, t = episode["x"], episode["y"], episode["t"]
     points = None
@@ -281,11 +335,12 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
     else:
         codes = episode[by_state].astype(int)
         names = episode.labels[by_state]
-        colours = plt.get_cmap("tab10")
-        for code in sorted(set(codes.tolist())):
+        used = sorted(set(codes.tolist()))
+        colours = _state_colours(used, len(names))
+        for code in used:
             on = codes == code
-            ax.scatter(x[on], y[on], s=2.5, color=colours(code % 10), zorder=3, linewidths=0)
-            ax.plot([], [], "o", ms=5, color=colours(code % 10), label=f"{names[code]} ({on.mean():.0%})")
+            ax.scatter(x[on], y[on], s=2.5, color=colours[code], zorder=3, linewidths=0)
+            ax.plot([], [], "o", ms=5, color=colours[code], label=f"{names[code]} ({share_text(on.mean())})")
         if half is not None and found_point(episode) is not None:
             ax.plot(*found_point(episode), mec="black", label="start found", gid="found", **FOUND_STYLE)
     if half is None or by_state is not None:
@@ -296,8 +351,6 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
     if len(hits):
         ax.plot(hits[:, 0], hits[:, 1], "x", color="tab:red", ms=8, mew=2, zorder=6,
                 label=f"collision ({len(hits)})")
-    if points is not None:
-        fig.colorbar(points, ax=ax, fraction=0.046, pad=0.03, label="t (s)")
     m = episode.metrics
     if half is None:
         how = f"coverage {m['coverage']:.0%}"
@@ -305,10 +358,10 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
         from .tasks.navigation import outcome
 
         how = outcome(m)
-    ax.set_title(title or f"{episode.controller} on {_map_title(episode.map)}\nfitness {m['fitness']:.2f}, "
-                 f"collisions {m['collisions']}, {how}", fontsize=9, loc="left")
-    _below(ax, markerscale=0.8)
-    fig.tight_layout()
+    text = title or (f"{episode.controller} on {_map_title(episode.map)}\nfitness {m['fitness']:.2f}, "
+                     f"collisions {m['collisions']}, {how}")
+    ax.set_title(text, fontsize=9, loc="left")
+    _map_with_key(fig, ax, episode.map, text.count("\n") + 1, colorbar=points, colorbar_label="t (s)")
     return fig
 
 
