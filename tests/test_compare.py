@@ -282,3 +282,26 @@ def test_cli_reference_column_names_and_p_format(tmp_path, spin):
     r = run("compare", spin, "baseline", "--maps", 2, "--reference", "nope", "-o", tmp_path / "d")
     assert r.exit_code == 2 and r.stderr.startswith("error: --reference 'nope' is not one of the controllers")
     assert not (tmp_path / "d").exists()
+
+
+def test_the_report_of_a_randomized_run_compares_nominal_and_under_its_perturbations(tmp_path):
+    from gebt.report import build_report
+
+    rundir = _fake_run(tmp_path / "rand")
+    with (rundir / "config.toml").open("a") as f:
+        f.write('randomize = "command_latency=3:6, yaw_gain=0.5:0.7"\n')
+    html = build_report(rundir, maps=3, duration=10.0, n_resamples=200)
+    nominal_at = html.index("<h2>Held-out comparison</h2>")
+    perturbed_at = html.index("<h2>Held-out comparison under the run's perturbations</h2>")
+    assert nominal_at < perturbed_at < html.index("<h2>Trajectories (nominal)</h2>")
+    nominal, perturbed = html[nominal_at:perturbed_at], html[perturbed_at:html.index("<h2>Trajectories")]
+    assert "this comparison is <b>nominal</b>" in nominal and "nominal: no perturbation" in nominal
+    assert "perturbed: each episode draws command_latency" in perturbed and "yaw_gain" in perturbed
+    means = gebt.compare(["baseline", "sgba", rundir], maps=3, duration=10.0, n_resamples=200,
+                         perturb="command_latency=3:6, yaw_gain=0.5:0.7").summary["controllers"]
+    for c in means:  # the perturbed table is the perturbed comparison's
+        assert f"<td>{c['mean']:.2f}</td>" in perturbed
+    assert len(_images(perturbed)) == len(_images(nominal)) >= 4  # its own figures
+    # a nominal run's report says nothing of perturbations
+    plain = build_report(_fake_run(tmp_path / "plain"), maps=2, duration=5.0, n_resamples=100)
+    assert "under the run's perturbations" not in plain and "Trajectories (nominal)" not in plain

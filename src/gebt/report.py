@@ -60,8 +60,10 @@ def _comparison_section(comparison) -> str:
                      A.format_p(p["p_value"], n_res) if p else "",
                      f"[{p['ci_low']:+.2f}, {p['ci_high']:+.2f}]" if p else ""])
     st = s["settings"]
+    perturbed = (f"perturbed: each episode draws {html.escape(', '.join(st['perturb']))}" if st.get("perturb")
+                 else "nominal: no perturbation")
     parts = [
-        f"<p>{st['maps']} held-out maps (seeds {st['map_seeds'][0]}&ndash;{st['map_seeds'][1]}), "
+        f"<p>{st['maps']} held-out maps (seeds {st['map_seeds'][0]}&ndash;{st['map_seeds'][1]}), {perturbed}, "
         f"{st['duration']:g} s episodes, sensor noise {st['sensor_noise']:g} m, crash model {st['crash']} "
         f"(threshold {st['crash_threshold']:g} m), sensor period {st['sensor_period']:g} s. Differences are controller minus "
         f"<b>{html.escape(comparison.reference)}</b>; p is the thesis's one-sided pooled bootstrap test "
@@ -144,6 +146,13 @@ def _replay_section(comparison) -> str:
             f'srcdoc="{html.escape(page)}"></iframe>')
 
 
+def _randomized_note(randomize: str) -> str:
+    if not randomize:
+        return ""
+    return ("<p>This run trained under domain randomisation, but this comparison is <b>nominal</b>: the simulator "
+            "without perturbations. The next section flies the same maps under the run's perturbations.</p>")
+
+
 _STYLE = """body{font-family:system-ui,sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}
 h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;padding-bottom:.2em;margin-top:2em}
 pre{background:#f6f6f6;padding:.8em;overflow-x:auto;font-size:.85em}img{max-width:100%}
@@ -187,12 +196,14 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     gen_rows = [[f"{r['generation']:g}", f"{r['max']:.2f}", f"{r['mean']:.2f}"] for r in (first, last)]
 
     controllers = ["baseline", SGBA_FOR_COMPARISON, str(run)]
-    comparison = compare(controllers, maps=maps, map_seed=map_seed,
-                         duration=float(duration if duration is not None else cfg.duration),
-                         sensor_noise=cfg.sensor_noise, task=task, dt=cfg.dt, n_resamples=n_resamples,
-                         crash=cfg.crash if crash is None else crash,
-                         crash_threshold=cfg.crash_threshold if crash_threshold is None else crash_threshold,
-                         sensor_period=cfg.sensor_period if sensor_period is None else sensor_period)
+    flown = dict(maps=maps, map_seed=map_seed, duration=float(duration if duration is not None else cfg.duration),
+                 sensor_noise=cfg.sensor_noise, task=task, dt=cfg.dt, n_resamples=n_resamples,
+                 crash=cfg.crash if crash is None else crash,
+                 crash_threshold=cfg.crash_threshold if crash_threshold is None else crash_threshold,
+                 sensor_period=cfg.sensor_period if sensor_period is None else sensor_period)
+    comparison = compare(controllers, **flown)
+    # a run trained under domain randomisation is judged both ways: nominal, and under what it trained on
+    randomized = compare(controllers, perturb=cfg.randomize, **flown) if cfg.randomize else None
 
     tree_png = _png(plots.tree_figure(best, sensors, title=f"best.bt ({size(best)} nodes)"))
     body = [
@@ -204,10 +215,18 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
         "<h2>Best tree</h2>", f"<pre>{html.escape(best_path.read_text(encoding='utf-8'))}</pre>",
         _img(tree_png, "best tree diagram"),
         "<h2>Final selection</h2>", _selection_section(run),
-        "<h2>Held-out comparison</h2>", _comparison_section(comparison),
-        "<h2>Trajectories</h2>", _trajectories_section(comparison),
-        "<h2>Replay</h2>", "<p>The same flights tick by tick (<code>gebt replay</code>): the slider or play "
-        "steps through time; each tree's diagram shows which nodes ran and the branch in force.</p>",
+        "<h2>Held-out comparison</h2>", _randomized_note(cfg.randomize), _comparison_section(comparison),
+    ]
+    if randomized is not None:
+        body += ["<h2>Held-out comparison under the run's perturbations</h2>",
+                 "<p>The same controllers on the same maps, each episode drawing its perturbation from the ranges "
+                 "the run trained with (<code>randomize</code> in config.toml), every controller on a map "
+                 "meeting the same draw.</p>", _comparison_section(randomized)]
+    nominal = " (nominal)" if randomized is not None else ""
+    body += [
+        f"<h2>Trajectories{nominal}</h2>", _trajectories_section(comparison),
+        f"<h2>Replay{nominal}</h2>", "<p>The same flights tick by tick (<code>gebt replay</code>): the slider or "
+        "play steps through time; each tree's diagram shows which nodes ran and the branch in force.</p>",
         _replay_section(comparison),
     ]
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
