@@ -21,39 +21,82 @@ import numpy as np
 from . import trees as T
 from .errors import GebtError
 
-SCALE = 70.0  # px per m on the map
+SCALE = 70.0  # px per m on the map (in the SVG's own units; the page scales the SVG to fit its panel)
+MAP_PX = 560.0  # px: a larger map is drawn at fewer px per m, so markers keep their size against it
 PAD = 12.0  # px around the room
 ROW_H, COL_GAP, CHAR_W = 22, 26, 6.6  # the tree diagram: px per row, between columns, per label character
+
+
+def map_scale(m) -> float:
+    """px per m of `m`'s SVG: SCALE, or less for a map larger than MAP_PX (a nine-room arena)."""
+    return min(SCALE, MAP_PX / max(m.width, m.height))
 
 
 def _hex(rgba) -> str:
     return "#" + "".join(f"{round(255 * c):02x}" for c in rgba[:3])
 
 
-def _map_svg(m, colour: str, hits) -> str:
-    """The room (walls, obstacles, start) in px, y up, a cross at each collision ((X, Y, tick) in px; the
-    script shows those up to the slider's tick); the script draws the path and moves the drone."""
+def _star(r: float) -> str:
+    import math
+
+    pts = []
+    for i in range(10):
+        a = math.pi / 2 + i * math.pi / 5
+        rr = r if i % 2 == 0 else 0.42 * r
+        pts.append(f"{rr * math.cos(a):.1f},{-rr * math.sin(a):.1f}")
+    return " ".join(pts)
+
+
+def _map_svg(m, colour: str, timed) -> str:
+    """The room (walls, obstacles) in px, y up, and the start (a white triangle along its heading); for an
+    arena of rooms also the room numbers, the doorways (green dashes), the 0.3 m "at the start" circle and
+    the beacon (a red star). `timed`: (X, Y, tick, kind) marks the script shows from their tick on, a cross
+    at each collision and a gold diamond where the start was found. The script draws the path and moves
+    the drone."""
+    import math
+
+    scale = map_scale(m)
+
     def px(x, y):
-        return PAD + x * SCALE, PAD + (m.height - y) * SCALE
+        return PAD + x * scale, PAD + (m.height - y) * scale
 
     parts = []
+    if m.rooms is not None:
+        for room in range(m.rooms.n_rooms):
+            x0, y0, x1, y1 = m.rooms.bounds(room)
+            a, b = px((x0 + x1) / 2, (y0 + y1) / 2)
+            parts.append(f'<text class="room" x="{a:.1f}" y="{b:.1f}">{room}</text>')
     for x0, y0, x1, y1 in m.segments.tolist():
         (a, b), (c, d) = px(x0, y0), px(x1, y1)
         parts.append(f'<line x1="{a:.1f}" y1="{b:.1f}" x2="{c:.1f}" y2="{d:.1f}" class="wall"/>')
     for cx, cy, r in m.circles.tolist():
         a, b = px(cx, cy)
-        parts.append(f'<circle cx="{a:.1f}" cy="{b:.1f}" r="{r * SCALE:.1f}" class="obstacle"/>')
+        parts.append(f'<circle cx="{a:.1f}" cy="{b:.1f}" r="{r * scale:.1f}" class="obstacle"/>')
     sx, sy = px(*m.start[:2])
-    parts.append(f'<circle cx="{sx:.1f}" cy="{sy:.1f}" r="4" class="start"/>')
-    w, h = 2 * PAD + m.width * SCALE, 2 * PAD + m.height * SCALE
+    if m.rooms is not None:
+        from .tasks.navigation import START_RADIUS
+
+        for _, _, x0, y0, x1, y1 in m.rooms.doorways.tolist():
+            (a, b), (c, d) = px(x0, y0), px(x1, y1)
+            parts.append(f'<line x1="{a:.1f}" y1="{b:.1f}" x2="{c:.1f}" y2="{d:.1f}" class="doorway"/>')
+        parts.append(f'<circle cx="{sx:.1f}" cy="{sy:.1f}" r="{START_RADIUS * scale:.1f}" class="home"/>')
+        parts.append(f'<polygon class="beacon" transform="translate({sx:.1f},{sy:.1f})" points="{_star(11)}"/>')
+    heading = -math.degrees(m.start[2])  # SVG's y points down: a turn to the left is negative
+    parts.append(f'<polygon class="start" transform="translate({sx:.1f},{sy:.1f}) rotate({heading:.1f})" '
+                 'points="9,0 -6,6 -6,-6"/>')
+    w, h = 2 * PAD + m.width * scale, 2 * PAD + m.height * scale
     drone = ('<g class="drone"><circle r="5" fill="{c}"/><line x1="0" y1="0" x2="14" y2="0" stroke="{c}" '
              'stroke-width="2.5"/></g>').format(c=colour)
-    return (f'<svg class="map" viewBox="0 0 {w:.0f} {h:.0f}" width="{w:.0f}" height="{h:.0f}">'
-            + "".join(parts)
+    marks = []
+    for X, Y, k, kind in timed:
+        if kind == "hit":
+            marks.append(f'<path class="hit" data-tick="{k}" d="M{X - 5:.1f},{Y - 5:.1f}l10,10m0,-10l-10,10"/>')
+        else:
+            marks.append(f'<path class="found" data-tick="{k}" d="M{X:.1f},{Y - 11:.1f}l9,11l-9,11l-9,-11z"/>')
+    return (f'<svg class="map" viewBox="0 0 {w:.0f} {h:.0f}" preserveAspectRatio="xMidYMid meet" '
+            f'aria-label="map">' + "".join(parts)
             + f'<polyline class="path-all" stroke="{colour}"/><polyline class="path-done" stroke="{colour}"/>'
-            + "".join(f'<path class="hit" data-tick="{k}" d="M{X - 5:.1f},{Y - 5:.1f}l10,10m0,-10l-10,10"/>'
-                      for X, Y, k in hits)
-            + drone + "</svg>")
+            + "".join(marks) + drone + "</svg>")
 
 
 def _tree_svg(tree, sensors) -> str:
@@ -96,7 +139,8 @@ def _panel_data(name: str, episode, m, sensors) -> dict:
     from .trace import episode_sensor_rows
 
     x, y = episode["x"], episode["y"]
-    X, Y = PAD + x * SCALE, PAD + (m.height - y) * SCALE
+    scale = map_scale(m)
+    X, Y = PAD + x * scale, PAD + (m.height - y) * scale
     step = np.hypot(np.diff(X), np.diff(Y))
     readings = episode_sensor_rows(episode, episode.settings["task"])
     data = {
@@ -108,8 +152,17 @@ def _panel_data(name: str, episode, m, sensors) -> dict:
         "cmd": {c: _round(episode[f"cmd_{c}"], 3) for c in "uvr"},
         "fitness": _round(episode["fitness"], 3),
         "hits": np.flatnonzero(episode["collision"] > 0).tolist(),
-        "label": None, "names": [], "status": None, "parent": None,
+        "label": None, "names": [], "status": None, "parent": None, "found": None,
     }
+    if m.rooms is not None:  # navigation: the beacon's RSSI, how far from the start, the room, when found
+        from .plots import found_point
+
+        sx, sy = m.start[:2]
+        data["rssi"] = _round(episode["rssi"], 1)
+        data["home"] = _round(np.hypot(x - sx, y - sy), 2)
+        data["room"] = np.atleast_1d(m.rooms.room_of(x, y)).astype(int).tolist()
+        if found_point(episode) is not None:
+            data["found"] = min(int(round(episode.metrics["start_found_time"] / episode.settings["dt"])), len(x) - 1)
     traced = next(iter(episode.labels), None)
     if traced is not None:
         data["label"] = episode[traced].astype(int).tolist()
@@ -129,21 +182,37 @@ def _panel_data(name: str, episode, m, sensors) -> dict:
     return data
 
 
-_STYLE = """body{font-family:system-ui,sans-serif;margin:1em;color:#222}h1{font-size:1.3em;margin:.2em 0}
-#controls{position:sticky;top:0;background:#fff;padding:.5em 0;z-index:2;display:flex;gap:.8em;align-items:center}
-#tick{flex:1;max-width:900px}#time{font-family:monospace;min-width:9em}
-#panels{display:flex;flex-wrap:wrap;gap:1.2em;align-items:flex-start}
-.panel{border:1px solid #ccc;border-radius:6px;padding:.6em;max-width:100%}.panel h2{font-size:1.05em;margin:0 0 .4em}
+_STYLE = """html,body{margin:0}body{font-family:system-ui,sans-serif;padding:.6em 1em;color:#222}h1{font-size:1.25em;margin:.1em 0}
+p.about{margin:.3em 0;font-size:.9em;max-width:110em}
+#controls{position:sticky;top:0;background:#fff;padding:.4em 0 .2em;z-index:2;display:flex;gap:.8em;align-items:flex-start}
+#timeline{flex:1;max-width:1000px;position:relative}#tick{width:100%;margin:0}
+#marks{position:relative;height:1.5em;font-size:.75em}
+.mark{position:absolute;top:0;transform:translateX(-50%);border:0;background:none;padding:0 .2em;cursor:pointer;
+white-space:nowrap;font:inherit;color:#555}.mark::before{content:"\\25B2 "}
+#time{font-family:monospace;min-width:9em}
+#panels{display:grid;grid-template-columns:repeat(auto-fit,minmax(min(100%,400px),1fr));gap:1em;align-items:start}
+.panel{border:1px solid #ccc;border-radius:6px;padding:.5em;min-width:0}.panel h2{font-size:1.05em;margin:0 0 .2em}
+.summary{font-size:.9em}
+.cols{display:flex;flex-wrap:wrap;gap:.8em;align-items:flex-start;margin-top:.3em}
+.mapbox{flex:1 1 300px;min-width:0;max-width:MAP_MAX}svg.map{display:block;width:100%;height:auto}
 .wall{stroke:#262626;stroke-width:3;stroke-linecap:round}.obstacle{fill:#8c8c8c;stroke:#262626;stroke-width:1.5}
-.start{fill:#2ca02c}.path-all,.path-done{fill:none;stroke-linejoin:round}.path-all{stroke-width:1;opacity:.25}
+.doorway{stroke:#2ca02c;stroke-width:2;stroke-dasharray:3 3}.room{fill:#aaa;font:bold 20px sans-serif;
+text-anchor:middle;dominant-baseline:central}.home{fill:none;stroke:#d62728;stroke-width:1.2;stroke-dasharray:2 2}
+.beacon{fill:none;stroke:#d62728;stroke-width:1.5}.start{fill:#fff;stroke:#000;stroke-width:1.8}
+.found{fill:gold;stroke:#000;stroke-width:1.5}
+.path-all,.path-done{fill:none;stroke-linejoin:round}.path-all{stroke-width:1;opacity:.25}
 .path-done{stroke-width:1.8}.hit{stroke:#d62728;stroke-width:2.5}
-table.readout{border-collapse:collapse;font-size:.85em;margin:.4em 0}.readout td{padding:.1em .5em;
-border-bottom:1px solid #eee}.readout td:last-child{font-family:monospace;text-align:right}
-.cols{display:flex;flex-wrap:wrap;gap:.8em;align-items:flex-start}
-.treebox{overflow:auto;max-height:640px;max-width:760px}
+table.readout{border-collapse:collapse;font-size:.82em;flex:0 0 20.5em;width:20.5em;table-layout:fixed}
+.readout td{padding:.05em .5em;border-bottom:1px solid #eee;overflow-wrap:anywhere}.readout td:first-child{width:11em}
+.readout td:last-child{font-family:monospace;text-align:right}
+.treebox{flex:1 1 100%;overflow:auto;max-height:560px}
 .tree text{font:11px monospace;pointer-events:none}.edge{fill:none;stroke:#999;stroke-width:1}
 .node rect{fill:#eee;stroke:#bbb;stroke-width:1}.node.s-S rect{fill:#b7e1b0;stroke:#3a8f31}
 .node.s-F rect{fill:#f4b6b0;stroke:#c0392b}.node.active rect{stroke:#e67e00;stroke-width:3}"""
+
+# a map at most this wide: alone, as high as the window less the header, so a square map fits the first
+# screen; embedded in the report (whose iframe grows to the page, so the window's height means nothing) fixed
+MAP_MAX = {False: "calc(100vh - 250px)", True: "560px"}
 
 _SCRIPT = r"""
 (function () {
@@ -163,7 +232,8 @@ _SCRIPT = r"""
     el.querySelectorAll("[data-field]").forEach(function (c) { cells[c.dataset.field] = c; });
     const nodes = Array.prototype.slice.call(el.querySelectorAll(".node"));
     return {p: p, el: el, cells: cells, nodes: nodes, drone: el.querySelector(".drone"),
-            done: el.querySelector(".path-done"), hitEls: Array.prototype.slice.call(el.querySelectorAll(".hit")),
+            done: el.querySelector(".path-done"),
+            timed: Array.prototype.slice.call(el.querySelectorAll(".map [data-tick]")),
             total: p.cum[p.cum.length - 1] + 1};
   });
   function fmt(v, d) { return (v >= 0 ? "\u2007" : "") + v.toFixed(d); }
@@ -174,7 +244,7 @@ _SCRIPT = r"""
       const deg = -p.psi[k] * 180 / Math.PI;
       q.drone.setAttribute("transform", "translate(" + p.X[k] + "," + p.Y[k] + ") rotate(" + deg.toFixed(2) + ")");
       q.done.style.strokeDasharray = p.cum[k] + " " + q.total;
-      q.hitEls.forEach(function (h) { h.style.display = +h.dataset.tick <= k ? "" : "none"; });
+      q.timed.forEach(function (h) { h.style.display = +h.dataset.tick <= k ? "" : "none"; });
       Object.keys(p.sensors).forEach(function (s) { q.cells[s].textContent = fmt(p.sensors[s][k], 3); });
       q.cells.back.textContent = fmt(p.back[k], 3);
       q.cells.speed.textContent = fmt(p.cmd.u[k], 3) + " m/s";
@@ -184,6 +254,14 @@ _SCRIPT = r"""
       let n = 0;
       while (n < p.hits.length && p.hits[n] <= k) n++;
       q.cells.collisions.textContent = String(n);
+      if (p.rssi) {
+        q.cells.rssi.textContent = p.rssi[k].toFixed(1) + " dBm";
+        q.cells.phase.textContent = k >= D.half ? "returning" : "exploring";
+        q.cells.home.textContent = p.home[k].toFixed(2) + " m";
+        q.cells.room.textContent = String(p.room[k]);
+        q.cells.found.textContent = p.found === null ? "no" :
+          (k >= p.found ? "at t = " + (p.found * D.dt).toFixed(2) + " s" : "not yet");
+      }
       if (p.label) q.cells.label.textContent = p.names[p.label[k]];
       if (p.status) {
         const st = p.status[k];
@@ -197,6 +275,7 @@ _SCRIPT = r"""
       }
     });
   }
+  function go(k) { slider.value = String(k); show(k); }
   let timer = null;
   function stop() { if (timer !== null) { clearInterval(timer); timer = null; } play.textContent = "\u25B6 play"; }
   play.addEventListener("click", function () {
@@ -205,21 +284,36 @@ _SCRIPT = r"""
     play.textContent = "\u275A\u275A pause";
     timer = setInterval(function () {
       const k = Math.min(D.n - 1, +slider.value + (+speed.value));
-      slider.value = String(k);
-      show(k);
+      go(k);
       if (k >= D.n - 1) stop();
     }, 1000 * D.dt);
   });
   slider.addEventListener("input", function () { show(+slider.value); });
+  document.querySelectorAll(".mark").forEach(function (b) {
+    b.addEventListener("click", function () { stop(); go(+b.dataset.tick); });
+  });
+  // embedded (the report's iframe): tell the page how tall this one is, so it shows it whole
+  function tellHeight() {
+    if (window.parent !== window) {
+      window.parent.postMessage({gebtReplayHeight: Math.ceil(document.documentElement.getBoundingClientRect().height)}, "*");
+    }
+  }
+  if (window.ResizeObserver) new ResizeObserver(tellHeight).observe(document.body);
+  window.addEventListener("load", tellHeight);
+  window.addEventListener("resize", tellHeight);
+  tellHeight();
   show(0);
 })();
 """
 
 
-def _readout(sensors, label_kind: str | None) -> str:
+def _readout(sensors, label_kind: str | None, navigation: bool) -> str:
     rows = [(s, s if s.endswith("_direction") else f"{s} (m)") for s in sensors.names]  # the directions are +-1
-    rows += [("back", "back (m)"), ("speed", "command: speed"), ("side", "command: sideways"),
-             ("yaw", "command: yaw rate")]
+    rows += [("back", "back (m)")]
+    if navigation:
+        rows += [("rssi", "beacon RSSI"), ("phase", "phase"), ("home", "distance to the start"),
+                 ("room", "room"), ("found", "start found")]
+    rows += [("speed", "command: speed"), ("side", "command: sideways"), ("yaw", "command: yaw rate")]
     if label_kind:
         rows.append(("label", "action in force" if label_kind == "action" else label_kind))
     rows += [("fitness", "fitness so far"), ("collisions", "collisions so far")]
@@ -227,37 +321,49 @@ def _readout(sensors, label_kind: str | None) -> str:
                                                f"</tr>" for field, text in rows) + "</table>")
 
 
+def _mark(tick: int, n: int, text: str, css: str, colour: str = "") -> str:
+    """A button under the slider at `tick` (the slider's thumb is 16 px wide: its centre runs 8 px in from
+    each end) that jumps there."""
+    where = f"calc(8px + (100% - 16px) * {tick / max(n - 1, 1):.5f})"
+    style = f"left:{where}" + (f";color:{colour}" if colour else "")
+    return f'<button type="button" class="mark {css}" data-tick="{tick}" style="{style}">{html.escape(text)}</button>'
+
+
 def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor_noise=0.02,
-                noise_seed=0, names=None, **model) -> str:
+                noise_seed=0, names=None, embedded: bool = False, **model) -> str:
     """The page replaying each controller (specs as `gebt.comparison` takes them) on `map` (a Map or a seed of
     the task's generator), all with the same start and noise; `model`: the crash model and sensor period, as
-    `fly` takes them."""
+    `fly` takes them. `embedded`: for the report's iframe (maps sized for its width, not the window's
+    height)."""
     from .comparison import _specs, _unique_names
     from .controllers import BTController
-    from .plots import _map_title, controller_colors
+    from .plots import _map_title, controller_colors, return_row
     from .simulation import fly, resolve_maps
-    from .tasks import get_task
-
-    from .tasks import infer_task
+    from .tasks import get_task, infer_task
 
     task_name, specs = _specs(controllers, infer_task(task, controllers, [map]))
     task = get_task(task_name)
     names = list(names) if names else _unique_names([s.name for s in specs])
     (m,) = resolve_maps([map], task)
     colours = controller_colors(names)
-    panels, blocks = [], []
+    navigation = m.rooms is not None
+    panels, blocks, marks = [], [], []
     for i, (name, spec) in enumerate(zip(names, specs)):
         c = spec.controller
         traced = isinstance(c, BTController) or c.state_names is not None
         ep = fly(c, m, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
                  trace=traced, **model)
         data = _panel_data(name, ep, m, task.sensors)
-        hits = [(data["X"][k], data["Y"][k], k) for k in data["hits"]]
+        timed = [(data["X"][k], data["Y"][k], k, "hit") for k in data["hits"]]
+        if data["found"] is not None:
+            k = data["found"]
+            timed.append((data["X"][k], data["Y"][k], k, "found"))
+            marks.append((k, f"{name} found the start", _hex(colours[name])))
         panels.append(data)
         mt = ep.metrics
         lap = "no lap" if mt["lap_time"] is None else f"lap {mt['lap_time']:.1f} s"
         how = f"coverage {mt['coverage']:.0%}, {lap}"
-        if task.name == "navigation":
+        if navigation:
             from .tasks.navigation import outcome
 
             how = outcome(mt)
@@ -268,24 +374,34 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
             f'<div class="panel" data-index="{i}" data-name="{html.escape(name)}"><h2 style="color:'
             f'{_hex(colours[name])}">{html.escape(name)}</h2><div class="summary">fitness {mt["fitness"]:.2f}, '
             f'{mt["collisions"]} collisions, {how}</div>'
-            f'<div class="cols"><div>{_map_svg(m, _hex(colours[name]), hits)}'
-            f'{_readout(task.sensors, data.get("labelKind"))}</div>{tree}</div></div>')
+            f'<div class="cols"><div class="mapbox">{_map_svg(m, _hex(colours[name]), timed)}</div>'
+            f'{_readout(task.sensors, data.get("labelKind"), navigation)}{tree}</div></div>')
     n = len(panels[0]["X"])
     settings = ep.settings
-    payload = json.dumps({"n": n, "dt": settings["dt"], "panels": panels}, separators=(",", ":"),
+    half = return_row(ep)
+    payload = json.dumps({"n": n, "dt": settings["dt"], "half": half, "panels": panels}, separators=(",", ":"),
                          allow_nan=False).replace("</", "<\\/")
     title = f"gebt replay: {', '.join(names)} on {_map_title(m)}"
-    head = (f"<h1>{html.escape(title)}</h1><p>{settings['duration']:g} s at {1 / settings['dt']:g} Hz, sensor "
-            f"noise {settings['sensor_noise']:g} m (noise seed {settings['noise_seed']}). Readings are the noisy "
-            f"ones the controller saw; tree nodes: green success, red failure, grey not ticked this tick, "
-            f"outlined: the branch to the action whose command is in force.</p>")
+    key = ("Map: the white triangle is the start, pointing along the start heading"
+           + ("; the dashed red circle round it the 0.3 m that count as at the start, the red star the beacon, "
+              "green dashes the doorways, grey numbers the rooms, a gold diamond where the start was found"
+              if navigation else "") + "; red crosses the collisions so far.")
+    head = (f"<h1>{html.escape(title)}</h1><p class=\"about\">{settings['duration']:g} s at "
+            f"{1 / settings['dt']:g} Hz, sensor noise {settings['sensor_noise']:g} m (noise seed "
+            f"{settings['noise_seed']}). Readings are the noisy ones the controller saw; tree nodes: green "
+            f"success, red failure, grey not ticked this tick, outlined: the branch to the action whose command "
+            f"is in force. {key}</p>")
+    if half is not None:
+        marks.insert(0, (half, f"return from t = {half * settings['dt']:g} s", ""))
+    marks_html = "".join(_mark(k, n, text, "half" if not colour else "found", colour) for k, text, colour in marks)
     controls = ('<div id="controls"><button id="play" type="button">\u25B6 play</button><label>speed '
                 '<select id="speed"><option value="1">1x</option><option value="5" selected>5x</option>'
-                '<option value="20">20x</option></select></label>'
+                '<option value="20">20x</option></select></label><div id="timeline">'
                 f'<input id="tick" type="range" min="0" max="{n - 1}" step="1" value="0" aria-label="tick">'
-                '<span id="time"></span></div>')
+                f'<div id="marks">{marks_html}</div></div><span id="time"></span></div>')
+    style = _STYLE.replace("MAP_MAX", MAP_MAX[embedded])
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>{html.escape(title)}</title><style>{_STYLE}</style></head><body>\n{head}{controls}"
+            f"<title>{html.escape(title)}</title><style>{style}</style></head><body>\n{head}{controls}"
             f'<div id="panels">{"".join(blocks)}</div>\n'
             f'<script type="application/json" id="replay-data">{payload}</script>\n<script>{_SCRIPT}</script>\n'
             "</body></html>\n")

@@ -141,7 +141,7 @@ def _replay_section(comparison) -> str:
     page = replay_html([s.controller for s in comparison.specs], st["map_seeds"][0], task=st["task"],
                        duration=st["duration"], dt=st["dt"], sensor_noise=st["sensor_noise"],
                        noise_seed=st["noise_seed"], names=comparison.names, crash=st["crash"],
-                       crash_threshold=st["crash_threshold"], sensor_period=st["sensor_period"])
+                       crash_threshold=st["crash_threshold"], sensor_period=st["sensor_period"], embedded=True)
     return (f'<iframe class="replay" title="replay on held-out map {st["map_seeds"][0]}" sandbox="allow-scripts" '
             f'srcdoc="{html.escape(page)}"></iframe>')
 
@@ -158,7 +158,16 @@ h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;padding-botto
 pre{background:#f6f6f6;padding:.8em;overflow-x:auto;font-size:.85em}img{max-width:100%}
 table{border-collapse:collapse;font-size:.9em}td,th{border:1px solid #ccc;padding:.25em .5em;text-align:right}
 td:first-child,th:first-child{text-align:left}figure{margin:1em 0}figcaption{font-size:.8em;color:#666}
-iframe.replay{width:100%;height:1500px;border:1px solid #ccc}"""
+iframe.replay{width:100%;height:900px;border:1px solid #ccc}"""
+
+# The replay's page says how tall it is (postMessage: a sandboxed frame's document cannot be read from here);
+# its iframe takes that height, so it shows whole, with no scroll bar of its own.
+_SCRIPT = """window.addEventListener("message", function (e) {
+  if (!e.data || typeof e.data.gebtReplayHeight !== "number") return;
+  document.querySelectorAll("iframe.replay").forEach(function (f) {
+    if (f.contentWindow === e.source) f.style.height = (e.data.gebtReplayHeight + 2) + "px";
+  });
+});"""
 
 
 def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | None = None,
@@ -230,7 +239,8 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
         _replay_section(comparison),
     ]
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>gebt report: {html.escape(name)}</title><style>{_STYLE}</style></head><body>\n"
+            f"<title>gebt report: {html.escape(name)}</title><style>{_STYLE}</style><script>{_SCRIPT}</script>"
+            "</head><body>\n"
             + "\n".join(body) + "\n</body></html>\n")
 
 
