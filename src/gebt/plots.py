@@ -388,15 +388,20 @@ def save_trajectory_animation(episode, path, max_frames: int = 240, fps: int = 1
     (path_line,) = ax.plot([], [], color="tab:blue", lw=1.0, zorder=3)
     (body,) = ax.plot([], [], "o", color="tab:blue", ms=5, zorder=4)
     (nose,) = ax.plot([], [], color="tab:red", lw=1.5, zorder=4)
-    label = ax.set_title("", fontsize=9, loc="left")
     fitness = episode["fitness"]
+
+    def caption(i):
+        return f"{episode.controller}  t = {t[i]:5.1f} s  fitness {fitness[i]:.2f}"
+
+    label = ax.set_title(caption(0), fontsize=9, loc="left")
+    fig.tight_layout()  # once, with a frame's caption: every frame keeps the ticks and caption inside
 
     def update(i):
         lo = max(0, i - trail)
         path_line.set_data(x[lo:i + 1], y[lo:i + 1])
         body.set_data([x[i]], [y[i]])
         nose.set_data([x[i], x[i] + 0.2 * np.cos(psi[i])], [y[i], y[i] + 0.2 * np.sin(psi[i])])
-        label.set_text(f"{episode.controller}  t = {t[i]:5.1f} s  fitness {fitness[i]:.2f}")
+        label.set_text(caption(i))
         return path_line, body, nose, label
 
     anim = FuncAnimation(fig, update, frames=frames, blit=False)
