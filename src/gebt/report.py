@@ -229,8 +229,8 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     if randomized is not None:
         body += ["<h2>Held-out comparison under the run's perturbations</h2>",
                  "<p>The same controllers on the same maps, each episode drawing its perturbation from the ranges "
-                 "the run trained with (<code>randomize</code> in config.toml), every controller on a map "
-                 "meeting the same draw.</p>", _comparison_section(randomized)]
+                 f"the run trained with (<code>randomize = {html.escape(cfg.randomize)}</code>), every controller "
+                 "on a map meeting the same draw.</p>", _comparison_section(randomized)]
     nominal = " (nominal)" if randomized is not None else ""
     body += [
         f"<h2>Trajectories{nominal}</h2>", _trajectories_section(comparison),
