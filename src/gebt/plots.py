@@ -149,24 +149,34 @@ def evolution_figure(runs: list[tuple[str, list[dict]]], title: str | None = Non
     fig.tight_layout()
     return fig
 
-def study_figure(settings: list[tuple[str, list[float], float, float, float]], references: dict[str, float],
-                 title: str | None = None):
-    """Held-out fitness by setting: per setting (label, each run's held-out mean, their mean, CI low, CI high)
-    a dot per run and the mean with its CI as a bar; each reference controller's mean as a dashed line."""
-    fig, ax = plt.subplots(figsize=(max(6.0, 1.1 * len(settings) + 3), 4.5))
-    for i, (label, values, mean, lo, hi) in enumerate(settings):
-        ax.scatter([i] * len(values), values, s=18, color="C0", alpha=0.6, zorder=2,
-                   label="a run (its held-out mean)" if i == 0 else None)
-        ax.errorbar([i + 0.15], [mean], yerr=[[mean - lo], [hi - mean]], fmt="s", color="k", capsize=4, zorder=3,
-                    label="mean over runs, CI" if i == 0 else None)
-    for k, (name, value) in enumerate(references.items()):
-        ax.axhline(value, color=f"C{(k + 1) % 10}", ls="--", lw=1.2, label=f"{name} ({value:.2f})", zorder=1)
-    ax.set_xticks(range(len(settings)))
-    ax.set_xticklabels([s[0] for s in settings], rotation=20, ha="right", fontsize=8)
-    ax.set_ylabel("held-out fitness (mean over maps)")
-    ax.grid(axis="y", alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
-    ax.set_title(title or "Held-out fitness by setting", fontsize=10)
+def study_figure(tasks: dict, title: str | None = None):
+    """Held-out fitness by setting, a panel per task (fitnesses of different tasks share no scale): `tasks` maps
+    a task to (settings, references); per setting (label, each run's held-out mean, their mean, CI low, CI
+    high) a dot per run and the mean with its CI as a bar; each of the task's reference controllers' mean as
+    a dashed line across its panel."""
+    import math
+
+    widths = [max(len(settings), 1) for settings, _ in tasks.values()]
+    fig, axes = plt.subplots(1, len(tasks), figsize=(max(6.0, sum(1.1 * w + 2.6 for w in widths)), 4.6),
+                             squeeze=False, gridspec_kw={"width_ratios": [w + 1.5 for w in widths]})
+    for ax, (task, (settings, references)) in zip(axes[0], tasks.items()):
+        for i, (label, values, mean, lo, hi) in enumerate(settings):
+            ax.scatter([i] * len(values), values, s=18, color="C0", alpha=0.6, zorder=2,
+                       label="a run (its held-out mean)" if i == 0 else None)
+            ax.errorbar([i + 0.15], [mean], yerr=[[mean - lo], [hi - mean]], fmt="s", color="k", capsize=4,
+                        zorder=3, label="mean over runs, CI" if i == 0 else None)
+        for k, (name, value) in enumerate(references.items()):
+            ax.axhline(value, color=f"C{(k + 1) % 10}", ls="--", lw=1.2, label=f"{name} ({value:.2f})", zorder=1)
+        ax.set_xticks(range(len(settings)))
+        ax.set_xticklabels([s[0] for s in settings], rotation=20, ha="right", fontsize=8)
+        ax.set_xlim(-0.5, len(settings) - 0.35)
+        ax.set_xlabel("setting")
+        ax.set_ylabel("held-out fitness (mean over maps)")
+        ax.grid(axis="y", alpha=0.3)
+        # the key above the axes, under the task's name: below, it would meet the rotated setting labels
+        ax.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=2, fontsize=8, frameon=False)
+        ax.set_title(task, fontsize=10, pad=12 + 12 * math.ceil((2 + len(references)) / 2))
+    fig.suptitle(title or "Held-out fitness by setting", fontsize=10)
     fig.tight_layout()
     return fig
 
@@ -250,11 +260,65 @@ def map_figure(m, title: str | None = None):
     return fig
 
 
+def share_text(p: float) -> str:
+    """A share as a whole percent, but '<1%' for a share that is there yet rounds to 0%."""
+    return "<1%" if 0 < p < 0.005 else f"{p:.0%}"
+
+
+def _state_colours(codes_used, n_names: int) -> dict:
+    """A colour per state code flown: tab10 by code while the names fit it (sgba's states keep their colours
+    in every figure), else tab20 by rank among the codes flown, so a tree of many actions repeats none of
+    the first 20."""
+    if n_names <= 10:
+        cmap = plt.get_cmap("tab10")
+        return {c: cmap(c % 10) for c in codes_used}
+    cmap = plt.get_cmap("tab20")
+    return {c: cmap(i % 20) for i, c in enumerate(sorted(codes_used))}
+
+
+KEY_FONT = 8  # pt, the key under a map
+
+
+def _map_with_key(fig, ax, m, title_lines: int, colorbar=None, colorbar_label: str = "") -> None:
+    """Size `fig` around `ax` (map `m` to scale, at the figure's width) and the key of ax's artists under it,
+    in as many columns as fit the width: the figure grows with the key instead of shrinking the map, and
+    no entry reaches past the edge."""
+    width = fig.get_figwidth()
+    left, right = 0.75, 0.25 + (0.85 if colorbar is not None else 0.0)
+    aw = width - left - right
+    ah = aw * (m.height + 0.4) / (m.width + 0.4)  # draw_map's limits
+    top, under = 0.2 + 0.19 * title_lines, 0.55  # in: the title; the ticks and x label
+    handles, labels = ax.get_legend_handles_labels()
+    renderer = fig.canvas.get_renderer()
+    legend, key_h = None, 0.0
+    for ncol in range(min(3, len(labels)), 0, -1):
+        # ax's own legend (ax.get_legend() finds it), placed in figure coordinates
+        legend = ax.legend(handles, labels, loc="upper center", ncol=ncol, fontsize=KEY_FONT, frameon=False,
+                           markerscale=0.8, columnspacing=1.2, handletextpad=0.4, bbox_to_anchor=(0.5, 0.0),
+                           bbox_transform=fig.transFigure)
+        box = legend.get_window_extent(renderer)
+        key_h = box.height / fig.dpi
+        if box.width / fig.dpi <= width - 0.2:
+            break
+    height = top + ah + under + key_h + 0.15
+    fig.set_size_inches(width, height)
+    ax.set_position([left / width, (under + key_h + 0.15) / height, aw / width, ah / height])
+    if legend is not None:
+        legend.set_bbox_to_anchor((0.5, (key_h + 0.1) / height), transform=fig.transFigure)
+    if colorbar is not None:
+        cax = fig.add_axes([(left + aw + 0.2) / width, (under + key_h + 0.15) / height, 0.16 / width, ah / height],
+                           label="<colorbar>")
+        fig.colorbar(colorbar, cax=cax, label=colorbar_label)
+
+
 def trajectory_figure(episode, title: str | None = None, by_state: str | None = None):
     """The map, the flown path (coloured by time, or by the named state column `by_state` of a traced
-    episode, with a legend; navigation: the outbound half and the return half in two colours, and where the
-    start was found), the start, the end and every collision (red crosses)."""
-    fig, ax = plt.subplots(figsize=(5.6, 6.4 if by_state else 5.9))
+    episode, each state's share in the key; navigation: the outbound half and the return half in two
+    colours, and where the start was found), the start, the end and every collision (red crosses). The key
+    sits under the map in as many columns as fit; a tree of many actions makes the figure taller, not the
+    map smaller."""
+    fig = plt.figure(figsize=(5.6, 6.0))
+    ax = fig.add_axes([0.1, 0.1, 0.8, 0.8])
     draw_map(ax, episode.map)
     x, y, t = episode["x"], episode["y"], episode["t"]
     points = None
@@ -271,11 +335,12 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
     else:
         codes = episode[by_state].astype(int)
         names = episode.labels[by_state]
-        colours = plt.get_cmap("tab10")
-        for code in sorted(set(codes.tolist())):
+        used = sorted(set(codes.tolist()))
+        colours = _state_colours(used, len(names))
+        for code in used:
             on = codes == code
-            ax.scatter(x[on], y[on], s=2.5, color=colours(code % 10), zorder=3, linewidths=0)
-            ax.plot([], [], "o", ms=5, color=colours(code % 10), label=f"{names[code]} ({on.mean():.0%})")
+            ax.scatter(x[on], y[on], s=2.5, color=colours[code], zorder=3, linewidths=0)
+            ax.plot([], [], "o", ms=5, color=colours[code], label=f"{names[code]} ({share_text(on.mean())})")
         if half is not None and found_point(episode) is not None:
             ax.plot(*found_point(episode), mec="black", label="start found", gid="found", **FOUND_STYLE)
     if half is None or by_state is not None:
@@ -286,8 +351,6 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
     if len(hits):
         ax.plot(hits[:, 0], hits[:, 1], "x", color="tab:red", ms=8, mew=2, zorder=6,
                 label=f"collision ({len(hits)})")
-    if points is not None:
-        fig.colorbar(points, ax=ax, fraction=0.046, pad=0.03, label="t (s)")
     m = episode.metrics
     if half is None:
         how = f"coverage {m['coverage']:.0%}"
@@ -295,10 +358,10 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
         from .tasks.navigation import outcome
 
         how = outcome(m)
-    ax.set_title(title or f"{episode.controller} on {_map_title(episode.map)}\nfitness {m['fitness']:.2f}, "
-                 f"collisions {m['collisions']}, {how}", fontsize=9, loc="left")
-    _below(ax, markerscale=0.8)
-    fig.tight_layout()
+    text = title or (f"{episode.controller} on {_map_title(episode.map)}\nfitness {m['fitness']:.2f}, "
+                     f"collisions {m['collisions']}, {how}")
+    ax.set_title(text, fontsize=9, loc="left")
+    _map_with_key(fig, ax, episode.map, text.count("\n") + 1, colorbar=points, colorbar_label="t (s)")
     return fig
 
 
@@ -325,15 +388,20 @@ def save_trajectory_animation(episode, path, max_frames: int = 240, fps: int = 1
     (path_line,) = ax.plot([], [], color="tab:blue", lw=1.0, zorder=3)
     (body,) = ax.plot([], [], "o", color="tab:blue", ms=5, zorder=4)
     (nose,) = ax.plot([], [], color="tab:red", lw=1.5, zorder=4)
-    label = ax.set_title("", fontsize=9, loc="left")
     fitness = episode["fitness"]
+
+    def caption(i):
+        return f"{episode.controller}  t = {t[i]:5.1f} s  fitness {fitness[i]:.2f}"
+
+    label = ax.set_title(caption(0), fontsize=9, loc="left")
+    fig.tight_layout()  # once, with a frame's caption: every frame keeps the ticks and caption inside
 
     def update(i):
         lo = max(0, i - trail)
         path_line.set_data(x[lo:i + 1], y[lo:i + 1])
         body.set_data([x[i]], [y[i]])
         nose.set_data([x[i], x[i] + 0.2 * np.cos(psi[i])], [y[i], y[i] + 0.2 * np.sin(psi[i])])
-        label.set_text(f"{episode.controller}  t = {t[i]:5.1f} s  fitness {fitness[i]:.2f}")
+        label.set_text(caption(i))
         return path_line, body, nose, label
 
     anim = FuncAnimation(fig, update, frames=frames, blit=False)
@@ -514,33 +582,108 @@ def trajectories_figure(episodes, title: str | None = None):
     return fig
 
 
-def front_figure(fronts: list, names, final, chosen: int, judged_on: str):
-    """Multi-objective runs: every generation's non-dominated points (rows [generation, values...]) in each
-    pair of objectives, coloured by generation; the final front (as judged on `judged_on`) ringed, the
-    chosen tree starred."""
+def view_limits(values, margin: float = 0.06) -> tuple[float, float]:
+    """Axis limits that keep a few far outliers from squashing the rest: the 5th-95th percentile range widened
+    by half its width each side, unless everything fits in twice that (then all of it); padded by `margin`."""
+    import numpy as np
+
+    v = np.asarray(values, np.float64)
+    v = v[np.isfinite(v)]
+    if not len(v):
+        return 0.0, 1.0
+    lo, hi = float(v.min()), float(v.max())
+    p5, p95 = (float(q) for q in np.percentile(v, [5, 95]))
+    w = p95 - p5
+    if w > 0 and hi - lo > 4 * w:
+        lo, hi = max(lo, p5 - 0.5 * w), min(hi, p95 + 0.5 * w)
+    pad = margin * (hi - lo) if hi > lo else max(abs(hi), 1.0) * 0.1
+    return lo - pad, hi + pad
+
+
+def _clamped(ax, x, y, name_x: str, name_y: str):
+    """Set the axes to `view_limits` of (x, y) and draw the points beyond them on the edge they passed, as
+    open triangles pointing out; returns how many and a note on how far they go."""
+    import numpy as np
+
+    x, y = np.asarray(x, np.float64), np.asarray(y, np.float64)
+    (x0, x1), (y0, y1) = view_limits(x), view_limits(y)
+    ax.set_xlim(x0, x1)
+    ax.set_ylim(y0, y1)
+    out = (x < x0) | (x > x1) | (y < y0) | (y > y1)
+    if not out.any():
+        return 0, ""
+    cx, cy = np.clip(x[out], x0, x1), np.clip(y[out], y0, y1)
+    markers = np.where(y[out] > y1, "^", np.where(y[out] < y0, "v", np.where(x[out] > x1, ">", "<")))
+    for mk in sorted(set(markers.tolist())):
+        on = markers == mk
+        ax.scatter(cx[on], cy[on], marker=mk, s=40, facecolors="none", edgecolors="0.3", clip_on=False, zorder=4)
+    far = []
+    for v, lo, hi, name in ((x[out], x0, x1, name_x), (y[out], y0, y1, name_y)):
+        if (v > hi).any():
+            far.append(f"{name} up to {v.max():.3g}")
+        if (v < lo).any():
+            far.append(f"{name} down to {v.min():.3g}")
+    return int(out.sum()), ", ".join(far)
+
+
+def front_figure(fronts: list, names, train, chosen: int, validation=None, *,
+                 train_maps: str = "its generation's training map", validation_maps: str = "the validation maps"):
+    """Multi-objective runs, a row per pair of objectives: on the left every generation's non-dominated points
+    (rows [generation, values...], each scored on `train_maps`), coloured by generation, the final front
+    ringed; on the right, with `validation` (the final front re-flown there), the final front on
+    `validation_maps` with the chosen tree starred (without, it is starred on the left). Each panel has one
+    scale, and a far outlier is drawn on the edge instead of squashing the rest."""
     import itertools
 
     import numpy as np
+    from matplotlib.lines import Line2D
 
     rows = np.asarray(fronts, np.float64).reshape(-1, 1 + len(names))
-    final = np.asarray(final, np.float64)
+    train = np.asarray(train, np.float64)
+    judged = train if validation is None else np.asarray(validation, np.float64)
     pairs = list(itertools.combinations(range(len(names)), 2))
-    fig, axes = plt.subplots(1, len(pairs), figsize=(5.2 * len(pairs), 4.4), squeeze=False)
+    cols = 1 if validation is None else 2
+    fig, axes = plt.subplots(len(pairs), cols, figsize=(5.4 * cols + 0.8, 4.3 * len(pairs) + 1.0), squeeze=False)
     last = max(1.0, rows[:, 0].max()) if len(rows) else 1.0
-    for ax, (a, b) in zip(axes[0], pairs):
+    beyond = 0
+    for row, (a, b) in zip(axes, pairs):
+        ax = row[0]
         points = ax.scatter(rows[:, 1 + a], rows[:, 1 + b], c=rows[:, 0], cmap="viridis", vmin=0, vmax=last,
-                            s=12, alpha=0.7, linewidths=0)
-        ax.scatter(final[:, a], final[:, b], s=60, facecolors="none", edgecolors="black",
-                   label=f"final front ({judged_on})")
-        ax.scatter(final[chosen, a], final[chosen, b], s=220, marker="*", color="#d62728", edgecolors="black",
-                   zorder=5, label="chosen (best.bt)")
-        ax.set_xlabel(names[a])
-        ax.set_ylabel(names[b])
-        ax.grid(alpha=0.3)
-    axes[0][0].legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2, fontsize=8, frameon=False)
-    fig.subplots_adjust(bottom=0.22)
-    fig.colorbar(points, ax=axes[0].tolist(), label="generation")
-    fig.suptitle("non-dominated trees by generation")
+                            s=14, alpha=0.75, linewidths=0, zorder=2)
+        ax.scatter(train[:, a], train[:, b], s=70, facecolors="none", edgecolors="black", lw=1.2, zorder=6)
+        n, far = _clamped(ax, np.concatenate([rows[:, 1 + a], train[:, a]]),
+                          np.concatenate([rows[:, 1 + b], train[:, b]]), names[a], names[b])
+        beyond += n
+        ax.set_title(f"training: each generation's front, on {train_maps}" + (f"\n{n} beyond the view ({far})"
+                                                                              if n else ""), fontsize=9)
+        fig.colorbar(points, ax=ax, label="generation", fraction=0.05, pad=0.03)
+        target = ax
+        if validation is not None:
+            target = row[1]
+            target.scatter(judged[:, a], judged[:, b], s=70, facecolors="none", edgecolors="black", lw=1.2,
+                           zorder=6)
+            n, far = _clamped(target, judged[:, a], judged[:, b], names[a], names[b])
+            beyond += n
+            target.set_title(f"validation: the final front on {validation_maps}"
+                             + (f"\n{n} beyond the view ({far})" if n else ""), fontsize=9)
+        # the star under its ring (zorder 5 < 6), small enough that the ring shows around it
+        target.scatter([judged[chosen, a]], [judged[chosen, b]], s=150, marker="*", color="#d62728",
+                       edgecolors="black", lw=0.6, zorder=5)
+        for ax in row:
+            ax.set_xlabel(names[a])
+            ax.set_ylabel(names[b])
+            ax.grid(alpha=0.3)
+    key = [Line2D([], [], ls="none", marker="o", ms=5, color="tab:green", alpha=0.75,
+                  label="a generation's non-dominated tree (colour: generation)"),
+           Line2D([], [], ls="none", marker="o", ms=9, mfc="none", mec="black", label="the final front"),
+           Line2D([], [], ls="none", marker="*", ms=13, color="#d62728", mec="black", label="chosen (best.bt)")]
+    if beyond:
+        key.append(Line2D([], [], ls="none", marker="^", ms=7, mfc="none", mec="0.3",
+                          label="beyond the view, drawn on its edge"))
+    fig.legend(handles=key, loc="lower center", ncol=2, fontsize=8, frameon=False)
+    fig.suptitle("non-dominated trees: training and validation" if validation is not None else
+                 "non-dominated trees by generation", fontsize=11)
+    fig.tight_layout(rect=(0, 0.09 if beyond else 0.07, 1, 1))
     return fig
 
 
@@ -549,12 +692,14 @@ def flight_figure(log, m=None, origin=None, replay=None, title: str | None = Non
     `origin`, default the map's start), coloured by time, with its closest approach; with a command `replay`,
     the rows where the tree's command differs from the logged one (red), and both commands over time."""
     if replay is None:
-        fig, ax = plt.subplots(figsize=(5.8, 5.2))
+        fig, ax = plt.subplots(figsize=(5.8, 6.0))
     else:
-        fig = plt.figure(figsize=(11.5, 5.4))
+        fig = plt.figure(figsize=(11.5, 6.2))
         grid = fig.add_gridspec(2, 2, width_ratios=(1.0, 1.15))
         ax = fig.add_subplot(grid[:, 0])
-        ax_speed, ax_yaw = fig.add_subplot(grid[0, 1]), fig.add_subplot(grid[1, 1])
+        ax_yaw = fig.add_subplot(grid[1, 1])
+        ax_speed = fig.add_subplot(grid[0, 1], sharex=ax_yaw)
+        ax_speed.tick_params(labelbottom=False)
     if m is not None:
         from .flight import closest_approach
 
@@ -575,19 +720,25 @@ def flight_figure(log, m=None, origin=None, replay=None, title: str | None = Non
         bad = ~replay.agree
         if bad.any():
             ax.plot(x[bad], y[bad], ".", color="tab:red", ms=4, zorder=4,
-                    label=f"tree differs ({bad.mean():.0%} of rows)")
+                    label=f"tree differs ({differing_rows(int(bad.sum()), bad.size)})")
         for a, col, unit in ((ax_speed, 0, "speed (m/s)"), (ax_yaw, 1, "yaw rate (rad/s)")):
             a.plot(log.t, replay.logged[:, col], color="0.2", lw=1.0, label="logged")
             a.plot(log.t, replay.trace.command[:, col], color="tab:orange", lw=1.0, ls="--", label="tree")
             if bad.any():
                 a.plot(log.t[bad], replay.logged[bad, col], ".", color="tab:red", ms=3, label="differs")
             a.set_ylabel(unit)
-            a.legend(loc="upper right", fontsize=7, framealpha=0.8)
+        # one key for both command panels, above them: the commands fill the panels' every corner
+        ax_speed.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, fontsize=8, frameon=False)
         ax_yaw.set_xlabel("t (s)")
-    ax.legend(loc="upper right", fontsize=7, framealpha=0.8)
+    _below(ax, ncol=2)
     ax.set_title(title or f"{log.source}: {log.t[-1]:.1f} s", fontsize=9, loc="left")
     fig.tight_layout()
     return fig
+
+
+def differing_rows(n: int, total: int) -> str:
+    """'28 of 6,000 rows, 0.5%': the share to one decimal, so a few rows never read as 0%."""
+    return f"{n:,} of {total:,} rows, {100.0 * n / total:.1f}%"
 
 
 def objective_space(fitness: dict, collisions: dict, n_resamples: int = 10_000, level: float = 0.95,
@@ -614,6 +765,25 @@ def objective_space(fitness: dict, collisions: dict, n_resamples: int = 10_000, 
     return fig
 
 
+# A robustness panel's title (what the parameter is) and what its x axis reads: the parameter's name as a sweep
+# file spells it and its unit (gebt.perturb's; a dimensionless one says what its number is).
+PERTURBATION_TITLES = {
+    "command_latency": "command latency", "sensing_latency": "sensing latency", "ranger_bias": "ranger bias",
+    "ranger_scale_error": "ranger scale error", "ranger_dropout": "ranger dropout", "yaw_gain": "yaw gain",
+    "speed_gain": "speed gain", "k_v": "speed response constant", "k_r": "yaw-rate response constant",
+    "position_drift": "position drift",
+}
+DIMENSIONLESS_UNITS = {"ranger_scale_error": "fraction of the range", "ranger_dropout": "probability per reading",
+                       "yaw_gain": "x commanded", "speed_gain": "x commanded"}
+
+
+def perturbation_axis_label(name: str) -> str:
+    """`k_v (1/s)`, `ranger_dropout (probability per reading)`: what a sweep's x axis reads."""
+    from .perturb import BY_NAME
+
+    return f"{name} ({BY_NAME[name].unit or DIMENSIONLESS_UNITS[name]})"
+
+
 def robustness_figure(summary: dict, metric: str = "fitness_kept"):
     """`gebt robustness`: one panel per perturbation swept (and the combined one, against its scale), `metric`
     (fitness_kept or mean_collisions) against the perturbation's size, one line per controller."""
@@ -627,7 +797,7 @@ def robustness_figure(summary: dict, metric: str = "fitness_kept"):
     panels = [k for k, v in first.items() if isinstance(v, list)]
     cols = min(4, len(panels))
     rows = math.ceil(len(panels) / cols)
-    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.6 * rows + 0.6), squeeze=False)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.2 * cols, 2.9 * rows + 0.6), squeeze=False)
     colors = controller_colors(names)
     combined = (summary["sweep"].get("combined") or {}).get("name", "combined")
     for ax, panel in zip(axes.flat, panels):
@@ -639,7 +809,12 @@ def robustness_figure(summary: dict, metric: str = "fitness_kept"):
         if metric == "fitness_kept":
             ax.axhline(1.0, color="0.6", lw=0.8, ls="--")
             ax.axhline(0.8, color="0.8", lw=0.8, ls=":")
-        ax.set_title(f"{combined} (scale)" if panel == "combined" else panel.replace("_", " "), fontsize=9)
+        if panel == "combined":
+            ax.set_title(f"{combined}: all at once", fontsize=9)
+            ax.set_xlabel(f"scale (0 nominal, 1 the {combined} ranges)", fontsize=8)
+        else:
+            ax.set_title(PERTURBATION_TITLES.get(panel, panel.replace("_", " ")), fontsize=9)
+            ax.set_xlabel(perturbation_axis_label(panel), fontsize=8)
         ax.tick_params(labelsize=7)
         ax.xaxis.set_major_locator(MaxNLocator(5))
     for ax in list(axes.flat)[len(panels):]:

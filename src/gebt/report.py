@@ -60,8 +60,10 @@ def _comparison_section(comparison) -> str:
                      A.format_p(p["p_value"], n_res) if p else "",
                      f"[{p['ci_low']:+.2f}, {p['ci_high']:+.2f}]" if p else ""])
     st = s["settings"]
+    perturbed = (f"perturbed: each episode draws {html.escape(', '.join(st['perturb']))}" if st.get("perturb")
+                 else "nominal: no perturbation")
     parts = [
-        f"<p>{st['maps']} held-out maps (seeds {st['map_seeds'][0]}&ndash;{st['map_seeds'][1]}), "
+        f"<p>{st['maps']} held-out maps (seeds {st['map_seeds'][0]}&ndash;{st['map_seeds'][1]}), {perturbed}, "
         f"{st['duration']:g} s episodes, sensor noise {st['sensor_noise']:g} m, crash model {st['crash']} "
         f"(threshold {st['crash_threshold']:g} m), sensor period {st['sensor_period']:g} s. Differences are controller minus "
         f"<b>{html.escape(comparison.reference)}</b>; p is the thesis's one-sided pooled bootstrap test "
@@ -139,9 +141,16 @@ def _replay_section(comparison) -> str:
     page = replay_html([s.controller for s in comparison.specs], st["map_seeds"][0], task=st["task"],
                        duration=st["duration"], dt=st["dt"], sensor_noise=st["sensor_noise"],
                        noise_seed=st["noise_seed"], names=comparison.names, crash=st["crash"],
-                       crash_threshold=st["crash_threshold"], sensor_period=st["sensor_period"])
+                       crash_threshold=st["crash_threshold"], sensor_period=st["sensor_period"], embedded=True)
     return (f'<iframe class="replay" title="replay on held-out map {st["map_seeds"][0]}" sandbox="allow-scripts" '
             f'srcdoc="{html.escape(page)}"></iframe>')
+
+
+def _randomized_note(randomize: str) -> str:
+    if not randomize:
+        return ""
+    return ("<p>This run trained under domain randomisation, but this comparison is <b>nominal</b>: the simulator "
+            "without perturbations. The next section flies the same maps under the run's perturbations.</p>")
 
 
 _STYLE = """body{font-family:system-ui,sans-serif;max-width:1000px;margin:2em auto;padding:0 1em;color:#222}
@@ -149,7 +158,16 @@ h1{font-size:1.5em}h2{font-size:1.2em;border-bottom:1px solid #ccc;padding-botto
 pre{background:#f6f6f6;padding:.8em;overflow-x:auto;font-size:.85em}img{max-width:100%}
 table{border-collapse:collapse;font-size:.9em}td,th{border:1px solid #ccc;padding:.25em .5em;text-align:right}
 td:first-child,th:first-child{text-align:left}figure{margin:1em 0}figcaption{font-size:.8em;color:#666}
-iframe.replay{width:100%;height:1500px;border:1px solid #ccc}"""
+iframe.replay{width:100%;height:900px;border:1px solid #ccc}"""
+
+# The replay's page says how tall it is (postMessage: a sandboxed frame's document cannot be read from here);
+# its iframe takes that height, so it shows whole, with no scroll bar of its own.
+_SCRIPT = """window.addEventListener("message", function (e) {
+  if (!e.data || typeof e.data.gebtReplayHeight !== "number") return;
+  document.querySelectorAll("iframe.replay").forEach(function (f) {
+    if (f.contentWindow === e.source) f.style.height = (e.data.gebtReplayHeight + 2) + "px";
+  });
+});"""
 
 
 def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | None = None,
@@ -187,12 +205,14 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     gen_rows = [[f"{r['generation']:g}", f"{r['max']:.2f}", f"{r['mean']:.2f}"] for r in (first, last)]
 
     controllers = ["baseline", SGBA_FOR_COMPARISON, str(run)]
-    comparison = compare(controllers, maps=maps, map_seed=map_seed,
-                         duration=float(duration if duration is not None else cfg.duration),
-                         sensor_noise=cfg.sensor_noise, task=task, dt=cfg.dt, n_resamples=n_resamples,
-                         crash=cfg.crash if crash is None else crash,
-                         crash_threshold=cfg.crash_threshold if crash_threshold is None else crash_threshold,
-                         sensor_period=cfg.sensor_period if sensor_period is None else sensor_period)
+    flown = dict(maps=maps, map_seed=map_seed, duration=float(duration if duration is not None else cfg.duration),
+                 sensor_noise=cfg.sensor_noise, task=task, dt=cfg.dt, n_resamples=n_resamples,
+                 crash=cfg.crash if crash is None else crash,
+                 crash_threshold=cfg.crash_threshold if crash_threshold is None else crash_threshold,
+                 sensor_period=cfg.sensor_period if sensor_period is None else sensor_period)
+    comparison = compare(controllers, **flown)
+    # a run trained under domain randomisation is judged both ways: nominal, and under what it trained on
+    randomized = compare(controllers, perturb=cfg.randomize, **flown) if cfg.randomize else None
 
     tree_png = _png(plots.tree_figure(best, sensors, title=f"best.bt ({size(best)} nodes)"))
     body = [
@@ -204,14 +224,23 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
         "<h2>Best tree</h2>", f"<pre>{html.escape(best_path.read_text(encoding='utf-8'))}</pre>",
         _img(tree_png, "best tree diagram"),
         "<h2>Final selection</h2>", _selection_section(run),
-        "<h2>Held-out comparison</h2>", _comparison_section(comparison),
-        "<h2>Trajectories</h2>", _trajectories_section(comparison),
-        "<h2>Replay</h2>", "<p>The same flights tick by tick (<code>gebt replay</code>): the slider or play "
-        "steps through time; each tree's diagram shows which nodes ran and the branch in force.</p>",
+        "<h2>Held-out comparison</h2>", _randomized_note(cfg.randomize), _comparison_section(comparison),
+    ]
+    if randomized is not None:
+        body += ["<h2>Held-out comparison under the run's perturbations</h2>",
+                 "<p>The same controllers on the same maps, each episode drawing its perturbation from the ranges "
+                 f"the run trained with (<code>randomize = {html.escape(cfg.randomize)}</code>), every controller "
+                 "on a map meeting the same draw.</p>", _comparison_section(randomized)]
+    nominal = " (nominal)" if randomized is not None else ""
+    body += [
+        f"<h2>Trajectories{nominal}</h2>", _trajectories_section(comparison),
+        f"<h2>Replay{nominal}</h2>", "<p>The same flights tick by tick (<code>gebt replay</code>): the slider or "
+        "play steps through time; each tree's diagram shows which nodes ran and the branch in force.</p>",
         _replay_section(comparison),
     ]
     return ("<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
-            f"<title>gebt report: {html.escape(name)}</title><style>{_STYLE}</style></head><body>\n"
+            f"<title>gebt report: {html.escape(name)}</title><style>{_STYLE}</style><script>{_SCRIPT}</script>"
+            "</head><body>\n"
             + "\n".join(body) + "\n</body></html>\n")
 
 
