@@ -85,7 +85,7 @@ def test_every_flight_figure_is_readable(evolved, task, tmp_path):
 
 def test_the_flight_figure_is_readable(evolved, tmp_path):
     single, _ = evolved[0]["wall-following"]
-    log = tmp_path / "flight.csv"
+    log = tmp_path / ("a_long_folder_name_" * 4) / "flight.csv"  # the title names the log, not its long path
     with checked_figures() as checked:
         run("simulate", single, "--map-seed", 3, "--duration", 30, "--log-csv", log, "-o", tmp_path / "sim")
         run("flight", log, "--map-seed", 3, "--tree", single, "-o", tmp_path / "with-tree")

@@ -6,6 +6,8 @@ is used, so figures work right after `pip install`, with no display and no syste
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import matplotlib
 
 matplotlib.use("Agg")
@@ -731,7 +733,8 @@ def flight_figure(log, m=None, origin=None, replay=None, title: str | None = Non
         ax_speed.legend(loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=3, fontsize=8, frameon=False)
         ax_yaw.set_xlabel("t (s)")
     _below(ax, ncol=2)
-    ax.set_title(title or f"{log.source}: {log.t[-1]:.1f} s", fontsize=9, loc="left")
+    # the log's file name, not its path: a long path would run past the figure's edge
+    ax.set_title(title or f"{Path(log.source).name}: {log.t[-1]:.1f} s", fontsize=9, loc="left")
     fig.tight_layout()
     return fig
 
