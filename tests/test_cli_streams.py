@@ -20,5 +20,6 @@ def test_ctrl_c_inside_a_kernel_call_is_one_line_and_writes_nothing(tmp_path):
     r = subprocess.run([sys.executable, str(DRIVER), "kernel", "1", "INT", "compare", "baseline", "sgba", "--maps", "40",
                         "--duration", "60", "--resamples", "200", "-o", str(out)], capture_output=True, text=True)
     assert r.returncode == 130, (r.returncode, r.stderr)
-    assert r.stderr.strip().splitlines()[-1] == "aborted" and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.strip().splitlines() == [f"interrupted: nothing was written to {out}; run the command again "
+                                             "to compare"], r.stderr
     assert not out.exists()

@@ -97,10 +97,11 @@ class _Group(click.Group):
             sys.exit(2)
         except BrokenPipeError:
             raise  # click's main ends quietly when the reader of stdout has gone
-        except SystemError as e:
-            if _interrupted(e):  # Ctrl-C inside a kernel call: "aborted", as anywhere else
-                raise KeyboardInterrupt from None
-            raise
+        except (KeyboardInterrupt, SystemError) as e:
+            if not _interrupted(e):  # numba's kernels turn Ctrl-C into SystemErrors: "aborted", as anywhere else
+                raise
+            click.echo("aborted", err=True)  # one line: click's own Abort prints an empty one first
+            sys.exit(130)
         except OSError as e:  # an output path that cannot be written is bad input too, not a crash
             where = f"{e.filename}: " if e.filename else ""
             click.echo(f"error: {where}{e.strerror or e}", err=True)
@@ -760,8 +761,11 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
     except FolderInUse:
         raise GebtError(f"{out}: exists and is not empty; pick another -o, or continue it with --resume {out}")
     except KeyboardInterrupt:
-        click.echo(f"interrupted: the last checkpoint is in {out}; continue with: gebt evolve --resume {out}",
-                   err=True)
+        if (out / "config.toml").is_file():
+            click.echo(f"interrupted: the last checkpoint is in {out}; continue with: gebt evolve --resume {out}",
+                       err=True)
+        else:  # before the run folder was made (a cluster takes seconds to start): there is nothing to resume
+            click.echo("interrupted before the run began; nothing was written", err=True)
         sys.exit(130)
     click.echo(f"best fitness {run.best_fitness:.3f} ({run.selection['method']}); "
                f"generation max {run.logbook[0]['max']:.3f} -> {run.logbook[-1]['max']:.3f}; "
@@ -847,19 +851,33 @@ def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_see
 
     from .distributed import dask_batch
 
-    with dask_batch(scheduler, workers) as run_batch:
-        try:
-            result = run_compare(list(controllers), maps=maps, map_seed=map_seed, task=task, duration=duration,
-                                 sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
-                                 threads=threads, reference=reference, progress=not quiet, run_batch=run_batch,
-                                 perturb=perturb, **_model(crash, crash_threshold, sensor_period))
-        except GebtError as e:
-            raise _flag_error(e, {"reference": reference}) from None
+    from .evolution import _DeferredInterrupt
+
+    try:
+        with dask_batch(scheduler, workers) as run_batch:
+            try:
+                result = run_compare(list(controllers), maps=maps, map_seed=map_seed, task=task, duration=duration,
+                                     sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
+                                     threads=threads, reference=reference, progress=not quiet, run_batch=run_batch,
+                                     perturb=perturb, **_model(crash, crash_threshold, sensor_period))
+            except GebtError as e:
+                raise _flag_error(e, {"reference": reference}) from None
+    except (KeyboardInterrupt, SystemError) as e:
+        if not _interrupted(e):
+            raise
+        click.echo(f"interrupted: nothing was written to {output}; run the command again to compare", err=True)
+        sys.exit(130)
     # piped output (logs, files) gets a fixed width wide enough for the table; a terminal keeps its own
     console = Console() if sys.stdout.isatty() else Console(width=120)
     for table in summary_tables(result):
         console.print(table)
-    paths = result.write(output)
+    # Ctrl-C waits for the files: a folder with some of them new and some from an earlier comparison would
+    # pass for one comparison
+    with _DeferredInterrupt() as interrupt:
+        paths = result.write(output)
+    if interrupt.requested:
+        click.echo(f"interrupted once the {len(paths)} files were written to {output}/", err=True)
+        sys.exit(130)
     click.echo(f"wrote {len(paths)} files to {output}/: " + ", ".join(p.name for p in paths), err=True)
 
 

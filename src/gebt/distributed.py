@@ -20,13 +20,16 @@ asked for, and says how to install it when it is missing.
 from __future__ import annotations
 
 import logging
+import signal
 import threading
-from contextlib import contextmanager
+from contextlib import contextmanager, nullcontext
 
 import numpy as np
 
 from .errors import GebtError
 
+SHUTDOWN_TIMEOUT = 5  # s: each step of the cluster's shutdown after Ctrl-C, at most
+WORKER_GRACE = 1.0  # s: a worker's time to stop after Ctrl-C (Dask waits 80 % of it), then it is killed
 CONNECT_TIMEOUT = 5  # s: an unreachable scheduler is an error after this long, not a hang
 CHUNKS_PER_WORKER = 1  # chunks per worker thread and batch: one round trip per generation (measured: docs/scale.md)
 
@@ -55,12 +58,96 @@ def cluster(scheduler: str | None = None, workers: int | None = None):
         raise GebtError(f"--workers must be a whole number of at least 1, not {workers!r}")
     d = dask_distributed()
     if workers is not None:
-        with d.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                            dashboard_address=":0", silence_logs=logging.ERROR) as local, d.Client(local) as client:
+        local = client = None
+        interrupted = False
+        try:
+            with _workers_spawned_deaf_to_sigint():
+                local = d.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                       dashboard_address=":0", silence_logs=logging.ERROR)
+                client = d.Client(local)
             yield client
+        except KeyboardInterrupt:
+            interrupted = True
+            raise
+        finally:
+            _close(client, local, interrupted)
         return
-    with _connect(d, scheduler) as client:
+    client, interrupted = _connect(d, scheduler), False
+    try:
         yield client
+    except KeyboardInterrupt:
+        interrupted = True
+        raise
+    finally:
+        _close(client, None, interrupted)  # the cluster itself is not ours: it keeps running
+
+
+@contextmanager
+def _workers_spawned_deaf_to_sigint():
+    """Worker processes started inside never see SIGINT, so that Ctrl-C, which a terminal sends to the whole
+    process group, reaches only this process, which shuts the cluster down. A worker that took the signal
+    itself would die mid-task with a KeyboardInterrupt traceback, and the scheduler would wait for its
+    replacement while this process waits for the result (the hang of issue 24).
+
+    A signal mask is inherited by threads and through fork and exec (the way multiprocessing's resource
+    tracker protects itself), so SIGINT is blocked here in the main thread: the threads Dask starts meanwhile
+    inherit the block, and so do the worker processes they spawn, for good (a worker the nanny restarts
+    too). A Ctrl-C in these seconds is held and handed on once the cluster is up."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()  # started later from a Dask thread, it would lift that thread's block
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda *_: caught.append(True))  # a thread started earlier can take it
+    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+        if caught:
+            signal.raise_signal(signal.SIGINT)  # held by the block with any other, delivered once below
+        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+
+
+def _close(client, local, interrupted: bool) -> None:
+    """Close the client and the local cluster (if any). After Ctrl-C, promptly and silently: the workers get
+    WORKER_GRACE to stop before they are killed (a study's runs are mid-evolution: they resume from their
+    checkpoints), Dask's logs of the tasks and connections this drops (errors, with tracebacks) are muted,
+    and a second Ctrl-C is ignored, as it would break off the shutdown and leave worker processes behind."""
+    with _quiet_shutdown() if interrupted else nullcontext():
+        if client is not None:
+            client.close(**({"timeout": SHUTDOWN_TIMEOUT} if interrupted else {}))
+        if local is not None:
+            if interrupted:
+                local.sync(_stop_workers, local, callback_timeout=SHUTDOWN_TIMEOUT)
+            local.close(**({"timeout": SHUTDOWN_TIMEOUT} if interrupted else {}))
+
+
+async def _stop_workers(local) -> None:
+    import asyncio
+
+    await asyncio.gather(*(nanny.close(timeout=WORKER_GRACE) for nanny in list(local.workers.values())),
+                         return_exceptions=True)
+
+
+@contextmanager
+def _quiet_shutdown():
+    logger = logging.getLogger("distributed")
+    level = logger.level
+    logger.setLevel(logging.CRITICAL + 1)
+    handler = None
+    if threading.current_thread() is threading.main_thread():
+        handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    except Exception:  # a shutdown that goes wrong after Ctrl-C is not news: the interrupt is
+        pass
+    finally:
+        if handler is not None:
+            signal.signal(signal.SIGINT, handler)
+        logger.setLevel(level)
 
 
 def _connect(d, scheduler: str):
