@@ -2,8 +2,10 @@
 
     python tests/fault_driver.py PHASE N SIGNAL [gebt arguments...]
 
-PHASE names the moment, N (1-based) which occurrence of it, SIGNAL is INT or KILL. Each phase wraps one
-function the run calls and signals from inside it, so the moment is exact and needs no timing:
+PHASE names the moment, N (1-based) which occurrence of it, SIGNAL is INT, KILL or PGINT: SIGINT to the
+whole process group, as a terminal's Ctrl-C (the driver must lead its group: start it in a session of its
+own). Each phase wraps one function the run calls and signals from inside it, so the moment is exact and
+needs no timing:
 
   startup     encoding the initial population (`Mapper.encode`)
   select      tournament selection (`deap.tools.selTournament`; `selTournamentDCD` with several objectives)
@@ -13,6 +15,14 @@ function the run calls and signals from inside it, so the moment is exact and ne
   checkpoint  writing checkpoint.json: after its temporary file is written, before the rename
   finish      writing the final outputs (`best.bt`)
   end         after the final outputs, before the last checkpoint
+
+and, with --workers (a local Dask cluster):
+
+  spawn       a worker process just started (`multiprocessing`'s `Process.start`, in Dask's thread)
+  gather      waiting for the workers' results (`distributed.Client.gather`): evolve's and compare's
+              episodes, a study's held-out comparison; the signal comes from a thread as the wait begins
+  wait        a study waiting for its runs on the workers (`distributed.wait`), from a thread likewise
+  close       closing the cluster (`distributed.LocalCluster.close`)
 
 Used by tests/test_interrupts.py and scripts/stress_resume.py. A phase that never reaches occurrence N lets
 the run finish normally (exit 0), which those callers treat as "not interrupted".
@@ -27,7 +37,10 @@ import threading
 
 
 def _signal(name: str) -> None:
-    os.kill(os.getpid(), getattr(signal, f"SIG{name}"))
+    if name == "PGINT":
+        os.killpg(os.getpgid(0), signal.SIGINT)
+    else:
+        os.kill(os.getpid(), getattr(signal, f"SIG{name}"))
 
 
 def _wrap(owner, attr: str, n: int, sig: str, *, when=lambda *a, **k: True, after: bool = False,
@@ -77,12 +90,24 @@ def install(phase: str, n: int, sig: str) -> None:
         _wrap(gebt.trees, "save_tree", n, sig, when=lambda tree, path, *a, **k: str(path).endswith("best.bt"))
     elif phase == "end":
         _wrap(gebt.evolution, "_finish", n, sig, after=True)
+    elif phase == "spawn":
+        import multiprocessing.process
+
+        _wrap(multiprocessing.process.BaseProcess, "start", n, sig, after=True)
+    elif phase in ("gather", "wait", "close"):
+        import distributed
+
+        owner, attr = {"gather": (distributed.Client, "gather"), "wait": (distributed, "wait"),
+                       "close": (distributed.LocalCluster, "close")}[phase]
+        _wrap(owner, attr, n, sig, thread=phase != "close")
     else:
         raise SystemExit(f"unknown phase {phase!r}")
 
 
 if __name__ == "__main__":
     phase, n, sig, *args = sys.argv[1:]
+    if sig == "PGINT" and os.getpgid(0) != os.getpid():
+        raise SystemExit("PGINT signals the whole process group: start the driver in a session of its own")
     install(phase, int(n), sig)
     from gebt.cli import main
 

@@ -99,30 +99,49 @@ def _workers_spawned_deaf_to_sigint():
     from multiprocessing import resource_tracker
 
     resource_tracker.ensure_running()  # started later from a Dask thread, it would lift that thread's block
+    with _sigint_held():  # a thread started before can still take the signal: its handler runs here
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # what came meanwhile lands in _sigint_held
+
+
+@contextmanager
+def _sigint_held(hand_on: bool = True):
+    """Ctrl-C inside is held, and handed to the SIGINT handler from before once the block is done (or, not
+    `hand_on`, dropped)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
     caught = []
-    previous = signal.signal(signal.SIGINT, lambda *_: caught.append(True))  # a thread started earlier can take it
-    mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    previous = signal.signal(signal.SIGINT, lambda *_: caught.append(True))
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
-        if caught:
-            signal.raise_signal(signal.SIGINT)  # held by the block with any other, delivered once below
-        signal.pthread_sigmask(signal.SIG_SETMASK, mask)
+        if caught and hand_on:
+            signal.raise_signal(signal.SIGINT)
 
 
 def _close(client, local, interrupted: bool) -> None:
-    """Close the client and the local cluster (if any). After Ctrl-C, promptly and silently: the workers get
+    """Close the client and the local cluster (if any), with Ctrl-C held: a Ctrl-C that broke off the
+    shutdown would leave worker processes behind. After Ctrl-C, promptly and silently: the workers get
     WORKER_GRACE to stop before they are killed (a study's runs are mid-evolution: they resume from their
-    checkpoints), Dask's logs of the tasks and connections this drops (errors, with tracebacks) are muted,
-    and a second Ctrl-C is ignored, as it would break off the shutdown and leave worker processes behind."""
-    with _quiet_shutdown() if interrupted else nullcontext():
-        if client is not None:
-            client.close(**({"timeout": SHUTDOWN_TIMEOUT} if interrupted else {}))
-        if local is not None:
-            if interrupted:
-                local.sync(_stop_workers, local, callback_timeout=SHUTDOWN_TIMEOUT)
-            local.close(**({"timeout": SHUTDOWN_TIMEOUT} if interrupted else {}))
+    checkpoints), and Dask's logs of the tasks and connections this drops (errors, with tracebacks) are
+    muted, as is anything that goes wrong in a shutdown the interrupt has made, and another Ctrl-C."""
+    bounded = {"timeout": SHUTDOWN_TIMEOUT} if interrupted else {}
+    with _sigint_held(hand_on=not interrupted), _muted_dask_logs() if interrupted else nullcontext():
+        try:
+            if client is not None:
+                client.close(**bounded)
+            if local is not None:
+                if interrupted:
+                    local.sync(_stop_workers, local, callback_timeout=SHUTDOWN_TIMEOUT)
+                local.close(**bounded)
+        except Exception:
+            if not interrupted:
+                raise
 
 
 async def _stop_workers(local) -> None:
@@ -133,20 +152,13 @@ async def _stop_workers(local) -> None:
 
 
 @contextmanager
-def _quiet_shutdown():
+def _muted_dask_logs():
     logger = logging.getLogger("distributed")
     level = logger.level
     logger.setLevel(logging.CRITICAL + 1)
-    handler = None
-    if threading.current_thread() is threading.main_thread():
-        handler = signal.signal(signal.SIGINT, signal.SIG_IGN)
     try:
         yield
-    except Exception:  # a shutdown that goes wrong after Ctrl-C is not news: the interrupt is
-        pass
     finally:
-        if handler is not None:
-            signal.signal(signal.SIGINT, handler)
         logger.setLevel(level)
 
 
