@@ -8,8 +8,9 @@ own). Each phase wraps one function the run calls and signals from inside it, so
 needs no timing:
 
   startup     encoding the initial population (`Mapper.encode`)
-  select      tournament selection (`deap.tools.selTournament`; `selTournamentDCD` with several objectives)
-  vary        variation (`deap.algorithms.varAnd`)
+  select      tournament selection (`gebt.evolution.sel_tournament`; `sel_tournament_dcd` with several
+              objectives)
+  vary        variation (`gebt.evolution.var_and`)
   kernel      a generation's kernel call (`gebt.kernel.run_batch`): the signal comes from a thread the
               moment the kernel starts, so it lands while native code runs
   checkpoint  writing checkpoint.json: after its temporary file is written, before the rename
@@ -67,9 +68,6 @@ def _wrap(owner, attr: str, n: int, sig: str, *, when=lambda *a, **k: True, afte
 
 
 def install(phase: str, n: int, sig: str) -> None:
-    import deap.algorithms
-    import deap.tools
-
     import gebt.evolution
     import gebt.grammar
     import gebt.kernel
@@ -78,10 +76,10 @@ def install(phase: str, n: int, sig: str) -> None:
     if phase == "startup":
         _wrap(gebt.grammar.Mapper, "encode", n, sig)
     elif phase == "select":
-        _wrap(deap.tools, "selTournament", n, sig)
-        _wrap(deap.tools, "selTournamentDCD", n, sig)  # several objectives mate by this instead
+        _wrap(gebt.evolution, "sel_tournament", n, sig)
+        _wrap(gebt.evolution, "sel_tournament_dcd", n, sig)  # several objectives mate by this instead
     elif phase == "vary":
-        _wrap(deap.algorithms, "varAnd", n, sig)
+        _wrap(gebt.evolution, "var_and", n, sig)
     elif phase == "kernel":
         _wrap(gebt.kernel, "run_batch", n, sig, thread=True)
     elif phase == "checkpoint":

@@ -243,11 +243,12 @@ def test_flip_bit_mutation_matches_deap_distribution():
     from gebt.evolution import mut_flip_bits
 
     random.seed(0)
+    rng = random.Random(1)
     n, p, trials = 2000, 0.002, 3000
     ours = np.zeros(n)
     for _ in range(trials):
         ind = [0] * n
-        mut_flip_bits(ind, p)
+        mut_flip_bits(ind, p, rng)
         ours += ind
     theirs = np.zeros(n)
     for _ in range(trials):
@@ -260,7 +261,43 @@ def test_flip_bit_mutation_matches_deap_distribution():
     # flips are spread uniformly: first and second half of the genome get about the same share
     assert abs(ours[: n // 2].sum() - ours[n // 2:].sum()) < 4 * np.sqrt(expected)
     ones = [1] * 10
-    assert mut_flip_bits(ones, 1.0)[0] == [0] * 10 and mut_flip_bits([1, 0], 0.0)[0] == [1, 0]
+    assert mut_flip_bits(ones, 1.0, rng)[0] == [0] * 10 and mut_flip_bits([1, 0], 0.0, rng)[0] == [1, 0]
+
+
+@pytest.mark.parametrize("objectives", ["fitness", "fitness,collisions"])
+def test_a_thread_drawing_from_the_global_random_meanwhile_does_not_change_a_run(objectives):
+    """Selection and variation draw from the run's own stream: a thread drawing from `random` in a tight loop
+    during the run (as a Dask client's thread may) leaves it as it would have gone alone."""
+    import random
+    import threading
+
+    from test_objectives import two_objectives
+
+    opts = dict(SMALL, population=16, generations=8, seed=5, objectives=objectives,
+                evaluate=synthetic if objectives == "fitness" else two_objectives)
+    alone = evolve(**opts)
+    draws, stop = [0], threading.Event()
+
+    def draw():
+        while not stop.is_set():
+            random.random()
+            draws[0] += 1
+
+    interval = sys.getswitchinterval()
+    sys.setswitchinterval(1e-6)  # hand the GIL back and forth as often as it goes: draws land mid-variation
+    thread = threading.Thread(target=draw)
+    thread.start()
+    try:
+        crowded = evolve(**opts)
+        during = draws[0]
+    finally:
+        stop.set()
+        thread.join()
+        sys.setswitchinterval(interval)
+    assert during > 0  # the thread drew while the run went on
+    assert crowded.logbook == alone.logbook
+    assert T.format_tree(crowded.best) == T.format_tree(alone.best)
+    assert [(T.format_tree(t), f) for t, f in crowded.hall_of_fame] == [(T.format_tree(t), f) for t, f in alone.hall_of_fame]
 
 
 def test_a_run_with_its_own_grammar_is_self_contained(tmp_path):

@@ -1,15 +1,22 @@
 """Evolution: the thesis's grammatical-evolution loop on DEAP (SPEC 8), with run folders you can resume.
 
 One generation, read whole in `Engine.step`:
-    select (tournament, with replacement) -> vary (DEAP's varAnd: one-point crossover of consecutive pairs,
+    select (tournament, with replacement) -> vary (as DEAP's varAnd: one-point crossover of consecutive pairs,
     flip-bit mutation) -> [optional: undo variation that made a degenerate tree] -> [optional: elites] ->
     decode every genotype -> fly every distinct tree on this generation's training map(s) in one kernel call
     -> fitness = mean over the maps -> statistics, hall of fame, best tree of the generation.
 
 The generation count includes the initial population: `generations=100` evaluates generations 0..99, so a
 100 x 100 run flies 10,000 episodes, as the thesis's. Every random draw comes from the run seed: the initial
-population from a numpy Generator, DEAP's operators from Python's `random` module (DEAP's own source of
-randomness), whose state every checkpoint stores, so a resumed run ends bit-identical to an unbroken one.
+population from a numpy Generator, selection and variation from the run's own `random.Random`, whose state
+every checkpoint stores, so a resumed run ends bit-identical to an unbroken one.
+
+The operators are DEAP's (selTournament, cxOnePoint, mutFlipBit's distribution, varAnd, selTournamentDCD),
+rewritten here to draw from that private stream: DEAP's draw from the global `random`, which anything else
+in the process (a Dask client's thread, an import) may draw from meanwhile and so shift the run. They make
+the same calls in the same order as DEAP's, so a run is bit-identical to one on DEAP's operators with the
+global `random` seeded alike (every run before these, and their checkpoints). DEAP keeps the rest: NSGA-II's
+non-dominated sort and crowding, the hall of fame, the fitness and individual classes.
 """
 
 from __future__ import annotations
@@ -25,12 +32,13 @@ import signal
 import threading
 import time
 from dataclasses import dataclass, field
+from operator import attrgetter
 from pathlib import Path
 from typing import Callable
 
 import numpy as np
 import tomli_w
-from deap import algorithms, base, creator, tools
+from deap import base, creator, tools
 
 from . import trees as T
 from .errors import GebtError
@@ -221,10 +229,68 @@ if not hasattr(creator, "GebtFitness"):
                    __deepcopy__=lambda self, memo: clone(self))
 
 
-def mut_flip_bits(individual, indpb: float):
+# --- the operators, on the run's own stream `rng` (a random.Random) --------------------------------------
+
+def sel_tournament(individuals: list, k: int, tournsize: int, rng: random.Random) -> list:
+    """`k` winners of tournaments among `tournsize` individuals drawn with replacement (DEAP's selTournament)."""
+    fitness = attrgetter("fitness")
+    return [max([rng.choice(individuals) for _ in range(tournsize)], key=fitness) for _ in range(k)]
+
+
+def sel_tournament_dcd(individuals: list, k: int, rng: random.Random) -> list:
+    """NSGA-II's mating selection (DEAP's selTournamentDCD): binary tournaments by dominance, then crowding
+    distance, then a coin, over two shuffles of the population."""
+    if k > len(individuals):
+        raise ValueError("selTournamentDCD: k must be less than or equal to individuals length")
+    if k == len(individuals) and k % 4 != 0:
+        raise ValueError("selTournamentDCD: k must be divisible by four if k == len(individuals)")
+
+    def tourn(a, b):
+        if a.fitness.dominates(b.fitness):
+            return a
+        if b.fitness.dominates(a.fitness):
+            return b
+        if a.fitness.crowding_dist < b.fitness.crowding_dist:
+            return b
+        if a.fitness.crowding_dist > b.fitness.crowding_dist:
+            return a
+        return a if rng.random() <= 0.5 else b
+
+    first = rng.sample(individuals, len(individuals))
+    second = rng.sample(individuals, len(individuals))
+    chosen = []
+    for i in range(0, k, 4):
+        chosen += [tourn(first[i], first[i + 1]), tourn(first[i + 2], first[i + 3]),
+                   tourn(second[i], second[i + 1]), tourn(second[i + 2], second[i + 3])]
+    return chosen
+
+
+def cx_one_point(ind1, ind2, rng: random.Random):
+    """Swap the tails after a cut uniform in 1..L-1 (DEAP's cxOnePoint), in place."""
+    cut = rng.randint(1, min(len(ind1), len(ind2)) - 1)
+    ind1[cut:], ind2[cut:] = ind2[cut:], ind1[cut:]
+    return ind1, ind2
+
+
+def var_and(population: list, toolbox: base.Toolbox, cxpb: float, mutpb: float, rng: random.Random) -> list:
+    """Copies of `population`, consecutive pairs crossed with probability `cxpb`, then each mutated with
+    probability `mutpb` (DEAP's varAnd); a varied child's fitness is cleared."""
+    offspring = [toolbox.clone(ind) for ind in population]
+    for i in range(1, len(offspring), 2):
+        if rng.random() < cxpb:
+            offspring[i - 1], offspring[i] = toolbox.mate(offspring[i - 1], offspring[i])
+            del offspring[i - 1].fitness.values, offspring[i].fitness.values
+    for i in range(len(offspring)):
+        if rng.random() < mutpb:
+            offspring[i], = toolbox.mutate(offspring[i])
+            del offspring[i].fitness.values
+    return offspring
+
+
+def mut_flip_bits(individual, indpb: float, rng: random.Random):
     """Flip each bit independently with probability `indpb`: the distribution of DEAP's `mutFlipBit`, drawn
-    as geometric gaps between flipped bits (about 5 draws for 2,000 bits at 0.002, not 2,000), from the same
-    `random` stream. DEAP's version was a third of a thesis run's time outside the kernel."""
+    as geometric gaps between flipped bits (about 5 draws for 2,000 bits at 0.002, not 2,000). DEAP's
+    version was a third of a thesis run's time outside the kernel."""
     n = len(individual)
     if indpb >= 1.0:
         individual[:] = [1 - b for b in individual]
@@ -234,19 +300,19 @@ def mut_flip_bits(individual, indpb: float):
     log_keep = math.log1p(-indpb)
     i = -1
     while True:
-        i += 1 + int(math.log(1.0 - random.random()) / log_keep)
+        i += 1 + int(math.log(1.0 - rng.random()) / log_keep)
         if i >= n:
             return (individual,)
         individual[i] = 1 - individual[i]
 
 
-def make_toolbox(cfg: EvolveConfig) -> base.Toolbox:
-    """The DEAP operators of SPEC 8, registered under DEAP's usual names."""
+def make_toolbox(cfg: EvolveConfig, rng: random.Random) -> base.Toolbox:
+    """The operators of SPEC 8 on the stream `rng`, registered under DEAP's usual names."""
     tb = base.Toolbox()
     tb.register("clone", clone)
-    tb.register("mate", tools.cxOnePoint)  # cut uniform in 1..L-1
-    tb.register("mutate", mut_flip_bits, indpb=cfg.bit_flip_prob)
-    tb.register("select", tools.selTournament, tournsize=cfg.tournament)
+    tb.register("mate", cx_one_point, rng=rng)
+    tb.register("mutate", mut_flip_bits, indpb=cfg.bit_flip_prob, rng=rng)
+    tb.register("select", sel_tournament, tournsize=cfg.tournament, rng=rng)
     return tb
 
 
@@ -339,8 +405,9 @@ class Engine:
     """The state of a run between generations; `step` makes the next generation.
 
     Toolbox aliases (DEAP's names; `make_toolbox`): `clone`, `mate`, `mutate`, `select`; with several
-    objectives, selection is DEAP's NSGA-II instead (`tools.selTournamentDCD` to mate, `tools.selNSGA2` to
-    survive), in the (mu + lambda) shape of DEAP's NSGA-II example."""
+    objectives, selection is NSGA-II's instead (`sel_tournament_dcd` to mate, DEAP's `tools.selNSGA2` to
+    survive), in the (mu + lambda) shape of DEAP's NSGA-II example. `rng` is the run's stream: every draw of
+    selection and variation, and nothing else's."""
 
     cfg: EvolveConfig
     mapper: Mapper
@@ -349,13 +416,14 @@ class Engine:
     generation: int = -1  # the last evaluated generation
     hof: tools.HallOfFame = None
     logbook: list = field(default_factory=list)
-    random_state: tuple = None  # the run's `random` stream after the last whole generation's variation
+    random_state: tuple = None  # `rng`'s state after the last whole generation's variation
     fronts: list = field(default_factory=list)  # several objectives: [generation, objective values...] rows
 
     def __post_init__(self):
         from .objectives import parse_objectives, weights
 
-        self.toolbox = make_toolbox(self.cfg)
+        self.rng = random.Random()
+        self.toolbox = make_toolbox(self.cfg, self.rng)
         self.objectives = parse_objectives(self.cfg.objectives)
         self.multi = len(self.objectives) > 1
         self.individual = individual_class(weights(self.objectives))
@@ -398,8 +466,8 @@ class Engine:
 
     def start(self) -> GenerationRecord:
         t0 = time.perf_counter()
-        random.seed(self.cfg.seed)
-        stream = random.getstate()  # the initial population draws from numpy, not from `random`
+        self.rng.seed(self.cfg.seed)  # as random.seed(seed) seeded DEAP's global stream: the same draws
+        stream = self.rng.getstate()  # the initial population draws from numpy, not from `rng`
         population = self.initial_population()
         flown = self._fly(population, 0)
         if self.multi:
@@ -409,16 +477,14 @@ class Engine:
     def step(self) -> GenerationRecord:
         t0 = time.perf_counter()
         cfg, tb = self.cfg, self.toolbox
-        # DEAP's operators draw from the global `random`, which anything else in the process may also draw
-        # from between generations (rich's import draws 24 bits: a resumed run with a progress bar once
-        # diverged that way). The run's stream is its own: set before variation, saved right after it.
-        random.setstate(self.random_state)
+        # from the last whole generation's state: a generation interrupted mid-variation is made again
+        self.rng.setstate(self.random_state)
         generation = self.generation + 1
         if self.multi:
             # mate by dominance and crowding; parents and offspring fly this generation's map(s) together
             # (a new map each generation: fitnesses from another map do not compare), the best half survives
-            offspring = self._vary(tools.selTournamentDCD(self.population, len(self.population)))
-            stream = random.getstate()
+            offspring = self._vary(sel_tournament_dcd(self.population, len(self.population), self.rng))
+            stream = self.rng.getstate()
             union = self.population + offspring
             flown = self._fly(union, generation)
             survivors = tools.selNSGA2(union, len(self.population), nd="log")  # sets the crowding distances
@@ -428,13 +494,13 @@ class Engine:
         n_elite = cfg.elitism
         elites = [tb.clone(ind) for ind in tools.selBest(self.population, n_elite)] if n_elite else []
         offspring = self._vary(tb.select(self.population, len(self.population) - n_elite))
-        stream = random.getstate()
+        stream = self.rng.getstate()
         population = elites + offspring
         return self._commit(population, self._fly(population, generation), generation, t0, stream)
 
     def _vary(self, parents: list) -> list:
         cfg, tb = self.cfg, self.toolbox
-        offspring = algorithms.varAnd(parents, tb, cfg.crossover_prob, cfg.mutation_prob)
+        offspring = var_and(parents, tb, cfg.crossover_prob, cfg.mutation_prob, self.rng)
         if cfg.reject_degenerate:
             for i, child in enumerate(offspring):
                 if degenerate(self.decoding(child)[1].flat):
@@ -841,7 +907,6 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     or tests); `run_batch` flies each generation's episodes elsewhere, as `simulate` takes it
     (`gebt.distributed.DaskBatch`: over a Dask cluster)."""
     out = Path(out) if out is not None else None
-    callers_random = random.getstate()  # DEAP draws from the global `random`; give the caller theirs back
     if resume:
         if out is None:
             raise GebtError("resume needs the run folder")
@@ -916,8 +981,6 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     except KeyboardInterrupt:
         save_checkpoint()
         raise
-    finally:
-        random.setstate(callers_random)
     run = _finish(engine, out, timing, threads)
     save_checkpoint()
     return run

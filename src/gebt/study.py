@@ -180,7 +180,8 @@ def _heldout(table: dict, source: str) -> dict:
 
 # --- one run (what a worker does) ------------------------------------------------------------------------
 
-# Runs in one process take turns: DEAP's operators are module state a run points at its own generator.
+# Runs in one process take turns: their kernel calls must not enter numba's threading layer (workqueue) from
+# two threads at once (as fly_chunk's lock in gebt.distributed).
 _RUN_LOCK = threading.Lock()
 
 
