@@ -22,14 +22,14 @@ from __future__ import annotations
 import logging
 import signal
 import threading
-from contextlib import contextmanager, nullcontext
+from contextlib import ExitStack, contextmanager, nullcontext
 
 import numpy as np
 
 from .errors import GebtError
 
 SHUTDOWN_TIMEOUT = 5  # s: each step of the cluster's shutdown after Ctrl-C, at most
-WORKER_GRACE = 1.0  # s: a worker's time to stop after Ctrl-C (Dask waits 80 % of it), then it is killed
+WORKER_GRACE = 0.5  # s: a worker's time to stop after Ctrl-C (Dask waits 80 % of it), then it is killed
 CONNECT_TIMEOUT = 5  # s: an unreachable scheduler is an error after this long, not a hang
 CHUNKS_PER_WORKER = 1  # chunks per worker thread and batch: one round trip per generation (measured: docs/scale.md)
 
@@ -57,29 +57,53 @@ def cluster(scheduler: str | None = None, workers: int | None = None):
                                 or workers < 1):
         raise GebtError(f"--workers must be a whole number of at least 1, not {workers!r}")
     d = dask_distributed()
-    if workers is not None:
-        local = client = None
-        interrupted = False
+    with _dask_muted_from_ctrl_c():
+        if workers is not None:
+            local = client = None
+            interrupted = False
+            try:
+                with _workers_spawned_deaf_to_sigint():
+                    local = d.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                           dashboard_address=":0", silence_logs=logging.ERROR)
+                    client = d.Client(local)
+                yield client
+            except KeyboardInterrupt:
+                interrupted = True
+                raise
+            finally:
+                _close(client, local, interrupted)
+            return
+        client, interrupted = _connect(d, scheduler), False
         try:
-            with _workers_spawned_deaf_to_sigint():
-                local = d.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                       dashboard_address=":0", silence_logs=logging.ERROR)
-                client = d.Client(local)
             yield client
         except KeyboardInterrupt:
             interrupted = True
             raise
         finally:
-            _close(client, local, interrupted)
+            _close(client, None, interrupted)  # the cluster itself is not ours: it keeps running
+
+
+@contextmanager
+def _dask_muted_from_ctrl_c():
+    """From a Ctrl-C on, Dask's logs are muted until the cluster is closed: the KeyboardInterrupt breaks off
+    waits whose clean-up Dask's own thread logs as errors, with tracebacks, before the shutdown begins."""
+    previous = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
+    if not callable(previous):  # ignored, or not Python's to call: nothing to add to
+        yield
         return
-    client, interrupted = _connect(d, scheduler), False
-    try:
-        yield client
-    except KeyboardInterrupt:
-        interrupted = True
-        raise
-    finally:
-        _close(client, None, interrupted)  # the cluster itself is not ours: it keeps running
+    with ExitStack() as stack:
+        muted = []
+
+        def handler(signum, frame):
+            if not muted:
+                muted.append(stack.enter_context(_muted_dask_logs()))
+            previous(signum, frame)
+
+        signal.signal(signal.SIGINT, handler)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
 
 
 @contextmanager
@@ -153,13 +177,18 @@ async def _stop_workers(local) -> None:
 
 @contextmanager
 def _muted_dask_logs():
-    logger = logging.getLogger("distributed")
-    level = logger.level
-    logger.setLevel(logging.CRITICAL + 1)
+    """Dask's logs (of the distributed, tornado and asyncio loggers, some with levels of their own: so all
+    logging, for the moment), and asyncio's of the tasks an interrupt left unfinished ("Task exception was
+    never retrieved", logged when such a task is collected: collected here, while muted)."""
+    import gc
+
+    before = logging.root.manager.disable
+    logging.disable(logging.CRITICAL)
     try:
         yield
     finally:
-        logger.setLevel(level)
+        gc.collect()
+        logging.disable(before)
 
 
 def _connect(d, scheduler: str):
