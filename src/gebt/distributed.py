@@ -67,8 +67,8 @@ def cluster(scheduler: str | None = None, workers: int | None = None):
                                            dashboard_address=":0", silence_logs=logging.ERROR)
                     client = d.Client(local)
                 yield client
-            except KeyboardInterrupt:
-                interrupted = True
+            except BaseException as e:
+                interrupted = _from_ctrl_c(e)
                 raise
             finally:
                 _close(client, local, interrupted)
@@ -76,11 +76,20 @@ def cluster(scheduler: str | None = None, workers: int | None = None):
         client, interrupted = _connect(d, scheduler), False
         try:
             yield client
-        except KeyboardInterrupt:
-            interrupted = True
+        except BaseException as e:
+            interrupted = _from_ctrl_c(e)
             raise
         finally:
             _close(client, None, interrupted)  # the cluster itself is not ours: it keeps running
+
+
+def _from_ctrl_c(e: BaseException | None) -> bool:
+    """Whether an exception came from Ctrl-C (numba's parallel kernels turn it into a chain of SystemErrors)."""
+    while e is not None:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
 
 
 @contextmanager
