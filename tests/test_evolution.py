@@ -264,6 +264,53 @@ def test_flip_bit_mutation_matches_deap_distribution():
     assert mut_flip_bits(ones, 1.0, rng)[0] == [0] * 10 and mut_flip_bits([1, 0], 0.0, rng)[0] == [1, 0]
 
 
+def test_the_operators_make_deaps_draws_on_the_runs_own_stream():
+    """Same results and the same stream state after as DEAP's operators on the global `random` seeded alike:
+    what keeps runs and checkpoints from before bit-identical."""
+    import random
+
+    from deap import algorithms, base, tools
+
+    from gebt.evolution import (clone, cx_one_point, individual_class, sel_tournament, sel_tournament_dcd,
+                                var_and)
+
+    cls = individual_class((1.0, -1.0))
+    gen = np.random.default_rng(0)
+    pop = []
+    for i in range(16):
+        ind = cls(gen.integers(0, 2, 64, dtype=np.uint8).tobytes())
+        ind.fitness.values = (float(i % 5), float(i % 3))  # ties: the coin and max's first-wins both matter
+        ind.fitness.crowding_dist = float(i % 4)
+        pop.append(ind)
+
+    def twice(deaps, ours):
+        random.seed(9)
+        expected, expected_state = deaps(), random.getstate()
+        rng = random.Random(9)
+        assert ours(rng) == expected and rng.getstate() == expected_state
+
+    twice(lambda: tools.selTournament(pop, 16, 3), lambda rng: sel_tournament(pop, 16, 3, rng))
+    twice(lambda: tools.selTournamentDCD(pop, 16), lambda rng: sel_tournament_dcd(pop, 16, rng))
+    twice(lambda: tools.cxOnePoint(clone(pop[0]), clone(pop[1])),
+          lambda rng: cx_one_point(clone(pop[0]), clone(pop[1]), rng))
+
+    def toolbox(mate, mutate):
+        tb = base.Toolbox()
+        tb.register("clone", clone)
+        tb.register("mate", mate)
+        tb.register("mutate", mutate)
+        return tb
+
+    def flipper(stream):  # a mutation that draws once, from `stream`
+        def flip(ind):
+            ind[int(stream.random() * len(ind))] ^= 1
+            return (ind,)
+        return flip
+
+    twice(lambda: algorithms.varAnd(pop, toolbox(tools.cxOnePoint, flipper(random)), 0.5, 0.5),
+          lambda rng: var_and(pop, toolbox(lambda a, b: cx_one_point(a, b, rng), flipper(rng)), 0.5, 0.5, rng))
+
+
 @pytest.mark.parametrize("objectives", ["fitness", "fitness,collisions"])
 def test_a_thread_drawing_from_the_global_random_meanwhile_does_not_change_a_run(objectives):
     """Selection and variation draw from the run's own stream: a thread drawing from `random` in a tight loop
