@@ -20,13 +20,16 @@ asked for, and says how to install it when it is missing.
 from __future__ import annotations
 
 import logging
+import signal
 import threading
-from contextlib import contextmanager
+from contextlib import ExitStack, contextmanager, nullcontext
 
 import numpy as np
 
 from .errors import GebtError
 
+SHUTDOWN_TIMEOUT = 5  # s: each step of the cluster's shutdown after Ctrl-C, at most
+WORKER_GRACE = 0.5  # s: a worker's time to stop after Ctrl-C (Dask waits 80 % of it), then it is killed
 CONNECT_TIMEOUT = 5  # s: an unreachable scheduler is an error after this long, not a hang
 CHUNKS_PER_WORKER = 1  # chunks per worker thread and batch: one round trip per generation (measured: docs/scale.md)
 
@@ -54,13 +57,147 @@ def cluster(scheduler: str | None = None, workers: int | None = None):
                                 or workers < 1):
         raise GebtError(f"--workers must be a whole number of at least 1, not {workers!r}")
     d = dask_distributed()
-    if workers is not None:
-        with d.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                            dashboard_address=":0", silence_logs=logging.ERROR) as local, d.Client(local) as client:
+    with _dask_muted_from_ctrl_c():
+        if workers is not None:
+            local = client = None
+            interrupted = False
+            try:
+                with _workers_spawned_deaf_to_sigint():
+                    local = d.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
+                                           dashboard_address=":0", silence_logs=logging.ERROR)
+                    client = d.Client(local)
+                yield client
+            except BaseException as e:
+                interrupted = _from_ctrl_c(e)
+                raise
+            finally:
+                _close(client, local, interrupted)
+            return
+        client, interrupted = _connect(d, scheduler), False
+        try:
             yield client
+        except BaseException as e:
+            interrupted = _from_ctrl_c(e)
+            raise
+        finally:
+            _close(client, None, interrupted)  # the cluster itself is not ours: it keeps running
+
+
+def _from_ctrl_c(e: BaseException | None) -> bool:
+    """Whether an exception came from Ctrl-C (numba's parallel kernels turn it into a chain of SystemErrors)."""
+    while e is not None:
+        if isinstance(e, KeyboardInterrupt):
+            return True
+        e = e.__cause__ or e.__context__
+    return False
+
+
+@contextmanager
+def _dask_muted_from_ctrl_c():
+    """From a Ctrl-C on, Dask's logs are muted until the cluster is closed: the KeyboardInterrupt breaks off
+    waits whose clean-up Dask's own thread logs as errors, with tracebacks, before the shutdown begins."""
+    previous = signal.getsignal(signal.SIGINT) if threading.current_thread() is threading.main_thread() else None
+    if not callable(previous):  # ignored, or not Python's to call: nothing to add to
+        yield
         return
-    with _connect(d, scheduler) as client:
-        yield client
+    with ExitStack() as stack:
+        muted = []
+
+        def handler(signum, frame):
+            if not muted:
+                muted.append(stack.enter_context(_muted_dask_logs()))
+            previous(signum, frame)
+
+        signal.signal(signal.SIGINT, handler)
+        try:
+            yield
+        finally:
+            signal.signal(signal.SIGINT, previous)
+
+
+@contextmanager
+def _workers_spawned_deaf_to_sigint():
+    """Worker processes started inside never see SIGINT, so that Ctrl-C, which a terminal sends to the whole
+    process group, reaches only this process, which shuts the cluster down. A worker that took the signal
+    itself would die mid-task with a KeyboardInterrupt traceback, and the scheduler would wait for its
+    replacement while this process waits for the result (the hang of issue 24).
+
+    A signal mask is inherited by threads and through fork and exec (the way multiprocessing's resource
+    tracker protects itself), so SIGINT is blocked here in the main thread: the threads Dask starts meanwhile
+    inherit the block, and so do the worker processes they spawn, for good (a worker the nanny restarts
+    too). A Ctrl-C in these seconds is held and handed on once the cluster is up."""
+    if threading.current_thread() is not threading.main_thread() or not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()  # started later from a Dask thread, it would lift that thread's block
+    with _sigint_held():  # a thread started before can still take the signal: its handler runs here
+        mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        try:
+            yield
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, mask)  # what came meanwhile lands in _sigint_held
+
+
+@contextmanager
+def _sigint_held(hand_on: bool = True):
+    """Ctrl-C inside is held, and handed to the SIGINT handler from before once the block is done (or, not
+    `hand_on`, dropped)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    caught = []
+    previous = signal.signal(signal.SIGINT, lambda *_: caught.append(True))
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, signal.default_int_handler if previous is None else previous)
+        if caught and hand_on:
+            signal.raise_signal(signal.SIGINT)
+
+
+def _close(client, local, interrupted: bool) -> None:
+    """Close the client and the local cluster (if any), with Ctrl-C held: a Ctrl-C that broke off the
+    shutdown would leave worker processes behind. After Ctrl-C, promptly and silently: the workers get
+    WORKER_GRACE to stop before they are killed (a study's runs are mid-evolution: they resume from their
+    checkpoints), and Dask's logs of the tasks and connections this drops (errors, with tracebacks) are
+    muted, as is anything that goes wrong in a shutdown the interrupt has made, and another Ctrl-C."""
+    bounded = {"timeout": SHUTDOWN_TIMEOUT} if interrupted else {}
+    with _sigint_held(hand_on=not interrupted), _muted_dask_logs() if interrupted else nullcontext():
+        try:
+            if client is not None:
+                client.close(**bounded)
+            if local is not None:
+                if interrupted:
+                    local.sync(_stop_workers, local, callback_timeout=SHUTDOWN_TIMEOUT)
+                local.close(**bounded)
+        except Exception:
+            if not interrupted:
+                raise
+
+
+async def _stop_workers(local) -> None:
+    import asyncio
+
+    await asyncio.gather(*(nanny.close(timeout=WORKER_GRACE) for nanny in list(local.workers.values())),
+                         return_exceptions=True)
+
+
+@contextmanager
+def _muted_dask_logs():
+    """Dask's logs (of the distributed, tornado and asyncio loggers, some with levels of their own: so all
+    logging, for the moment), and asyncio's of the tasks an interrupt left unfinished ("Task exception was
+    never retrieved", logged when such a task is collected: collected here, while muted)."""
+    import gc
+
+    before = logging.root.manager.disable
+    logging.disable(logging.CRITICAL)
+    try:
+        yield
+    finally:
+        gc.collect()
+        logging.disable(before)
 
 
 def _connect(d, scheduler: str):
