@@ -99,8 +99,96 @@ def test_sizes_doorways_and_start_follow_the_spec(seed):
         assert s0 - lo >= 0.3 - 1e-12 and hi - s1 >= 0.3 - 1e-12
         assert rb[0] <= (x0 + x1) / 2 <= rb[2] and rb[1] <= (y0 + y1) / 2 <= rb[3]
     x, y, psi = m.start
-    assert g.room_of(x, y) == 0 and m.clearance(x, y) >= 0.5 and -math.pi <= psi <= math.pi
+    assert g.room_of(x, y) == 0 and -math.pi < psi <= math.pi and m.start_placement == "wall"
+    assert 0.3 <= m.clearance(x, y) <= 0.5  # on the wall-following band (the default placement)
     assert N.beacon(m) == (x, y)
+    o = N.nine_rooms(seed, "open")
+    x, y, psi = o.start
+    assert g.room_of(x, y) == 0 and o.clearance(x, y) >= 0.5 and -math.pi <= psi <= math.pi
+    assert o.start_placement == "open" and N.beacon(o) == (x, y)
+
+
+# -- start placement (issue 23) -----------------------------------------------------------------------------
+
+def _point_segment(px, py, x0, y0, x1, y1):
+    ex, ey = x1 - x0, y1 - y0
+    s = min(1.0, max(0.0, ((px - x0) * ex + (py - y0) * ey) / (ex * ex + ey * ey)))
+    return math.hypot(px - x0 - s * ex, py - y0 - s * ey)
+
+
+@pytest.mark.parametrize("chunk", range(4))
+def test_a_wall_start_is_on_the_wall_following_band_away_from_corners_and_doorways(chunk):
+    """The invariants, read from the walls, the doorways and a ray cast, not from the generator's helpers:
+    0.3-0.5 m from one wall of room 0, >= 0.5 m from every other wall, every corner of room 0, every doorway
+    post and every doorway's opening; heading along that wall with it on the left."""
+    from gebt.reference import ray
+
+    seeds = list(range(chunk * 150, chunk * 150 + 150)) + [training_seed(chunk, g) for g in range(25)]
+    for seed in seeds:
+        m = N.nine_rooms(seed)
+        g = m.rooms
+        x, y, psi = m.start
+        assert g.room_of(x, y) == 0, seed
+        x_lo, y_lo, x_hi, y_hi = g.bounds(0)
+        assert x_lo < x < x_hi and y_lo < y < y_hi
+        d = sorted((_point_segment(x, y, *row), i) for i, row in enumerate(m.segments.tolist()))
+        near, i = d[0]
+        assert 0.3 <= near <= 0.5 and d[1][0] >= 0.5, seed
+        corners = [(cx, cy) for cx in (x_lo, x_hi) for cy in (y_lo, y_hi)]
+        posts = [p for row in g.doorways.tolist() for p in ((row[2], row[3]), (row[4], row[5]))]
+        assert min(math.hypot(x - px, y - py) for px, py in corners + posts) >= 0.5, seed
+        for row in g.doorways.tolist():  # the opening itself, as if closed
+            assert _point_segment(x, y, *row[2:]) >= 0.5, seed
+        x0, y0, x1, y1 = m.segments[i]
+        c, s = math.cos(psi), math.sin(psi)
+        assert abs(c * (y1 - y0) - s * (x1 - x0)) < 1e-9 * math.hypot(x1 - x0, y1 - y0)  # along the wall
+        assert ray(m, x, y, -s, c) == pytest.approx(near, abs=1e-9)  # the left ray meets it: the wall on the left
+        assert ray(m, x, y, s, -c) > 0.5 + 1e-9 and ray(m, x, y, c, s) >= 0.5  # right and ahead: clear
+
+
+def test_wall_starts_use_every_wall_of_the_start_room_and_its_whole_band():
+    walls, distances = Counter(), []
+    for seed in range(400):
+        m = N.nine_rooms(seed)
+        x, y, psi = m.start
+        x_lo, y_lo, x_hi, y_hi = m.rooms.bounds(0)
+        side = min((x - x_lo, "west"), (y - y_lo, "south"), (x_hi - x, "east"), (y_hi - y, "north"))
+        walls[side[1]] += 1
+        distances.append(side[0])
+        # the heading with that wall on the left: west wall -> north, south -> west, east -> south, north -> east
+        want = {"west": math.pi / 2, "south": math.pi, "east": -math.pi / 2, "north": 0.0}[side[1]]
+        assert psi == want, seed
+    assert set(walls) == {"west", "south", "east", "north"} and min(walls.values()) > 50, walls
+    assert 0.3 <= min(distances) < 0.32 and 0.48 < max(distances) <= 0.5
+
+
+def test_the_walls_of_a_seed_do_not_depend_on_the_start_placement():
+    for seed in (0, 5, 2**32 + 1):
+        a, b = N.nine_rooms(seed, "wall"), N.nine_rooms(seed, "open")
+        assert np.array_equal(a.segments, b.segments) and a.rooms.same_as(b.rooms) and a.start != b.start
+
+
+def test_the_open_start_is_the_first_readings_bit_for_bit():
+    # start poses of gebt before start placements (main cb11968), for held-out and training seeds
+    old = {0: (2.2125909194840694, 2.5167563868749196, 2.452166074285545),
+           1: (4.956517592586585, 3.1271571269963343, 1.8038832849133222),
+           7: (0.6498697465231035, 2.8143078073669328, 0.04883440092628666),
+           2**32 + 5: (4.1190445743661055, 3.054872814115954, -2.0435080529601377)}
+    for seed, start in old.items():
+        assert N.nine_rooms(seed, "open").start == start
+        assert make_map("navigation", seed, "open").start == start == TASKS["navigation"].map(seed, "open").start
+
+
+def test_the_start_placement_is_checked_and_wall_following_has_one():
+    assert TASKS["navigation"].starts == ("wall", "open") and TASKS["wall-following"].starts == ("open",)
+    assert make_map("navigation", 3).same_as(N.nine_rooms(3, "wall"))
+    assert make_map("wall-following", 3, "open").same_as(random_room(3))
+    with pytest.raises(GebtError, match="start placement must be one of wall, open, not 'floor'"):
+        make_map("navigation", 3, "floor")
+    with pytest.raises(GebtError, match="start placement must be one of"):
+        N.nine_rooms(3, "floor")
+    with pytest.raises(GebtError, match="wall-following task has one start placement, open"):
+        make_map("wall-following", 3, "wall")
 
 
 def test_extra_doorways_come_with_probability_0_4():
@@ -140,9 +228,13 @@ def test_map_files_record_the_task_and_rooms(tmp_path):
     m = N.nine_rooms(4)
     back = load_map(save_map(m, tmp_path / "n.json"))
     assert back.same_as(m) and back.task == "navigation" and back.rooms.same_as(m.rooms)
-    assert back.seed == 4 and back.generator == "nine-rooms"
+    assert back.seed == 4 and back.generator == "nine-rooms" and back.start_placement == "wall"
+    assert json.loads((tmp_path / "n.json").read_text())["start_placement"] == "wall"
+    o = load_map(save_map(N.nine_rooms(4, "open"), tmp_path / "o.json"))
+    assert o.start_placement == "open" and o.same_as(N.nine_rooms(4, "open"))
     w = load_map(save_map(random_room(4), tmp_path / "w.json"))
-    assert w.task == "wall-following" and w.rooms is None
+    assert w.task == "wall-following" and w.rooms is None and w.start_placement is None
+    assert "start_placement" not in json.loads((tmp_path / "w.json").read_text())  # wall-following files as before
     old = random_room(4).to_dict()
     del old["task"]  # a file from before tasks
     assert map_from_dict(old).task == "wall-following"
@@ -150,6 +242,29 @@ def test_map_files_record_the_task_and_rooms(tmp_path):
     d = m.to_dict()
     del d["rooms"]
     assert not map_from_dict(d).same_as(m)
+
+
+def test_a_navigation_map_file_from_before_start_placements_reads_as_open_and_flies_as_before(tmp_path):
+    from gebt.simulation import fly
+
+    d = N.nine_rooms(4, "open").to_dict()
+    del d["start_placement"]  # as gebt wrote it before issue 23
+    p = tmp_path / "old.json"
+    p.write_text(json.dumps(d))
+    m = load_map(p)
+    assert m.start_placement == "open" and m.start == N.nine_rooms(4, "open").start
+    a = fly("baseline", m, task="navigation", duration=20.0)
+    b = fly("baseline", 4, task="navigation", duration=20.0, start="open")
+    assert np.array_equal(a.trajectory, b.trajectory) and a.metrics == b.metrics
+    assert a.settings["start"] == "open"
+    for bad, reason in (("floor", 'must be one of "wall", "open", not "floor"'), (3, "not 3")):
+        p.write_text(json.dumps({**d, "start_placement": bad}))
+        with pytest.raises(GebtError, match=reason):
+            load_map(p)
+    w = random_room(1).to_dict()
+    p.write_text(json.dumps({**w, "start_placement": "open"}))
+    with pytest.raises(GebtError, match="not the wall-following task"):
+        load_map(p)
 
 
 def _door(d, column, value):
@@ -201,6 +316,12 @@ def test_gebt_map_task_navigation_describes_draws_and_saves(tmp_path):
     assert r.exit_code == 0 and load_map(tmp_path / "n.json").same_as(m)
     r = run("map", "--task", "navigation", "--seed", 6, "-o", tmp_path / "n.png")
     assert r.exit_code == 0 and (tmp_path / "n.png").read_bytes()[:4] == b"\x89PNG"
+    r = run("map", "--task", "navigation", "--seed", 6, "--start", "open", "-o", tmp_path / "o.json")
+    assert r.exit_code == 0 and load_map(tmp_path / "o.json").same_as(N.nine_rooms(6, "open"))
+    r = run("map", "--task", "navigation", "--seed", 6, "--start", "open")
+    assert r.exit_code == 0 and r.output.splitlines() == N.describe(N.nine_rooms(6, "open"))
+    r = run("map", "--seed", 6, "--start", "wall")
+    assert r.exit_code == 2 and "error: the wall-following task has one start placement, open" in r.output
     r = run("map", "--task", "navigation", "--empty")
     assert r.exit_code == 2 and "error: --empty is the wall-following task's empty room" in r.output
     r = run("map", "--task", "maze")

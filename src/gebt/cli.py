@@ -284,6 +284,16 @@ def _sim_options(duration_default: float | None = 300.0):
     ]
 
 
+START_HELP = ("Navigation start placement: wall (0.3-0.5 m from a wall of the south-west room, heading along it; "
+              "the default) or open (SPEC 11's open floor, >= 0.5 m from every wall, any heading; what runs and "
+              "maps that name none were made with). docs/navigation.md#start-placement")
+
+
+def _start_option(what: str = ""):
+    return click.option("--start", "start", type=click.Choice(["wall", "open"]), default=None,
+                        help=START_HELP + what)
+
+
 MODEL_HELP = {
     "crash": "Crash model: block (a blocked move stops the drone for a tick, SPEC 2), stop (the first touch or "
              "true range below the threshold ends the flight) or hold (no motion while the smallest reading is at "
@@ -331,7 +341,8 @@ def _cluster_options(f):
 @click.option("--empty", is_flag=True, help="The empty 6 x 6 m room instead of a random one (wall-following).")
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Draw the map (.png, .svg, .pdf) or save it (.json); without it, describe it.")
-def map_command(task, seed, empty, output):
+@_start_option()
+def map_command(task, seed, empty, output, start):
     """Draw, save or describe a map of a task (wall-following by default)."""
     from .tasks import make_map
     from .world import empty_room, save_map
@@ -345,7 +356,9 @@ def map_command(task, seed, empty, output):
     suffix = Path(output).suffix.lower() if output else None
     if output:
         _figure_output(output, also=(".json",), what="a map")
-    m = empty_room() if empty else make_map(task, 0 if seed is None else seed)
+    if empty and start is not None:
+        raise GebtError("--start places a generated map's start; the empty room has its own")
+    m = empty_room() if empty else make_map(task, 0 if seed is None else seed, start)
     if suffix == ".json":
         save_map(m, output)
     elif output:
@@ -384,14 +397,15 @@ def map_command(task, seed, empty, output):
               "action in force (and every node's result in trace.csv), as a column in trajectory.csv and the path "
               "coloured by it in trajectory.png.")
 @click.option("--perturb", metavar="PRESET|FILE", help=PERTURB_HELP)
+@_start_option(" A --map file keeps its own start.")
 def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_noise, noise_seed, crash,
-             crash_threshold, sensor_period, output, gif, log_csv, trace, perturb):
+             crash_threshold, sensor_period, output, gif, log_csv, trace, perturb, start):
     """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]`, a .bt file or a run folder) for one episode and
     write its trajectory and metrics."""
     from .fileio import save_figure, write_json, write_text
     from .plots import save_trajectory_animation, trajectory_figure
     from .simulation import fly
-    from .tasks import infer_task
+    from .tasks import infer_start, infer_task
     from .world import empty_room, load_map
 
     if sum(x is not None and x is not False for x in (map_seed, map_file, empty or None)) > 1:
@@ -404,8 +418,12 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
     task = infer_task(task, [controller], [m])
     if log_csv and task != "wall-following":
         raise GebtError(f"--log-csv writes the gebt app's wall-following log; not for the {task} task")
+    if start is not None and not isinstance(m, int):
+        raise GebtError("--start places the start of a generated map (--map-seed); a --map file or --empty room "
+                        "has its own")
     episode = fly(controller, m, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
-                  trace=trace, perturb=perturb, **_model(crash, crash_threshold, sensor_period))
+                  trace=trace, perturb=perturb, start=infer_start(task, start, [controller]),
+                  **_model(crash, crash_threshold, sensor_period))
     out = Path(output)
     write_text(out / "trajectory.csv", episode.to_csv())
     write_json(out / "metrics.json", {**episode.settings, "map_file": map_file, **episode.metrics})
@@ -632,6 +650,7 @@ EVOLVE_HELP = {
     "randomize": "Domain randomisation: every training episode draws its perturbations from these ranges, a preset "
                  "(crazyflie), a TOML file or name=lo:hi pairs (docs/simulator.md#perturbations); config.toml "
                  "records the ranges.",
+    "start": START_HELP + " [default: the task's: wall on navigation]",
     **MODEL_HELP,
 }
 
@@ -650,6 +669,7 @@ EVOLVE_TYPES = {
     "hall_of_fame": click.IntRange(1), "validation_maps": click.IntRange(1, 2048),
     "checkpoint_every": click.IntRange(1),
     "crash": click.Choice(["block", "stop", "hold"]), "collision_penalty": click.FloatRange(0),
+    "start": click.Choice(["wall", "open"]),
 }
 
 
@@ -834,9 +854,10 @@ def plot_evolution(runs, output, task):
               "the table or as given (default: the first).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress bar (none is shown when stderr is not a terminal).")
 @click.option("--perturb", metavar="PRESET|FILE", help=PERTURB_HELP)
+@_start_option(" [default: the run folders' when they agree, else wall]")
 @_cluster_options
 def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_seed, crash, crash_threshold,
-            sensor_period, resamples, threads, output, reference, quiet, perturb, scheduler, workers):
+            sensor_period, resamples, threads, output, reference, quiet, perturb, start, scheduler, workers):
     """Fly CONTROLLERS (.bt files, evolve run folders, `baseline`, `sgba`) on the same held-out maps and
     compare each with the reference (the first, or --reference): table, bootstrap test, CI and figures
     (thesis Figs. 4, 5, 10)."""
@@ -852,7 +873,7 @@ def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_see
             result = run_compare(list(controllers), maps=maps, map_seed=map_seed, task=task, duration=duration,
                                  sensor_noise=sensor_noise, noise_seed=noise_seed, n_resamples=resamples,
                                  threads=threads, reference=reference, progress=not quiet, run_batch=run_batch,
-                                 perturb=perturb, **_model(crash, crash_threshold, sensor_period))
+                                 perturb=perturb, start=start, **_model(crash, crash_threshold, sensor_period))
         except GebtError as e:
             raise _flag_error(e, {"reference": reference}) from None
     # piped output (logs, files) gets a fixed width wide enough for the table; a terminal keeps its own
@@ -878,9 +899,10 @@ def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_see
 @click.option("-o", "--output", default="out/robustness", show_default=True, type=click.Path(file_okay=False),
               help="Directory for results.csv, summary.json, fitness_kept.png and collisions.png.")
 @click.option("-q", "--quiet", is_flag=True, help="No progress messages.")
+@_start_option(" [default: the run folders' when they agree, else wall]")
 @_cluster_options
 def robustness(controllers, maps, map_seed, duration, sensor_noise, noise_seed, crash, crash_threshold,
-               sensor_period, sweep_file, preset, task, threads, output, quiet, scheduler, workers):
+               sensor_period, sweep_file, preset, task, threads, output, quiet, start, scheduler, workers):
     """Fly CONTROLLERS on held-out maps under a sweep of perturbations (each alone, and a preset combined) and
     report the fitness each keeps (perturbed / nominal) and its collisions."""
     from .distributed import dask_batch
@@ -893,7 +915,7 @@ def robustness(controllers, maps, map_seed, duration, sensor_noise, noise_seed, 
     with dask_batch(scheduler, workers) as run_batch:
         result = run_robustness(list(controllers), maps=maps, map_seed=map_seed, perturb=sweep_file, preset=preset,
                                 task=task, duration=duration, sensor_noise=sensor_noise, noise_seed=noise_seed,
-                                threads=threads, run_batch=run_batch, progress=progress,
+                                threads=threads, run_batch=run_batch, progress=progress, start=start,
                                 **_model(crash, crash_threshold, sensor_period))
     summary = result.summary["controllers"]
     width = max(10, *(len(n) for n in result.names))
@@ -918,15 +940,16 @@ def robustness(controllers, maps, map_seed, duration, sensor_noise, noise_seed, 
 @with_options(_sim_options(None))
 @click.option("-o", "--output", type=click.Path(dir_okay=False),
               help="Figure file (.png, .svg or .pdf; default out/trajectories_<seed>.png).")
+@_start_option(" [default: the run folders' when they agree, else wall]")
 def trajectories(controllers, map_seed, task, duration, sensor_noise, noise_seed, crash, crash_threshold,
-                 sensor_period, output):
+                 sensor_period, output, start):
     """Draw the map with each controller's path, start and collisions marked (thesis Figs. 7-9)."""
     from .comparison import trajectories as fly_all
     from .fileio import save_figure
 
     output = _figure_output(output or f"out/trajectories_{map_seed}.png")
     fig, episodes = fly_all(list(controllers), map_seed, task=task, duration=duration, sensor_noise=sensor_noise,
-                            noise_seed=noise_seed, **_model(crash, crash_threshold, sensor_period))
+                            noise_seed=noise_seed, start=start, **_model(crash, crash_threshold, sensor_period))
     for name, ep in episodes.items():
         m = ep.metrics
         lap = "none" if m["lap_time"] is None else f"{m['lap_time']:.1f} s"
@@ -949,8 +972,9 @@ def trajectories(controllers, map_seed, task, duration, sensor_noise, noise_seed
 @with_options(_sim_options(None))
 @click.option("-o", "--output", default="replay.html", show_default=True, type=click.Path(dir_okay=False),
               help="The HTML page to write.")
+@_start_option(" A --map file keeps its own start.")
 def replay(controllers, map_seed, map_file, task, duration, sensor_noise, noise_seed, crash, crash_threshold,
-           sensor_period, output):
+           sensor_period, output, start):
     """One offline HTML page replaying CONTROLLERS side by side on one map: time slider and play button,
     the readings and command at each tick, a tree's diagram with its active branch (docs/replay.md)."""
     from .replay import write_replay
@@ -961,8 +985,10 @@ def replay(controllers, map_seed, map_file, task, duration, sensor_noise, noise_
     if map_seed is not None and map_seed < 0:
         raise GebtError(f"--map-seed must be 0 or more, not {map_seed}")
     m = load_map(map_file) if map_file else (0 if map_seed is None else map_seed)
+    if start is not None and map_file:
+        raise GebtError("--start places the start of a generated map (--map-seed); a --map file has its own")
     path = write_replay(list(controllers), output, m, task=task, duration=duration, sensor_noise=sensor_noise,
-                        noise_seed=noise_seed, **_model(crash, crash_threshold, sensor_period))
+                        noise_seed=noise_seed, start=start, **_model(crash, crash_threshold, sensor_period))
     click.echo(f"wrote {path}", err=True)
 
 

@@ -261,7 +261,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
             dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
             threads: int | None = None, crash: str = "block", crash_threshold: float = 0.1,
             sensor_period: float = 0.0, reference=None, progress: bool = False, run_batch=None,
-            perturb=None) -> Comparison:
+            perturb=None, start: str | None = None) -> Comparison:
     """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
     maps map_seed .. map_seed + maps - 1 and compare each with the reference: the first controller, or the
     one `reference` names (its name in the results, or its spec as given). `progress` shows a progress bar
@@ -273,11 +273,15 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     crash time; navigation adds the start-found share and the mean of each of its metrics; per controller but
     the reference: mean difference against the reference, bootstrap p, CI). The crash model, sensor period and
     perturbation are `simulate`'s; `run_batch`: where the episodes fly, as `simulate`
-    takes it (`gebt.distributed.DaskBatch`: over a Dask cluster)."""
+    takes it (`gebt.distributed.DaskBatch`: over a Dask cluster). `start`: the maps' start placement (None: the
+    one the run folders among the controllers record when they agree, else the task's default;
+    gebt.tasks.infer_start)."""
     from .simulation import simulate
+    from .tasks import infer_start
     from .world import held_out_seeds
 
     task, specs = _specs(controllers, task)
+    start = infer_start(task, start, controllers if isinstance(controllers, (list, tuple)) else [controllers])
     _check_count(n_resamples, "the number of bootstrap resamples", 1)  # before the flying, not after
     if not 0 < level < 1:
         raise GebtError(f"the confidence level must be between 0 and 1, not {level}")
@@ -299,7 +303,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
             parts.append(simulate([s.controller for s in specs], chunk, task=task, duration=duration, dt=dt,
                                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads, crash=crash,
                                   crash_threshold=crash_threshold, sensor_period=sensor_period,
-                                  perturb=perturb, run_batch=run_batch))
+                                  perturb=perturb, run_batch=run_batch, start=start))
             bar.flown(len(chunk))
         res = parts[0]
         metrics = {n: {col: np.concatenate([getattr(r, attr)[i] for r in parts]) for col, attr in result_columns(task)}
@@ -338,7 +342,15 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     }
     if res.perturb:  # only then: a nominal comparison's summary is as it was
         summary["settings"]["perturb"] = res.perturb
+    if _has_placements(task):  # only then: a wall-following summary is as it was
+        summary["settings"]["start"] = start
     return Comparison(names, specs, seeds, metrics, summary, nulls, ref_index)
+
+
+def _has_placements(task: str) -> bool:
+    from .tasks import get_task
+
+    return len(get_task(task).starts) > 1
 
 
 def _reference_index(reference, specs: list[ControllerSpec]) -> int:
@@ -443,20 +455,23 @@ def _specs(controllers, task: str | None) -> tuple[str, list[ControllerSpec]]:
 
 def trajectories(controllers, map_seed: int, *, duration: float | None = None, sensor_noise: float = 0.02,
                  noise_seed: int = 0, task: str | None = None, dt: float = 0.05, names=None,
-                 crash: str = "block", crash_threshold: float = 0.1, sensor_period: float = 0.0):
+                 crash: str = "block", crash_threshold: float = 0.1, sensor_period: float = 0.0,
+                 start: str | None = None):
     """Fly each controller on held-out map `map_seed` (same start and noise stream for all) and draw the
     map with every path in its own colour (thesis Figs. 7-9; navigation: the outbound and return halves, and
-    where the start was found). `task` and `duration` as `compare` takes them. Returns (figure,
+    where the start was found). `task`, `duration` and `start` as `compare` takes them. Returns (figure,
     {name: Episode})."""
     from . import plots
     from .simulation import fly
+    from .tasks import infer_start
 
     from .world import held_out_seeds
 
     task, specs = _specs(controllers, task)
+    start = infer_start(task, start, controllers if isinstance(controllers, (list, tuple)) else [controllers])
     (map_seed,) = held_out_seeds(1, _check_count(map_seed, "the map seed", 0))
     names = list(names) if names else _unique_names([s.name for s in specs])
     episodes = {n: fly(s.controller, map_seed, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise,
                        noise_seed=noise_seed, crash=crash, crash_threshold=crash_threshold,
-                       sensor_period=sensor_period) for n, s in zip(names, specs)}
+                       sensor_period=sensor_period, start=start) for n, s in zip(names, specs)}
     return plots.trajectories_figure(episodes), episodes

@@ -44,7 +44,11 @@ LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_s
                   "distinct_genotypes", "distinct_trees", "mean_codons"]
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
 ADDED_SETTINGS = ("crash", "crash_threshold", "sensor_period", "objectives", "collision_penalty",
-                  "final_rule", "randomize")  # settings newer than the first run folders
+                  "final_rule", "randomize", "start")  # settings newer than the first run folders
+# What a run folder's config.toml that lacks a setting was run with, where that differs from today's default
+# (the navigation task's start placement became `wall` after run folders had been written without one, under
+# the open-floor start; wall-following has only that one)
+RECORDED_DEFAULTS = {"start": "open"}
 
 
 @dataclass
@@ -84,6 +88,9 @@ class EvolveConfig:
     # domain randomisation: the perturbation ranges every training episode draws from (gebt.perturb; a preset
     # name or file is turned into its ranges by `validate`, so config.toml records the ranges themselves)
     randomize: str = ""
+    # the start placement of the task's maps (gebt.tasks.Task.starts; navigation: "wall", on the wall-following
+    # band, or "open", SPEC 11's open floor); empty: the task's default, which `validate` writes in
+    start: str = ""
 
     @property
     def tournament(self) -> int:
@@ -146,7 +153,14 @@ class EvolveConfig:
         except GebtError as e:
             raise GebtError(f"randomize is not valid: {e}") from None
         self.randomize = randomize.to_text()
+        self.start = self.placement()
         return self
+
+    def placement(self) -> str:
+        """The start placement: `start`, or the task's default when empty (checked against the task's)."""
+        from .tasks import get_task
+
+        return get_task(self.task).check_start(self.start or None)
 
     # -- TOML ---------------------------------------------------------------------------------------------
 
@@ -154,7 +168,9 @@ class EvolveConfig:
         return tomli_w.dumps({"evolve": dataclasses.asdict(self)})
 
     @classmethod
-    def from_mapping(cls, values: dict, source: str) -> "EvolveConfig":
+    def from_mapping(cls, values: dict, source: str, recorded: bool = False) -> "EvolveConfig":
+        """`values` checked against the settings' types; `recorded`: they are a run folder's, so a setting they
+        lack is what the run was made with (RECORDED_DEFAULTS), not today's default."""
         known = {f.name: f for f in dataclasses.fields(cls)}
         out = {}
         for key, value in values.items():
@@ -168,10 +184,13 @@ class EvolveConfig:
             if type(value) is not kind:
                 raise GebtError(f"{source}: '{key}' must be {kind.__name__}, not {type(value).__name__} ({value!r})")
             out[name] = value
+        if recorded:
+            out = {**RECORDED_DEFAULTS, **out}
         return cls(**_task_duration(out))
 
     @classmethod
-    def from_toml(cls, path: str | Path) -> "EvolveConfig":
+    def from_toml(cls, path: str | Path, recorded: bool = False) -> "EvolveConfig":
+        """A config file's settings; `recorded`: a run folder's config.toml (see `from_mapping`)."""
         from .fileio import read_toml
 
         path = Path(path)
@@ -181,7 +200,7 @@ class EvolveConfig:
             if others:
                 raise GebtError(f"{path}: only an [evolve] table is read; '{others[0]}' is not an evolve setting")
             data = data["evolve"]
-        cfg = cls.from_mapping(data, str(path))
+        cfg = cls.from_mapping(data, str(path), recorded)
         if cfg.grammar and not Path(cfg.grammar).is_absolute():  # relative to the config file, as written
             cfg = dataclasses.replace(cfg, grammar=str(path.parent / cfg.grammar))
         return cfg
@@ -192,7 +211,7 @@ class EvolveConfig:
         from .fileio import read_run_config
 
         path = Path(folder) / "config.toml"
-        cfg = cls.from_mapping(read_run_config(folder), str(path))
+        cfg = cls.from_mapping(read_run_config(folder), str(path), recorded=True)
         if cfg.grammar and not Path(cfg.grammar).is_absolute():  # relative to the config file, as written
             cfg = dataclasses.replace(cfg, grammar=str(path.parent / cfg.grammar))
         return cfg
@@ -204,8 +223,10 @@ class EvolveConfig:
         fields = dataclasses.asdict(self)
         if not with_generations:
             del fields["generations"]
-        defaults = {f.name: f.default for f in dataclasses.fields(self)}
-        for name in ADDED_SETTINGS:  # these enter only when set, so older run folders' checkpoints still match
+        fields["start"] = self.placement()  # as `validate` writes it in
+        defaults = {**{f.name: f.default for f in dataclasses.fields(self)}, **RECORDED_DEFAULTS}
+        # these enter only when they differ from what a run folder without them ran, so its checkpoints match
+        for name in ADDED_SETTINGS:
             if fields[name] == defaults[name]:
                 del fields[name]
         if self.grammar:
@@ -311,7 +332,7 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None, run_batch=No
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,
                           sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads, crash=cfg.crash,
                           crash_threshold=cfg.crash_threshold, sensor_period=cfg.sensor_period,
-                          perturb=cfg.randomize, run_batch=run_batch)
+                          perturb=cfg.randomize, run_batch=run_batch, start=cfg.placement())
         return episode_metrics(result, names, cfg.collision_penalty)
 
     return evaluate
@@ -892,7 +913,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
         if checkpoint is not None:  # kept as it was, so a resume that went wrong can be examined
             write_text(out / "checkpoint.prev.json", (out / "checkpoint.json").read_text(encoding="utf-8"))
         if grown:
-            on_disk = EvolveConfig.from_toml(out / "config.toml")  # keeps the grammar's name as written
+            on_disk = EvolveConfig.from_toml(out / "config.toml", recorded=True)  # the grammar's name as written
             write_text(out / "config.toml", dataclasses.replace(on_disk, generations=cfg.generations).to_toml())
 
     def save_checkpoint():

@@ -228,10 +228,10 @@ def _readout(sensors, label_kind: str | None) -> str:
 
 
 def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor_noise=0.02,
-                noise_seed=0, names=None, **model) -> str:
+                noise_seed=0, names=None, start=None, **model) -> str:
     """The page replaying each controller (specs as `gebt.comparison` takes them) on `map` (a Map or a seed of
     the task's generator), all with the same start and noise; `model`: the crash model and sensor period, as
-    `fly` takes them."""
+    `fly` takes them; `start`: the start placement of a map given by seed (as `gebt.compare` infers it)."""
     from .comparison import _specs, _unique_names
     from .controllers import BTController
     from .plots import _map_title, controller_colors
@@ -243,7 +243,9 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
     task_name, specs = _specs(controllers, infer_task(task, controllers, [map]))
     task = get_task(task_name)
     names = list(names) if names else _unique_names([s.name for s in specs])
-    (m,) = resolve_maps([map], task)
+    from .tasks import infer_start
+
+    (m,) = resolve_maps([map], task, infer_start(task.name, start, controllers))
     colours = controller_colors(names)
     panels, blocks = [], []
     for i, (name, spec) in enumerate(zip(names, specs)):

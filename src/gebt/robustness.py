@@ -223,18 +223,21 @@ def robustness(controllers, maps: int = 100, *, perturb=None, preset=None, map_s
                task: str | None = None, duration: float | None = None, dt: float = 0.05,
                sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = "block", crash_threshold: float = 0.1,
                sensor_period: float = 0.0, threads: int | None = None, run_batch=None,
-               progress=None) -> Robustness:
+               progress=None, start: str | None = None) -> Robustness:
     """Fly `controllers` (as `gebt.compare` takes them) on held-out maps map_seed .. map_seed + maps - 1, nominal
     and under every condition of the sweep (`perturb`: a sweep file; else `preset`'s sweep, default crazyflie).
     Every controller on a map meets the same perturbation draw. `progress(done, total)` is called after each
     condition. `task` None: the one the run folders among the controllers record, else wall-following
-    (gebt.tasks.infer_task). The other options are `simulate`'s."""
+    (gebt.tasks.infer_task); `start` None: as `compare` infers it. The other options are `simulate`'s."""
     from .comparison import _check_count, _count, _specs, _unique_names, check_size
     from .simulation import simulate
     from .world import held_out_seeds
 
     sweep = resolve_sweep(perturb, preset)
     task, specs = _specs(controllers, task)
+    from .tasks import infer_start
+
+    start = infer_start(task, start, controllers if isinstance(controllers, (list, tuple)) else [controllers])
     names = _unique_names([s.name for s in specs])
     maps, map_seed = _check_count(maps, "the number of maps", 1), _check_count(map_seed, "the first map seed", 0)
     conditions = sweep.conditions()
@@ -255,7 +258,7 @@ def robustness(controllers, maps: int = 100, *, perturb=None, preset=None, map_s
             res = simulate([s.controller for s in specs], seeds, task=task, duration=duration, dt=dt,
                            sensor_noise=sensor_noise, noise_seed=noise_seed, crash=crash,
                            crash_threshold=crash_threshold, sensor_period=sensor_period, perturb=key,
-                           threads=threads, run_batch=run_batch)
+                           threads=threads, run_batch=run_batch, start=start)
             fitness[i], collisions[i] = res.fitness, res.collisions
             done[key] = i
         if progress:
@@ -264,4 +267,8 @@ def robustness(controllers, maps: int = 100, *, perturb=None, preset=None, map_s
                 "noise_seed": res.noise_seed, "crash": res.crash, "crash_threshold": res.crash_threshold,
                 "sensor_period": res.sensor_period,
                 "controllers": [{"name": n, "spec": s.spec, "source": s.source} for n, s in zip(names, specs)]}
+    from .comparison import _has_placements
+
+    if _has_placements(task):  # only then: a wall-following study's settings are as they were
+        settings["start"] = start
     return Robustness(names, conditions, seeds, fitness, collisions, sweep, settings)

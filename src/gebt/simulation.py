@@ -63,6 +63,7 @@ class BatchResult:
     crash_threshold: float = K.CRASH_THRESHOLD
     sensor_period: float = 0.0
     perturb: dict = field(default_factory=dict)  # the perturbation flown (gebt.perturb.Perturbation.to_dict)
+    start: str = "open"  # the start placement of the maps given by seed (Task.starts; navigation: wall or open)
     extra: dict = field(default_factory=dict)  # the task's metrics (Task.metrics; navigation: start_found_time...)
 
     def __getattr__(self, name):
@@ -201,7 +202,10 @@ def check_perturb(perturb, dt: float) -> tuple[Perturbation, np.ndarray]:
     return p, p.array(dt)
 
 
-def resolve_maps(maps, task: Task) -> list[Map]:
+def resolve_maps(maps, task: Task, start: str | None = None) -> list[Map]:
+    """Maps and seeds as Maps: a seed is the task's generator's map with the start placement `start` (None:
+    the task's default; checked); a Map keeps its own start."""
+    start = task.check_start(start)
     if isinstance(maps, (Map, int, np.integer)):
         maps = [maps]
     out = []
@@ -214,7 +218,7 @@ def resolve_maps(maps, task: Task) -> list[Map]:
                 raise GebtError("a navigation map needs its room grid (rooms)")
             out.append(m)
         elif isinstance(m, (int, np.integer)) and not isinstance(m, bool):
-            out.append(task.make_map(int(m)))
+            out.append(task.map(int(m), start))
         else:
             raise GebtError(f"a map is a Map or an integer seed, not {type(m).__name__}")
     if not out:
@@ -289,7 +293,7 @@ class Threads:
 
 def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02, noise_seed=0,
              threads=None, crash="block", crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
-             perturb=None, run_batch=None) -> BatchResult:
+             perturb=None, run_batch=None, start=None) -> BatchResult:
     """Fly every tree (Node, FlatTree, Controller or controller spec) on every map (Map or seed of the
     task's generator) for `duration` s (default: the task's, 300 s). Returns a BatchResult of
     (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all). `crash`: "block"
@@ -297,13 +301,15 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     tick); `perturb`: the reality-gap perturbations (a preset name like "crazyflie", a TOML file, a dict or a
     gebt.perturb.Perturbation; None: none); docs/simulator.md. `run_batch` flies the episodes: a function with
     `kernel.run_batch`'s arguments and results (default: that kernel, here; `gebt.distributed.DaskBatch`
-    spreads the episodes over a Dask cluster)."""
+    spreads the episodes over a Dask cluster). `start`: the start placement of the maps given by seed (None:
+    the task's default; the navigation task's `wall` or `open`, docs/navigation.md#start-placement)."""
     run_batch = run_batch or K.run_batch
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     model = check_model(crash, crash_threshold, sensor_period, dt, duration)
     pert, pert_array = check_perturb(perturb, dt)
     controllers = _controllers(trees, task)
-    maps = resolve_maps(maps, task)
+    start = task.check_start(start)
+    maps = resolve_maps(maps, task, start)
     pack = K.pack_maps(maps, noise_seed)
     n_c, n_m = len(controllers), len(maps)
     shape = (n_c, n_m)
@@ -329,19 +335,20 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     return BatchResult(**out, final_pose=pose, extra=extra, names=[c.name for c in controllers],
                        map_seeds=[m.seed for m in maps], task=task.name, duration=duration, dt=dt,
                        sensor_noise=sigma, noise_seed=noise_seed, crash=crash, crash_threshold=model[1],
-                       sensor_period=float(sensor_period), perturb=pert.to_dict())
+                       sensor_period=float(sensor_period), perturb=pert.to_dict(), start=start)
 
 
 def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
         noise_seed=0, trace=False, crash="block", crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
-        perturb=None) -> Episode:
+        perturb=None, start=None) -> Episode:
     """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in
     `Episode.labels["state"]`) for controllers with states (`sgba`); for a tree, the action in force as an
     `action` column and the whole trace in `Episode.trace` (gebt.trace). The crash model and sensor period
     and `perturb` are `simulate`'s; under `crash="stop"` the trajectory ends at the crash tick. With a
     perturbation the `*_noisy` columns are what the controller saw (latency and dropouts included) and `cmd_*`
-    what it chose (the drone acts on it `command_latency` ticks later)."""
+    what it chose (the drone acts on it `command_latency` ticks later). `start`: the start placement of a map
+    given by seed (None: the task's default)."""
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     model = check_model(crash, crash_threshold, sensor_period, dt, duration)
     pert, pert_array = check_perturb(perturb, dt)
@@ -353,7 +360,7 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     if trace and not tree_trace and controller.state_names is None:
         raise GebtError(f"{controller.name}: has no states to trace (tracing is for state-machine controllers "
                         f"such as sgba)")
-    (m,) = resolve_maps([map], task)
+    (m,) = resolve_maps([map], task, start)
     pack = K.pack_maps([m], noise_seed)
     kind, prog, params = _kernel_inputs([controller], task, n_ticks, dt)
     traj = np.zeros((n_ticks, K.N_TRAJ + len(task.record) + (1 if trace and not tree_trace else 0)))
@@ -371,6 +378,8 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
                 "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed,
                 "crash": crash, "crash_threshold": model[1], "sensor_period": float(sensor_period)}
+    if m.start_placement is not None:  # a task with several placements: the map's (wall-following: unchanged)
+        settings["start"] = m.start_placement
     if not pert.nominal:  # only then: a nominal episode's settings stay as they were
         settings["perturb"] = pert.to_dict()
     if tree_trace:  # derived by re-ticking the tree over the recorded readings, checked against the commands

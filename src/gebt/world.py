@@ -40,7 +40,9 @@ DEFAULT_TASK = "wall-following"  # the task of a map file that names none (files
 class Map:
     """An arena. `segments` rows are (x0, y0, x1, y1), `circles` rows (cx, cy, r), `start` is (x, y, psi).
     `seed` is the generator seed (None for a hand-made map); `generator` names the generator; `task` the task
-    the map is for; `rooms` the room grid of an arena made of rooms (None otherwise)."""
+    the map is for; `rooms` the room grid of an arena made of rooms (None otherwise); `start_placement` how a
+    task with several start placements placed the start (the navigation task: "wall" or "open"; None for a
+    task with one)."""
 
     width: float
     height: float
@@ -51,6 +53,7 @@ class Map:
     generator: str = "custom"
     task: str = DEFAULT_TASK
     rooms: "RoomGrid | None" = None
+    start_placement: str | None = None
 
     def __post_init__(self):
         seg = np.array(self.segments, dtype=np.float64).reshape(-1, 4) if len(self.segments) else np.zeros((0, 4))
@@ -96,6 +99,8 @@ class Map:
         }
         if self.rooms is not None:
             d["rooms"] = self.rooms.to_dict()
+        if self.start_placement is not None:
+            d["start_placement"] = self.start_placement
         return d
 
     def same_as(self, other: "Map") -> bool:
@@ -205,6 +210,8 @@ def _validate(m: Map) -> None:
         raise GebtError(f"{name}: the task must be a name")
     if m.rooms is not None:
         _validate_rooms(m, name)
+    if m.start_placement is not None and not (isinstance(m.start_placement, str) and m.start_placement):
+        raise GebtError(f"{name}: the start placement must be a name")
 
 
 def _validate_rooms(m: Map, name: str) -> None:
@@ -318,8 +325,19 @@ def map_from_dict(d, source: str = "<map>") -> Map:
                     fail(f"rooms.doorways[{i}]: the two rooms must be integers, not {json.dumps(v)}")
             [number(v, f"rooms.doorways[{i}]") for v in row[2:]]
         rooms = RoomGrid(edges["x_edges"], edges["y_edges"], np.array(doorways, dtype=np.float64).reshape(-1, 6))
+    # a navigation map file written before start placements were named had the open-floor start
+    from .tasks import TASKS
+
+    placements, placement = TASKS[task].starts, None
+    if len(placements) > 1:
+        placement = d.get("start_placement", TASKS[task].recorded_start)
+        if placement not in placements:
+            fail(f"\"start_placement\" must be one of {', '.join(json.dumps(p) for p in placements)}, "
+                 f"not {json.dumps(placement)}")
+    elif "start_placement" in d:
+        fail(f"\"start_placement\" is for tasks with several start placements, not the {task} task")
     try:
-        return Map(width, height, segments, circles, start, seed, generator, task, rooms)
+        return Map(width, height, segments, circles, start, seed, generator, task, rooms, placement)
     except GebtError as e:
         fail(str(e))
 

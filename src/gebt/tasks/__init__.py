@@ -25,11 +25,12 @@ TASKS: dict[str, Task] = {t.name: t for t in (WALL_FOLLOWING_TASK, NAVIGATION_TA
 MAP_GENERATORS = {t.name: t.make_map for t in TASKS.values()}
 
 
-def make_map(task: str, seed: int) -> Map:
-    """The map of `task`'s generator for `seed`."""
+def make_map(task: str, seed: int, start: str | None = None) -> Map:
+    """The map of `task`'s generator for `seed`, with the start placement `start` (None: the task's default;
+    only the navigation task has several, `Task.starts`)."""
     if task not in MAP_GENERATORS:
         raise GebtError(f"unknown task {task!r} (tasks with maps: {', '.join(MAP_GENERATORS)})")
-    return MAP_GENERATORS[task](seed)
+    return TASKS[task].map(seed, start)
 
 
 def get_task(task: str | Task) -> Task:
@@ -53,6 +54,30 @@ def run_task(path) -> str | None:
     if task not in TASKS:
         raise GebtError(f"{config}: unknown task {task!r} (tasks: {', '.join(TASKS)})")
     return task
+
+
+def run_start(path) -> str | None:
+    """The start placement an evolve run folder records (config.toml's `start`; a run from before placements:
+    its task's `recorded_start`, the open floor); None when `path` is not a run folder."""
+    from ..fileio import read_run_config
+
+    task = run_task(path)
+    if task is None:
+        return None
+    return read_run_config(path).get("start", TASKS[task].recorded_start) or TASKS[task].starts[0]
+
+
+def infer_start(task: str, start=None, controllers=()) -> str:
+    """The start placement a command flies `task`'s maps with: `start` when given (checked); else the one every
+    run folder among `controllers` records, when they agree (so an old run's comparison flies the maps it was
+    judged on); else the task's default."""
+    t = get_task(task)
+    if start is not None:
+        return t.check_start(start)
+    recorded = {s for c in controllers if isinstance(c, (str, os.PathLike)) and (s := run_start(c)) is not None}
+    if len(recorded) == 1:
+        return t.check_start(recorded.pop())
+    return t.check_start(None)
 
 
 def infer_task(task=None, controllers=(), maps=()) -> str:
@@ -80,5 +105,5 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
     return next(iter(tasks), DEFAULT_TASK)
 
 
-__all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_task",
-           "make_map", "run_task"]
+__all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_start",
+           "infer_task", "make_map", "run_start", "run_task"]

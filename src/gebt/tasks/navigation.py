@@ -6,7 +6,10 @@ Arena (`nine_rooms`): 18 x 18 m, a 3 x 3 grid of rooms whose column widths and r
 [4, 8] m; the 12 interior wall pieces between adjacent rooms each have one doorway or none: the pieces of a
 uniform random spanning tree of the room graph always (every room reachable), every other piece with
 probability 0.4. A piece with a doorway is two wall segments. The start (and the radio beacon) lies in the
-south-west room, room 0.
+south-west room, room 0: by default on the wall-following band (`start="wall"`: 0.3-0.5 m from one of its
+walls, at least 0.5 m from every other wall, corner and doorway post, heading along that wall with the wall
+on the left), or on the open floor (`start="open"`: at least 0.5 m from every wall, heading uniform; SPEC
+11's first reading, and what every map and run folder that names no placement was made with).
 """
 
 from __future__ import annotations
@@ -35,6 +38,13 @@ DOOR_WIDTH = (0.8, 1.5)  # m
 DOOR_END_CLEARANCE = 0.3  # m, a doorway keeps this far from its wall piece's ends
 EXTRA_DOOR_P = 0.4  # the chance of a doorway in a piece off the spanning tree
 START_ROOM = 0  # the south-west room
+# start placements (docs/navigation.md#start-placement): the first is the default; a map file, run folder or
+# comparison that names none was made before placements existed, with the open-floor start
+START_PLACEMENTS = ("wall", "open")
+DEFAULT_START = "wall"
+RECORDED_START = "open"
+BAND = (0.3, 0.5)  # m: a wall start's distance from its wall (the wall-following band around 0.4 m)
+BAND_CLEARANCE = 0.5  # m: and from every other wall, corner and doorway post
 
 
 def pieces(grid: int = GRID) -> list[tuple[int, int]]:
@@ -78,13 +88,23 @@ def spanning_tree(rng: np.random.Generator, grid: int = GRID) -> set[tuple[int, 
     return tree
 
 
-def nine_rooms(seed: int) -> Map:
-    """The nine-room arena of SPEC 11, a pure function of `seed` (numpy's PCG64 generator). Draws in a fixed
-    order: column widths, row heights (each pair redrawn until the third size is in range), the spanning
-    tree's walk, one coin for each piece off the tree (in `pieces` order), each doorway's width then its
-    offset along its piece (in `pieces` order), start positions in the south-west room until one has
-    0.5 m clearance, the heading."""
+def check_start(start) -> str:
+    """A start placement's name, checked (GebtError naming the choices)."""
+    if start not in START_PLACEMENTS:
+        raise GebtError(f"the start placement must be one of {', '.join(START_PLACEMENTS)}, not {start!r}")
+    return start
+
+
+def nine_rooms(seed: int, start: str = DEFAULT_START) -> Map:
+    """The nine-room arena of SPEC 11, a pure function of `seed` (numpy's PCG64 generator) and the start
+    placement. Draws in a fixed order: column widths, row heights (each pair redrawn until the third size is
+    in range), the spanning tree's walk, one coin for each piece off the tree (in `pieces` order), each
+    doorway's width then its offset along its piece (in `pieces` order); then the start: `open`, positions
+    in the south-west room until one has 0.5 m clearance, then the heading; `wall`, positions in that room
+    until one is on the wall-following band (`band_pose`), its heading along its wall. The walls of a seed
+    are the same under both placements."""
     seed = _check_seed(seed)
+    start = check_start(start)
     rng = np.random.default_rng(seed)
     w, h = _sizes(rng), _sizes(rng)
     xs = (0.0, w[0], w[0] + w[1], ARENA)
@@ -107,6 +127,13 @@ def nine_rooms(seed: int) -> Map:
         segments += [[*at(lo), *at(g0)], [*at(g1), *at(hi)]]
         doorways.append([a, b, *at(g0), *at(g1)])
     seg = np.array(segments)
+    grid = RoomGrid(xs, ys, doorways)
+    pose = _open_start(rng, seg, xs, ys, seed) if start == "open" else _wall_start(rng, seg, grid, seed)
+    return Map(ARENA, ARENA, seg, [], pose, seed, GENERATOR, TASK_NAME, grid, start)
+
+
+def _open_start(rng: np.random.Generator, seg: np.ndarray, xs, ys, seed: int) -> tuple[float, float, float]:
+    """SPEC 11's first reading: uniform in room 0 until 0.5 m from every wall, the heading U(-pi, pi)."""
     x_lo, y_lo, x_hi, y_hi = xs[0], ys[0], xs[1], ys[1]  # room 0
     for _ in range(10000):
         x, y = rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)
@@ -114,8 +141,52 @@ def nine_rooms(seed: int) -> Map:
             break
     else:  # cannot happen: the room is at least 4 x 4 m
         raise GebtError(f"nine rooms {seed}: no start position with {START_CLEARANCE} m clearance")
-    psi = rng.uniform(-math.pi, math.pi)
-    return Map(ARENA, ARENA, seg, [], (x, y, psi), seed, GENERATOR, TASK_NAME, RoomGrid(xs, ys, doorways))
+    return x, y, rng.uniform(-math.pi, math.pi)
+
+
+def _wall_start(rng: np.random.Generator, seg: np.ndarray, grid: RoomGrid, seed: int) -> tuple[float, float, float]:
+    """Uniform in room 0 until a position is on the band (`band_pose`): uniform over the band's area."""
+    lines, n_walls = band_lines(seg, grid), len(seg)
+    x_lo, y_lo, x_hi, y_hi = grid.bounds(START_ROOM)
+    for _ in range(100000):  # about one draw in ten is on the band of a 4-8 m room
+        x, y = rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)
+        pose = band_pose(lines, n_walls, x, y)
+        if pose is not None:
+            return pose
+    raise GebtError(f"nine rooms {seed}: no start position on the wall-following band")  # cannot happen
+
+
+def band_lines(segments: np.ndarray, grid: RoomGrid) -> np.ndarray:
+    """The lines a wall start keeps its distances from: every wall segment, then every doorway's gap as if
+    closed (so a start keeps 0.5 m from a doorway's opening, not only from its posts)."""
+    gaps = grid.doorways[:, 2:6] if len(grid.doorways) else np.zeros((0, 4))
+    return np.vstack([np.asarray(segments, dtype=np.float64).reshape(-1, 4), gaps])
+
+
+def band_pose(lines: np.ndarray, n_walls: int, x: float, y: float) -> tuple[float, float, float] | None:
+    """The wall start at (x, y), or None when (x, y) is not on the band: its nearest line (`band_lines`, the
+    first `n_walls` of them walls, the rest doorways' openings) must be a wall segment BAND (0.3-0.5 m) away, with the foot of the perpendicular inside it and both of its
+    ends (corners, doorway posts) at least 0.5 m away, and every other line at least 0.5 m away. The heading
+    is along that wall, with the wall on the left (the side the thesis's trees and SGBA follow first)."""
+    best, best_i, best_s, others = math.inf, -1, 0.0, math.inf
+    for i, (x0, y0, x1, y1) in enumerate(lines.tolist()):
+        ex, ey = x1 - x0, y1 - y0
+        s = ((x - x0) * ex + (y - y0) * ey) / (ex * ex + ey * ey)
+        c = min(1.0, max(0.0, s))
+        d = math.hypot(x - x0 - c * ex, y - y0 - c * ey)
+        if d < best:
+            best, best_i, best_s, others = d, i, s, min(others, best)
+        else:
+            others = min(others, d)
+    x0, y0, x1, y1 = lines[best_i].tolist()
+    if not (best_i < n_walls and BAND[0] <= best <= BAND[1] and 0.0 < best_s < 1.0 and others >= BAND_CLEARANCE
+            and math.hypot(x - x0, y - y0) >= BAND_CLEARANCE and math.hypot(x - x1, y - y1) >= BAND_CLEARANCE):
+        return None
+    ex, ey = x1 - x0, y1 - y0
+    # the wall is on the left of heading (ex, ey) when it lies toward (-ey, ex) from the point
+    on_left = (x0 - x) * -ey + (y0 - y) * ex > 0.0
+    psi = math.atan2(ey, ex) if on_left else math.atan2(-ey, -ex)
+    return x, y, psi + 2.0 * math.pi if psi <= -math.pi else psi  # in (-pi, pi], as the kernel keeps it
 
 
 def beacon(m: Map) -> tuple[float, float]:
@@ -625,5 +696,5 @@ def outcome(metrics: dict) -> str:
 NAVIGATION_TASK = Task(
     TASK_NAME, SENSORS, DURATION, nine_rooms, TASK_ID,
     "explore nine rooms for the first half, then find the start by a noisy radio beacon (thesis Eq. 2)",
-    METRICS, RECORD,
+    METRICS, RECORD, START_PLACEMENTS, RECORDED_START,
 )
