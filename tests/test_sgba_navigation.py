@@ -1,6 +1,9 @@
-"""The full SGBA for one drone (reference/sgba-wall-follower.md, "SGBA around it"): every outer transition at
-its threshold, the side choice, loop detection and reversal, inbound and the gradient histogram, in the
-Python reference and the njit form; and the two agreeing tick by tick on long random input streams."""
+"""The full SGBA for one drone (reference/sgba-wall-follower.md, "SGBA around it", as the published SGBA.c and
+state_machine.c run it): every outer transition at its threshold, the side choice, loop detection and
+reversal, inbound and the gradient histogram, the published rules (issue 23: the whole-dB attenuation through
+a 13-sample median, arrival, heading 0 from an empty histogram, the loop check on the wanted heading at the
+hit, rotate-to-goal's turn fixed on entry), in the Python reference and the njit form; and the two agreeing
+tick by tick on long random input streams."""
 
 import math
 
@@ -10,9 +13,10 @@ import pytest
 from gebt.errors import GebtError
 from gebt.sgba import (
     FIND_CORNER, FORWARD_ALONG_WALL, NAV_FORWARD, NAV_ROTATE_TO_GOAL, NAV_STATE_NAMES, NAV_STATE_SIZE,
-    NAV_WALL_FOLLOWING, NS_BINS, NS_CANNOT, NS_DIRECTION, NS_FOLLOWER, NS_HAS_HIT, NS_HIT_HEADING, NS_HIT_X,
-    NS_HIT_Y, NS_INBOUND, NS_LOOP, NS_STATE, NS_WANTED, ROTATE_AROUND_WALL, TURN_TO_FIND_WALL, SGBANavigator,
-    SGBANavParams, bins_heading, heading_bin, sgba_nav_init, sgba_nav_step, update_bins, wrap_heading,
+    NAV_WALL_FOLLOWING, NS_ARRIVED, NS_ATT, NS_BINS, NS_CANNOT, NS_DIRECTION, NS_FOLLOWER, NS_HAS_HIT,
+    NS_HIT_WANTED, NS_HIT_X, NS_HIT_Y, NS_INBOUND, NS_LOOP, NS_MEDIAN, NS_STATE, NS_TURN, NS_WANTED,
+    ROTATE_AROUND_WALL, TURN_TO_FIND_WALL, SGBANavigator, SGBANavParams, attenuation, bins_heading, heading_bin,
+    median_of, sgba_nav_init, sgba_nav_step, update_bins, wrap_heading,
 )
 
 P = SGBANavParams()
@@ -52,8 +56,12 @@ class Njit:
     inbound = property(lambda self: bool(self.st[NS_INBOUND]))
     follower_state = property(lambda self: int(self.st[NS_FOLLOWER]))
     has_hit = property(lambda self: bool(self.st[NS_HAS_HIT]))
-    hit = property(lambda self: (self.st[NS_HIT_X], self.st[NS_HIT_Y], self.st[NS_HIT_HEADING]))
+    hit = property(lambda self: (self.st[NS_HIT_X], self.st[NS_HIT_Y], self.st[NS_HIT_WANTED]))
     bins = property(lambda self: self.st[NS_BINS:NS_BINS + 8].tolist())
+    turn = property(lambda self: self.st[NS_TURN])
+    arrived = property(lambda self: bool(self.st[NS_ARRIVED]))
+    filtered = property(lambda self: self.st[NS_ATT])
+    median = property(lambda self: self.st[NS_MEDIAN:NS_MEDIAN + 13].tolist())
 
 
 @pytest.fixture(params=["reference", "njit"])
@@ -84,11 +92,26 @@ class Drive:
 def test_starts_rotating_toward_the_outbound_heading_the_short_way(make):
     c = make(P)
     assert c.state == NAV_ROTATE_TO_GOAL and c.wanted == pytest.approx(math.pi / 4) and c.direction == -1
+    for heading, yaw in ((0.0, 0.5), (1.5, -0.5), (-3.0, -0.5), (-2.0, 0.5)):  # the short way crosses +-pi
+        Drive(make(P))(heading=heading, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, yaw))
+
+
+def test_rotate_to_goal_fixes_its_turn_direction_on_entry(make):
+    """SGBA.c: wanted_angle_dir = wraptopi(current_heading - wanted_angle) on entering rotate-to-goal (the first
+    tick, inbound, and leaving a wall), and the turn follows its sign until the goal is reached; the port
+    had re-chosen the short way every tick."""
+    c = make(P)
     d = Drive(c)
-    d(heading=0.0, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, 0.5))      # pi/4 is to the left
-    d(heading=1.5, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, -0.5))
-    d(heading=-3.0, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, -0.5))    # the short way crosses +-pi
+    d(heading=0.0, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, 0.5))  # pi/4 to the left: a left turn
+    assert c.turn == pytest.approx(-math.pi / 4)
+    d(heading=1.5, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, 0.5))  # past the goal: still left, the long way
     d(heading=-2.0, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, 0.5))
+    d(heading=math.pi / 4 + 0.05, state=NAV_FORWARD)
+    # leaving a wall: the turn is fixed from that tick's heading (wanted 0: from 0.7 a right turn)
+    c, d = in_find_corner(make)
+    d(front=2.5, left=0.9, heading=0.7, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, -0.5))
+    assert c.turn == pytest.approx(0.7)
+    d(heading=-0.5, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, -0.5))  # past it: still right
 
 
 def test_rotate_to_goal_goes_forward_strictly_within_0_1_rad(make):
@@ -141,7 +164,7 @@ def test_forward_picks_the_wall_side_at_a_wall(make, left, right, side):
         d(front=NEAR, left=left, right=right, state=NAV_FORWARD)
         d(front=below(NEAR), left=left, right=right, heading=0.02, x=2.0, y=3.0, state=NAV_WALL_FOLLOWING)
         assert c.direction == (before if side is None else side)
-        assert c.has_hit and c.hit == (2.0, 3.0, 0.02) and not c.cannot_go_to_goal
+        assert c.has_hit and c.hit == (2.0, 3.0, 0.0) and not c.cannot_go_to_goal  # the wanted heading, 0
 
 
 # -- WALL_FOLLOWING ------------------------------------------------------------------------------------------
@@ -219,6 +242,19 @@ def test_a_loop_around_the_hit_point_reverses_the_side_at_the_next_wall(make):
     assert c.direction == 1 and not c.loop and c.hit == (-3.0, 1.0, 0.0)
 
 
+def test_the_loop_check_uses_the_wanted_heading_at_the_hit_point(make):
+    """SGBA.c stores wanted_angle_hit = wanted_angle at the hit and tests
+    fabs(wraptopi(wanted_angle_hit + 3.14 - loop_angle)) < 1.0; the port had used the drone's heading there.
+    Hit with wanted heading 0 while flying at heading 0.9: a drone at bearing 2.2 from the hit point has
+    looped (|3.14 - 2.2| < 1), one at bearing -2.0 has not (the heading's rule would say the reverse)."""
+    for angle, loop in ((2.2, True), (-2.0, False)):
+        c, d = forward(make)
+        d(front=0.3, left=1.0, right=1.5, heading=0.9, state=NAV_WALL_FOLLOWING)
+        assert c.hit == (1.0, 1.0, 0.0)
+        d(front=FAR, left=0.4, heading=0.9, x=1.0 + math.cos(angle), y=1.0 + math.sin(angle))
+        assert c.loop == loop, angle
+
+
 def test_no_loop_check_before_the_first_hit(make):
     c = make(P0)
     d = Drive(c)
@@ -240,31 +276,99 @@ def test_inbound_at_half_time_turns_back_with_an_empty_histogram(make):
     assert c.inbound and c.wanted == pytest.approx(-3 * math.pi / 4) and c.bins == [0.0] * 8
 
 
-def test_inbound_gradient_samples_every_metre_flying_along_a_wall(make):
-    params = SGBANavParams(outbound=0.0, half_time=1.0)
-    c = make(params)
+def _along_wall_inbound(make, rssi=-60.0):
+    """Inbound (half time 1 s, wanted heading pi), flying along a wall at (0, 0) with the filter full of
+    `rssi`'s attenuation; the sample point is (0, 0)."""
+    c = make(SGBANavParams(outbound=0.0, half_time=1.0))
     d = Drive(c)
-    d(t=1.0)  # inbound: wanted wrap(0 + pi) = pi, rotating
-    assert c.wanted == pytest.approx(math.pi)
-    d(front=0.5, left=0.5, x=0.0, y=0.0, rssi=-60.0, t=1.05, state=NAV_WALL_FOLLOWING)  # -> turnToAlignToWall
+    d(rssi=rssi, t=0.0)
+    d(rssi=rssi, t=1.0)  # inbound: wanted wrap(0 + pi) = pi, rotating
+    assert c.wanted == pytest.approx(math.pi) and c.inbound
+    d(front=0.5, left=0.5, x=0.0, y=0.0, rssi=rssi, t=1.05, state=NAV_WALL_FOLLOWING)  # -> turnToAlignToWall
     wall_angle = -(1.57 - math.atan2(0.5, 0.5) + 0.1)
-    d(front=FAR, left=0.45, heading=wall_angle, x=0.0, y=0.0, rssi=-60.0, t=1.1)
+    d(front=FAR, left=0.45, heading=wall_angle, x=0.0, y=0.0, rssi=rssi, t=1.1)
     assert c.follower_state == FORWARD_ALONG_WALL
-    # the first tick along the wall: the sample point (0, 0), attenuation 60
-    d(front=FAR, left=0.45, heading=0.1, x=0.0, y=0.0, rssi=-60.0, t=1.15)
-    d(front=FAR, left=0.45, heading=0.1, x=1.0, y=0.0, rssi=-58.0, t=1.2)  # 1.0 m: not farther than 1.0
-    assert c.bins == [0.0] * 8 and c.wanted == pytest.approx(math.pi)
+    d(front=FAR, left=0.45, heading=0.1, x=0.0, y=0.0, rssi=rssi, t=1.15)  # the first tick along: the sample point
+    return c, d
+
+
+def test_inbound_gradient_samples_every_metre_flying_along_a_wall(make):
+    c, d = _along_wall_inbound(make)
+    for _ in range(7):  # 1.0 m along, attenuation 58 now: 7 of the 13 filtered samples, the median is 58
+        d(front=FAR, left=0.45, heading=0.1, x=1.0, y=0.0, rssi=-58.0)  # 1.0 m: not farther than 1.0
+    assert c.filtered == 58.0 and c.bins == [0.0] * 8 and c.wanted == pytest.approx(math.pi)
     # beyond 1.0 m, attenuation 60 -> 58 fell: the heading's bin (0) gains, the wanted heading is its centre
-    d(front=FAR, left=0.45, heading=0.1, x=above(1.0), y=0.0, rssi=-58.0, t=1.25)
+    d(front=FAR, left=0.45, heading=0.1, x=above(1.0), y=0.0, rssi=-58.0)
     assert c.bins == [1.0] + [0.0] * 7 and c.wanted == 0.0
-    # the next metre, heading north-west (bin 3), attenuation rises: bin 3 stays at 0, bin 7 gains
-    d(front=FAR, left=0.45, heading=2.4, x=1.0, y=1.5, rssi=-61.0, t=1.3)
+    # at that point the attenuation rises to 61; the next metre heads north-west (bin 3): bin 3 stays at 0,
+    # bin 7 gains
+    for _ in range(7):
+        d(front=FAR, left=0.45, heading=2.4, x=above(1.0), y=0.0, rssi=-61.0)
+    d(front=FAR, left=0.45, heading=2.4, x=1.0, y=1.5, rssi=-61.0)
     assert c.bins == [1.0, 0, 0, 0, 0, 0, 0, 1.0] and c.wanted == pytest.approx(-math.pi / 8)
     # out of forwardAlongWall (into rotateInCorner): no samples however far it goes
-    d(front=0.3, left=0.45, heading=2.4, x=1.0, y=1.5, rssi=-61.0, t=1.35)
+    d(front=0.3, left=0.45, heading=2.4, x=1.0, y=1.5, rssi=-61.0)
     assert c.follower_state != FORWARD_ALONG_WALL
-    d(front=0.3, left=0.45, heading=2.4, x=5.0, y=5.0, rssi=-40.0, t=1.4)
+    d(front=0.3, left=0.45, heading=2.4, x=5.0, y=5.0, rssi=-50.0)
     assert c.bins == [1.0, 0, 0, 0, 0, 0, 0, 1.0]
+
+
+def test_the_gradient_reads_the_whole_db_attenuation_through_a_13_sample_median(make):
+    """state_machine.c feeds SGBA `(uint8_t)update_median_filter_f(&medFilt_3, (float)rssi_beacon)`: the
+    radio's uint8 attenuation, every control loop, through a 13-sample median; one noisy sample moves nothing,
+    and the gradient's diff is between two filtered whole-dB values."""
+    assert [attenuation(r) for r in (-57.5, -58.5, -58.4, -58.6, 3.0, -300.0)] == [58, 58, 58, 59, 0, 255]
+    assert median_of([3, 1, 2]) == 2 and median_of([5] * 6 + [1] * 7) == 1
+    c, d = _along_wall_inbound(make, rssi=-60.2)
+    assert c.filtered == 60.0 and c.median == [60.0] * 13  # the first tick filled the filter
+    d(front=FAR, left=0.45, heading=0.1, x=0.5, y=0.0, rssi=-30.0)  # one outlier: the median stays
+    assert c.filtered == 60.0
+    for _ in range(5):
+        d(front=FAR, left=0.45, heading=0.1, x=0.5, y=0.0, rssi=-58.7)  # 59 after rounding
+    assert c.filtered == 60.0  # 6 of 13 below 60: not yet
+    d(front=FAR, left=0.45, heading=0.1, x=0.5, y=0.0, rssi=-58.7)
+    assert c.filtered == 59.0
+    # the sample beyond 1 m: raw -70 this tick, but the filtered 59 against the sample point's 60: toward
+    d(front=FAR, left=0.45, heading=0.1, x=above(1.0), y=0.0, rssi=-70.0)
+    assert c.filtered == 59.0 and c.bins == [1.0] + [0.0] * 7
+
+
+def test_an_empty_histogram_wants_heading_0(make):
+    """fillHeadingArray returns wanted_angle_return = 0 when every bin is 0 (count 0); the port had kept the
+    last wanted heading. A sample with no change of attenuation on a fresh histogram gives 0."""
+    c, d = _along_wall_inbound(make)
+    assert c.wanted == pytest.approx(math.pi) and c.bins == [0.0] * 8
+    d(front=FAR, left=0.45, heading=0.1, x=above(1.0), y=0.0, rssi=-60.0)  # diff 0: no bin moves
+    assert c.bins == [0.0] * 8 and c.wanted == 0.0
+
+
+def test_inbound_with_the_filtered_attenuation_below_41_it_arrives_and_holds_its_position(make):
+    """state_machine.c: keep_flying = 0 (land) when !outbound and rssi_beacon_filtered < 41; here the drone
+    holds its position: zero command from then on, whatever it reads."""
+    c = make(SGBANavParams(half_time=1.0))
+    d = Drive(c)
+    for k in range(20):  # outbound, next to the beacon: no arrival
+        d(rssi=-39.0, t=k * 0.04)
+    assert not c.arrived and c.filtered == 39.0
+    c = make(SGBANavParams(half_time=1.0))
+    d = Drive(c)
+    d(rssi=-45.0, t=0.0)
+    d(rssi=-45.0, t=1.0, state=NAV_ROTATE_TO_GOAL, cmd=(0, 0, -0.5))  # inbound, 45 dB: on it goes
+    for _ in range(6):
+        d(rssi=-41.0, t=1.05)  # 41 is not below 41
+    for _ in range(6):
+        d(rssi=-40.0, t=1.05)
+    assert c.filtered == 41.0 and not c.arrived
+    out = d(rssi=-40.0, t=1.1)
+    assert c.filtered == 40.0 and c.arrived and out == (0.0, 0.0, 0.0)
+    assert d(front=0.1, left=0.1, rssi=-80.0, heading=2.0, t=5.0) == (0.0, 0.0, 0.0)  # held for good
+    assert c.arrived and c.state == NAV_ROTATE_TO_GOAL
+    # arrive=0: never (the port's behaviour before the rule)
+    c = make(SGBANavParams(half_time=1.0, arrive=0.0))
+    d = Drive(c)
+    for k in range(30):
+        d(rssi=-20.0, t=1.0 + k * 0.05)
+    assert not c.arrived
 
 
 def test_outbound_takes_no_gradient_samples(make):
@@ -317,10 +421,10 @@ def test_update_bins_floor_and_cap():
 
 
 def test_bins_heading_is_the_weighted_circular_mean():
-    assert bins_heading([0.0] * 8, 1.25) == 1.25
-    assert bins_heading([0, 0, 3.0, 0, 0, 0, 0, 0], 0.0) == pytest.approx(math.pi / 2)
-    assert bins_heading([1.0, 1.0, 0, 0, 0, 0, 0, 0], 0.0) == pytest.approx(math.pi / 8)
-    assert bins_heading([0, 0, 0, 0, 1.0, 1.0, 0, 0], 0.0) == pytest.approx(-7 * math.pi / 8)
+    assert bins_heading([0.0] * 8) == 0.0
+    assert bins_heading([0, 0, 3.0, 0, 0, 0, 0, 0]) == pytest.approx(math.pi / 2)
+    assert bins_heading([1.0, 1.0, 0, 0, 0, 0, 0, 0]) == pytest.approx(math.pi / 8)
+    assert bins_heading([0, 0, 0, 0, 1.0, 1.0, 0, 0]) == pytest.approx(-7 * math.pi / 8)
 
 
 # -- reference vs njit on long random streams ------------------------------------------------------------------
@@ -332,7 +436,8 @@ OUTER_EDGES = {(NAV_ROTATE_TO_GOAL, NAV_FORWARD), (NAV_ROTATE_TO_GOAL, NAV_WALL_
 
 def random_stream(seed, n, params, dt=0.05):
     """Ranges as reflected random walks with jumps near the thresholds, a pose integrated from the
-    reference's own command (plus noise), a noisy RSSI falling with distance from the origin."""
+    reference's own command (plus noise), a noisy RSSI falling 1.5 dB a metre from the origin (steep enough
+    that the filtered whole-dB attenuation changes between gradient samples)."""
     rng = np.random.default_rng(seed)
     ctl = SGBANavigator(params)
     f, l, r = 1.5, 1.5, 1.5
@@ -342,7 +447,7 @@ def random_stream(seed, n, params, dt=0.05):
     for k in range(n):
         t = k * dt
         h = wrap_heading(psi)
-        rssi = -40.0 - 20.0 * math.log10(max(math.hypot(x, y), 0.1)) + rng.normal(0, 2)
+        rssi = -40.0 - 1.5 * math.hypot(x, y) + rng.normal(0, 2)
         row = (f, l, r, h, x, y, rssi, t)
         rows.append(row)
         vx, vy, yaw = ctl.step(*row)
@@ -357,10 +462,11 @@ def random_stream(seed, n, params, dt=0.05):
     return rows
 
 
-@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("seed", [0, 1, 2, 3])
 def test_njit_and_reference_agree_tick_for_tick(seed):
     params = [SGBANavParams(half_time=300.0), SGBANavParams(half_time=200.0, direction=1),
-              SGBANavParams(ref=0.3, speed=0.4, outbound=-1.0, half_time=250.0, sample=0.5)][seed]
+              SGBANavParams(ref=0.3, speed=0.4, outbound=-1.0, half_time=250.0, sample=0.5),
+              SGBANavParams(half_time=200.0, arrive=58.0)][seed]  # the last arrives before the stream ends
     rows = random_stream(seed, 12000, params)
     ref, fast = SGBANavigator(params), Njit(params)
     assert np.array_equal(ref.as_array(), fast.as_array())
@@ -377,6 +483,7 @@ def test_njit_and_reference_agree_tick_for_tick(seed):
     edges = set(zip(states[:-1], states[1:])) - {(s, s) for s in range(3)}
     assert OUTER_EDGES - {(NAV_FORWARD, NAV_ROTATE_TO_GOAL)} <= edges <= OUTER_EDGES  # all, nothing else
     assert loops > 0 and samples > 0 and sides == {-1, 1} and ref.inbound
+    assert ref.arrived == (seed in (0, 3)) and len(set(ref.median)) > 1  # 0 comes back near the origin
 
 
 def test_params_are_checked():

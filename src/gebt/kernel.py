@@ -123,7 +123,7 @@ def contact_release(dt):
 SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this skip the collision test
 
 N_SENSORS_MAX = 8
-CSTATE_SIZE = 40
+CSTATE_SIZE = 56  # the full SGBA's row (gebt.sgba.NAV_STATE_SIZE, 52 with its 13-sample median) fits
 assert SGBA_STATE_SIZE <= CSTATE_SIZE and NAV_STATE_SIZE <= CSTATE_SIZE
 TSTATE_SIZE = 48
 assert NAV.T_STATE_SIZE <= TSTATE_SIZE and NAV.SENS_RSSI < N_SENSORS_MAX

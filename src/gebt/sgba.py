@@ -470,36 +470,48 @@ def sgba_command(st, p, front, left, right, heading, t):
 
 # -- the full SGBA around the follower, for one drone (exploration and return, SPEC 11) -------------------
 #
-# The outer state machine of reference/sgba-wall-follower.md, "SGBA around it": rotate to the wanted
-# heading, fly forward with side nudges, follow a wall (the follower above, restarted at every wall in
-# turnToFindWall on the side chosen there), leave the wall toward the wanted heading, reverse the side after
-# a loop; outbound (wanted heading pi/4) until half time, then inbound with the RSSI gradient histogram.
-# One drone: no MOVE_OUT_OF_WAY. Not yet flown by the kernel (docs/navigation.md).
+# The outer state machine of reference/sgba-wall-follower.md, "SGBA around it", as the published code
+# (tudelft/SGBA_CF2_App_layer: SGBA.c's SGBA_controller and fillHeadingArray, state_machine.c's appMain, which
+# feeds it; docs/sgba.md#the-full-sgba-navigation) runs it: rotate to the wanted heading (the turn direction
+# fixed on entry), fly forward with side nudges, follow a wall (the follower above, restarted at every wall in
+# turnToFindWall on the side chosen there), leave the wall toward the wanted heading, reverse the side after a
+# loop around the hit point (judged by the wanted heading at the hit); outbound (wanted heading pi/4) until
+# half time, then inbound with the gradient histogram, fed the radio's whole-dB attenuation through a
+# 13-sample median; inbound with the filtered attenuation below 41 it has arrived and holds its position.
+# One drone: no MOVE_OUT_OF_WAY.
 
 NAV_FORWARD = 0
 NAV_ROTATE_TO_GOAL = 1
 NAV_WALL_FOLLOWING = 2
 NAV_STATE_NAMES = ("forward", "rotateToGoal", "wallFollowing")
 NAV_BINS = 8  # heading bins of 45 degrees; bin i is centred on i x 45 degrees
-_LOOP_TURN = 3.14  # the page's constant for the reversed hit heading
+_LOOP_TURN = 3.14  # the published constant for the reversed hit heading
+MEDIAN_SIZE = 13  # state_machine.c: init_median_filter_f(&medFilt_3, 13) on the beacon's RSSI
+ATTENUATION_MAX = 255.0  # the radio's RSSI is a uint8: -RSSI in whole dB, 0..255
 
-# Layout of the njit form's state row (the follower's state and params rows are inside it).
+# Layout of the njit form's state row (the follower's state and params rows inside it).
 NS_STATE = 0
 NS_DIRECTION = 1
 NS_WANTED = 2       # the wanted heading
-NS_HIT_X = 3        # the last hit point (FORWARD meeting a wall) and the heading there
+NS_HIT_X = 3        # the last hit point (FORWARD meeting a wall) and the wanted heading there
 NS_HIT_Y = 4
-NS_HIT_HEADING = 5
+NS_HIT_WANTED = 5
 NS_HAS_HIT = 6
 NS_LOOP = 7         # a loop was seen: reverse the side at the next wall
 NS_CANNOT = 8       # cannot_go_to_goal
 NS_INBOUND = 9
-NS_SAMPLE_X = 10    # where and what the last gradient sample was (attenuation = -RSSI)
+NS_SAMPLE_X = 10    # where and what the last gradient sample was (the filtered attenuation)
 NS_SAMPLE_Y = 11
 NS_SAMPLE_ATT = 12
 NS_SAMPLE_RESET = 13  # the next forwardAlongWall tick starts a new sample point
 NS_FOLLOWER = 14    # the follower's state after its last tick
-NS_BINS = 15
+NS_TURN = 15        # rotateToGoal's turn, fixed on entry: wrap(heading - wanted) then (< 0: turn left)
+NS_STARTED = 16     # 0 until the first tick has fixed the first turn
+NS_ARRIVED = 17     # 1 once arrived: it holds its position (the published code lands)
+NS_ATT = 18         # the filtered attenuation of the last tick (the median)
+NS_MEDIAN_INDEX = 19  # the median filter's next slot (round robin) and its 13 samples (the first tick's at first)
+NS_MEDIAN = 20
+NS_BINS = NS_MEDIAN + MEDIAN_SIZE
 NS_WF = NS_BINS + NAV_BINS            # the follower's state row
 NS_WFP = NS_WF + STATE_SIZE           # the follower's params row
 NAV_STATE_SIZE = NS_WFP + PARAMS_SIZE
@@ -513,7 +525,8 @@ NP_HALF_TIME = 5
 NP_SAMPLE = 6
 NP_CAP = 7
 NP_DIRECTION = 8
-NAV_PARAMS_SIZE = 9
+NP_ARRIVE = 9
+NAV_PARAMS_SIZE = 10
 
 
 @dataclass(frozen=True)
@@ -522,7 +535,9 @@ class SGBANavParams:
     side speed near a wall (0.2 m/s); outbound: the wanted heading while outbound (pi/4, toward the far
     north-east corner); half_time: when inbound starts (s); sample: gradient samples are taken each time
     the drone is farther than this from the last one, flying along a wall (1.0 m); cap: a bin above this
-    makes every positive bin lose 1 (5); direction: the wall side before the first choice (-1: left)."""
+    makes every positive bin lose 1 (5); direction: the wall side before the first choice (-1: left);
+    arrive: inbound, a filtered attenuation below this (dB) is arrival (41, state_machine.c's
+    rssi_beacon_threshold; 0 never arrives)."""
 
     ref: float = 0.4
     speed: float = 0.5
@@ -533,6 +548,7 @@ class SGBANavParams:
     sample: float = 1.0
     cap: int = 5
     direction: int = -1
+    arrive: float = 41.0
 
     def __post_init__(self):
         SGBAParams(self.ref, self.speed, self.rate, self.direction)  # the follower's checks
@@ -544,6 +560,8 @@ class SGBANavParams:
             raise GebtError(f"sgba: outbound must be a heading in (-pi, pi], got {self.outbound!r}")
         if isinstance(self.cap, bool) or not isinstance(self.cap, int) or self.cap < 1:
             raise GebtError(f"sgba: cap must be a positive integer, got {self.cap!r}")
+        if not (isinstance(self.arrive, (int, float)) and 0.0 <= self.arrive <= ATTENUATION_MAX + 1.0):
+            raise GebtError(f"sgba: arrive must be an attenuation in 0..256 dB (0: never), got {self.arrive!r}")
 
     def follower(self, direction: int) -> SGBAParams:
         """The follower's parameters at a wall on `direction`'s side (starting in turnToFindWall)."""
@@ -553,11 +571,11 @@ class SGBANavParams:
         p = np.empty(NAV_PARAMS_SIZE)
         p[NP_REF], p[NP_SPEED], p[NP_RATE], p[NP_NUDGE] = self.ref, self.speed, self.rate, self.nudge
         p[NP_OUTBOUND], p[NP_HALF_TIME], p[NP_SAMPLE] = self.outbound, self.half_time, self.sample
-        p[NP_CAP], p[NP_DIRECTION] = self.cap, self.direction
+        p[NP_CAP], p[NP_DIRECTION], p[NP_ARRIVE] = self.cap, self.direction, self.arrive
         return p
 
 
-_NAV_KEYS = ("ref", "speed", "rate", "nudge", "outbound", "sample", "cap", "direction")
+_NAV_KEYS = ("ref", "speed", "rate", "nudge", "outbound", "sample", "cap", "direction", "arrive")
 
 
 def sgba_nav_params(options: dict) -> SGBANavParams:
@@ -586,6 +604,17 @@ def nav_label(p: SGBANavParams) -> str:
     return "sgba" + (":" + ",".join(changed) if changed else "")
 
 
+def attenuation(rssi: float) -> float:
+    """The radio's reading of an RSSI sample (dBm): the attenuation -RSSI rounded to a whole dB (half to even)
+    and held in 0..255, as the Crazyflie's uint8 `radio.rssi` reports it."""
+    return min(ATTENUATION_MAX, max(0.0, float(round(-rssi))))
+
+
+def median_of(values) -> float:
+    """The middle one of an odd number of values (median_filter.h's sortData[size >> 1])."""
+    return sorted(values)[len(values) // 2]
+
+
 def heading_bin(heading: float) -> int:
     """The 45-degree bin of a heading in (-pi, pi]: bin i holds [i x 45 - 22.5, i x 45 + 22.5) degrees."""
     return int(math.floor((heading + math.pi / 8) / (math.pi / 4))) % NAV_BINS
@@ -612,15 +641,16 @@ def update_bins(bins, heading: float, diff: float, cap: int) -> None:
                 bins[k] -= 1.0
 
 
-def bins_heading(bins, previous: float) -> float:
-    """The circular mean of the bins' centres weighted by their counts (`previous` when all are 0)."""
+def bins_heading(bins) -> float:
+    """The circular mean of the bins' centres weighted by their counts; 0 when all are 0 (fillHeadingArray's
+    wanted_angle_return when its count is 0)."""
     sx = sy = 0.0
     for k in range(NAV_BINS):
         if bins[k] > 0.0:
             sx += bins[k] * math.cos(k * math.pi / 4)
             sy += bins[k] * math.sin(k * math.pi / 4)
     if sx == 0.0 and sy == 0.0:
-        return previous
+        return 0.0
     return math.atan2(sy, sx)
 
 
@@ -637,13 +667,19 @@ class SGBANavigator:
         self.state = NAV_ROTATE_TO_GOAL
         self.direction = p.direction
         self.wanted = p.outbound
-        self.hit = (0.0, 0.0, 0.0)  # x, y, heading
+        self.hit = (0.0, 0.0, 0.0)  # x, y, the wanted heading there
         self.has_hit = False
         self.loop = False
         self.cannot_go_to_goal = False
         self.inbound = False
-        self.sample = (0.0, 0.0, 0.0)  # x, y, attenuation
+        self.sample = (0.0, 0.0, 0.0)  # x, y, filtered attenuation
         self.sample_reset = False
+        self.turn = 0.0  # rotateToGoal's wrap(heading - wanted) on entry: its sign fixes the turn
+        self.started = False
+        self.arrived = False
+        self.filtered = 0.0  # the median of the last MEDIAN_SIZE attenuations (0 before the first tick)
+        self.median_index = 0
+        self.median = [0.0] * MEDIAN_SIZE  # the first tick fills it with its attenuation
         self.bins = [0.0] * NAV_BINS
         self.follower = SGBAReference(p.follower(self.direction))
         self.follower_state = TURN_TO_FIND_WALL
@@ -656,11 +692,14 @@ class SGBANavigator:
         """The state in the njit form's layout, for comparing the two."""
         st = np.zeros(NAV_STATE_SIZE)
         st[NS_STATE], st[NS_DIRECTION], st[NS_WANTED] = self.state, self.direction, self.wanted
-        st[NS_HIT_X], st[NS_HIT_Y], st[NS_HIT_HEADING] = self.hit
+        st[NS_HIT_X], st[NS_HIT_Y], st[NS_HIT_WANTED] = self.hit
         st[NS_HAS_HIT], st[NS_LOOP], st[NS_CANNOT] = self.has_hit, self.loop, self.cannot_go_to_goal
         st[NS_INBOUND] = self.inbound
         st[NS_SAMPLE_X], st[NS_SAMPLE_Y], st[NS_SAMPLE_ATT] = self.sample
         st[NS_SAMPLE_RESET], st[NS_FOLLOWER] = self.sample_reset, self.follower_state
+        st[NS_TURN], st[NS_STARTED], st[NS_ARRIVED] = self.turn, self.started, self.arrived
+        st[NS_ATT], st[NS_MEDIAN_INDEX] = self.filtered, self.median_index
+        st[NS_MEDIAN:NS_MEDIAN + MEDIAN_SIZE] = self.median
         st[NS_BINS:NS_BINS + NAV_BINS] = self.bins
         st[NS_WF:NS_WF + STATE_SIZE] = self.follower.as_array()
         st[NS_WFP:NS_WFP + PARAMS_SIZE] = self.follower.params.array()
@@ -673,18 +712,37 @@ class SGBANavigator:
         self.follower_state = TURN_TO_FIND_WALL
         self.sample_reset = True
 
+    def _rotate_to_goal(self, heading: float) -> None:
+        """Enter ROTATE_TO_GOAL, its turn direction fixed now (SGBA.c: wanted_angle_dir)."""
+        self.state = NAV_ROTATE_TO_GOAL
+        self.turn = wrap_heading(heading - self.wanted)
+
     def step(self, front: float, left: float, right: float, heading: float, x: float, y: float, rssi: float,
              t: float) -> tuple[float, float, float]:
         """One tick: the rangers (m), the heading (any angle), the position (m), the beacon's RSSI (dBm, noise
         included) and the time (s); returns (vx, vy, yaw_rate)."""
+        if self.arrived:  # the published code lands; here it holds its position
+            return 0.0, 0.0, 0.0
         p = self.params
         if not -math.pi < heading <= math.pi:
             heading = wrap_heading(heading)
+        # the radio's whole-dB attenuation through the 13-sample median, every tick (state_machine.c)
+        att = attenuation(rssi)
+        if not self.started:  # the first tick fixes the first turn toward the outbound heading, and fills
+            self.started = True  # the filter (on the drone it has listened since power-on, at the start)
+            self.turn = wrap_heading(heading - self.wanted)
+            self.median = [att] * MEDIAN_SIZE
+        self.median[self.median_index] = att
+        self.median_index = (self.median_index + 1) % MEDIAN_SIZE
+        self.filtered = median_of(self.median)
         if not self.inbound and t >= p.half_time:  # inbound: turn back, the histogram starts empty
             self.inbound = True
             self.wanted = wrap_heading(p.outbound + math.pi)
             self.bins = [0.0] * NAV_BINS
-            self.state = NAV_ROTATE_TO_GOAL
+            self._rotate_to_goal(heading)
+        if self.inbound and self.filtered < p.arrive:  # state_machine.c: rssi_beacon_threshold
+            self.arrived = True
+            return 0.0, 0.0, 0.0
 
         # transitions of the state in force, in the page's order (a later one overrides)
         if self.state == NAV_ROTATE_TO_GOAL:
@@ -704,7 +762,7 @@ class SGBANavigator:
                     self.direction = 1
                 elif left > 2.0 and right > 2.0:
                     self.direction = 1
-                self.hit = (x, y, heading)
+                self.hit = (x, y, self.wanted)
                 self.has_hit = True
                 self.bins = [0.0] * NAV_BINS  # each wall met from forward starts a new histogram
                 self._follow_wall()
@@ -715,22 +773,22 @@ class SGBANavigator:
                 self.sample_reset = True  # samples are taken flying straight along a wall only
             elif self.inbound:
                 if self.sample_reset:
-                    self.sample = (x, y, -rssi)
+                    self.sample = (x, y, self.filtered)
                     self.sample_reset = False
                 sx, sy, att = self.sample
                 if math.hypot(x - sx, y - sy) > p.sample:
-                    update_bins(self.bins, heading, att - (-rssi), p.cap)
-                    self.wanted = bins_heading(self.bins, self.wanted)
-                    self.sample = (x, y, -rssi)
-            hx, hy, hh = self.hit
+                    update_bins(self.bins, heading, att - self.filtered, p.cap)
+                    self.wanted = bins_heading(self.bins)
+                    self.sample = (x, y, self.filtered)
+            hx, hy, hw = self.hit
             if self.has_hit and (x != hx or y != hy):
-                if abs(wrap_heading(hh + _LOOP_TURN - math.atan2(y - hy, x - hx))) < 1.0:
+                if abs(wrap_heading(hw + _LOOP_TURN - math.atan2(y - hy, x - hx))) < 1.0:
                     self.loop = True
             bearing = wrap_heading(self.wanted - heading)
             toward = -1.5 < bearing < 0.0 if self.direction < 0 else 0.0 < bearing < 1.5
             if (self.follower_state in (ROTATE_AROUND_WALL, FIND_CORNER) and toward
                     and front > p.ref + 0.4 and not self.cannot_go_to_goal):
-                self.state = NAV_ROTATE_TO_GOAL
+                self._rotate_to_goal(heading)
 
         # commands of the state now in force
         if self.state == NAV_FORWARD:
@@ -741,7 +799,7 @@ class SGBANavigator:
                 vy = p.nudge
             return p.speed, vy, 0.0
         if self.state == NAV_ROTATE_TO_GOAL:
-            return 0.0, 0.0, p.rate if wrap_heading(self.wanted - heading) > 0.0 else -p.rate
+            return 0.0, 0.0, p.rate if self.turn < 0.0 else -p.rate
         cmd = self.follower.command(front, left, right, heading, t)
         self.follower_state = self.follower.state
         return cmd
@@ -769,6 +827,32 @@ def _nav_follow_wall(st, p):
 
 
 @numba.njit(cache=True)
+def _nav_rotate_to_goal(st, heading):
+    st[NS_STATE] = NAV_ROTATE_TO_GOAL
+    st[NS_TURN] = wrap_heading_nb(heading - st[NS_WANTED])
+
+
+@numba.njit(cache=True)
+def _nav_median(st):
+    """The middle one of the filter's MEDIAN_SIZE samples, without sorting a copy (the kernel allocates
+    nothing): the sample with fewer than half below it and at least half at or below it."""
+    mid = MEDIAN_SIZE // 2
+    for i in range(MEDIAN_SIZE):
+        v = st[NS_MEDIAN + i]
+        below = 0
+        at = 0
+        for j in range(MEDIAN_SIZE):
+            w = st[NS_MEDIAN + j]
+            if w < v:
+                below += 1
+            elif w == v:
+                at += 1
+        if below <= mid < below + at:
+            return v
+    return st[NS_MEDIAN]  # not reached
+
+
+@numba.njit(cache=True)
 def sgba_nav_init(st, p):
     """A fresh navigator in state row `st` (the Python form's state before its first tick)."""
     for k in range(NAV_STATE_SIZE):
@@ -783,15 +867,31 @@ def sgba_nav_init(st, p):
 def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
     """`SGBANavigator.step` on state row `st` (from `sgba_nav_init`) with params `p`; returns
     (vx, vy, yaw_rate)."""
+    if st[NS_ARRIVED] != 0.0:
+        return 0.0, 0.0, 0.0
     ref = p[NP_REF]
     if not -math.pi < heading <= math.pi:
         heading = wrap_heading_nb(heading)
+    att = min(ATTENUATION_MAX, max(0.0, np.rint(-rssi)))
+    if st[NS_STARTED] == 0.0:
+        st[NS_STARTED] = 1.0
+        st[NS_TURN] = wrap_heading_nb(heading - st[NS_WANTED])
+        for k in range(MEDIAN_SIZE):
+            st[NS_MEDIAN + k] = att
+    i = int(st[NS_MEDIAN_INDEX])
+    st[NS_MEDIAN + i] = att
+    st[NS_MEDIAN_INDEX] = (i + 1) % MEDIAN_SIZE
+    filtered = _nav_median(st)
+    st[NS_ATT] = filtered
     if st[NS_INBOUND] == 0.0 and t >= p[NP_HALF_TIME]:
         st[NS_INBOUND] = 1.0
         st[NS_WANTED] = wrap_heading_nb(p[NP_OUTBOUND] + math.pi)
         for k in range(NAV_BINS):
             st[NS_BINS + k] = 0.0
-        st[NS_STATE] = NAV_ROTATE_TO_GOAL
+        _nav_rotate_to_goal(st, heading)
+    if st[NS_INBOUND] != 0.0 and filtered < p[NP_ARRIVE]:
+        st[NS_ARRIVED] = 1.0
+        return 0.0, 0.0, 0.0
 
     state = int(st[NS_STATE])
     if state == NAV_ROTATE_TO_GOAL:
@@ -813,7 +913,7 @@ def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
                 st[NS_DIRECTION] = 1.0
             st[NS_HIT_X] = x
             st[NS_HIT_Y] = y
-            st[NS_HIT_HEADING] = heading
+            st[NS_HIT_WANTED] = st[NS_WANTED]
             st[NS_HAS_HIT] = 1.0
             for k in range(NAV_BINS):
                 st[NS_BINS + k] = 0.0
@@ -828,18 +928,18 @@ def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
             if st[NS_SAMPLE_RESET] != 0.0:
                 st[NS_SAMPLE_X] = x
                 st[NS_SAMPLE_Y] = y
-                st[NS_SAMPLE_ATT] = -rssi
+                st[NS_SAMPLE_ATT] = filtered
                 st[NS_SAMPLE_RESET] = 0.0
             if math.hypot(x - st[NS_SAMPLE_X], y - st[NS_SAMPLE_Y]) > p[NP_SAMPLE]:
                 bins = st[NS_BINS:NS_BINS + NAV_BINS]
-                _update_bins_nb(bins, heading, st[NS_SAMPLE_ATT] - (-rssi), int(p[NP_CAP]))
-                st[NS_WANTED] = _bins_heading_nb(bins, st[NS_WANTED])
+                _update_bins_nb(bins, heading, st[NS_SAMPLE_ATT] - filtered, int(p[NP_CAP]))
+                st[NS_WANTED] = _bins_heading_nb(bins)
                 st[NS_SAMPLE_X] = x
                 st[NS_SAMPLE_Y] = y
-                st[NS_SAMPLE_ATT] = -rssi
+                st[NS_SAMPLE_ATT] = filtered
         hx, hy = st[NS_HIT_X], st[NS_HIT_Y]
         if st[NS_HAS_HIT] != 0.0 and (x != hx or y != hy):
-            if abs(wrap_heading_nb(st[NS_HIT_HEADING] + _LOOP_TURN - math.atan2(y - hy, x - hx))) < 1.0:
+            if abs(wrap_heading_nb(st[NS_HIT_WANTED] + _LOOP_TURN - math.atan2(y - hy, x - hx))) < 1.0:
                 st[NS_LOOP] = 1.0
         bearing = wrap_heading_nb(st[NS_WANTED] - heading)
         if st[NS_DIRECTION] < 0.0:
@@ -848,7 +948,7 @@ def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
             toward = 0.0 < bearing < 1.5
         if ((wf == ROTATE_AROUND_WALL or wf == FIND_CORNER) and toward and front > ref + 0.4
                 and st[NS_CANNOT] == 0.0):
-            st[NS_STATE] = NAV_ROTATE_TO_GOAL
+            _nav_rotate_to_goal(st, heading)
 
     state = int(st[NS_STATE])
     if state == NAV_FORWARD:
@@ -859,7 +959,7 @@ def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
             vy = p[NP_NUDGE]
         return p[NP_SPEED], vy, 0.0
     if state == NAV_ROTATE_TO_GOAL:
-        if wrap_heading_nb(st[NS_WANTED] - heading) > 0.0:
+        if st[NS_TURN] < 0.0:
             return 0.0, 0.0, p[NP_RATE]
         return 0.0, 0.0, -p[NP_RATE]
     vx, vy, yaw = sgba_command(st[NS_WF:NS_WF + STATE_SIZE], st[NS_WFP:NS_WFP + PARAMS_SIZE], front, left, right,
