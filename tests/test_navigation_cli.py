@@ -157,16 +157,22 @@ def test_compare_navigation_tables_and_refusals(runs, tmp_path):
     assert r.exit_code == 0, r.output
     assert "start_found" in r.output and "rooms" in r.output and "mean_coverage" not in r.output
     rows = list(csv.DictReader((out / "results.csv").open()))
-    assert list(rows[0])[-6:] == ["start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max",
-                                  "time_at_start"]
+    assert list(rows[0])[-11:] == ["start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max",
+                                   "time_at_start", "closest_return", "found_1m_time", "found_2_5m_time",
+                                   "reentry_time", "return_time"]
+    assert "distance" in rows[0]  # m flown, a common column
     still = [row for row in rows if row["controller"] == "still"]
     assert [row["start_found_time"] for row in still] == ["", ""]  # at the start, but never away: not found
+    assert [row["closest_return"] for row in still] == ["", ""] == [row["return_time"] for row in still]
+    assert "coming home" in r.output and "found 0.3 m" in r.output and "closest (m)" in r.output
     assert [float(row["rooms_visited"]) for row in still] == [1.0, 1.0]
     summary = json.loads((out / "summary.json").read_text())
     assert summary["settings"]["task"] == "navigation"
     by_name = {c["name"]: c for c in summary["controllers"]}
     assert by_name["still"]["start_found_share"] == 0.0 and by_name["still"]["mean_rooms_visited"] == 1.0
     assert by_name["still"]["mean_start_found_time"] is None and by_name["still"]["mean_furthest_distance"] == 0.0
+    assert by_name["still"]["found_2_5m_share"] == 0.0 and by_name["still"]["mean_closest_return"] is None
+    assert by_name["still"]["reentry_share"] == 0.0 and by_name["still"]["mean_distance"] == 0.0
     assert [p["controller"] for p in summary["comparisons"]] == ["nav", "still"]
     # the run folder alone gives the task
     r = run("compare", "baseline", runs["nav"], "--maps", 1, "--duration", 10, "--resamples", 100, "-o", out)
@@ -183,9 +189,13 @@ def test_the_summary_of_a_task_metric_is_its_mean_where_defined_and_the_share_wh
     nan = float("nan")
     m = {"start_found_time": np.array([nan, 5.0, 7.0]), "rooms_visited": np.array([1.0, 3.0, 5.0]),
          "furthest_distance": np.zeros(3), "x_max": np.zeros(3), "y_max": np.zeros(3),
-         "time_at_start": np.array([0.0, 1.0, 2.0])}
+         "time_at_start": np.array([0.0, 1.0, 2.0]), "closest_return": np.array([nan, 0.2, 0.1]),
+         "found_1m_time": np.array([nan, 4.0, 6.0]), "found_2_5m_time": np.array([3.0, 4.0, 5.0]),
+         "reentry_time": np.array([nan, nan, nan]), "return_time": np.array([nan, 3.0, 4.0])}
     out = _task_summary(m, "navigation")
     assert out["start_found_share"] == pytest.approx(2 / 3) and out["mean_start_found_time"] == 6.0
+    assert out["found_2_5m_share"] == 1.0 and out["mean_closest_return"] == pytest.approx(0.15)
+    assert out["reentry_share"] == 0.0 and out["mean_reentry_time"] is None and out["return_share"] == pytest.approx(2 / 3)
     assert out["mean_rooms_visited"] == 3.0 and out["mean_time_at_start"] == 1.0
     assert _task_summary({}, "wall-following") == {}
 
@@ -315,9 +325,10 @@ def test_a_navigation_study(tmp_path):
     result = gebt.study(spec, tmp_path / "s")
     assert [row["task"] for row in result.rows] == ["navigation", "navigation"]
     header = (tmp_path / "s" / "study.csv").read_text().splitlines()[0].split(",")
-    assert header[-2:] == ["start_found_share", "rooms_visited"]
+    assert header[-6:] == ["start_found_share", "rooms_visited", "found_1m_share", "found_2_5m_share",
+                           "return_share", "closest_return"]
     results = (tmp_path / "s" / "comparison" / "navigation" / "results.csv").read_text()
-    assert results.splitlines()[0].endswith("time_at_start")
+    assert results.splitlines()[0].endswith("time_at_start,closest_return,found_1m_time,found_2_5m_time,reentry_time,return_time")
     from gebt.study import StudySpec
 
     assert StudySpec.from_mapping({"grid": {"seed": [1]}}).heldout["duration"] is None  # each task's own

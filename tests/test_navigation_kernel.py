@@ -65,7 +65,8 @@ def agree(controller, m, duration, **options):
     assert ep.trajectory.shape == rows.shape
     np.testing.assert_allclose(ep.trajectory, rows, rtol=0, atol=1e-9)
     assert ep.metrics["fitness"] == pytest.approx(ref["fitness"], abs=1e-9)
-    for key in ("collisions", "crash_time", "start_found_time", "rooms_visited", "time_at_start"):
+    for key in ("collisions", "crash_time", "start_found_time", "rooms_visited", "time_at_start", "closest_return",
+                "found_1m_time", "found_2_5m_time", "reentry_time", "return_time"):
         assert ep.metrics[key] == ref[key], key
     for key in ("furthest_distance", "x_max", "y_max", "distance"):
         assert ep.metrics[key] == pytest.approx(ref[key], abs=1e-9), key
@@ -108,6 +109,27 @@ def test_the_full_sgba_flies_as_its_python_navigator_does():
         ep, ref = agree("sgba", make_map(NAV, seed), 80.0, **options)
         states = set(ep["state"].astype(int).tolist())
         assert len(states) >= 2  # it leaves rotateToGoal
+
+
+def test_the_return_metrics_agree_with_the_reference_where_sgba_comes_back():
+    """Issue 23's metrics (closest approach while returning, found within 1 m and 2.5 m, start-room re-entry,
+    the first return), kernel against reference, on flights that come back (the wall start) and one from the
+    open floor; and their relations: found within 0.3 m implies within 1 m implies within 2.5 m, each no
+    earlier than the first return."""
+    for seed, start in ((5, "wall"), (11, "wall"), (5, "open")):
+        ep, ref = agree("sgba", make_map(NAV, seed, start), 120.0)
+        m = ep.metrics
+        if start == "wall":
+            assert m["reentry_time"] is not None and m["found_2_5m_time"] is not None and m["closest_return"] < 1.0
+            assert m["return_time"] <= m["found_1m_time"] and m["found_2_5m_time"] <= m["found_1m_time"]
+    res = simulate(["sgba", WALL_FOLLOWER], range(12), task=NAV, duration=120.0)
+    for found, wider in ((res.start_found_time, res.found_1m_time), (res.found_1m_time, res.found_2_5m_time)):
+        assert np.all(np.isnan(found) | (wider <= found))
+    back = ~np.isnan(res.closest_return)
+    assert np.array_equal(~np.isnan(res.found_2_5m_time), back & (res.closest_return < 2.5))
+    assert np.all(np.isnan(res.return_time) | (res.return_time >= 60.0))
+    assert np.all(np.isnan(res.return_time) | (res.reentry_time <= res.return_time))
+    assert np.any(~np.isnan(res.found_1m_time))
 
 
 def test_sgba_turns_inbound_at_the_episodes_half_time():

@@ -44,7 +44,7 @@ def test_walls_crossed_counts_proper_crossings_only():
 
 
 def test_walls_crossed_in_the_nine_rooms():
-    m = N.nine_rooms(5)
+    m = N.nine_rooms(5, "open")  # a start 0.5 m clear of every wall: 1 m diagonally stays in its room
     g = m.rooms
     bx, by = N.beacon(m)
     assert N.walls_crossed(m.segments, bx, by, bx + 1.0, by + 1.0) == 0  # same room
@@ -276,6 +276,35 @@ def test_the_start_is_found_only_after_leaving_the_start_room():
     f_far = N.episode_fitness(x, y, *[np.zeros(len(x))] * 2, *[np.full(len(x), 3.0)] * 3, (1.0, 1.0, 0.0), dt,
                               half, far)
     assert f_far - f_near == pytest.approx(10.0 + 0.001 * round(m["time_at_start"] / dt), abs=1e-9)
+
+
+def test_the_return_metrics_on_a_scripted_path():
+    """Closest approach while returning, found within 1 m and 2.5 m, re-entry and the first return (issue 23),
+    on the ticks "found" counts: returning, having left the start room (room 0: x < 2 m here)."""
+    g = RoomGrid((0, 2.0, 12, 18), (0, 6, 12, 18), [])
+    start = (1.0, 1.0, 0.0)
+    # ticks 0-4 explore, 5-9 return (dt 1 s, half time 5 s): out to room 1 at tick 1, back in room 0 at tick 3
+    x = np.array([1.0, 3.0, 4.0, 1.9, 5.0, 4.0, 3.2, 1.95, 1.6, 1.25])
+    y = np.full(10, 1.0)
+    m = N.episode_metrics(x, y, start, g, 1.0, 5.0)
+    assert m["reentry_time"] == 3.0 and m["return_time"] == 7.0
+    assert m["closest_return"] == pytest.approx(0.25) and m["found_1m_time"] == 7.0
+    assert m["found_2_5m_time"] == 6.0 and m["start_found_time"] == 9.0
+    # never out of the start room: no return, no closest approach, nothing found however near
+    m = N.episode_metrics(np.full(10, 1.1), y, start, g, 1.0, 5.0)
+    assert m["closest_return"] is None and m["found_2_5m_time"] is None and m["reentry_time"] is None
+    assert m["return_time"] is None
+    # back in the start room at half time: the first return is the half-time tick
+    m = N.episode_metrics(np.array([1.0, 3.0, 1.5, 1.5, 1.5, 1.5, 1.5, 3.0]), np.ones(8), start, g, 1.0, 5.0)
+    assert m["reentry_time"] == 2.0 and m["return_time"] == 5.0
+    # strictly within the radius: exactly 1 m and 2.5 m away is not within
+    m = N.episode_metrics(np.array([1.0, 3.0, 3.5, 2.0]), np.ones(4), start, g, 1.0, 2.0)
+    assert m["closest_return"] == 1.0 and m["found_1m_time"] is None and m["found_2_5m_time"] == 3.0
+    m = N.episode_metrics(np.array([1.0, 3.0, 3.5, 3.5]), np.ones(4), start, g, 1.0, 2.0)
+    assert m["closest_return"] == 2.5 and m["found_2_5m_time"] is None
+    # without a room grid: away from the first tick, no room metrics
+    m = N.episode_metrics(x, y, start, None, 1.0, 5.0)
+    assert m["closest_return"] == pytest.approx(0.25) and "reentry_time" not in m and "return_time" not in m
 
 
 def test_rooms_visited_and_x_max_y_max_in_the_nine_rooms():

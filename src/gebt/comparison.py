@@ -35,7 +35,8 @@ SUMMARY_LEGEND = ("mean .. max: fitness over the maps; mean_collisions: collisio
                   "in the 0.2-0.6 m band")
 # a task's own metrics (Task.metrics) follow COLUMNS in results.csv; in the summary each gets its mean over
 # the maps where it is defined, and those whose NaN means "never" also the share of maps where it happened
-NEVER_SHARES = {"start_found_time": "start_found_share"}
+NEVER_SHARES = {"start_found_time": "start_found_share", "found_1m_time": "found_1m_share",
+                "found_2_5m_time": "found_2_5m_share", "reentry_time": "reentry_share", "return_time": "return_share"}
 NAVIGATION_SUMMARY_COLUMNS = (*SUMMARY_COLUMNS[:-1], ("start_found_share", "{:.0%}"),
                               ("mean_rooms_visited", "{:.2f}"))
 NAVIGATION_SUMMARY_LEGEND = ("mean .. max: fitness over the maps (Eq. 2); mean_collisions: collisions per episode; "
@@ -43,6 +44,17 @@ NAVIGATION_SUMMARY_LEGEND = ("mean .. max: fitness over the maps (Eq. 2); mean_c
                              "with a crash under the crash model (docs/crash.md); start_found_share: share of maps "
                              "where the drone found the start while returning; mean_rooms_visited: rooms entered, "
                              "of nine")
+# the navigation summary's second table, coming home (issue 23): (summary.json key, header, format; "{}": a mean
+# in m or s that may be undefined, "-")
+RETURN_COLUMNS = (("start_found_share", "found 0.3 m", "{:.0%}"), ("found_1m_share", "1 m", "{:.0%}"),
+                  ("found_2_5m_share", "2.5 m", "{:.0%}"), ("reentry_share", "re-entered", "{:.0%}"),
+                  ("return_share", "returned", "{:.0%}"), ("mean_return_time", "first return (s)", "{:.0f}"),
+                  ("mean_closest_return", "closest (m)", "{:.2f}"), ("mean_distance", "flown (m)", "{:.0f}"))
+RETURN_LEGEND = ("found: share of maps where the drone came strictly within 0.3 m (the thesis's), 1 m or 2.5 m (SGBA's "
+                 "home) of the start while returning, having left the start room; re-entered: back in the start room "
+                 "after leaving it, at any time; returned: in it while returning, having left it; first return: its "
+                 "mean time over those maps; closest: the closest approach while returning, over the maps that left "
+                 "the start room; flown: distance flown")
 _MAPS_PER_CALL = 250  # maps flown per simulate call, so a long comparison can show its progress
 # measured (tracemalloc, both tasks): a (controller, map) episode's metrics, per-map row and CSV line take
 # under 1 kB at the end of a comparison; the bound is kept generous, so only hopeless sizes are refused
@@ -425,8 +437,17 @@ def summary_tables(comparison: Comparison) -> list:
         per.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
     for c in s["controllers"]:
         per.add_row(c["name"], *summary_cells(c, columns))
+    tables = [per]
+    if st["task"] == "navigation":
+        home = Table(title="coming home", caption=RETURN_LEGEND)
+        for col in ("controller", *(header for _, header, _ in RETURN_COLUMNS)):
+            home.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
+        for c in s["controllers"]:
+            home.add_row(c["name"], *("-" if c.get(key) is None else fmt.format(c[key])
+                                      for key, _, fmt in RETURN_COLUMNS))
+        tables.append(home)
     if not s["comparisons"]:
-        return [per]
+        return tables
     level = s["comparisons"][0]["ci_level"]
     pairs = Table(title=f"against {comparison.reference} (difference = controller minus reference; "
                         f"one-sided bootstrap p, {st['n_resamples']:,} resamples)")
@@ -435,7 +456,7 @@ def summary_tables(comparison: Comparison) -> list:
     for p in s["comparisons"]:
         pairs.add_row(p["controller"], f"{p['mean_difference']:+.3f}", A.format_p(p["p_value"], st["n_resamples"]),
                       f"[{p['ci_low']:+.3f}, {p['ci_high']:+.3f}]")
-    return [per, pairs]
+    return [*tables, pairs]
 
 
 def _specs(controllers, task: str | None) -> tuple[str, list[ControllerSpec]]:

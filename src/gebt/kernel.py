@@ -125,7 +125,7 @@ SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this s
 N_SENSORS_MAX = 8
 CSTATE_SIZE = 56  # the full SGBA's row (gebt.sgba.NAV_STATE_SIZE, 52 with its 13-sample median) fits
 assert SGBA_STATE_SIZE <= CSTATE_SIZE and NAV_STATE_SIZE <= CSTATE_SIZE
-TSTATE_SIZE = 48
+TSTATE_SIZE = 56  # the navigation task's row (gebt.tasks.navigation.T_STATE_SIZE, 50) fits
 assert NAV.T_STATE_SIZE <= TSTATE_SIZE and NAV.SENS_RSSI < N_SENSORS_MAX
 MAP_ROW_WIDTH = NAV.MAP_ROW + 8  # per map (`starts`): the start pose, then the task's map data (the room edges)
 

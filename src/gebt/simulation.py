@@ -93,7 +93,7 @@ class BatchResult:
     def metrics(self, i: int, j: int) -> dict:
         """The metrics of tree i on map j as plain numbers (JSON-ready; a missing lap or crash time is None)."""
         out = {name: getattr(self, name)[i, j].item() for name in self.names_of_metrics}
-        for name in ("lap_time", "crash_time", "start_found_time"):
+        for name in ("lap_time", "crash_time", *self.extra):  # a time never reached, a return never made
             if name in out and math.isnan(out[name]):
                 out[name] = None
         out["final_pose"] = self.final_pose[i, j].tolist()

@@ -46,7 +46,10 @@ RUN_FIELDS = ["run", "setting", "task", "seed"]
 METRIC_FIELDS = ["training_fitness", "last_generation_max", "heldout_mean", "heldout_ci_low", "heldout_ci_high",
                  "heldout_median", "heldout_std", "collisions", "collision_share", "coverage", "band_seconds",
                  "distance", "lap_share", "reference_difference", "reference_p"]
-NAVIGATION_FIELDS = ["start_found_share", "rooms_visited"]  # study.csv's too when a run is of navigation
+# study.csv's too when a run is of navigation (the found shares within 0.3, 1 and 2.5 m, the share back in the
+# start room while returning, the mean closest approach then: docs/navigation.md#metrics)
+NAVIGATION_FIELDS = ["start_found_share", "rooms_visited", "found_1m_share", "found_2_5m_share", "return_share",
+                     "closest_return"]
 SUMMARY_FIELDS = ["setting", "runs", "heldout_mean", "heldout_ci_low", "heldout_ci_high", "heldout_min",
                   "heldout_max", "training_fitness", "collisions", "coverage"]
 
@@ -387,7 +390,9 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
                          "band_seconds": c["mean_band_seconds"], "distance": c["mean_distance"],
                          "lap_share": c["lap_share"], "reference_difference": pairs[name]["mean_difference"],
                          "reference_p": pairs[name]["p_value"],
-                         **({"start_found_share": c["start_found_share"], "rooms_visited": c["mean_rooms_visited"]}
+                         **({"start_found_share": c["start_found_share"], "rooms_visited": c["mean_rooms_visited"],
+                             "found_1m_share": c["found_1m_share"], "found_2_5m_share": c["found_2_5m_share"],
+                             "return_share": c["return_share"], "closest_return": c["mean_closest_return"]}
                             if task == "navigation" else {})})
     order = {r.name: i for i, r in enumerate(spec.runs)}
     rows.sort(key=lambda row: order[row["run"]])

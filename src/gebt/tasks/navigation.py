@@ -364,6 +364,8 @@ class DirectionSensors:
 # --- fitness (thesis Eq. 2, SPEC 11) and the episode's metrics ----------------------------------------------
 
 START_RADIUS = 0.3  # m: "at the start" is strictly nearer than this
+# m: the wider "found" radii reported beside the thesis's 0.3 m (SGBA's experiments count home within 2.5 m)
+FOUND_RADII = (1.0, 2.5)
 FOUND_BONUS = 10.0
 AT_START_REWARD = 0.001  # a tick at the start while returning
 FITNESS_DT = 0.05  # s: per-tick terms are weighted by dt / this (SPEC 2)
@@ -435,19 +437,32 @@ def episode_fitness(x, y, u, v, front, left, right, start, dt: float = 0.05,
     return fitness + final_fitness(m["x_max"], m["y_max"])
 
 
+def _first(flags, dt: float) -> float | None:
+    """The time of the first tick a flag holds (s), None if none."""
+    return int(np.argmax(flags)) * dt if flags.any() else None
+
+
 def episode_metrics(x, y, start, rooms: RoomGrid | None, dt: float = 0.05,
                     half_time: float = HALF_TIME) -> dict:
     """The navigation metrics of one path (one (x, y) a tick, at the tick's start): whether the start was
-    found (within 0.3 m while returning, having been out of the start room) and when (s, None if not), the rooms visited (of the grid's, when
-    given), the furthest distance from the start (m, the whole episode), X_max and Y_max (m east and north
-    of the start, the furthest reached while exploring, at least 0: the start itself counts) and the seconds
-    spent at the start while returning."""
+    found (within 0.3 m while returning, having been out of the start room) and when (s, None if not), the
+    rooms visited (of the grid's, when given), the furthest distance from the start (m, the whole episode),
+    X_max and Y_max (m east and north of the start, the furthest reached while exploring, at least 0: the
+    start itself counts) and the seconds spent at the start while returning. Issue 23's return metrics, on
+    the same ticks as "found" (returning, having been out of the start room): `closest_return`, the closest
+    approach to the start (m, None if no such tick); `found_1m_time` and `found_2_5m_time`, the first such
+    tick strictly within 1 m and 2.5 m (s, None if none); and with a room grid `reentry_time`, the first tick
+    back in the start room after leaving it (the whole episode), and `return_time`, the first returning tick
+    in the start room having left it (300 s if it is there at half time), each None if none."""
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     n = len(x)
     returning = _phase(n, dt, half_time)
-    home = _at_start(x, y, start) & returning & away_from_start(x, y, rooms)
+    away = away_from_start(x, y, rooms)
+    home = _at_start(x, y, start) & returning & away
     first = int(np.argmax(home)) if home.any() else None
     exploring = ~returning
+    d2 = (x - start[0]) ** 2 + (y - start[1]) ** 2
+    back = returning & away
     out = {
         "start_found": first is not None,
         "start_found_time": None if first is None else first * dt,
@@ -455,9 +470,15 @@ def episode_metrics(x, y, start, rooms: RoomGrid | None, dt: float = 0.05,
         "x_max": float(max(0.0, np.max(x[exploring] - start[0]))) if exploring.any() else 0.0,
         "y_max": float(max(0.0, np.max(y[exploring] - start[1]))) if exploring.any() else 0.0,
         "time_at_start": int(home.sum()) * dt,
+        "closest_return": math.sqrt(float(np.min(d2[back]))) if back.any() else None,
     }
+    for r, key in zip(FOUND_RADII, ("found_1m_time", "found_2_5m_time")):
+        out[key] = _first(back & (d2 < r * r), dt)
     if rooms is not None:
-        out["rooms_visited"] = len(set(np.atleast_1d(rooms.room_of(x, y)).tolist()))
+        room = np.atleast_1d(rooms.room_of(x, y))
+        out["rooms_visited"] = len(set(room.tolist()))
+        out["reentry_time"] = _first((room == START_ROOM) & away, dt)
+        out["return_time"] = _first((room == START_ROOM) & back, dt)
     return out
 
 
@@ -485,12 +506,18 @@ T_FAR = 33
 T_HOME = 34  # ticks at the start while returning
 T_ROOMS = 35  # nine flags: room visited
 T_AWAY = T_ROOMS + GRID * GRID  # out of the start room by now
-T_STATE_SIZE = T_AWAY + 1
+T_CLOSEST = T_AWAY + 1  # the smallest squared distance to the start while returning, having been away (inf)
+T_FOUND_1M = T_CLOSEST + 1  # the first such tick within 1 m and within 2.5 m (-1: not yet)
+T_FOUND_2_5M = T_FOUND_1M + 1
+T_REENTRY = T_FOUND_2_5M + 1  # the first tick back in the start room after leaving it (-1: not yet)
+T_RETURN = T_REENTRY + 1  # the first returning tick in the start room, having left it (-1: not yet)
+T_STATE_SIZE = T_RETURN + 1
 
 SENS_RSSI = 7  # the sensor vector's slot past the tree's seven: the tick's raw RSSI sample (SGBA reads it)
 MAP_ROW = 3  # the kernel's per-map row: (x, y, psi) of the start, then the column edges, then the row edges
 RECORD = ("rssi", "rssi_direction", "wall_direction")  # extra columns of a recorded trajectory
-METRICS = ("start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max", "time_at_start")
+METRICS = ("start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max", "time_at_start",
+           "closest_return", "found_1m_time", "found_2_5m_time", "reentry_time", "return_time")
 
 
 def map_row(m: Map) -> list[float]:
@@ -503,6 +530,11 @@ def init(tstate):
     tstate[T_RDIR] = 1.0
     tstate[T_WDIR] = 1.0
     tstate[T_FOUND] = -1.0
+    tstate[T_CLOSEST] = np.inf
+    tstate[T_FOUND_1M] = -1.0
+    tstate[T_FOUND_2_5M] = -1.0
+    tstate[T_REENTRY] = -1.0
+    tstate[T_RETURN] = -1.0
 
 
 BOX_MARGIN = 1e-9  # m: see _walls_crossed
@@ -647,9 +679,22 @@ def fitness(k, half, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate)
     tstate[T_ROOMS + room] = 1.0
     if room != START_ROOM:
         tstate[T_AWAY] = 1.0
+    elif tstate[T_AWAY] != 0.0:
+        if tstate[T_REENTRY] < 0.0:
+            tstate[T_REENTRY] = k
+        if k >= half and tstate[T_RETURN] < 0.0:
+            tstate[T_RETURN] = k
     bonus = 0.0
     if k >= half:
-        if dx * dx + dy * dy < START_RADIUS * START_RADIUS and tstate[T_AWAY] != 0.0:
+        d2 = dx * dx + dy * dy
+        if tstate[T_AWAY] != 0.0:
+            if d2 < tstate[T_CLOSEST]:
+                tstate[T_CLOSEST] = d2
+            if d2 < FOUND_RADII[0] * FOUND_RADII[0] and tstate[T_FOUND_1M] < 0.0:
+                tstate[T_FOUND_1M] = k
+            if d2 < FOUND_RADII[1] * FOUND_RADII[1] and tstate[T_FOUND_2_5M] < 0.0:
+                tstate[T_FOUND_2_5M] = k
+        if d2 < START_RADIUS * START_RADIUS and tstate[T_AWAY] != 0.0:
             f += AT_START_REWARD
             tstate[T_HOME] += 1.0
             if tstate[T_FOUND] < 0.0:
@@ -684,6 +729,9 @@ def outputs(tstate, dt, out):
     out[3] = tstate[T_XMAX]
     out[4] = tstate[T_YMAX]
     out[5] = tstate[T_HOME] * dt
+    out[6] = math.sqrt(tstate[T_CLOSEST]) if tstate[T_CLOSEST] < np.inf else np.nan
+    for i, slot in enumerate((T_FOUND_1M, T_FOUND_2_5M, T_REENTRY, T_RETURN)):
+        out[7 + i] = tstate[slot] * dt if tstate[slot] >= 0.0 else np.nan
 
 
 def outcome(metrics: dict) -> str:
