@@ -76,8 +76,11 @@ def sgba_figures() -> dict[str, str]:
 
 
 def navigation_figures() -> dict[str, str]:
-    """docs/navigation.md's baseline table: the navigation baseline, the full SGBA and the wall-following
-    baseline's tree on held-out navigation maps 0..99 (600 s, the task's defaults)."""
+    """docs/navigation.md's tables: the navigation baseline, the full SGBA and the wall-following baseline's tree
+    on held-out navigation maps 0..99 (600 s, the task's defaults: the wall start); and the start placement's
+    measurement (tools/navigation_placement.py: both placements, the wall-followers and SGBA)."""
+    import runpy
+
     import numpy as np
 
     from gebt.simulation import simulate
@@ -86,16 +89,33 @@ def navigation_figures() -> dict[str, str]:
     rows = {"baseline": "baseline", "sgba": "sgba", "wall-following baseline tree": load_tree("baseline")}
     r = simulate(list(rows.values()), range(100), task="navigation")
     found = ~np.isnan(r.start_found_time)
-    lines = ["| controller | start found | mean fitness | rooms visited | furthest from the start (m) | "
-             "collisions / episode | episodes with a collision |", "|---|---|---|---|---|---|---|"]
+    lines = ["| controller | start found (0.3 m) | within 1 m | within 2.5 m | back in the start room | mean fitness | "
+             "rooms visited | furthest from the start (m) | flown (m) | collisions / episode | "
+             "episodes with a collision |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for i, name in enumerate(rows):
-        lines.append(f"| {name} | {_pct(found[i].mean())} | {r.fitness[i].mean():.2f} | "
+        lines.append(f"| {name} | {_pct(found[i].mean())} | {_pct(np.mean(~np.isnan(r.found_1m_time[i])))} | "
+                     f"{_pct(np.mean(~np.isnan(r.found_2_5m_time[i])))} | "
+                     f"{_pct(np.mean(~np.isnan(r.return_time[i])))} | {r.fitness[i].mean():.2f} | "
                      f"{r.rooms_visited[i].mean():.2f} | {r.furthest_distance[i].mean():.1f} | "
-                     f"{r.collisions[i].mean():.2f} | {_pct(np.mean(r.collisions[i] > 0))} |")
+                     f"{r.distance[i].mean():.0f} | {r.collisions[i].mean():.2f} | "
+                     f"{_pct(np.mean(r.collisions[i] > 0))} |")
+    tool = runpy.run_path(str(ROOT / "tools" / "navigation_placement.py"))
+    measured = tool["measure"](100)
+    open_c, wall_c = tool["clearances"](100)
+    follower = "SGBA wall-follower"
     return {"navigation.table": "\n" + "\n".join(lines) + "\n",
             "navigation.baseline_found": _pct(found[0].mean()),
             "navigation.baseline_mean": f"{r.fitness[0].mean():.2f}",
-            "navigation.baseline_rooms": f"{r.rooms_visited[0].mean():.2f}"}
+            "navigation.baseline_rooms": f"{r.rooms_visited[0].mean():.2f}",
+            "navigation.placement": "\n" + tool["table"](measured) + "\n",
+            "navigation.open_clearance": f"{open_c:.2f}", "navigation.wall_clearance": f"{wall_c:.2f}",
+            "navigation.follower_open": _pct(measured[("open", follower)]["found"]),
+            "navigation.follower_wall": _pct(measured[("wall", follower)]["found"]),
+            "navigation.follower_reentered": _pct(measured[("open", follower)]["reentered"]),
+            "navigation.sgba_wall_1m": _pct(measured[("wall", "sgba")]["found_1m"]),
+            "navigation.sgba_wall_2_5m": _pct(measured[("wall", "sgba")]["found_2_5m"]),
+            "navigation.sgba_wall_noarrive": _pct(measured[("wall", "sgba:arrive=0")]["found"]),
+            "navigation.baseline_open_found": _pct(measured[("open", "baseline")]["found"])}
 
 
 def export_figures() -> dict[str, str]:
