@@ -44,7 +44,8 @@ OLD_DIGESTS = {"wall-following": "f69bc107803a6a6e", "navigation": "9abc8fe06606
 
 
 def test_evolve_config_records_the_placement_and_old_run_folders_read_as_open(tmp_path):
-    assert EvolveConfig().validate().start == "open"  # wall-following's only placement
+    assert EvolveConfig().validate().start == "" and EvolveConfig().placement() == "open"  # its only one
+    assert EvolveConfig(start="open").validate().start == "open"  # as a wall-following run folder reads
     cfg = EvolveConfig(task=NAV, duration=600.0)
     assert cfg.start == "" and cfg.placement() == "wall" and cfg.validate().start == "wall"
     assert EvolveConfig().validate().digest() == EvolveConfig().digest() == OLD_DIGESTS["wall-following"]

@@ -89,7 +89,8 @@ class EvolveConfig:
     # name or file is turned into its ranges by `validate`, so config.toml records the ranges themselves)
     randomize: str = ""
     # the start placement of the task's maps (gebt.tasks.Task.starts; navigation: "wall", on the wall-following
-    # band, or "open", SPEC 11's open floor); empty: the task's default, which `validate` writes in
+    # band, or "open", SPEC 11's open floor); empty: the task's default, which `validate` writes in for a task
+    # with a choice
     start: str = ""
 
     @property
@@ -153,7 +154,11 @@ class EvolveConfig:
         except GebtError as e:
             raise GebtError(f"randomize is not valid: {e}") from None
         self.randomize = randomize.to_text()
-        self.start = self.placement()
+        from .tasks import get_task
+
+        placement = self.placement()  # checked for every task; written in where the task has a choice
+        if len(get_task(self.task).starts) > 1:  # (so a validated wall-following config switched to navigation
+            self.start = placement  # by dataclasses.replace still gets navigation's default)
         return self
 
     def placement(self) -> str:
