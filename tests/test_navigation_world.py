@@ -320,6 +320,7 @@ def test_gebt_map_task_navigation_describes_draws_and_saves(tmp_path):
     assert r.exit_code == 0 and load_map(tmp_path / "o.json").same_as(N.nine_rooms(6, "open"))
     r = run("map", "--task", "navigation", "--seed", 6, "--start", "open")
     assert r.exit_code == 0 and r.output.splitlines() == N.describe(N.nine_rooms(6, "open"))
+    assert "(room 0, open start)" in r.output
     r = run("map", "--seed", 6, "--start", "wall")
     assert r.exit_code == 2 and "error: the wall-following task has one start placement, open" in r.output
     r = run("map", "--task", "navigation", "--empty")

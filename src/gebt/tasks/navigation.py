@@ -221,7 +221,8 @@ def describe(m: Map) -> list[str]:
         lines.append(f"doorway rooms {int(a)}-{int(b)}: ({x0:.3f}, {y0:.3f})-({x1:.3f}, {y1:.3f}), "
                      f"{math.hypot(x1 - x0, y1 - y0):.3f} m wide")
     x, y, psi = m.start
-    lines.append(f"start x={x:.3f} y={y:.3f} psi={psi:.3f} (room {g.room_of(x, y)})")
+    placed = "" if m.start_placement is None else f", {m.start_placement} start"
+    lines.append(f"start x={x:.3f} y={y:.3f} psi={psi:.3f} (room {g.room_of(x, y)}{placed})")
     bx, by = beacon(m)
     lines.append(f"beacon x={bx:.3f} y={by:.3f} (at the start)")
     return lines
