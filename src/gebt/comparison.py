@@ -36,7 +36,8 @@ SUMMARY_LEGEND = ("mean .. max: fitness over the maps; mean_collisions: collisio
                   "in the 0.2-0.6 m band")
 # a task's own metrics (Task.metrics) follow COLUMNS in results.csv; in the summary each gets its mean over
 # the maps where it is defined, and those whose NaN means "never" also the share of maps where it happened
-NEVER_SHARES = {"start_found_time": "start_found_share"}
+NEVER_SHARES = {"start_found_time": "start_found_share", "found_1m_time": "found_1m_share",
+                "found_2_5m_time": "found_2_5m_share", "reentry_time": "reentry_share", "return_time": "return_share"}
 NAVIGATION_SUMMARY_COLUMNS = (*SUMMARY_COLUMNS[:-1], ("start_found_share", "{:.0%}"),
                               ("mean_rooms_visited", "{:.2f}"))
 NAVIGATION_SUMMARY_LEGEND = ("mean .. max: fitness over the maps (Eq. 2); mean_collisions: collisions per episode; "
@@ -44,6 +45,17 @@ NAVIGATION_SUMMARY_LEGEND = ("mean .. max: fitness over the maps (Eq. 2); mean_c
                              "with a crash under the crash model (docs/crash.md); start_found_share: share of maps "
                              "where the drone found the start while returning; mean_rooms_visited: rooms entered, "
                              "of nine")
+# the navigation summary's second table, coming home (issue 23): (summary.json key, header, format; "{}": a mean
+# in m or s that may be undefined, "-")
+RETURN_COLUMNS = (("start_found_share", "found 0.3 m", "{:.0%}"), ("found_1m_share", "1 m", "{:.0%}"),
+                  ("found_2_5m_share", "2.5 m", "{:.0%}"), ("reentry_share", "re-entered", "{:.0%}"),
+                  ("return_share", "returned", "{:.0%}"), ("mean_return_time", "first return (s)", "{:.0f}"),
+                  ("mean_closest_return", "closest (m)", "{:.2f}"), ("mean_distance", "flown (m)", "{:.0f}"))
+RETURN_LEGEND = ("found: share of maps where the drone came strictly within 0.3 m (the thesis's), 1 m or 2.5 m (SGBA's "
+                 "home) of the start while returning, having left the start room; re-entered: back in the start room "
+                 "after leaving it, at any time; returned: in it while returning, having left it; first return: its "
+                 "mean time over those maps; closest: the closest approach while returning, over the maps that left "
+                 "the start room; flown: distance flown")
 _MAPS_PER_CALL = 250  # maps flown per simulate call, so a long comparison can show its progress
 # measured (tracemalloc, both tasks): a (controller, map) episode's metrics, per-map row and CSV line take
 # under 1 kB at the end of a comparison; the bound is kept generous, so only hopeless sizes are refused
@@ -262,7 +274,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
             dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
             threads: int | None = None, crash: str = DEFAULT_CRASH, crash_threshold: float = 0.1,
             sensor_period: float = 0.0, reference=None, progress: bool = False, run_batch=None,
-            perturb=None) -> Comparison:
+            perturb=None, start: str | None = None) -> Comparison:
     """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
     maps map_seed .. map_seed + maps - 1 and compare each with the reference: the first controller, or the
     one `reference` names (its name in the results, or its spec as given). `progress` shows a progress bar
@@ -274,11 +286,15 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     crash time; navigation adds the start-found share and the mean of each of its metrics; per controller but
     the reference: mean difference against the reference, bootstrap p, CI). The crash model, sensor period and
     perturbation are `simulate`'s; `run_batch`: where the episodes fly, as `simulate`
-    takes it (`gebt.distributed.DaskBatch`: over a Dask cluster)."""
+    takes it (`gebt.distributed.DaskBatch`: over a Dask cluster). `start`: the maps' start placement (None: the
+    one the run folders among the controllers record when they agree, else the task's default;
+    gebt.tasks.infer_start)."""
     from .simulation import simulate
+    from .tasks import infer_start
     from .world import held_out_seeds
 
     task, specs = _specs(controllers, task)
+    start = infer_start(task, start, controllers if isinstance(controllers, (list, tuple)) else [controllers])
     _check_count(n_resamples, "the number of bootstrap resamples", 1)  # before the flying, not after
     if not 0 < level < 1:
         raise GebtError(f"the confidence level must be between 0 and 1, not {level}")
@@ -300,7 +316,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
             parts.append(simulate([s.controller for s in specs], chunk, task=task, duration=duration, dt=dt,
                                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads, crash=crash,
                                   crash_threshold=crash_threshold, sensor_period=sensor_period,
-                                  perturb=perturb, run_batch=run_batch))
+                                  perturb=perturb, run_batch=run_batch, start=start))
             bar.flown(len(chunk))
         res = parts[0]
         metrics = {n: {col: np.concatenate([getattr(r, attr)[i] for r in parts]) for col, attr in result_columns(task)}
@@ -339,7 +355,15 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     }
     if res.perturb:  # only then: a nominal comparison's summary is as it was
         summary["settings"]["perturb"] = res.perturb
+    if _has_placements(task):  # only then: a wall-following summary is as it was
+        summary["settings"]["start"] = start
     return Comparison(names, specs, seeds, metrics, summary, nulls, ref_index)
+
+
+def _has_placements(task: str) -> bool:
+    from .tasks import get_task
+
+    return len(get_task(task).starts) > 1
 
 
 def _reference_index(reference, specs: list[ControllerSpec]) -> int:
@@ -414,8 +438,17 @@ def summary_tables(comparison: Comparison) -> list:
         per.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
     for c in s["controllers"]:
         per.add_row(c["name"], *summary_cells(c, columns))
+    tables = [per]
+    if st["task"] == "navigation":
+        home = Table(title="coming home", caption=RETURN_LEGEND)
+        for col in ("controller", *(header for _, header, _ in RETURN_COLUMNS)):
+            home.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
+        for c in s["controllers"]:
+            home.add_row(c["name"], *("-" if c.get(key) is None else fmt.format(c[key])
+                                      for key, _, fmt in RETURN_COLUMNS))
+        tables.append(home)
     if not s["comparisons"]:
-        return [per]
+        return tables
     level = s["comparisons"][0]["ci_level"]
     pairs = Table(title=f"against {comparison.reference} (difference = controller minus reference; "
                         f"one-sided bootstrap p, {st['n_resamples']:,} resamples)")
@@ -424,7 +457,7 @@ def summary_tables(comparison: Comparison) -> list:
     for p in s["comparisons"]:
         pairs.add_row(p["controller"], f"{p['mean_difference']:+.3f}", A.format_p(p["p_value"], st["n_resamples"]),
                       f"[{p['ci_low']:+.3f}, {p['ci_high']:+.3f}]")
-    return [per, pairs]
+    return [*tables, pairs]
 
 
 def _specs(controllers, task: str | None) -> tuple[str, list[ControllerSpec]]:
@@ -444,20 +477,23 @@ def _specs(controllers, task: str | None) -> tuple[str, list[ControllerSpec]]:
 
 def trajectories(controllers, map_seed: int, *, duration: float | None = None, sensor_noise: float = 0.02,
                  noise_seed: int = 0, task: str | None = None, dt: float = 0.05, names=None,
-                 crash: str = DEFAULT_CRASH, crash_threshold: float = 0.1, sensor_period: float = 0.0):
+                 crash: str = DEFAULT_CRASH, crash_threshold: float = 0.1, sensor_period: float = 0.0,
+                 start: str | None = None):
     """Fly each controller on held-out map `map_seed` (same start and noise stream for all) and draw the
     map with every path in its own colour (thesis Figs. 7-9; navigation: the outbound and return halves, and
-    where the start was found). `task` and `duration` as `compare` takes them. Returns (figure,
+    where the start was found). `task`, `duration` and `start` as `compare` takes them. Returns (figure,
     {name: Episode})."""
     from . import plots
     from .simulation import fly
+    from .tasks import infer_start
 
     from .world import held_out_seeds
 
     task, specs = _specs(controllers, task)
+    start = infer_start(task, start, controllers if isinstance(controllers, (list, tuple)) else [controllers])
     (map_seed,) = held_out_seeds(1, _check_count(map_seed, "the map seed", 0))
     names = list(names) if names else _unique_names([s.name for s in specs])
     episodes = {n: fly(s.controller, map_seed, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise,
                        noise_seed=noise_seed, crash=crash, crash_threshold=crash_threshold,
-                       sensor_period=sensor_period) for n, s in zip(names, specs)}
+                       sensor_period=sensor_period, start=start) for n, s in zip(names, specs)}
     return plots.trajectories_figure(episodes), episodes

@@ -53,10 +53,12 @@ LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_s
                   "distinct_genotypes", "distinct_trees", "mean_codons"]
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
 ADDED_SETTINGS = ("crash", "crash_threshold", "sensor_period", "objectives", "collision_penalty",
-                  "final_rule", "randomize")  # settings newer than the first run folders
-# What a run folder's config.toml that lacks a setting was run with, where that differs from today's default
-# (the crash model became `stop` after run folders had been written without one, under `block`)
-RECORDED_DEFAULTS = {"crash": RECORDED_CRASH}
+                  "final_rule", "randomize", "start")  # settings newer than the first run folders
+# What a run folder's config.toml that lacks a setting was run with, where that differs from today's default:
+# the crash model became `stop` after run folders had been written without one, under `block`; the navigation
+# task's start placement became `wall` after run folders had been written without one, under the open-floor
+# start (wall-following has only that one)
+RECORDED_DEFAULTS = {"crash": RECORDED_CRASH, "start": "open"}
 
 
 @dataclass
@@ -96,6 +98,10 @@ class EvolveConfig:
     # domain randomisation: the perturbation ranges every training episode draws from (gebt.perturb; a preset
     # name or file is turned into its ranges by `validate`, so config.toml records the ranges themselves)
     randomize: str = ""
+    # the start placement of the task's maps (gebt.tasks.Task.starts; navigation: "wall", on the wall-following
+    # band, or "open", SPEC 11's open floor); empty: the task's default, which `validate` writes in for a task
+    # with a choice
+    start: str = ""
 
     @property
     def tournament(self) -> int:
@@ -158,7 +164,18 @@ class EvolveConfig:
         except GebtError as e:
             raise GebtError(f"randomize is not valid: {e}") from None
         self.randomize = randomize.to_text()
+        from .tasks import get_task
+
+        placement = self.placement()  # checked for every task; written in where the task has a choice
+        if len(get_task(self.task).starts) > 1:  # (so a validated wall-following config switched to navigation
+            self.start = placement  # by dataclasses.replace still gets navigation's default)
         return self
+
+    def placement(self) -> str:
+        """The start placement: `start`, or the task's default when empty (checked against the task's)."""
+        from .tasks import get_task
+
+        return get_task(self.task).check_start(self.start or None)
 
     # -- TOML ---------------------------------------------------------------------------------------------
 
@@ -221,6 +238,7 @@ class EvolveConfig:
         fields = dataclasses.asdict(self)
         if not with_generations:
             del fields["generations"]
+        fields["start"] = self.placement()  # as `validate` writes it in
         defaults = {**{f.name: f.default for f in dataclasses.fields(self)}, **RECORDED_DEFAULTS}
         # these enter only when they differ from what a run folder without them ran, so its checkpoints match
         for name in ADDED_SETTINGS:
@@ -387,7 +405,7 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None, run_batch=No
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,
                           sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads, crash=cfg.crash,
                           crash_threshold=cfg.crash_threshold, sensor_period=cfg.sensor_period,
-                          perturb=cfg.randomize, run_batch=run_batch)
+                          perturb=cfg.randomize, run_batch=run_batch, start=cfg.placement())
         return episode_metrics(result, names, cfg.collision_penalty)
 
     return evaluate

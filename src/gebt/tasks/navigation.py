@@ -6,7 +6,10 @@ Arena (`nine_rooms`): 18 x 18 m, a 3 x 3 grid of rooms whose column widths and r
 [4, 8] m; the 12 interior wall pieces between adjacent rooms each have one doorway or none: the pieces of a
 uniform random spanning tree of the room graph always (every room reachable), every other piece with
 probability 0.4. A piece with a doorway is two wall segments. The start (and the radio beacon) lies in the
-south-west room, room 0.
+south-west room, room 0: by default on the wall-following band (`start="wall"`: 0.3-0.5 m from one of its
+walls, at least 0.5 m from every other wall, corner and doorway post, heading along that wall with the wall
+on the left), or on the open floor (`start="open"`: at least 0.5 m from every wall, heading uniform; SPEC
+11's first reading, and what every map and run folder that names no placement was made with).
 """
 
 from __future__ import annotations
@@ -35,6 +38,13 @@ DOOR_WIDTH = (0.8, 1.5)  # m
 DOOR_END_CLEARANCE = 0.3  # m, a doorway keeps this far from its wall piece's ends
 EXTRA_DOOR_P = 0.4  # the chance of a doorway in a piece off the spanning tree
 START_ROOM = 0  # the south-west room
+# start placements (docs/navigation.md#start-placement): the first is the default; a map file, run folder or
+# comparison that names none was made before placements existed, with the open-floor start
+START_PLACEMENTS = ("wall", "open")
+DEFAULT_START = "wall"
+RECORDED_START = "open"
+BAND = (0.3, 0.5)  # m: a wall start's distance from its wall (the wall-following band around 0.4 m)
+BAND_CLEARANCE = 0.5  # m: and from every other wall, corner and doorway post
 
 
 def pieces(grid: int = GRID) -> list[tuple[int, int]]:
@@ -78,13 +88,23 @@ def spanning_tree(rng: np.random.Generator, grid: int = GRID) -> set[tuple[int, 
     return tree
 
 
-def nine_rooms(seed: int) -> Map:
-    """The nine-room arena of SPEC 11, a pure function of `seed` (numpy's PCG64 generator). Draws in a fixed
-    order: column widths, row heights (each pair redrawn until the third size is in range), the spanning
-    tree's walk, one coin for each piece off the tree (in `pieces` order), each doorway's width then its
-    offset along its piece (in `pieces` order), start positions in the south-west room until one has
-    0.5 m clearance, the heading."""
+def check_start(start) -> str:
+    """A start placement's name, checked (GebtError naming the choices)."""
+    if start not in START_PLACEMENTS:
+        raise GebtError(f"the start placement must be one of {', '.join(START_PLACEMENTS)}, not {start!r}")
+    return start
+
+
+def nine_rooms(seed: int, start: str = DEFAULT_START) -> Map:
+    """The nine-room arena of SPEC 11, a pure function of `seed` (numpy's PCG64 generator) and the start
+    placement. Draws in a fixed order: column widths, row heights (each pair redrawn until the third size is
+    in range), the spanning tree's walk, one coin for each piece off the tree (in `pieces` order), each
+    doorway's width then its offset along its piece (in `pieces` order); then the start: `open`, positions
+    in the south-west room until one has 0.5 m clearance, then the heading; `wall`, positions in that room
+    until one is on the wall-following band (`band_pose`), its heading along its wall. The walls of a seed
+    are the same under both placements."""
     seed = _check_seed(seed)
+    start = check_start(start)
     rng = np.random.default_rng(seed)
     w, h = _sizes(rng), _sizes(rng)
     xs = (0.0, w[0], w[0] + w[1], ARENA)
@@ -107,6 +127,13 @@ def nine_rooms(seed: int) -> Map:
         segments += [[*at(lo), *at(g0)], [*at(g1), *at(hi)]]
         doorways.append([a, b, *at(g0), *at(g1)])
     seg = np.array(segments)
+    grid = RoomGrid(xs, ys, doorways)
+    pose = _open_start(rng, seg, xs, ys, seed) if start == "open" else _wall_start(rng, seg, grid, seed)
+    return Map(ARENA, ARENA, seg, [], pose, seed, GENERATOR, TASK_NAME, grid, start)
+
+
+def _open_start(rng: np.random.Generator, seg: np.ndarray, xs, ys, seed: int) -> tuple[float, float, float]:
+    """SPEC 11's first reading: uniform in room 0 until 0.5 m from every wall, the heading U(-pi, pi)."""
     x_lo, y_lo, x_hi, y_hi = xs[0], ys[0], xs[1], ys[1]  # room 0
     for _ in range(10000):
         x, y = rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)
@@ -114,8 +141,52 @@ def nine_rooms(seed: int) -> Map:
             break
     else:  # cannot happen: the room is at least 4 x 4 m
         raise GebtError(f"nine rooms {seed}: no start position with {START_CLEARANCE} m clearance")
-    psi = rng.uniform(-math.pi, math.pi)
-    return Map(ARENA, ARENA, seg, [], (x, y, psi), seed, GENERATOR, TASK_NAME, RoomGrid(xs, ys, doorways))
+    return x, y, rng.uniform(-math.pi, math.pi)
+
+
+def _wall_start(rng: np.random.Generator, seg: np.ndarray, grid: RoomGrid, seed: int) -> tuple[float, float, float]:
+    """Uniform in room 0 until a position is on the band (`band_pose`): uniform over the band's area."""
+    lines, n_walls = band_lines(seg, grid), len(seg)
+    x_lo, y_lo, x_hi, y_hi = grid.bounds(START_ROOM)
+    for _ in range(100000):  # about one draw in ten is on the band of a 4-8 m room
+        x, y = rng.uniform(x_lo, x_hi), rng.uniform(y_lo, y_hi)
+        pose = band_pose(lines, n_walls, x, y)
+        if pose is not None:
+            return pose
+    raise GebtError(f"nine rooms {seed}: no start position on the wall-following band")  # cannot happen
+
+
+def band_lines(segments: np.ndarray, grid: RoomGrid) -> np.ndarray:
+    """The lines a wall start keeps its distances from: every wall segment, then every doorway's gap as if
+    closed (so a start keeps 0.5 m from a doorway's opening, not only from its posts)."""
+    gaps = grid.doorways[:, 2:6] if len(grid.doorways) else np.zeros((0, 4))
+    return np.vstack([np.asarray(segments, dtype=np.float64).reshape(-1, 4), gaps])
+
+
+def band_pose(lines: np.ndarray, n_walls: int, x: float, y: float) -> tuple[float, float, float] | None:
+    """The wall start at (x, y), or None when (x, y) is not on the band: its nearest line (`band_lines`, the
+    first `n_walls` of them walls, the rest doorways' openings) must be a wall segment BAND (0.3-0.5 m) away, with the foot of the perpendicular inside it and both of its
+    ends (corners, doorway posts) at least 0.5 m away, and every other line at least 0.5 m away. The heading
+    is along that wall, with the wall on the left (the side the thesis's trees and SGBA follow first)."""
+    best, best_i, best_s, others = math.inf, -1, 0.0, math.inf
+    for i, (x0, y0, x1, y1) in enumerate(lines.tolist()):
+        ex, ey = x1 - x0, y1 - y0
+        s = ((x - x0) * ex + (y - y0) * ey) / (ex * ex + ey * ey)
+        c = min(1.0, max(0.0, s))
+        d = math.hypot(x - x0 - c * ex, y - y0 - c * ey)
+        if d < best:
+            best, best_i, best_s, others = d, i, s, min(others, best)
+        else:
+            others = min(others, d)
+    x0, y0, x1, y1 = lines[best_i].tolist()
+    if not (best_i < n_walls and BAND[0] <= best <= BAND[1] and 0.0 < best_s < 1.0 and others >= BAND_CLEARANCE
+            and math.hypot(x - x0, y - y0) >= BAND_CLEARANCE and math.hypot(x - x1, y - y1) >= BAND_CLEARANCE):
+        return None
+    ex, ey = x1 - x0, y1 - y0
+    # the wall is on the left of heading (ex, ey) when it lies toward (-ey, ex) from the point
+    on_left = (x0 - x) * -ey + (y0 - y) * ex > 0.0
+    psi = math.atan2(ey, ex) if on_left else math.atan2(-ey, -ex)
+    return x, y, psi + 2.0 * math.pi if psi <= -math.pi else psi  # in (-pi, pi], as the kernel keeps it
 
 
 def beacon(m: Map) -> tuple[float, float]:
@@ -150,7 +221,8 @@ def describe(m: Map) -> list[str]:
         lines.append(f"doorway rooms {int(a)}-{int(b)}: ({x0:.3f}, {y0:.3f})-({x1:.3f}, {y1:.3f}), "
                      f"{math.hypot(x1 - x0, y1 - y0):.3f} m wide")
     x, y, psi = m.start
-    lines.append(f"start x={x:.3f} y={y:.3f} psi={psi:.3f} (room {g.room_of(x, y)})")
+    placed = "" if m.start_placement is None else f", {m.start_placement} start"
+    lines.append(f"start x={x:.3f} y={y:.3f} psi={psi:.3f} (room {g.room_of(x, y)}{placed})")
     bx, by = beacon(m)
     lines.append(f"beacon x={bx:.3f} y={by:.3f} (at the start)")
     return lines
@@ -293,6 +365,8 @@ class DirectionSensors:
 # --- fitness (thesis Eq. 2, SPEC 11) and the episode's metrics ----------------------------------------------
 
 START_RADIUS = 0.3  # m: "at the start" is strictly nearer than this
+# m: the wider "found" radii reported beside the thesis's 0.3 m (SGBA's experiments count home within 2.5 m)
+FOUND_RADII = (1.0, 2.5)
 FOUND_BONUS = 10.0
 AT_START_REWARD = 0.001  # a tick at the start while returning
 FITNESS_DT = 0.05  # s: per-tick terms are weighted by dt / this (SPEC 2)
@@ -364,19 +438,32 @@ def episode_fitness(x, y, u, v, front, left, right, start, dt: float = 0.05,
     return fitness + final_fitness(m["x_max"], m["y_max"])
 
 
+def _first(flags, dt: float) -> float | None:
+    """The time of the first tick a flag holds (s), None if none."""
+    return int(np.argmax(flags)) * dt if flags.any() else None
+
+
 def episode_metrics(x, y, start, rooms: RoomGrid | None, dt: float = 0.05,
                     half_time: float = HALF_TIME) -> dict:
     """The navigation metrics of one path (one (x, y) a tick, at the tick's start): whether the start was
-    found (within 0.3 m while returning, having been out of the start room) and when (s, None if not), the rooms visited (of the grid's, when
-    given), the furthest distance from the start (m, the whole episode), X_max and Y_max (m east and north
-    of the start, the furthest reached while exploring, at least 0: the start itself counts) and the seconds
-    spent at the start while returning."""
+    found (within 0.3 m while returning, having been out of the start room) and when (s, None if not), the
+    rooms visited (of the grid's, when given), the furthest distance from the start (m, the whole episode),
+    X_max and Y_max (m east and north of the start, the furthest reached while exploring, at least 0: the
+    start itself counts) and the seconds spent at the start while returning. Issue 23's return metrics, on
+    the same ticks as "found" (returning, having been out of the start room): `closest_return`, the closest
+    approach to the start (m, None if no such tick); `found_1m_time` and `found_2_5m_time`, the first such
+    tick strictly within 1 m and 2.5 m (s, None if none); and with a room grid `reentry_time`, the first tick
+    back in the start room after leaving it (the whole episode), and `return_time`, the first returning tick
+    in the start room having left it (300 s if it is there at half time), each None if none."""
     x, y = np.asarray(x, dtype=np.float64), np.asarray(y, dtype=np.float64)
     n = len(x)
     returning = _phase(n, dt, half_time)
-    home = _at_start(x, y, start) & returning & away_from_start(x, y, rooms)
+    away = away_from_start(x, y, rooms)
+    home = _at_start(x, y, start) & returning & away
     first = int(np.argmax(home)) if home.any() else None
     exploring = ~returning
+    d2 = (x - start[0]) ** 2 + (y - start[1]) ** 2
+    back = returning & away
     out = {
         "start_found": first is not None,
         "start_found_time": None if first is None else first * dt,
@@ -384,9 +471,15 @@ def episode_metrics(x, y, start, rooms: RoomGrid | None, dt: float = 0.05,
         "x_max": float(max(0.0, np.max(x[exploring] - start[0]))) if exploring.any() else 0.0,
         "y_max": float(max(0.0, np.max(y[exploring] - start[1]))) if exploring.any() else 0.0,
         "time_at_start": int(home.sum()) * dt,
+        "closest_return": math.sqrt(float(np.min(d2[back]))) if back.any() else None,
     }
+    for r, key in zip(FOUND_RADII, ("found_1m_time", "found_2_5m_time")):
+        out[key] = _first(back & (d2 < r * r), dt)
     if rooms is not None:
-        out["rooms_visited"] = len(set(np.atleast_1d(rooms.room_of(x, y)).tolist()))
+        room = np.atleast_1d(rooms.room_of(x, y))
+        out["rooms_visited"] = len(set(room.tolist()))
+        out["reentry_time"] = _first((room == START_ROOM) & away, dt)
+        out["return_time"] = _first((room == START_ROOM) & back, dt)
     return out
 
 
@@ -414,12 +507,18 @@ T_FAR = 33
 T_HOME = 34  # ticks at the start while returning
 T_ROOMS = 35  # nine flags: room visited
 T_AWAY = T_ROOMS + GRID * GRID  # out of the start room by now
-T_STATE_SIZE = T_AWAY + 1
+T_CLOSEST = T_AWAY + 1  # the smallest squared distance to the start while returning, having been away (inf)
+T_FOUND_1M = T_CLOSEST + 1  # the first such tick within 1 m and within 2.5 m (-1: not yet)
+T_FOUND_2_5M = T_FOUND_1M + 1
+T_REENTRY = T_FOUND_2_5M + 1  # the first tick back in the start room after leaving it (-1: not yet)
+T_RETURN = T_REENTRY + 1  # the first returning tick in the start room, having left it (-1: not yet)
+T_STATE_SIZE = T_RETURN + 1
 
 SENS_RSSI = 7  # the sensor vector's slot past the tree's seven: the tick's raw RSSI sample (SGBA reads it)
 MAP_ROW = 3  # the kernel's per-map row: (x, y, psi) of the start, then the column edges, then the row edges
 RECORD = ("rssi", "rssi_direction", "wall_direction")  # extra columns of a recorded trajectory
-METRICS = ("start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max", "time_at_start")
+METRICS = ("start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max", "time_at_start",
+           "closest_return", "found_1m_time", "found_2_5m_time", "reentry_time", "return_time")
 
 
 def map_row(m: Map) -> list[float]:
@@ -432,6 +531,11 @@ def init(tstate):
     tstate[T_RDIR] = 1.0
     tstate[T_WDIR] = 1.0
     tstate[T_FOUND] = -1.0
+    tstate[T_CLOSEST] = np.inf
+    tstate[T_FOUND_1M] = -1.0
+    tstate[T_FOUND_2_5M] = -1.0
+    tstate[T_REENTRY] = -1.0
+    tstate[T_RETURN] = -1.0
 
 
 BOX_MARGIN = 1e-9  # m: see _walls_crossed
@@ -576,9 +680,22 @@ def fitness(k, half, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate)
     tstate[T_ROOMS + room] = 1.0
     if room != START_ROOM:
         tstate[T_AWAY] = 1.0
+    elif tstate[T_AWAY] != 0.0:
+        if tstate[T_REENTRY] < 0.0:
+            tstate[T_REENTRY] = k
+        if k >= half and tstate[T_RETURN] < 0.0:
+            tstate[T_RETURN] = k
     bonus = 0.0
     if k >= half:
-        if dx * dx + dy * dy < START_RADIUS * START_RADIUS and tstate[T_AWAY] != 0.0:
+        d2 = dx * dx + dy * dy
+        if tstate[T_AWAY] != 0.0:
+            if d2 < tstate[T_CLOSEST]:
+                tstate[T_CLOSEST] = d2
+            if d2 < FOUND_RADII[0] * FOUND_RADII[0] and tstate[T_FOUND_1M] < 0.0:
+                tstate[T_FOUND_1M] = k
+            if d2 < FOUND_RADII[1] * FOUND_RADII[1] and tstate[T_FOUND_2_5M] < 0.0:
+                tstate[T_FOUND_2_5M] = k
+        if d2 < START_RADIUS * START_RADIUS and tstate[T_AWAY] != 0.0:
             f += AT_START_REWARD
             tstate[T_HOME] += 1.0
             if tstate[T_FOUND] < 0.0:
@@ -613,6 +730,9 @@ def outputs(tstate, dt, out):
     out[3] = tstate[T_XMAX]
     out[4] = tstate[T_YMAX]
     out[5] = tstate[T_HOME] * dt
+    out[6] = math.sqrt(tstate[T_CLOSEST]) if tstate[T_CLOSEST] < np.inf else np.nan
+    for i, slot in enumerate((T_FOUND_1M, T_FOUND_2_5M, T_REENTRY, T_RETURN)):
+        out[7 + i] = tstate[slot] * dt if tstate[slot] >= 0.0 else np.nan
 
 
 def outcome(metrics: dict) -> str:
@@ -625,5 +745,5 @@ def outcome(metrics: dict) -> str:
 NAVIGATION_TASK = Task(
     TASK_NAME, SENSORS, DURATION, nine_rooms, TASK_ID,
     "explore nine rooms for the first half, then find the start by a noisy radio beacon (thesis Eq. 2)",
-    METRICS, RECORD,
+    METRICS, RECORD, START_PLACEMENTS, RECORDED_START,
 )
