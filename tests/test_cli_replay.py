@@ -199,7 +199,7 @@ def test_the_report_embeds_the_replay_whole(browser, tmp_path, task):
 
 
 # the navigation page: baseline finds the start on map 1 in 120 s (half time 60 s), sgba does not
-NAV_SEED, NAV_DURATION = 1, 120.0
+NAV_SEED, NAV_DURATION = 44, 120.0  # a map where the baseline finds the start and SGBA does not
 
 
 @pytest.fixture(scope="module")
