@@ -152,7 +152,7 @@ def test_progress_bar_shows_unless_quiet(tmp_path):
 def test_first_run_says_it_compiles_and_how_long_it_took(tmp_path, monkeypatch):
     import gebt.simulation
 
-    monkeypatch.setattr(gebt.simulation, "kernels_cached", lambda: False)
+    monkeypatch.setattr(gebt.simulation, "kernels_cached", lambda *args, **kwargs: False)
     r = run("evolve", "--population", "4", "--generations", "2", "--duration", "2", "-o", str(tmp_path / "r"))
     assert r.exit_code == 0
     assert "compiling the simulator (first run only" in r.output

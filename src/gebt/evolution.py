@@ -1098,7 +1098,7 @@ class _Progress:
 
             from .simulation import kernels_cached
 
-            self.compiling = not kernels_cached()
+            self.compiling = not kernels_cached(self.cfg.task, perturb=self.cfg.randomize)
             waiting = ("compiling the simulator (first run only, about 10-30 s)" if self.compiling
                        else "starting" if self.done else f"building generation 0 ({self.cfg.population} individuals)")
             self.started = time.perf_counter()

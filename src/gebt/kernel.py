@@ -63,6 +63,7 @@ Hooks.
 from __future__ import annotations
 
 import math
+import threading
 from typing import NamedTuple
 
 import numba
@@ -595,8 +596,7 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
             rays[R_RIGHT, g] = behind if meets & (behind < right) else right
 
 
-@njit(cache=True, _nrt=False)
-def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
+def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
          crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out):
     """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
     before the next step: the map's random draws of the tick, once for all lanes (each lane would draw the
@@ -616,11 +616,11 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
     s1 = map_seg[j + 1]
     c0 = map_circ[j]
     c1 = map_circ[j + 1]
-    record = traj.shape[0] > 0
+    record = RECORDED
     sx = starts[j, 0]  # the start pose, every lane's
     sy = starts[j, 1]
     state = keys[j]  # the map's noise stream
-    task_normals = _task_normals(task)
+    task_normals = _task_normals(TASK)
     weight = dt / FITNESS_DT
     p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
     for g in range(n):
@@ -634,12 +634,12 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
         st[L_CRASH_T, g] = np.nan
         st[L_FREE, g] = _check(sx, sy, seg, il2, s0, s1, circ, c0, c1)[1]  # clearance - body radius, a bound
         st[L_LIVE, g] = 1.0
-        _task_init(task, tstate[g])
-        if kind == CTRL_SGBA_NAV:
+        _task_init(TASK, tstate[g])
+        if KIND == CTRL_SGBA_NAV:
             sgba_nav_init(cstate[g], params[ctrls[g]])
     # perturbations (nominal unless `perturb` is non-empty): drawn from the map's second stream, so every lane
     # gets the same values and the same draws each tick
-    pert = perturb.shape[0] > 0
+    pert = PERTURBED
     kv = K_V
     kr = K_R
     cmd_lat = 0
@@ -704,7 +704,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             st[L_COS, g] = st[L_COS, 0]
             st[L_SIN, g] = st[L_SIN, 0]
         _sense(st, cast, seg, s0, s1, circ, c0, c1, rays)
-        _task_geometry(task, seg, s0, s1, sx, sy, st, cast, rays)
+        _task_geometry(TASK, seg, s0, s1, sx, sy, st, cast, rays)
         # 2. metrics and fitness on the state the sensors see; Eq. 1 for every lane at once (it vectorises; a
         # stopped lane adds +0.0, which changes no fitness: one is never -0.0)
         for g in range(n):
@@ -712,7 +712,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             rays[R_BACK, g] = min(rays[R_BACK, g], RANGE_MAX)
             rays[R_LEFT, g] = min(rays[R_LEFT, g], RANGE_MAX)
             rays[R_RIGHT, g] = min(rays[R_RIGHT, g], RANGE_MAX)
-        if task == TASK_WALL_FOLLOWING:
+        if TASK == TASK_WALL_FOLLOWING:
             for g in range(n):
                 u = st[L_U, g]
                 v = st[L_V, g]
@@ -756,11 +756,11 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             left = rays[R_LEFT, g]
             right = rays[R_RIGHT, g]
             ts = tstate[g]
-            if task != TASK_WALL_FOLLOWING:
+            if TASK != TASK_WALL_FOLLOWING:
                 u = st[L_U, g]
                 v = st[L_V, g]
                 v_tot = 10.0 * math.sqrt(u * u + v * v)
-                shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
+                shaped, bonus = _task_fitness(TASK, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
                                               ts)
                 st[L_FITNESS, g] += shaped * weight
                 st[L_FITNESS, g] += bonus
@@ -819,14 +819,14 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             st[L_SR, g] = sr
             st[L_SB, g] = sb
             st[L_NEAR, g] = 1.0 if near else 0.0
-            if task == TASK_WALL_FOLLOWING:
+            if TASK == TASK_WALL_FOLLOWING:
                 WF.sensors(k, sf, sl, sr, ts, sens[g])
             else:
-                _task_sensors(task, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt,
+                _task_sensors(TASK, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt,
                               rays[R_TASK, g], ts, sens[g])
         # 4. controllers, lane after lane in a loop of their own (the trees' walks back to back: faster than
         # between the other steps' branches, and than a branch-free sweep of all the lanes' leaves)
-        if kind == CTRL_BT:
+        if KIND == CTRL_BT:
             for g in range(n):
                 if st[L_LIVE, g] == 0.0:
                     continue
@@ -855,7 +855,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             for g in range(n):
                 if st[L_LIVE, g] != 0.0:
                     st[L_UC, g], st[L_VC, g], st[L_RC, g] = _control(
-                        kind, ctrls[g], params, cstate[g], sens[g], st[L_SF, g], st[L_SL, g], st[L_SR, g],
+                        KIND, ctrls[g], params, cstate[g], sens[g], st[L_SF, g], st[L_SL, g], st[L_SR, g],
                         st[L_SB, g], st[L_PSI, g], st[L_X, g], st[L_Y, g], t, dt)
         # 5a. per lane: the command's latency, the recording, and the crash models' halt (no motion)
         for g in range(n):
@@ -897,7 +897,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
                 traj[k, 15] = uc
                 traj[k, 16] = vc
                 traj[k, 17] = rc
-                if traj.shape[1] > _task_record(task, sens[g], traj, k):
+                if traj.shape[1] > _task_record(TASK, sens[g], traj, k):
                     traj[k, traj.shape[1] - 1] = cstate[g, 0]
             st[L_MOVE, g] = 1.0
             halt = crash == CRASH_STOP and st[L_NEAR, g] != 0.0
@@ -1007,7 +1007,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
         covered = 0
         for i in range(hits.shape[1]):
             covered += hits[g, i]
-        results[g, 0] = st[L_FITNESS, g] + _task_final(task, tstate[g], dt, task_out[g])
+        results[g, 0] = st[L_FITNESS, g] + _task_final(TASK, tstate[g], dt, task_out[g])
         results[g, 1] = st[L_COLLISIONS, g]
         results[g, 2] = st[L_BAND, g]
         results[g, 3] = st[L_DISTANCE, g]
@@ -1073,6 +1073,87 @@ def _scratch(n, nbins, pert):
             np.full((n, N_TASK_OUT), np.nan))
 
 
+# --- the compiled entry points -------------------------------------------------------------------------
+# `_fly` is compiled for each (task, controller kind, perturbed, recorded) a run needs, as a C callback
+# (`_flyer`) in whose globals TASK, KIND, PERTURBED and RECORDED are constants, so numba prunes the other
+# tasks' hooks, the other controllers and the unused perturbation and recording code before typing them: a
+# nominal wall-following evolution compiles only the tree path. The batch and recorded runners take the
+# callback as an argument and call it through its address: they are compiled once for all, and do not link
+# `_fly`'s code into their own (numba re-optimises and re-generates a linked callee in each caller, and a
+# parallel loop's gufunc adds three such callers).
+
+_T = numba.types
+
+
+def _a1(dtype):
+    return _T.Array(dtype, 1, "C")
+
+
+_F2 = _T.Array(_T.float64, 2, "C")
+PROG_TYPE = _T.Tuple((_a1(_T.int8), _a1(_T.int32), _a1(_T.float64), _a1(_T.float64), _a1(_T.int32),
+                      _a1(_T.int32), _a1(_T.int32)))  # gebt.compile.Program
+GEO_TYPE = _T.Tuple((_F2, _a1(_T.float64), _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.int64),
+                     _a1(_T.int64)))  # MapPack.geo
+# `_fly`'s arguments: prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
+# crash_thr, period, perturb, traj, then the scratch arrays of `_scratch`
+FLY_ARGS = (PROG_TYPE, _F2, GEO_TYPE, _T.int64, _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.uint64),
+            _T.int64, _T.float64, _T.float64, _T.int64, _T.float64, _T.int64, _a1(_T.float64), _F2,
+            _F2, _F2, _F2, _T.Array(_T.uint8, 2, "C"), _F2, _F2, _F2, _F2, _F2, _F2)
+
+_FLYERS: dict = {}
+_FLYERS_LOCK = threading.Lock()
+
+
+def _flyer_callback(task: int, kind: int, perturbed: bool, recorded: bool):
+    """`_fly` for (task, kind, perturbed, recorded) as a C callback, neither compiled nor loaded yet. Its own
+    qualified name gives it its own file in numba's cache, whose index key is otherwise the same for all."""
+    import types
+
+    from numba.core.ccallback import CFunc
+
+    task, kind, perturbed, recorded = int(task), int(kind), bool(perturbed), bool(recorded)
+    constants = {"TASK": task, "KIND": kind, "PERTURBED": perturbed, "RECORDED": recorded}
+    source = types.FunctionType(_fly.__code__, {**globals(), **constants}, "_fly")
+    source.__qualname__ = f"_fly_task{task}_kind{kind}_p{int(perturbed)}_r{int(recorded)}"
+    cb = CFunc(source, (FLY_ARGS, _T.void), locals={}, options={"_nrt": False})
+    cb.enable_caching()
+    _key_cache_on_inlined_sources(cb)
+    return cb
+
+
+def _flyer(task: int, kind: int, perturbed: bool, recorded: bool):
+    """`_fly` for (task, kind, perturbed, recorded), compiled or loaded from numba's cache on first use."""
+    key = (int(task), int(kind), bool(perturbed), bool(recorded))
+    with _FLYERS_LOCK:
+        cb = _FLYERS.get(key)
+        if cb is None:
+            cb = _flyer_callback(*key)
+            cb.compile()
+            _FLYERS[key] = cb
+    return cb
+
+
+def flyer_cached(task: int, kind: int, perturbed: bool = False, recorded: bool = False) -> bool:
+    """Whether numba's cache holds `_fly` for (task, kind, perturbed, recorded) for this source (numba's cache
+    internals)."""
+    cb = _flyer_callback(task, kind, perturbed, recorded)
+    index = cb._cache._cache_file._load_index()
+    return cb._cache._index_key(cb._sig, cb._targetdescr.target_context.codegen()) in index
+
+
+def _c(a, dtype):
+    """`a` as the callback's signature needs it: C-contiguous, writeable, of `dtype` (a copy only if not)."""
+    return np.require(a, dtype, ("C", "W"))
+
+
+def _prog(prog):
+    return tuple(_c(a, t.dtype.name) for a, t in zip(prog, PROG_TYPE.types))
+
+
+def _geo(geo):
+    return tuple(_c(a, t.dtype.name) for a, t in zip(geo, GEO_TYPE.types))
+
+
 def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks,
               dt, sigma, crash, crash_thr, period, perturb, group_max=GROUP_MAX):
     """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]). Returns per-episode arrays: fitness,
@@ -1081,15 +1162,20 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     (gebt.perturb.Perturbation.array; empty: none). The episodes of a map fly in lockstep groups of up to
     `group_max` (`_groups`, for numba's current thread count; 1: each alone); an episode's results do not
     depend on its group."""
+    fly = _flyer(task, kind, perturb.shape[0] > 0, False)
+    ep_map = _c(ep_map, np.int64)
     order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), numba.get_num_threads())
     with numba.parallel_chunksize(1):  # the groups handed out one at a time: their costs differ by map
-        return _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl,
-                           ep_map, n_ticks, dt, sigma, crash, crash_thr, period, perturb, order, bounds)
+        return _run_groups(fly, _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
+                           _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64),
+                           _c(keys, np.uint64), _c(ep_ctrl, np.int64), ep_map, int(n_ticks), float(dt),
+                           float(sigma), int(crash), float(crash_thr), int(period), _c(perturb, np.float64), order,
+                           bounds)
 
 
 @njit(cache=True, parallel=True)
-def _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map,
-                n_ticks, dt, sigma, crash, crash_thr, period, perturb, order, bounds):
+def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks, dt,
+                sigma, crash, crash_thr, period, perturb, order, bounds):
     """`run_batch`'s kernel: group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map."""
     n = ep_ctrl.shape[0]
     fitness = np.empty(n)
@@ -1108,8 +1194,8 @@ def _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, sta
         ctrls = ep_ctrl[eps]
         st, rays, dyn, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
                                                                               perturb.shape[0] > 0)
-        _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-             crash_thr, period, perturb, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, out)
+        fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash, crash_thr,
+            period, perturb, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, out)
         for g in range(eps.shape[0]):
             e = eps[g]
             fitness[e] = res[g, 0]
@@ -1122,23 +1208,38 @@ def _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, sta
             pose[e, 1] = res[g, 7]
             pose[e, 2] = res[g, 8]
             crash_time[e] = res[g, 9]
-            task_out[e] = out[g]
+            for c in range(N_TASK_OUT):  # element by element: a row copy compiles a shape check and its message
+                task_out[e, c] = out[g, c]
     return fitness, collisions, band, distance, coverage, lap, pose, crash_time, task_out
 
 
-@njit(cache=True)
 def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
                  n_ticks, dt, sigma, crash, crash_thr, period, perturb, traj, out):
     """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ + the
     task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
     crash tick stay as they were. Returns fitness, collisions, band time, distance, coverage, lap time, final
     x, y, psi and crash time."""
+    for name, a, shape in (("traj", traj, None), ("out", out, (N_TASK_OUT,))):  # written in place
+        if a.dtype != np.float64 or not a.flags.c_contiguous or not a.flags.writeable or \
+                (shape is not None and a.shape != shape):
+            raise ValueError(f"{name} must be a writeable C-contiguous float64 array"
+                             + (f" of shape {shape}" if shape else ""))
+    return _run_recorded(_flyer(task, kind, perturb.shape[0] > 0, True), int(ctrl), _prog(prog), _c(params, np.float64), _geo(geo),
+                         _c(map_seg, np.int64), _c(map_circ, np.int64), _c(map_nbins, np.int64),
+                         _c(starts, np.float64), _c(keys, np.uint64), int(n_ticks), float(dt), float(sigma),
+                         int(crash), float(crash_thr), int(period), _c(perturb, np.float64), traj, out)
+
+
+@njit(cache=True)
+def _run_recorded(fly, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, n_ticks, dt, sigma,
+                  crash, crash_thr, period, perturb, traj, out):
+    """`run_recorded`'s kernel."""
     st, rays, dyn, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0],
                                                                               perturb.shape[0] > 0)
-    _fly(task, kind, prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks,
-         dt, sigma, crash, crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring,
-         res, task_out)
-    out[:] = task_out[0]
+    fly(prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks, dt, sigma,
+        crash, crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, task_out)
+    for c in range(N_TASK_OUT):
+        out[c] = task_out[0, c]
     return (res[0, 0], int(res[0, 1]), res[0, 2], res[0, 3], res[0, 4], res[0, 5], res[0, 6], res[0, 7],
             res[0, 8], res[0, 9])
 
@@ -1203,10 +1304,10 @@ def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
     )
 
 
-def _key_caches_on_inlined_sources() -> None:
-    """numba keys a cached function on its own source file only, but the kernel inlines the task modules' hooks
-    and gebt.sgba's controllers: an edit there alone would load a stale compiled kernel. So the kernel's caches
-    are keyed on all those files (numba's cache internals; without them, the files' own stamps stay)."""
+def _inlined_sources_stamp():
+    """The modification stamps of the kernel's source and of the modules whose code it inlines (the task
+    modules' hooks, gebt.sgba's controllers, gebt.world's constants); None when they are not on disk (a frozen
+    install: nothing to go stale)."""
     import os
 
     from . import sgba, world
@@ -1214,13 +1315,20 @@ def _key_caches_on_inlined_sources() -> None:
 
     files = (__file__, sgba.__file__, world.__file__, navigation.__file__, wall_following.__file__)
     try:
-        stamp = tuple((os.stat(f).st_mtime, os.stat(f).st_size) for f in files)
-    except OSError:  # sources not on disk (a frozen install): nothing to go stale
-        return
-    for obj in list(globals().values()):
-        cache_file = getattr(getattr(obj, "_cache", None), "_cache_file", None)
-        if cache_file is not None and hasattr(cache_file, "_source_stamp"):
-            cache_file._source_stamp = stamp
+        return tuple((os.stat(f).st_mtime, os.stat(f).st_size) for f in files)
+    except OSError:
+        return None
 
 
-_key_caches_on_inlined_sources()
+def _key_cache_on_inlined_sources(obj) -> None:
+    """numba keys a cached function on its own source file only, but the kernel inlines the task modules' hooks
+    and gebt.sgba's controllers: an edit there alone would load a stale compiled kernel. So the kernel's caches
+    are keyed on all those files (numba's cache internals; without them, the files' own stamps stay)."""
+    cache_file = getattr(getattr(obj, "_cache", None), "_cache_file", None)
+    if cache_file is not None and hasattr(cache_file, "_source_stamp") and _STAMP is not None:
+        cache_file._source_stamp = _STAMP
+
+
+_STAMP = _inlined_sources_stamp()
+for _obj in list(globals().values()):
+    _key_cache_on_inlined_sources(_obj)

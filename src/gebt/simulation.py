@@ -249,15 +249,16 @@ def _kernel_inputs(controllers: list[Controller], task: Task, n_ticks: int, dt: 
     return kind, prog, params
 
 
-def kernels_cached() -> bool:
-    """Whether numba's on-disk cache holds the kernels a run needs (the batch kernel, the tree compiler, the
-    decoder) for this source, so the first call loads them instead of compiling (10-30 s on 2 cores)."""
+def kernels_cached(task="wall-following", kind=K.CTRL_BT, perturb=None) -> bool:
+    """Whether numba's on-disk cache holds the kernels a batch of `task` with controllers of `kind` (and
+    `perturb`, as `simulate` takes it) needs for this source: the batch runner, `kernel._fly` for them, the
+    tree compiler and the decoder; then the first call loads them instead of compiling them."""
     from . import compile as C
     from .grammar import _decode_kernel
 
     try:  # numba's cache index for the current source stamp; empty when the source changed
-        return all(len(f._cache._cache_file._load_index()) > 0
-                   for f in (K._run_groups, C._compile_kernel, _decode_kernel))
+        return K.flyer_cached(get_task(task).kernel_id, kind, not resolve_perturbation(perturb).nominal) and all(
+            len(f._cache._cache_file._load_index()) > 0 for f in (K._run_groups, C._compile_kernel, _decode_kernel))
     except Exception:  # a numba without these internals: assume cached rather than warn wrongly
         return True
 
