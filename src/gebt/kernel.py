@@ -68,7 +68,8 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
+from numba.extending import intrinsic
 
 from .sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
 from .sgba import STATE_SIZE as SGBA_STATE_SIZE
@@ -1023,54 +1024,42 @@ GROUP_MAX = 32  # episodes a lockstep group: enough lanes for the vectorised cas
 GROUP_MIN = 8  # a map's episodes are cut into smaller groups (down to this) when there are fewer than threads
 
 
-@njit(cache=True)
 def _groups(ep_map, n_maps, group_max, threads):
     """The episodes in lockstep groups: `order` (the episode indices, map by map, each map's in batch order)
     and group g = order[bounds[g]:bounds[g + 1]], all on one map. Each map's episodes are cut into near-equal
     groups of at most `group_max`, into more (down to GROUP_MIN episodes, or `group_max` when smaller) while
     there are fewer groups than `threads`."""
-    n = ep_map.shape[0]
-    count = np.zeros(n_maps, np.int64)
-    for e in range(n):
-        count[ep_map[e]] += 1
+    count = np.bincount(ep_map, minlength=n_maps).astype(np.int64)
     size = group_max
     floor = min(GROUP_MIN, group_max)
     while True:
-        n_groups = 0
-        for m in range(n_maps):
-            n_groups += (count[m] + size - 1) // size
+        n_groups = int(((count + size - 1) // size).sum())
         if n_groups >= threads or size <= floor:
             break
         size = max(floor, size // 2)
-    first = np.zeros(n_maps + 1, np.int64)
-    for m in range(n_maps):
-        first[m + 1] = first[m] + count[m]
-    order = np.empty(n, np.int64)
-    at = first[:-1].copy()
-    for e in range(n):
-        order[at[ep_map[e]]] = e
-        at[ep_map[e]] += 1
-    bounds = np.empty(n_groups + 1, np.int64)
-    bounds[0] = 0
-    g = 0
-    for m in range(n_maps):
-        parts = (count[m] + size - 1) // size
-        for p in range(parts):  # near-equal parts: the first count % parts get one more
-            bounds[g + 1] = bounds[g] + count[m] // parts + (1 if p < count[m] % parts else 0)
-            g += 1
-    return order, bounds
+    order = np.argsort(ep_map, kind="stable").astype(np.int64)
+    parts = (count + size - 1) // size
+    used = parts > 0
+    parts, count = parts[used], count[used]
+    # near-equal parts: the first count % parts of a map's get one more
+    within = np.arange(n_groups) - np.repeat(np.cumsum(parts) - parts, parts)
+    sizes = np.repeat(count // parts, parts) + (within < np.repeat(count % parts, parts))
+    return order, np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
 
 
 @njit(cache=True)
 def _scratch(n, nbins, pert):
-    """A group's zeroed scratch arrays for `_fly`: st, rays, dyn, hits, tstate, cstate, sens, ring, results,
-    task_out."""
+    """A group's scratch arrays for `_fly`: st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out;
+    zeros, but task_out NaN. (All by one np.zeros: each numpy constructor and dtype is a compile of its own.)"""
     cast = VECTOR_MIN if PAD_MIN <= n < VECTOR_MIN else n  # the lanes `_sense` casts (st and rays' width)
-    return (np.zeros((N_LANE, cast)), np.empty((N_RAYS, cast)), np.empty((N_DYN, n)),
+    task_out = np.zeros((n, N_TASK_OUT))
+    for i in range(n):
+        for c in range(N_TASK_OUT):
+            task_out[i, c] = np.nan
+    return (np.zeros((N_LANE, cast)), np.zeros((N_RAYS, cast)), np.zeros((N_DYN, n)),
             np.zeros((n, nbins), np.uint8),
             np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
-            np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.empty((n, N_RESULTS)),
-            np.full((n, N_TASK_OUT), np.nan))
+            np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.zeros((n, N_RESULTS)), task_out)
 
 
 # --- the compiled entry points -------------------------------------------------------------------------
@@ -1164,53 +1153,80 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     depend on its group."""
     fly = _flyer(task, kind, perturb.shape[0] > 0, False)
     ep_map = _c(ep_map, np.int64)
-    order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), numba.get_num_threads())
-    with numba.parallel_chunksize(1):  # the groups handed out one at a time: their costs differ by map
-        return _run_groups(fly, _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
-                           _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64),
-                           _c(keys, np.uint64), _c(ep_ctrl, np.int64), ep_map, int(n_ticks), float(dt),
-                           float(sigma), int(crash), float(crash_thr), int(period), _c(perturb, np.float64), order,
-                           bounds)
-
-
-@njit(cache=True, parallel=True)
-def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks, dt,
-                sigma, crash, crash_thr, period, perturb, order, bounds):
-    """`run_batch`'s kernel: group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map."""
-    n = ep_ctrl.shape[0]
-    fitness = np.empty(n)
-    collisions = np.empty(n, np.int64)
-    band = np.empty(n)
-    distance = np.empty(n)
-    coverage = np.empty(n)
-    lap = np.empty(n)
-    pose = np.empty((n, 3))
-    crash_time = np.empty(n)
+    threads = numba.get_num_threads()
+    order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), threads)
+    n = ep_map.shape[0]
+    results = np.empty((n, N_RESULTS))
     task_out = np.empty((n, N_TASK_OUT))
+    args = (fly, _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64), _c(map_circ, np.int64),
+            _c(map_nbins, np.int64), _c(starts, np.float64), _c(keys, np.uint64), _c(ep_ctrl, np.int64), ep_map,
+            int(n_ticks), float(dt), float(sigma), int(crash), float(crash_thr), int(period),
+            _c(perturb, np.float64), order, bounds, np.zeros(1, np.int64), results, task_out)
+    _in_threads(_run_groups, args, min(threads, bounds.shape[0] - 1))
+    column = lambda c: np.ascontiguousarray(results[:, c])  # noqa: E731
+    return (column(0), results[:, 1].astype(np.int64), column(2), column(3), column(4), column(5),
+            np.ascontiguousarray(results[:, 6:9]), column(9), task_out)
+
+
+def _in_threads(kernel, args, threads: int) -> None:
+    """kernel(*args) in this thread and in threads - 1 more at once (it releases the GIL); the first error
+    any of them raised, raised here once all are done."""
+    errors = []
+
+    def work():
+        try:
+            kernel(*args)
+        except BaseException as e:  # noqa: BLE001 (re-raised in the calling thread)
+            errors.append(e)
+
+    helpers = [threading.Thread(target=work, daemon=True) for _ in range(threads - 1)]
+    for t in helpers:
+        t.start()
+    try:
+        kernel(*args)
+    finally:
+        for t in helpers:
+            t.join()
+    if errors:
+        raise errors[0]
+
+
+@intrinsic
+def _take(typingctx, counter):
+    """counter[0] += 1, atomically; the value it had (the next group to fly)."""
+    if not (isinstance(counter, _T.Array) and counter.dtype == _T.int64 and counter.ndim == 1):
+        return None
+
+    def codegen(context, builder, signature, args):
+        data = context.make_array(signature.args[0])(context, builder, args[0]).data
+        return builder.atomic_rmw("add", data, context.get_constant(_T.int64, 1), "seq_cst")
+
+    return _T.int64(counter), codegen
+
+
+@njit(cache=True, nogil=True)
+def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks, dt,
+                sigma, crash, crash_thr, period, perturb, order, bounds, next_group, results, task_out):
+    """`run_batch`'s kernel, run by each of its threads: they take the groups one at a time (`next_group`),
+    as the groups' costs differ by map. Group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map;
+    episode e's results (N_RESULTS) go to results[e], its task outputs to task_out[e]. (Python threads, not a
+    parallel loop: numba compiles a parallel loop's body four times over, and `prange` took 3 s to compile.)"""
     no_traj = np.empty((0, N_TRAJ))
-    for grp in prange(bounds.shape[0] - 1):
+    while True:
+        grp = _take(next_group)
+        if grp >= bounds.shape[0] - 1:
+            return
         eps = order[bounds[grp]:bounds[grp + 1]]
         j = ep_map[eps[0]]
-        ctrls = ep_ctrl[eps]
         st, rays, dyn, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
                                                                               perturb.shape[0] > 0)
-        fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash, crash_thr,
-            period, perturb, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, out)
+        fly(prog, params, geo, j, ep_ctrl[eps], map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
+            crash_thr, period, perturb, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, out)
         for g in range(eps.shape[0]):
-            e = eps[g]
-            fitness[e] = res[g, 0]
-            collisions[e] = int(res[g, 1])
-            band[e] = res[g, 2]
-            distance[e] = res[g, 3]
-            coverage[e] = res[g, 4]
-            lap[e] = res[g, 5]
-            pose[e, 0] = res[g, 6]
-            pose[e, 1] = res[g, 7]
-            pose[e, 2] = res[g, 8]
-            crash_time[e] = res[g, 9]
-            for c in range(N_TASK_OUT):  # element by element: a row copy compiles a shape check and its message
-                task_out[e, c] = out[g, c]
-    return fitness, collisions, band, distance, coverage, lap, pose, crash_time, task_out
+            for c in range(N_RESULTS):  # element by element: a row copy compiles a shape check and its message
+                results[eps[g], c] = res[g, c]
+            for c in range(N_TASK_OUT):
+                task_out[eps[g], c] = out[g, c]
 
 
 def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
