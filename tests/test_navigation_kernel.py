@@ -220,7 +220,8 @@ def test_sgba_navigation_options():
 def test_the_kernels_cache_is_keyed_on_the_task_modules_it_inlines():
     import os
 
-    stamp = K._run_groups._cache._cache_file._source_stamp
-    for module in (N, K):
-        st = os.stat(module.__file__)
-        assert (st.st_mtime, st.st_size) in stamp
+    for kernel in (K._run_groups, K._flyer(K.TASK_WALL_FOLLOWING, K.CTRL_BT, False, False)):
+        stamp = kernel._cache._cache_file._source_stamp
+        for module in (N, K):
+            st = os.stat(module.__file__)
+            assert (st.st_mtime, st.st_size) in stamp

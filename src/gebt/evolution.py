@@ -34,7 +34,7 @@ from deap import algorithms, base, creator, tools
 
 from . import trees as T
 from .errors import GebtError
-from .fileio import write_json, write_text
+from .fileio import Writer, write_json, write_text
 from .grammar import DEFAULT_GRAMMAR, Grammar, Mapper
 
 CHECKPOINT_FORMAT = "gebt-checkpoint"
@@ -886,10 +886,16 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
             on_disk = EvolveConfig.from_toml(out / "config.toml")  # keeps the grammar's name as written
             write_text(out / "config.toml", dataclasses.replace(on_disk, generations=cfg.generations).to_toml())
 
+    # the generations' trees are written in a thread of their own, in order, so that the generations do not
+    # wait for their fsyncs (5 ms each here: 20 % of a thesis-size run's kernel time); a checkpoint waits for
+    # them and is itself on disk when save_checkpoint returns
+    writer = Writer()
+
     def save_checkpoint():
         if out is not None and engine.generation >= 0:
             data = engine.checkpoint()
             data["timing"] = timing
+            writer.flush()
             write_json(out / "checkpoint.json", data)
             write_text(out / "logbook.csv", _csv_text(engine.log_fields, engine.logbook))
 
@@ -897,33 +903,34 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
         timing.append({"generation": rec.row["generation"], "seconds": rec.seconds,
                        "kernel_seconds": rec.kernel_seconds})
         if out is not None:
-            T.save_tree(T.from_flat(rec.best), out / "generations" / f"gen_{rec.row['generation']:04d}.bt",
-                        mapper.sensors, header=f"best of generation {rec.row['generation']}: fitness "
-                        f"{rec.best_fitness!r} on map {rec.row['map_seed']}")
+            writer.write_text(out / "generations" / f"gen_{rec.row['generation']:04d}.bt", T.tree_file_text(
+                T.from_flat(rec.best), mapper.sensors, header=f"best of generation {rec.row['generation']}: "
+                f"fitness {rec.best_fitness!r} on map {rec.row['map_seed']}"))
         bar.advance(rec.row)
         if (rec.row["generation"] + 1) % cfg.checkpoint_every == 0:
             save_checkpoint()
 
     bar = _Progress(cfg, enabled=_show_progress() if progress is None else progress, done=engine.generation + 1)
-    try:
-        with bar, _DeferredInterrupt() as interrupt:
-            if engine.generation < 0:
-                record(engine.start())
-            while engine.generation < cfg.generations - 1:
-                if interrupt.requested:
-                    raise KeyboardInterrupt
-                record(engine.step())
-    except KeyboardInterrupt:
+    with writer:
+        try:
+            with bar, _DeferredInterrupt() as interrupt:
+                if engine.generation < 0:
+                    record(engine.start())
+                while engine.generation < cfg.generations - 1:
+                    if interrupt.requested:
+                        raise KeyboardInterrupt
+                    record(engine.step())
+        except KeyboardInterrupt:
+            save_checkpoint()
+            raise
+        finally:
+            random.setstate(callers_random)
+        run = _finish(engine, out, timing, threads, writer)
         save_checkpoint()
-        raise
-    finally:
-        random.setstate(callers_random)
-    run = _finish(engine, out, timing, threads)
-    save_checkpoint()
     return run
 
 
-def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int | None) -> Run:
+def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int | None, writer: Writer) -> Run:
     cfg, mapper = engine.cfg, engine.mapper
     hof = [(engine.decoding(ind)[1].flat, engine._values(ind)) for ind in engine.hof]
     if engine.multi:
@@ -939,19 +946,21 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
         hof_entries = []
         for rank, (flat, fit) in enumerate(hof, 1):
             name = f"rank_{rank:02d}.bt"
-            T.save_tree(T.from_flat(flat), out / "hall_of_fame" / name, sensors,
-                        header=f"hall of fame #{rank}: fitness {fit!r} on its generation's map")
+            writer.write_text(out / "hall_of_fame" / name, T.tree_file_text(
+                T.from_flat(flat), sensors, f"hall of fame #{rank}: fitness {fit!r} on its generation's map"))
             hof_entries.append({"file": name, "fitness": fit})
-        write_text(out / "logbook.csv", _csv_text(engine.log_fields, engine.logbook))
-        write_text(out / "timing.csv", _csv_text(TIMING_FIELDS, timing))
-        from .fileio import save_figure
+        writer.write_text(out / "logbook.csv", _csv_text(engine.log_fields, engine.logbook))
+        writer.write_text(out / "timing.csv", _csv_text(TIMING_FIELDS, timing))
+        from .fileio import figure_bytes
         from .plots import fitness_figure, tree_figure
 
         if engine.multi:
             _write_front(engine, out, front, selection)
-        save_figure(fitness_figure(engine.logbook, title=f"{out.name}: seed {cfg.seed}"), out / "fitness.png", dpi=110)
-        save_figure(tree_figure(best_tree, sensors, title=f"best tree, fitness {best_fitness:.2f}"),
-                    out / "best.png", dpi=110)
+        writer.write_bytes(out / "fitness.png", figure_bytes(
+            fitness_figure(engine.logbook, title=f"{out.name}: seed {cfg.seed}"), dpi=110))
+        writer.write_bytes(out / "best.png", figure_bytes(
+            tree_figure(best_tree, sensors, title=f"best tree, fitness {best_fitness:.2f}"), dpi=110))
+        writer.flush()
         # written last: a run folder with result.json is a finished run (`run_status`)
         write_json(out / "result.json", {"best_fitness": best_fitness, "selection": selection,
                                          "hall_of_fame": hof_entries, "generations": cfg.generations,

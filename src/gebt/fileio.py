@@ -97,3 +97,68 @@ def save_figure(fig, path: str | os.PathLike, **kwargs) -> Path:
     """Save a matplotlib figure atomically and close it; the format follows the file's suffix."""
     path = Path(path)
     return write_bytes(path, figure_bytes(fig, path.suffix.lstrip(".") or "png", **kwargs))
+
+
+class Writer:
+    """`write_bytes` in a thread of its own, file after file in the order given, so that a caller who does
+    not need a file on disk yet (a run's per-generation trees) does not wait for its fsync. `flush()` waits
+    until every file given is written and raises the first error any raised; `close()` flushes and ends the
+    thread."""
+
+    def __init__(self):
+        import queue
+
+        self._queue = queue.Queue()
+        self._thread = None
+        self._error = None
+
+    def write_text(self, path: str | os.PathLike, text: str) -> None:
+        self.write_bytes(path, text.encode("utf-8"))
+
+    def write_bytes(self, path: str | os.PathLike, data: bytes) -> None:
+        if self._error is not None:  # an earlier file failed: say so now, not at the end
+            self.flush()
+        if self._thread is None:
+            import threading
+
+            self._thread = threading.Thread(target=self._run, name="gebt-writer", daemon=True)
+            self._thread.start()
+        self._queue.put((path, data))
+
+    def _run(self) -> None:
+        while True:
+            item = self._queue.get()
+            try:
+                if item is None:
+                    return
+                if self._error is None:  # after an error, the files that follow it are not written either
+                    write_bytes(*item)
+            except BaseException as e:  # noqa: BLE001 (raised by flush, in the caller's thread)
+                self._error = e
+            finally:
+                self._queue.task_done()
+
+    def flush(self) -> None:
+        if self._thread is not None:
+            self._queue.join()
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, *exc):
+        try:
+            self.close()
+        except Exception:
+            if exc_type is None:
+                raise  # else the error already on its way out says more (and Ctrl-C stays Ctrl-C)
+        return False
+
+    def close(self) -> None:
+        if self._thread is not None:
+            self._queue.put(None)
+            self._thread.join()
+            self._thread = None
+        self.flush()

@@ -6,12 +6,13 @@ ex, ey the segment's direction vector, their 1/|e|^2, circles as rows (cx, cy, r
 ranges into them, the start pose and the noise key. The outline bins of the wall-coverage metric (about
 5 cm each; obstacle segments have two faces, room walls one) are numbered per map.
 
-Lockstep. `run_batch` cuts each map's episodes into groups (`_groups`, up to GROUP_MAX) and `_fly` flies a
-group tick by tick, its episodes as lanes: the lanes' rays are cast at once (`_sense`, vectorised over the
-lanes from VECTOR_MIN on), the map's random draws of the tick are drawn once for all, the lanes' trees tick
-side by side, and each lane's state between ticks is a column of `st`. A lane does exactly what the episode
-alone would (a group of one: recorded flights, `group_max=1`), so results do not depend on the grouping,
-the thread count or the batch's shape (tests/test_lockstep.py).
+Lockstep. `run_batch` cuts each map's episodes into groups (`_groups`, up to GROUP_MAX), numba's thread
+count of threads take them one at a time (`_run_groups`), and `_fly` flies a group tick by tick, its episodes
+as lanes: the lanes' rays are cast at once (`_sense`, vectorised over the lanes from VECTOR_MIN on), the map's
+random draws of the tick are drawn once for all, the lanes' trees tick side by side, and each lane's state
+between ticks is a column of `st`. A lane does exactly what the episode alone would (a group of one: recorded
+flights, `group_max=1`), so results do not depend on the grouping, the thread count or the batch's shape
+(tests/test_lockstep.py).
 
 One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
  1. true ranges at the current pose: two lines (front/back, left/right) cast in one pass over the obstacles;
@@ -47,17 +48,22 @@ without numba's runtime (`_nrt=False`): they allocate nothing (their scratch arr
 and count no references, and the task hooks and the lanes' rows (`tstate[g]`) cost nothing to bind.
 
 Hooks.
-- Tasks: `task` selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
+- Tasks: TASK selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
   hooks `_task_init`, `_task_sensors`, `_task_fitness`, `_task_final` and `_task_record` call; geometry,
   dynamics and controllers are shared. A task keeps its private state (histories, metrics) in `tstate`, its
   per-map data after the start pose in the map's `starts` row, and writes N_TASK_OUT per-episode outputs.
   A task's random draws come after the four rangers' in a fixed number per tick (common random numbers).
-- Controllers: `kind` (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
+- Controllers: KIND (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
   programs of gebt.compile (`_fly` runs them itself, lane after lane); CTRL_SGBA the SGBA wall-follower of
   gebt.sgba. A new controller is one more branch there: an njit function from its own module taking its
   parameter row `params[ctrl]`, its scratch state `cstate` (CSTATE_SIZE floats, zero at the start), the
   noisy ranges, heading and time, and returning (u_c, v_c, r_c); plus its kind number below and its entry in
   gebt.controllers.
+
+Specialisations. TASK, KIND, PERTURBED (a non-empty `perturb`) and RECORDED (a trajectory) are not arguments
+of `_fly` but constants of each compiled copy of it (`_flyer`): numba removes the branches they rule out before
+typing, so a run compiles only the task, controller and options it flies (the first nominal wall-following
+evolution compiles the tree path alone, in about a third of the time the whole kernel took).
 """
 
 from __future__ import annotations
@@ -609,7 +615,8 @@ def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, 
     Per lane g: results[g] (N_RESULTS) and task_out[g] (N_TASK_OUT). `traj` (n == 1 only; else empty) gets
     every tick. The scratch arrays come from the caller, zeroed (hits: the map's outline bins; ring: 7 x
     (LATENCY_MAX + 1) when perturbed), as this function allocates nothing and so counts no references
-    (compiled without numba's runtime, _nrt=False: see "Reference counts" above)."""
+    (compiled without numba's runtime, _nrt=False: see "Reference counts" above). Compiled by `_flyer` only,
+    for given TASK, KIND, PERTURBED and RECORDED (globals of its copy; see "Specialisations" above)."""
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
     n = ctrls.shape[0]
     cast = st.shape[1]  # n, or VECTOR_MIN for a small group: the vector cast is faster from PAD_MIN lanes
@@ -1068,8 +1075,7 @@ def _scratch(n, nbins, pert):
 # tasks' hooks, the other controllers and the unused perturbation and recording code before typing them: a
 # nominal wall-following evolution compiles only the tree path. The batch and recorded runners take the
 # callback as an argument and call it through its address: they are compiled once for all, and do not link
-# `_fly`'s code into their own (numba re-optimises and re-generates a linked callee in each caller, and a
-# parallel loop's gufunc adds three such callers).
+# `_fly`'s code into their own (numba re-optimises and re-generates a linked callee's code in every caller).
 
 _T = numba.types
 
@@ -1240,10 +1246,11 @@ def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbi
                 (shape is not None and a.shape != shape):
             raise ValueError(f"{name} must be a writeable C-contiguous float64 array"
                              + (f" of shape {shape}" if shape else ""))
-    return _run_recorded(_flyer(task, kind, perturb.shape[0] > 0, True), int(ctrl), _prog(prog), _c(params, np.float64), _geo(geo),
-                         _c(map_seg, np.int64), _c(map_circ, np.int64), _c(map_nbins, np.int64),
-                         _c(starts, np.float64), _c(keys, np.uint64), int(n_ticks), float(dt), float(sigma),
-                         int(crash), float(crash_thr), int(period), _c(perturb, np.float64), traj, out)
+    fly = _flyer(task, kind, perturb.shape[0] > 0, True)
+    return _run_recorded(fly, int(ctrl), _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
+                         _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64),
+                         _c(keys, np.uint64), int(n_ticks), float(dt), float(sigma), int(crash), float(crash_thr),
+                         int(period), _c(perturb, np.float64), traj, out)
 
 
 @njit(cache=True)
