@@ -1108,7 +1108,7 @@ class _Progress:
             from .simulation import kernels_cached
 
             self.compiling = not kernels_cached(self.cfg.task, perturb=self.cfg.randomize)
-            waiting = ("compiling the simulator (first run only, about 10-30 s)" if self.compiling
+            waiting = ("compiling the simulator (first run only, about 15-25 s on 2 cores)" if self.compiling
                        else "starting" if self.done else f"building generation 0 ({self.cfg.population} individuals)")
             self.started = time.perf_counter()
             self.progress = Progress(TextColumn("generation"), MofNCompleteColumn(), BarColumn(),

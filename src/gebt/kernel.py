@@ -6,12 +6,12 @@ ex, ey the segment's direction vector, their 1/|e|^2, circles as rows (cx, cy, r
 ranges into them, the start pose and the noise key. The outline bins of the wall-coverage metric (about
 5 cm each; obstacle segments have two faces, room walls one) are numbered per map.
 
-Lockstep. `run_batch` cuts each map's episodes into groups (`_groups`, up to GROUP_MAX), numba's thread
-count of threads take them one at a time (`_run_groups`), and `_fly` flies a group tick by tick, its episodes
-as lanes: the lanes' rays are cast at once (`_sense`, vectorised over the lanes from VECTOR_MIN on), the map's
-random draws of the tick are drawn once for all, the lanes' trees tick side by side, and each lane's state
-between ticks is a column of `st`. A lane does exactly what the episode alone would (a group of one: recorded
-flights, `group_max=1`), so results do not depend on the grouping, the thread count or the batch's shape
+Lockstep. `run_batch` cuts each map's episodes into groups (`_groups`, up to GROUP_MAX), numba's threads take
+them one at a time (`_run_groups`), and `_fly` flies a group tick by tick, its episodes as lanes: the lanes'
+rays are cast at once (`_sense`, vectorised over the lanes from VECTOR_MIN on), the map's random draws of the
+tick are drawn once for all, the lanes' trees tick side by side, and each lane's state between ticks is a
+column of `st`. A lane does exactly what the episode alone would (a group of one: recorded flights,
+`group_max=1`), so results do not depend on the grouping, the thread count or the batch's shape
 (tests/test_lockstep.py).
 
 One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
@@ -74,8 +74,7 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
-from numba import njit
-from numba.extending import intrinsic
+from numba import njit, prange
 
 from .sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
 from .sgba import STATE_SIZE as SGBA_STATE_SIZE
@@ -1075,7 +1074,8 @@ def _scratch(n, nbins, pert):
 # tasks' hooks, the other controllers and the unused perturbation and recording code before typing them: a
 # nominal wall-following evolution compiles only the tree path. The batch and recorded runners take the
 # callback as an argument and call it through its address: they are compiled once for all, and do not link
-# `_fly`'s code into their own (numba re-optimises and re-generates a linked callee's code in every caller).
+# `_fly`'s code into their own (numba re-optimises and re-generates a linked callee's code in every caller, and
+# a parallel loop's gufunc adds three such callers).
 
 _T = numba.types
 
@@ -1159,69 +1159,27 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     depend on its group."""
     fly = _flyer(task, kind, perturb.shape[0] > 0, False)
     ep_map = _c(ep_map, np.int64)
-    threads = numba.get_num_threads()
-    order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), threads)
+    order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), numba.get_num_threads())
     n = ep_map.shape[0]
     results = np.empty((n, N_RESULTS))
     task_out = np.empty((n, N_TASK_OUT))
-    args = (fly, _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64), _c(map_circ, np.int64),
-            _c(map_nbins, np.int64), _c(starts, np.float64), _c(keys, np.uint64), _c(ep_ctrl, np.int64), ep_map,
-            int(n_ticks), float(dt), float(sigma), int(crash), float(crash_thr), int(period),
-            _c(perturb, np.float64), order, bounds, np.zeros(1, np.int64), results, task_out)
-    _in_threads(_run_groups, args, min(threads, bounds.shape[0] - 1))
+    with numba.parallel_chunksize(1):  # the groups handed out one at a time: their costs differ by map
+        _run_groups(fly, _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
+                    _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64), _c(keys, np.uint64),
+                    _c(ep_ctrl, np.int64), ep_map, int(n_ticks), float(dt), float(sigma), int(crash),
+                    float(crash_thr), int(period), _c(perturb, np.float64), order, bounds, results, task_out)
     column = lambda c: np.ascontiguousarray(results[:, c])  # noqa: E731
     return (column(0), results[:, 1].astype(np.int64), column(2), column(3), column(4), column(5),
             np.ascontiguousarray(results[:, 6:9]), column(9), task_out)
 
 
-def _in_threads(kernel, args, threads: int) -> None:
-    """kernel(*args) in this thread and in threads - 1 more at once (it releases the GIL); the first error
-    any of them raised, raised here once all are done."""
-    errors = []
-
-    def work():
-        try:
-            kernel(*args)
-        except BaseException as e:  # noqa: BLE001 (re-raised in the calling thread)
-            errors.append(e)
-
-    helpers = [threading.Thread(target=work, daemon=True) for _ in range(threads - 1)]
-    for t in helpers:
-        t.start()
-    try:
-        kernel(*args)
-    finally:
-        for t in helpers:
-            t.join()
-    if errors:
-        raise errors[0]
-
-
-@intrinsic
-def _take(typingctx, counter):
-    """counter[0] += 1, atomically; the value it had (the next group to fly)."""
-    if not (isinstance(counter, _T.Array) and counter.dtype == _T.int64 and counter.ndim == 1):
-        return None
-
-    def codegen(context, builder, signature, args):
-        data = context.make_array(signature.args[0])(context, builder, args[0]).data
-        return builder.atomic_rmw("add", data, context.get_constant(_T.int64, 1), "seq_cst")
-
-    return _T.int64(counter), codegen
-
-
-@njit(cache=True, nogil=True)
+@njit(cache=True, parallel=True)
 def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks, dt,
-                sigma, crash, crash_thr, period, perturb, order, bounds, next_group, results, task_out):
-    """`run_batch`'s kernel, run by each of its threads: they take the groups one at a time (`next_group`),
-    as the groups' costs differ by map. Group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map;
-    episode e's results (N_RESULTS) go to results[e], its task outputs to task_out[e]. (Python threads, not a
-    parallel loop: numba compiles a parallel loop's body four times over, and `prange` took 3 s to compile.)"""
+                sigma, crash, crash_thr, period, perturb, order, bounds, results, task_out):
+    """`run_batch`'s kernel: group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map; episode e's
+    results (N_RESULTS) go to results[e], its task outputs to task_out[e]."""
     no_traj = np.empty((0, N_TRAJ))
-    while True:
-        grp = _take(next_group)
-        if grp >= bounds.shape[0] - 1:
-            return
+    for grp in prange(bounds.shape[0] - 1):
         eps = order[bounds[grp]:bounds[grp + 1]]
         j = ep_map[eps[0]]
         st, rays, dyn, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
