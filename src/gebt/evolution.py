@@ -887,8 +887,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
             write_text(out / "config.toml", dataclasses.replace(on_disk, generations=cfg.generations).to_toml())
 
     # the generations' trees are written in a thread of their own, in order, so that the generations do not
-    # wait for their fsyncs (5 ms each here: 20 % of a thesis-size run's kernel time); a checkpoint waits for
-    # them and is itself on disk when save_checkpoint returns
+    # wait for their fsyncs; a checkpoint waits for them and is itself on disk when save_checkpoint returns
     writer = Writer()
 
     def save_checkpoint():

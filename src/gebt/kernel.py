@@ -62,8 +62,8 @@ Hooks.
 
 Specialisations. TASK, KIND, PERTURBED (a non-empty `perturb`) and RECORDED (a trajectory) are not arguments
 of `_fly` but constants of each compiled copy of it (`_flyer`): numba removes the branches they rule out before
-typing, so a run compiles only the task, controller and options it flies (the first nominal wall-following
-evolution compiles the tree path alone, in about a third of the time the whole kernel took).
+typing, so a run compiles only the task, controller and options it flies (a nominal wall-following evolution:
+the tree path alone).
 """
 
 from __future__ import annotations
