@@ -6,12 +6,13 @@ ex, ey the segment's direction vector, their 1/|e|^2, circles as rows (cx, cy, r
 ranges into them, the start pose and the noise key. The outline bins of the wall-coverage metric (about
 5 cm each; obstacle segments have two faces, room walls one) are numbered per map.
 
-Lockstep. `run_batch` cuts each map's episodes into groups (`_groups`, up to GROUP_MAX) and `_fly` flies a
-group tick by tick, its episodes as lanes: the lanes' rays are cast at once (`_sense`, vectorised over the
-lanes from VECTOR_MIN on), the map's random draws of the tick are drawn once for all, the lanes' trees tick
-side by side, and each lane's state between ticks is a column of `st`. A lane does exactly what the episode
-alone would (a group of one: recorded flights, `group_max=1`), so results do not depend on the grouping,
-the thread count or the batch's shape (tests/test_lockstep.py).
+Lockstep. `run_batch` cuts each map's episodes into groups (`_groups`, up to GROUP_MAX), numba's threads take
+them one at a time (`_run_groups`), and `_fly` flies a group tick by tick, its episodes as lanes: the lanes'
+rays are cast at once (`_sense`, vectorised over the lanes from VECTOR_MIN on), the map's random draws of the
+tick are drawn once for all, the lanes' trees tick side by side, and each lane's state between ticks is a
+column of `st`. A lane does exactly what the episode alone would (a group of one: recorded flights,
+`group_max=1`), so results do not depend on the grouping, the thread count or the batch's shape
+(tests/test_lockstep.py).
 
 One tick, in this order (SPEC 2, 3, 7; docs/simulator.md):
  1. true ranges at the current pose: two lines (front/back, left/right) cast in one pass over the obstacles;
@@ -49,22 +50,28 @@ without numba's runtime (`_nrt=False`): they allocate nothing (their scratch arr
 and count no references, and the task hooks and the lanes' rows (`tstate[g]`) cost nothing to bind.
 
 Hooks.
-- Tasks: `task` selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
+- Tasks: TASK selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
   hooks `_task_init`, `_task_sensors`, `_task_fitness`, `_task_final` and `_task_record` call; geometry,
   dynamics and controllers are shared. A task keeps its private state (histories, metrics) in `tstate`, its
   per-map data after the start pose in the map's `starts` row, and writes N_TASK_OUT per-episode outputs.
   A task's random draws come after the four rangers' in a fixed number per tick (common random numbers).
-- Controllers: `kind` (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
+- Controllers: KIND (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
   programs of gebt.compile (`_fly` runs them itself, lane after lane); CTRL_SGBA the SGBA wall-follower of
   gebt.sgba. A new controller is one more branch there: an njit function from its own module taking its
   parameter row `params[ctrl]`, its scratch state `cstate` (CSTATE_SIZE floats, zero at the start), the
   noisy ranges, heading and time, and returning (u_c, v_c, r_c); plus its kind number below and its entry in
   gebt.controllers.
+
+Specialisations. TASK, KIND, PERTURBED (a non-empty `perturb`) and RECORDED (a trajectory) are not arguments
+of `_fly` but constants of each compiled copy of it (`_flyer`): numba removes the branches they rule out before
+typing, so a run compiles only the task, controller and options it flies (a nominal wall-following evolution:
+the tree path alone).
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from typing import NamedTuple
 
 import numba
@@ -650,8 +657,7 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
             rays[R_RIGHT, g] = behind if meets & (behind < right) else right
 
 
-@njit(cache=True, _nrt=False)
-def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
+def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
          crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out):
     """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
     before the next step: the map's random draws of the tick, once for all lanes (each lane would draw the
@@ -663,7 +669,8 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
     Per lane g: results[g] (N_RESULTS) and task_out[g] (N_TASK_OUT). `traj` (n == 1 only; else empty) gets
     every tick. The scratch arrays come from the caller, zeroed (hits: the map's outline bins; ring: 7 x
     (LATENCY_MAX + 1) when perturbed), as this function allocates nothing and so counts no references
-    (compiled without numba's runtime, _nrt=False: see "Reference counts" above)."""
+    (compiled without numba's runtime, _nrt=False: see "Reference counts" above). Compiled by `_flyer` only,
+    for given TASK, KIND, PERTURBED and RECORDED (globals of its copy; see "Specialisations" above)."""
     seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
     n = ctrls.shape[0]
     cast = st.shape[1]  # n, or VECTOR_MIN for a small group: the vector cast is faster from PAD_MIN lanes
@@ -671,11 +678,11 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
     s1 = map_seg[j + 1]
     c0 = map_circ[j]
     c1 = map_circ[j + 1]
-    record = traj.shape[0] > 0
+    record = RECORDED
     sx = starts[j, 0]  # the start pose, every lane's
     sy = starts[j, 1]
     state = keys[j]  # the map's noise stream
-    task_normals = _task_normals(task)
+    task_normals = _task_normals(TASK)
     weight = dt / FITNESS_DT
     p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
     for g in range(n):
@@ -689,12 +696,12 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
         st[L_CRASH_T, g] = np.nan
         st[L_FREE, g] = _check(sx, sy, seg, il2, s0, s1, circ, c0, c1)[1]  # clearance - body radius, a bound
         st[L_LIVE, g] = 1.0
-        _task_init(task, tstate[g])
-        if kind == CTRL_SGBA_NAV:
+        _task_init(TASK, tstate[g])
+        if KIND == CTRL_SGBA_NAV:
             sgba_nav_init(cstate[g], params[ctrls[g]])
     # perturbations (nominal unless `perturb` is non-empty): drawn from the map's second stream, so every lane
     # gets the same values and the same draws each tick
-    pert = perturb.shape[0] > 0
+    pert = PERTURBED
     kv = K_V
     kr = K_R
     cmd_lat = 0
@@ -759,7 +766,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             st[L_COS, g] = st[L_COS, 0]
             st[L_SIN, g] = st[L_SIN, 0]
         _sense(st, cast, seg, s0, s1, circ, c0, c1, rays)
-        _task_geometry(task, seg, s0, s1, sx, sy, st, cast, rays)
+        _task_geometry(TASK, seg, s0, s1, sx, sy, st, cast, rays)
         # 2. metrics and fitness on the state the sensors see; Eq. 1 for every lane at once (it vectorises; a
         # stopped lane adds +0.0, which changes no fitness: one is never -0.0)
         for g in range(n):
@@ -767,7 +774,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             rays[R_BACK, g] = min(rays[R_BACK, g], RANGE_MAX)
             rays[R_LEFT, g] = min(rays[R_LEFT, g], RANGE_MAX)
             rays[R_RIGHT, g] = min(rays[R_RIGHT, g], RANGE_MAX)
-        if task == TASK_WALL_FOLLOWING:
+        if TASK == TASK_WALL_FOLLOWING:
             for g in range(n):
                 u = st[L_U, g]
                 v = st[L_V, g]
@@ -811,11 +818,11 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             left = rays[R_LEFT, g]
             right = rays[R_RIGHT, g]
             ts = tstate[g]
-            if task != TASK_WALL_FOLLOWING:
+            if TASK != TASK_WALL_FOLLOWING:
                 u = st[L_U, g]
                 v = st[L_V, g]
                 v_tot = 10.0 * math.sqrt(u * u + v * v)
-                shaped, bonus = _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
+                shaped, bonus = _task_fitness(TASK, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
                                               ts)
                 st[L_FITNESS, g] += shaped * weight
                 st[L_FITNESS, g] += bonus
@@ -874,14 +881,14 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             st[L_SR, g] = sr
             st[L_SB, g] = sb
             st[L_NEAR, g] = 1.0 if near else 0.0
-            if task == TASK_WALL_FOLLOWING:
+            if TASK == TASK_WALL_FOLLOWING:
                 WF.sensors(k, sf, sl, sr, ts, sens[g])
             else:
-                _task_sensors(task, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt,
+                _task_sensors(TASK, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt,
                               rays[R_TASK, g], ts, sens[g])
         # 4. controllers, lane after lane in a loop of their own (the trees' walks back to back: faster than
         # between the other steps' branches, and than a branch-free sweep of all the lanes' leaves)
-        if kind == CTRL_BT:
+        if KIND == CTRL_BT:
             for g in range(n):
                 if st[L_LIVE, g] == 0.0:
                     continue
@@ -910,7 +917,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
             for g in range(n):
                 if st[L_LIVE, g] != 0.0:
                     st[L_UC, g], st[L_VC, g], st[L_RC, g] = _control(
-                        kind, ctrls[g], params, cstate[g], sens[g], st[L_SF, g], st[L_SL, g], st[L_SR, g],
+                        KIND, ctrls[g], params, cstate[g], sens[g], st[L_SF, g], st[L_SL, g], st[L_SR, g],
                         st[L_SB, g], st[L_PSI, g], st[L_X, g], st[L_Y, g], t, dt)
         # 5a. per lane: the command's latency, the recording, and the crash models' halt (no motion)
         for g in range(n):
@@ -952,7 +959,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
                 traj[k, 15] = uc
                 traj[k, 16] = vc
                 traj[k, 17] = rc
-                if traj.shape[1] > _task_record(task, sens[g], traj, k):
+                if traj.shape[1] > _task_record(TASK, sens[g], traj, k):
                     traj[k, traj.shape[1] - 1] = cstate[g, 0]
             st[L_MOVE, g] = 1.0
             halt = crash == CRASH_STOP and st[L_NEAR, g] != 0.0
@@ -1079,7 +1086,7 @@ def _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, key
         covered = 0
         for i in range(hits.shape[1]):
             covered += hits[g, i]
-        results[g, 0] = st[L_FITNESS, g] + _task_final(task, tstate[g], dt, task_out[g])
+        results[g, 0] = st[L_FITNESS, g] + _task_final(TASK, tstate[g], dt, task_out[g])
         results[g, 1] = st[L_COLLISIONS, g]
         results[g, 2] = st[L_BAND, g]
         results[g, 3] = st[L_DISTANCE, g]
@@ -1095,54 +1102,123 @@ GROUP_MAX = 32  # episodes a lockstep group: enough lanes for the vectorised cas
 GROUP_MIN = 8  # a map's episodes are cut into smaller groups (down to this) when there are fewer than threads
 
 
-@njit(cache=True)
 def _groups(ep_map, n_maps, group_max, threads):
     """The episodes in lockstep groups: `order` (the episode indices, map by map, each map's in batch order)
     and group g = order[bounds[g]:bounds[g + 1]], all on one map. Each map's episodes are cut into near-equal
     groups of at most `group_max`, into more (down to GROUP_MIN episodes, or `group_max` when smaller) while
     there are fewer groups than `threads`."""
-    n = ep_map.shape[0]
-    count = np.zeros(n_maps, np.int64)
-    for e in range(n):
-        count[ep_map[e]] += 1
+    count = np.bincount(ep_map, minlength=n_maps).astype(np.int64)
     size = group_max
     floor = min(GROUP_MIN, group_max)
     while True:
-        n_groups = 0
-        for m in range(n_maps):
-            n_groups += (count[m] + size - 1) // size
+        n_groups = int(((count + size - 1) // size).sum())
         if n_groups >= threads or size <= floor:
             break
         size = max(floor, size // 2)
-    first = np.zeros(n_maps + 1, np.int64)
-    for m in range(n_maps):
-        first[m + 1] = first[m] + count[m]
-    order = np.empty(n, np.int64)
-    at = first[:-1].copy()
-    for e in range(n):
-        order[at[ep_map[e]]] = e
-        at[ep_map[e]] += 1
-    bounds = np.empty(n_groups + 1, np.int64)
-    bounds[0] = 0
-    g = 0
-    for m in range(n_maps):
-        parts = (count[m] + size - 1) // size
-        for p in range(parts):  # near-equal parts: the first count % parts get one more
-            bounds[g + 1] = bounds[g] + count[m] // parts + (1 if p < count[m] % parts else 0)
-            g += 1
-    return order, bounds
+    order = np.argsort(ep_map, kind="stable").astype(np.int64)
+    parts = (count + size - 1) // size
+    used = parts > 0
+    parts, count = parts[used], count[used]
+    # near-equal parts: the first count % parts of a map's get one more
+    within = np.arange(n_groups) - np.repeat(np.cumsum(parts) - parts, parts)
+    sizes = np.repeat(count // parts, parts) + (within < np.repeat(count % parts, parts))
+    return order, np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
 
 
 @njit(cache=True)
 def _scratch(n, nbins, pert):
-    """A group's zeroed scratch arrays for `_fly`: st, rays, dyn, hits, tstate, cstate, sens, ring, results,
-    task_out."""
+    """A group's scratch arrays for `_fly`: st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out;
+    zeros, but task_out NaN. (All by one np.zeros: each numpy constructor and dtype is a compile of its own.)"""
     cast = VECTOR_MIN if PAD_MIN <= n < VECTOR_MIN else n  # the lanes `_sense` casts (st and rays' width)
-    return (np.zeros((N_LANE, cast)), np.empty((N_RAYS, cast)), np.empty((N_DYN, n)),
+    task_out = np.zeros((n, N_TASK_OUT))
+    for i in range(n):
+        for c in range(N_TASK_OUT):
+            task_out[i, c] = np.nan
+    return (np.zeros((N_LANE, cast)), np.zeros((N_RAYS, cast)), np.zeros((N_DYN, n)),
             np.zeros((n, nbins), np.uint8),
             np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
-            np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.empty((n, N_RESULTS)),
-            np.full((n, N_TASK_OUT), np.nan))
+            np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.zeros((n, N_RESULTS)), task_out)
+
+
+# --- the compiled entry points -------------------------------------------------------------------------
+# `_fly` is compiled for each (task, controller kind, perturbed, recorded) a run needs, as a C callback
+# (`_flyer`) in whose globals TASK, KIND, PERTURBED and RECORDED are constants, so numba prunes the other
+# tasks' hooks, the other controllers and the unused perturbation and recording code before typing them: a
+# nominal wall-following evolution compiles only the tree path. The batch and recorded runners take the
+# callback as an argument and call it through its address: they are compiled once for all, and do not link
+# `_fly`'s code into their own (numba re-optimises and re-generates a linked callee's code in every caller, and
+# a parallel loop's gufunc adds three such callers).
+
+_T = numba.types
+
+
+def _a1(dtype):
+    return _T.Array(dtype, 1, "C")
+
+
+_F2 = _T.Array(_T.float64, 2, "C")
+PROG_TYPE = _T.Tuple((_a1(_T.int8), _a1(_T.int32), _a1(_T.float64), _a1(_T.float64), _a1(_T.int32),
+                      _a1(_T.int32), _a1(_T.int32)))  # gebt.compile.Program
+GEO_TYPE = _T.Tuple((_F2, _a1(_T.float64), _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.int64),
+                     _a1(_T.int64)))  # MapPack.geo
+# `_fly`'s arguments: prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
+# crash_thr, period, perturb, traj, then the scratch arrays of `_scratch`
+FLY_ARGS = (PROG_TYPE, _F2, GEO_TYPE, _T.int64, _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.uint64),
+            _T.int64, _T.float64, _T.float64, _T.int64, _T.float64, _T.int64, _a1(_T.float64), _F2,
+            _F2, _F2, _F2, _T.Array(_T.uint8, 2, "C"), _F2, _F2, _F2, _F2, _F2, _F2)
+
+_FLYERS: dict = {}
+_FLYERS_LOCK = threading.Lock()
+
+
+def _flyer_callback(task: int, kind: int, perturbed: bool, recorded: bool):
+    """`_fly` for (task, kind, perturbed, recorded) as a C callback, neither compiled nor loaded yet. Its own
+    qualified name gives it its own file in numba's cache, whose index key is otherwise the same for all."""
+    import types
+
+    from numba.core.ccallback import CFunc
+
+    task, kind, perturbed, recorded = int(task), int(kind), bool(perturbed), bool(recorded)
+    constants = {"TASK": task, "KIND": kind, "PERTURBED": perturbed, "RECORDED": recorded}
+    source = types.FunctionType(_fly.__code__, {**globals(), **constants}, "_fly")
+    source.__qualname__ = f"_fly_task{task}_kind{kind}_p{int(perturbed)}_r{int(recorded)}"
+    cb = CFunc(source, (FLY_ARGS, _T.void), locals={}, options={"_nrt": False})
+    cb.enable_caching()
+    _key_cache_on_inlined_sources(cb)
+    return cb
+
+
+def _flyer(task: int, kind: int, perturbed: bool, recorded: bool):
+    """`_fly` for (task, kind, perturbed, recorded), compiled or loaded from numba's cache on first use."""
+    key = (int(task), int(kind), bool(perturbed), bool(recorded))
+    with _FLYERS_LOCK:
+        cb = _FLYERS.get(key)
+        if cb is None:
+            cb = _flyer_callback(*key)
+            cb.compile()
+            _FLYERS[key] = cb
+    return cb
+
+
+def flyer_cached(task: int, kind: int, perturbed: bool = False, recorded: bool = False) -> bool:
+    """Whether numba's cache holds `_fly` for (task, kind, perturbed, recorded) for this source (numba's cache
+    internals)."""
+    cb = _flyer_callback(task, kind, perturbed, recorded)
+    index = cb._cache._cache_file._load_index()
+    return cb._cache._index_key(cb._sig, cb._targetdescr.target_context.codegen()) in index
+
+
+def _c(a, dtype):
+    """`a` as the callback's signature needs it: C-contiguous, writeable, of `dtype` (a copy only if not)."""
+    return np.require(a, dtype, ("C", "W"))
+
+
+def _prog(prog):
+    return tuple(_c(a, t.dtype.name) for a, t in zip(prog, PROG_TYPE.types))
+
+
+def _geo(geo):
+    return tuple(_c(a, t.dtype.name) for a, t in zip(geo, GEO_TYPE.types))
 
 
 def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks,
@@ -1153,64 +1229,70 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
     (gebt.perturb.Perturbation.array; empty: none). The episodes of a map fly in lockstep groups of up to
     `group_max` (`_groups`, for numba's current thread count; 1: each alone); an episode's results do not
     depend on its group."""
+    fly = _flyer(task, kind, perturb.shape[0] > 0, False)
+    ep_map = _c(ep_map, np.int64)
     order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), numba.get_num_threads())
+    n = ep_map.shape[0]
+    results = np.empty((n, N_RESULTS))
+    task_out = np.empty((n, N_TASK_OUT))
     with numba.parallel_chunksize(1):  # the groups handed out one at a time: their costs differ by map
-        return _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl,
-                           ep_map, n_ticks, dt, sigma, crash, crash_thr, period, perturb, order, bounds)
+        _run_groups(fly, _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
+                    _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64), _c(keys, np.uint64),
+                    _c(ep_ctrl, np.int64), ep_map, int(n_ticks), float(dt), float(sigma), int(crash),
+                    float(crash_thr), int(period), _c(perturb, np.float64), order, bounds, results, task_out)
+    column = lambda c: np.ascontiguousarray(results[:, c])  # noqa: E731
+    return (column(0), results[:, 1].astype(np.int64), column(2), column(3), column(4), column(5),
+            np.ascontiguousarray(results[:, 6:9]), column(9), task_out)
 
 
 @njit(cache=True, parallel=True)
-def _run_groups(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map,
-                n_ticks, dt, sigma, crash, crash_thr, period, perturb, order, bounds):
-    """`run_batch`'s kernel: group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map."""
-    n = ep_ctrl.shape[0]
-    fitness = np.empty(n)
-    collisions = np.empty(n, np.int64)
-    band = np.empty(n)
-    distance = np.empty(n)
-    coverage = np.empty(n)
-    lap = np.empty(n)
-    pose = np.empty((n, 3))
-    crash_time = np.empty(n)
-    task_out = np.empty((n, N_TASK_OUT))
+def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks, dt,
+                sigma, crash, crash_thr, period, perturb, order, bounds, results, task_out):
+    """`run_batch`'s kernel: group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map; episode e's
+    results (N_RESULTS) go to results[e], its task outputs to task_out[e]."""
     no_traj = np.empty((0, N_TRAJ))
     for grp in prange(bounds.shape[0] - 1):
         eps = order[bounds[grp]:bounds[grp + 1]]
         j = ep_map[eps[0]]
-        ctrls = ep_ctrl[eps]
         st, rays, dyn, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
                                                                               perturb.shape[0] > 0)
-        _fly(task, kind, prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-             crash_thr, period, perturb, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, out)
+        fly(prog, params, geo, j, ep_ctrl[eps], map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
+            crash_thr, period, perturb, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, out)
         for g in range(eps.shape[0]):
-            e = eps[g]
-            fitness[e] = res[g, 0]
-            collisions[e] = int(res[g, 1])
-            band[e] = res[g, 2]
-            distance[e] = res[g, 3]
-            coverage[e] = res[g, 4]
-            lap[e] = res[g, 5]
-            pose[e, 0] = res[g, 6]
-            pose[e, 1] = res[g, 7]
-            pose[e, 2] = res[g, 8]
-            crash_time[e] = res[g, 9]
-            task_out[e] = out[g]
-    return fitness, collisions, band, distance, coverage, lap, pose, crash_time, task_out
+            for c in range(N_RESULTS):  # element by element: a row copy compiles a shape check and its message
+                results[eps[g], c] = res[g, c]
+            for c in range(N_TASK_OUT):
+                task_out[eps[g], c] = out[g, c]
 
 
-@njit(cache=True)
 def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
                  n_ticks, dt, sigma, crash, crash_thr, period, perturb, traj, out):
     """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ + the
     task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
     crash tick stay as they were. Returns fitness, collisions, band time, distance, coverage, lap time, final
     x, y, psi and crash time."""
+    for name, a, shape in (("traj", traj, None), ("out", out, (N_TASK_OUT,))):  # written in place
+        if a.dtype != np.float64 or not a.flags.c_contiguous or not a.flags.writeable or \
+                (shape is not None and a.shape != shape):
+            raise ValueError(f"{name} must be a writeable C-contiguous float64 array"
+                             + (f" of shape {shape}" if shape else ""))
+    fly = _flyer(task, kind, perturb.shape[0] > 0, True)
+    return _run_recorded(fly, int(ctrl), _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
+                         _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64),
+                         _c(keys, np.uint64), int(n_ticks), float(dt), float(sigma), int(crash), float(crash_thr),
+                         int(period), _c(perturb, np.float64), traj, out)
+
+
+@njit(cache=True)
+def _run_recorded(fly, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, n_ticks, dt, sigma,
+                  crash, crash_thr, period, perturb, traj, out):
+    """`run_recorded`'s kernel."""
     st, rays, dyn, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0],
                                                                               perturb.shape[0] > 0)
-    _fly(task, kind, prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks,
-         dt, sigma, crash, crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring,
-         res, task_out)
-    out[:] = task_out[0]
+    fly(prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks, dt, sigma,
+        crash, crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, task_out)
+    for c in range(N_TASK_OUT):
+        out[c] = task_out[0, c]
     return (res[0, 0], int(res[0, 1]), res[0, 2], res[0, 3], res[0, 4], res[0, 5], res[0, 6], res[0, 7],
             res[0, 8], res[0, 9])
 
@@ -1275,10 +1357,10 @@ def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
     )
 
 
-def _key_caches_on_inlined_sources() -> None:
-    """numba keys a cached function on its own source file only, but the kernel inlines the task modules' hooks
-    and gebt.sgba's controllers: an edit there alone would load a stale compiled kernel. So the kernel's caches
-    are keyed on all those files (numba's cache internals; without them, the files' own stamps stay)."""
+def _inlined_sources_stamp():
+    """The modification stamps of the kernel's source and of the modules whose code it inlines (the task
+    modules' hooks, gebt.sgba's controllers, gebt.world's constants); None when they are not on disk (a frozen
+    install: nothing to go stale)."""
     import os
 
     from . import sgba, world
@@ -1286,13 +1368,20 @@ def _key_caches_on_inlined_sources() -> None:
 
     files = (__file__, sgba.__file__, world.__file__, navigation.__file__, wall_following.__file__)
     try:
-        stamp = tuple((os.stat(f).st_mtime, os.stat(f).st_size) for f in files)
-    except OSError:  # sources not on disk (a frozen install): nothing to go stale
-        return
-    for obj in list(globals().values()):
-        cache_file = getattr(getattr(obj, "_cache", None), "_cache_file", None)
-        if cache_file is not None and hasattr(cache_file, "_source_stamp"):
-            cache_file._source_stamp = stamp
+        return tuple((os.stat(f).st_mtime, os.stat(f).st_size) for f in files)
+    except OSError:
+        return None
 
 
-_key_caches_on_inlined_sources()
+def _key_cache_on_inlined_sources(obj) -> None:
+    """numba keys a cached function on its own source file only, but the kernel inlines the task modules' hooks
+    and gebt.sgba's controllers: an edit there alone would load a stale compiled kernel. So the kernel's caches
+    are keyed on all those files (numba's cache internals; without them, the files' own stamps stay)."""
+    cache_file = getattr(getattr(obj, "_cache", None), "_cache_file", None)
+    if cache_file is not None and hasattr(cache_file, "_source_stamp") and _STAMP is not None:
+        cache_file._source_stamp = _STAMP
+
+
+_STAMP = _inlined_sources_stamp()
+for _obj in list(globals().values()):
+    _key_cache_on_inlined_sources(_obj)
