@@ -309,7 +309,8 @@ def test_the_report_of_a_randomized_run_compares_nominal_and_under_its_perturbat
     assert "this comparison is <b>nominal</b>" in nominal and "nominal: no perturbation" in nominal
     assert "perturbed: each episode draws command_latency" in perturbed and "yaw_gain" in perturbed
     assert "randomize = command_latency=3:6" in perturbed  # the ranges, as config.toml records them
-    means = gebt.compare(["baseline", "sgba", rundir], maps=3, duration=10.0, n_resamples=200,
+    # the report flies the run's recorded crash model: a config.toml that names none is a run made under block
+    means = gebt.compare(["baseline", "sgba", rundir], maps=3, duration=10.0, n_resamples=200, crash="block",
                          perturb="command_latency=3:6, yaw_gain=0.5:0.7").summary["controllers"]
     for c in means:  # the perturbed table is the perturbed comparison's
         assert f"<td>{c['mean']:.2f}</td>" in perturbed
