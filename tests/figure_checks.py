@@ -112,6 +112,7 @@ def checked_figures():
     seen = _Checked()
     saving: list = []
     real_bytes, real_save, real_anim_save = fileio.figure_bytes, fileio.save_figure, animation.Animation.save
+    real_writer_save = fileio.Writer.save_figure
 
     def figure_bytes(fig, format="png", **kwargs):
         name = saving[-1] if saving else "embedded"
@@ -127,6 +128,13 @@ def checked_figures():
         finally:
             saving.pop()
 
+    def writer_save_figure(self, fig, path, **kwargs):  # a run's figures, rendered here, written by its thread
+        saving.append(Path(path))
+        try:
+            return real_writer_save(self, fig, path, **kwargs)
+        finally:
+            saving.pop()
+
     def anim_save(self, filename, *args, **kwargs):
         assert_readable(self._fig, f"animation {Path(filename).name}")
         seen.append("animation")
@@ -135,6 +143,7 @@ def checked_figures():
     with pytest.MonkeyPatch.context() as patch, warnings.catch_warnings():
         patch.setattr(fileio, "figure_bytes", figure_bytes)
         patch.setattr(fileio, "save_figure", save_figure)
+        patch.setattr(fileio.Writer, "save_figure", writer_save_figure)
         patch.setattr(animation.Animation, "save", anim_save)
         warnings.simplefilter("error")
         yield seen

@@ -1062,15 +1062,14 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
             hof_entries.append({"file": name, "fitness": fit})
         writer.write_text(out / "logbook.csv", _csv_text(engine.log_fields, engine.logbook))
         writer.write_text(out / "timing.csv", _csv_text(TIMING_FIELDS, timing))
-        from .fileio import figure_bytes
         from .plots import fitness_figure, tree_figure
 
         if engine.multi:
             _write_front(engine, out, front, selection)
-        writer.write_bytes(out / "fitness.png", figure_bytes(
-            fitness_figure(engine.logbook, title=f"{out.name}: seed {cfg.seed}"), dpi=110))
-        writer.write_bytes(out / "best.png", figure_bytes(
-            tree_figure(best_tree, sensors, title=f"best tree, fitness {best_fitness:.2f}"), dpi=110))
+        writer.save_figure(fitness_figure(engine.logbook, title=f"{out.name}: seed {cfg.seed}"), out / "fitness.png",
+                           dpi=110)
+        writer.save_figure(tree_figure(best_tree, sensors, title=f"best tree, fitness {best_fitness:.2f}"),
+                           out / "best.png", dpi=110)
         writer.flush()
         # written last: a run folder with result.json is a finished run (`run_status`)
         write_json(out / "result.json", {"best_fitness": best_fitness, "selection": selection,

@@ -141,6 +141,11 @@ class Writer:
     def write_text(self, path: str | os.PathLike, text: str) -> None:
         self.write_bytes(path, text.encode("utf-8"))
 
+    def save_figure(self, fig, path: str | os.PathLike, **kwargs) -> None:
+        """`save_figure`'s file, rendered here (matplotlib is not thread-safe) and written by the thread."""
+        path = Path(path)
+        self.write_bytes(path, figure_bytes(fig, path.suffix.lstrip(".") or "png", **kwargs))
+
     def write_bytes(self, path: str | os.PathLike, data: bytes) -> None:
         if self._error is not None:  # an earlier file failed: say so now, not at the end
             self.flush()
