@@ -1208,7 +1208,14 @@ class _DeferredInterrupt:
 
 def _show_progress() -> bool:
     """The library's default: a progress bar where someone watches (a terminal or a notebook on stderr)."""
+    import random
+
+    # rich draws from the global random stream when first imported (rich.style's id counter); a library call
+    # leaves its caller's stream as it found it
+    state = random.getstate()
     from rich.console import Console
+
+    random.setstate(state)
 
     console = Console(stderr=True)
     return console.is_terminal or console.is_jupyter
