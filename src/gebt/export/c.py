@@ -20,7 +20,6 @@ same include guard) would stand in for it, and no list of such names stays compl
 from __future__ import annotations
 
 import math
-import re
 
 import numpy as np
 
