@@ -23,10 +23,10 @@ from gebt.evolution import evolve
 from gebt.export import from_btcpp, to_btcpp
 from gebt.export.btcpp import LIBRARY_BUILTIN_NODES, MAX_EXPORT_DEPTH
 from gebt.grammar import Mapper
-from gebt.sensors import WALL_FOLLOWING
+from gebt.sensors import EXTENDED, WALL_FOLLOWING
 from gebt.trees import Condition, format_tree, size, walk
 from helpers import require
-from test_export import NESTED, THESIS_LIKE, reference
+from test_export import EXTENDED_TREES, NESTED, THESIS_LIKE, reference, value_range
 
 ROOT = Path(__file__).resolve().parents[1]
 BUILD_SCRIPT = ROOT / "tools" / "build_btcpp.sh"
@@ -111,18 +111,18 @@ def trees():
     return out
 
 
-def sensor_stream(tree, n, seed):
+def sensor_stream(tree, n, seed, sensors=WALL_FOLLOWING):
     """n sensor vectors (doubles): uniform over a bit beyond each sensor's range, and half the values exactly
     on a threshold of the tree or the next double either side of it."""
     rng = np.random.default_rng(seed)
-    near = {i: [] for i in range(len(WALL_FOLLOWING))}
+    near = {i: [] for i in range(len(sensors))}
     for node, _ in walk(tree):
         if isinstance(node, Condition):
             t = node.threshold
             near[node.sensor] += [t, np.nextafter(t, np.inf), np.nextafter(t, -np.inf)]
-    out = np.empty((n, len(WALL_FOLLOWING)))
-    for i, sensor in enumerate(WALL_FOLLOWING.sensors):
-        lo, hi = (-1.5, 1.5) if sensor.signed else (0.0, 4.2)
+    out = np.empty((n, len(sensors)))
+    for i, sensor in enumerate(sensors.sensors):
+        lo, hi = (0.0, 4.2) if not sensor.signed and sensor.hi == 2.55 else value_range(sensor)
         out[:, i] = rng.uniform(lo, hi, n)
         if near[i]:
             pick = rng.random(n) < 0.5
@@ -130,8 +130,8 @@ def sensor_stream(tree, n, seed):
     return out
 
 
-def library_commands(harness, xml_path, ticks):
-    stdin = " ".join(WALL_FOLLOWING.names) + "\n" + "\n".join(
+def library_commands(harness, xml_path, ticks, sensors=WALL_FOLLOWING):
+    stdin = " ".join(sensors.names) + "\n" + "\n".join(
         " ".join(repr(v) for v in row) for row in ticks.tolist()) + "\n"
     out = call(harness, "run", xml_path, stdin=stdin).stdout
     return [tuple(float(x) for x in line.split()) for line in out.splitlines()]
@@ -156,6 +156,21 @@ def test_library_ticks_every_export_exactly_as_gebt(harness, trees, tmp_path):
             assert 0 < held < N_TICKS  # and through ticks that hold the previous command
         total += N_TICKS
     print(f"BehaviorTree.CPP 4.10.0 agreed with gebt on {total} ticks over {len(trees)} trees")
+
+
+def test_library_ticks_extended_set_exports_exactly_as_gebt(harness, tmp_path):
+    """Trees over the navigation task's extended set: the export's ports name its nine sensors, and the
+    library ticks them as gebt does."""
+    for name, tree in EXTENDED_TREES.items():
+        xml = tmp_path / f"{name}.xml"
+        xml.write_text(to_btcpp(tree, EXTENDED, tree_id="GebtTree"))
+        assert "rssi_level, returning" in xml.read_text()
+        ticks = sensor_stream(tree, N_TICKS, seed=size(tree), sensors=EXTENDED)
+        got = library_commands(harness, xml, ticks, EXTENDED)
+        want = [(c.speed, c.yaw) for c in reference(tree, ticks)[0]]
+        bad = [i for i in range(N_TICKS) if got[i] != want[i]]
+        assert len(got) == N_TICKS and not bad, f"{name}, tick {bad[0]}: {got[bad[0]]} vs {want[bad[0]]}"
+        assert from_btcpp(xml.read_text(), EXTENDED) == tree
 
 
 def test_library_writes_files_that_import_back(harness, trees, tmp_path):

@@ -23,7 +23,7 @@ from gebt.export.btcpp import MAX_EXPORT_DEPTH, decimal_number
 from gebt.export.c import crazyflie_app, float_bound
 from gebt.export.names import BTCPP_RESERVED
 from gebt.grammar import Mapper
-from gebt.sensors import SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE
+from gebt.sensors import EXTENDED, SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE
 from gebt.transform import transform
 from gebt.trees import format_tree, parse_tree, size, walk
 from helpers import require
@@ -105,21 +105,43 @@ selector
 
 TREES = {"baseline": load_tree("baseline"), "thesis_like": THESIS_LIKE, "nested": NESTED,
          **{f"random{i}": t for i, t in enumerate(random_trees())}}
+# trees over the navigation task's extended set (issue 23): decoded ones and a hand-made homer; an export
+# writes the set's nine sensors
+EXTENDED_TREES = {f"extended{i}": Mapper(sensors=EXTENDED).decode(
+    np.random.default_rng(40 + i).integers(0, 2, 2000)).tree for i in range(3)}
+EXTENDED_TREES["homer"] = parse_tree("""selector
+    sequence
+        returning > 0.5
+        rssi_level > -52.0
+        rssi_direction < 0.0
+        action speed=0.1 yaw=1.5
+    sequence
+        wall_direction < 0.0
+        action speed=0.3 yaw=-0.4
+    action speed=0.3 yaw=0.4
+""", EXTENDED)
 
 
-def sensor_ticks(tree, n, seed):
+def value_range(sensor) -> tuple[float, float]:
+    """Where a stream's values of `sensor` lie: a bit beyond its readings."""
+    if sensor.signed:
+        return -1.5, 1.5
+    return {"rssi_level": (-85.0, -25.0), "returning": (-0.25, 1.25)}.get(sensor.name, (0.0, 4.0))
+
+
+def sensor_ticks(tree, n, seed, sensors=WALL_FOLLOWING):
     """n float32 sensor vectors: half the values uniform over (a bit beyond) each sensor's range, half on
     or beside a threshold of the tree (the float bounds and their float neighbours)."""
     rng = np.random.default_rng(seed)
-    near = {i: [] for i in range(len(WALL_FOLLOWING))}
+    near = {i: [] for i in range(len(sensors))}
     for node, _ in walk(tree):
         if isinstance(node, Condition):
             for op in "<>":
                 b = float_bound(node.threshold, op)
                 near[node.sensor] += [b, np.nextafter(b, np.float32(np.inf)), np.nextafter(b, np.float32(-np.inf))]
-    out = np.empty((n, len(WALL_FOLLOWING)), np.float32)
-    for i, sensor in enumerate(WALL_FOLLOWING.sensors):
-        lo, hi = (-1.5, 1.5) if sensor.signed else (0.0, 4.0)
+    out = np.empty((n, len(sensors)), np.float32)
+    for i, sensor in enumerate(sensors.sensors):
+        lo, hi = value_range(sensor)
         out[:, i] = rng.uniform(lo, hi, n).astype(np.float32)
         if near[i]:
             pick = rng.random(n) < 0.5
@@ -160,8 +182,8 @@ int main(void)
 """
 
 
-def build_c(tree, folder):
-    header, source = to_c(tree, WALL_FOLLOWING, "tree")
+def build_c(tree, folder, sensors=WALL_FOLLOWING):
+    header, source = to_c(tree, sensors, "tree")
     (folder / "tree.h").write_text(header)
     (folder / "tree.c").write_text(source)
     (folder / "main.c").write_text(HARNESS)
@@ -172,11 +194,11 @@ def build_c(tree, folder):
 
 
 @pytest.mark.usefixtures("c_compiler")
-@pytest.mark.parametrize("name", list(TREES))
+@pytest.mark.parametrize("name", list(TREES) + list(EXTENDED_TREES))
 def test_c_export_compiles_and_ticks_exactly_like_python(name, tmp_path):
-    tree = TREES[name]
-    exe = build_c(tree, tmp_path)
-    ticks = sensor_ticks(tree, N_TICKS, seed=size(tree))
+    tree, sensors = (TREES[name], WALL_FOLLOWING) if name in TREES else (EXTENDED_TREES[name], EXTENDED)
+    exe = build_c(tree, tmp_path, sensors)
+    ticks = sensor_ticks(tree, N_TICKS, seed=size(tree), sensors=sensors)
     stdin = "\n".join(" ".join(float(v).hex() for v in row) for row in ticks.tolist()) + "\n"
     result = subprocess.run([str(exe)], input=stdin, capture_output=True, text=True, check=True)
     # %.9g names every float32 uniquely: read it back as the float32 it is
@@ -706,13 +728,13 @@ def test_pytrees_module_runs_as_a_script(tmp_path):
     assert bad.returncode == 2 and "missing left, right, d_left" in bad.stderr
 
 
-@pytest.mark.parametrize("name", PYTREES_TREES)
+@pytest.mark.parametrize("name", PYTREES_TREES + ["extended0", "homer"])
 def test_pytrees_module_agrees_with_our_tick_over_a_sequence(name, tmp_path):
-    tree = TREES[name]
+    tree, sensors = (TREES[name], WALL_FOLLOWING) if name in TREES else (EXTENDED_TREES[name], EXTENDED)
     module = tmp_path / "tree_module.py"
-    module.write_text(to_pytrees(tree, WALL_FOLLOWING, name=name))
-    ticks = sensor_ticks(tree, 1500, seed=3)
-    stdin = "\n".join(" ".join(f"{s}={float(v)!r}" for s, v in zip(WALL_FOLLOWING.names, row))
+    module.write_text(to_pytrees(tree, sensors, name=name))
+    ticks = sensor_ticks(tree, 1500, seed=3, sensors=sensors)
+    stdin = "\n".join(" ".join(f"{s}={float(v)!r}" for s, v in zip(sensors.names, row))
                       for row in ticks.tolist()) + "\n"
     out = subprocess.run([sys.executable, str(module), "-"], input=stdin, capture_output=True, text=True,
                          check=True).stdout.splitlines()

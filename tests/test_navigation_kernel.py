@@ -11,7 +11,7 @@ from gebt import kernel as K
 from gebt.errors import GebtError
 from gebt.grammar import Mapper
 from gebt.reference import reference_episode
-from gebt.sensors import EXPLORATION
+from gebt.sensors import EXPLORATION, EXTENDED
 from gebt.sgba import SGBANavigator, SGBANavParams, sgba_nav_params
 from gebt.simulation import fly, simulate
 from gebt.tasks import make_map
@@ -88,6 +88,49 @@ def test_trees_fly_as_the_reference_does(case):
     m = make_map(NAV, 100 + case)
     for t in trees[case % 3:case % 3 + 1] + trees[3:]:
         agree(t, m, 50.0, **options)
+
+
+HOMER = parse_tree("""selector
+    sequence
+        returning > 0.5
+        rssi_level > -52.0
+        rssi_direction < 0.0
+        action speed=0.1 yaw=1.5
+    sequence
+        front < 0.6
+        action speed=0.1 yaw=-1.5
+    sequence
+        left > 0.5
+        action speed=0.3 yaw=0.8
+    action speed=0.3 yaw=-0.4
+""", EXTENDED)
+
+
+@pytest.mark.parametrize("case", range(4))
+def test_trees_of_every_sensor_set_and_rule_fly_as_the_reference_does(case):
+    """The extended set (first difference over 2 s and 1 s, or the thesis's rule) and the thesis's seven under
+    the first difference, from both start placements: whole episodes against the reference."""
+    sensors = [EXTENDED, EXTENDED.with_rssi(window=1.0), EXTENDED.with_rssi("second-difference", 1.0),
+               EXPLORATION.with_rssi("first-difference", 3.0)][case]
+    rng = np.random.default_rng(case)
+    trees = [Mapper(sensors=sensors).decode(rng.integers(0, 2, 2000)).tree for _ in range(2)]
+    m = make_map(NAV, 200 + case, ("wall", "open")[case % 2])
+    for t in trees + ([HOMER] if len(sensors) == len(EXTENDED) else [WALL_FOLLOWER]):
+        ep, _ = agree(t, m, 40.0, sensors=sensors, crash=("block", "stop")[case % 2])
+    assert ep.columns[K.N_TRAJ + 3:K.N_TRAJ + 5] == ("rssi_level", "returning")
+    assert ep.settings["rssi_rule"] == sensors.rssi_rule and ep.settings["sensors"] == sensors.name
+    assert sorted(set(ep["returning"].tolist())) == [0.0, 1.0]
+    if sensors.rssi_rule == "first-difference":  # 0 until 2m windows closed, then the sign
+        m_ticks = int(2 * sensors.rssi_window * 20)
+        assert np.all(ep["rssi_direction"][:m_ticks - 1] == 0.0) and {-1.0, 1.0} <= set(ep["rssi_direction"])
+
+
+def test_the_homer_turns_only_when_returning_near_home_and_the_signal_falls():
+    ep = fly(HOMER, make_map(NAV, 1), task=NAV, duration=40.0, sensors=EXTENDED, trace=True, crash="block")
+    homing = (ep["returning"] == 1.0) & (ep["rssi_level"] > -52.0) & (ep["rssi_direction"] < 0.0)
+    assert homing.sum() > 100 and not homing[:400].any()
+    assert ep.trace is not None  # the trace re-ticked the tree over the recorded nine sensors
+    np.testing.assert_array_equal(ep["cmd_r"][homing], 1.5)
 
 
 def test_a_spin_flips_wall_direction_and_forces_rssi_direction_for_40_s():
@@ -168,8 +211,9 @@ def test_direction_sensors_in_the_kernel_follow_their_references_on_scripted_sam
         g = (samples[k] - base) / N.RSSI_SIGMA
         sample = base + N.RSSI_SIGMA * g
         want = ref.update(sample, steps[k])
-        N.sensors(k, half, dt, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, steps[k], g, 0.0, tstate, sens)
-        assert (sens[5], sens[6]) == want, k
+        N.sensors(k, half, dt, 1.0, 1.0, 1.0, 2.0, 2.0, 2.0, 2.0, steps[k], g, 0.0, tstate, sens,
+                  N.sensing_row(EXPLORATION))
+        assert tuple(sens[5:9]) == want, k
         assert sens[N.SENS_RSSI] == sample
         seen_forced += sens[5] == 0.0
         seen_flip += k > 0 and want[0] != 0 and want[0] != prev

@@ -76,7 +76,7 @@ def test_window_means_are_the_references():
     for s in samples:
         ref.add(s, False)
         if ref.count == 0:
-            rs.append(ref.r)
+            rs.append(ref.means[-1])
     r = rb.window_means(samples)
     assert len(r) == 50 and r.tolist() == rs  # bit for bit: summed in tick order
 
@@ -108,7 +108,7 @@ def test_thesis_rule_is_the_reference():
     yaw[1000:1300] = 4.0 * math.pi / 300 + 1e-9  # one flip near tick 1300
     yaw[6500:6550] = -4.0 * math.pi / 50 - 1e-9  # one back, while returning
     ref = nav.DirectionSensors()
-    readings, walls = zip(*(ref.update(s, y) for s, y in zip(samples, yaw)))
+    readings, walls, *_ = zip(*(ref.update(s, y) for s, y in zip(samples, yaw)))
     walls = np.array(walls)
     assert np.sum(walls[1:] != walls[:-1]) == 2
     assert np.array_equal(rb.thesis_reading_ticks(samples, walls), np.array(readings))
@@ -155,3 +155,18 @@ def test_rank_and_spearman():
     assert rb.rank(np.array([3.0, 1.0, 2.0, 1.0])).tolist() == [3.0, 0.5, 2.0, 0.5]
     a = np.arange(50.0)
     assert rb.spearman(a, a ** 3) == pytest.approx(1.0) and rb.spearman(a, -a) == pytest.approx(-1.0)
+
+
+@pytest.mark.parametrize("m", [1, 2, 5])
+def test_the_new_rules_are_the_references(m):
+    """The tool's first difference and rssi_level, tick by tick, are DirectionSensors' (the kernel's oracle)
+    under the first-difference rule: two implementations of the definitions agree."""
+    rng = np.random.default_rng(m)
+    n = 3000
+    samples = -55.0 + 2.0 * rng.standard_normal(n) + 3.0 * np.sin(np.arange(n) / 200.0)
+    ref = nav.DirectionSensors(0.05, n // 2 * 0.05, rule="first-difference", window=float(m))
+    readings, _, levels, returning = map(np.array, zip(*(ref.update(s, 0.0) for s in samples)))
+    want = rb.per_tick(rb.first_difference(rb.window_means(samples), m)[0], n)
+    assert np.array_equal(readings, want)
+    assert np.allclose(levels, rb.rssi_level(samples, m), rtol=0, atol=1e-9)
+    assert returning.tolist() == [0.0] * (n // 2) + [1.0] * (n - n // 2)

@@ -155,25 +155,41 @@ def _task_option(what: str = "fly in"):
 
 _sensors_option = click.option(
     "--sensors", "sensor_set", default=None,
-    help="The sensor set the tree reads (wall-following, exploration) [default: the task's].")
+    help="The sensor set the tree reads (wall-following, exploration, extended) [default: the one its run folder "
+         "or its file's '# sensors:' line names, else the task's].")
 
 
 def _sensor_set(sensor_set: str | None, task: str | None, trees=()):
-    """The sensor set a tree command reads: the task's (--task, or the one the run folders among `trees`
-    record), or --sensors when neither is given, else wall-following's; --sensors and a task of another set
-    are refused."""
+    """The sensor set a tree command reads: the one the run folders or `.bt` files among `trees` record, else
+    --sensors, else the task's (--task, or the run folders'); without a task, --sensors alone says which
+    task's trees these are (else wall-following's). A --sensors of another task, or other than the trees
+    record, is refused."""
     from .sensors import SENSOR_SETS
-    from .tasks import TASKS, infer_task, run_task
+    from .tasks import TASKS, infer_task, run_sensors, run_task
+    from .trees import file_sensors
 
     if sensor_set is not None and sensor_set not in SENSOR_SETS:
         raise GebtError(f"unknown sensor set '{sensor_set}' (known: {', '.join(SENSOR_SETS)})")
     if sensor_set is not None and task is None and all(run_task(t) is None for t in trees):
-        return SENSOR_SETS[sensor_set]
-    name = infer_task(task, trees)
-    sensors = TASKS[name].sensors
-    if sensor_set is not None and sensor_set != sensors.name:
-        raise GebtError(f"--sensors {sensor_set}: the {name} task's trees read the {sensors.name} sensors")
-    return sensors
+        task = next((t.name for t in TASKS.values() if any(s.name == sensor_set for s in t.sensor_sets)), None)
+        if task is None:
+            return SENSOR_SETS[sensor_set]
+    if task is None and all(run_task(t) is None for t in trees):  # a file's sensors line names its task's set
+        named = [s for tree in trees if Path(tree).is_file() and (s := file_sensors(tree)) is not None]
+        task = next((t.name for t in TASKS.values() for s in named if s in t.sensor_sets), None)
+    t = TASKS[infer_task(task, trees)]
+    recorded = [(tree, s) for tree in trees if (s := run_sensors(tree) if run_task(tree) is not None else
+                                                 file_sensors(tree, t) if Path(tree).is_file() else None)]
+    if sensor_set is not None:
+        try:
+            asked = t.sensor_set(sensor_set)
+        except GebtError as e:
+            raise GebtError(f"--sensors {sensor_set}: {e}") from None
+        for tree, s in recorded:
+            if s.name != sensor_set:
+                raise GebtError(f"--sensors {sensor_set}: {tree} reads the {s.name} sensors")
+        return recorded[0][1] if recorded else asked
+    return recorded[0][1] if recorded else t.sensors
 
 
 def _mapper(genome_bits: int, codon_bits: int, grammar: str | None, sensors):
@@ -655,6 +671,12 @@ EVOLVE_HELP = {
                  "(crazyflie), a TOML file or name=lo:hi pairs (docs/simulator.md#perturbations); config.toml "
                  "records the ranges.",
     "start": START_HELP + " [default: the task's: wall on navigation]",
+    "sensors": "Sensor set the trees read: navigation's exploration (the thesis's seven) or extended (+ rssi_level, "
+               "returning); docs/navigation.md#the-rssi-sensors [default: the task's].",
+    "rssi_rule": "Navigation: rssi_direction's rule, second-difference (the thesis's) or first-difference "
+                 "[default: the sensor set's: exploration second-difference, extended first-difference].",
+    "rssi_window": "Navigation: the first-difference rule's and rssi_level's window, whole seconds 1-8 "
+                   "[default: the sensor set's: 1 s, extended 2 s].",
     **MODEL_HELP,
 }
 
@@ -674,6 +696,7 @@ EVOLVE_TYPES = {
     "checkpoint_every": click.IntRange(1),
     "crash": click.Choice(CRASH_MODEL_NAMES), "collision_penalty": click.FloatRange(0),
     "start": click.Choice(["wall", "open"]),
+    "rssi_rule": click.Choice(["second-difference", "first-difference"]), "rssi_window": click.FloatRange(0),
 }
 
 
@@ -688,7 +711,7 @@ def _evolve_options(f):
             f = click.option(f"{flag}/--no-{flag[2:]}", fld.name, default=None,
                              help=f"{EVOLVE_HELP[fld.name]} [default: {'on' if fld.default else 'off'}]")(f)
         else:
-            shown = f" [default: {fld.default}]" if fld.default != "" else ""
+            shown = f" [default: {fld.default}]" if fld.default != "" and "[default:" not in EVOLVE_HELP[fld.name] else ""
             f = click.option(flag, fld.name, type=EVOLVE_TYPES.get(fld.name, type(fld.default)), default=None,
                              help=f"{EVOLVE_HELP[fld.name]}{shown}")(f)
     return f

@@ -36,13 +36,17 @@ class Controller:
 
 
 class BTController(Controller):
+    """A behavior tree; `sensors`: the sensor set it reads and flies with (a run folder's or a `.bt` file's;
+    None: whatever set the call flies trees with)."""
+
     kind = CTRL_BT
 
-    def __init__(self, tree, name: str = "tree"):
+    def __init__(self, tree, name: str = "tree", sensors=None):
         if not isinstance(tree, (T.Sequence, T.Selector, T.FlatTree)):
             raise GebtError(f"a BT controller needs a tree, not {type(tree).__name__}")
         self.tree = tree
         self.name = name
+        self.sensors = sensors
 
 
 class SGBAController(Controller):
@@ -102,10 +106,12 @@ def _options(text: str, spec: str) -> dict:
     return out
 
 
-def resolve(spec, task="wall-following") -> Controller:
+def resolve(spec, task="wall-following", sensors=None) -> Controller:
     """A controller from its spec: a Controller (returned as is), a tree (Node or FlatTree), `baseline`, a
-    registered family (`sgba`, `sgba:ref=0.4`), the path of a `.bt` file, or an evolve run folder."""
-    from .tasks import get_task
+    registered family (`sgba`, `sgba:ref=0.4`), the path of a `.bt` file, or an evolve run folder. A run folder
+    or a `.bt` file that records its sensor set reads and flies with that set; `baseline` and other files
+    with `sensors` (a SensorSet of the task's; None: the task's default)."""
+    from .tasks import get_task, run_sensors
 
     if isinstance(spec, Controller):
         return spec
@@ -114,6 +120,7 @@ def resolve(spec, task="wall-following") -> Controller:
     if not isinstance(spec, (str, Path)):
         raise GebtError(f"cannot make a controller from {type(spec).__name__}")
     task = get_task(task)
+    sensors = sensors or task.sensors
     text = str(spec)
     if not text.strip():
         raise GebtError("an empty controller name (give a .bt file, a run folder, baseline or sgba)")
@@ -121,18 +128,20 @@ def resolve(spec, task="wall-following") -> Controller:
     if family in REGISTRY and (sep or not Path(text).is_file()):
         return REGISTRY[family](_options(rest, text), task)
     if text in T.BUILTIN_TREES:
-        return BTController(T.load_tree(text, task.sensors), name=text)
+        return BTController(T.load_tree(text, sensors), name=text, sensors=sensors)
     path = Path(text)
     if path.is_dir():  # an evolve run folder flies its best tree, under the folder's name
         from .tasks import infer_task
 
         infer_task(task.name, [path])  # a run of another task: its tree reads other sensors
-        tree = T.load_tree(path, task.sensors)
-        return BTController(tree, name=tree.name)
+        sensors = run_sensors(path) or sensors
+        tree = T.load_tree(path, sensors)
+        return BTController(tree, name=tree.name, sensors=sensors)
     if not path.is_file():
         known = ", ".join([*T.BUILTIN_TREES, *REGISTRY])
         raise GebtError(f"{text}: no such controller file or run folder (built-in controllers: {known})")
-    return BTController(T.load_tree(path, task.sensors), name=path.stem)
+    sensors = T.file_sensors(path, task) or sensors
+    return BTController(T.load_tree(path, sensors), name=path.stem, sensors=sensors)
 
 
 register("sgba", _sgba)

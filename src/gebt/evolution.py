@@ -53,7 +53,8 @@ LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_s
                   "distinct_genotypes", "distinct_trees", "mean_codons"]
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
 ADDED_SETTINGS = ("crash", "crash_threshold", "sensor_period", "objectives", "collision_penalty",
-                  "final_rule", "randomize", "start")  # settings newer than the first run folders
+                  "final_rule", "randomize", "start", "sensors", "rssi_rule",
+                  "rssi_window")  # settings newer than the first run folders
 # What a run folder's config.toml that lacks a setting was run with, where that differs from today's default:
 # the crash model became `stop` after run folders had been written without one, under `block`; the navigation
 # task's start placement became `wall` after run folders had been written without one, under the open-floor
@@ -102,6 +103,12 @@ class EvolveConfig:
     # band, or "open", SPEC 11's open floor); empty: the task's default, which `validate` writes in for a task
     # with a choice
     start: str = ""
+    # the sensor set the trees read (gebt.tasks.Task.sensor_sets; navigation: "exploration", the thesis's seven,
+    # or "extended") and, for navigation, rssi_direction's rule and window (s); empty or 0: the set's, which
+    # `validate` writes in for a task with a choice
+    sensors: str = ""
+    rssi_rule: str = ""
+    rssi_window: float = 0.0
 
     @property
     def tournament(self) -> int:
@@ -169,7 +176,17 @@ class EvolveConfig:
         placement = self.placement()  # checked for every task; written in where the task has a choice
         if len(get_task(self.task).starts) > 1:  # (so a validated wall-following config switched to navigation
             self.start = placement  # by dataclasses.replace still gets navigation's default)
+        sensors = self.sensor_set()
+        if len(get_task(self.task).sensor_sets) > 1:
+            self.sensors, self.rssi_rule, self.rssi_window = sensors.name, sensors.rssi_rule, sensors.rssi_window
         return self
+
+    def sensor_set(self):
+        """The sensor set the run's trees read: `sensors` (empty: the task's default) with `rssi_rule` and
+        `rssi_window` (empty, 0: the set's), checked against the task's."""
+        from .tasks import get_task
+
+        return get_task(self.task).sensor_set(self.sensors or None, self.rssi_rule or None, self.rssi_window or None)
 
     def placement(self) -> str:
         """The start placement: `start`, or the task's default when empty (checked against the task's)."""
@@ -405,7 +422,8 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None, run_batch=No
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,
                           sensor_noise=cfg.sensor_noise, noise_seed=cfg.seed, threads=threads, crash=cfg.crash,
                           crash_threshold=cfg.crash_threshold, sensor_period=cfg.sensor_period,
-                          perturb=cfg.randomize, run_batch=run_batch, start=cfg.placement())
+                          perturb=cfg.randomize, run_batch=run_batch, start=cfg.placement(),
+                          sensors=cfg.sensor_set())
         return episode_metrics(result, names, cfg.collision_penalty)
 
     return evaluate
@@ -758,7 +776,7 @@ class Run:
     def load(cls, directory: str | Path) -> "Run":
         directory = Path(directory)
         cfg = EvolveConfig.from_run(directory)
-        sensors = _task(cfg).sensors
+        sensors = cfg.sensor_set()
         result_path = directory / "result.json"
         if not result_path.is_file() or not (directory / "best.bt").is_file():
             raise GebtError(f"{directory}: not a finished gebt run (no result.json / best.bt)")
@@ -799,7 +817,7 @@ def _task(cfg: EvolveConfig):
 
 def make_mapper(cfg: EvolveConfig) -> Mapper:
     grammar = Grammar.load(cfg.grammar) if cfg.grammar else DEFAULT_GRAMMAR
-    return Mapper(grammar, _task(cfg).sensors, cfg.genome_bits, cfg.codon_bits, cfg.max_wraps, cfg.max_nodes)
+    return Mapper(grammar, cfg.sensor_set(), cfg.genome_bits, cfg.codon_bits, cfg.max_wraps, cfg.max_nodes)
 
 
 LOGBOOK_INTS = {"generation", "map_seed", "best_size", "distinct_genotypes", "distinct_trees", "front_size"}

@@ -133,10 +133,10 @@ def contact_release(dt):
     return V_MAX * dt + CONTACT_RELEASE
 SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this skip the collision test
 
-N_SENSORS_MAX = 8
+N_SENSORS_MAX = 10  # the navigation task's nine sensors and its raw RSSI sample
 CSTATE_SIZE = 56  # the full SGBA's row (gebt.sgba.NAV_STATE_SIZE, 52 with its 13-sample median) fits
 assert SGBA_STATE_SIZE <= CSTATE_SIZE and NAV_STATE_SIZE <= CSTATE_SIZE
-TSTATE_SIZE = 56  # the navigation task's row (gebt.tasks.navigation.T_STATE_SIZE, 50) fits
+TSTATE_SIZE = 72  # the navigation task's row (gebt.tasks.navigation.T_STATE_SIZE, 68) fits
 assert NAV.T_STATE_SIZE <= TSTATE_SIZE and NAV.SENS_RSSI < N_SENSORS_MAX
 MAP_ROW_WIDTH = NAV.MAP_ROW + 8  # per map (`starts`): the start pose, then the task's map data (the room edges)
 
@@ -414,11 +414,14 @@ def _task_geometry(task, seg, s0, s1, sx, sy, st, n, rays):
 
 
 @njit(cache=True, inline="always")
-def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens):
-    """Fill `sens` with the task's sensor vector from the noisy ranges, the task's normal of this tick, g, and
-    its geometry (`_task_geometry`; wall-following's hook is called in the loop)."""
+def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens,
+                  sensing):
+    """Fill `sens` with the task's sensor vector from the noisy ranges, the task's normal of this tick, g, its
+    geometry (`_task_geometry`) and its sensing settings (`Task.sensing_row`; wall-following's hook, which has
+    none, is called in the loop)."""
     if task == TASK_NAVIGATION:
-        NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens)
+        NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens,
+                    sensing)
 
 
 @njit(cache=True, inline="always")
@@ -443,9 +446,9 @@ def _task_final(task, tstate, dt, out):
 def _task_record(task, sens, traj, k):
     if task == TASK_NAVIGATION:
         traj[k, N_TRAJ] = sens[NAV.SENS_RSSI]
-        traj[k, N_TRAJ + 1] = sens[5]
-        traj[k, N_TRAJ + 2] = sens[6]
-        return N_TRAJ + 3
+        for c in range(4):  # rssi_direction, wall_direction, rssi_level, returning
+            traj[k, N_TRAJ + 1 + c] = sens[5 + c]
+        return N_TRAJ + 5
     return N_TRAJ
 
 
@@ -658,7 +661,8 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
 
 
 def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-         crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out):
+         crash_thr, period, perturb, sensing, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, results,
+         task_out):
     """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
     before the next step: the map's random draws of the tick, once for all lanes (each lane would draw the
     same ones alone: common random numbers); the rays (`_sense`) and the task's geometry, Eq. 1 and the noisy
@@ -885,7 +889,7 @@ def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, 
                 WF.sensors(k, sf, sl, sr, ts, sens[g])
             else:
                 _task_sensors(TASK, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt,
-                              rays[R_TASK, g], ts, sens[g])
+                              rays[R_TASK, g], ts, sens[g], sensing)
         # 4. controllers, lane after lane in a loop of their own (the trees' walks back to back: faster than
         # between the other steps' branches, and than a branch-free sweep of all the lanes' leaves)
         if KIND == CTRL_BT:
@@ -1162,9 +1166,9 @@ PROG_TYPE = _T.Tuple((_a1(_T.int8), _a1(_T.int32), _a1(_T.float64), _a1(_T.float
 GEO_TYPE = _T.Tuple((_F2, _a1(_T.float64), _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.int64),
                      _a1(_T.int64)))  # MapPack.geo
 # `_fly`'s arguments: prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-# crash_thr, period, perturb, traj, then the scratch arrays of `_scratch`
+# crash_thr, period, perturb, sensing, traj, then the scratch arrays of `_scratch`
 FLY_ARGS = (PROG_TYPE, _F2, GEO_TYPE, _T.int64, _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.uint64),
-            _T.int64, _T.float64, _T.float64, _T.int64, _T.float64, _T.int64, _a1(_T.float64), _F2,
+            _T.int64, _T.float64, _T.float64, _T.int64, _T.float64, _T.int64, _a1(_T.float64), _a1(_T.float64), _F2,
             _F2, _F2, _F2, _T.Array(_T.uint8, 2, "C"), _F2, _F2, _F2, _F2, _F2, _F2)
 
 _FLYERS: dict = {}
@@ -1222,11 +1226,12 @@ def _geo(geo):
 
 
 def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks,
-              dt, sigma, crash, crash_thr, period, perturb, group_max=GROUP_MAX):
+              dt, sigma, crash, crash_thr, period, perturb, sensing, group_max=GROUP_MAX):
     """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]). Returns per-episode arrays: fitness,
     collisions, band time, distance, coverage, lap time, final pose (n, 3), crash time, and the task's outputs
     (n, N_TASK_OUT; NaN where the task has none). `perturb`: the perturbation array
-    (gebt.perturb.Perturbation.array; empty: none). The episodes of a map fly in lockstep groups of up to
+    (gebt.perturb.Perturbation.array; empty: none); `sensing`: the task's sensing settings (`Task.sensing_row`:
+    navigation's RSSI rule and window; empty for wall-following). The episodes of a map fly in lockstep groups of up to
     `group_max` (`_groups`, for numba's current thread count; 1: each alone); an episode's results do not
     depend on its group."""
     fly = _flyer(task, kind, perturb.shape[0] > 0, False)
@@ -1239,7 +1244,8 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
         _run_groups(fly, _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
                     _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64), _c(keys, np.uint64),
                     _c(ep_ctrl, np.int64), ep_map, int(n_ticks), float(dt), float(sigma), int(crash),
-                    float(crash_thr), int(period), _c(perturb, np.float64), order, bounds, results, task_out)
+                    float(crash_thr), int(period), _c(perturb, np.float64), _c(sensing, np.float64), order, bounds,
+                    results, task_out)
     column = lambda c: np.ascontiguousarray(results[:, c])  # noqa: E731
     return (column(0), results[:, 1].astype(np.int64), column(2), column(3), column(4), column(5),
             np.ascontiguousarray(results[:, 6:9]), column(9), task_out)
@@ -1247,7 +1253,7 @@ def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
 
 @njit(cache=True, parallel=True)
 def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks, dt,
-                sigma, crash, crash_thr, period, perturb, order, bounds, results, task_out):
+                sigma, crash, crash_thr, period, perturb, sensing, order, bounds, results, task_out):
     """`run_batch`'s kernel: group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map; episode e's
     results (N_RESULTS) go to results[e], its task outputs to task_out[e]."""
     no_traj = np.empty((0, N_TRAJ))
@@ -1257,7 +1263,8 @@ def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, ke
         st, rays, dyn, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
                                                                               perturb.shape[0] > 0)
         fly(prog, params, geo, j, ep_ctrl[eps], map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-            crash_thr, period, perturb, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, out)
+            crash_thr, period, perturb, sensing, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res,
+            out)
         for g in range(eps.shape[0]):
             for c in range(N_RESULTS):  # element by element: a row copy compiles a shape check and its message
                 results[eps[g], c] = res[g, c]
@@ -1266,7 +1273,7 @@ def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, ke
 
 
 def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-                 n_ticks, dt, sigma, crash, crash_thr, period, perturb, traj, out):
+                 n_ticks, dt, sigma, crash, crash_thr, period, perturb, sensing, traj, out):
     """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ + the
     task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
     crash tick stay as they were. Returns fitness, collisions, band time, distance, coverage, lap time, final
@@ -1280,17 +1287,18 @@ def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbi
     return _run_recorded(fly, int(ctrl), _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
                          _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64),
                          _c(keys, np.uint64), int(n_ticks), float(dt), float(sigma), int(crash), float(crash_thr),
-                         int(period), _c(perturb, np.float64), traj, out)
+                         int(period), _c(perturb, np.float64), _c(sensing, np.float64), traj, out)
 
 
 @njit(cache=True)
 def _run_recorded(fly, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, n_ticks, dt, sigma,
-                  crash, crash_thr, period, perturb, traj, out):
+                  crash, crash_thr, period, perturb, sensing, traj, out):
     """`run_recorded`'s kernel."""
     st, rays, dyn, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0],
                                                                               perturb.shape[0] > 0)
     fly(prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks, dt, sigma,
-        crash, crash_thr, period, perturb, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res, task_out)
+        crash, crash_thr, period, perturb, sensing, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res,
+        task_out)
     for c in range(N_TASK_OUT):
         out[c] = task_out[0, c]
     return (res[0, 0], int(res[0, 1]), res[0, 2], res[0, 3], res[0, 4], res[0, 5], res[0, 6], res[0, 7],

@@ -157,19 +157,20 @@ def sweep_blocked(m: Map, ax: float, ay: float, bx: float, by: float) -> bool:
 def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, duration: float = 300.0,
                       dt: float = 0.05, sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = DEFAULT_CRASH,
                       crash_threshold: float = 0.1, sensor_period: float = 0.0,
-                      task: str = "wall-following", perturb=None) -> tuple[dict, list]:
+                      task: str = "wall-following", perturb=None, sensors=None) -> tuple[dict, list]:
     """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose, crash time (and the
     navigation task's metrics); one row per tick flown in kernel.TRAJ_COLUMNS order, then the task's recorded
     columns (under crash="stop" the rows end at the crash tick). `tree` is a tree, or a fresh SGBAReference
     (SGBANavigator for navigation, its half_time the episode's): then each row ends with its state after the
     tick's control step (the kernel's last column). `sensor_period` in s (0: a reading every tick). `perturb`:
     as `simulate` takes it; the noisy columns are then what the controller saw, the command columns what it
-    chose."""
+    chose. `sensors`: the navigation sensor set (None: the thesis's seven); the tree reads its first sensors."""
     nav = task == NAV.TASK_NAME
+    sensors = sensors or NAV.SENSORS
     sgba = isinstance(tree, (SGBAReference, SGBANavigator))
     n_ticks = int(round(duration / dt))
     half = n_ticks // 2
-    directions = NAV.DirectionSensors(dt, half * dt) if nav else None
+    directions = NAV.DirectionSensors(dt, half * dt, sensors.rssi_rule, sensors.rssi_window) if nav else None
     yaw_step = 0.0
     rights: list[float] = []
     clip = lambda v, lo, hi: lo if v < lo else hi if v > hi else v  # noqa: E731
@@ -251,8 +252,9 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         if nav:
             rights.append(sr)
             sample = NAV.beacon_rssi(m, x, y, noise)
-            rssi_direction, wall_direction = directions.update(sample, yaw_step)
-            readings = (sf, sl, sr, d_left, sr - rights[max(0, k - NAV.CHANGE_LAG)], rssi_direction, wall_direction)
+            rssi_direction, wall_direction, level, returning = directions.update(sample, yaw_step)
+            readings = (sf, sl, sr, d_left, sr - rights[max(0, k - NAV.CHANGE_LAG)], rssi_direction, wall_direction,
+                        level, returning)
         else:
             readings = (sf, sl, sr, d_left)
         if isinstance(tree, SGBANavigator):
@@ -267,7 +269,8 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         ua, va, ra = ua * speed_gain, va * speed_gain, ra * yaw_gain
         gx, gy = (extra.normal(), extra.normal()) if draw_drift else (0.0, 0.0)  # every tick
         row = [t, x, y, psi, u, v, r, front, left, right, back, sf, sl, sr, sb, uc, vc, rc]
-        tail = ([sample, rssi_direction, wall_direction] if nav else []) + ([tree.state] if sgba else [])
+        tail = ([sample, rssi_direction, wall_direction, level, returning] if nav else []) + \
+            ([tree.state] if sgba else [])
         xs.append(x)
         ys.append(y)
         if (crash == "stop" and near) or (crash == "hold" and min(sf, sl, sr, sb) <= crash_threshold):

@@ -355,7 +355,8 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
         traced = isinstance(c, BTController) or c.state_names is not None
         ep = fly(c, m, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
                  trace=traced, **model)
-        data = _panel_data(name, ep, m, task.sensors)
+        sensors = ep.trace.sensors if ep.trace is not None else task.sensors  # a tree's own set
+        data = _panel_data(name, ep, m, sensors)
         timed = [(data["X"][k], data["Y"][k], k, "hit") for k in data["hits"]]
         if data["found"] is not None:
             k = data["found"]
@@ -371,13 +372,13 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
             how = outcome(mt)
         tree = ""
         if ep.trace is not None:
-            tree = f'<div class="treebox">{_tree_svg(ep.trace.tree, task.sensors)}</div>'
+            tree = f'<div class="treebox">{_tree_svg(ep.trace.tree, sensors)}</div>'
         blocks.append(
             f'<div class="panel" data-index="{i}" data-name="{html.escape(name)}"><h2 style="color:'
             f'{_hex(colours[name])}">{html.escape(name)}</h2><div class="summary">fitness {mt["fitness"]:.2f}, '
             f'{mt["collisions"]} collisions, {how}</div>'
             f'<div class="cols"><div class="mapbox">{_map_svg(m, _hex(colours[name]), timed)}</div>'
-            f'{_readout(task.sensors, data.get("labelKind"), navigation)}{tree}</div></div>')
+            f'{_readout(sensors, data.get("labelKind"), navigation)}{tree}</div></div>')
     n = len(panels[0]["X"])
     settings = ep.settings
     half = return_row(ep)

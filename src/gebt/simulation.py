@@ -226,12 +226,12 @@ def resolve_maps(maps, task: Task, start: str | None = None) -> list[Map]:
     return out
 
 
-def _controllers(trees, task: Task) -> list[Controller]:
+def _controllers(trees, task: Task, sensors=None) -> list[Controller]:
     if isinstance(trees, (str, os.PathLike, Controller, T.Sequence, T.Selector, T.FlatTree)):
         trees = [trees]  # FlatTree is a tuple: test it before treating the argument as a list
     out = []
     for i, t in enumerate(trees):
-        c = resolve(t, task)
+        c = resolve(t, task, sensors)
         if c is not t and isinstance(c, BTController) and c.name == "tree":
             c.name = f"tree {i}"
         out.append(c)
@@ -240,13 +240,20 @@ def _controllers(trees, task: Task) -> list[Controller]:
     return out
 
 
-def _kernel_inputs(controllers: list[Controller], task: Task, n_ticks: int, dt: float):
-    """(kind, prog, params) for controllers of one kind."""
+def _sensing(c: Controller, task: Task, sensors) -> tuple:
+    """The kernel's sensing row a controller flies with: a tree's own sensor set's (`BTController.sensors`),
+    else `sensors`, the call's."""
+    return tuple(task.sensing_row(getattr(c, "sensors", None) or sensors).tolist())
+
+
+def _kernel_inputs(controllers: list[Controller], task: Task, n_ticks: int, dt: float, sensors):
+    """(kind, prog, params, sensing) for controllers of one kind and one sensor set (`_sensing`)."""
     kind = controllers[0].kind
     if kind not in K.CONTROLLER_KINDS:
         raise GebtError(f"controller {controllers[0].name!r} has kind {kind}, which the kernel does not know")
     bts = [c.tree for c in controllers] if kind == K.CTRL_BT else []
-    prog = tuple(compile_trees(bts, len(task.sensors)))
+    widest = max((len(c.sensors or sensors) for c in controllers if kind == K.CTRL_BT), default=len(sensors))
+    prog = tuple(compile_trees(bts, widest))
     rows = [np.asarray(c.params(), np.float64).ravel() for c in controllers]
     width = len(rows[0])
     if any(len(r) != width for r in rows):
@@ -254,7 +261,7 @@ def _kernel_inputs(controllers: list[Controller], task: Task, n_ticks: int, dt: 
     params = np.ascontiguousarray(np.array(rows, np.float64).reshape(len(rows), width))
     if kind == K.CTRL_SGBA_NAV:  # SGBA turns inbound when the task does: at the episode's half time
         params[:, NP_HALF_TIME] = (n_ticks // 2) * dt
-    return kind, prog, params
+    return kind, prog, params, np.array(_sensing(controllers[0], task, sensors), np.float64)
 
 
 def kernels_cached(task="wall-following", kind=K.CTRL_BT, perturb=None) -> bool:
@@ -294,7 +301,7 @@ class Threads:
 
 def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02, noise_seed=0,
              threads=None, crash=DEFAULT_CRASH, crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
-             perturb=None, run_batch=None, start=None) -> BatchResult:
+             perturb=None, run_batch=None, start=None, sensors=None) -> BatchResult:
     """Fly every tree (Node, FlatTree, Controller or controller spec) on every map (Map or seed of the
     task's generator) for `duration` s (default: the task's, 300 s). Returns a BatchResult of
     (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all). `crash`: "stop" (the
@@ -304,12 +311,15 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     docs/simulator.md. `run_batch` flies the episodes: a function with `kernel.run_batch`'s arguments and
     results (default: that kernel, here; `gebt.distributed.DaskBatch`
     spreads the episodes over a Dask cluster). `start`: the start placement of the maps given by seed (None:
-    the task's default; the navigation task's `wall` or `open`, docs/navigation.md#start-placement)."""
+    the task's default; the navigation task's `wall` or `open`, docs/navigation.md#start-placement).
+    `sensors`: the sensor set trees given as trees read (a name or a gebt.sensors.SensorSet of the task's;
+    None: the task's default); a run folder or `.bt` file that records its set flies with that one."""
     run_batch = run_batch or K.run_batch
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     model = check_model(crash, crash_threshold, sensor_period, dt, duration)
     pert, pert_array = check_perturb(perturb, dt)
-    controllers = _controllers(trees, task)
+    sensors = task.sensor_set(sensors)
+    controllers = _controllers(trees, task, sensors)
     start = task.check_start(start)
     maps = resolve_maps(maps, task, start)
     pack = K.pack_maps(maps, noise_seed)
@@ -318,17 +328,17 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     out = {name: np.empty(shape, np.int64 if name == "collisions" else np.float64) for name in METRICS}
     extra = {name: np.empty(shape) for name in task.metrics}
     pose = np.empty(shape + (3,))
-    kinds = sorted({c.kind for c in controllers})
+    keys = [(c.kind, _sensing(c, task, sensors)) for c in controllers]
     with Threads(threads):
-        for kind in kinds:  # one kernel call per controller kind
-            idx = np.array([i for i, c in enumerate(controllers) if c.kind == kind], np.int64)
-            kind, prog, params = _kernel_inputs([controllers[i] for i in idx], task, n_ticks, dt)
+        for key in sorted(set(keys)):  # one kernel call per controller kind and sensing
+            idx = np.array([i for i, k in enumerate(keys) if k == key], np.int64)
+            kind, prog, params, sensing = _kernel_inputs([controllers[i] for i in idx], task, n_ticks, dt, sensors)
             # map by map, so a chunk of the batch (gebt.distributed) holds whole maps: lockstep groups
             ep_map = np.repeat(np.arange(n_m, dtype=np.int64), len(idx))
             ep_ctrl = np.tile(np.arange(len(idx), dtype=np.int64), n_m)
             res = run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
                             pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma, *model,
-                            pert_array)
+                            pert_array, sensing)
             for name, arr in zip(METRICS, res[:6] + res[7:]):
                 out[name][idx] = arr.reshape(n_m, len(idx)).T
             pose[idx] = res[6].reshape(n_m, len(idx), 3).transpose(1, 0, 2)
@@ -342,7 +352,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
 
 def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
         noise_seed=0, trace=False, crash=DEFAULT_CRASH, crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
-        perturb=None, start=None) -> Episode:
+        perturb=None, start=None, sensors=None) -> Episode:
     """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in
     `Episode.labels["state"]`) for controllers with states (`sgba`); for a tree, the action in force as an
@@ -350,26 +360,27 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     and `perturb` are `simulate`'s; under `crash="stop"` the trajectory ends at the crash tick. With a
     perturbation the `*_noisy` columns are what the controller saw (latency and dropouts included) and `cmd_*`
     what it chose (the drone acts on it `command_latency` ticks later). `start`: the start placement of a map
-    given by seed (None: the task's default)."""
+    given by seed (None: the task's default); `sensors`: `simulate`'s."""
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     model = check_model(crash, crash_threshold, sensor_period, dt, duration)
     pert, pert_array = check_perturb(perturb, dt)
     if n_ticks > MAX_RECORDED_TICKS:
         raise GebtError(f"a recorded episode may have at most {MAX_RECORDED_TICKS:,} ticks "
                         f"({MAX_RECORDED_TICKS * dt:g} s at dt {dt:g} s), not {n_ticks:,}")
-    (controller,) = _controllers([tree], task)
+    sensors = task.sensor_set(sensors)
+    (controller,) = _controllers([tree], task, sensors)
     tree_trace = trace and isinstance(controller, BTController)
     if trace and not tree_trace and controller.state_names is None:
         raise GebtError(f"{controller.name}: has no states to trace (tracing is for state-machine controllers "
                         f"such as sgba)")
     (m,) = resolve_maps([map], task, start)
     pack = K.pack_maps([m], noise_seed)
-    kind, prog, params = _kernel_inputs([controller], task, n_ticks, dt)
+    kind, prog, params, sensing = _kernel_inputs([controller], task, n_ticks, dt, sensors)
     traj = np.zeros((n_ticks, K.N_TRAJ + len(task.record) + (1 if trace and not tree_trace else 0)))
     task_out = np.full(K.N_TASK_OUT, np.nan)
     f, col, band, dist, cov, lap, x, y, psi, crash_t = K.run_recorded(
         task.kernel_id, kind, 0, prog, params, pack.geo, pack.map_seg, pack.map_circ, pack.map_nbins,
-        pack.starts, pack.keys, n_ticks, dt, sigma, *model, pert_array, traj, task_out)
+        pack.starts, pack.keys, n_ticks, dt, sigma, *model, pert_array, sensing, traj, task_out)
     if model[0] == K.CRASH_STOP and not math.isnan(crash_t):
         traj = traj[:int(round(crash_t / dt)) + 1]  # the flight ended at the crash tick
     metrics = {"fitness": f, "collisions": int(col), "band_time": band, "distance": dist, "coverage": cov,
@@ -384,11 +395,14 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
         settings["start"] = m.start_placement
     if not pert.nominal:  # only then: a nominal episode's settings stay as they were
         settings["perturb"] = pert.to_dict()
+    flown = getattr(controller, "sensors", None) or sensors
+    if flown != task.sensors:  # only then: an episode of the default set keeps its settings
+        settings.update(sensors=flown.name, rssi_rule=flown.rssi_rule, rssi_window=flown.rssi_window)
     if tree_trace:  # derived by re-ticking the tree over the recorded readings, checked against the commands
         from .trace import trace_episode
 
         episode = Episode(controller.name, m, metrics, traj, K.TRAJ_COLUMNS + task.record, settings)
-        tr = trace_episode(episode, controller.tree, task)
+        tr = trace_episode(episode, controller.tree, task, flown)
         codes, names = tr.action_codes()
         return Episode(controller.name, m, metrics, np.column_stack([traj, codes]),
                        K.TRAJ_COLUMNS + task.record + ("action",), settings, {"action": names}, tr)

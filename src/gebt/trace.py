@@ -145,7 +145,8 @@ def trace_tree(tree, rows, sensors: SensorSet = WALL_FOLLOWING, command=(0.0, 0.
     return TreeTrace(node, sensors, status, out, writer)
 
 
-def sensor_rows(task, front, left, right, back=None, rssi_direction=None, wall_direction=None) -> np.ndarray:
+def sensor_rows(task, front, left, right, back=None, rssi_direction=None, wall_direction=None, rssi_level=None,
+                returning=None) -> np.ndarray:
     """The task's sensor vectors from per-tick range readings (m), as the kernel's `_task_sensors` derives
     them: for wall-following (front, left, right, d_left), d_left = left(k) - left(max(0, k - 10)); for
     navigation (front, left, right, d_left, d_right, rssi_direction, wall_direction), d_right like d_left, and
@@ -161,6 +162,8 @@ def sensor_rows(task, front, left, right, back=None, rssi_direction=None, wall_d
         if rssi_direction is None or wall_direction is None:
             raise GebtError("navigation sensor rows need the recorded rssi_direction and wall_direction")
         columns += [right - right[back_idx], rssi_direction, wall_direction]
+        if rssi_level is not None and returning is not None:  # the extended set's (recorded since issue 23)
+            columns += [rssi_level, returning]
     elif task.kernel_id != K.TASK_WALL_FOLLOWING:
         raise GebtError(f"task {task.name}: no sensor derivation for traces")
     return np.column_stack(columns).astype(np.float64)
@@ -169,19 +172,21 @@ def sensor_rows(task, front, left, right, back=None, rssi_direction=None, wall_d
 def episode_sensor_rows(episode, task) -> np.ndarray:
     """The sensor vectors a recorded episode's controller read, tick by tick (its noisy ranges and, for tasks
     that record them, its direction sensors)."""
-    extra = {c: episode[c] for c in ("rssi_direction", "wall_direction") if c in episode.columns}
+    extra = {c: episode[c] for c in ("rssi_direction", "wall_direction", "rssi_level", "returning")
+             if c in episode.columns}
     return sensor_rows(task, episode["front_noisy"], episode["left_noisy"], episode["right_noisy"],
                        episode["back_noisy"], **extra)
 
 
-def trace_episode(episode, tree, task="wall-following") -> TreeTrace:
+def trace_episode(episode, tree, task="wall-following", sensors: SensorSet | None = None) -> TreeTrace:
     """The trace of `tree` over a recorded episode it flew, checked against the recorded commands: every
-    tick's re-ticked (speed, yaw) must equal the kernel's (cmd_u, cmd_r) exactly."""
+    tick's re-ticked (speed, yaw) must equal the kernel's (cmd_u, cmd_r) exactly. `sensors`: the set the tree
+    reads (None: the task's default)."""
     from .tasks import get_task
 
     task = get_task(task)
     rows = episode_sensor_rows(episode, task)
-    tr = trace_tree(tree, rows, task.sensors)
+    tr = trace_tree(tree, rows, sensors or task.sensors)
     recorded = np.column_stack([episode["cmd_u"], episode["cmd_r"]])
     bad = np.flatnonzero((tr.command != recorded).any(axis=1))
     if len(bad):

@@ -315,7 +315,8 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
 
 # built-in trees by name, one file per sensor set: `baseline` is the wall-following tree (thesis Fig. 1) over
 # the wall-following sensors and the navigation tree (thesis III-F) over the exploration ones
-BUILTIN_TREES = {"baseline": {"wall-following": "baseline.bt", "exploration": "baseline_navigation.bt"}}
+BUILTIN_TREES = {"baseline": {"wall-following": "baseline.bt", "exploration": "baseline_navigation.bt",
+                             "extended": "baseline_navigation.bt"}}
 
 
 def builtin_path(name: str, sensors: SensorSet = WALL_FOLLOWING) -> Path:
@@ -355,9 +356,55 @@ def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING, task
     return tree
 
 
+_SENSORS_LINE = re.compile(r"^#\s*sensors:\s*(.*)$")
+
+
+def sensors_line(sensors: SensorSet) -> str:
+    """The `# sensors:` line of a tree file over `sensors`, or "" for the thesis's sets (a file without the
+    line reads its task's default set, as every tree file did before the line existed)."""
+    if sensors.name in ("wall-following", "exploration") and sensors == SENSOR_SETS[sensors.name]:
+        return ""
+    extra = f", rssi_rule={sensors.rssi_rule}, rssi_window={sensors.rssi_window:g}" if sensors.rssi_rule else ""
+    return f"# sensors: {sensors.name}{extra}\n"
+
+
+def file_sensors(path: str | os.PathLike, task=None) -> SensorSet | None:
+    """The sensor set a tree file's `# sensors:` line names (of `task`'s sets, checked; None: of the task that
+    has a set of that name), None without one."""
+    from .fileio import read_text
+    from .tasks import TASKS
+
+    for lineno, line in enumerate(read_text(path, "tree file").splitlines(), 1):
+        m = _SENSORS_LINE.match(line.strip())
+        if not m:
+            continue
+        name, *options = [p.strip() for p in m.group(1).split(",")]
+        settings = {}
+        for option in options:
+            key, sep, value = option.partition("=")
+            if not sep or key.strip() not in ("rssi_rule", "rssi_window"):
+                raise GebtError(f"{path}:{lineno}: a sensors line is '# sensors: NAME[, rssi_rule=RULE]"
+                                f"[, rssi_window=SECONDS]', not {line.strip()!r}")
+            settings[key.strip()] = value.strip()
+        window = settings.get("rssi_window")
+        try:
+            window = None if window is None else float(window)
+        except ValueError:
+            raise GebtError(f"{path}:{lineno}: rssi_window must be a number of seconds, not {window!r}") from None
+        if task is None:
+            task = next((t for t in TASKS.values() if name in [s.name for s in t.sensor_sets or (t.sensors,)]), None)
+            if task is None:
+                raise GebtError(f"{path}:{lineno}: unknown sensor set {name!r} (known: {', '.join(SENSOR_SETS)})")
+        try:
+            return task.sensor_set(name, settings.get("rssi_rule"), window)
+        except GebtError as e:
+            raise GebtError(f"{path}:{lineno}: {e}") from None
+    return None
+
+
 def tree_file_text(tree: Node, sensors: SensorSet = WALL_FOLLOWING, header: str = "") -> str:
-    """The text of a .bt file: `header` as # comment lines, then the tree."""
-    return "".join(f"# {line}\n" for line in header.splitlines()) + format_tree(tree, sensors)
+    """The text of a .bt file: `header` as # comment lines, the set's `sensors_line`, then the tree."""
+    return "".join(f"# {line}\n" for line in header.splitlines()) + sensors_line(sensors) + format_tree(tree, sensors)
 
 
 def save_tree(tree: Node, path: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING, header: str = "") -> Path:

@@ -4,7 +4,8 @@ One module per task owns its parts: `wall_following` (the thesis's first experim
 exploration-and-return experiment of SPEC 11: its nine-room arenas, sensors, fitness and metrics). Each has
 its map generator, its pure-Python references and its kernel hooks (njit functions gebt.kernel inlines,
 dispatching on the task's TASK_ID). A `Task` binds a name to its sensor set (gebt.sensors), its default
-episode duration, its map generator, its kernel id and the names of its per-episode outputs. Adding a task:
+episode duration, its map generator, its kernel id, the names of its per-episode outputs, its start placements
+and its sensor sets with their kernel settings (`Task.sensing_row`). Adding a task:
 a module here with those parts, one dispatch line per hook in gebt.kernel, and an entry in TASKS.
 """
 
@@ -67,6 +68,22 @@ def run_start(path) -> str | None:
     return read_run_config(path).get("start", TASKS[task].recorded_start) or TASKS[task].starts[0]
 
 
+def run_sensors(path):
+    """The sensor set an evolve run folder's trees read (config.toml's `sensors`, `rssi_rule`, `rssi_window`;
+    a run from before sensor sets: its task's default, the thesis's); None when `path` is not a run folder."""
+    from ..fileio import read_run_config
+
+    task = run_task(path)
+    if task is None:
+        return None
+    config = read_run_config(path)
+    try:
+        return TASKS[task].sensor_set(config.get("sensors") or None, config.get("rssi_rule") or None,
+                                      config.get("rssi_window") or None)
+    except GebtError as e:
+        raise GebtError(f"{Path(path) / 'config.toml'}: {e}") from None
+
+
 def infer_start(task: str, start=None, controllers=()) -> str:
     """The start placement a command flies `task`'s maps with: `start` when given (checked); else the one every
     run folder among `controllers` records, when they agree (so an old run's comparison flies the maps it was
@@ -80,15 +97,27 @@ def infer_start(task: str, start=None, controllers=()) -> str:
     return t.check_start(None)
 
 
+def _task_of_sensors(sensors) -> str | None:
+    """The task whose sensor sets include one named as `sensors` is, when it is one task's alone."""
+    owners = [t.name for t in TASKS.values() if sensors.name in [s.name for s in t.sensor_sets or (t.sensors,)]]
+    return owners[0] if len(owners) == 1 else None
+
+
 def infer_task(task=None, controllers=(), maps=()) -> str:
-    """The task a command flies in: `task` when given (a name or None), else the one every run folder among
-    `controllers` (specs) and every Map among `maps` records, else wall-following. A run folder or map of
+    """The task a command flies in: `task` when given (a name or None), else the one every run folder and every
+    `.bt` file with a `# sensors:` line among `controllers` (specs) and every Map among `maps` records, else
+    wall-following. A run folder or map of
     another task than `task`, or run folders and maps of different tasks, are refused (GebtError naming
     them): their trees read another task's sensors, their maps are another task's arenas."""
+    from ..trees import file_sensors
+
     found = []  # (what, its task)
     for c in controllers:
         if isinstance(c, (str, os.PathLike)) and (t := run_task(c)) is not None:
             found.append((f"run folder {c}", t))
+        elif isinstance(c, (str, os.PathLike)) and str(c).endswith(".bt") and Path(c).is_file() and \
+                (s := file_sensors(c)) is not None and (t := _task_of_sensors(s)) is not None:
+            found.append((f"tree file {c} ({s.name} sensors)", t))
     for m in maps:
         if isinstance(m, Map):
             found.append((f"map {m.generator}{'' if m.seed is None else f' seed {m.seed}'}", m.task))
@@ -106,4 +135,4 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
 
 
 __all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_start",
-           "infer_task", "make_map", "run_start", "run_task"]
+           "infer_task", "make_map", "run_sensors", "run_start", "run_task"]

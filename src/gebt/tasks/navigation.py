@@ -20,7 +20,7 @@ import numpy as np
 from numba import njit
 
 from ..errors import GebtError
-from ..sensors import EXPLORATION
+from ..sensors import EXPLORATION, EXTENDED, SensorSet
 from ..world import START_CLEARANCE, Map, RoomGrid, _check_seed, point_clearance, room_walls
 from .task import Task
 from .wall_following import change as change_ring
@@ -28,6 +28,7 @@ from .wall_following import change as change_ring
 TASK_NAME = "navigation"
 GENERATOR = "nine-rooms"
 SENSORS = EXPLORATION  # front, left, right, d_left, d_right, rssi_direction, wall_direction
+SENSOR_SETS = (EXPLORATION, EXTENDED)  # the default first; `extended` adds rssi_level and returning
 DURATION = 600.0  # s
 HALF_TIME = 300.0  # s: exploring before, returning from here on
 
@@ -237,8 +238,30 @@ RSSI_SIGMA = 2.0  # dBm
 RSSI_MIN_RANGE = 0.1  # m: nearer reads as this near
 RSSI_WINDOW = 1.0  # s: R is the mean of one window's samples (20 at 20 Hz)
 WALL_TURNS = 4.0 * math.pi  # rad of yaw odometry one way that flip Wall_direction
-FORCED_TIME = 40.0  # s after a Wall_direction flip during which RSSI_direction reads 0
+FORCED_TIME = 40.0  # s after a Wall_direction flip during which RSSI_direction reads 0 (the thesis's rule)
+RSSI_RULES = ("second-difference", "first-difference")  # rssi_direction's rules: the thesis's, issue 23's
+WINDOW_MAX = 8  # s: the longest window of the first-difference rule and of rssi_level
 CHANGE_LAG = 10  # ticks: d_left and d_right are changes over 10 readings (SPEC 3)
+
+
+def check_sensing(sensors: SensorSet) -> SensorSet:
+    """A navigation sensor set's RSSI rule and window, checked (GebtError naming the problem)."""
+    rule, window = sensors.rssi_rule, sensors.rssi_window
+    if rule not in RSSI_RULES:
+        raise GebtError(f"the RSSI rule must be one of {', '.join(RSSI_RULES)}, not {rule!r}")
+    if rule == "second-difference" and window != RSSI_WINDOW:
+        raise GebtError(f"the second-difference rule is the thesis's, over {RSSI_WINDOW:g} s means: its window "
+                        f"is {RSSI_WINDOW:g} s, not {window:g} s")
+    if not (math.isfinite(window) and window == round(window) and 1 <= window <= WINDOW_MAX):
+        raise GebtError(f"the RSSI window must be a whole number of seconds from 1 to {WINDOW_MAX}, not {window:g} s")
+    return sensors
+
+
+def sensing_row(sensors: SensorSet) -> np.ndarray:
+    """The kernel's sensing settings for `sensors` (`tparams`): the rule's index in RSSI_RULES and the window
+    in 1 s means."""
+    check_sensing(sensors)
+    return np.array([RSSI_RULES.index(sensors.rssi_rule), round(sensors.rssi_window / RSSI_WINDOW)], np.float64)
 
 
 def walls_crossed(segments: np.ndarray, ax: float, ay: float, bx: float, by: float) -> int:
@@ -282,20 +305,21 @@ def change(readings, k: int, lag: int = CHANGE_LAG) -> float:
 
 
 class RSSIDirection:
-    """RSSI_direction's internal state, +1 at the start. RSSI samples are grouped in windows of
-    round(1 s / dt) ticks (ticks 0..19 are window 0 at 20 Hz); when window j closes (its last sample added),
-    R_j is the sum of its samples, in order, over their number; D1_j = R_j - R_(j-1) from j = 1 on;
+    """RSSI_direction's internal state under the thesis's rule, +1 at the start. RSSI samples are grouped in
+    windows of round(1 s / dt) ticks (ticks 0..19 are window 0 at 20 Hz); when window j closes (its last sample
+    added), R_j is the sum of its samples, in order, over their number; D1_j = R_j - R_(j-1) from j = 1 on;
     DD_j = D1_j - D1_(j-1) from j = 2 on; from j = 3 on the direction flips when DD turned: while
     exploring from DD_(j-1) <= 0 to DD_j > 0, while returning from DD_(j-1) >= 0 to DD_j < 0 (the phase of
-    the tick that closes the window)."""
+    the tick that closes the window). `means` keeps every R (the first-difference rule and rssi_level read
+    them)."""
 
     def __init__(self, dt: float = 0.05):
         self.window = max(1, round(RSSI_WINDOW / dt))
         self.direction = 1
         self.total = 0.0  # the open window's sum
         self.count = 0
-        self.r: float | None = None  # R, D1, DD of the last window closed
-        self.d1: float | None = None
+        self.means: list[float] = []  # R of every window closed
+        self.d1: float | None = None  # D1, DD of the last window closed
         self.dd: float | None = None
 
     def add(self, sample: float, returning: bool) -> bool:
@@ -306,15 +330,34 @@ class RSSIDirection:
             return False
         r = self.total / self.count
         self.total, self.count = 0.0, 0
-        d1 = None if self.r is None else r - self.r
+        d1 = None if not self.means else r - self.means[-1]
         dd = None if d1 is None or self.d1 is None else d1 - self.d1
         flip = False
         if dd is not None and self.dd is not None:
             flip = (self.dd >= 0.0 > dd) if returning else (self.dd <= 0.0 < dd)
         if flip:
             self.direction = -self.direction
-        self.r, self.d1, self.dd = r, d1, dd
+        self.means.append(r)
+        self.d1, self.dd = d1, dd
         return flip
+
+    def first_difference(self, m: int, last: float) -> float:
+        """The first-difference rule over m windows: once 2m windows have closed, +1 when the sum of the last
+        m R's (oldest first) exceeds the sum of the m before them (the signal rose: nearer), -1 when it is
+        below, `last` (the reading so far) when equal; 0 before."""
+        if len(self.means) < 2 * m:
+            return last
+        new = sum(self.means[-m:])
+        old = sum(self.means[-2 * m:-m])
+        return 1.0 if new > old else -1.0 if new < old else last
+
+    def level(self, m: int) -> float:
+        """rssi_level: the mean of the last min(m, closed) R's (summed oldest first), dBm; before any window
+        closed, the mean of the open window's samples."""
+        if not self.means:
+            return self.total / self.count
+        last = self.means[-m:]
+        return sum(last) / len(last)
 
 
 class WallDirection:
@@ -337,29 +380,39 @@ class WallDirection:
 
 
 class DirectionSensors:
-    """The two direction sensors of one episode, updated once a tick (tick k at time k dt; returning from
+    """The RSSI and direction sensors of one episode, updated once a tick (tick k at time k dt; returning from
     tick round(300 s / dt) on). `update(sample, yaw_step)` takes the tick's RSSI sample and the heading step
     r dt of the move made since the last tick (0 on the first), turns the odometry first, then adds the
-    sample, and returns the readings (rssi_direction, wall_direction): rssi_direction reads 0 on the tick of
-    a Wall_direction flip and the round(40 s / dt) - 1 ticks after it (a new flip starts the 40 s again),
-    while its own state keeps following the flip rules."""
+    sample, and returns the readings (rssi_direction, wall_direction, rssi_level, returning).
+    Under `rule` "second-difference" (the thesis's) rssi_direction is RSSIDirection's, read as 0 on the tick of
+    a Wall_direction flip and the round(40 s / dt) - 1 ticks after it (a new flip starts the 40 s again), while
+    its own state keeps following the flip rules; under "first-difference" it is
+    `RSSIDirection.first_difference` over `window` s, updated as each window closes. rssi_level is
+    `RSSIDirection.level` over `window` s; returning is 0 before the half-time tick and 1 from it on."""
 
-    def __init__(self, dt: float = 0.05, half_time: float = HALF_TIME):
+    def __init__(self, dt: float = 0.05, half_time: float = HALF_TIME, rule: str = "second-difference",
+                 window: float = RSSI_WINDOW):
         self.rssi = RSSIDirection(dt)
         self.wall = WallDirection()
         self.forced_ticks = round(FORCED_TIME / dt)
         self.half_tick = round(half_time / dt)
+        self.first = rule == "first-difference"
+        self.m = round(window / RSSI_WINDOW)
+        self.first_reading = 0.0
         self.k = 0
         self.forced_until = 0  # the first tick no longer forced
 
-    def update(self, sample: float, yaw_step: float) -> tuple[float, float]:
+    def update(self, sample: float, yaw_step: float) -> tuple[float, float, float, float]:
         k = self.k
         self.k += 1
         if self.wall.turn(yaw_step):
             self.forced_until = k + self.forced_ticks
         self.rssi.add(sample, returning=k >= self.half_tick)
-        reading = 0.0 if k < self.forced_until else float(self.rssi.direction)
-        return reading, float(self.wall.direction)
+        if self.first:
+            self.first_reading = reading = self.rssi.first_difference(self.m, self.first_reading)
+        else:
+            reading = 0.0 if k < self.forced_until else float(self.rssi.direction)
+        return reading, float(self.wall.direction), self.rssi.level(self.m), float(k >= self.half_tick)
 
 
 # --- fitness (thesis Eq. 2, SPEC 11) and the episode's metrics ----------------------------------------------
@@ -512,11 +565,20 @@ T_FOUND_1M = T_CLOSEST + 1  # the first such tick within 1 m and within 2.5 m (-
 T_FOUND_2_5M = T_FOUND_1M + 1
 T_REENTRY = T_FOUND_2_5M + 1  # the first tick back in the start room after leaving it (-1: not yet)
 T_RETURN = T_REENTRY + 1  # the first returning tick in the start room, having left it (-1: not yet)
-T_STATE_SIZE = T_RETURN + 1
+T_FDIR = T_RETURN + 1  # the first-difference rssi_direction (0 until 2m windows closed)
+T_LEVEL = T_FDIR + 1  # rssi_level as of the last window closed
+RING = 2 * WINDOW_MAX  # the last RING windows' R, window i at T_MEANS + i % RING
+T_MEANS = T_LEVEL + 1
+T_STATE_SIZE = T_MEANS + RING
 
-SENS_RSSI = 7  # the sensor vector's slot past the tree's seven: the tick's raw RSSI sample (SGBA reads it)
+# the sensor vector: the extended set's nine (the thesis's seven first), then the tick's raw RSSI sample
+# (SGBA reads it)
+SENS_LEVEL = 7
+SENS_RETURNING = 8
+SENS_RSSI = 9
 MAP_ROW = 3  # the kernel's per-map row: (x, y, psi) of the start, then the column edges, then the row edges
-RECORD = ("rssi", "rssi_direction", "wall_direction")  # extra columns of a recorded trajectory
+# extra columns of a recorded trajectory: the raw RSSI sample, then the sensors past the ranges' five
+RECORD = ("rssi", "rssi_direction", "wall_direction", "rssi_level", "returning")
 METRICS = ("start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max", "time_at_start",
            "closest_return", "found_1m_time", "found_2_5m_time", "reentry_time", "return_time")
 
@@ -601,8 +663,9 @@ def walls_crossed_lanes(seg, s0, s1, ax, ay, bx, by, n, vector, out):
 
 
 @njit(cache=True, inline="always")
-def _rssi_add(tstate, sample, returning, window):
-    """RSSIDirection.add on the task state."""
+def _rssi_add(tstate, sample, returning, window, first, m):
+    """RSSIDirection.add on the task state; when a window closes, also the first-difference rule over m windows
+    (with `first`) and rssi_level (`RSSIDirection.first_difference`, `.level`)."""
     tstate[T_RSUM] += sample
     tstate[T_RCOUNT] += 1.0
     if tstate[T_RCOUNT] < window:
@@ -620,14 +683,30 @@ def _rssi_add(tstate, sample, returning, window):
     tstate[T_R] = r
     tstate[T_D1] = d1
     tstate[T_DD] = dd
+    i = int(n)  # this window's index
+    tstate[T_MEANS + i % RING] = r
     tstate[T_WINDOWS] = n + 1.0
+    have = min(i + 1, m)
+    new = 0.0
+    for w in range(i - have + 1, i + 1):  # oldest first, as the reference sums
+        new += tstate[T_MEANS + w % RING]
+    tstate[T_LEVEL] = new / have
+    if first and i + 1 >= 2 * m:
+        old = 0.0
+        for w in range(i - 2 * m + 1, i - m + 1):
+            old += tstate[T_MEANS + w % RING]
+        if new > old:
+            tstate[T_FDIR] = 1.0
+        elif new < old:
+            tstate[T_FDIR] = -1.0
 
 
 @njit(cache=True, inline="always")
-def sensors(k, half, dt, front, left, right, x, y, sx, sy, yaw_step, g, walls, tstate, sens):
-    """The seven sensors from the noisy ranges, the beacon's RSSI sample (g: its standard normal; walls: the
-    walls between the drone and the beacon, `walls_crossed_lanes`) and the heading step of the last move;
-    `half`: the first returning tick."""
+def sensors(k, half, dt, front, left, right, x, y, sx, sy, yaw_step, g, walls, tstate, sens, sensing):
+    """The extended set's nine sensors from the noisy ranges, the beacon's RSSI sample (g: its standard normal;
+    walls: the walls between the drone and the beacon, `walls_crossed_lanes`) and the heading step of the last
+    move; `half`: the first returning tick; `sensing`: `sensing_row` (a tree of the thesis's seven reads the
+    first seven)."""
     sens[0] = front
     sens[1] = left
     sens[2] = right
@@ -640,9 +719,17 @@ def sensors(k, half, dt, front, left, right, x, y, sx, sy, yaw_step, g, walls, t
         tstate[T_WDIR] = -tstate[T_WDIR]
         tstate[T_ODOMETRY] = 0.0
         tstate[T_FORCED] = k + np.rint(FORCED_TIME / dt)
-    _rssi_add(tstate, sample, k >= half, max(1.0, np.rint(RSSI_WINDOW / dt)))
-    sens[5] = 0.0 if k < tstate[T_FORCED] else tstate[T_RDIR]
+    first = sensing[0] == 1.0
+    m = int(sensing[1])
+    _rssi_add(tstate, sample, k >= half, max(1.0, np.rint(RSSI_WINDOW / dt)), first, m)
+    if first:
+        sens[5] = tstate[T_FDIR]
+    else:
+        sens[5] = 0.0 if k < tstate[T_FORCED] else tstate[T_RDIR]
     sens[6] = tstate[T_WDIR]
+    # before the first window closes, the open window's mean (it holds this tick's sample)
+    sens[SENS_LEVEL] = tstate[T_LEVEL] if tstate[T_WINDOWS] > 0.0 else tstate[T_RSUM] / tstate[T_RCOUNT]
+    sens[SENS_RETURNING] = 1.0 if k >= half else 0.0
     sens[SENS_RSSI] = sample
 
 
@@ -745,5 +832,5 @@ def outcome(metrics: dict) -> str:
 NAVIGATION_TASK = Task(
     TASK_NAME, SENSORS, DURATION, nine_rooms, TASK_ID,
     "explore nine rooms for the first half, then find the start by a noisy radio beacon (thesis Eq. 2)",
-    METRICS, RECORD, START_PLACEMENTS, RECORDED_START,
+    METRICS, RECORD, START_PLACEMENTS, RECORDED_START, SENSOR_SETS, sensing_row,
 )
