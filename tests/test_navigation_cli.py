@@ -90,7 +90,7 @@ def test_simulate_reads_the_task_from_the_run_folder_and_writes_navigation_metri
     assert metrics["task"] == "navigation" and metrics["generator"] == "nine-rooms"
     assert {"start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max", "time_at_start"} <= set(metrics)
     header = next(csv.reader((out / "trajectory.csv").open()))
-    assert header[-3:] == ["rssi", "rssi_direction", "wall_direction"]
+    assert header[-5:] == ["rssi", "rssi_direction", "wall_direction", "rssi_level", "returning"]
 
 
 def test_simulate_refuses_a_run_or_map_of_another_task_in_one_line(runs, tmp_path):
@@ -357,3 +357,18 @@ def test_robustness_reads_the_task_from_the_run_folder(runs, tmp_path):
     assert r.exit_code == 0, r.output
     assert json.loads((tmp_path / "rob" / "summary.json").read_text())["settings"]["task"] == "navigation"
     refused(run("robustness", runs["nav"], runs["wf"], "--maps", 1, "-o", tmp_path / "x"), "mixed tasks")
+
+
+def test_the_found_radius_curve_reads_the_found_shares_at_its_radii():
+    from gebt.comparison import compare
+
+    cmp = compare(["baseline", "sgba"], maps=8, task="navigation", duration=120.0, crash="block")
+    fig = cmp.figures()["found_radius.png"]
+    per = {c["name"]: c for c in cmp.summary["controllers"]}
+    for line in fig.axes[0].lines[:2]:
+        r, share = line.get_data()
+        c = per[line.get_label()]
+        for radius, key in ((1.0, "found_1m_share"), (2.5, "found_2_5m_share")):
+            at = int(np.flatnonzero(np.isclose(r, radius))[0])
+            assert r[at] == radius and share[at] == pytest.approx(100.0 * c[key]), (line.get_label(), radius)
+    assert share[-1] <= 100.0 and np.all(np.diff(share) >= 0)

@@ -179,3 +179,34 @@ def test_the_task_offers_its_sets_and_checks_them():
         task.sensor_set("wall-following")
     with pytest.raises(GebtError, match="no RSSI rule"):
         get_task("wall-following").sensor_set(rssi_rule="first-difference")
+
+
+def test_baseline_names_the_built_in_tree_of_another_set():
+    from gebt.controllers import resolve
+
+    c = resolve("baseline:sensors=extended", NAV)
+    assert c.sensors == EXTENDED and c.name == "baseline:sensors=extended"
+    c = resolve("baseline:sensors=exploration,rssi_rule=first-difference,rssi_window=3", NAV)
+    assert c.sensors == EXPLORATION.with_rssi("first-difference", 3.0)
+    assert resolve("baseline", NAV).sensors == EXPLORATION
+    for spec, words in (("baseline:sensor=extended", "unknown option 'sensor'"),
+                        ("baseline:sensors=extended,rssi_window=x", "baseline:sensors=extended,rssi_window=x"),
+                        ("baseline:sensors=wall-following", "not 'wall-following'")):
+        with pytest.raises(GebtError, match=re.escape(words)):
+            resolve(spec, NAV)
+
+
+def test_the_reality_gap_adjustments_move_distances_only():
+    from gebt.transform import transform
+
+    tree = parse_tree("""selector
+    sequence
+        rssi_level > -50.0
+        returning > 0.5
+        front < 0.3
+        action speed=0.1 yaw=1.0
+    action speed=0.3 yaw=0.0
+""", EXTENDED)
+    moved = transform(tree, threshold_offset=0.1, min_threshold=0.2, sensors=EXTENDED)
+    (seq, _) = moved.children
+    assert [c.threshold for c in seq.children[:3]] == [-50.0, 0.5, 0.4]

@@ -27,14 +27,15 @@ import time
 import numpy as np
 
 
-def baseline_mutants(n: int, seed: int = 0, flips: int = 4, task: str = "wall-following") -> list:
-    """n trees decoded from `task`'s baseline genotypes with `flips` random bit flips each (the thesis's
-    mutation flips about 4 bits), like an early evolution population; the first is the baseline itself."""
+def baseline_mutants(n: int, seed: int = 0, flips: int = 4, task: str = "wall-following", sensors=None) -> list:
+    """n trees decoded from `task`'s baseline genotypes over `sensors` (None: the task's default set) with
+    `flips` random bit flips each (the thesis's mutation flips about 4 bits), like an early evolution
+    population; the first is the baseline itself."""
     from .grammar import Mapper
     from .tasks import get_task
     from .trees import load_tree
 
-    sensors = get_task(task).sensors
+    sensors = get_task(task).sensor_set(sensors)
     mapper = Mapper(sensors=sensors)
     baseline = load_tree("baseline", sensors)
     rng = np.random.default_rng(seed)
@@ -63,10 +64,11 @@ def flown_steps(res) -> int:
 
 
 def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None = None, dt: float = 0.05,
-                   threads: int | None = None, seed: int = 0, task: str = "wall-following", **model) -> dict:
-    """Fly n_trees mutants of `task`'s baseline on its held-out maps 0..n_maps-1 for `duration` s (None: the
-    task's) and measure. Returns a dict of figures. `model`: `simulate`'s crash model and sensor period
-    options."""
+                   threads: int | None = None, seed: int = 0, task: str = "wall-following", sensors=None,
+                   **model) -> dict:
+    """Fly n_trees mutants of `task`'s baseline over `sensors` (None: the task's default set) on its held-out
+    maps 0..n_maps-1 for `duration` s (None: the task's) and measure. Returns a dict of figures. `model`:
+    `simulate`'s crash model and sensor period options."""
     t0 = time.perf_counter()
     import numba
 
@@ -76,7 +78,8 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     import_s = time.perf_counter() - t0
     task = get_task(task)
     duration = task.duration if duration is None else duration
-    trees = baseline_mutants(n_trees, seed, task=task.name)
+    sensors = task.sensor_set(sensors)
+    trees = baseline_mutants(n_trees, seed, task=task.name, sensors=sensors)
     t0 = time.perf_counter()
     maps = [task.make_map(s) for s in range(n_maps)]
     maps_s = time.perf_counter() - t0
@@ -85,7 +88,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     simulate(trees[:1], maps[:1], task=task, duration=dt, dt=dt, threads=threads)
     warmup_s = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
-    res = simulate(trees, maps, task=task, duration=duration, dt=dt, threads=threads, **model)
+    res = simulate(trees, maps, task=task, duration=duration, dt=dt, threads=threads, sensors=sensors, **model)
     batch_s, cpu_s = time.perf_counter() - t0, time.process_time() - c0
     steps = flown_steps(res)
     # the per-episode path (every episode a group of its own: no lockstep, its own noise draws): all the trees
@@ -98,7 +101,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     alone = functools.partial(K.run_batch, group_max=1)
     c0 = time.process_time()
     few = simulate(trees, maps[:some], task=task, duration=duration, dt=dt, threads=threads, run_batch=alone,
-                   **model)
+                   sensors=sensors, **model)
     per_episode_cpu_s = time.process_time() - c0
     return {
         "task": task.name, "trees": n_trees, "maps": n_maps, "duration_s": duration, "dt_s": dt,

@@ -576,8 +576,11 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output, task)
               help="The --evolve run's objectives (several: NSGA-II), to compare its cost outside the kernel.")
 @click.option("--perturb", metavar="PRESET|FILE", help="Instead: the batch nominal and under this perturbation, "
               "alternating for 6 rounds (one thread unless --threads), and the ratio of their rates.")
+@click.option("--sensors", "sensor_set", type=click.Choice(["exploration", "extended"]), default=None,
+              help="Navigation: the sensor set its batch reads (mutants of that set's baseline); extended also "
+                   "flies the exploration batch, for their cost ratio per agent-step [default: exploration].")
 def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sensor_period, decode, with_evolve,
-          workers, objectives, perturb):
+          workers, objectives, perturb, sensor_set):
     """Measure the kernel (agent-steps per second, a thesis-size batch), decoding and whole evolutions."""
     import os
 
@@ -603,13 +606,20 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
         click.echo(f"perturbed / nominal  {f['ratio_best']:.3f} (best), {f['ratio_median']:.3f} (median)")
         return
 
+    if sensor_set is not None and task != "navigation":
+        raise GebtError("--sensors chooses the navigation batch's sensor set; give --task navigation")
     load = lambda: " ".join(f"{x:.2f}" for x in os.getloadavg())  # noqa: E731 -- others' jobs slow the wall time
     click.echo(f"load average (1, 5, 15 min) {load()}")
-    tasks = [task] if task == "wall-following" else [task, "wall-following"]  # the same process: a fair ratio
+    # (label, task, sensor set) in one process, so that their ratios are fair
+    batches = [(task, task, None)] if task == "wall-following" else [(task, task, sensor_set), ("wall-following",) * 2 + (None,)]
+    if sensor_set == "extended":
+        batches.insert(1, ("navigation (exploration)", task, "exploration"))
     figures = {}
-    for name in tasks:
-        f = figures[name] = kernel_figures(n_trees, n_maps, duration, threads=threads, task=name, **model)
-        click.echo(f"{name} batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = "
+    for label, name, sensors in batches:
+        f = figures[label] = kernel_figures(n_trees, n_maps, duration, threads=threads, task=name, sensors=sensors,
+                                            **model)
+        label = f"{name} ({sensors})" if sensors else name
+        click.echo(f"{label} batch: {f['trees']} trees x {f['maps']} maps x {f['duration_s']:g} s = "
                    f"{f['agent_steps']:,} agent-steps{' flown (each flight to its crash)' if crash == 'stop' else ''}"
                    f" on {f['threads']} threads")
         click.echo(f"wall time               {f['batch_wall_s']:.2f} s")
@@ -627,6 +637,9 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
     if len(figures) > 1:
         ratio = figures["wall-following"]["agent_steps_per_cpu_s"] / figures[task]["agent_steps_per_cpu_s"]
         click.echo(f"{task} costs {ratio:.2f} x wall-following's CPU time per agent-step")
+    if sensor_set == "extended":
+        ratio = figures["navigation (exploration)"]["agent_steps_per_cpu_s"] / figures[task]["agent_steps_per_cpu_s"]
+        click.echo(f"the extended sensors cost {ratio:.2f} x the exploration sensors' CPU time per agent-step")
     if decode:
         click.echo(format_figures(decode_figures(n=1000)))
     if with_evolve:

@@ -226,7 +226,7 @@ class Comparison:
 
     def figures(self) -> dict[str, object]:
         """File name -> matplotlib figure: scatter, distribution, objective space (mean fitness against mean
-        collisions, with bootstrap CIs), and a bootstrap figure per pair."""
+        collisions, with bootstrap CIs), the found-radius curve (navigation), and a bootstrap figure per pair."""
         from . import plots
 
         figs = {"scatter.png": plots.scatter(self.fitness, self.map_seeds),
@@ -235,6 +235,8 @@ class Comparison:
                                                         {n: self.metrics[n]["collisions"] for n in self.names},
                                                         n_resamples=min(self.summary["settings"]["n_resamples"],
                                                                         10_000))}
+        if all("closest_return" in self.metrics[n] for n in self.names):  # navigation: the found-radius curve
+            figs["found_radius.png"] = plots.found_radius({n: self.metrics[n]["closest_return"] for n in self.names})
         for pair in self.pairs():
             ref, ctl = pair["reference"], pair["controller"]
             figs[f"bootstrap_{file_label(ctl)}_vs_{file_label(ref)}.png"] = plots.bootstrap_figure(

@@ -107,8 +107,10 @@ def _options(text: str, spec: str) -> dict:
 
 
 def resolve(spec, task="wall-following", sensors=None) -> Controller:
-    """A controller from its spec: a Controller (returned as is), a tree (Node or FlatTree), `baseline`, a
-    registered family (`sgba`, `sgba:ref=0.4`), the path of a `.bt` file, or an evolve run folder. A run folder
+    """A controller from its spec: a Controller (returned as is), a tree (Node or FlatTree), `baseline` (over
+    `sensors`; `baseline:sensors=extended` the built-in tree of another of the task's sets, with `rssi_rule` and
+    `rssi_window` as options too), a registered family (`sgba`, `sgba:ref=0.4`), the path of a `.bt` file, or an
+    evolve run folder. A run folder
     or a `.bt` file that records its sensor set reads and flies with that set; `baseline` and other files
     with `sensors` (a SensorSet of the task's; None: the task's default)."""
     from .tasks import get_task, run_sensors
@@ -127,8 +129,20 @@ def resolve(spec, task="wall-following", sensors=None) -> Controller:
     family, sep, rest = text.partition(":")
     if family in REGISTRY and (sep or not Path(text).is_file()):
         return REGISTRY[family](_options(rest, text), task)
-    if text in T.BUILTIN_TREES:
-        return BTController(T.load_tree(text, sensors), name=text, sensors=sensors)
+    if family in T.BUILTIN_TREES and (sep or not Path(text).is_file()):
+        if sep:  # baseline:sensors=extended[,rssi_rule=...,rssi_window=...]: the built-in tree of that set
+            options = _options(rest, text)
+            unknown = set(options) - {"sensors", "rssi_rule", "rssi_window"}
+            if unknown:
+                raise GebtError(f"controller {text!r}: unknown option {sorted(unknown)[0]!r} (options: sensors, "
+                                "rssi_rule, rssi_window)")
+            try:
+                window = options.get("rssi_window")
+                sensors = task.sensor_set(options.get("sensors", sensors.name), options.get("rssi_rule"),
+                                          None if window is None else float(window))
+            except (GebtError, ValueError) as e:
+                raise GebtError(f"controller {text!r}: {e}") from None
+        return BTController(T.load_tree(family, sensors), name=text, sensors=sensors)
     path = Path(text)
     if path.is_dir():  # an evolve run folder flies its best tree, under the folder's name
         from .tasks import infer_task

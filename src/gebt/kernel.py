@@ -300,18 +300,7 @@ def _check(px, py, seg, il2, s0, s1, circ, c0, c1):
     blocked = False
     d2min = np.inf
     for i in range(s0, s1):
-        ex = seg[i, 2]
-        ey = seg[i, 3]
-        wx = px - seg[i, 0]
-        wy = py - seg[i, 1]
-        s = (wx * ex + wy * ey) * il2[i]
-        if s < 0.0:
-            s = 0.0
-        elif s > 1.0:
-            s = 1.0
-        qx = wx - s * ex
-        qy = wy - s * ey
-        q2 = qx * qx + qy * qy
+        q2 = _dist2_to_segment(px, py, seg[i, 0], seg[i, 1], seg[i, 2], seg[i, 3], il2[i])
         if q2 < rr:
             blocked = True
         if q2 < d2min:
@@ -368,7 +357,7 @@ def _sweep_blocked(ax, ay, bx, by, seg, il2, s0, s1, circ, c0, c1):
 @njit(cache=True, inline="always")
 def _dist2_to_segment(px, py, x0, y0, ex, ey, il2):
     """Squared distance from (px, py) to the segment from (x0, y0) along (ex, ey) (il2 = 1 / |e|^2, 0 for a
-    point), in `_check`'s order of operations."""
+    point): the one rounding `_check` and `_sweep_blocked` share."""
     wx = px - x0
     wy = py - y0
     s = (wx * ex + wy * ey) * il2

@@ -484,6 +484,38 @@ def fitness_bins(values, bin_width: float | None = None):
     return np.arange(round((stop - start) / w) + 1) * w + start
 
 
+FOUND_RADII = (0.3, 1.0, 2.5)  # m: the thesis's "found" and issue 23's wider two (gebt.tasks.navigation)
+
+
+def found_radius(closest: dict, title: str | None = None):
+    """The found-radius curve (issue 23): per controller, the share of maps on which it came within r of the
+    start while returning, having left the start room (its closest approach then, `closest_return`, below r;
+    never: NaN), against r; the thesis's 0.3 m and the wider 1 m and 2.5 m marked."""
+    import numpy as np
+
+    names = list(closest)
+    colors = controller_colors(names)
+    r = np.linspace(0.0, 4.0, 401)
+    fig, ax = plt.subplots(figsize=(7.0, 4.6))
+    for name in names:
+        c = np.asarray(closest[name], dtype=float)
+        with np.errstate(invalid="ignore"):
+            share = 100.0 * (c[None, :] < r[:, None]).mean(axis=1)
+        ax.plot(r, share, color=colors[name], label=name, lw=1.6)
+    for radius in FOUND_RADII:
+        ax.axvline(radius, color="0.6", lw=0.8, ls="--")
+        ax.text(radius, 101.0, f"{radius:g} m", ha="center", va="bottom", fontsize=8, color="0.4")
+    ax.set_xlim(0.0, 4.0)
+    ax.set_ylim(0.0, 100.0)
+    ax.set_xlabel("radius r around the start (m)")
+    ax.set_ylabel("maps found within r (%)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="lower right", ncol=1 if len(names) <= 6 else 2)
+    ax.set_title(title or "Found within r of the start while returning (held-out maps)", fontsize=10, pad=18)
+    fig.tight_layout()
+    return fig
+
+
 def distribution(fitness, bin_width: float | None = DISTRIBUTION_BIN_WIDTH, title: str | None = None):
     """Share of maps per fitness bin, grouped bars per controller (thesis Fig. 5: bins 5 wide; None: about
     eight round bins)."""

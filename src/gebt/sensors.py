@@ -19,6 +19,12 @@ class Sensor:
     lo: float
     hi: float
     signed: bool  # signed ranges are symmetric (-hi..hi) and codon n/2 maps to exactly zero
+    unit: str = "m"  # of its readings and thresholds ("" for directions and flags)
+
+    @property
+    def distance(self) -> bool:
+        """A range reading (m, unsigned): what the reality-gap adjustments (gebt.transform) move."""
+        return self.unit == "m" and not self.signed
 
 
 @dataclass(frozen=True)
@@ -71,8 +77,8 @@ _THESIS_SEVEN = (
     _distance("right"),
     _change("d_left"),
     _change("d_right"),
-    Sensor("rssi_direction", -1.0, 1.0, True),
-    Sensor("wall_direction", -1.0, 1.0, True),
+    Sensor("rssi_direction", -1.0, 1.0, True, ""),
+    Sensor("wall_direction", -1.0, 1.0, True, ""),
 )
 
 # the thesis's seven, its RSSI_direction the second difference of 1 s means (SPEC 11)
@@ -84,7 +90,7 @@ EXPLORATION = SensorSet("exploration", _THESIS_SEVEN, "second-difference", 1.0)
 # and 0 while exploring, 1 while returning
 EXTENDED = SensorSet(
     "extended",
-    (*_THESIS_SEVEN, Sensor("rssi_level", -80.0, -30.0, False), Sensor("returning", 0.0, 1.0, False)),
+    (*_THESIS_SEVEN, Sensor("rssi_level", -80.0, -30.0, False, "dBm"), Sensor("returning", 0.0, 1.0, False, "")),
     "first-difference", 2.0,
 )
 

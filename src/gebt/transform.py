@@ -61,7 +61,7 @@ def transform(tree: T.Node, threshold_offset: float = 0.0, min_threshold: float 
         if not 0 <= node.sensor < len(sensors):
             raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
         sensor = sensors[node.sensor]
-        if sensor.signed or not touch_thresholds:
+        if not sensor.distance or not touch_thresholds:
             return node
         value = node.threshold + threshold_offset
         if min_threshold is not None:
