@@ -131,8 +131,9 @@ def test_navigation_sensor_rows_need_the_recorded_directions():
     tree = load_tree_text(NAV_TREE)
     ep = fly(tree, 1, task="navigation", duration=120, crash="block")  # on after its crashes, to the flip
     rows = episode_sensor_rows(ep, "navigation")
-    assert rows.shape == (len(ep["t"]), 7)
+    assert rows.shape == (len(ep["t"]), 9)  # the extended set's nine: a tree of the seven reads the first seven
     assert np.array_equal(rows[:, 5], ep["rssi_direction"]) and np.array_equal(rows[:, 6], ep["wall_direction"])
+    assert np.array_equal(rows[:, 7], ep["rssi_level"]) and np.array_equal(rows[:, 8], ep["returning"])
     right = ep["right_noisy"]
     assert rows[15, 4] == right[15] - right[5] and rows[3, 4] == right[3] - right[0]
     assert -1.0 in rows[:, 5]  # the direction flipped in this episode, so the tree's rssi branch was tested

@@ -119,7 +119,7 @@ def test_rssi_direction_window_is_one_second_and_the_mean_of_its_samples():
     assert d.window == 10
     for i in range(10):
         d.add(float(i), False)
-    assert d.r == pytest.approx(4.5) and d.count == 0
+    assert d.means[-1] == pytest.approx(4.5) and d.count == 0
 
 
 # -- Wall_direction ----------------------------------------------------------------------------------------
@@ -153,12 +153,12 @@ def test_rssi_direction_reads_0_for_40_s_after_a_wall_direction_flip():
     s = N.DirectionSensors()
     assert s.forced_ticks == 800
     for _ in range(100):
-        assert s.update(-50.0, 0.0) == (1.0, 1.0)
-    reading, wall = s.update(-50.0, 4 * math.pi)  # tick 100: a flip
+        assert s.update(-50.0, 0.0)[:2] == (1.0, 1.0)
+    reading, wall, *_ = s.update(-50.0, 4 * math.pi)  # tick 100: a flip
     assert (reading, wall) == (0.0, -1.0)
     for k in range(101, 900):
-        assert s.update(-50.0, 0.0) == (0.0, -1.0), k
-    assert s.update(-50.0, 0.0) == (1.0, -1.0)  # tick 900 = 100 + 800: 40 s later
+        assert s.update(-50.0, 0.0)[:2] == (0.0, -1.0), k
+    assert s.update(-50.0, 0.0)[:2] == (1.0, -1.0)  # tick 900 = 100 + 800: 40 s later
 
 
 def test_a_new_flip_restarts_the_forced_window_and_the_rssi_state_goes_on():
@@ -169,7 +169,7 @@ def test_a_new_flip_restarts_the_forced_window_and_the_rssi_state_goes_on():
     s.update(-50.0, -4 * math.pi)  # tick 500: back to +1, forced until 1300
     readings = [s.update(r, 0.0)[0] for r in [-50.0] * 799]  # ticks 501..1299
     assert set(readings) == {0.0}
-    assert s.update(-50.0, 0.0) == (1.0, 1.0)
+    assert s.update(-50.0, 0.0)[:2] == (1.0, 1.0)
     # RSSI_direction's own state follows its rules while forced: R 0, 0, 0, 1 flips it during the window
     s = N.DirectionSensors()
     s.update(0.0, 4 * math.pi)
