@@ -284,13 +284,3 @@ def test_sgba_navigation_options():
             sgba_nav_params(bad)
     res = simulate(["sgba:outbound=0.5"], [make_map(NAV, 2)], task=NAV, duration=5.0)
     assert res.names == ["sgba:outbound=0.5"]
-
-
-def test_the_kernels_cache_is_keyed_on_the_task_modules_it_inlines():
-    import os
-
-    for kernel in (K._run_groups, K._flyer(K.TASK_WALL_FOLLOWING, K.CTRL_BT, False, False)):
-        stamp = kernel._cache._cache_file._source_stamp
-        for module in (N, K):
-            st = os.stat(module.__file__)
-            assert (st.st_mtime, st.st_size) in stamp

@@ -15,6 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from . import numba_cache
 from .errors import GebtError
 
 # uniform doubles held in memory at once (16 MB); bounds memory for any number of resamples
@@ -172,3 +173,6 @@ def format_p(p: float, n_resamples: int, label: bool = False) -> str:
     and a p of 0 from n resamples as below 1/n ("< 1e-05"). `label` prefixes "p = " / "p "."""
     text = f"< {1.0 / n_resamples:.0e}" if p == 0.0 else f"{p:.3g}"
     return ("p " if text.startswith("<") else "p = ") + text if label else text
+
+
+numba_cache.key_on_imports(__name__)  # its cached kernels are keyed on the modules they inline too

@@ -19,6 +19,7 @@ from typing import NamedTuple, Sequence as Seq
 import numba
 import numpy as np
 
+from . import numba_cache
 from . import trees as T
 from .errors import GebtError
 
@@ -272,3 +273,6 @@ def run_program(program: Program, tree: int, sensors, command=(0.0, 0.0)) -> tup
         ok = v < program.a[pc] if k == T.LESS else v > program.a[pc]
         pc = int(program.on_success[pc] if ok else program.on_failure[pc])
     return speed, yaw
+
+
+numba_cache.key_on_imports(__name__)  # its cached kernels are keyed on the modules they inline too

@@ -26,6 +26,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from . import numba_cache
 from . import trees as T
 from .errors import GebtError
 from .sensors import SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE, SensorSet
@@ -667,3 +668,6 @@ def check_genotype_length(where, n_bits: int, genome_bits: int | None) -> None:
 def format_genotype(bits, width: int = 80) -> str:
     s = "".join("1" if b else "0" for b in np.asarray(bits).tolist())
     return "\n".join(s[i:i + width] for i in range(0, len(s), width)) + "\n"
+
+
+numba_cache.key_on_imports(__name__)  # its cached kernels are keyed on the modules they inline too

@@ -78,6 +78,7 @@ import numba
 import numpy as np
 from numba import njit, prange
 
+from . import numba_cache
 from .sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
 from .sgba import STATE_SIZE as SGBA_STATE_SIZE
 from .tasks import navigation as NAV
@@ -1177,7 +1178,7 @@ def _flyer_callback(task: int, kind: int, perturbed: bool, recorded: bool):
     source.__qualname__ = f"_fly_task{task}_kind{kind}_p{int(perturbed)}_r{int(recorded)}"
     cb = CFunc(source, (FLY_ARGS, _T.void), locals={}, options={"_nrt": False})
     cb.enable_caching()
-    _key_cache_on_inlined_sources(cb)
+    numba_cache.key(cb, __name__)
     return cb
 
 
@@ -1354,31 +1355,4 @@ def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
     )
 
 
-def _inlined_sources_stamp():
-    """The modification stamps of the kernel's source and of the modules whose code it inlines (the task
-    modules' hooks, gebt.sgba's controllers, gebt.world's constants); None when they are not on disk (a frozen
-    install: nothing to go stale)."""
-    import os
-
-    from . import sgba, world
-    from .tasks import navigation, wall_following
-
-    files = (__file__, sgba.__file__, world.__file__, navigation.__file__, wall_following.__file__)
-    try:
-        return tuple((os.stat(f).st_mtime, os.stat(f).st_size) for f in files)
-    except OSError:
-        return None
-
-
-def _key_cache_on_inlined_sources(obj) -> None:
-    """numba keys a cached function on its own source file only, but the kernel inlines the task modules' hooks
-    and gebt.sgba's controllers: an edit there alone would load a stale compiled kernel. So the kernel's caches
-    are keyed on all those files (numba's cache internals; without them, the files' own stamps stay)."""
-    cache_file = getattr(getattr(obj, "_cache", None), "_cache_file", None)
-    if cache_file is not None and hasattr(cache_file, "_source_stamp") and _STAMP is not None:
-        cache_file._source_stamp = _STAMP
-
-
-_STAMP = _inlined_sources_stamp()
-for _obj in list(globals().values()):
-    _key_cache_on_inlined_sources(_obj)
+numba_cache.key_on_imports(__name__)  # the modules it inlines are part of its cache key

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from . import numba_cache
 from .errors import GebtError
 
 # State codes, as numbered on the reference page.
@@ -966,3 +967,6 @@ def sgba_nav_step(st, p, front, left, right, heading, x, y, rssi, t):
                                heading, t)
     st[NS_FOLLOWER] = st[NS_WF + S_STATE]
     return vx, vy, yaw
+
+
+numba_cache.key_on_imports(__name__)  # its cached kernels are keyed on the modules they inline too

@@ -17,6 +17,7 @@ import numba
 import numpy as np
 
 from . import kernel as K
+from . import numba_cache
 from . import trees as T
 from .errors import GebtError
 from .sensors import WALL_FOLLOWING, SensorSet
@@ -195,3 +196,6 @@ def trace_episode(episode, tree, task="wall-following", sensors: SensorSet | Non
                         f"{tuple(tr.command[k])} at tick {k}, where the simulator flew {tuple(recorded[k])}; "
                         f"the trace would not show what was flown")
     return tr
+
+
+numba_cache.key_on_imports(__name__)  # its cached kernels are keyed on the modules they inline too

@@ -19,6 +19,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .. import numba_cache
 from ..errors import GebtError
 from ..sensors import EXPLORATION, EXTENDED, SensorSet
 from ..world import START_CLEARANCE, Map, RoomGrid, _check_seed, point_clearance, room_walls
@@ -834,3 +835,6 @@ NAVIGATION_TASK = Task(
     "explore nine rooms for the first half, then find the start by a noisy radio beacon (thesis Eq. 2)",
     METRICS, RECORD, START_PLACEMENTS, RECORDED_START, SENSOR_SETS, sensing_row,
 )
+
+
+numba_cache.key_on_imports(__name__)  # its cached kernels are keyed on the modules they inline too

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 from numba import njit
 
+from .. import numba_cache
 from ..sensors import WALL_FOLLOWING
 from ..world import random_room
 from .task import Task
@@ -60,3 +61,6 @@ WALL_FOLLOWING_TASK = Task(
     "wall-following", WALL_FOLLOWING, 300.0, random_room, TASK_ID,
     "follow the wall on the left in a random 6 x 6 m room with four obstacles (thesis Eq. 1)",
 )
+
+
+numba_cache.key_on_imports(__name__)  # its cached kernels are keyed on the modules they inline too

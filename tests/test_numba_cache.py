@@ -1,0 +1,96 @@
+"""numba's cache keyed on every source a compiled kernel inlines (gebt.numba_cache): found from the import
+statements, so a kernel whose inlined module changed is compiled afresh, never loaded stale; numba's internals
+checked for the versions gebt was tested with, and caching turned off where they are missing."""
+
+import subprocess
+import sys
+import textwrap
+
+import numba
+import pytest
+
+from gebt import numba_cache
+from gebt import kernel as K
+
+
+def test_numba_is_a_version_whose_cache_internals_were_checked():
+    version = tuple(int(p) for p in numba.__version__.split(".")[:2])
+    assert version <= numba_cache.TESTED_UP_TO, (
+        f"numba {numba.__version__} is newer than gebt.numba_cache was checked against: check that "
+        "`_cache._cache_file._source_stamp` still keys the cache index (this file's tests), then raise "
+        "TESTED_UP_TO and pyproject.toml's bound")
+
+
+def test_the_kernels_dependencies_are_the_modules_it_inlines():
+    deps = set(numba_cache.dependencies("gebt.kernel"))
+    assert {"gebt.kernel", "gebt.sgba", "gebt.world", "gebt.tasks.navigation", "gebt.tasks.wall_following"} <= deps
+    # every gebt module the kernel's globals hold is among them, and nothing it only imports inside functions
+    held = {v.__name__ for v in vars(K).values() if type(v).__name__ == "module" and v.__name__.startswith("gebt")}
+    assert held <= deps and "gebt.simulation" not in deps and "gebt" not in deps
+
+
+@pytest.mark.parametrize("module", ["gebt.kernel", "gebt.sgba", "gebt.tasks.navigation", "gebt.tasks.wall_following",
+                                    "gebt.grammar", "gebt.compile", "gebt.trace", "gebt.analysis"])
+def test_every_cached_kernel_is_keyed_on_its_modules_files(module):
+    import importlib
+
+    mod = importlib.import_module(module)
+    cached = [obj for obj in vars(mod).values()
+              if numba_cache._cached(obj) and getattr(obj, "py_func", None) and obj.py_func.__module__ == module]
+    assert cached
+    for obj in cached:
+        assert obj._cache._cache_file._source_stamp == numba_cache.stamp(module)
+    flyer = K._flyer_callback(K.TASK_NAVIGATION, K.CTRL_BT, False, False)
+    assert flyer._cache._cache_file._source_stamp == numba_cache.stamp("gebt.kernel")
+
+
+KERNEL = """
+from numba import njit
+from gebt import numba_cache
+from .constants import SCALE
+from . import helper
+
+@njit(cache=True)
+def kernel(x):
+    return helper.twice(x) * SCALE
+
+numba_cache.key_on_imports(__name__)
+"""
+
+
+def test_an_edit_to_an_inlined_module_alone_recompiles_the_kernel(tmp_path):
+    """The kernel's own file unchanged, its helper and its constant edited: the next process computes with
+    the new ones (numba alone would load the stale machine code)."""
+    pkg = tmp_path / "pkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("")
+    (pkg / "kernel.py").write_text(KERNEL)
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    script = "from pkg.kernel import kernel; print(kernel(3))"
+
+    def result(scale, factor):
+        (pkg / "constants.py").write_text(f"SCALE = {scale}\n")
+        (pkg / "helper.py").write_text(textwrap.dedent(f"""
+            from numba import njit
+
+            @njit(inline="always")
+            def twice(x):
+                return {factor} * x
+            """))
+        out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
+        return int(out.stdout)
+
+    assert result(1, 2) == 6
+    assert any((tmp_path / "cache").rglob("*.nbi"))  # it was cached
+    assert result(10, 2) == 60  # the constant's module changed (different size): recompiled
+    assert result(10, 3) == 90  # the inlined helper's module changed
+
+
+def test_a_cache_without_the_internals_is_turned_off_with_a_warning():
+    class Dispatcher:
+        _cache = object()  # a cache of another numba, without `_cache_file`
+
+    d = Dispatcher()
+    with pytest.warns(RuntimeWarning, match="compiled afresh"):
+        assert numba_cache.key(d, "gebt.kernel") is False
+    assert type(d._cache).__name__ == "NullCache" and not numba_cache._cached(d)
