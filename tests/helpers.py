@@ -32,3 +32,23 @@ def require(*names: str, install: str) -> str:
     if os.environ.get("CI") == "true":
         pytest.fail(message + " (required under CI=true)")
     pytest.skip(message)
+
+
+def run(*args):
+    """`gebt ARGS...` in-process (click's runner; arguments turned into strings): the Result."""
+    from click.testing import CliRunner
+
+    from gebt.cli import main
+
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def refused(result, *words):
+    """Assert a command was refused as every bad input is: one `error: ...` line naming `words`, exit code 2,
+    no traceback."""
+    lines = result.output.strip().splitlines()
+    assert result.exit_code == 2, result.output
+    assert len(lines) == 1 and lines[0].startswith("error: "), result.output
+    assert "Traceback" not in result.output and isinstance(result.exception, SystemExit)
+    for w in words:
+        assert w in lines[0], lines[0]

@@ -6,13 +6,8 @@ import subprocess
 import sys
 
 import pytest
-from click.testing import CliRunner
 
-from gebt.cli import main
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
+from helpers import run
 
 
 def test_wrote_messages_go_to_stderr_for_every_command(tmp_path):

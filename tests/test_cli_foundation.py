@@ -4,17 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from gebt import trees as T
-from gebt.cli import main
 from gebt.grammar import Mapper, format_genotype, read_genotype
+from helpers import run
 
 BASELINE_BT = T.format_tree(T.load_tree("baseline"))
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 def assert_refused(result, *fragments):

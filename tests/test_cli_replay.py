@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 from selenium import webdriver
 from selenium.webdriver.chrome.service import Service
 from selenium.webdriver.common.by import By
@@ -17,12 +16,11 @@ from selenium.webdriver.common.keys import Keys
 from selenium.webdriver.support.ui import WebDriverWait
 
 from gebt import trees as T
-from gebt.cli import main
 from gebt.replay import PAD, SCALE, map_scale
 from gebt.simulation import fly
 from gebt.tasks.navigation import START_RADIUS, nine_rooms
 from gebt.world import random_room
-from helpers import require
+from helpers import require, run
 from test_compile import ODD  # a tree with empty composites
 
 CHROMIUM_FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
@@ -46,10 +44,6 @@ def browser():
     yield driver
     driver.quit()
     shutil.rmtree(profile, ignore_errors=True)
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 def errors(driver):

@@ -1,14 +1,9 @@
 import csv
 import json
 
-from click.testing import CliRunner
 
-from gebt.cli import main
 from gebt.world import load_map, random_room
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
+from helpers import run
 
 
 def test_map_describe_save_and_draw(tmp_path):

@@ -7,19 +7,14 @@ import re
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 import gebt
-from gebt.cli import main
 from gebt.errors import GebtError
+from helpers import run
 
 SPIN = "selector\n    sequence\n        front > -1.0\n        action speed=0.0 yaw=2.0\n"
 PNG = b"\x89PNG\r\n\x1a\n"
 FAST = dict(maps=6, duration=15.0, n_resamples=20_000)
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 @pytest.fixture

@@ -8,23 +8,18 @@ import math
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 from gebt import trees as T
-from gebt.cli import main
 from gebt.errors import GebtError
 from gebt.flight import (COMMAND, RANGES, TIME, flight_log_csv, lap_time, parse_flight_log, replay_commands,
                          summarize)
 from gebt.simulation import fly
 from gebt.transform import transform
 from gebt.world import empty_room, point_clearance, random_room, save_map
+from helpers import run
 
 HEADER = "Timestamp,stateEstimate.x,stateEstimate.y,stateEstimate.yaw,range.front,range.left,range.right"
 NEAR_WALL = (0.5, 3.0, -math.pi / 2)
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 @pytest.fixture(scope="module")

@@ -5,16 +5,11 @@ checked, never a speed (no test may depend on machine load)."""
 import re
 
 import numpy as np
-from click.testing import CliRunner
 
 from gebt.bench import baseline_mutants, evolve_figures, kernel_figures
-from gebt.cli import main
 from gebt.sensors import EXPLORATION
 from gebt.trees import load_tree, walk
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
+from helpers import run
 
 
 def test_navigation_mutants_come_from_the_navigation_baseline():

@@ -7,12 +7,11 @@ import json
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
 import gebt
-from gebt.cli import main
 from gebt.sensors import EXPLORATION
 from gebt.trees import load_tree
+from helpers import refused, run
 
 # a tree that reads the navigation-only sensors (d_right and both directions), so a wrong derivation of any
 # of them changes what it flies
@@ -35,20 +34,6 @@ NAV_TREE = """selector
         action speed=0.3 yaw=0.0
 """
 STILL = "selector\n    action speed=0.0 yaw=0.0\n"  # stays at the start: never leaves the start room, finds nothing
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
-
-def refused(r, *words):
-    """A one-line `error: ...` with exit code 2 and no traceback, naming `words`."""
-    lines = r.output.strip().splitlines()
-    assert r.exit_code == 2, r.output
-    assert len(lines) == 1 and lines[0].startswith("error: "), r.output
-    assert "Traceback" not in r.output and isinstance(r.exception, SystemExit)
-    for w in words:
-        assert w in lines[0], lines[0]
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,7 @@ import re
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from gebt.cli import main
 from gebt.errors import GebtError
 from gebt.evolution import EvolveConfig, Run
 from gebt.grammar import Mapper
@@ -17,6 +15,7 @@ from gebt.sensors import EXPLORATION, EXTENDED
 from gebt.simulation import fly, simulate
 from gebt.tasks import get_task, run_sensors
 from gebt.trees import file_sensors, load_tree, parse_tree
+from helpers import refused, run
 
 NAV = "navigation"
 
@@ -30,18 +29,6 @@ STEERS_BY_DIRECTION = """selector
         action speed=0.2 yaw=1.0
     action speed=0.3 yaw=-0.3
 """
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
-
-def refused(r, *words):
-    lines = r.output.strip().splitlines()
-    assert r.exit_code == 2 and len(lines) == 1 and lines[0].startswith("error: "), r.output
-    assert "Traceback" not in r.output
-    for w in words:
-        assert w in lines[0], lines[0]
 
 
 @pytest.fixture(scope="module")

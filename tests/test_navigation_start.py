@@ -7,20 +7,15 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from gebt.cli import main
 from gebt.comparison import compare
 from gebt.errors import GebtError
 from gebt.evolution import EvolveConfig, Run, evolve
 from gebt.simulation import fly, simulate
 from gebt.tasks import infer_start, make_map, run_start
+from helpers import run
 
 NAV = "navigation"
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 def test_simulate_and_fly_take_the_placement_for_maps_given_by_seed():

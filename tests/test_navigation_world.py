@@ -7,13 +7,12 @@ from collections import Counter
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from gebt.cli import main
 from gebt.errors import GebtError
 from gebt.tasks import MAP_GENERATORS, TASKS, make_map
 from gebt.tasks import navigation as N
 from gebt.world import load_map, map_from_dict, random_room, save_map, training_seed
+from helpers import run
 
 SEEDS = list(range(150)) + [2**32, training_seed(3, 9), 2**63]
 
@@ -299,10 +298,6 @@ def test_malformed_rooms_are_refused_with_the_reason(tmp_path, mutate, reason):
     with pytest.raises(GebtError, match=reason) as e:
         load_map(p)
     assert "bad.json" in str(e.value) and "\n" not in str(e.value)
-
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
 
 
 def test_gebt_map_task_navigation_describes_draws_and_saves(tmp_path):

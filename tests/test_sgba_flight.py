@@ -7,15 +7,14 @@ import math
 
 import numpy as np
 import pytest
-from click.testing import CliRunner
 
-from gebt.cli import main
 from gebt.controllers import SGBAController, resolve
 from gebt.errors import GebtError
 from gebt.kernel import CTRL_SGBA
 from gebt import reference, simulation
 from gebt.sgba import FORWARD_ALONG_WALL, STATE_NAMES, SGBAParams, SGBAReference, parse_sgba_spec
 from gebt.world import empty_room, random_room
+from helpers import run
 
 # SGBA's flights as SPEC 2 flies them (block: on after a contact); the default, stop, ends one at its crash
 fly = functools.partial(simulation.fly, crash="block")
@@ -142,10 +141,6 @@ def test_without_a_wall_in_reach_it_keeps_turning_to_find_one():
 
 
 # --- the CLI ---------------------------------------------------------------------------------------------
-
-def run(*args):
-    return CliRunner().invoke(main, [str(a) for a in args])
-
 
 def test_cli_simulate_sgba_trace(tmp_path):
     out = tmp_path / "run"
