@@ -496,14 +496,10 @@ def test_params_are_checked():
             SGBANavParams(**kw)
 
 
-# -- closed loop, in pure Python (tools/sgba_navigation_flight.py, until the kernel flies the task) ------------
+# -- closed loop, in the kernel -------------------------------------------------------------------------------
 
 def test_the_full_sgba_leaves_the_start_room_outbound():
-    import runpy
-    from pathlib import Path
+    from gebt.simulation import simulate
 
-    fly = runpy.run_path(str(Path(__file__).parents[1] / "tools" / "sgba_navigation_flight.py"))["fly"]
-    for seed in (0, 1, 2):  # 75 s outbound, 75 s back
-        m = fly(seed, duration=150.0)
-        assert m["rooms_visited"] >= 2 and m["furthest_distance"] > 6.0, (seed, m)
-        assert set(m) >= {"start_found", "x_max", "y_max", "time_at_start", "closest_return", "collisions"}
+    res = simulate(["sgba"], [0, 1, 2], task="navigation", duration=150.0, crash="block")  # 75 s out, 75 s back
+    assert np.all(res.rooms_visited >= 2) and np.all(res.furthest_distance > 6.0), res
