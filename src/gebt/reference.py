@@ -1,4 +1,4 @@
-"""A pure-Python reference of one wall-following episode, written from SPEC 2, 3 and 7 on top of
+"""A pure-Python reference of one episode of either task, written from SPEC 2, 3 and 7 on top of
 `gebt.trees.tick`, independent of the kernel's compiled leaf programs and packed arrays. Slow (about ten
 thousand ticks a second); the tests check the kernel against it tick by tick.
 
@@ -13,8 +13,8 @@ whose move, continued for a second at the new velocity, would bring the body wit
 
 The navigation task (task="navigation") is flown from gebt.tasks.navigation's references: Eq. 2 per tick
 (`tick_fitness`) and at the end, the beacon's RSSI sample (its normal drawn after the four rangers'), the
-direction sensors (`DirectionSensors`) and the metrics (`episode_metrics`); its controller is a tree over
-the seven sensors or an `SGBANavigator` (the full SGBA, fed the noisy ranges, the true pose and the sample).
+RSSI sensors of the sensor set flown (`DirectionSensors`) and the metrics (`episode_metrics`); its controller
+is a tree over the set's sensors or an `SGBANavigator` (the full SGBA, fed the noisy ranges, the true pose and the sample).
 
 The perturbations (gebt.perturb) are written from docs/simulator.md#perturbations: the episode's values and
 its dropout coins and drift steps come from a second NoiseStream, seeded as the kernel seeds it.
