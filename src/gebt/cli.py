@@ -1169,5 +1169,45 @@ def transform_(tree, threshold_offset, min_threshold, yaw_scale, corner_yaw_scal
         click.echo(tree_file_text(node, sensors, header), nl=False)
 
 
+def run():
+    """The `gebt` program: `main`, then an exit that skips the interpreter's teardown. After a run that
+    teardown (garbage-collecting numba's and matplotlib's objects, freeing every module) took 0.3-0.5 s, a
+    tenth of a warm `gebt evolve`, for memory the process hands back anyway. What of it can matter is done
+    first: Python's exit handlers (logging, multiprocessing, temporary folders) and the streams' buffers; and
+    while a thread that is not a daemon still runs, the exit is Python's own, which waits for it."""
+    import gc
+
+    # the modules just imported live until the exit: the collector need not walk them again in every full
+    # collection of the command
+    gc.freeze()
+    try:
+        main()
+        code = 0
+    except SystemExit as e:
+        code = e.code
+    import threading
+
+    if any(t.is_alive() and not t.daemon for t in threading.enumerate() if t is not threading.main_thread()):
+        sys.exit(code)
+    if code is not None and not isinstance(code, int):  # sys.exit("message"), as Python prints it
+        print(code, file=sys.stderr)
+        code = 1
+    import atexit
+
+    atexit._run_exitfuncs()
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, ValueError):  # a closed pipe or stream: Python's own exit would lose the text too
+            pass
+    try:  # and what C libraries wrote through stdio, which the C library's own exit flushes
+        import ctypes
+
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError, TypeError):  # no C library to load by that name (Windows)
+        pass
+    os._exit(code or 0)
+
+
 if __name__ == "__main__":
-    main()
+    run()
