@@ -1241,9 +1241,11 @@ class _Progress:
             waiting = ("compiling the simulator (first run only, about 15-25 s on 2 cores)" if self.compiling
                        else "starting" if self.done else f"building generation 0 ({self.cfg.population} individuals)")
             self.started = time.perf_counter()
+            # redrawn 4 times a second, not rich's 10: each redraw costs the run ~2 ms of its one Python thread
+            # (0.1 s of a 4 s run at 10), and the generations it shows pass faster than a reader reads them
             self.progress = Progress(TextColumn("generation"), MofNCompleteColumn(), BarColumn(),
                                      TextColumn("{task.fields[stats]}"), TimeRemainingColumn(), transient=False,
-                                     console=Console(stderr=True))
+                                     console=Console(stderr=True), refresh_per_second=4)
             self.progress.__enter__()
             if self.compiling:  # a line of its own too, for logs where the bar shows only its last state
                 self.progress.console.print(f"{waiting} ...")
