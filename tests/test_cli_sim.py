@@ -1,9 +1,11 @@
 import csv
 import json
 
+import pytest
 from click.testing import CliRunner
 
 from gebt.cli import main
+from gebt.errors import GebtError
 from gebt.world import load_map, random_room
 
 
@@ -102,3 +104,14 @@ def test_bench_prints_its_figures():
     assert r.exit_code == 0, r.output
     assert "perturbation crazyflie: 160 agent-steps a batch" in r.output
     assert re.search(r"perturbed / nominal  [\d.]+ \(best\)", r.output)
+
+
+def test_the_command_s_own_figures_come_from_a_run_of_its_own(tmp_path, monkeypatch):
+    from gebt.bench import command_figures
+
+    monkeypatch.chdir(tmp_path)  # a run folder left behind would show here
+    f = command_figures(seed=3, population=4, generations=3, duration=2.0)
+    assert f["wall_s"] > f["kernel_s"] > 0 and f["ratio"] == f["wall_s"] / f["kernel_s"]
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(GebtError, match=r"as a command failed \(2\): error: threads must be"):
+        command_figures(threads=10_000, population=4, generations=2, duration=2.0)

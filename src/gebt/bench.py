@@ -237,6 +237,39 @@ def evolve_figures(seed: int = 1, threads: int | None = None, run_batch=None, **
     }
 
 
+def command_figures(seed: int = 1, threads: int | None = None, **options) -> dict:
+    """`gebt evolve` as its user waits for it: a process of its own, from the interpreter's start through the
+    imports, numba's cache load, the run and its outputs to the exit, which `evolve_figures` (in this process,
+    after a warm-up) leaves out. The settings are `evolve_figures`'s, given as a config file, with -q; the
+    kernel's time is what the run's timing.csv records. Run after `evolve_figures`, which fills numba's cache."""
+    import subprocess
+    import tempfile
+    from pathlib import Path
+
+    from .errors import GebtError
+    from .evolution import EvolveConfig, _task_duration
+
+    cfg = EvolveConfig(**_task_duration({"seed": seed, **options})).validate()
+    # this gebt, not another one the child's path might find first
+    source = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (source, os.environ.get("PYTHONPATH")) if p)}
+    with tempfile.TemporaryDirectory() as tmp:
+        config, out = Path(tmp) / "config.toml", Path(tmp) / "run"
+        config.write_text(cfg.to_toml(), encoding="utf-8")
+        command = ["evolve", "--config", str(config), "-o", str(out), "-q"]
+        command += ["--threads", str(threads)] if threads else []
+        t0 = time.perf_counter()
+        done = subprocess.run([sys.executable, "-m", "gebt.cli", *command], capture_output=True, text=True, env=env)
+        wall = time.perf_counter() - t0
+        if done.returncode != 0:
+            last = (done.stderr.strip().splitlines() or ["(no message)"])[-1]
+            raise GebtError(f"gebt {' '.join(command[:1])} as a command failed ({done.returncode}): {last}")
+        rows = (out / "timing.csv").read_text(encoding="utf-8").splitlines()[1:]
+    kernel = sum(float(row.split(",")[2]) for row in rows)
+    return {"command": "gebt evolve --config FILE -o DIR -q", "wall_s": wall, "kernel_s": kernel,
+            "ratio": wall / kernel}
+
+
 def _warm_worker() -> None:
     """Compile or load the kernels in a worker process before it is timed."""
     from .simulation import simulate

@@ -622,6 +622,11 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
                    f"{e['generation_loop_outside_kernel_s']:.2f} s, set-up and outputs {e['setup_and_outputs_s']:.2f} s)")
         click.echo(f"evolve peak resident memory {e['peak_rss_mb']:.0f} MB; max fitness {e['first_max']:.2f} -> "
                    f"{e['last_max']:.2f}")
+        from .bench import command_figures
+
+        c = command_figures(threads=threads, objectives=objectives, task=task, **model)
+        click.echo(f"evolve as a command ({c['command']}, start-up and exit included): wall {c['wall_s']:.2f} s, "
+                   f"kernel calls {c['kernel_s']:.2f} s: {c['ratio']:.2f} x the kernel's time")
     click.echo(f"load average (1, 5, 15 min) {load()}")
 
 
