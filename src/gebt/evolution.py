@@ -1238,7 +1238,8 @@ class _Progress:
             from .simulation import kernels_cached
 
             self.compiling = not kernels_cached(self.cfg.task, perturb=self.cfg.randomize)
-            waiting = ("compiling the simulator (first run only, about 15-25 s on 2 cores)" if self.compiling
+            # numba compiles on one core: the time depends on one being free (30-45 s here at load 3-4)
+            waiting = ("compiling the simulator (first run only; 15-25 s with a core free)" if self.compiling
                        else "starting" if self.done else f"building generation 0 ({self.cfg.population} individuals)")
             self.started = time.perf_counter()
             # redrawn 4 times a second, not rich's 10: each redraw costs the run ~2 ms of its one Python thread
