@@ -348,8 +348,14 @@ def test_robustness_reads_the_task_from_the_run_folder(runs, tmp_path):
 def test_the_found_radius_curve_reads_the_found_shares_at_its_radii():
     from gebt.comparison import compare
 
+    import matplotlib.pyplot as plt
+
     cmp = compare(["baseline", "sgba"], maps=8, task="navigation", duration=120.0, crash="block")
-    fig = cmp.figures()["found_radius.png"]
+    figures = cmp.figures()
+    for name, other in figures.items():  # pyplot keeps every figure open until it is closed
+        if name != "found_radius.png":
+            plt.close(other)
+    fig = figures["found_radius.png"]
     per = {c["name"]: c for c in cmp.summary["controllers"]}
     for line in fig.axes[0].lines[:2]:
         r, share = line.get_data()
@@ -358,3 +364,4 @@ def test_the_found_radius_curve_reads_the_found_shares_at_its_radii():
             at = int(np.flatnonzero(np.isclose(r, radius))[0])
             assert r[at] == radius and share[at] == pytest.approx(100.0 * c[key]), (line.get_label(), radius)
     assert share[-1] <= 100.0 and np.all(np.diff(share) >= 0)
+    plt.close(fig)
