@@ -198,8 +198,9 @@ def test_the_report_embeds_the_replay_whole(browser, tmp_path, task):
     assert errors(browser) == []
 
 
-# the navigation page: baseline finds the start on map 1 in 120 s (half time 60 s), sgba does not
-NAV_SEED, NAV_DURATION = 44, 120.0  # a map where the baseline finds the start and SGBA does not
+# the navigation page: baseline finds the start on map 34 in 120 s (half time 60 s; at 87.85 s), sgba does not;
+# neither crashes (a flight that crashes ends, and its panel has no drone after that)
+NAV_SEED, NAV_DURATION = 34, 120.0  # a map where the baseline finds the start and SGBA does not
 
 
 @pytest.fixture(scope="module")

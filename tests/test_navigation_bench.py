@@ -32,12 +32,12 @@ def test_kernel_figures_fly_the_task_for_its_duration():
     from gebt.bench import flown_steps
     from gebt.simulation import simulate
 
-    res = simulate(baseline_mutants(2, task="navigation"), range(2), task="navigation")
+    res = simulate(baseline_mutants(2, task="navigation"), range(4), task="navigation")
     crashed = ~np.isnan(res.crash_time)
-    assert crashed.any()
+    assert crashed.any()  # one of the 8 flights crashes today (the baseline's follower rarely does)
     ticks = np.where(crashed, np.round(res.crash_time / 0.05) + 1, 12000)
-    assert flown_steps(res) == ticks.sum() < 2 * 2 * 12000
-    assert kernel_figures(2, 2, task="navigation")["agent_steps"] == flown_steps(res)
+    assert flown_steps(res) == ticks.sum() < 2 * 4 * 12000
+    assert kernel_figures(2, 4, task="navigation")["agent_steps"] == flown_steps(res)
 
 
 def test_bench_navigation_prints_both_batches_and_their_ratio():

@@ -10,8 +10,11 @@ from gebt.simulation import fly
 
 
 def test_a_navigation_tree_read_as_wall_following_points_at_the_task():
-    nav = gebt.load_tree("baseline", task="navigation")
-    assert nav == gebt.load_tree("baseline", EXPLORATION) and nav != gebt.load_tree("baseline")
+    assert gebt.load_tree("baseline", task="navigation") == gebt.load_tree("baseline", EXPLORATION) != \
+        gebt.load_tree("baseline")
+    # the navigation baseline reads only the four sensors both tasks share; a tree that reads wall_direction
+    nav = gebt.parse_tree("selector\n    sequence\n        wall_direction > 0.0\n"
+                          "        action speed=0.3 yaw=0.5\n", EXPLORATION)
     xml = to_btcpp(nav, EXPLORATION)
     with pytest.raises(GebtError, match="unknown sensor 'wall_direction'.*--task navigation"):
         from_btcpp(xml, WALL_FOLLOWING)

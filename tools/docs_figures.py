@@ -3,6 +3,7 @@
     python tools/docs_figures.py              # recompute the cheap figures, rewrite docs/figures.json and the docs
     python tools/docs_figures.py --evolved    # also the evolved-run figures (8 evolutions: a few minutes)
     python tools/docs_figures.py --check      # recompute, change nothing; exit 1 naming every figure that drifted
+    python tools/docs_figures.py --only navigation   # recompute one group (repeatable); the others keep theirs
 
 A quoted figure is marked in the text as `<!-- fig:NAME -->VALUE<!-- /fig -->` (VALUE may span lines, e.g. a
 whole code block); this script replaces VALUE with the figure NAME of docs/figures.json, which it writes
@@ -84,43 +85,58 @@ def sgba_figures() -> dict[str, str]:
 
 
 def navigation_figures() -> dict[str, str]:
-    """docs/navigation.md's tables: the navigation baseline, the full SGBA and the wall-following baseline's tree
-    on held-out navigation maps 0..99 (600 s, the task's defaults: the wall start; the baseline under block too,
-    the model it was tuned under); and the start placement's measurement (tools/navigation_placement.py: both
-    placements, the wall-followers and SGBA)."""
+    """docs/navigation.md's tables: the two navigation baselines (the thesis's seven sensors, the extended
+    set), the full SGBA, SGBA's wall-follower and the wall-following baseline's tree on held-out navigation maps
+    0..99 (600 s, the task's defaults: the wall start, crash model stop; the seven-sensor baseline under block
+    too); and the start placement's measurement (tools/navigation_placement.py: both placements, the
+    wall-followers and SGBA)."""
     import runpy
 
     import numpy as np
 
+    from gebt.controllers import SGBAController
     from gebt.simulation import simulate
-    from gebt.trees import load_tree
+    from gebt.trees import builtin_path, load_tree
+    from gebt.sensors import EXTENDED
 
-    rows = {"baseline": "baseline", "sgba": "sgba", "wall-following baseline tree": load_tree("baseline")}
+    follower = SGBAController()
+    follower.name = "SGBA wall-follower"
+    rows = {"baseline": "baseline", "baseline, extended sensors": str(builtin_path("baseline", EXTENDED)),
+            "sgba": "sgba", "SGBA wall-follower": follower, "wall-following baseline tree": load_tree("baseline")}
     r = simulate(list(rows.values()), range(100), task="navigation")
+    at = {name: i for i, name in enumerate(rows)}
     found = ~np.isnan(r.start_found_time)
+    crashed = ~np.isnan(r.crash_time)
     lines = ["| controller | start found (0.3 m) | within 1 m | within 2.5 m | back in the start room | mean fitness | "
              "rooms visited | furthest from the start (m) | flown (m) | collisions / episode | "
-             "episodes with a collision |", "|---|---|---|---|---|---|---|---|---|---|---|"]
+             "episodes with a crash |", "|---|---|---|---|---|---|---|---|---|---|---|"]
     for i, name in enumerate(rows):
         lines.append(f"| {name} | {_pct(found[i].mean())} | {_pct(np.mean(~np.isnan(r.found_1m_time[i])))} | "
                      f"{_pct(np.mean(~np.isnan(r.found_2_5m_time[i])))} | "
                      f"{_pct(np.mean(~np.isnan(r.return_time[i])))} | {r.fitness[i].mean():.2f} | "
                      f"{r.rooms_visited[i].mean():.2f} | {r.furthest_distance[i].mean():.1f} | "
-                     f"{r.distance[i].mean():.0f} | {r.collisions[i].mean():.2f} | "
-                     f"{_pct(np.mean(r.collisions[i] > 0))} |")
+                     f"{r.distance[i].mean():.0f} | {r.collisions[i].mean():.2f} | {_pct(crashed[i].mean())} |")
+    b, e = at["baseline"], at["baseline, extended sensors"]
     block = simulate(["baseline"], range(100), task="navigation", crash="block")
     tool = runpy.run_path(str(ROOT / "tools" / "navigation_placement.py"))
     measured = tool["measure"](100)
     open_c, wall_c = tool["clearances"](100)
     follower = "SGBA wall-follower"
     return {"navigation.table": "\n" + "\n".join(lines) + "\n",
-            "navigation.sgba_rooms": f"{r.rooms_visited[1].mean():.1f}",
+            "navigation.sgba_rooms": f"{r.rooms_visited[at['sgba']].mean():.1f}",
             "navigation.block_found": _pct(np.mean(~np.isnan(block.start_found_time[0]))),
             "navigation.block_mean": f"{block.fitness[0].mean():.2f}",
             "navigation.block_rooms": f"{block.rooms_visited[0].mean():.2f}",
-            "navigation.baseline_found": _pct(found[0].mean()),
-            "navigation.baseline_mean": f"{r.fitness[0].mean():.2f}",
-            "navigation.baseline_rooms": f"{r.rooms_visited[0].mean():.2f}",
+            "navigation.baseline_found": _pct(found[b].mean()),
+            "navigation.baseline_mean": f"{r.fitness[b].mean():.2f}",
+            "navigation.baseline_rooms": f"{r.rooms_visited[b].mean():.2f}",
+            "navigation.baseline_crash": _pct(crashed[b].mean()),
+            "navigation.baseline_found_uncrashed": _pct(found[b][~crashed[b]].mean()),
+            "navigation.extended_found": _pct(found[e].mean()),
+            "navigation.extended_mean": f"{r.fitness[e].mean():.2f}",
+            "navigation.extended_crash": _pct(crashed[e].mean()),
+            "navigation.extended_time_at_start": f"{np.mean(r.time_at_start[e]):.0f}",
+            "navigation.baseline_time_at_start": f"{np.mean(r.time_at_start[b]):.0f}",
             "navigation.placement": "\n" + tool["table"](measured) + "\n",
             "navigation.open_clearance": f"{open_c:.2f}", "navigation.wall_clearance": f"{wall_c:.2f}",
             "navigation.follower_open": _pct(measured[("open", follower)]["found"]),
@@ -227,10 +243,13 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--evolved", action="store_true", help="also recompute the evolved-run figures (minutes)")
     ap.add_argument("--check", action="store_true", help="change nothing; exit 1 when a figure drifted")
+    ap.add_argument("--only", action="append", choices=[*GROUPS, *EXPENSIVE], metavar="GROUP",
+                    help=f"recompute only this group ({', '.join([*GROUPS, *EXPENSIVE])}; repeatable); the others keep "
+                         "their values from docs/figures.json")
     args = ap.parse_args(argv)
     sys.path.insert(0, str(ROOT / "src"))
     stored = json.loads(FIGURES_JSON.read_text()) if FIGURES_JSON.is_file() else {}
-    fresh = compute([*GROUPS, *(EXPENSIVE if args.evolved else ())])
+    fresh = compute(args.only or [*GROUPS, *(EXPENSIVE if args.evolved else ())])
     figures = {**stored, **fresh}
     if args.check:
         drift = [f"{k}: docs/figures.json has {stored.get(k)!r}, the code gives {v!r}"

@@ -314,9 +314,10 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
 
 
 # built-in trees by name, one file per sensor set: `baseline` is the wall-following tree (thesis Fig. 1) over
-# the wall-following sensors and the navigation tree (thesis III-F) over the exploration ones
+# the wall-following sensors, the navigation tree (thesis III-F) over the exploration ones, and the navigation
+# tree that also reads returning and rssi_level over the extended ones (issue 23)
 BUILTIN_TREES = {"baseline": {"wall-following": "baseline.bt", "exploration": "baseline_navigation.bt",
-                             "extended": "baseline_navigation.bt"}}
+                             "extended": "baseline_extended.bt"}}
 
 
 def builtin_path(name: str, sensors: SensorSet = WALL_FOLLOWING) -> Path:
