@@ -135,9 +135,10 @@ def test_evolve_refuses_impossible_sensor_settings(tmp_path, args, words):
 
 
 def test_a_thesis_tree_flies_the_same_over_the_extended_set_under_the_thesiss_rule():
-    tree = load_tree("baseline", EXPLORATION)
-    a = simulate([tree], [0, 1, 2], task=NAV, duration=60.0)
-    b = simulate([tree], [0, 1, 2], task=NAV, duration=60.0, sensors=EXTENDED.with_rssi("second-difference", 1.0))
+    # the baseline, and a tree that steers by rssi_direction (the baseline reads only front, left, right, d_left)
+    trees = [load_tree("baseline", EXPLORATION), parse_tree(STEERS_BY_DIRECTION, EXPLORATION)]
+    a = simulate(trees, [0, 1, 2], task=NAV, duration=60.0)
+    b = simulate(trees, [0, 1, 2], task=NAV, duration=60.0, sensors=EXTENDED.with_rssi("second-difference", 1.0))
     for name in ("fitness", "collisions", "distance", "start_found_time", "closest_return"):
         assert np.array_equal(getattr(a, name), getattr(b, name), equal_nan=True), name
 
