@@ -198,3 +198,15 @@ def test_the_reality_gap_adjustments_move_distances_only():
     moved = transform(tree, threshold_offset=0.1, min_threshold=0.2, sensors=EXTENDED)
     (seq, _) = moved.children
     assert [c.threshold for c in seq.children[:3]] == [-50.0, 0.5, 0.4]
+
+
+def test_a_built_in_tree_of_a_tasks_set_names_the_task(tmp_path):
+    from gebt.tasks import infer_task
+
+    assert infer_task(None, ["baseline:sensors=extended"]) == NAV
+    assert infer_task(None, ["baseline"]) == "wall-following"
+    assert infer_task(None, ["baseline:sensors=extended", "baseline:sensors=exploration", "sgba"]) == NAV
+    with pytest.raises(GebtError, match="controller baseline:sensors=extended is of the navigation task"):
+        infer_task("wall-following", ["baseline:sensors=extended"])
+    r = run("simulate", "baseline:sensors=extended", "--duration", 5, "--map-seed", 1, "-o", tmp_path / "sim")
+    assert r.exit_code == 0 and "nine-rooms" in r.output, r.output

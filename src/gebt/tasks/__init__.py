@@ -103,6 +103,17 @@ def _task_of_sensors(sensors) -> str | None:
     return owners[0] if len(owners) == 1 else None
 
 
+def _task_of_spec(spec: str) -> str | None:
+    """The task a built-in tree's spec names by its sensor set (`baseline:sensors=extended`: navigation)."""
+    from ..trees import BUILTIN_TREES
+
+    family, _, options = spec.partition(":")
+    if family not in BUILTIN_TREES:
+        return None
+    named = [v.strip() for k, _, v in (o.partition("=") for o in options.split(",")) if k.strip() == "sensors"]
+    return next((t.name for t in TASKS.values() for s in t.sensor_sets if named and s.name == named[0]), None)
+
+
 def infer_task(task=None, controllers=(), maps=()) -> str:
     """The task a command flies in: `task` when given (a name or None), else the one every run folder and every
     `.bt` file with a `# sensors:` line among `controllers` (specs) and every Map among `maps` records, else
@@ -118,6 +129,8 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
         elif isinstance(c, (str, os.PathLike)) and str(c).endswith(".bt") and Path(c).is_file() and \
                 (s := file_sensors(c)) is not None and (t := _task_of_sensors(s)) is not None:
             found.append((f"tree file {c} ({s.name} sensors)", t))
+        elif isinstance(c, str) and (t := _task_of_spec(c)) is not None:
+            found.append((f"controller {c}", t))
     for m in maps:
         if isinstance(m, Map):
             found.append((f"map {m.generator}{'' if m.seed is None else f' seed {m.seed}'}", m.task))
