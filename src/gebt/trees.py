@@ -373,7 +373,7 @@ def file_sensors(path: str | os.PathLike, task=None) -> SensorSet | None:
     """The sensor set a tree file's `# sensors:` line names (of `task`'s sets, checked; None: of the task that
     has a set of that name), None without one."""
     from .fileio import read_text
-    from .tasks import TASKS
+    from .tasks import TASKS, task_of_sensor_set
 
     for lineno, line in enumerate(read_text(path, "tree file").splitlines(), 1):
         m = _SENSORS_LINE.match(line.strip())
@@ -393,9 +393,10 @@ def file_sensors(path: str | os.PathLike, task=None) -> SensorSet | None:
         except ValueError:
             raise GebtError(f"{path}:{lineno}: rssi_window must be a number of seconds, not {window!r}") from None
         if task is None:
-            task = next((t for t in TASKS.values() if name in [s.name for s in t.sensor_sets or (t.sensors,)]), None)
-            if task is None:
+            owner = task_of_sensor_set(name)
+            if owner is None:
                 raise GebtError(f"{path}:{lineno}: unknown sensor set {name!r} (known: {', '.join(SENSOR_SETS)})")
+            task = TASKS[owner]
         try:
             return task.sensor_set(name, settings.get("rssi_rule"), window)
         except GebtError as e:

@@ -97,21 +97,25 @@ def infer_start(task: str, start=None, controllers=()) -> str:
     return t.check_start(None)
 
 
-def _task_of_sensors(sensors) -> str | None:
-    """The task whose sensor sets include one named as `sensors` is, when it is one task's alone."""
-    owners = [t.name for t in TASKS.values() if sensors.name in [s.name for s in t.sensor_sets or (t.sensors,)]]
+def task_of_sensor_set(name: str) -> str | None:
+    """The task one of whose sensor sets is called `name`, when it is one task's alone (else None)."""
+    owners = [t.name for t in TASKS.values() if name in [s.name for s in t.sensor_sets]]
     return owners[0] if len(owners) == 1 else None
 
 
 def _task_of_spec(spec: str) -> str | None:
     """The task a built-in tree's spec names by its sensor set (`baseline:sensors=extended`: navigation)."""
+    from ..controllers import _options
     from ..trees import BUILTIN_TREES
 
-    family, _, options = spec.partition(":")
-    if family not in BUILTIN_TREES:
+    family, sep, rest = spec.partition(":")
+    if family not in BUILTIN_TREES or not sep:
         return None
-    named = [v.strip() for k, _, v in (o.partition("=") for o in options.split(",")) if k.strip() == "sensors"]
-    return next((t.name for t in TASKS.values() for s in t.sensor_sets if named and s.name == named[0]), None)
+    try:
+        name = _options(rest, spec).get("sensors")
+    except GebtError:  # malformed: resolving the spec says so
+        return None
+    return None if name is None else task_of_sensor_set(name)
 
 
 def infer_task(task=None, controllers=(), maps=()) -> str:
@@ -126,8 +130,8 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
     for c in controllers:
         if isinstance(c, (str, os.PathLike)) and (t := run_task(c)) is not None:
             found.append((f"run folder {c}", t))
-        elif isinstance(c, (str, os.PathLike)) and str(c).endswith(".bt") and Path(c).is_file() and \
-                (s := file_sensors(c)) is not None and (t := _task_of_sensors(s)) is not None:
+        elif isinstance(c, (str, os.PathLike)) and Path(c).is_file() and (s := file_sensors(c)) is not None and \
+                (t := task_of_sensor_set(s.name)) is not None:  # a controller file is a tree file
             found.append((f"tree file {c} ({s.name} sensors)", t))
         elif isinstance(c, str) and (t := _task_of_spec(c)) is not None:
             found.append((f"controller {c}", t))
@@ -148,4 +152,4 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
 
 
 __all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_start",
-           "infer_task", "make_map", "run_sensors", "run_start", "run_task"]
+           "infer_task", "make_map", "run_sensors", "run_start", "run_task", "task_of_sensor_set"]

@@ -27,8 +27,12 @@ class Task:
     recorded_start: str = "open"
     # the sensor sets its trees can read, the default (`sensors`) first, and the kernel's settings row for one
     # (it checks the set's settings; None: the task's sensors have no settings, the row is empty)
-    sensor_sets: tuple = ()
+    sensor_sets: tuple = ()  # empty: `sensors` alone
     sensing: Callable[[SensorSet], np.ndarray] | None = None
+
+    def __post_init__(self):
+        if not self.sensor_sets:
+            object.__setattr__(self, "sensor_sets", (self.sensors,))
 
     def sensor_set(self, sensors: SensorSet | str | None = None, rssi_rule: str | None = None,
                    rssi_window: float | None = None) -> SensorSet:
@@ -36,7 +40,7 @@ class Task:
         window replaced when given, checked (GebtError naming the problem)."""
         from ..errors import GebtError
 
-        sets = self.sensor_sets or (self.sensors,)
+        sets = self.sensor_sets
         name = sensors.name if isinstance(sensors, SensorSet) else sensors
         found = next((s for s in sets if s.name == name), None) if name is not None else sets[0]
         if found is None:
