@@ -27,6 +27,7 @@ from gebt.sensors import EXTENDED, SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE
 from gebt.transform import transform
 from gebt.trees import format_tree, parse_tree, size, walk
 from helpers import require
+from test_navigation_kernel import HOMER
 
 CC = shutil.which("cc") or shutil.which("gcc")
 
@@ -105,21 +106,11 @@ selector
 
 TREES = {"baseline": load_tree("baseline"), "thesis_like": THESIS_LIKE, "nested": NESTED,
          **{f"random{i}": t for i, t in enumerate(random_trees())}}
-# trees over the navigation task's extended set (issue 23): decoded ones and a hand-made homer; an export
+# trees over the navigation task's extended set (issue 23): decoded ones and the kernel tests' homer; an export
 # writes the set's nine sensors
 EXTENDED_TREES = {f"extended{i}": Mapper(sensors=EXTENDED).decode(
     np.random.default_rng(40 + i).integers(0, 2, 2000)).tree for i in range(3)}
-EXTENDED_TREES["homer"] = parse_tree("""selector
-    sequence
-        returning > 0.5
-        rssi_level > -52.0
-        rssi_direction < 0.0
-        action speed=0.1 yaw=1.5
-    sequence
-        wall_direction < 0.0
-        action speed=0.3 yaw=-0.4
-    action speed=0.3 yaw=0.4
-""", EXTENDED)
+EXTENDED_TREES["homer"] = HOMER
 
 
 def value_range(sensor) -> tuple[float, float]:
