@@ -2,9 +2,11 @@
 statements, so a kernel whose inlined module changed is compiled afresh, never loaded stale; numba's internals
 checked for the versions gebt was tested with, and caching turned off where they are missing."""
 
+import os
 import subprocess
 import sys
 import textwrap
+import time
 
 import numba
 import pytest
@@ -65,8 +67,12 @@ def test_an_edit_to_an_inlined_module_alone_recompiles_the_kernel(tmp_path):
     pkg.mkdir()
     (pkg / "__init__.py").write_text("")
     (pkg / "kernel.py").write_text(KERNEL)
-    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin"}
+    # no .pyc: Python checks one against its source's whole-second mtime and size, so a same-size edit within
+    # the second would run the old bytecode whatever numba does (the failure CI saw on a fast machine)
+    env = {"NUMBA_CACHE_DIR": str(tmp_path / "cache"), "PYTHONPATH": str(tmp_path), "PATH": "/usr/bin:/bin",
+           "PYTHONDONTWRITEBYTECODE": "1"}
     script = "from pkg.kernel import kernel; print(kernel(3))"
+    edits = [time.time()]
 
     def result(scale, factor):
         (pkg / "constants.py").write_text(f"SCALE = {scale}\n")
@@ -77,6 +83,9 @@ def test_an_edit_to_an_inlined_module_alone_recompiles_the_kernel(tmp_path):
             def twice(x):
                 return {factor} * x
             """))
+        for f in ("constants.py", "helper.py"):  # each edit a second later, whatever the filesystem's resolution
+            edits.append(edits[-1] + 1)
+            os.utime(pkg / f, (edits[-1], edits[-1]))
         out = subprocess.run([sys.executable, "-c", script], env=env, capture_output=True, text=True, check=True)
         return int(out.stdout)
 
