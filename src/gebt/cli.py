@@ -250,7 +250,9 @@ def encode(tree, seed, output, genome_bits, codon_bits, grammar, task, sensor_se
     sensors = _sensor_set(sensor_set, task, [tree])
     mapper = _mapper(genome_bits, codon_bits, grammar, sensors)
     text = format_genotype(mapper.encode(load_tree(tree, sensors), seed=seed))
-    if sensors.name != "wall-following":  # decode reads the sensor set back (wall-following files stay bare)
+    from .sensors import WALL_FOLLOWING
+
+    if sensors.name != WALL_FOLLOWING.name:  # decode reads the sensor set back (wall-following files stay bare)
         text = f"# sensors {sensors.name}\n" + text
     if output:
         write_text(output, text)
@@ -358,12 +360,13 @@ def _cluster_options(f):
 @_start_option()
 def map_command(task, seed, empty, output, start):
     """Draw, save or describe a map of a task (wall-following by default)."""
-    from .tasks import make_map
-    from .world import empty_room, save_map
+    from .tasks import get_task
+    from .world import save_map
 
+    t = get_task(task)
     if empty and seed is not None:
         raise GebtError("--seed and --empty exclude each other")
-    if empty and task != "wall-following":
+    if empty and t.empty_map is None:
         raise GebtError(f"--empty is the wall-following task's empty room, not a {task} map")
     if seed is not None and seed < 0:
         raise GebtError(f"--seed must be 0 or more, not {seed}")
@@ -372,7 +375,7 @@ def map_command(task, seed, empty, output, start):
         _figure_output(output, also=(".json",), what="a map")
     if empty and start is not None:
         raise GebtError("--start places a generated map's start; the empty room has its own")
-    m = empty_room() if empty else make_map(task, 0 if seed is None else seed, start)
+    m = t.empty_map() if empty else t.map(0 if seed is None else seed, start)
     if suffix == ".json":
         save_map(m, output)
     elif output:
@@ -380,18 +383,21 @@ def map_command(task, seed, empty, output, start):
         from .plots import map_figure
 
         save_figure(map_figure(m), output, dpi=120)
-    elif m.rooms is not None:
-        from .tasks.navigation import describe
-
-        click.echo("\n".join(describe(m)))
-        return
     else:
-        x, y, psi = m.start
-        click.echo(f"{m.generator}{'' if m.seed is None else f' seed {m.seed}'}: {m.width:g} x {m.height:g} m, "
-                   f"{len(m.segments)} segments (4 room walls), {len(m.circles)} circles")
-        click.echo(f"start x={x:.3f} y={y:.3f} psi={psi:.3f}")
+        click.echo("\n".join(t.describe_map(m)))
         return
     click.echo(f"wrote {output}", err=True)
+
+
+def _empty_map(task):
+    """--empty: the empty room of `task` (None: the default task's)."""
+    from .tasks import get_task
+    from .world import DEFAULT_TASK
+
+    t = get_task(task or DEFAULT_TASK)
+    if t.empty_map is None:
+        raise GebtError(f"--empty is the wall-following task's empty room; the {t.name} task has none")
+    return t.empty_map()
 
 
 @main.command()
@@ -419,8 +425,8 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
     from .fileio import save_figure, write_json, write_text
     from .plots import save_trajectory_animation, trajectory_figure
     from .simulation import fly
-    from .tasks import infer_start, infer_task
-    from .world import empty_room, load_map
+    from .tasks import infer_start, resolve_task
+    from .world import load_map
 
     if sum(x is not None and x is not False for x in (map_seed, map_file, empty or None)) > 1:
         raise GebtError("choose one of --map-seed, --map and --empty")
@@ -428,10 +434,10 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
         raise GebtError(f"--map-seed must be 0 or more, not {map_seed}")
     if noise_seed < 0:
         raise GebtError(f"--noise-seed must be 0 or more, not {noise_seed}")
-    m = load_map(map_file) if map_file else empty_room() if empty else (0 if map_seed is None else map_seed)
-    task = infer_task(task, [controller], [m])
-    if log_csv and task != "wall-following":
-        raise GebtError(f"--log-csv writes the gebt app's wall-following log; not for the {task} task")
+    m = load_map(map_file) if map_file else _empty_map(task) if empty else (0 if map_seed is None else map_seed)
+    task = resolve_task(task, [controller], [m])
+    if log_csv and not task.flight_logs:
+        raise GebtError(f"--log-csv writes the gebt app's wall-following log; not for the {task.name} task")
     if start is not None and not isinstance(m, int):
         raise GebtError("--start places the start of a generated map (--map-seed); a --map file or --empty room "
                         "has its own")
@@ -453,16 +459,7 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
         write_text(log_csv, flight_log_csv(episode))
         click.echo(f"wrote {log_csv}", err=True)
     mt = episode.metrics
-    lap = "none" if mt["lap_time"] is None else f"{mt['lap_time']:.1f} s"
-    crashed = "none" if mt["crash_time"] is None else f"{mt['crash_time']:.2f} s"
-    if task == "navigation":
-        from .tasks.navigation import outcome
-
-        how = (f"distance {mt['distance']:.1f} m, furthest {mt['furthest_distance']:.1f} m, {outcome(mt)}, "
-               f"crash {crashed}")
-    else:
-        how = (f"band {mt['band_time']:.1f} s, distance {mt['distance']:.1f} m, coverage {mt['coverage']:.1%}, "
-               f"lap {lap}, crash {crashed}")
+    how = task.summary_line(mt)
     click.echo(f"{episode.controller} on {episode.map.generator}"
                f"{'' if episode.map.seed is None else f' seed {episode.map.seed}'}, {episode.settings['duration']:g} s: "
                f"fitness {mt['fitness']:.3f}, collisions {mt['collisions']}, {how}")
@@ -503,9 +500,10 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output, task)
     from .fileio import save_figure, write_json, write_text
     from .flight import read_flight_log, replay_commands, summarize
     from .plots import flight_figure
-    from .world import load_map, random_room
+    from .tasks import get_task
+    from .world import load_map
 
-    if task != "wall-following":
+    if not get_task(task).flight_logs:
         raise GebtError(f"flight logs are of wall-following flights; the gebt app does not log the {task} task's "
                         "RSSI and direction sensors")
     if map_file and map_seed is not None:
@@ -515,7 +513,7 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output, task)
     pose = _origin(origin)
     if pose is not None and not (map_file or map_seed is not None):
         raise GebtError("--origin places the path on a map: give --map or --map-seed too")
-    m = load_map(map_file) if map_file else random_room(map_seed) if map_seed is not None else None
+    m = load_map(map_file) if map_file else get_task(task).map(map_seed) if map_seed is not None else None
     if m is not None and m.task != task:
         raise GebtError(f"{map_file}: a {m.task} map; flight logs are of wall-following flights")
     controller = None
@@ -581,8 +579,12 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
 
     from .bench import decode_figures, evolve_figures, format_figures, kernel_figures
 
+    from .tasks import get_task
+    from .world import DEFAULT_TASK
+
     model = _model(crash, crash_threshold, sensor_period)
-    if (workers or perturb) and task != "wall-following":
+    t = get_task(task)
+    if (workers or perturb) and task != DEFAULT_TASK:  # those benches fly the default task's batch
         raise GebtError(f"--{'workers' if workers else 'perturb'} measures the wall-following batch only; "
                         "leave out --task")
     if workers:
@@ -601,14 +603,17 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
         click.echo(f"perturbed / nominal  {f['ratio_best']:.3f} (best), {f['ratio_median']:.3f} (median)")
         return
 
-    if sensor_set is not None and task != "navigation":
-        raise GebtError("--sensors chooses the navigation batch's sensor set; give --task navigation")
+    if sensor_set is not None and sensor_set not in [s.name for s in t.sensor_sets]:
+        raise GebtError(f"--sensors chooses the navigation batch's sensor set, not the {task} task's; "
+                        "give --task navigation")
     load = lambda: " ".join(f"{x:.2f}" for x in os.getloadavg())  # noqa: E731 -- others' jobs slow the wall time
     click.echo(f"load average (1, 5, 15 min) {load()}")
-    # (label, task, sensor set) in one process, so that their ratios are fair
-    batches = [(task, task, None)] if task == "wall-following" else [(task, task, sensor_set), ("wall-following",) * 2 + (None,)]
-    if sensor_set == "extended":
-        batches.insert(1, ("navigation (exploration)", task, "exploration"))
+    # (label, task, sensor set) in one process, so that their ratios are fair: another task's batch beside the
+    # default task's, another sensor set's beside its task's default set's
+    batches = [(task, task, sensor_set)] + ([(DEFAULT_TASK, DEFAULT_TASK, None)] if task != DEFAULT_TASK else [])
+    default_set = t.sensors.name
+    if sensor_set is not None and sensor_set != default_set:
+        batches.insert(1, (f"{task} ({default_set})", task, default_set))
     figures = {}
     for label, name, sensors in batches:
         f = figures[label] = kernel_figures(n_trees, n_maps, duration, threads=threads, task=name, sensors=sensors,
@@ -629,12 +634,12 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
         click.echo(f"peak resident memory    {f['peak_rss_mb']:.0f} MB")
         click.echo(f"mean fitness            {f['mean_fitness']:.2f} (episodes with a collision: "
                    f"{f['collision_share']:.0%}, with a crash: {f['crash_share']:.0%}; crash model {crash})")
-    if len(figures) > 1:
-        ratio = figures["wall-following"]["agent_steps_per_cpu_s"] / figures[task]["agent_steps_per_cpu_s"]
-        click.echo(f"{task} costs {ratio:.2f} x wall-following's CPU time per agent-step")
-    if sensor_set == "extended":
-        ratio = figures["navigation (exploration)"]["agent_steps_per_cpu_s"] / figures[task]["agent_steps_per_cpu_s"]
-        click.echo(f"the extended sensors cost {ratio:.2f} x the exploration sensors' CPU time per agent-step")
+    if DEFAULT_TASK in figures and task != DEFAULT_TASK:
+        ratio = figures[DEFAULT_TASK]["agent_steps_per_cpu_s"] / figures[task]["agent_steps_per_cpu_s"]
+        click.echo(f"{task} costs {ratio:.2f} x {DEFAULT_TASK}'s CPU time per agent-step")
+    if f"{task} ({default_set})" in figures:
+        ratio = figures[f"{task} ({default_set})"]["agent_steps_per_cpu_s"] / figures[task]["agent_steps_per_cpu_s"]
+        click.echo(f"the {sensor_set} sensors cost {ratio:.2f} x the {default_set} sensors' CPU time per agent-step")
     if decode:
         click.echo(format_figures(decode_figures(n=1000)))
     if with_evolve:
@@ -869,15 +874,15 @@ def plot_evolution(runs, output, task):
     from .evolution import read_logbook
     from .fileio import save_figure
     from .plots import evolution_figure
-    from .tasks import infer_task
+    from .tasks import resolve_task
 
     _figure_output(output)
     for r in runs:
         if not Path(r).is_dir():
             raise GebtError(f"{r}: no such run folder")
-    task = infer_task(task, runs)
+    task = resolve_task(task, runs)
     data = [(Path(r).name or r, read_logbook(Path(r) / "logbook.csv")) for r in runs]
-    title = None if task == "wall-following" else f"Evolution of the maximum fitness ({task})"
+    title = f"Evolution of the maximum fitness ({task.name})" if task.named_in_titles else None
     save_figure(evolution_figure(data, title), output, dpi=120)
     click.echo(f"wrote {output}", err=True)
 
@@ -1009,15 +1014,11 @@ def trajectories(controllers, map_seed, task, duration, sensor_noise, noise_seed
     output = _figure_output(output or f"out/trajectories_{map_seed}.png")
     fig, episodes = fly_all(list(controllers), map_seed, task=task, duration=duration, sensor_noise=sensor_noise,
                             noise_seed=noise_seed, start=start, **_model(crash, crash_threshold, sensor_period))
+    from .tasks import get_task
+
     for name, ep in episodes.items():
         m = ep.metrics
-        lap = "none" if m["lap_time"] is None else f"{m['lap_time']:.1f} s"
-        if ep.settings["task"] == "navigation":
-            from .tasks.navigation import outcome
-
-            how = f"distance {m['distance']:.1f} m, {outcome(m)}"
-        else:
-            how = f"coverage {100 * m['coverage']:.1f}%, distance {m['distance']:.1f} m, lap {lap}"
+        how = get_task(ep.settings["task"]).summary_line(m, brief=True)
         click.echo(f"{name}: fitness {m['fitness']:.2f}, collisions {m['collisions']}, {how}")
     save_figure(fig, output, dpi=120)
     click.echo(f"wrote {output}", err=True)

@@ -26,36 +26,11 @@ from .world import DEFAULT_CRASH
 COLUMNS = (("fitness", "fitness"), ("collisions", "collisions"), ("band_seconds", "band_time"),
            ("distance", "distance"), ("coverage", "coverage"), ("lap_time", "lap_time"), ("crash_time", "crash_time"))
 
-# the summary tables' columns (terminal and report), named as in summary.json, with their formats
-SUMMARY_COLUMNS = (("mean", "{:.2f}"), ("median", "{:.2f}"), ("std", "{:.2f}"), ("min", "{:.2f}"),
-                   ("max", "{:.2f}"), ("mean_collisions", "{:.2f}"), ("collision_share", "{:.0%}"),
-                   ("crash_share", "{:.0%}"), ("mean_coverage", "{:.1%}"))
-SUMMARY_LEGEND = ("mean .. max: fitness over the maps; mean_collisions: collisions per episode; collision_share: "
-                  "share of maps with at least one collision; crash_share: share of maps with a crash under the crash "
-                  "model (docs/crash.md); mean_coverage: share of the wall outline followed "
-                  "in the 0.2-0.6 m band")
+# the summary tables' columns (terminal and report) are the task's (`Task.summary_table_columns`): the shared
+# ones (gebt.tasks.task.SHARED_SUMMARY_COLUMNS), then its own
 # a task's own metrics (Task.metrics) follow COLUMNS in results.csv; in the summary each gets its mean over
-# the maps where it is defined, and those whose NaN means "never" also the share of maps where it happened
-NEVER_SHARES = {"start_found_time": "start_found_share", "found_1m_time": "found_1m_share",
-                "found_2_5m_time": "found_2_5m_share", "reentry_time": "reentry_share", "return_time": "return_share"}
-NAVIGATION_SUMMARY_COLUMNS = (*SUMMARY_COLUMNS[:-1], ("start_found_share", "{:.0%}"),
-                              ("mean_rooms_visited", "{:.2f}"))
-NAVIGATION_SUMMARY_LEGEND = ("mean .. max: fitness over the maps (Eq. 2); mean_collisions: collisions per episode; "
-                             "collision_share: share of maps with at least one collision; crash_share: share of maps "
-                             "with a crash under the crash model (docs/crash.md); start_found_share: share of maps "
-                             "where the drone found the start while returning; mean_rooms_visited: rooms entered, "
-                             "of nine")
-# the navigation summary's second table, coming home (issue 23): (summary.json key, header, format; "{}": a mean
-# in m or s that may be undefined, "-")
-RETURN_COLUMNS = (("start_found_share", "found 0.3 m", "{:.0%}"), ("found_1m_share", "1 m", "{:.0%}"),
-                  ("found_2_5m_share", "2.5 m", "{:.0%}"), ("reentry_share", "re-entered", "{:.0%}"),
-                  ("return_share", "returned", "{:.0%}"), ("mean_return_time", "first return (s)", "{:.0f}"),
-                  ("mean_closest_return", "closest (m)", "{:.2f}"), ("mean_distance", "flown (m)", "{:.0f}"))
-RETURN_LEGEND = ("found: share of maps where the drone came strictly within 0.3 m (the thesis's), 1 m or 2.5 m (SGBA's "
-                 "home) of the start while returning, having left the start room; re-entered: back in the start room "
-                 "after leaving it, at any time; returned: in it while returning, having left it; first return: its "
-                 "mean time over those maps; closest: the closest approach while returning, over the maps that left "
-                 "the start room; flown: distance flown")
+# the maps where it is defined, and those whose NaN means "never" (Task.never_shares) also the share of maps
+# where it happened
 _MAPS_PER_CALL = 250  # maps flown per simulate call, so a long comparison can show its progress
 # measured (tracemalloc, both tasks): a (controller, map) episode's metrics, per-map row and CSV line take
 # under 1 kB at the end of a comparison; the bound is kept generous, so only hopeless sizes are refused
@@ -73,37 +48,34 @@ def _count(n: int, noun: str) -> str:
     return f"{n} {noun}" + ("" if n == 1 else "s")
 
 
-def summary_cells(controller: dict, columns=SUMMARY_COLUMNS) -> list[str]:
-    """The summary columns (SUMMARY_COLUMNS, or a task's: `summary_columns`) of one controller's summary entry,
-    formatted."""
+def summary_cells(controller: dict, columns) -> list[str]:
+    """The summary columns (a task's: `summary_columns`) of one controller's summary entry, formatted."""
     return [fmt.format(controller[key]) for key, fmt in columns]
 
 
-def summary_columns(task: str) -> tuple[tuple, str]:
-    """The summary tables' columns for `task` and their legend (navigation: start found and rooms visited
-    instead of the wall-following coverage)."""
-    if task == "navigation":
-        return NAVIGATION_SUMMARY_COLUMNS, NAVIGATION_SUMMARY_LEGEND
-    return SUMMARY_COLUMNS, SUMMARY_LEGEND
+def summary_columns(task) -> tuple[tuple, str]:
+    """The summary tables' columns for `task` (a Task or its name) and their legend (`Task.summary_table_columns`:
+    navigation has start found and rooms visited where wall-following has its coverage)."""
+    from .tasks import get_task
+
+    return get_task(task).summary_table_columns()
 
 
-def result_columns(task: str) -> tuple:
+def result_columns(task) -> tuple:
     """results.csv's columns after `controller` and `map_seed` for `task`: COLUMNS, then the task's metrics."""
     from .tasks import get_task
 
     return COLUMNS + tuple((name, name) for name in get_task(task).metrics)
 
 
-def _task_summary(m: dict, task: str) -> dict:
-    """Per task metric, its mean over the maps where it is defined (None: none) and, for NEVER_SHARES, the share
-    of maps where it is."""
-    from .tasks import get_task
-
+def _task_summary(m: dict, task) -> dict:
+    """Per task metric, its mean over the maps where it is defined (None: none) and, for the task's
+    `never_shares`, the share of maps where it is."""
     out = {}
-    for name in get_task(task).metrics:
+    for name in task.metrics:
         defined = ~np.isnan(m[name])
-        if name in NEVER_SHARES:
-            out[NEVER_SHARES[name]] = float(defined.mean())
+        if name in task.never_shares:
+            out[task.never_shares[name]] = float(defined.mean())
         out[f"mean_{name}"] = float(m[name][defined].mean()) if defined.any() else None
     return out
 
@@ -118,7 +90,7 @@ class ControllerSpec:
     controller: object
 
 
-def resolve_controller(spec, task: str = "wall-following") -> ControllerSpec:
+def resolve_controller(spec, task="wall-following") -> ControllerSpec:
     """A `.bt` path, an evolve run directory (its best.bt), or a built-in name (`baseline`, `sgba`, ...)."""
     from .controllers import resolve
 
@@ -132,7 +104,7 @@ def resolve_controller(spec, task: str = "wall-following") -> ControllerSpec:
     return ControllerSpec(getattr(controller, "name", text) or text, text, text, controller)
 
 
-def _object_spec(obj, task: str) -> ControllerSpec:
+def _object_spec(obj, task) -> ControllerSpec:
     """A Controller, or a tree (Node / FlatTree) given from Python rather than by name."""
     from .controllers import resolve
 
@@ -235,8 +207,9 @@ class Comparison:
                                                         {n: self.metrics[n]["collisions"] for n in self.names},
                                                         n_resamples=min(self.summary["settings"]["n_resamples"],
                                                                         10_000))}
-        if all("closest_return" in self.metrics[n] for n in self.names):  # navigation: the found-radius curve
-            figs["found_radius.png"] = plots.found_radius({n: self.metrics[n]["closest_return"] for n in self.names})
+        from .tasks import get_task
+
+        figs.update(get_task(self.task).comparison_figures({n: self.metrics[n] for n in self.names}))
         for pair in self.pairs():
             ref, ctl = pair["reference"], pair["controller"]
             figs[f"bootstrap_{file_label(ctl)}_vs_{file_label(ref)}.png"] = plots.bootstrap_figure(
@@ -272,7 +245,7 @@ def _check_count(value, name: str, minimum: int) -> int:
 
 
 def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | None = None,
-            sensor_noise: float = 0.02, noise_seed: int = 0, *, task: str | None = None,
+            sensor_noise: float = 0.02, noise_seed: int = 0, *, task=None,
             dt: float = 0.05, n_resamples: int = 100_000, bootstrap_seed: int = 0, level: float = 0.95,
             threads: int | None = None, crash: str = DEFAULT_CRASH, crash_threshold: float = 0.1,
             sensor_period: float = 0.0, reference=None, progress: bool = False, run_batch=None,
@@ -280,8 +253,9 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     """Fly `controllers` (specs as `resolve_controller` takes them, or Controller objects) on the held-out
     maps map_seed .. map_seed + maps - 1 and compare each with the reference: the first controller, or the
     one `reference` names (its name in the results, or its spec as given). `progress` shows a progress bar
-    on stderr (when stderr is a terminal). `task`: the task to fly (None: the one the run folders among the
-    controllers record, else wall-following; gebt.tasks.infer_task); `duration` None: the task's.
+    on stderr (when stderr is a terminal). `task`: the task to fly, a Task or its name (None: the one the run
+    folders among the controllers record, else wall-following; gebt.tasks.resolve_task); `duration` None: the
+    task's.
 
     Returns a Comparison: `rows()` is the per-map table, `summary` the summary dict (per controller:
     mean, median, std, min, max fitness, mean collisions, collision share, mean coverage, crash share and mean
@@ -357,15 +331,9 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     }
     if res.perturb:  # only then: a nominal comparison's summary is as it was
         summary["settings"]["perturb"] = res.perturb
-    if _has_placements(task):  # only then: a wall-following summary is as it was
+    if len(task.starts) > 1:  # only then: a wall-following summary is as it was
         summary["settings"]["start"] = start
     return Comparison(names, specs, seeds, metrics, summary, nulls, ref_index)
-
-
-def _has_placements(task: str) -> bool:
-    from .tasks import get_task
-
-    return len(get_task(task).starts) > 1
 
 
 def _reference_index(reference, specs: list[ControllerSpec]) -> int:
@@ -431,8 +399,11 @@ def summary_tables(comparison: Comparison) -> list:
 
     s = comparison.summary
     st = s["settings"]
-    columns, legend = summary_columns(st["task"])
-    task = "" if st["task"] == "wall-following" else f", task {st['task']}"
+    from .tasks import get_task
+
+    t = get_task(st["task"])
+    columns, legend = t.summary_table_columns()
+    task = f", task {t.name}" if t.named_in_titles else ""
     perturbed = f", perturbed ({', '.join(st['perturb'])})" if st.get("perturb") else ""
     per = Table(title=f"{st['maps']} held-out maps (seeds {st['map_seeds'][0]}-{st['map_seeds'][1]}), "
                       f"{st['duration']:g} s episodes, crash model {st['crash']}{task}{perturbed}", caption=legend)
@@ -441,14 +412,13 @@ def summary_tables(comparison: Comparison) -> list:
     for c in s["controllers"]:
         per.add_row(c["name"], *summary_cells(c, columns))
     tables = [per]
-    if st["task"] == "navigation":
-        home = Table(title="coming home", caption=RETURN_LEGEND)
-        for col in ("controller", *(header for _, header, _ in RETURN_COLUMNS)):
-            home.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
+    for title, caption, more in t.summary_tables():  # navigation: coming home
+        extra = Table(title=title, caption=caption)
+        for col in ("controller", *(header for _, header, _ in more)):
+            extra.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
         for c in s["controllers"]:
-            home.add_row(c["name"], *("-" if c.get(key) is None else fmt.format(c[key])
-                                      for key, _, fmt in RETURN_COLUMNS))
-        tables.append(home)
+            extra.add_row(c["name"], *("-" if c.get(key) is None else fmt.format(c[key]) for key, _, fmt in more))
+        tables.append(extra)
     if not s["comparisons"]:
         return tables
     level = s["comparisons"][0]["ci_level"]
@@ -462,14 +432,14 @@ def summary_tables(comparison: Comparison) -> list:
     return [*tables, pairs]
 
 
-def _specs(controllers, task: str | None) -> tuple[str, list[ControllerSpec]]:
-    """The task (`task`, or the one the run folders among the controllers record: gebt.tasks.infer_task) and
-    the controllers resolved in it."""
-    from .tasks import infer_task
+def _specs(controllers, task) -> tuple:
+    """The Task (`task`, a Task or a name, or the one the run folders among the controllers record:
+    gebt.tasks.resolve_task) and the controllers resolved in it."""
+    from .tasks import resolve_task
 
     if isinstance(controllers, (str, Path)):
         controllers = [controllers]
-    task = infer_task(task, controllers)
+    task = resolve_task(task, controllers)
     specs = [resolve_controller(c, task) if isinstance(c, (str, Path)) else _object_spec(c, task)
              for c in controllers]
     if not specs:
@@ -478,7 +448,7 @@ def _specs(controllers, task: str | None) -> tuple[str, list[ControllerSpec]]:
 
 
 def trajectories(controllers, map_seed: int, *, duration: float | None = None, sensor_noise: float = 0.02,
-                 noise_seed: int = 0, task: str | None = None, dt: float = 0.05, names=None,
+                 noise_seed: int = 0, task=None, dt: float = 0.05, names=None,
                  crash: str = DEFAULT_CRASH, crash_threshold: float = 0.1, sensor_period: float = 0.0,
                  start: str | None = None):
     """Fly each controller on held-out map `map_seed` (same start and noise stream for all) and draw the

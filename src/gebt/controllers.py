@@ -16,7 +16,7 @@ import numpy as np
 from . import trees as T
 from .errors import GebtError
 from .kernel import CTRL_BT, CTRL_SGBA, CTRL_SGBA_NAV
-from .sgba import NAV_STATE_NAMES, SGBANavParams, SGBAParams, nav_label, sgba_nav_params, sgba_params
+from .sgba import NAV_STATE_NAMES, SGBANavParams, SGBAParams, nav_label
 from .sgba import STATE_NAMES as SGBA_STATE_NAMES
 
 
@@ -79,10 +79,9 @@ class SGBANavController(Controller):
 
 
 def _sgba(options: dict, task) -> Controller:
-    """`sgba` is the wall-follower on the wall-following task and the full navigator on navigation."""
-    if task.name == "navigation":
-        return SGBANavController(sgba_nav_params(options))
-    return SGBAController(sgba_params(options))
+    """`sgba` is what the task makes of it (`Task.sgba`): the wall-follower on the wall-following task, the full
+    navigator on navigation."""
+    return task.sgba(options)
 
 
 Factory = Callable[[dict, object], Controller]  # (options, task) -> Controller
@@ -145,9 +144,9 @@ def resolve(spec, task="wall-following", sensors=None) -> Controller:
         return BTController(T.load_tree(family, sensors), name=text, sensors=sensors)
     path = Path(text)
     if path.is_dir():  # an evolve run folder flies its best tree, under the folder's name
-        from .tasks import infer_task
+        from .tasks import resolve_task
 
-        infer_task(task.name, [path])  # a run of another task: its tree reads other sensors
+        resolve_task(task, [path])  # a run of another task: its tree reads other sensors
         sensors = run_sensors(path) or sensors
         tree = T.load_tree(path, sensors)
         return BTController(tree, name=tree.name, sensors=sensors)

@@ -187,25 +187,19 @@ def study_figure(tasks: dict, title: str | None = None):
 
 
 def draw_map(ax, m, start: bool = True) -> None:
-    """The room, its walls and obstacles, and the start pose (a triangle pointing along the heading)."""
+    """The room, its walls and obstacles, what its task marks on it (`Task.draw_arena`: navigation's room
+    numbers, doorways and beacon) and the start pose (a triangle pointing along the heading)."""
     import math
 
     from matplotlib.patches import Circle
+
+    from .tasks import get_task
 
     for x0, y0, x1, y1 in m.segments:
         ax.plot([x0, x1], [y0, y1], color="0.15", lw=2.2, solid_capstyle="round", zorder=2)
     for cx, cy, r in m.circles:
         ax.add_patch(Circle((cx, cy), r, fc="0.55", ec="0.15", lw=1.2, zorder=2))
-    if m.rooms is not None:  # an arena of rooms: room numbers, doorways, the beacon at the start
-        for room in range(m.rooms.n_rooms):
-            x0, y0, x1, y1 = m.rooms.bounds(room)
-            ax.text((x0 + x1) / 2, (y0 + y1) / 2, str(room), color="0.6", fontsize=14, ha="center",
-                    va="center", zorder=1)
-        for i, (_, _, x0, y0, x1, y1) in enumerate(m.rooms.doorways):
-            ax.plot([x0, x1], [y0, y1], color="tab:green", lw=1.2, ls=":", zorder=2,
-                    label="doorway" if i == 0 else None)
-        ax.plot([m.start[0]], [m.start[1]], marker="*", ms=18, mfc="none", mec="tab:red", ls="none", zorder=6,
-                label="beacon")
+    get_task(m.task).draw_arena(ax, m)
     if start:
         x, y, psi = m.start
         ax.plot([x, x + 0.4 * math.cos(psi)], [y, y + 0.4 * math.sin(psi)], color="black", lw=1.4, zorder=6)
@@ -222,18 +216,22 @@ def _map_title(m) -> str:
     return f"{m.generator}" + ("" if m.seed is None else f" seed {m.seed}")
 
 
+def _task(episode):
+    from .tasks import get_task
+
+    return get_task(episode.settings.get("task", episode.map.task))
+
+
 def return_row(episode) -> int | None:
-    """The first trajectory row of a navigation episode's returning half (tick n_ticks // 2, as the kernel
-    turns), or None for a task without halves."""
-    st = episode.settings
-    if st.get("task") != "navigation":
-        return None
-    return int(round(st["duration"] / st["dt"])) // 2
+    """The first trajectory row of an episode's second half (`Task.return_row`: navigation's returning half,
+    tick n_ticks // 2, as the kernel turns), or None for a task without halves."""
+    return _task(episode).return_row(episode.settings)
 
 
 def found_point(episode) -> tuple[float, float] | None:
-    """(x, y) at the tick the start was found (metrics start_found_time), or None: not found or no such metric."""
-    t = episode.metrics.get("start_found_time")
+    """(x, y) at the tick the episode reached its task's goal (`Task.found_time`: navigation's start found), or
+    None: not reached, or no such goal."""
+    t = _task(episode).found_time(episode.metrics)
     if t is None:
         return None
     k = min(int(round(t / episode.settings["dt"])), len(episode["x"]) - 1)
@@ -354,12 +352,7 @@ def trajectory_figure(episode, title: str | None = None, by_state: str | None = 
         ax.plot(hits[:, 0], hits[:, 1], "x", color="tab:red", ms=8, mew=2, zorder=6,
                 label=f"collision ({len(hits)})")
     m = episode.metrics
-    if half is None:
-        how = f"coverage {m['coverage']:.0%}"
-    else:
-        from .tasks.navigation import outcome
-
-        how = outcome(m)
+    how = _task(episode).outcome(m)
     text = title or (f"{episode.controller} on {_map_title(episode.map)}\nfitness {m['fitness']:.2f}, "
                      f"collisions {m['collisions']}, {how}")
     ax.set_title(text, fontsize=9, loc="left")
@@ -484,13 +477,11 @@ def fitness_bins(values, bin_width: float | None = None):
     return np.arange(round((stop - start) / w) + 1) * w + start
 
 
-FOUND_RADII = (0.3, 1.0, 2.5)  # m: the thesis's "found" and issue 23's wider two (gebt.tasks.navigation)
-
-
-def found_radius(closest: dict, title: str | None = None):
+def found_radius(closest: dict, title: str | None = None, radii=()):
     """The found-radius curve (issue 23): per controller, the share of maps on which it came within r of the
     start while returning, having left the start room (its closest approach then, `closest_return`, below r;
-    never: NaN), against r; the thesis's 0.3 m and the wider 1 m and 2.5 m marked."""
+    never: NaN), against r; `radii` marked (the navigation task's: the thesis's 0.3 m and the wider 1 m and
+    2.5 m)."""
     import numpy as np
 
     names = list(closest)
@@ -502,7 +493,7 @@ def found_radius(closest: dict, title: str | None = None):
         with np.errstate(invalid="ignore"):
             share = 100.0 * (c[None, :] < r[:, None]).mean(axis=1)
         ax.plot(r, share, color=colors[name], label=name, lw=1.6)
-    for radius in FOUND_RADII:
+    for radius in radii:
         ax.axvline(radius, color="0.6", lw=0.8, ls="--")
         ax.text(radius, 101.0, f"{radius:g} m", ha="center", va="bottom", fontsize=8, color="0.4")
     ax.set_xlim(0.0, 4.0)
@@ -589,16 +580,15 @@ def trajectories_figure(episodes, title: str | None = None):
     m = episodes[names[0]].map
     fig, ax = plt.subplots(figsize=(6.4, 6.0))
     draw_map(ax, m)
+    task = _task(episodes[names[0]])
     halves = return_row(episodes[names[0]]) is not None
-    if halves:
-        from .tasks.navigation import outcome
     for name in names:
         ep = episodes[name]
         c = colors[name]
         label = f"{name}: fitness {ep.metrics['fitness']:.2f}, {ep.metrics['collisions']} collisions"
         if halves:
             darker = tuple(0.55 * v for v in to_rgb(c))
-            _draw_halves(ax, ep, c, darker, label=f"{label}, {outcome(ep.metrics)}", return_style="--",
+            _draw_halves(ax, ep, c, darker, label=f"{label}, {task.outcome(ep.metrics)}", return_style="--",
                          lw=1.0, alpha=0.85, zorder=3)
         else:
             ax.plot(ep["x"], ep["y"], color=c, lw=1.0, alpha=0.85, zorder=3, label=label)

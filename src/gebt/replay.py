@@ -48,39 +48,30 @@ def _star(r: float) -> str:
 
 
 def _map_svg(m, colour: str, timed) -> str:
-    """The room (walls, obstacles) in px, y up, and the start (a white triangle along its heading); for an
-    arena of rooms also the room numbers, the doorways (green dashes), the 0.3 m "at the start" circle and
-    the beacon (a red star). `timed`: (X, Y, tick, kind) marks the script shows from their tick on, a cross
-    at each collision and a gold diamond where the start was found. The script draws the path and moves
-    the drone."""
+    """The room (walls, obstacles) in px, y up, what its task marks on it (`Task.svg_arena`: navigation's room
+    numbers, doorways (green dashes), the 0.3 m "at the start" circle and the beacon, a red star) and the start
+    (a white triangle along its heading). `timed`: (X, Y, tick, kind) marks the script shows from their tick
+    on, a cross at each collision and a gold diamond where the task's goal was reached (navigation: the start
+    found). The script draws the path and moves the drone."""
     import math
+
+    from .tasks import get_task
 
     scale = map_scale(m)
 
     def px(x, y):
         return PAD + x * scale, PAD + (m.height - y) * scale
 
-    parts = []
-    if m.rooms is not None:
-        for room in range(m.rooms.n_rooms):
-            x0, y0, x1, y1 = m.rooms.bounds(room)
-            a, b = px((x0 + x1) / 2, (y0 + y1) / 2)
-            parts.append(f'<text class="room" x="{a:.1f}" y="{b:.1f}">{room}</text>')
+    under, over = get_task(m.task).svg_arena(m, px, scale)
+    parts = list(under)
     for x0, y0, x1, y1 in m.segments.tolist():
         (a, b), (c, d) = px(x0, y0), px(x1, y1)
         parts.append(f'<line x1="{a:.1f}" y1="{b:.1f}" x2="{c:.1f}" y2="{d:.1f}" class="wall"/>')
     for cx, cy, r in m.circles.tolist():
         a, b = px(cx, cy)
         parts.append(f'<circle cx="{a:.1f}" cy="{b:.1f}" r="{r * scale:.1f}" class="obstacle"/>')
+    parts += over
     sx, sy = px(*m.start[:2])
-    if m.rooms is not None:
-        from .tasks.navigation import START_RADIUS
-
-        for _, _, x0, y0, x1, y1 in m.rooms.doorways.tolist():
-            (a, b), (c, d) = px(x0, y0), px(x1, y1)
-            parts.append(f'<line x1="{a:.1f}" y1="{b:.1f}" x2="{c:.1f}" y2="{d:.1f}" class="doorway"/>')
-        parts.append(f'<circle cx="{sx:.1f}" cy="{sy:.1f}" r="{START_RADIUS * scale:.1f}" class="home"/>')
-        parts.append(f'<polygon class="beacon" transform="translate({sx:.1f},{sy:.1f})" points="{_star(11)}"/>')
     heading = -math.degrees(m.start[2])  # SVG's y points down: a turn to the left is negative
     parts.append(f'<polygon class="start" transform="translate({sx:.1f},{sy:.1f}) rotate({heading:.1f})" '
                  'points="9,0 -6,6 -6,-6"/>')
@@ -136,6 +127,7 @@ def _round(a, nd: int) -> list:
 
 def _panel_data(name: str, episode, m, sensors) -> dict:
     """What the page's script needs of one flight, per tick."""
+    from .tasks import get_task
     from .trace import episode_sensor_rows
 
     x, y = episode["x"], episode["y"]
@@ -154,15 +146,11 @@ def _panel_data(name: str, episode, m, sensors) -> dict:
         "hits": np.flatnonzero(episode["collision"] > 0).tolist(),
         "label": None, "names": [], "status": None, "parent": None, "found": None,
     }
-    if m.rooms is not None:  # navigation: the beacon's RSSI, how far from the start, the room, when found
-        from .plots import found_point
-
-        sx, sy = m.start[:2]
-        data["rssi"] = _round(episode["rssi"], 1)
-        data["home"] = _round(np.hypot(x - sx, y - sy), 2)
-        data["room"] = np.atleast_1d(m.rooms.room_of(x, y)).astype(int).tolist()
-        if found_point(episode) is not None:
-            data["found"] = min(int(round(episode.metrics["start_found_time"] / episode.settings["dt"])), len(x) - 1)
+    task = get_task(episode.settings["task"])
+    data.update(task.replay_data(episode, m))  # navigation: the beacon's RSSI, how far from the start, the room
+    found = task.found_time(episode.metrics)
+    if found is not None:
+        data["found"] = min(int(round(found / episode.settings["dt"])), len(x) - 1)
     traced = next(iter(episode.labels), None)
     if traced is not None:
         data["label"] = episode[traced].astype(int).tolist()
@@ -307,12 +295,10 @@ _SCRIPT = r"""
 """
 
 
-def _readout(sensors, label_kind: str | None, navigation: bool) -> str:
+def _readout(sensors, label_kind: str | None, task) -> str:
     rows = [(s, s if s.endswith("_direction") else f"{s} (m)") for s in sensors.names]  # the directions are +-1
     rows += [("back", "back (m)")]
-    if navigation:
-        rows += [("rssi", "beacon RSSI"), ("phase", "phase"), ("home", "distance to the start"),
-                 ("room", "room"), ("found", "start found")]
+    rows += list(task.replay_rows)  # navigation: the beacon's RSSI, the phase, the start, the room
     rows += [("speed", "command: speed"), ("side", "command: sideways"), ("yaw", "command: yaw rate")]
     if label_kind:
         rows.append(("label", "action in force" if label_kind == "action" else label_kind))
@@ -341,14 +327,10 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
     from .simulation import fly, resolve_maps
     from .tasks import get_task, infer_task
 
-    task_name, specs = _specs(controllers, infer_task(task, controllers, [map]))
-    task = get_task(task_name)
+    task, specs = _specs(controllers, resolve_task(task, controllers, [map]))
     names = list(names) if names else _unique_names([s.name for s in specs])
-    from .tasks import infer_start
-
-    (m,) = resolve_maps([map], task, infer_start(task.name, start, controllers))
+    (m,) = resolve_maps([map], task, infer_start(task, start, controllers))
     colours = controller_colors(names)
-    navigation = m.rooms is not None
     panels, blocks, marks = [], [], []
     for i, (name, spec) in enumerate(zip(names, specs)):
         c = spec.controller
@@ -361,15 +343,10 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
         if data["found"] is not None:
             k = data["found"]
             timed.append((data["X"][k], data["Y"][k], k, "found"))
-            marks.append((k, f"{name} found the start", _hex(colours[name])))
+            marks.append((k, f"{name} {task.goal_text}", _hex(colours[name])))
         panels.append(data)
         mt = ep.metrics
-        lap = "no lap" if mt["lap_time"] is None else f"lap {mt['lap_time']:.1f} s"
-        how = f"coverage {mt['coverage']:.0%}, {lap}"
-        if navigation:
-            from .tasks.navigation import outcome
-
-            how = outcome(mt)
+        how = task.summary_line(mt, brief=True)
         tree = ""
         if ep.trace is not None:
             tree = f'<div class="treebox">{_tree_svg(ep.trace.tree, sensors)}</div>'
@@ -378,17 +355,15 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
             f'{_hex(colours[name])}">{html.escape(name)}</h2><div class="summary">fitness {mt["fitness"]:.2f}, '
             f'{mt["collisions"]} collisions, {how}</div>'
             f'<div class="cols"><div class="mapbox">{_map_svg(m, _hex(colours[name]), timed)}</div>'
-            f'{_readout(sensors, data.get("labelKind"), navigation)}{tree}</div></div>')
+            f'{_readout(sensors, data.get("labelKind"), task)}{tree}</div></div>')
     n = len(panels[0]["X"])
     settings = ep.settings
     half = return_row(ep)
     payload = json.dumps({"n": n, "dt": settings["dt"], "half": half, "panels": panels}, separators=(",", ":"),
                          allow_nan=False).replace("</", "<\\/")
     title = f"gebt replay: {', '.join(names)} on {_map_title(m)}"
-    key = ("Map: the white triangle is the start, pointing along the start heading"
-           + ("; the dashed red circle round it the 0.3 m that count as at the start, the red star the beacon, "
-              "green dashes the doorways, grey numbers the rooms, a gold diamond where the start was found"
-              if navigation else "") + "; red crosses the collisions so far.")
+    key = ("Map: the white triangle is the start, pointing along the start heading" + task.replay_key()
+           + "; red crosses the collisions so far.")
     head = (f"<h1>{html.escape(title)}</h1><p class=\"about\">{settings['duration']:g} s at "
             f"{1 / settings['dt']:g} Hz, sensor noise {settings['sensor_noise']:g} m (noise seed "
             f"{settings['noise_seed']}). Readings are the noisy ones the controller saw; tree nodes: green "

@@ -211,12 +211,7 @@ def resolve_maps(maps, task: Task, start: str | None = None) -> list[Map]:
     out = []
     for m in maps:
         if isinstance(m, Map):
-            if m.task != task.name:
-                raise GebtError(f"a {m.task} map ({m.generator}{'' if m.seed is None else f' seed {m.seed}'}) "
-                                f"cannot be flown in the {task.name} task")
-            if task.name == "navigation" and m.rooms is None:
-                raise GebtError("a navigation map needs its room grid (rooms)")
-            out.append(m)
+            out.append(task.check_map(m))
         elif isinstance(m, (int, np.integer)) and not isinstance(m, bool):
             out.append(task.map(int(m), start))
         else:

@@ -48,10 +48,8 @@ RUN_FIELDS = ["run", "setting", "task", "seed"]
 METRIC_FIELDS = ["training_fitness", "last_generation_max", "heldout_mean", "heldout_ci_low", "heldout_ci_high",
                  "heldout_median", "heldout_std", "collisions", "collision_share", "coverage", "band_seconds",
                  "distance", "lap_share", "reference_difference", "reference_p"]
-# study.csv's too when a run is of navigation (the found shares within 0.3, 1 and 2.5 m, the share back in the
-# start room while returning, the mean closest approach then: docs/navigation.md#metrics)
-NAVIGATION_FIELDS = ["start_found_share", "rooms_visited", "found_1m_share", "found_2_5m_share", "return_share",
-                     "closest_return"]
+# then each task's own (`Task.study_fields`: navigation's found shares, rooms visited, closest return), when the
+# study has runs of that task
 SUMMARY_FIELDS = ["setting", "runs", "heldout_mean", "heldout_ci_low", "heldout_ci_high", "heldout_min",
                   "heldout_max", "training_fitness", "collisions", "coverage"]
 
@@ -133,19 +131,21 @@ def _check_heldout(heldout: dict, runs: list, source: str) -> None:
     memory: a spec one task does not know (SGBA's wall-follower options on navigation) fails now, not after
     hours of runs."""
     from .comparison import check_size, resolve_controller
+    from .tasks import get_task
 
     references = heldout["references"]
-    for task in dict.fromkeys(r.config.task for r in runs):
-        n = len(references) + sum(r.config.task == task for r in runs)
+    for name in dict.fromkeys(r.config.task for r in runs):
+        task = get_task(name)
+        n = len(references) + sum(r.config.task == name for r in runs)
         try:
-            check_size(n, heldout["maps"], f"the {task} comparison of {n} controllers")
+            check_size(n, heldout["maps"], f"the {name} comparison of {n} controllers")
         except GebtError as e:
             raise GebtError(f"{source}: [heldout] maps: {e}") from None
         for ref in references:
             try:
                 resolve_controller(ref, task)
             except GebtError as e:
-                raise GebtError(f"{source}: [heldout] references: {ref!r} on the {task} runs: {e}") from None
+                raise GebtError(f"{source}: [heldout] references: {ref!r} on the {name} runs: {e}") from None
 
 
 def _grid(grid: dict, base: dict, source: str) -> dict:
@@ -172,6 +172,7 @@ def _grid(grid: dict, base: dict, source: str) -> dict:
 
 def _heldout(table: dict, source: str) -> dict:
     from .simulation import check_settings
+    from .world import DEFAULT_TASK
 
     out = dict(HELDOUT_DEFAULTS)
     for key, value in table.items():
@@ -201,7 +202,7 @@ def _heldout(table: dict, source: str) -> dict:
         raise GebtError(f"{source}: [heldout] level must be between 0 and 1, not {level!r}")
     try:
         _, duration, _, _, out["sensor_noise"], out["noise_seed"] = check_settings(
-            "wall-following", out["duration"], 0.05, out["sensor_noise"], out["noise_seed"])
+            DEFAULT_TASK, out["duration"], 0.05, out["sensor_noise"], out["noise_seed"])
         out["duration"] = None if out["duration"] is None else duration
     except GebtError as e:
         raise GebtError(f"{source}: [heldout]: {e}") from None
@@ -405,13 +406,14 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
     h = {**spec.heldout, "crash": _heldout_crash(spec, out)}
     runs = {r.name: Run.load(out / "runs" / r.name) for r in spec.runs}
     rows, references = [], {}
-    tasks = list(dict.fromkeys(r.config.task for r in spec.runs))
-    durations = {task: get_task(task).duration if h["duration"] is None else h["duration"] for task in tasks}
-    for task in tasks:
+    # each task resolved once here and passed down whole (compare, its controllers, its maps)
+    tasks = {name: get_task(name) for name in dict.fromkeys(r.config.task for r in spec.runs)}
+    durations = {task: t.duration if h["duration"] is None else h["duration"] for task, t in tasks.items()}
+    for task, t in tasks.items():
         members = [r for r in spec.runs if r.config.task == task]
         cmp = compare(h["references"] + [str(out / "runs" / r.name) for r in members], maps=h["maps"],
                       map_seed=h["map_seed"], duration=durations[task], sensor_noise=h["sensor_noise"],
-                      noise_seed=h["noise_seed"], task=task, crash=h["crash"], n_resamples=h["resamples"],
+                      noise_seed=h["noise_seed"], task=t, crash=h["crash"], n_resamples=h["resamples"],
                       bootstrap_seed=h["bootstrap_seed"], level=h["level"], run_batch=run_batch)
         cmp.write(out / "comparison" / file_label(task))
         per = cmp.summary["controllers"]
@@ -432,15 +434,12 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
                          "band_seconds": c["mean_band_seconds"], "distance": c["mean_distance"],
                          "lap_share": c["lap_share"], "reference_difference": pairs[name]["mean_difference"],
                          "reference_p": pairs[name]["p_value"],
-                         **({"start_found_share": c["start_found_share"], "rooms_visited": c["mean_rooms_visited"],
-                             "found_1m_share": c["found_1m_share"], "found_2_5m_share": c["found_2_5m_share"],
-                             "return_share": c["return_share"], "closest_return": c["mean_closest_return"]}
-                            if task == "navigation" else {})})
+                         **{field: c[key] for field, key in t.study_fields}})
     order = {r.name: i for i, r in enumerate(spec.runs)}
     rows.sort(key=lambda row: order[row["run"]])
     grid_fields = [k for k in spec.grid if k not in ("task", "seed")]
-    nav_fields = NAVIGATION_FIELDS if "navigation" in tasks else []
-    write_text(out / "study.csv", _csv_text(RUN_FIELDS + grid_fields + METRIC_FIELDS + nav_fields, rows))
+    task_fields = list(dict.fromkeys(field for t in tasks.values() for field, _ in t.study_fields))
+    write_text(out / "study.csv", _csv_text(RUN_FIELDS + grid_fields + METRIC_FIELDS + task_fields, rows))
 
     summary, figure_rows = [], []
     for setting in spec.settings:
@@ -458,7 +457,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
     write_json(out / "summary.json", {
         "study": spec.name, "runs": len(rows), "grid": spec.grid,
         # the duration flown: one number when the tasks share it, else by task
-        "heldout": {**h, "duration": durations[tasks[0]] if len(set(durations.values())) == 1 else durations},
+        "heldout": {**h, "duration": next(iter(durations.values())) if len(set(durations.values())) == 1 else durations},
         "references": references,
         "settings": summary,
         "ci": f"percentile bootstrap of the mean ({h['resamples']} resamples, seed {h['bootstrap_seed']}, "

@@ -313,20 +313,24 @@ def parse_tree(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<t
     return root
 
 
-# built-in trees by name, one file per sensor set: `baseline` is the wall-following tree (thesis Fig. 1) over
-# the wall-following sensors, the navigation tree (thesis III-F) over the exploration ones, and the navigation
-# tree that also reads returning and rssi_level over the extended ones (issue 23)
-BUILTIN_TREES = {"baseline": {"wall-following": "baseline.bt", "exploration": "baseline_navigation.bt",
-                             "extended": "baseline_extended.bt"}}
+# built-in trees by name, one file per sensor set, which the task owning the set names (`Task.baselines`):
+# `baseline` is the wall-following tree (thesis Fig. 1) over the wall-following sensors, the navigation tree
+# (thesis III-F) over the exploration ones, and the navigation tree that also reads returning and rssi_level
+# over the extended ones (issue 23)
+BUILTIN_TREES = ("baseline",)
 
 
 def builtin_path(name: str, sensors: SensorSet = WALL_FOLLOWING) -> Path:
-    """The file of built-in tree `name` over `sensors`."""
-    files = BUILTIN_TREES[name]
-    if sensors.name not in files:
+    """The file of built-in tree `name` over `sensors` (the file the task owning the set names)."""
+    from .tasks import TASKS, task_of_sensor_set
+
+    owner = task_of_sensor_set(sensors.name)
+    file = TASKS[owner].baseline_file(sensors) if owner is not None else None
+    if file is None:
+        have = [s for t in TASKS.values() for s in t.baselines]
         raise GebtError(f"the built-in tree {name!r} has no version over the {sensors.name} sensors "
-                        f"(it has: {', '.join(files)})")
-    return Path(__file__).with_name("data") / files[sensors.name]
+                        f"(it has: {', '.join(have)})")
+    return Path(__file__).with_name("data") / file
 
 
 def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING, task=None) -> Node:
@@ -363,7 +367,9 @@ _SENSORS_LINE = re.compile(r"^#\s*sensors:\s*(.*)$")
 def sensors_line(sensors: SensorSet) -> str:
     """The `# sensors:` line of a tree file over `sensors`, or "" for the thesis's sets (a file without the
     line reads its task's default set, as every tree file did before the line existed)."""
-    if sensors.name in ("wall-following", "exploration") and sensors == SENSOR_SETS[sensors.name]:
+    from .tasks import TASKS
+
+    if any(sensors == t.sensors for t in TASKS.values()):
         return ""
     extra = f", rssi_rule={sensors.rssi_rule}, rssi_window={sensors.rssi_window:g}" if sensors.rssi_rule else ""
     return f"# sensors: {sensors.name}{extra}\n"

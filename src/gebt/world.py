@@ -1,4 +1,6 @@
-"""Arenas: the `Map` data type, its JSON file format, the map generators, and the map-seed scheme (SPEC 4).
+"""Arenas: the `Map` data type, its JSON file format, the helpers the map generators share, and the map-seed
+scheme (SPEC 4). Each task's map generator lives in its task module (gebt.tasks.wall_following's random room,
+gebt.tasks.navigation's nine rooms).
 
 A map is plain data: the room size, every wall as a line segment (the four room walls included), every round
 obstacle as a circle, and the start pose. The simulator reads nothing else, so any map a user writes by hand
@@ -24,12 +26,9 @@ import numpy as np
 
 from .errors import GebtError
 
-ROOM = 6.0  # the wall-following room is ROOM x ROOM metres (SPEC 4)
-QUADRANT_MARGIN = 0.25  # obstacles stay this far inside their quadrant's borders
 START_CLEARANCE = 0.5  # generated start poses keep this distance from everything
 BODY_RADIUS = 0.07  # SPEC 2; a move closer than this to an obstacle is a collision
 MIN_START_CLEARANCE = 0.1  # a loaded map's start must be at least this far from everything (body + 3 cm)
-OBSTACLE_TYPES = ("horizontal", "vertical", "corner", "circle", "diagonal")
 HELD_OUT_LIMIT = 2**32
 MAP_FORMAT = "gebt-map"
 MAP_VERSION = 1
@@ -361,7 +360,7 @@ def load_map(path: str | os.PathLike) -> Map:
     return map_from_dict(d, str(path))
 
 
-# --- generators ------------------------------------------------------------------------------------------
+# --- what the generators share (each task's generator is in its module under gebt.tasks) ------------------
 
 
 def room_walls(width: float, height: float) -> list:
@@ -369,61 +368,16 @@ def room_walls(width: float, height: float) -> list:
             [0.0, height, 0.0, 0.0]]
 
 
-def empty_room(start=(3.0, 3.0, 0.0)) -> Map:
-    """The 6 x 6 m room without obstacles (the thesis's 'controlled and simple environment')."""
-    return Map(ROOM, ROOM, room_walls(ROOM, ROOM), [], start, None, "empty-room")
+# the wall-following room's generator and constants moved to gebt.tasks.wall_following; read here they still work
+_MOVED = ("ROOM", "QUADRANT_MARGIN", "OBSTACLE_TYPES", "empty_room", "random_room")
 
 
-def _obstacle(rng: np.random.Generator, lo_x: float, lo_y: float, side: float):
-    """One obstacle inside the box [lo_x, lo_x + side] x [lo_y, lo_y + side]: (type, segments, circles)."""
-    kind = OBSTACLE_TYPES[int(rng.integers(len(OBSTACLE_TYPES)))]
-    hi_x, hi_y = lo_x + side, lo_y + side
-    if kind in ("horizontal", "vertical"):
-        length = rng.uniform(0.6, 1.5)
-        a = rng.uniform(lo_x if kind == "horizontal" else lo_y, (hi_x if kind == "horizontal" else hi_y) - length)
-        b = rng.uniform(lo_y if kind == "horizontal" else lo_x, hi_y if kind == "horizontal" else hi_x)
-        seg = [a, b, a + length, b] if kind == "horizontal" else [b, a, b, a + length]
-        return kind, [seg], []
-    if kind == "corner":
-        arm_x, arm_y = rng.uniform(0.5, 1.2), rng.uniform(0.5, 1.2)
-        orientation = int(rng.integers(4))  # which way the two arms point from the shared end
-        sx, sy = (1.0 if orientation in (0, 3) else -1.0), (1.0 if orientation in (0, 1) else -1.0)
-        cx = rng.uniform(lo_x + (arm_x if sx < 0 else 0.0), hi_x - (arm_x if sx > 0 else 0.0))
-        cy = rng.uniform(lo_y + (arm_y if sy < 0 else 0.0), hi_y - (arm_y if sy > 0 else 0.0))
-        return kind, [[cx, cy, cx + sx * arm_x, cy], [cx, cy, cx, cy + sy * arm_y]], []
-    if kind == "circle":
-        r = rng.uniform(0.15, 0.35)
-        return kind, [], [[rng.uniform(lo_x + r, hi_x - r), rng.uniform(lo_y + r, hi_y - r), r]]
-    length = rng.uniform(0.6, 1.5)
-    rising = bool(rng.integers(2))  # +45 or -45 degrees
-    d = length / math.sqrt(2.0)
-    x0, y0 = rng.uniform(lo_x, hi_x - d), rng.uniform(lo_y, hi_y - d)
-    seg = [x0, y0, x0 + d, y0 + d] if rising else [x0, y0 + d, x0 + d, y0]
-    return kind, [seg], []
+def __getattr__(name):
+    if name in _MOVED:  # imported on use: gebt.tasks reads gebt.world
+        from .tasks import wall_following
 
-
-def random_room(seed: int) -> Map:
-    """The random 6 x 6 m room of SPEC 4: one obstacle per quadrant, a start pose with 0.5 m clearance.
-    A pure function of `seed` (numpy's PCG64 generator); draws in a fixed order: the four quadrants (SW, SE,
-    NW, NE) each type then geometry, then start positions until one has clearance, then the heading."""
-    seed = _check_seed(seed)
-    rng = np.random.default_rng(seed)
-    half = ROOM / 2
-    segments, circles = room_walls(ROOM, ROOM), []
-    for qy in (0.0, half):
-        for qx in (0.0, half):
-            _, segs, circs = _obstacle(rng, qx + QUADRANT_MARGIN, qy + QUADRANT_MARGIN, half - 2 * QUADRANT_MARGIN)
-            segments += segs
-            circles += circs
-    seg_arr, cir_arr = np.array(segments), np.array(circles).reshape(-1, 3)
-    for _ in range(10000):
-        x, y = rng.uniform(0.0, ROOM), rng.uniform(0.0, ROOM)
-        if point_clearance(seg_arr, cir_arr, x, y) >= START_CLEARANCE:
-            break
-    else:  # cannot happen for this room: the obstacles leave most of it free
-        raise GebtError(f"random room {seed}: no start position with {START_CLEARANCE} m clearance")
-    psi = rng.uniform(-math.pi, math.pi)
-    return Map(ROOM, ROOM, seg_arr, cir_arr, (x, y, psi), seed, "random-room")
+        return getattr(wall_following, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _check_seed(seed) -> int:

@@ -1,12 +1,23 @@
-"""Tasks: what a controller is asked to do (SPEC 11: a map generator, a sensor set, a fitness, a duration).
+"""Tasks: what a controller is asked to do (SPEC 11), each one module that owns all of it.
 
-One module per task owns its parts: `wall_following` (the thesis's first experiment) and `navigation` (the
-exploration-and-return experiment of SPEC 11: its nine-room arenas, sensors, fitness and metrics). Each has
-its map generator, its pure-Python references and its kernel hooks (njit functions gebt.kernel inlines,
-dispatching on the task's TASK_ID). A `Task` binds a name to its sensor set (gebt.sensors), its default
-episode duration, its map generator, its kernel id, the names of its per-episode outputs, its start placements
-and its sensor sets with their kernel settings (`Task.sensing_row`). Adding a task:
-a module here with those parts, one dispatch line per hook in gebt.kernel, and an entry in TASKS.
+`Task` (gebt.tasks.task) is the interface: the task's sensors and sensor sets, its map generator and map
+checks, its fitness (the kernel hooks, njit, beside their pure-Python references), its metrics and their
+summary columns, its outcome text, its baseline trees and the drawing of its arena. `wall_following` (the
+thesis's first experiment) and `navigation` (the exploration-and-return experiment of SPEC 11) implement it.
+Code outside this package asks the Task, never for a task's name: a command resolves its task once where it
+enters (`resolve_task`, or `get_task` for a name) and passes the Task object down.
+
+Adding a task:
+
+1. a module here: its map generator, a `Task` subclass implementing the abstract methods (`describe_map`,
+   `outcome`, `summary_line`) and overriding what it has more of, its kernel hooks, and its instance;
+2. one registry line below: `register_task(MY_TASK)`;
+3. its sensor set in gebt.sensors when it reads new sensors, and its baseline trees in gebt/data
+   (named in `Task.baselines`) when it has any;
+4. its kernel hooks' dispatch in gebt.kernel (the `_task_*` functions branch on `Task.kernel_id`), and its
+   pure-Python twin in gebt.reference.
+
+Nothing else: the simulator, compare, study, replay, the plots and the CLI read the task through `Task`.
 """
 
 from __future__ import annotations
@@ -20,21 +31,35 @@ from .task import Task
 from .navigation import NAVIGATION_TASK
 from .wall_following import WALL_FOLLOWING_TASK
 
-TASKS: dict[str, Task] = {t.name: t for t in (WALL_FOLLOWING_TASK, NAVIGATION_TASK)}
+TASKS: dict[str, Task] = {}  # by name, in registration order (the first is the default, DEFAULT_TASK)
+MAP_GENERATORS: dict = {}  # every task's map generator, by task name (map files name one of these)
 
-# every task's map generator (map files name one of these)
-MAP_GENERATORS = {t.name: t.make_map for t in TASKS.values()}
+
+def register_task(task: Task) -> Task:
+    """Make `task` known by its name to every command, map file and run folder (`get_task`, `--task`)."""
+    if not isinstance(task, Task):
+        raise GebtError(f"a task is a gebt.tasks.Task, not {type(task).__name__}")
+    TASKS[task.name] = task
+    MAP_GENERATORS[task.name] = task.make_map
+    return task
+
+
+register_task(WALL_FOLLOWING_TASK)
+register_task(NAVIGATION_TASK)
 
 
 def make_map(task: str, seed: int, start: str | None = None) -> Map:
     """The map of `task`'s generator for `seed`, with the start placement `start` (None: the task's default;
     only the navigation task has several, `Task.starts`)."""
+    if isinstance(task, Task):
+        return task.map(seed, start)
     if task not in MAP_GENERATORS:
         raise GebtError(f"unknown task {task!r} (tasks with maps: {', '.join(MAP_GENERATORS)})")
     return TASKS[task].map(seed, start)
 
 
 def get_task(task: str | Task) -> Task:
+    """The registered task called `task` (a Task is returned as is); GebtError naming the tasks otherwise."""
     if isinstance(task, Task):
         return task
     try:
@@ -118,12 +143,12 @@ def _task_of_spec(spec: str) -> str | None:
     return None if name is None else task_of_sensor_set(name)
 
 
-def infer_task(task=None, controllers=(), maps=()) -> str:
-    """The task a command flies in: `task` when given (a name or None), else the one every run folder and every
-    `.bt` file with a `# sensors:` line among `controllers` (specs) and every Map among `maps` records, else
-    wall-following. A run folder or map of
-    another task than `task`, or run folders and maps of different tasks, are refused (GebtError naming
-    them): their trees read another task's sensors, their maps are another task's arenas."""
+def resolve_task(task=None, controllers=(), maps=()) -> Task:
+    """The Task a command flies in: `task` when given (a Task or a name; None: inferred), else the one every
+    run folder and every `.bt` file with a `# sensors:` line among `controllers` (specs) and every Map among
+    `maps` records, else wall-following. A run folder or map of another task than `task`, or run folders and
+    maps of different tasks, are refused (GebtError naming them): their trees read another task's sensors,
+    their maps are another task's arenas."""
     from ..trees import file_sensors
 
     found = []  # (what, its task)
@@ -139,17 +164,23 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
         if isinstance(m, Map):
             found.append((f"map {m.generator}{'' if m.seed is None else f' seed {m.seed}'}", m.task))
     if task is not None:
-        task = get_task(task).name
+        task = get_task(task)
         for what, t in found:
-            if t != task:
-                raise GebtError(f"{what} is of the {t} task, not the {task} task asked for")
+            if t != task.name:
+                raise GebtError(f"{what} is of the {t} task, not the {task.name} task asked for")
         return task
     tasks = dict.fromkeys(t for _, t in found)
     if len(tasks) > 1:
         raise GebtError("mixed tasks: " + ", ".join(f"{what} is {t}" for what, t in found)
                         + "; give things of one task")
-    return next(iter(tasks), DEFAULT_TASK)
+    return TASKS[next(iter(tasks), DEFAULT_TASK)]
+
+
+def infer_task(task=None, controllers=(), maps=()) -> str:
+    """The name of the task `resolve_task` resolves (kept for callers that want the name)."""
+    return resolve_task(task, controllers, maps).name
 
 
 __all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_start",
-           "infer_task", "make_map", "run_sensors", "run_start", "run_task", "task_of_sensor_set"]
+           "infer_task", "make_map", "register_task", "resolve_task", "run_sensors", "run_start", "run_task",
+           "task_of_sensor_set"]

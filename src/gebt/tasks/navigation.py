@@ -1,6 +1,7 @@
 """The exploration-and-return navigation task (thesis section III-F, SPEC 11): its nine-room arenas, the
-pure-Python reference of its sensors, fitness and metrics, and the kernel hooks gebt.kernel inlines for it
-(tested against those references). docs/navigation.md lists every choice the SPEC leaves open.
+pure-Python reference of its sensors, fitness and metrics, the kernel hooks gebt.kernel inlines for it
+(tested against those references), and its `Task`: summary columns, the coming-home table, outcome text,
+baseline trees and the drawing of its rooms, doorways and beacon. docs/navigation.md lists every choice the SPEC leaves open.
 
 Arena (`nine_rooms`): 18 x 18 m, a 3 x 3 grid of rooms whose column widths and row heights are drawn in
 [4, 8] m; the 12 interior wall pieces between adjacent rooms each have one doorway or none: the pieces of a
@@ -830,7 +831,135 @@ def outcome(metrics: dict) -> str:
     return f"{found}, rooms {metrics['rooms_visited']:.0f} of {GRID * GRID}"
 
 
-NAVIGATION_TASK = Task(
+# --- the task: its summaries, texts and drawing (gebt.tasks.task.Task) ---------------------------------------
+
+# the summary's second table, coming home (issue 23): (summary.json key, header, format; "{}": a mean in m or s
+# that may be undefined, "-")
+RETURN_COLUMNS = (("start_found_share", "found 0.3 m", "{:.0%}"), ("found_1m_share", "1 m", "{:.0%}"),
+                  ("found_2_5m_share", "2.5 m", "{:.0%}"), ("reentry_share", "re-entered", "{:.0%}"),
+                  ("return_share", "returned", "{:.0%}"), ("mean_return_time", "first return (s)", "{:.0f}"),
+                  ("mean_closest_return", "closest (m)", "{:.2f}"), ("mean_distance", "flown (m)", "{:.0f}"))
+RETURN_LEGEND = ("found: share of maps where the drone came strictly within 0.3 m (the thesis's), 1 m or 2.5 m (SGBA's "
+                 "home) of the start while returning, having left the start room; re-entered: back in the start room "
+                 "after leaving it, at any time; returned: in it while returning, having left it; first return: its "
+                 "mean time over those maps; closest: the closest approach while returning, over the maps that left "
+                 "the start room; flown: distance flown")
+
+
+class NavigationTask(Task):
+    """Explore, then come home: episodes in two halves (exploring, returning), maps with a room grid, the
+    beacon at the start; the summary adds the start-found share, the rooms visited and a coming-home table."""
+
+    summary_columns = (("start_found_share", "{:.0%}"), ("mean_rooms_visited", "{:.2f}"))
+    summary_legend = ("start_found_share: share of maps where the drone found the start while returning; "
+                      "mean_rooms_visited: rooms entered, of nine")
+    fitness_name = "Eq. 2"
+    # metrics whose NaN means "never": the summary's share of maps where it happened
+    never_shares = {"start_found_time": "start_found_share", "found_1m_time": "found_1m_share",
+                    "found_2_5m_time": "found_2_5m_share", "reentry_time": "reentry_share",
+                    "return_time": "return_share"}
+    # study.csv's columns for its runs (the found shares within 0.3, 1 and 2.5 m, the share back in the start
+    # room while returning, the mean closest approach then: docs/navigation.md#metrics)
+    study_fields = (("start_found_share", "start_found_share"), ("rooms_visited", "mean_rooms_visited"),
+                    ("found_1m_share", "found_1m_share"), ("found_2_5m_share", "found_2_5m_share"),
+                    ("return_share", "return_share"), ("closest_return", "mean_closest_return"))
+    # the navigation tree (thesis III-F), and the one that also reads returning and rssi_level (issue 23)
+    baselines = {"exploration": "baseline_navigation.bt", "extended": "baseline_extended.bt"}
+    replay_rows = (("rssi", "beacon RSSI"), ("phase", "phase"), ("home", "distance to the start"),
+                   ("room", "room"), ("found", "start found"))
+
+    def check_map(self, m: Map) -> Map:
+        super().check_map(m)
+        if m.rooms is None:
+            raise GebtError("a navigation map needs its room grid (rooms)")
+        return m
+
+    def describe_map(self, m: Map) -> list[str]:
+        return describe(m)
+
+    def outcome(self, metrics: dict) -> str:
+        return outcome(metrics)
+
+    def summary_line(self, metrics: dict, brief: bool = False) -> str:
+        if brief:
+            return f"distance {metrics['distance']:.1f} m, {outcome(metrics)}"
+        crashed = "none" if metrics["crash_time"] is None else f"{metrics['crash_time']:.2f} s"
+        return (f"distance {metrics['distance']:.1f} m, furthest {metrics['furthest_distance']:.1f} m, "
+                f"{outcome(metrics)}, crash {crashed}")
+
+    def return_row(self, settings: dict) -> int | None:
+        """Tick n_ticks // 2, as the kernel turns (HALF_TIME at the default duration)."""
+        return int(round(settings["duration"] / settings["dt"])) // 2
+
+    def found_time(self, metrics: dict) -> float | None:
+        return metrics.get("start_found_time")
+
+    goal_text = "found the start"
+
+    def summary_tables(self) -> tuple:
+        return (("coming home", RETURN_LEGEND, RETURN_COLUMNS),)
+
+    def comparison_figures(self, metrics: dict) -> dict:
+        """The found-radius curve (issue 23) from each controller's closest approach while returning."""
+        from .. import plots
+
+        if not all("closest_return" in m for m in metrics.values()):  # a table without it (none of compare's)
+            return {}
+        return {"found_radius.png": plots.found_radius({n: m["closest_return"] for n, m in metrics.items()},
+                                                       radii=(START_RADIUS, *FOUND_RADII))}
+
+    def draw_arena(self, ax, m: Map) -> None:
+        """The room numbers, the doorways (dotted green) and the beacon at the start (a red star)."""
+        for room in range(m.rooms.n_rooms):
+            x0, y0, x1, y1 = m.rooms.bounds(room)
+            ax.text((x0 + x1) / 2, (y0 + y1) / 2, str(room), color="0.6", fontsize=14, ha="center",
+                    va="center", zorder=1)
+        for i, (_, _, x0, y0, x1, y1) in enumerate(m.rooms.doorways):
+            ax.plot([x0, x1], [y0, y1], color="tab:green", lw=1.2, ls=":", zorder=2,
+                    label="doorway" if i == 0 else None)
+        ax.plot([m.start[0]], [m.start[1]], marker="*", ms=18, mfc="none", mec="tab:red", ls="none", zorder=6,
+                label="beacon")
+
+    def svg_arena(self, m: Map, px, scale: float) -> tuple[list[str], list[str]]:
+        """Under the walls the room numbers; over them the doorways, the START_RADIUS circle that counts as at
+        the start and the beacon."""
+        from ..replay import _star
+
+        under = []
+        for room in range(m.rooms.n_rooms):
+            x0, y0, x1, y1 = m.rooms.bounds(room)
+            a, b = px((x0 + x1) / 2, (y0 + y1) / 2)
+            under.append(f'<text class="room" x="{a:.1f}" y="{b:.1f}">{room}</text>')
+        over = []
+        for _, _, x0, y0, x1, y1 in m.rooms.doorways.tolist():
+            (a, b), (c, d) = px(x0, y0), px(x1, y1)
+            over.append(f'<line x1="{a:.1f}" y1="{b:.1f}" x2="{c:.1f}" y2="{d:.1f}" class="doorway"/>')
+        sx, sy = px(*m.start[:2])
+        over.append(f'<circle cx="{sx:.1f}" cy="{sy:.1f}" r="{START_RADIUS * scale:.1f}" class="home"/>')
+        over.append(f'<polygon class="beacon" transform="translate({sx:.1f},{sy:.1f})" points="{_star(11)}"/>')
+        return under, over
+
+    def replay_key(self) -> str:
+        return ("; the dashed red circle round it the 0.3 m that count as at the start, the red star the beacon, "
+                "green dashes the doorways, grey numbers the rooms, a gold diamond where the start was found")
+
+    def replay_data(self, episode, m: Map) -> dict:
+        """The beacon's RSSI, how far from the start, the room, per tick."""
+        x, y = episode["x"], episode["y"]
+        sx, sy = m.start[:2]
+        return {"rssi": [round(v, 1) for v in np.asarray(episode["rssi"], np.float64).tolist()],
+                "home": [round(v, 2) for v in np.hypot(x - sx, y - sy).tolist()],
+                "room": np.atleast_1d(m.rooms.room_of(x, y)).astype(int).tolist()}
+
+    def sgba(self, options: dict):
+        """The full SGBA navigator (outbound, wall-following with loop detection, RSSI gradient homing)."""
+        from ..controllers import SGBANavController
+        from ..sgba import sgba_nav_params
+
+        return SGBANavController(sgba_nav_params(options))
+
+
+NAVIGATION_TASK = NavigationTask(
     TASK_NAME, SENSORS, DURATION, nine_rooms, TASK_ID,
     "explore nine rooms for the first half, then find the start by a noisy radio beacon (thesis Eq. 2)",
     METRICS, RECORD, START_PLACEMENTS, RECORDED_START, SENSOR_SETS, sensing_row,

@@ -1,7 +1,16 @@
-"""The `Task` record every task module fills in."""
+"""The `Task` interface: everything gebt asks of a task, so that no code outside gebt.tasks asks for a task's name.
+
+A task module fills in the data fields (its sensors, duration, map generator, kernel id, metrics, start
+placements and sensor sets) and implements the abstract methods (how its maps read, how an episode's outcome
+reads, how its arena is drawn); the other methods have defaults a task overrides when it has more to say
+(navigation: the return table, the halves of an episode, the beacon in the replay). Every method is plain
+Python: the kernel hooks (njit) live beside it in the task module and are dispatched by gebt.kernel on
+`kernel_id`.
+"""
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Callable
 
@@ -10,9 +19,48 @@ import numpy as np
 from ..sensors import SensorSet
 from ..world import Map
 
+# the summary tables' columns every task shares (terminal, report and summary.json keys), before the task's own
+SHARED_SUMMARY_COLUMNS = (("mean", "{:.2f}"), ("median", "{:.2f}"), ("std", "{:.2f}"), ("min", "{:.2f}"),
+                          ("max", "{:.2f}"), ("mean_collisions", "{:.2f}"), ("collision_share", "{:.0%}"),
+                          ("crash_share", "{:.0%}"))
+SHARED_SUMMARY_LEGEND = ("mean_collisions: collisions per episode; collision_share: share of maps with at least one "
+                         "collision; crash_share: share of maps with a crash under the crash model (docs/crash.md)")
+
 
 @dataclass(frozen=True)
-class Task:
+class Task(ABC):
+    """What a controller is asked to do: one instance per task module, registered with
+    `gebt.tasks.register_task`.
+
+    Data (fields, read by the simulator, the kernel and the commands):
+
+    * `name`: the task's name (`--task`, config.toml's `task`, a map file's `task`)
+    * `sensors`: its default sensor set (gebt.sensors); `sensor_sets` every set its trees can read, the
+      default first, and `sensing(set)` the kernel's settings row for one (None: the sets have no settings)
+    * `duration`: the default episode length (s)
+    * `make_map(seed[, start])`: its map generator, a pure function of the seed (and the start placement when
+      `starts` holds several: the default first; `recorded_start` the one map files and run folders that
+      name none were made with)
+    * `kernel_id`: the kernel's task id (gebt.kernel dispatches its hooks on it)
+    * `description`: one line, the fitness included
+    * `metrics`: the names of the kernel's per-episode task outputs (BatchResult.extra, results.csv's
+      columns after the shared ones); `record` the extra columns of a recorded trajectory
+
+    Presentation (class attributes a task module sets):
+
+    * `summary_columns`, `summary_legend`: its own columns of the compare, study and report summary tables
+      (after SHARED_SUMMARY_COLUMNS: (summary.json key, format)) and their legend; `fitness_name` the fitness's
+      name in the legend
+    * `never_shares`: metric -> summary key, for metrics whose NaN means "never": the summary gets the share
+      of maps where it happened beside the metric's mean
+    * `study_fields`: study.csv's extra columns for a run of this task, as (column, summary.json key)
+    * `baselines`: sensor-set name -> the file in gebt/data of the built-in tree `baseline` over that set
+    * `empty_map`: a map without obstacles (`gebt map --empty`), or None when the task has none
+    * `flight_logs`: whether the gebt Crazyflie app logs every sensor the task's trees read (`gebt flight`)
+    * `named_in_titles`: whether figures and tables name the task (the thesis's first task's are as they were
+      before tasks existed)
+    """
+
     name: str
     sensors: SensorSet
     duration: float  # s, the default episode length
@@ -30,9 +78,24 @@ class Task:
     sensor_sets: tuple = ()  # empty: `sensors` alone
     sensing: Callable[[SensorSet], np.ndarray] | None = None
 
+    summary_columns = ()
+    summary_legend = ""
+    fitness_name = ""
+    never_shares = {}
+    study_fields = ()
+    baselines = {}
+    empty_map = None  # () -> Map
+    flight_logs = False
+    named_in_titles = True
+
     def __post_init__(self):
         if not self.sensor_sets:
             object.__setattr__(self, "sensor_sets", (self.sensors,))
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.name!r})"
+
+    # --- sensors ------------------------------------------------------------------------------------------
 
     def sensor_set(self, sensors: SensorSet | str | None = None, rssi_rule: str | None = None,
                    rssi_window: float | None = None) -> SensorSet:
@@ -59,6 +122,8 @@ class Task:
         """The kernel's sensing settings for `sensors` (checked), empty for a task without them."""
         return np.zeros(0) if self.sensing is None else self.sensing(sensors)
 
+    # --- maps ---------------------------------------------------------------------------------------------
+
     def map(self, seed: int, start: str | None = None) -> Map:
         """The map of this task's generator for `seed`, its start placed as `start` says (None: the default)."""
         start = self.check_start(start)
@@ -75,3 +140,95 @@ class Task:
                 raise GebtError(f"the {self.name} task has one start placement, {self.starts[0]}; not {start!r}")
             raise GebtError(f"the start placement must be one of {', '.join(self.starts)}, not {start!r}")
         return start
+
+    def check_map(self, m: Map) -> Map:
+        """`m` when this task can fly it: a map of this task (GebtError naming the problem otherwise). A task
+        whose metrics read more than the walls (navigation: the room grid) checks that too."""
+        if m.task != self.name:
+            from ..errors import GebtError
+
+            raise GebtError(f"a {m.task} map ({m.generator}{'' if m.seed is None else f' seed {m.seed}'}) "
+                            f"cannot be flown in the {self.name} task")
+        return m
+
+    @abstractmethod
+    def describe_map(self, m: Map) -> list[str]:
+        """Lines describing one of this task's maps (`gebt map` without --output)."""
+
+    # --- episodes -----------------------------------------------------------------------------------------
+
+    @abstractmethod
+    def outcome(self, metrics: dict) -> str:
+        """An episode's task metrics (`fly`'s Episode.metrics) in a few words, for figure titles and the replay
+        (wall-following: its coverage; navigation: whether and when the start was found)."""
+
+    @abstractmethod
+    def summary_line(self, metrics: dict, brief: bool = False) -> str:
+        """The task's part of the one-line report of an episode (`gebt simulate`; `brief`: `gebt trajectories`,
+        one line per controller), after its fitness and collisions."""
+
+    def return_row(self, settings: dict) -> int | None:
+        """The first trajectory row of an episode's second half, for a task whose episodes have two (navigation:
+        exploring, then returning); None for one without (the default)."""
+        return None
+
+    def found_time(self, metrics: dict) -> float | None:
+        """The time (s) an episode reached its goal (navigation: found the start), None when it did not or the
+        task has no such goal (the default)."""
+        return None
+
+    goal_text = "reached its goal"  # what an episode did at `found_time`, after the controller's name
+
+    # --- summaries ----------------------------------------------------------------------------------------
+
+    def summary_table_columns(self) -> tuple[tuple, str]:
+        """The summary tables' columns (SHARED_SUMMARY_COLUMNS, then the task's own) and their legend."""
+        fitness = f" ({self.fitness_name})" if self.fitness_name else ""
+        legend = f"mean .. max: fitness over the maps{fitness}; {SHARED_SUMMARY_LEGEND}"
+        return SHARED_SUMMARY_COLUMNS + tuple(self.summary_columns), \
+            legend + (f"; {self.summary_legend}" if self.summary_legend else "")
+
+    def summary_tables(self) -> tuple:
+        """More summary tables a comparison of this task shows after the first: (title, legend, columns),
+        columns as (summary.json key, header, format; a key whose value is None shows as "-"). None by default."""
+        return ()
+
+    def comparison_figures(self, metrics: dict) -> dict:
+        """More figures of a comparison (file name -> matplotlib figure) from its per-map metrics
+        (`Comparison.metrics`: controller -> column -> array). None by default."""
+        return {}
+
+    # --- drawing ------------------------------------------------------------------------------------------
+
+    def draw_arena(self, ax, m: Map) -> None:
+        """Draw what this task shows on its maps beyond the walls, the obstacles and the start pose (which
+        gebt.plots.draw_map draws), on matplotlib axes `ax`: nothing by default."""
+
+    def svg_arena(self, m: Map, px: Callable, scale: float) -> tuple[list[str], list[str]]:
+        """The replay page's SVG of the same (gebt.replay): (elements under the walls, elements over the
+        obstacles and under the start); `px(x, y)` maps metres to the SVG's units, `scale` is its px per m."""
+        return [], []
+
+    def replay_key(self) -> str:
+        """What the replay page's key says of `svg_arena`'s marks ("" by default), starting with "; "."""
+        return ""
+
+    def replay_data(self, episode, m: Map) -> dict:
+        """Per-tick data the replay page shows for this task beside the shared readings (field -> list), read
+        by its script under `replay_rows`' fields; none by default."""
+        return {}
+
+    replay_rows = ()  # (field, label) rows of the replay readout for `replay_data`'s fields
+
+    # --- controllers --------------------------------------------------------------------------------------
+
+    def sgba(self, options: dict):
+        """The controller `sgba[:k=v,...]` is on this task (gebt.controllers): SGBA's wall-follower by default."""
+        from ..controllers import SGBAController
+        from ..sgba import sgba_params
+
+        return SGBAController(sgba_params(options))
+
+    def baseline_file(self, sensors: SensorSet) -> str | None:
+        """The data file of the built-in tree `baseline` over `sensors` (one of this task's sets), or None."""
+        return self.baselines.get(sensors.name)

@@ -1,14 +1,19 @@
-"""The wall-following task (thesis section II, SPEC 3, 4 and 7): the random 6 x 6 m room of gebt.world, the
-four wall-following sensors, Eq. 1, 300 s. Its kernel hooks (`sensors`, `fitness`) are inlined into
-gebt.kernel, which dispatches on TASK_ID; their pure-Python form is gebt.reference."""
+"""The wall-following task (thesis section II, SPEC 3, 4 and 7): the random 6 x 6 m room (`random_room`, SPEC 4)
+and the empty one, the four wall-following sensors, Eq. 1, 300 s, its summary columns (coverage) and outcome
+text, its baseline tree (thesis Fig. 1, gebt/data/baseline.bt). Its kernel hooks (`sensors`, `fitness`) are
+inlined into gebt.kernel, which dispatches on TASK_ID; their pure-Python form is gebt.reference."""
 
 from __future__ import annotations
 
+import math
+
+import numpy as np
 from numba import njit
 
 from .. import numba_cache
 from ..sensors import WALL_FOLLOWING
-from ..world import random_room
+from ..errors import GebtError
+from ..world import START_CLEARANCE, Map, _check_seed, point_clearance, room_walls
 from .task import Task
 
 TASK_ID = 0  # the kernel's task id
@@ -57,7 +62,102 @@ def fitness(front, left, right, v_tot, theta):
     return f
 
 
-WALL_FOLLOWING_TASK = Task(
+# --- the arena (SPEC 4) -------------------------------------------------------------------------------------
+
+ROOM = 6.0  # the wall-following room is ROOM x ROOM metres (SPEC 4)
+QUADRANT_MARGIN = 0.25  # obstacles stay this far inside their quadrant's borders
+OBSTACLE_TYPES = ("horizontal", "vertical", "corner", "circle", "diagonal")
+
+
+def empty_room(start=(3.0, 3.0, 0.0)) -> Map:
+    """The 6 x 6 m room without obstacles (the thesis's 'controlled and simple environment')."""
+    return Map(ROOM, ROOM, room_walls(ROOM, ROOM), [], start, None, "empty-room")
+
+
+def _obstacle(rng: np.random.Generator, lo_x: float, lo_y: float, side: float):
+    """One obstacle inside the box [lo_x, lo_x + side] x [lo_y, lo_y + side]: (type, segments, circles)."""
+    kind = OBSTACLE_TYPES[int(rng.integers(len(OBSTACLE_TYPES)))]
+    hi_x, hi_y = lo_x + side, lo_y + side
+    if kind in ("horizontal", "vertical"):
+        length = rng.uniform(0.6, 1.5)
+        a = rng.uniform(lo_x if kind == "horizontal" else lo_y, (hi_x if kind == "horizontal" else hi_y) - length)
+        b = rng.uniform(lo_y if kind == "horizontal" else lo_x, hi_y if kind == "horizontal" else hi_x)
+        seg = [a, b, a + length, b] if kind == "horizontal" else [b, a, b, a + length]
+        return kind, [seg], []
+    if kind == "corner":
+        arm_x, arm_y = rng.uniform(0.5, 1.2), rng.uniform(0.5, 1.2)
+        orientation = int(rng.integers(4))  # which way the two arms point from the shared end
+        sx, sy = (1.0 if orientation in (0, 3) else -1.0), (1.0 if orientation in (0, 1) else -1.0)
+        cx = rng.uniform(lo_x + (arm_x if sx < 0 else 0.0), hi_x - (arm_x if sx > 0 else 0.0))
+        cy = rng.uniform(lo_y + (arm_y if sy < 0 else 0.0), hi_y - (arm_y if sy > 0 else 0.0))
+        return kind, [[cx, cy, cx + sx * arm_x, cy], [cx, cy, cx, cy + sy * arm_y]], []
+    if kind == "circle":
+        r = rng.uniform(0.15, 0.35)
+        return kind, [], [[rng.uniform(lo_x + r, hi_x - r), rng.uniform(lo_y + r, hi_y - r), r]]
+    length = rng.uniform(0.6, 1.5)
+    rising = bool(rng.integers(2))  # +45 or -45 degrees
+    d = length / math.sqrt(2.0)
+    x0, y0 = rng.uniform(lo_x, hi_x - d), rng.uniform(lo_y, hi_y - d)
+    seg = [x0, y0, x0 + d, y0 + d] if rising else [x0, y0 + d, x0 + d, y0]
+    return kind, [seg], []
+
+
+def random_room(seed: int) -> Map:
+    """The random 6 x 6 m room of SPEC 4: one obstacle per quadrant, a start pose with 0.5 m clearance.
+    A pure function of `seed` (numpy's PCG64 generator); draws in a fixed order: the four quadrants (SW, SE,
+    NW, NE) each type then geometry, then start positions until one has clearance, then the heading."""
+    seed = _check_seed(seed)
+    rng = np.random.default_rng(seed)
+    half = ROOM / 2
+    segments, circles = room_walls(ROOM, ROOM), []
+    for qy in (0.0, half):
+        for qx in (0.0, half):
+            _, segs, circs = _obstacle(rng, qx + QUADRANT_MARGIN, qy + QUADRANT_MARGIN, half - 2 * QUADRANT_MARGIN)
+            segments += segs
+            circles += circs
+    seg_arr, cir_arr = np.array(segments), np.array(circles).reshape(-1, 3)
+    for _ in range(10000):
+        x, y = rng.uniform(0.0, ROOM), rng.uniform(0.0, ROOM)
+        if point_clearance(seg_arr, cir_arr, x, y) >= START_CLEARANCE:
+            break
+    else:  # cannot happen for this room: the obstacles leave most of it free
+        raise GebtError(f"random room {seed}: no start position with {START_CLEARANCE} m clearance")
+    psi = rng.uniform(-math.pi, math.pi)
+    return Map(ROOM, ROOM, seg_arr, cir_arr, (x, y, psi), seed, "random-room")
+
+
+# --- the task ---------------------------------------------------------------------------------------------
+
+class WallFollowingTask(Task):
+    """The thesis's first task: fly along the wall on the left. Its episodes have one phase; its summary adds
+    the share of the wall outline followed (coverage); the gebt Crazyflie app logs all its sensors."""
+
+    summary_columns = (("mean_coverage", "{:.1%}"),)
+    summary_legend = "mean_coverage: share of the wall outline followed in the 0.2-0.6 m band"
+    baselines = {"wall-following": "baseline.bt"}
+    empty_map = staticmethod(empty_room)
+    flight_logs = True
+    named_in_titles = False  # its figures and tables are as they were before tasks existed
+
+    def describe_map(self, m: Map) -> list[str]:
+        x, y, psi = m.start
+        return [f"{m.generator}{'' if m.seed is None else f' seed {m.seed}'}: {m.width:g} x {m.height:g} m, "
+                f"{len(m.segments)} segments (4 room walls), {len(m.circles)} circles",
+                f"start x={x:.3f} y={y:.3f} psi={psi:.3f}"]
+
+    def outcome(self, metrics: dict) -> str:
+        return f"coverage {metrics['coverage']:.0%}"
+
+    def summary_line(self, metrics: dict, brief: bool = False) -> str:
+        lap = "none" if metrics["lap_time"] is None else f"{metrics['lap_time']:.1f} s"
+        if brief:
+            return f"coverage {100 * metrics['coverage']:.1f}%, distance {metrics['distance']:.1f} m, lap {lap}"
+        crashed = "none" if metrics["crash_time"] is None else f"{metrics['crash_time']:.2f} s"
+        return (f"band {metrics['band_time']:.1f} s, distance {metrics['distance']:.1f} m, coverage "
+                f"{metrics['coverage']:.1%}, lap {lap}, crash {crashed}")
+
+
+WALL_FOLLOWING_TASK = WallFollowingTask(
     "wall-following", WALL_FOLLOWING, 300.0, random_room, TASK_ID,
     "follow the wall on the left in a random 6 x 6 m room with four obstacles (thesis Eq. 1)",
 )
