@@ -71,6 +71,9 @@ def result_columns(task) -> tuple:
 def _task_summary(m: dict, task) -> dict:
     """Per task metric, its mean over the maps where it is defined (None: none) and, for the task's
     `never_shares`, the share of maps where it is."""
+    from .tasks import get_task
+
+    task = get_task(task)
     out = {}
     for name in task.metrics:
         defined = ~np.isnan(m[name])

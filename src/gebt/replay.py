@@ -325,7 +325,7 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
     from .controllers import BTController
     from .plots import _map_title, controller_colors, return_row
     from .simulation import fly, resolve_maps
-    from .tasks import get_task, infer_task
+    from .tasks import infer_start, resolve_task
 
     task, specs = _specs(controllers, resolve_task(task, controllers, [map]))
     names = list(names) if names else _unique_names([s.name for s in specs])
