@@ -228,9 +228,12 @@ _ACTION = re.compile(rf"^action\s+speed\s*=\s*({_NUMBER})\s+yaw\s*=\s*({_NUMBER}
 def unknown_sensor(name: str, sensors: SensorSet) -> str:
     """The error for a sensor outside `sensors`, pointing at the task whose sensors have it."""
     text = f"unknown sensor '{name}' (the {sensors.name} sensors are {', '.join(sensors.names)})"
-    other = [s.name for s in SENSOR_SETS.values() if s is not sensors and name in s.names]
-    if "exploration" in other:
-        text += "; a navigation tree? (--task navigation, or task=\"navigation\")"
+    from .tasks import TASKS
+
+    # a task whose default sensors read it (navigation's: a navigation tree read as a wall-following one)
+    other = [t.name for t in TASKS.values() if sensors not in t.sensor_sets and name in t.sensors.names]
+    if other:
+        text += f"; a {other[0]} tree? (--task {other[0]}, or task=\"{other[0]}\")"
     return text
 
 
@@ -322,10 +325,9 @@ BUILTIN_TREES = ("baseline",)
 
 def builtin_path(name: str, sensors: SensorSet = WALL_FOLLOWING) -> Path:
     """The file of built-in tree `name` over `sensors` (the file the task owning the set names)."""
-    from .tasks import TASKS, task_of_sensor_set
+    from .tasks import TASKS
 
-    owner = task_of_sensor_set(sensors.name)
-    file = TASKS[owner].baseline_file(sensors) if owner is not None else None
+    file = next((f for t in TASKS.values() if (f := t.baseline_file(sensors)) is not None), None)
     if file is None:
         have = [s for t in TASKS.values() for s in t.baselines]
         raise GebtError(f"the built-in tree {name!r} has no version over the {sensors.name} sensors "

@@ -1,0 +1,196 @@
+"""gebt.tasks: every registered task implements the Task interface, nothing outside the package asks for a task's
+name, and a new task is one module plus one `register_task` line."""
+
+import ast
+import dataclasses
+import inspect
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from helpers import run  # noqa: E402
+
+import gebt  # noqa: E402
+from gebt import simulation as sim  # noqa: E402
+from gebt.errors import GebtError  # noqa: E402
+from gebt.sensors import SENSOR_SETS  # noqa: E402
+from gebt.tasks import MAP_GENERATORS, TASKS, Task, get_task, infer_task, register_task, resolve_task  # noqa: E402
+from gebt.tasks.task import SHARED_SUMMARY_COLUMNS  # noqa: E402
+
+SRC = Path(gebt.__file__).parent
+# the kernel and its pure-Python twins dispatch on the task's kernel id by design (the kernel half of the task
+# interface: gebt.kernel's `_task_*` hooks, gebt.reference, gebt.trace's sensor rows)
+KERNEL_FILES = {"kernel.py", "reference.py", "distributed.py", "compile.py", "trace.py"}
+
+
+@pytest.mark.parametrize("name", list(TASKS))
+def test_every_registered_task_implements_the_task_interface(name, tmp_path):
+    task = get_task(name)
+    assert isinstance(task, Task) and task.name == name and not inspect.isabstract(type(task))
+    assert task.sensor_sets[0] == task.sensors and task.check_start(None) == task.starts[0]
+    assert task.recorded_start in task.starts and MAP_GENERATORS[name] is task.make_map
+    for s in task.sensor_sets:
+        assert s.name in SENSOR_SETS and task.sensor_set(s.name) == s
+        file = task.baseline_file(s)
+        assert file is None or (SRC / "data" / file).is_file()
+    assert set(task.baselines) <= {s.name for s in task.sensor_sets}
+    assert set(task.never_shares) <= set(task.metrics)
+    # its maps: made, checked, described, drawn (matplotlib and the replay's SVG)
+    m = task.map(0)
+    assert m.task == name and task.check_map(m) is m
+    lines = task.describe_map(m)
+    assert lines and all(isinstance(line, str) and line for line in lines)
+    fig, ax = plt.subplots()
+    task.draw_arena(ax, m)
+    plt.close(fig)
+    under, over = task.svg_arena(m, lambda x, y: (x, y), 10.0)
+    assert all(isinstance(e, str) and e.startswith("<") for e in [*under, *over])
+    other = next((t for t in TASKS.values() if t is not task), None)
+    if other is not None:
+        with pytest.raises(GebtError, match=f"cannot be flown in the {name} task"):
+            task.check_map(other.map(0))
+    # an episode: its outcome and summary lines; a comparison: every summary column and study field it names
+    from gebt.comparison import compare
+
+    ep = sim.fly("baseline" if task.baselines else "sgba", 0, task=task, duration=2.0)
+    assert task.outcome(ep.metrics) and task.summary_line(ep.metrics) and task.summary_line(ep.metrics, brief=True)
+    half = task.return_row(ep.settings)
+    assert half is None or 0 < half <= len(ep["x"])
+    cmp = compare(["sgba", "sgba:ref=0.5"] if not task.baselines else ["baseline", "sgba"], maps=2, duration=2.0,
+                  task=task, n_resamples=10)
+    columns, legend = task.summary_table_columns()
+    assert columns[:len(SHARED_SUMMARY_COLUMNS)] == SHARED_SUMMARY_COLUMNS and legend
+    for c in cmp.summary["controllers"]:
+        assert all(key in c for key, _ in columns) and all(key in c for _, key in task.study_fields)
+        for _, _, more in task.summary_tables():
+            assert all(key in c for key, _, _ in more)
+    assert cmp.task == name
+    figures = cmp.figures()
+    for fig in figures.values():
+        plt.close(fig)
+
+
+def test_a_task_that_is_not_a_task_is_refused_and_an_unknown_name_is_named():
+    with pytest.raises(GebtError, match="a task is a gebt.tasks.Task"):
+        register_task("corridor")
+    with pytest.raises(GebtError, match="unknown task 'corridor'"):
+        get_task("corridor")
+
+
+def test_resolve_task_returns_the_task_object_and_infer_task_its_name():
+    nav = get_task("navigation")
+    assert resolve_task(nav) is nav and resolve_task("navigation") is nav and resolve_task() is get_task("wall-following")
+    assert infer_task(nav) == "navigation" and infer_task(None, ["baseline:sensors=extended"]) == "navigation"
+
+
+# --- nothing outside gebt.tasks asks for a task's name -------------------------------------------------------
+
+def _names_a_task(node, names) -> bool:
+    """A constant naming a task or a sensor set, or a tuple/list/set of them."""
+    if isinstance(node, ast.Constant):
+        return node.value in names
+    if isinstance(node, (ast.Tuple, ast.List, ast.Set)):
+        return any(_names_a_task(e, names) for e in node.elts)
+    return False
+
+
+def _task_id(node) -> bool:
+    """A task id or a task-specific flag: TASK_NAVIGATION, NAV.TASK_ID, task.kernel_id, is_nav..."""
+    name = node.id if isinstance(node, ast.Name) else node.attr if isinstance(node, ast.Attribute) else ""
+    return name.startswith(("TASK_NAVIGATION", "TASK_WALL")) or name in ("TASK_ID", "kernel_id", "TASK_NAME") \
+        or name.startswith("is_nav")
+
+
+def task_name_questions(source: str) -> list[tuple[int, str]]:
+    """(line, what) for each place `source` asks which task it is in: a comparison with a task's or a sensor
+    set's name or with a task id, or an import from one task's module."""
+    names = set(TASKS) | set(SENSOR_SETS)
+    out = []
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Compare):
+            operands = [node.left, *node.comparators]
+            if any(_names_a_task(o, names) or _task_id(o) for o in operands):
+                out.append((node.lineno, ast.unparse(node)))
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[-1] in ("navigation", "wall_following"):
+            out.append((node.lineno, f"from {node.module} import ..."))
+    return out
+
+
+def test_the_check_finds_the_questions_it_is_for():
+    found = task_name_questions('if task == "navigation":\n    pass\nx = t.name in ("wall-following", "x")\n'
+                                'y = task.kernel_id == K.TASK_NAVIGATION\nfrom .tasks.navigation import outcome\n'
+                                'z = sensors.name != "exploration"\nok = task == DEFAULT_TASK\n')
+    assert sorted(line for line, _ in found) == [1, 3, 4, 5, 6]
+
+
+def test_nothing_outside_gebt_tasks_asks_for_a_tasks_name():
+    """Code outside gebt.tasks (and the kernel files, which dispatch on the kernel id) asks the Task: its
+    methods and attributes, never `task == "navigation"`."""
+    found = []
+    for path in sorted(SRC.rglob("*.py")):
+        rel = path.relative_to(SRC)
+        if rel.parts[0] == "tasks" or rel.name in KERNEL_FILES and len(rel.parts) == 1:
+            continue
+        found += [f"{rel}:{line}: {what}" for line, what in task_name_questions(path.read_text(encoding="utf-8"))]
+    assert not found, "ask the Task instead:\n" + "\n".join(found)
+
+
+# --- a new task is one module plus one registry line ---------------------------------------------------------
+
+def _corridor(seed: int):
+    """A 6 x 1.2 m corridor, the start at its west end (the seed only moves the start along it)."""
+    from gebt.world import Map, room_walls
+
+    rng = np.random.default_rng(seed)
+    return Map(6.0, 1.2, room_walls(6.0, 1.2), [], (float(rng.uniform(0.5, 1.0)), 0.6, 0.0), seed, "corridor",
+               "corridor")
+
+
+@pytest.fixture
+def corridor():
+    """A third task, as its module would define it: the wall-following sensors and fitness (its kernel hooks)
+    in a corridor; registered for the test only."""
+    from gebt.tasks.wall_following import TASK_ID, WallFollowingTask
+
+    class CorridorTask(WallFollowingTask):
+        named_in_titles = True
+        empty_map = None
+
+        def describe_map(self, m):
+            return [f"corridor {m.width:g} x {m.height:g} m, start x={m.start[0]:.3f}"]
+
+    task = CorridorTask("corridor", get_task("wall-following").sensors, 20.0, _corridor, TASK_ID, "a corridor")
+    register_task(task)
+    yield task
+    del TASKS["corridor"], MAP_GENERATORS["corridor"]
+
+
+def test_a_third_task_flies_through_the_commands_from_its_registration_alone(corridor, tmp_path):
+    r = run("map", "--task", "corridor", "--seed", 3)
+    assert r.exit_code == 0 and r.output.startswith("corridor 6 x 1.2 m"), r.output
+    assert run("map", "--task", "corridor", "--empty").output.count("wall-following task's empty room") == 1
+    saved = tmp_path / "c.json"
+    assert run("map", "--task", "corridor", "-o", saved).exit_code == 0
+    from gebt.world import load_map
+
+    assert load_map(saved).task == "corridor"
+    ep = sim.fly("baseline", 0, task="corridor", duration=5.0)
+    assert ep.settings["task"] == "corridor" and ep.map.generator == "corridor"
+    res = sim.simulate(["baseline"], [0, 1], task=corridor, duration=5.0)
+    assert res.fitness.shape == (1, 2)
+    cmp = gebt.compare(["baseline", "sgba"], maps=2, duration=5.0, task="corridor", n_resamples=10)
+    assert cmp.task == "corridor" and len(cmp.rows()) == 4
+    r = run("compare", "baseline", "sgba", "--task", "corridor", "--maps", 2, "--duration", 5, "--resamples", 10,
+            "-o", tmp_path / "cmp")
+    assert r.exit_code == 0 and "task corridor" in r.output, r.output
+    run_ = gebt.evolve(None, tmp_path / "run", task="corridor", population=4, generations=2, duration=5.0,
+                       progress=False)
+    assert run_.config.task == "corridor" and infer_task(None, [tmp_path / "run"]) == "corridor"
+    assert gebt.compare([tmp_path / "run", "baseline"], maps=2, n_resamples=10).task == "corridor"
+    with pytest.raises(GebtError, match="cannot be flown in the corridor task"):
+        sim.simulate(["baseline"], [get_task("wall-following").map(0)], task="corridor", duration=1.0)
+    assert dataclasses.is_dataclass(corridor)
