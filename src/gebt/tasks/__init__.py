@@ -7,17 +7,22 @@ thesis's first experiment) and `navigation` (the exploration-and-return experime
 Code outside this package asks the Task, never for a task's name: a command resolves its task once where it
 enters (`resolve_task`, or `get_task` for a name) and passes the Task object down.
 
-Adding a task:
+Adding a task (tests/test_tasks.py's corridor does 1 and 2 alone, and flies through map, simulate, compare and
+evolve):
 
 1. a module here: its map generator, a `Task` subclass implementing the abstract methods (`describe_map`,
-   `outcome`, `summary_line`) and overriding what it has more of, its kernel hooks, and its instance;
-2. one registry line below: `register_task(MY_TASK)`;
-3. its sensor set in gebt.sensors when it reads new sensors, and its baseline trees in gebt/data
-   (named in `Task.baselines`) when it has any;
-4. its kernel hooks' dispatch in gebt.kernel (the `_task_*` functions branch on `Task.kernel_id`), and its
-   pure-Python twin in gebt.reference.
+   `outcome`, `summary_line`) and overriding what it has more to say about (the defaults say nothing), and
+   its instance;
+2. one line in this file: `register_task(MY_TASK)`;
+3. when it reads sensors no set has yet: its sensor set in gebt.sensors (SENSOR_SETS); when it has a baseline
+   tree: the `.bt` file in gebt/data, named in `Task.baselines`;
+4. when it flies kernel hooks of its own (rather than an existing task's, by that task's `kernel_id`): the
+   njit hooks in its module, their dispatch in gebt.kernel (the `_task_*` functions, the task-state and
+   map-row sizes, `_map_row`), their pure-Python twin in gebt.reference and its sensor rows in gebt.trace.
 
-Nothing else: the simulator, compare, study, replay, the plots and the CLI read the task through `Task`.
+Nothing else: the simulator, compare, study, robustness, the replay, the plots and the CLI read the task
+through `Task` (the replay page's script formats navigation's readout fields, `Task.replay_rows`; another
+task's fields of `Task.replay_data` need their line there).
 """
 
 from __future__ import annotations
