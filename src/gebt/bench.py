@@ -128,10 +128,11 @@ def perturbation_figures(perturb="crazyflie", n_trees: int = 30, n_maps: int = 3
     `rounds` rounds (so load changes hit both alike), agent-steps per CPU-second of each; best and median
     over the rounds, and perturbed / nominal of the bests."""
     from .simulation import simulate
-    from .world import random_room
+    from .tasks import get_task
+    from .world import DEFAULT_TASK
 
     trees = baseline_mutants(n_trees, seed)
-    maps = [random_room(s) for s in range(n_maps)]
+    maps = [get_task(DEFAULT_TASK).map(s) for s in range(n_maps)]
     steps = {}
     for p in (None, perturb):  # compile or load both variants before timing
         simulate(trees[:1], maps[:1], duration=1.0, threads=threads, perturb=p, **model)

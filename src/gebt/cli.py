@@ -165,14 +165,14 @@ def _sensor_set(sensor_set: str | None, task: str | None, trees=()):
     task's trees these are (else wall-following's). A --sensors of another task, or other than the trees
     record, is refused."""
     from .sensors import SENSOR_SETS
-    from .tasks import TASKS, infer_task, run_sensors, run_task, task_of_sensor_set
+    from .tasks import resolve_task, run_sensors, run_task, task_of_sensor_set
     from .trees import file_sensors
 
     if sensor_set is not None and sensor_set not in SENSOR_SETS:
         raise GebtError(f"unknown sensor set '{sensor_set}' (known: {', '.join(SENSOR_SETS)})")
     if sensor_set is not None and task is None and all(run_task(t) is None for t in trees):
         task = task_of_sensor_set(sensor_set)
-    t = TASKS[infer_task(task, trees)]  # (a tree file's sensors line names its task too)
+    t = resolve_task(task, trees)  # (a tree file's sensors line names its task too)
     recorded = [(tree, s) for tree in trees if (s := run_sensors(tree) if run_task(tree) is not None else
                                                  file_sensors(tree, t) if Path(tree).is_file() else None)]
     if sensor_set is not None:
