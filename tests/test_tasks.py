@@ -194,3 +194,21 @@ def test_a_third_task_flies_through_the_commands_from_its_registration_alone(cor
     with pytest.raises(GebtError, match="cannot be flown in the corridor task"):
         sim.simulate(["baseline"], [get_task("wall-following").map(0)], task="corridor", duration=1.0)
     assert dataclasses.is_dataclass(corridor)
+
+
+def test_the_summary_constants_moved_to_the_tasks_still_read_from_their_old_modules_with_a_warning():
+    import sys
+
+    import gebt.comparison as comparison
+
+    study = sys.modules["gebt.study"]
+    nav, wf = get_task("navigation"), get_task("wall-following")
+    with pytest.warns(DeprecationWarning, match="SUMMARY_COLUMNS is deprecated"):
+        assert comparison.SUMMARY_COLUMNS == wf.summary_table_columns()[0]
+    with pytest.warns(DeprecationWarning, match="RETURN_COLUMNS is deprecated"):
+        assert comparison.RETURN_COLUMNS == nav.summary_tables()[0][2]
+    with pytest.warns(DeprecationWarning, match="NAVIGATION_FIELDS is deprecated"):
+        assert study.NAVIGATION_FIELDS[:2] == ["start_found_share", "rooms_visited"]
+    from gebt.world import random_room  # the generator's old home
+
+    assert random_room(3).same_as(wf.map(3))

@@ -31,6 +31,29 @@ COLUMNS = (("fitness", "fitness"), ("collisions", "collisions"), ("band_seconds"
 # a task's own metrics (Task.metrics) follow COLUMNS in results.csv; in the summary each gets its mean over
 # the maps where it is defined, and those whose NaN means "never" (Task.never_shares) also the share of maps
 # where it happened
+# names this module had before the tasks owned their summaries; read here they still work, with a warning
+_MOVED = {"SUMMARY_COLUMNS": ("wall-following", lambda t: t.summary_table_columns()[0]),
+          "SUMMARY_LEGEND": ("wall-following", lambda t: t.summary_table_columns()[1]),
+          "NAVIGATION_SUMMARY_COLUMNS": ("navigation", lambda t: t.summary_table_columns()[0]),
+          "NAVIGATION_SUMMARY_LEGEND": ("navigation", lambda t: t.summary_table_columns()[1]),
+          "RETURN_COLUMNS": ("navigation", lambda t: t.summary_tables()[0][2]),
+          "RETURN_LEGEND": ("navigation", lambda t: t.summary_tables()[0][1]),
+          "NEVER_SHARES": ("navigation", lambda t: dict(t.never_shares))}
+
+
+def __getattr__(name):
+    if name in _MOVED:
+        import warnings
+
+        from .tasks import get_task
+
+        task, read = _MOVED[name]
+        warnings.warn(f"gebt.comparison.{name} is deprecated: the task's own, get_task({task!r}).summary_table_columns(), "
+                      ".summary_tables(), .never_shares", DeprecationWarning, stacklevel=2)
+        return read(get_task(task))
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 _MAPS_PER_CALL = 250  # maps flown per simulate call, so a long comparison can show its progress
 # measured (tracemalloc, both tasks): a (controller, map) episode's metrics, per-map row and CSV line take
 # under 1 kB at the end of a comparison; the bound is kept generous, so only hopeless sizes are refused

@@ -50,6 +50,20 @@ METRIC_FIELDS = ["training_fitness", "last_generation_max", "heldout_mean", "hel
                  "distance", "lap_share", "reference_difference", "reference_p"]
 # then each task's own (`Task.study_fields`: navigation's found shares, rooms visited, closest return), when the
 # study has runs of that task
+
+
+def __getattr__(name):
+    if name == "NAVIGATION_FIELDS":  # this module's before the tasks owned their study.csv columns
+        import warnings
+
+        from .tasks import get_task
+
+        warnings.warn("gebt.study.NAVIGATION_FIELDS is deprecated: the task's own, get_task('navigation').study_fields",
+                      DeprecationWarning, stacklevel=2)
+        return [f for f, _ in get_task("navigation").study_fields]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
 SUMMARY_FIELDS = ["setting", "runs", "heldout_mean", "heldout_ci_low", "heldout_ci_high", "heldout_min",
                   "heldout_max", "training_fitness", "collisions", "coverage"]
 
