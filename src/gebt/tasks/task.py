@@ -1,9 +1,10 @@
 """The `Task` interface: everything gebt asks of a task, so that no code outside gebt.tasks asks for a task's name.
 
 A task module fills in the data fields (its sensors, duration, map generator, kernel id, metrics, start
-placements and sensor sets) and implements the abstract methods (how its maps read, how an episode's outcome
-reads, how its arena is drawn); the other methods have defaults a task overrides when it has more to say
-(navigation: the return table, the halves of an episode, the beacon in the replay). Every method is plain
+placements and sensor sets) and implements the abstract methods (`describe_map`, `outcome`, `summary_line`:
+how its maps and an episode's outcome read); the other methods have defaults, which say nothing more, and a
+task overrides those it has more to say in (navigation: its map checks, the coming-home table, the halves of
+an episode, its rooms and beacon drawn). Every method is plain
 Python: the kernel hooks (njit) live beside it in the task module and are dispatched by gebt.kernel on
 `kernel_id`.
 """
@@ -59,6 +60,11 @@ class Task(ABC):
     * `flight_logs`: whether the gebt Crazyflie app logs every sensor the task's trees read (`gebt flight`)
     * `named_in_titles`: whether figures and tables name the task (the thesis's first task's are as they were
       before tasks existed)
+
+    Methods: the sensor set and start placement checks and `map` are shared; `check_map`, `describe_map`,
+    `outcome`, `summary_line`, `return_row`, `found_time`, `summary_table_columns`, `summary_tables`,
+    `comparison_figures`, `draw_arena`, `svg_arena`, `replay_key`, `replay_data`, `sgba` and `baseline_file`
+    each state their contract below. None flies anything: they read maps, metrics and episodes.
     """
 
     name: str
