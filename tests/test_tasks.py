@@ -187,6 +187,13 @@ def test_a_third_task_flies_through_the_commands_from_its_registration_alone(cor
     r = run("compare", "baseline", "sgba", "--task", "corridor", "--maps", 2, "--duration", 5, "--resamples", 10,
             "-o", tmp_path / "cmp")
     assert r.exit_code == 0 and "task corridor" in r.output, r.output
+    from gebt.replay import replay_html
+
+    page = replay_html(["baseline", "sgba"], 1, task="corridor", duration=5.0)
+    assert "corridor seed 1" in page and 'class="room"' not in page
+    fig, episodes = gebt.comparison.trajectories(["baseline"], 1, task="corridor", duration=5.0)
+    plt.close(fig)
+    assert episodes["baseline"].settings["task"] == "corridor"
     run_ = gebt.evolve(None, tmp_path / "run", task="corridor", population=4, generations=2, duration=5.0,
                        progress=False)
     assert run_.config.task == "corridor" and infer_task(None, [tmp_path / "run"]) == "corridor"
