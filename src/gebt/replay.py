@@ -147,7 +147,7 @@ def _panel_data(name: str, episode, m, sensors) -> dict:
         "label": None, "names": [], "status": None, "parent": None, "found": None,
     }
     task = get_task(episode.settings["task"])
-    data.update(task.replay_data(episode, m))  # navigation: the beacon's RSSI, how far from the start, the room
+    data["task"] = task.replay_data(episode, m)  # navigation: the beacon's RSSI, how far from the start, the room
     found = task.found_time(episode.metrics)
     if found is not None:
         data["found"] = min(int(round(found / episode.settings["dt"])), len(x) - 1)
@@ -242,14 +242,12 @@ _SCRIPT = r"""
       let n = 0;
       while (n < p.hits.length && p.hits[n] <= k) n++;
       q.cells.collisions.textContent = String(n);
-      if (p.rssi) {
-        q.cells.rssi.textContent = p.rssi[k].toFixed(1) + " dBm";
-        q.cells.phase.textContent = k >= D.half ? "returning" : "exploring";
-        q.cells.home.textContent = p.home[k].toFixed(2) + " m";
-        q.cells.room.textContent = String(p.room[k]);
-        q.cells.found.textContent = p.found === null ? "no" :
-          (k >= p.found ? "at t = " + (p.found * D.dt).toFixed(2) + " s" : "not yet");
-      }
+      p.task.forEach(function (f) {  // the task's own readings (Task.replay_data)
+        q.cells[f.field].textContent = f.values[k].toFixed(f.digits) + f.unit;
+      });
+      if (q.cells.phase) q.cells.phase.textContent = D.phases[k >= D.half ? 1 : 0];
+      if (q.cells.found) q.cells.found.textContent = p.found === null ? "no" :
+        (k >= p.found ? "at t = " + (p.found * D.dt).toFixed(2) + " s" : "not yet");
       if (p.label) q.cells.label.textContent = p.names[p.label[k]];
       if (p.status) {
         const st = p.status[k];
@@ -359,7 +357,8 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
     n = len(panels[0]["X"])
     settings = ep.settings
     half = return_row(ep)
-    payload = json.dumps({"n": n, "dt": settings["dt"], "half": half, "panels": panels}, separators=(",", ":"),
+    payload = json.dumps({"n": n, "dt": settings["dt"], "half": half, "phases": task.phases, "panels": panels},
+                         separators=(",", ":"),
                          allow_nan=False).replace("</", "<\\/")
     title = f"gebt replay: {', '.join(names)} on {_map_title(m)}"
     key = ("Map: the white triangle is the start, pointing along the start heading" + task.replay_key()

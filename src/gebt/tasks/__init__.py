@@ -21,8 +21,7 @@ evolve):
    map-row sizes, `_map_row`), their pure-Python twin in gebt.reference and its sensor rows in gebt.trace.
 
 Nothing else: the simulator, compare, study, robustness, the replay, the plots and the CLI read the task
-through `Task` (the replay page's script formats navigation's readout fields, `Task.replay_rows`; another
-task's fields of `Task.replay_data` need their line there).
+through `Task`.
 """
 
 from __future__ import annotations

@@ -867,6 +867,7 @@ class NavigationTask(Task):
     baselines = {"exploration": "baseline_navigation.bt", "extended": "baseline_extended.bt"}
     replay_rows = (("rssi", "beacon RSSI"), ("phase", "phase"), ("home", "distance to the start"),
                    ("room", "room"), ("found", "start found"))
+    phases = ("exploring", "returning")
 
     def check_map(self, m: Map) -> Map:
         super().check_map(m)
@@ -943,13 +944,16 @@ class NavigationTask(Task):
         return ("; the dashed red circle round it the 0.3 m that count as at the start, the red star the beacon, "
                 "green dashes the doorways, grey numbers the rooms, a gold diamond where the start was found")
 
-    def replay_data(self, episode, m: Map) -> dict:
+    def replay_data(self, episode, m: Map) -> list[dict]:
         """The beacon's RSSI, how far from the start, the room, per tick."""
         x, y = episode["x"], episode["y"]
         sx, sy = m.start[:2]
-        return {"rssi": [round(v, 1) for v in np.asarray(episode["rssi"], np.float64).tolist()],
-                "home": [round(v, 2) for v in np.hypot(x - sx, y - sy).tolist()],
-                "room": np.atleast_1d(m.rooms.room_of(x, y)).astype(int).tolist()}
+        return [{"field": "rssi", "values": [round(v, 1) for v in np.asarray(episode["rssi"], np.float64).tolist()],
+                 "digits": 1, "unit": " dBm"},
+                {"field": "home", "values": [round(v, 2) for v in np.hypot(x - sx, y - sy).tolist()],
+                 "digits": 2, "unit": " m"},
+                {"field": "room", "values": np.atleast_1d(m.rooms.room_of(x, y)).astype(int).tolist(),
+                 "digits": 0, "unit": ""}]
 
     def sgba(self, options: dict):
         """The full SGBA navigator (outbound, wall-following with loop detection, RSSI gradient homing)."""

@@ -219,12 +219,17 @@ class Task(ABC):
         """What the replay page's key says of `svg_arena`'s marks ("" by default), starting with "; "."""
         return ""
 
-    def replay_data(self, episode, m: Map) -> dict:
-        """Per-tick data the replay page shows for this task beside the shared readings (field -> list), read
-        by its script under `replay_rows`' fields; none by default."""
-        return {}
+    def replay_data(self, episode, m: Map) -> list[dict]:
+        """Per-tick readings the replay page shows for this task beside the shared ones: a dict each, `field`
+        (a row of `replay_rows`), `values` (one number a tick), `digits` and `unit` (shown as
+        `values[k].toFixed(digits) + unit`); none by default."""
+        return []
 
-    replay_rows = ()  # (field, label) rows of the replay readout for `replay_data`'s fields
+    # the replay readout's rows for this task, (field, label): `replay_data`'s fields, and "phase" (the
+    # `phases` name of the tick's half, for a task with `return_row`) and "found" (`found_time`) where it
+    # shows them
+    replay_rows = ()
+    phases = ()  # the names of an episode's halves, for a task with `return_row`
 
     # --- controllers --------------------------------------------------------------------------------------
 
