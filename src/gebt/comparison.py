@@ -48,8 +48,8 @@ def __getattr__(name):
         from .tasks import get_task
 
         task, read = _MOVED[name]
-        warnings.warn(f"gebt.comparison.{name} is deprecated: the task's own, get_task({task!r}).summary_table_columns(), "
-                      ".summary_tables(), .never_shares", DeprecationWarning, stacklevel=2)
+        warnings.warn(f"gebt.comparison.{name} is deprecated: the task's own, get_task({task!r})"
+                      ".summary_table_columns(), .summary_tables(), .never_shares", DeprecationWarning, stacklevel=2)
         return read(get_task(task))
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
