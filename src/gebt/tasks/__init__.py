@@ -35,7 +35,7 @@ from .task import Task
 from .navigation import NAVIGATION_TASK
 from .wall_following import WALL_FOLLOWING_TASK
 
-TASKS: dict[str, Task] = {}  # by name, in registration order (the first is the default, DEFAULT_TASK)
+TASKS: dict[str, Task] = {}  # by name, in registration order (a file that names no task: DEFAULT_TASK's)
 MAP_GENERATORS: dict = {}  # every task's map generator, by task name (map files name one of these)
 
 
