@@ -83,7 +83,8 @@ def test_a_task_that_is_not_a_task_is_refused_and_an_unknown_name_is_named():
 
 def test_resolve_task_returns_the_task_object_and_infer_task_its_name():
     nav = get_task("navigation")
-    assert resolve_task(nav) is nav and resolve_task("navigation") is nav and resolve_task() is get_task("wall-following")
+    assert resolve_task(nav) is nav and resolve_task("navigation") is nav
+    assert resolve_task() is get_task("wall-following")
     assert infer_task(nav) == "navigation" and infer_task(None, ["baseline:sensors=extended"]) == "navigation"
 
 
@@ -115,7 +116,8 @@ def task_name_questions(source: str) -> list[tuple[int, str]]:
             operands = [node.left, *node.comparators]
             if any(_names_a_task(o, names) or _task_id(o) for o in operands):
                 out.append((node.lineno, ast.unparse(node)))
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[-1] in ("navigation", "wall_following"):
+        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[-1] in ("navigation",
+                                                                                           "wall_following"):
             out.append((node.lineno, f"from {node.module} import ..."))
     return out
 

@@ -58,8 +58,8 @@ def __getattr__(name):
 
         from .tasks import get_task
 
-        warnings.warn("gebt.study.NAVIGATION_FIELDS is deprecated: the task's own, get_task('navigation').study_fields",
-                      DeprecationWarning, stacklevel=2)
+        warnings.warn("gebt.study.NAVIGATION_FIELDS is deprecated: the task's own, "
+                      "get_task('navigation').study_fields", DeprecationWarning, stacklevel=2)
         return [f for f, _ in get_task("navigation").study_fields]
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
@@ -471,7 +471,8 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
     write_json(out / "summary.json", {
         "study": spec.name, "runs": len(rows), "grid": spec.grid,
         # the duration flown: one number when the tasks share it, else by task
-        "heldout": {**h, "duration": next(iter(durations.values())) if len(set(durations.values())) == 1 else durations},
+        "heldout": {**h, "duration": next(iter(durations.values())) if len(set(durations.values())) == 1
+                    else durations},
         "references": references,
         "settings": summary,
         "ci": f"percentile bootstrap of the mean ({h['resamples']} resamples, seed {h['bootstrap_seed']}, "
