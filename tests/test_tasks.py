@@ -25,6 +25,8 @@ SRC = Path(gebt.__file__).parent
 # the kernel and its pure-Python twins dispatch on the task's kernel id by design (the kernel half of the task
 # interface: gebt.kernel's `_task_*` hooks, gebt.reference, gebt.trace's sensor rows)
 KERNEL_FILES = {"kernel.py", "reference.py", "distributed.py", "compile.py", "trace.py"}
+# gebt.world re-exports the wall-following generator it held before the task module did (its old import path)
+ALLOWED = {("world.py", "from .tasks import wall_following")}
 
 
 @pytest.mark.parametrize("name", list(TASKS))
@@ -106,6 +108,9 @@ def _task_id(node) -> bool:
         or name.startswith("is_nav")
 
 
+TASK_MODULES = ("navigation", "wall_following")
+
+
 def task_name_questions(source: str) -> list[tuple[int, str]]:
     """(line, what) for each place `source` asks which task it is in: a comparison with a task's or a sensor
     set's name or with a task id, or an import from one task's module."""
@@ -116,17 +121,20 @@ def task_name_questions(source: str) -> list[tuple[int, str]]:
             operands = [node.left, *node.comparators]
             if any(_names_a_task(o, names) or _task_id(o) for o in operands):
                 out.append((node.lineno, ast.unparse(node)))
-        elif isinstance(node, ast.ImportFrom) and (node.module or "").split(".")[-1] in ("navigation",
-                                                                                           "wall_following"):
-            out.append((node.lineno, f"from {node.module} import ..."))
+        elif isinstance(node, ast.ImportFrom):
+            module = (node.module or "").split(".")[-1]
+            if module in TASK_MODULES or module == "tasks" and any(a.name in TASK_MODULES for a in node.names):
+                names = ", ".join(a.name for a in node.names)
+                out.append((node.lineno, f"from {'.' * node.level}{node.module or ''} import {names}"))
     return out
 
 
 def test_the_check_finds_the_questions_it_is_for():
     found = task_name_questions('if task == "navigation":\n    pass\nx = t.name in ("wall-following", "x")\n'
                                 'y = task.kernel_id == K.TASK_NAVIGATION\nfrom .tasks.navigation import outcome\n'
-                                'z = sensors.name != "exploration"\nok = task == DEFAULT_TASK\n')
-    assert sorted(line for line, _ in found) == [1, 3, 4, 5, 6]
+                                'z = sensors.name != "exploration"\nok = task == DEFAULT_TASK\n'
+                                'from .tasks import get_task, navigation\n')
+    assert sorted(line for line, _ in found) == [1, 3, 4, 5, 6, 8]
 
 
 def test_nothing_outside_gebt_tasks_asks_for_a_tasks_name():
@@ -137,7 +145,8 @@ def test_nothing_outside_gebt_tasks_asks_for_a_tasks_name():
         rel = path.relative_to(SRC)
         if rel.parts[0] == "tasks" or rel.name in KERNEL_FILES and len(rel.parts) == 1:
             continue
-        found += [f"{rel}:{line}: {what}" for line, what in task_name_questions(path.read_text(encoding="utf-8"))]
+        found += [f"{rel}:{line}: {what}" for line, what in task_name_questions(path.read_text(encoding="utf-8"))
+                  if (str(rel), what) not in ALLOWED]
     assert not found, "ask the Task instead:\n" + "\n".join(found)
 
 
