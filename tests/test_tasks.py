@@ -124,8 +124,8 @@ def task_name_questions(source: str) -> list[tuple[int, str]]:
         elif isinstance(node, ast.ImportFrom):
             module = (node.module or "").split(".")[-1]
             if module in TASK_MODULES or module == "tasks" and any(a.name in TASK_MODULES for a in node.names):
-                names = ", ".join(a.name for a in node.names)
-                out.append((node.lineno, f"from {'.' * node.level}{node.module or ''} import {names}"))
+                imported = ", ".join(a.name for a in node.names)
+                out.append((node.lineno, f"from {'.' * node.level}{node.module or ''} import {imported}"))
     return out
 
 
