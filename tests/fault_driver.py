@@ -8,9 +8,9 @@ own). Each phase wraps one function the run calls and signals from inside it, so
 needs no timing:
 
   startup     encoding the initial population (`Mapper.encode`)
-  select      tournament selection (`gebt.evolution.sel_tournament`; `sel_tournament_dcd` with several
+  select      tournament selection (`gebt.evolution.operators.sel_tournament`; `sel_tournament_dcd` with several
               objectives)
-  vary        variation (`gebt.evolution.var_and`)
+  vary        variation (`gebt.evolution.algorithms.var_and`)
   kernel      a generation's kernel call (`gebt.kernel.run_batch`): the signal comes from a thread the
               moment the kernel starts, so it lands while native code runs
   checkpoint  writing checkpoint.json: after its temporary file is written, before the rename
@@ -76,10 +76,10 @@ def install(phase: str, n: int, sig: str) -> None:
     if phase == "startup":
         _wrap(gebt.grammar.Mapper, "encode", n, sig)
     elif phase == "select":
-        _wrap(gebt.evolution, "sel_tournament", n, sig)
-        _wrap(gebt.evolution, "sel_tournament_dcd", n, sig)  # several objectives mate by this instead
+        _wrap(gebt.evolution.operators, "sel_tournament", n, sig)  # the toolbox's `select`
+        _wrap(gebt.evolution.algorithms, "sel_tournament_dcd", n, sig)  # several objectives mate by this instead
     elif phase == "vary":
-        _wrap(gebt.evolution, "var_and", n, sig)
+        _wrap(gebt.evolution.algorithms, "var_and", n, sig)
     elif phase == "kernel":
         _wrap(gebt.kernel, "run_batch", n, sig, thread=True)
     elif phase == "checkpoint":
@@ -87,7 +87,7 @@ def install(phase: str, n: int, sig: str) -> None:
     elif phase == "finish":
         _wrap(gebt.trees, "save_tree", n, sig, when=lambda tree, path, *a, **k: str(path).endswith("best.bt"))
     elif phase == "end":
-        _wrap(gebt.evolution, "_finish", n, sig, after=True)
+        _wrap(gebt.evolution.runs, "_finish", n, sig, after=True)
     elif phase == "spawn":
         import multiprocessing.process
 

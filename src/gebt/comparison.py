@@ -13,6 +13,7 @@ import csv
 import io
 import math
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from . import analysis as A
 from .errors import GebtError
+from .progress import Progress
 from .world import DEFAULT_CRASH
 
 # results.csv columns after `controller` and `map_seed`: (csv name, BatchResult metric)
@@ -308,8 +310,10 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     for s, n in zip(specs, names):
         s.name = n
     ref_index = _reference_index(reference, specs)
-    bar = _Bar(progress, maps, len(specs) - 1)
-    with bar:
+    # a bar over the maps flown and the bootstrap tests on a terminal only: logs and pipes get none
+    with Progress(progress and sys.stderr.isatty(), ("{task.description}", "bar", "count", "remaining"),
+                  transient=True) as bar:
+        flying, testing = bar.add("maps flown", maps), bar.add("bootstrap tests", len(specs) - 1)
         # the noise stream and start pose come from each map's seed only, so flying the maps in several
         # calls gives the same episodes as one call
         parts = []
@@ -319,7 +323,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
                                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads, crash=crash,
                                   crash_threshold=crash_threshold, sensor_period=sensor_period,
                                   perturb=perturb, run_batch=run_batch, start=start))
-            bar.flown(len(chunk))
+            bar.advance(flying, len(chunk))
         res = parts[0]
         metrics = {n: {col: np.concatenate([getattr(r, attr)[i] for r in parts]) for col, attr in result_columns(task)}
                    for i, n in enumerate(names)}
@@ -334,7 +338,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
             nulls[(ref, n)] = null
             pairs.append({"reference": ref, "controller": n, "mean_difference": A.mean_difference(a, b),
                           "p_value": p, "ci_level": level, "ci_low": lo, "ci_high": hi})
-            bar.tested()
+            bar.advance(testing)
 
     per_controller = []
     for s in specs:
@@ -378,42 +382,6 @@ def _reference_index(reference, specs: list[ControllerSpec]) -> int:
                 return i
     raise GebtError(f"reference {reference!r} is not one of the controllers compared "
                     f"({', '.join(s.name for s in specs)})")
-
-
-class _Bar:
-    """A rich progress bar on stderr over the maps flown and the bootstrap tests; nothing when disabled or
-    when stderr is not a terminal (logs and pipes get no bar)."""
-
-    def __init__(self, enabled: bool, maps: int, tests: int):
-        import sys
-
-        self.enabled = enabled and sys.stderr.isatty()
-        self.maps, self.tests, self.progress = maps, tests, None
-
-    def __enter__(self):
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-            self.progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                     TimeRemainingColumn(), console=Console(stderr=True), transient=True)
-            self.progress.__enter__()
-            self.fly = self.progress.add_task("maps flown", total=self.maps)
-            self.test = self.progress.add_task("bootstrap tests", total=self.tests)
-        return self
-
-    def flown(self, n: int):
-        if self.progress is not None:
-            self.progress.advance(self.fly, n)
-
-    def tested(self):
-        if self.progress is not None:
-            self.progress.advance(self.test)
-
-    def __exit__(self, *exc):
-        if self.progress is not None:
-            self.progress.__exit__(*exc)
-        return False
 
 
 def _crash_summary(crash_time: np.ndarray, duration: float) -> dict:

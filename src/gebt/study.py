@@ -37,6 +37,7 @@ import numpy as np
 
 from .errors import GebtError
 from .evolution import EvolveConfig
+from .progress import Progress
 
 # duration None: each task's own (wall-following 300 s, navigation 600 s); crash None: the runs' model when they
 # share one, else the default (a study folder's summary.json keeps the model its comparison flew: `_heldout_crash`)
@@ -332,12 +333,19 @@ def _heldout_crash(spec: StudySpec, out: Path) -> str:
 def _execute(spec: StudySpec, out: Path, client, progress: bool, run_task) -> dict:
     tasks = [(r.name, str(out / "runs" / r.name), dataclasses.asdict(r.config)) for r in spec.runs]
     statuses = {}
-    with _Progress(spec.name, len(tasks), progress) as bar:
+    # runs done / running / left and the elapsed time (stdout keeps the results, as evolve's)
+    with Progress(progress, (f"study {spec.name}: runs", "count", "bar", "{task.fields[state]}", "elapsed")) as bar:
+        runs = bar.add("study", len(tasks), state="")
+
+        def show(done: int, running: int):
+            left = len(tasks) - done - running
+            bar.update(runs, completed=done, state=f"{done} done, {running} running, {left} left")
+
         if client is None:
             for name, path, cfg in tasks:
-                bar.show(len(statuses), 1)
+                show(len(statuses), 1)
                 statuses[name] = run_task(path, cfg, None)
-            bar.show(len(statuses), 0)
+            show(len(statuses), 0)
             return statuses
         from .distributed import dask_distributed, worker_threads
 
@@ -356,40 +364,10 @@ def _execute(spec: StudySpec, out: Path, client, progress: bool, run_task) -> di
                 if progress:  # the scheduler hands workers more tasks than threads: at most a thread each runs
                     keys = {f.key for f in pending}
                     assigned = sum(k in keys for ks in client.processing().values() for k in ks)
-                    bar.show(len(statuses), min(assigned, worker_threads(client)))
+                    show(len(statuses), min(assigned, worker_threads(client)))
         finally:
             client.cancel(list(pending))
     return {name: statuses[name] for name, _, _ in tasks}
-
-
-class _Progress:
-    """A rich line: runs done / running / left, and the elapsed time; or nothing."""
-
-    def __init__(self, name: str, total: int, enabled: bool):
-        self.name, self.total, self.enabled, self.progress = name, total, enabled, None
-
-    def __enter__(self):
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
-
-            self.progress = Progress(TextColumn(f"study {self.name}: runs"), MofNCompleteColumn(), BarColumn(),
-                                     TextColumn("{task.fields[state]}"), TimeElapsedColumn(),
-                                     console=Console(stderr=True))  # stdout keeps the results, as evolve's
-            self.progress.__enter__()
-            self.task = self.progress.add_task("study", total=self.total, state="")
-        return self
-
-    def show(self, done: int, running: int):
-        if self.progress is not None:
-            left = self.total - done - running
-            self.progress.update(self.task, completed=done,
-                                 state=f"{done} done, {running} running, {left} left")
-
-    def __exit__(self, *exc):
-        if self.progress is not None:
-            self.progress.__exit__(*exc)
-        return False
 
 
 def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResult:
