@@ -1,0 +1,5 @@
+"""`python -m gebt.cli`: the `gebt` program."""
+
+from . import run
+
+run()
