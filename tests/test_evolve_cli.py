@@ -72,6 +72,26 @@ def test_help_lists_the_choices():
         assert choices in text
 
 
+def test_every_setting_is_an_evolve_option_made_from_its_fields_metadata():
+    import dataclasses
+
+    from gebt.evolution import EvolveConfig
+
+    command = main.get_command(None, "evolve")
+    options = {p.name: p for p in command.params}
+    for fld in dataclasses.fields(EvolveConfig):
+        option = options[fld.name]  # one field, one option, nothing else to edit
+        assert option.help.startswith(fld.metadata["help"]), fld.name
+        low = fld.metadata.get("min")
+        if low is not None and not isinstance(fld.default, bool):  # its bound reaches the flag alone
+            flag = "--" + fld.name.replace("_", "-")
+            below = low if fld.metadata.get("min_open") else low - 1
+            result = CliRunner().invoke(main, ["evolve", flag, str(below), "-q", "-o", "/nonexistent/r"])
+            assert result.exit_code == 2 and f"'{flag}'" in result.stderr, (flag, result.output)
+    names = [f.name for f in dataclasses.fields(EvolveConfig)]
+    assert [p.name for p in command.params][:len(names)] == names  # --help in the config's order
+
+
 def test_a_coarse_codon_grid_warns_that_the_baseline_is_rounded(tmp_path):
     args = ["evolve", "--population", "4", "--generations", "1", "--duration", "2", "-q"]
     coarse = CliRunner().invoke(main, [*args, "--codon-bits", "3", "-o", str(tmp_path / "c")])

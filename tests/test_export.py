@@ -834,7 +834,7 @@ def test_cli_export_formats_and_errors(tmp_path):
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in (tmp_path / "src").iterdir()) == ["wall_bt.c", "wall_bt.h"]
     for args, message in (
-        (["export", "baseline", "--to", "json"], "error: unknown export format 'json'"),
+        (["export", "baseline", "--to", "json"], "'--to': 'json' is not one of 'btcpp', 'pytrees', 'dot', 'c'"),
         (["export", "baseline", "--to", "c"], "error: the C export writes several files"),
         (["export", "baseline", "--to", "c", "-o", str(tmp_path / "my-tree.c")], "must be an identifier"),
         (["export", "nowhere.bt", "--to", "dot"], "error: nowhere.bt: no such tree file"),
@@ -845,6 +845,12 @@ def test_cli_export_formats_and_errors(tmp_path):
         assert result.exit_code == 2 and message in result.output, (args, result.output)
         assert "Traceback" not in result.output
     assert not (tmp_path / "t.bt").exists() and not (tmp_path / "my-tree.c").exists()
+
+
+def test_export_targets_are_the_export_registrys():
+    from gebt.export import FORMATS
+
+    assert f"--to [{'|'.join(FORMATS)}]" in CliRunner().invoke(main, ["export", "--help"]).output
 
 
 def test_cli_transform_writes_a_tree_that_loads(tmp_path):

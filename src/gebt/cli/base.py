@@ -11,7 +11,6 @@ from pathlib import Path
 import click
 
 from ..errors import GebtError
-from ..world import CRASH_MODEL_NAMES  # light, and loaded anyway: the options' defaults come from EvolveConfig
 
 
 class _Stdout:
@@ -115,23 +114,55 @@ def _figure_output(output, also: tuple[str, ...] = (), what: str = "the figure")
     return output
 
 
-class _TaskChoice(click.Choice):
-    """The registered tasks, read when click needs them (gebt.tasks loads the numba kernel: not at start-up);
-    with `maps`, every task with a map generator (also those the kernel cannot fly yet)."""
+class _LazyChoice(click.Choice):
+    """A choice among the names a registry gives (`names()`), read when click needs them: the tasks' registry
+    and the export targets load the numba kernel, not wanted at start-up."""
 
-    def __init__(self, maps: bool = False):
-        self.maps = maps
+    def __init__(self, names):
+        self.names = names
         super().__init__([])
 
     @property
     def choices(self):
-        from ..tasks import MAP_GENERATORS, TASKS
-
-        return tuple(MAP_GENERATORS if self.maps else TASKS)
+        return tuple(self.names())
 
     @choices.setter
     def choices(self, _):
         pass
+
+
+class _TaskChoice(_LazyChoice):
+    """The registered tasks; with `maps`, every task with a map generator (also those the kernel cannot fly
+    yet)."""
+
+    def __init__(self, maps: bool = False):
+        def names():
+            from ..tasks import MAP_GENERATORS, TASKS
+
+            return MAP_GENERATORS if maps else TASKS
+
+        super().__init__(names)
+
+
+def _setting(name: str):
+    """EvolveConfig's field `name`: its default and its metadata (help, bounds, choices)."""
+    import dataclasses
+
+    from ..evolution import EvolveConfig
+
+    return next(f for f in dataclasses.fields(EvolveConfig) if f.name == name)
+
+
+def _setting_type(fld):
+    """The click type of a setting: its choices, or its bounds, from its metadata; else its Python type."""
+    meta = fld.metadata
+    if "choices" in meta:
+        return _LazyChoice(meta["choices"]) if callable(meta["choices"]) else click.Choice(meta["choices"])
+    kind = type(fld.default)
+    if "min" in meta or "max" in meta:
+        bounds = click.IntRange if kind is int else click.FloatRange
+        return bounds(meta.get("min"), meta.get("max"), min_open=meta.get("min_open", False))
+    return kind
 
 
 def _task_option(what: str = "fly in"):
@@ -199,39 +230,23 @@ def _sim_options(duration_default: float | None = 300.0):
     ]
 
 
-START_HELP = ("Navigation start placement: wall (0.3-0.5 m from a wall of the south-west room, heading along it; "
-              "the default) or open (SPEC 11's open floor, >= 0.5 m from every wall, any heading; what runs and "
-              "maps that name none were made with). docs/navigation.md#start-placement")
-
-
 def _start_option(what: str = ""):
-    return click.option("--start", "start", type=click.Choice(["wall", "open"]), default=None,
-                        help=START_HELP + what)
-
-
-MODEL_HELP = {
-    "crash": "Crash model: stop (the first touch or true range below the threshold ends the flight), block (a "
-             "blocked move stops the drone for a tick, SPEC 2), hold (no motion while the smallest reading is at "
-             "most the threshold, the Swarmulator fork's rule) or predict (no motion while the next second at the "
-             "drone's velocity would meet an obstacle, upstream Swarmulator's rule).",
-    "crash_threshold": "Crash threshold in m from the body centre (stop: a true range below it ends the flight; "
-                       "hold: a reading at or below it holds the drone).",
-    "sensor_period": "Seconds between ranger readings, held in between (0: every tick; 0.1: the Multi-ranger).",
-}
+    start = _setting("start")
+    return click.option("--start", "start", type=_setting_type(start), default=None,
+                        help=start.metadata["help"] + what)
 
 
 def _model_options(from_run: bool = False):
-    """The simulator-model options (docs/simulator.md); with `from_run` they default to the run's (None)."""
-    from ..evolution import EvolveConfig
+    """The simulator-model options (docs/simulator.md), as EvolveConfig's settings say them; with `from_run`
+    they default to the run's (None)."""
 
-    def option(flag, name, kind):
-        default = None if from_run else getattr(EvolveConfig, name)
-        return click.option(flag, name, type=kind, default=default, show_default=not from_run,
-                            help=MODEL_HELP[name] + (" [default: the run's]" if from_run else ""))
+    def option(name):
+        fld = _setting(name)
+        return click.option("--" + name.replace("_", "-"), name, type=_setting_type(fld),
+                            default=None if from_run else fld.default, show_default=not from_run,
+                            help=fld.metadata["help"] + (" [default: the run's]" if from_run else ""))
 
-    return [option("--crash", "crash", click.Choice(CRASH_MODEL_NAMES)),
-            option("--crash-threshold", "crash_threshold", float),
-            option("--sensor-period", "sensor_period", float)]
+    return [option("crash"), option("crash_threshold"), option("sensor_period")]
 
 
 def _model(crash, crash_threshold, sensor_period) -> dict:
@@ -252,10 +267,16 @@ def _cluster_options(f):
 
 def _flag_error(e: GebtError, given: dict) -> GebtError:
     """A library error about a setting given as a flag, worded with the flag ("elitism must be ..." ->
-    "--elitism must be ..."); the library names settings in words, as a config file or Python user knows them."""
+    "--elitism must be ..."); the library names settings in words (a setting's `words`, else its name's), as
+    a config file or Python user knows them."""
+    import dataclasses
+
+    from ..evolution import EvolveConfig
+
+    words_of = {f.name: f.metadata.get("words") for f in dataclasses.fields(EvolveConfig)}
     text = str(e)
     for name in given:
-        words = {"codon_bits": "codon size"}.get(name, name.replace("_", " "))
+        words = words_of.get(name) or name.replace("_", " ")
         if text.startswith(words + " "):
             return GebtError("--" + name.replace("_", "-") + text[len(words):])
     return e

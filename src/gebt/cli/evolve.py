@@ -9,84 +9,30 @@ from pathlib import Path
 import click
 
 from ..errors import GebtError
-from ..world import CRASH_MODEL_NAMES
-from .base import (MODEL_HELP, PERTURB_HELP, START_HELP, _TaskChoice, _cluster_options, _figure_output, _flag_error,
-                  _interrupted, _model, _model_options, _sim_options, _start_option, _task_option, main, with_options)
+from .base import (PERTURB_HELP, _TaskChoice, _cluster_options, _figure_output, _flag_error, _interrupted, _model,
+                  _model_options, _setting_type, _sim_options, _start_option, _task_option, main, with_options)
 
 
 # --- evolution commands (evolve, plot-evolution) -----------------------------------------------------------
 
-EVOLVE_HELP = {
-    "task": "Task to evolve for (it sets the episode length unless --duration is given: navigation 600 s).",
-    "population": "Individuals per generation.",
-    "generations": "Generations, the initial one included.", "seed": "Run seed: every random draw follows it.",
-    "init": "Initial population: 'baseline' (all decode to the baseline tree) or 'random' bits.",
-    "duration": "Seconds each episode flies (navigation's default: 600).", "dt": "Control tick (s).",
-    "sensor_noise": "Ranger noise sigma (m).",
-    "genome_bits": "Genotype length in bits.", "codon_bits": "Bits per codon (1-16).",
-    "max_wraps": "Times decoding may wrap the genome.", "max_nodes": "Tree size that forces completion.",
-    "grammar": "Grammar file (default: Table I).", "maps_per_generation": "Training maps per generation (mean).",
-    "elitism": "Best individuals copied unchanged into the next generation.",
-    "crossover_prob": "Crossover probability of a consecutive pair.", "mutation_prob": "Mutation probability.",
-    "bit_flip_prob": "Per-bit flip probability of a mutation.",
-    "tournament_size": "Tournament size (0: 0.06 x population rounded, at least 2).",
-    "hall_of_fame": "Trees kept in the hall of fame.",
-    "select_final": "Final tree: 'last' (best of the last generation) or 'validate' (hall of fame re-flown on validation maps).",
-    "validation_maps": "Maps for --select-final validate.",
-    "reject_degenerate": "Undo variation that yields a tree without a condition.",
-    "checkpoint_every": "Checkpoint every K generations.",
-    "objectives": "Comma-separated metrics to optimise (fitness, collisions, coverage, lap_time, band_time, "
-                  "distance); several: NSGA-II.",
-    "collision_penalty": "Fitness subtracted per collision.",
-    "final_rule": "Several objectives: the final tree from the front, 'knee' or a constraint like "
-                  "'collisions<=0.5' (best first other objective among those meeting it).",
-    "randomize": "Domain randomisation: every training episode draws its perturbations from these ranges, a preset "
-                 "(crazyflie), a TOML file or name=lo:hi pairs (docs/simulator.md#perturbations); config.toml "
-                 "records the ranges.",
-    "start": START_HELP + " [default: the task's: wall on navigation]",
-    "sensors": "Sensor set the trees read: navigation's exploration (the thesis's seven) or extended (+ rssi_level, "
-               "returning); docs/navigation.md#the-rssi-sensors [default: the task's].",
-    "rssi_rule": "Navigation: rssi_direction's rule, second-difference (the thesis's) or first-difference "
-                 "[default: the sensor set's: exploration second-difference, extended first-difference].",
-    "rssi_window": "Navigation: the first-difference rule's and rssi_level's window, whole seconds 1-8 "
-                   "[default: the sensor set's: 1 s, extended 2 s].",
-    **MODEL_HELP,
-}
-
-
-# the bounds a flag alone can be checked against, so the error names the flag (EvolveConfig.validate checks
-# them again, and the bounds that depend on other settings, for config files and Python callers)
-EVOLVE_TYPES = {
-    "task": _TaskChoice(), "init": click.Choice(["baseline", "random"]),
-    "select_final": click.Choice(["last", "validate"]),
-    "population": click.IntRange(2), "generations": click.IntRange(1), "seed": click.IntRange(0, 2 ** 32 - 1),
-    "duration": click.FloatRange(0, min_open=True), "dt": click.FloatRange(0, min_open=True),
-    "sensor_noise": click.FloatRange(0), "genome_bits": click.IntRange(2), "codon_bits": click.IntRange(1, 16),
-    "max_wraps": click.IntRange(0), "max_nodes": click.IntRange(1), "maps_per_generation": click.IntRange(1, 2048),
-    "elitism": click.IntRange(0), "crossover_prob": click.FloatRange(0, 1), "mutation_prob": click.FloatRange(0, 1),
-    "bit_flip_prob": click.FloatRange(0, 1), "tournament_size": click.IntRange(0),
-    "hall_of_fame": click.IntRange(1), "validation_maps": click.IntRange(1, 2048),
-    "checkpoint_every": click.IntRange(1),
-    "crash": click.Choice(CRASH_MODEL_NAMES), "collision_penalty": click.FloatRange(0),
-    "start": click.Choice(["wall", "open"]),
-    "rssi_rule": click.Choice(["second-difference", "first-difference"]), "rssi_window": click.FloatRange(0),
-}
-
-
 def _evolve_options(f):
+    """One option a setting, in EvolveConfig's order, with the help, bounds and choices its field's metadata
+    gives (the bounds a flag alone can be checked against, so the error names the flag; EvolveConfig.validate
+    checks them again, and the bounds that depend on other settings, for config files and Python callers).
+    Their default None leaves a setting to the config file, else EvolveConfig's default."""
     import dataclasses
 
     from ..evolution import EvolveConfig
 
     for fld in reversed(dataclasses.fields(EvolveConfig)):
-        flag = "--" + fld.name.replace("_", "-")
+        flag, text = "--" + fld.name.replace("_", "-"), fld.metadata["help"]
         if isinstance(fld.default, bool):
             f = click.option(f"{flag}/--no-{flag[2:]}", fld.name, default=None,
-                             help=f"{EVOLVE_HELP[fld.name]} [default: {'on' if fld.default else 'off'}]")(f)
+                             help=f"{text} [default: {'on' if fld.default else 'off'}]")(f)
         else:
-            shown = f" [default: {fld.default}]" if fld.default != "" and "[default:" not in EVOLVE_HELP[fld.name] else ""
-            f = click.option(flag, fld.name, type=EVOLVE_TYPES.get(fld.name, type(fld.default)), default=None,
-                             help=f"{EVOLVE_HELP[fld.name]}{shown}")(f)
+            default = fld.metadata.get("default_help", fld.default)
+            shown = f" [default: {default}]" if default != "" and "[default:" not in text else ""
+            f = click.option(flag, fld.name, type=_setting_type(fld), default=None, help=f"{text}{shown}")(f)
     return f
 
 

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from ..errors import GebtError
-from .base import _figure_output, _sensor_set, _sensors_option, _task_option, main, with_options
+from .base import _LazyChoice, _figure_output, _sensor_set, _sensors_option, _task_option, main, with_options
 
 
 def _mapper(genome_bits: int, codon_bits: int, grammar: str | None, sensors):
@@ -116,9 +116,15 @@ def _export_write_files(files: dict, folder: Path) -> None:
         click.echo(f"wrote {folder / filename}", err=True)
 
 
+def _export_targets():
+    from ..export import FORMATS  # one module a target (gebt.export)
+
+    return FORMATS
+
+
 @main.command("export")
 @click.argument("tree")
-@click.option("--to", "fmt", required=True, help="btcpp (BehaviorTree.CPP v4 / Groot2 XML), pytrees (a py_trees "
+@click.option("--to", "fmt", required=True, type=_LazyChoice(_export_targets), help="btcpp (BehaviorTree.CPP v4 / Groot2 XML), pytrees (a py_trees "
               "Python module), dot (Graphviz), or c (C99 + Crazyflie app).")
 @click.option("-o", "--output", type=click.Path(), help="Write here (default: print). For c: a directory gets a "
               "complete Crazyflie app; a NAME.c path gets NAME.c and NAME.h only.")
@@ -131,8 +137,6 @@ def export_(tree, fmt, output, name, task, sensor_set):
     from ..fileio import write_text
     from ..trees import load_tree
 
-    if fmt not in X.FORMATS:
-        raise GebtError(f"unknown export format '{fmt}' (known: {', '.join(X.FORMATS)})")
     sensors = _sensor_set(sensor_set, task, [tree])
     node = load_tree(tree, sensors)
     if fmt == "c":
