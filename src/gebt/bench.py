@@ -250,9 +250,9 @@ def command_figures(seed: int = 1, threads: int | None = None, **options) -> dic
     from pathlib import Path
 
     from .errors import GebtError
-    from .evolution import EvolveConfig, _task_duration
+    from .evolution import EvolveConfig, task_duration
 
-    cfg = EvolveConfig(**_task_duration({"seed": seed, **options})).validate()
+    cfg = EvolveConfig(**task_duration({"seed": seed, **options})).validate()
     # this gebt, not another one the child's path might find first
     source = str(Path(__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (source, os.environ.get("PYTHONPATH")) if p)}

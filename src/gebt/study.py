@@ -375,7 +375,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
 
     from . import analysis as A
     from .comparison import compare, file_label
-    from .evolution import Run, _csv_text
+    from .evolution import Run, csv_text
     from .fileio import save_figure, write_json, write_text
     from .plots import evolution_figure, study_figure
     from .tasks import get_task
@@ -418,7 +418,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
     rows.sort(key=lambda row: order[row["run"]])
     grid_fields = [k for k in spec.grid if k not in ("task", "seed")]
     nav_fields = NAVIGATION_FIELDS if "navigation" in tasks else []
-    write_text(out / "study.csv", _csv_text(RUN_FIELDS + grid_fields + METRIC_FIELDS + nav_fields, rows))
+    write_text(out / "study.csv", csv_text(RUN_FIELDS + grid_fields + METRIC_FIELDS + nav_fields, rows))
 
     summary, figure_rows = [], []
     for setting in spec.settings:
@@ -432,7 +432,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
                         "collisions": float(np.mean([row["collisions"] for row in members])),
                         "coverage": float(np.mean([row["coverage"] for row in members]))})
         figure_rows.append((members[0]["task"], (setting, means, summary[-1]["heldout_mean"], lo, hi)))
-    write_text(out / "summary.csv", _csv_text(SUMMARY_FIELDS, summary))
+    write_text(out / "summary.csv", csv_text(SUMMARY_FIELDS, summary))
     write_json(out / "summary.json", {
         "study": spec.name, "runs": len(rows), "grid": spec.grid,
         # the duration flown: one number when the tasks share it, else by task

@@ -11,6 +11,10 @@ Default outputs: a run and what belongs to it stay together (`evolve` makes `run
 writes `RUN/report.html`); every other command writes, without -o, under `out/`, named after the command
 (`out/simulate/`, `out/compare/`, `out/evolution.png`, `out/trajectories_<seed>.png`); commands whose output
 is one text (show, encode, decode, export, import, transform) print it.
+
+A module a command family: `base` (the group, its errors and exit, the options several commands share),
+`trees`, `fly`, `evolve` and `bench`. `gebt evolve`'s options are made from EvolveConfig's fields (their
+help, bounds and choices), so a new setting is written once, in gebt.evolution.config.
 """
 
 from .base import main, run

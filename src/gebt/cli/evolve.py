@@ -208,7 +208,7 @@ def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_see
 
     from ..distributed import dask_batch
 
-    from ..evolution import _DeferredInterrupt
+    from ..evolution import DeferredInterrupt
 
     try:
         with dask_batch(scheduler, workers) as run_batch:
@@ -230,7 +230,7 @@ def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_see
         console.print(table)
     # Ctrl-C waits for the files: a folder with some of them new and some from an earlier comparison would
     # pass for one comparison
-    with _DeferredInterrupt() as interrupt:
+    with DeferredInterrupt() as interrupt:
         paths = result.write(output)
     if interrupt.requested:
         click.echo(f"interrupted once the {len(paths)} files were written to {output}/", err=True)

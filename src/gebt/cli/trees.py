@@ -8,7 +8,8 @@ from pathlib import Path
 import click
 
 from ..errors import GebtError
-from .base import _LazyChoice, _figure_output, _sensor_set, _sensors_option, _task_option, main, with_options
+from .base import (_LazyChoice, _figure_output, _sensor_set, _sensors_option, _setting, _task_option, main,
+                   with_options)
 
 
 def _mapper(genome_bits: int, codon_bits: int, grammar: str | None, sensors):
@@ -18,9 +19,16 @@ def _mapper(genome_bits: int, codon_bits: int, grammar: str | None, sensors):
                   codon_bits=codon_bits)
 
 
+def _genome_option(name: str):
+    """A genome-layout option as EvolveConfig's setting says it (its default and help)."""
+    fld = _setting(name)
+    return click.option("--" + name.replace("_", "-"), default=fld.default, show_default=True,
+                        help=fld.metadata["help"])
+
+
 genome_options = [
-    click.option("--genome-bits", default=2000, show_default=True, help="Genotype length in bits."),
-    click.option("--codon-bits", default=8, show_default=True, help="Bits per codon (1-16)."),
+    _genome_option("genome_bits"),
+    _genome_option("codon_bits"),
     click.option("--grammar", type=click.Path(dir_okay=False), help="A grammar file (default: Table I)."),
 ]
 

@@ -27,7 +27,7 @@ from .runs import (CHECKPOINT_FORMAT, CHECKPOINT_VERSION, LOGBOOK_INTS, TIMING_F
                    Run, checkpoint_data, csv_text, evolve, is_run_config, read_logbook, restore, run_status)
 from .selection import choose_from_front, choose_one, validation_seeds
 
-# the names other modules imported before the split
+# the private names of the one-module evolution, for code written against it
 _task_duration = task_duration
 _csv_text = csv_text
 _DeferredInterrupt = DeferredInterrupt

@@ -302,9 +302,6 @@ def task_duration(settings: dict) -> dict:
     return settings
 
 
-_task_duration = task_duration  # the name gebt.bench imported
-
-
 def make_mapper(cfg: EvolveConfig) -> Mapper:
     """The genotype-to-tree mapping the run's settings describe."""
     grammar = Grammar.load(cfg.grammar) if cfg.grammar else DEFAULT_GRAMMAR
