@@ -206,6 +206,28 @@ def test_reject_degenerate_keeps_trees_that_react():
         assert not any(degenerate(engine.mapper.decode(ind).flat) for ind in engine.population)
 
 
+@pytest.mark.parametrize("objectives", ["fitness", "fitness,collisions"])
+def test_both_algorithms_continue_a_run_one_generation_at_a_time_as_in_one_call(objectives):
+    from gebt.evolution import Engine, ea_generational, ea_nsga2, make_mapper
+
+    def metrics(flats, seeds):  # "collisions" as the tree's size: a second objective against the fitness
+        return {"fitness": synthetic(flats, seeds),
+                "collisions": np.array([[float(f.n_nodes)] * len(seeds) for f in flats])}
+
+    cfg = EvolveConfig(population=8, init="random", seed=4, objectives=objectives).validate()
+    whole, seen = Engine(cfg, make_mapper(cfg), metrics), []
+    whole.run(5, seen.append)
+    assert whole.algorithm is (ea_nsga2 if "," in objectives else ea_generational)
+    assert [r.row["generation"] for r in seen] == [0, 1, 2, 3, 4]
+    stepped = Engine(cfg, make_mapper(cfg), metrics)
+    stepped.start()
+    for _ in range(4):
+        stepped.step()
+    assert stepped.logbook == whole.logbook and stepped.fronts == whole.fronts
+    assert [bytes(i) for i in stepped.population] == [bytes(i) for i in whole.population]
+    assert ("front_size" in whole.logbook[-1]) == ("," in objectives)
+
+
 def test_tournament_size_follows_the_thesis_rule():
     assert EvolveConfig(population=100).tournament == 6
     assert EvolveConfig(population=10).tournament == 2
