@@ -2,8 +2,8 @@
 
 `figure_problems(fig)` lists what is wrong with one figure: an axes without an x or y label (unless it is
 deliberately bare: axis off; a colorbar needs its one label; a label shared through `sharex`/`sharey` or the
-figure's `supxlabel`/`supylabel` counts), or a text (legend, title, label, tick label) reaching past the
-figure's edge, where the saved file cuts it off. `checked_figures()` applies it to every figure gebt renders
+figure's `supxlabel`/`supylabel` counts), a text (legend, title, label, tick label) reaching past the
+figure's edge, where the saved file cuts it off, or a legend over its axes' title. `checked_figures()` applies it to every figure gebt renders
 inside the block (files, the report's embedded images, animations), with every warning an error, so a
 matplotlib warning such as "Tight layout not applied" fails the test that provoked it.
 """
@@ -64,6 +64,11 @@ def figure_problems(fig, name: str = "figure") -> list[str]:
                  getattr(fig, "_supylabel", None)]:
         if text is not None and text.get_visible() and text.get_text().strip():
             parts.append((f"text {text.get_text()[:40]!r}", text.get_window_extent(renderer)))
+    for i, ax in enumerate(fig.axes):  # a key drawn over its axes' title hides both
+        legend, title = ax.get_legend(), ax.title
+        if (ax.get_visible() and legend is not None and legend.get_visible() and title.get_text().strip()
+                and legend.get_window_extent(renderer).overlaps(title.get_window_extent(renderer))):
+            problems.append(f"{name}: axes {i} ({_title(ax)}): the legend covers the title")
     b = fig.bbox
     for what, box in parts:
         if box is None:

@@ -4,6 +4,7 @@ import base64
 import csv
 import json
 import re
+import warnings
 
 import numpy as np
 import pytest
@@ -313,3 +314,18 @@ def test_the_report_of_a_randomized_run_compares_nominal_and_under_its_perturbat
     # a nominal run's report says nothing of perturbations
     plain = build_report(_fake_run(tmp_path / "plain"), maps=2, duration=5.0, n_resamples=100)
     assert "under the run's perturbations" not in plain and "Trajectories (nominal)" not in plain
+
+
+def test_a_comparison_of_many_controllers_writes_its_figures_one_at_a_time(tmp_path, monkeypatch):
+    """A study's comparison has a bootstrap figure per run; they are made and closed one by one, so matplotlib
+    never holds more than one open (it warns past 20, and each costs memory)."""
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    c = gebt.compare(["baseline"] * 5, maps=2, duration=5.0, n_resamples=200)
+    plt.close("all")
+    monkeypatch.setitem(matplotlib.rcParams, "figure.max_open_warning", 1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        paths = c.write(tmp_path / "cmp")
+    assert sum(p.name.startswith("bootstrap_") for p in paths) == 4 and not plt.get_fignums()

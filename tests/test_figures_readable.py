@@ -83,6 +83,22 @@ def test_every_flight_figure_is_readable(evolved, task, tmp_path):
     assert len(files) >= 16 and "animation" in files and all_checked(files, checked)
 
 
+def test_a_study_sized_comparison_writes_readable_figures(tmp_path):
+    """A study compares a tree per run (16 and more, long names): each figure's key stays off its data and its
+    title and inside the figure."""
+    from gebt import format_tree, load_tree
+
+    text = format_tree(load_tree("baseline"))
+    trees = [tmp_path / f"seed-{seed}_sensors-exploration_collision_penalty-5.0.bt" for seed in range(1, 10)]
+    for tree in trees:
+        tree.write_text(text)
+    with checked_figures() as checked:
+        run("compare", "baseline", "sgba", *trees, "--maps", 2, "--duration", 5, "--resamples", 200,
+            "-o", tmp_path / "compare")
+    files = written(tmp_path / "compare")
+    assert len(files) == 3 + 10 and all_checked(files, checked)
+
+
 def test_the_flight_figure_is_readable(evolved, tmp_path):
     single, _ = evolved[0]["wall-following"]
     log = tmp_path / ("a_long_folder_name_" * 4) / "flight.csv"  # the title names the log, not its long path

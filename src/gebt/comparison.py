@@ -224,44 +224,49 @@ class Comparison:
     def pairs(self) -> list[dict]:
         return self.summary["comparisons"]
 
-    def figures(self) -> dict[str, object]:
-        """File name -> matplotlib figure: scatter, distribution, objective space (mean fitness against mean
-        collisions, with bootstrap CIs), the found-radius curve (navigation), and a bootstrap figure per pair."""
+    def figure_makers(self) -> dict:
+        """File name -> a function making that matplotlib figure: scatter, distribution, objective space (mean
+        fitness against mean collisions, with bootstrap CIs), the found-radius curve (navigation), and a
+        bootstrap figure per pair. Made one at a time, a study's 20 bootstrap figures are never open at once."""
+        from functools import partial
+
         from . import plots
 
-        figs = {"scatter.png": plots.scatter(self.fitness, self.map_seeds),
-                "distribution.png": plots.distribution(self.fitness),
-                "objectives.png": plots.objective_space({n: self.metrics[n]["fitness"] for n in self.names},
-                                                        {n: self.metrics[n]["collisions"] for n in self.names},
-                                                        n_resamples=min(self.summary["settings"]["n_resamples"],
-                                                                        10_000))}
+        makers = {"scatter.png": partial(plots.scatter, self.fitness, self.map_seeds),
+                  "distribution.png": partial(plots.distribution, self.fitness),
+                  "objectives.png": partial(plots.objective_space,
+                                            {n: self.metrics[n]["fitness"] for n in self.names},
+                                            {n: self.metrics[n]["collisions"] for n in self.names},
+                                            n_resamples=min(self.summary["settings"]["n_resamples"], 10_000))}
         if all("closest_return" in self.metrics[n] for n in self.names):  # navigation: the found-radius curve
-            figs["found_radius.png"] = plots.found_radius({n: self.metrics[n]["closest_return"] for n in self.names})
+            makers["found_radius.png"] = partial(plots.found_radius,
+                                                 {n: self.metrics[n]["closest_return"] for n in self.names})
         for pair in self.pairs():
             ref, ctl = pair["reference"], pair["controller"]
-            figs[f"bootstrap_{file_label(ctl)}_vs_{file_label(ref)}.png"] = plots.bootstrap_figure(
-                self.nulls[(ref, ctl)], pair["mean_difference"], pair["p_value"], ref, ctl)
-        return figs
+            makers[f"bootstrap_{file_label(ctl)}_vs_{file_label(ref)}.png"] = partial(
+                plots.bootstrap_figure, self.nulls[(ref, ctl)], pair["mean_difference"], pair["p_value"], ref, ctl)
+        return makers
+
+    def figures(self) -> dict[str, object]:
+        """File name -> matplotlib figure, every one of `figure_makers`."""
+        return {name: make() for name, make in self.figure_makers().items()}
 
     def write(self, directory, dpi: int = 110) -> list[Path]:
         """Write results.csv, summary.json and the figures into `directory` (each file atomically)."""
-        return write_results(directory, self.to_csv(), self.summary, self.figures, dpi)
+        return write_results(directory, self.to_csv(), self.summary, self.figure_makers(), dpi)
 
 
-def write_results(directory, csv_text: str, summary: dict, figures, dpi: int = 110) -> list[Path]:
-    """results.csv, summary.json and the figures `figures()` makes (file name -> figure) in `directory`, each
-    atomically (a comparison's or a robustness study's folder)."""
-    import matplotlib.pyplot as plt
-
+def write_results(directory, csv_text: str, summary: dict, figure_makers: dict, dpi: int = 110) -> list[Path]:
+    """results.csv, summary.json and the figures of `figure_makers` (file name -> a function making it) in
+    `directory`, each atomically (a comparison's or a robustness study's folder)."""
     from .fileio import save_figure, write_json, write_text
 
     out = Path(directory)
     if out.exists() and not out.is_dir():
         raise GebtError(f"{out}: exists and is not a directory")
     paths = [write_text(out / "results.csv", csv_text), write_json(out / "summary.json", summary)]
-    for name, fig in figures().items():
-        paths.append(save_figure(fig, out / name, dpi=dpi))
-        plt.close(fig)
+    for name, make in figure_makers.items():
+        paths.append(save_figure(make(), out / name, dpi=dpi))  # save_figure closes it
     return paths
 
 

@@ -32,6 +32,27 @@ def _below(ax, ncol: int = 3, **kwargs):
                      **kwargs)
 
 
+SIDE_KEY_FROM = 7  # controllers: from this many (a study's comparison), a comparison figure's key sits beside it
+
+
+def _comparison_key(fig, ax, **few) -> None:
+    """The key of a comparison figure, then its layout: `few` (legend settings) for a handful of controllers;
+    for a study's many, beside the axes, an entry a line, the figure widened by the key's width, so it covers
+    no data and no title and reaches past no edge."""
+    import math
+
+    labels = ax.get_legend_handles_labels()[1]
+    if len(labels) < SIDE_KEY_FROM:
+        ax.legend(**few)
+    else:
+        ncol = math.ceil(len(labels) / 25)
+        legend = ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), borderaxespad=0.0, fontsize=7,
+                           frameon=False, ncol=ncol)
+        width = legend.get_window_extent(fig.canvas.get_renderer()).width / fig.dpi
+        fig.set_figwidth(fig.get_figwidth() + width + 0.15)
+    fig.tight_layout()
+
+
 NODE_STYLE = {
     "selector": ("?  selector", "#cfe2f3"),
     "sequence": ("\u2192  sequence", "#d9ead3"),
@@ -447,9 +468,8 @@ def scatter(fitness, map_seeds=None, title: str | None = None):
     ax.set_xlabel("map seed" if map_seeds is not None else "map")
     ax.set_ylabel("fitness")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="best")
     ax.set_title(title or "Fitness per held-out map", fontsize=10)
-    fig.tight_layout()
+    _comparison_key(fig, ax, fontsize=8, loc="best")
     return fig
 
 
@@ -497,11 +517,12 @@ def found_radius(closest: dict, title: str | None = None):
     colors = controller_colors(names)
     r = np.linspace(0.0, 4.0, 401)
     fig, ax = plt.subplots(figsize=(7.0, 4.6))
-    for name in names:
+    for i, name in enumerate(names):
         c = np.asarray(closest[name], dtype=float)
         with np.errstate(invalid="ignore"):
             share = 100.0 * (c[None, :] < r[:, None]).mean(axis=1)
-        ax.plot(r, share, color=colors[name], label=name, lw=1.6)
+        # past ten controllers the colours repeat: the line style tells them apart
+        ax.plot(r, share, color=colors[name], ls=("-", "--", ":", "-.")[i // 10 % 4], label=name, lw=1.6)
     for radius in FOUND_RADII:
         ax.axvline(radius, color="0.6", lw=0.8, ls="--")
         ax.text(radius, 101.0, f"{radius:g} m", ha="center", va="bottom", fontsize=8, color="0.4")
@@ -510,9 +531,8 @@ def found_radius(closest: dict, title: str | None = None):
     ax.set_xlabel("radius r around the start (m)")
     ax.set_ylabel("maps found within r (%)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="lower right", ncol=1 if len(names) <= 6 else 2)
     ax.set_title(title or "Found within r of the start while returning (held-out maps)", fontsize=10, pad=18)
-    fig.tight_layout()
+    _comparison_key(fig, ax, fontsize=8, loc="lower right")
     return fig
 
 
@@ -540,10 +560,11 @@ def distribution(fitness, bin_width: float | None = DISTRIBUTION_BIN_WIDTH, titl
     ax.set_ylabel("share of maps (%)")
     ax.grid(axis="y", alpha=0.3)
     ax.set_xlim(-0.6, n_bins - 0.4)
+    ax.set_title(title or "Distribution of fitness over held-out maps", fontsize=10,
+                 pad=24 if len(names) < SIDE_KEY_FROM else 6)
     # above the axes, under the title: bars reach any height, so no corner of the axes is free for it
-    ax.legend(fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=min(len(names), 4), frameon=False)
-    ax.set_title(title or "Distribution of fitness over held-out maps", fontsize=10, pad=24)
-    fig.tight_layout()
+    _comparison_key(fig, ax, fontsize=8, loc="lower center", bbox_to_anchor=(0.5, 1.0), ncol=min(len(names), 4),
+                    frameon=False)
     return fig
 
 
@@ -795,8 +816,7 @@ def objective_space(fitness: dict, collisions: dict, n_resamples: int = 10_000, 
     ax.set_ylabel("mean collisions per map")
     ax.grid(alpha=0.3)
     ax.set_title(title or f"objective space ({100 * level:g}% bootstrap CIs; better: right and down)", fontsize=10)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, fontsize=8, frameon=False)
-    fig.tight_layout()
+    _comparison_key(fig, ax, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=3, fontsize=8, frameon=False)
     return fig
 
 

@@ -202,18 +202,25 @@ class Robustness:
             w.writerow({k: repr(v) if isinstance(v, float) else v for k, v in row.items()})
         return buf.getvalue()
 
-    def figures(self) -> dict:
+    def figure_makers(self) -> dict:
+        """File name -> a function making that figure: fitness kept and collisions against perturbation size."""
+        from functools import partial
+
         from .plots import robustness_figure
 
         summary = self.summary
-        return {"fitness_kept.png": robustness_figure(summary, "fitness_kept"),
-                "collisions.png": robustness_figure(summary, "mean_collisions")}
+        return {"fitness_kept.png": partial(robustness_figure, summary, "fitness_kept"),
+                "collisions.png": partial(robustness_figure, summary, "mean_collisions")}
+
+    def figures(self) -> dict:
+        """File name -> matplotlib figure, every one of `figure_makers`."""
+        return {name: make() for name, make in self.figure_makers().items()}
 
     def write(self, directory, dpi: int = 110) -> list[Path]:
         """results.csv, summary.json, fitness_kept.png and collisions.png in `directory`, each atomically."""
         from .comparison import write_results
 
-        return write_results(directory, self.to_csv(), self.summary, self.figures, dpi)
+        return write_results(directory, self.to_csv(), self.summary, self.figure_makers(), dpi)
 
 
 def _fmt(v) -> str:
