@@ -56,3 +56,13 @@ def test_evolve_figures_run_the_task():
     e = evolve_figures(task="navigation", population=4, generations=2, duration=2.0)
     assert e["task"] == "navigation" and e["duration_s"] == 2.0 and e["generations"] == 2
     assert e["wall_s"] >= e["kernel_s"] > 0
+
+
+def test_bench_extended_flies_the_extended_set_beside_the_seven_and_prints_their_ratio():
+    f = kernel_figures(2, 2, duration=2.0, task="navigation", sensors="extended")
+    assert f["agent_steps"] == 2 * 2 * 40  # its trees read rssi_level or returning: refused under the seven
+    r = run("bench", "--task", "navigation", "--sensors", "extended", "--trees", 2, "--maps", 2, "--duration", 2,
+            "--no-decode")
+    assert r.exit_code == 0, r.output
+    ratio = re.search(r"the extended sensors cost ([\d.]+) x the exploration sensors' CPU time", r.output)
+    assert ratio and float(ratio[1]) > 0

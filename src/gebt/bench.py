@@ -85,7 +85,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     maps_s = time.perf_counter() - t0
     # the first call compiles the kernels or loads them from numba's cache
     t0 = time.perf_counter()
-    simulate(trees[:1], maps[:1], task=task, duration=dt, dt=dt, threads=threads)
+    simulate(trees[:1], maps[:1], task=task, duration=dt, dt=dt, threads=threads, sensors=sensors)
     warmup_s = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
     res = simulate(trees, maps, task=task, duration=duration, dt=dt, threads=threads, sensors=sensors, **model)
