@@ -1,6 +1,7 @@
 """Studies: a grid of runs and their held-out comparison give the same files in-process, on 2 workers, after
 a SIGKILLed worker and after an interrupted study resumed; bad study files are one-line errors."""
 
+import dataclasses
 import os
 import signal
 import sys
@@ -203,6 +204,24 @@ def test_the_example_study_file_reads():
     spec = StudySpec.load(Path(__file__).parent.parent / "examples" / "study.toml")
     assert len(spec.runs) == 8 and spec.settings == ["maps_per_generation=1", "maps_per_generation=3"]
     assert spec.runs[0].config.population == 100 and spec.heldout["maps"] == 100
+
+
+@pytest.mark.parametrize("name, runs", [("navigation-study.toml", 16), ("navigation-study-recommended.toml", 16),
+                                        ("navigation-study-more-maps.toml", 8)])
+def test_the_navigation_study_files_read(name, runs):
+    spec = StudySpec.load(Path(__file__).parent.parent / "examples" / name)
+    assert len(spec.runs) == runs and {r.config.task for r in spec.runs} == {"navigation"}
+    assert spec.heldout["references"] == ["baseline", "baseline:sensors=extended", "sgba"]
+
+
+def test_the_best_navigation_setup_is_seed_4_of_the_more_maps_study():
+    """examples/navigation.toml with --seed 4 is that study's run of penalty 20: the same settings, field by field."""
+    from gebt.evolution import EvolveConfig
+
+    examples = Path(__file__).parent.parent / "examples"
+    best = dataclasses.replace(EvolveConfig.from_toml(examples / "navigation.toml"), seed=4).validate()
+    study = StudySpec.load(examples / "navigation-study-more-maps.toml")
+    assert best in [r.config for r in study.runs if r.config.seed == 4 and r.config.collision_penalty == 20.0]
 
 
 def test_a_two_task_study_draws_a_panel_per_task_with_its_own_references(tmp_path):
