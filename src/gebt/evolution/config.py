@@ -278,7 +278,8 @@ class EvolveConfig:
     def digest(self, with_generations: bool = False) -> str:
         """What a checkpoint must match: every setting but the generation count (a run can be continued for
         more generations: nothing before the last generation depends on it), the grammar by its text (a
-        copied file is the same). `with_generations`: the digest checkpoints of gebt 0.1 hold."""
+        copied file is the same). `with_generations`: the digest of checkpoints written before runs could be
+        continued (generations counted in), which still resume."""
         fields = dataclasses.asdict(self)
         if not with_generations:
             del fields["generations"]
