@@ -855,6 +855,7 @@ class NavigationTask(Task):
     summary_legend = ("start_found_share: share of maps where the drone found the start while returning; "
                       "mean_rooms_visited: rooms entered, of nine")
     fitness_name = "Eq. 2"
+    rssi_rules = RSSI_RULES
     # metrics whose NaN means "never": the summary's share of maps where it happened
     never_shares = {"start_found_time": "start_found_share", "found_1m_time": "found_1m_share",
                     "found_2_5m_time": "found_2_5m_share", "reentry_time": "reentry_share",
@@ -903,12 +904,14 @@ class NavigationTask(Task):
 
     def comparison_figures(self, metrics: dict) -> dict:
         """The found-radius curve (issue 23) from each controller's closest approach while returning."""
+        from functools import partial
+
         from .. import plots
 
         if not all("closest_return" in m for m in metrics.values()):  # a table without it (none of compare's)
             return {}
-        return {"found_radius.png": plots.found_radius({n: m["closest_return"] for n, m in metrics.items()},
-                                                       radii=(START_RADIUS, *FOUND_RADII))}
+        return {"found_radius.png": partial(plots.found_radius, {n: m["closest_return"] for n, m in metrics.items()},
+                                            radii=(START_RADIUS, *FOUND_RADII))}
 
     def draw_arena(self, ax, m: Map) -> None:
         """The room numbers, the doorways (dotted green) and the beacon at the start (a red star)."""

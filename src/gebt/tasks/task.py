@@ -37,7 +37,8 @@ class Task(ABC):
 
     * `name`: the task's name (`--task`, config.toml's `task`, a map file's `task`)
     * `sensors`: its default sensor set (gebt.sensors); `sensor_sets` every set its trees can read, the
-      default first, and `sensing(set)` the kernel's settings row for one (None: the sets have no settings)
+      default first, and `sensing(set)` the kernel's settings row for one (None: the sets have no settings);
+      `rssi_rules` (a class attribute) the rules its sets' rssi_direction can follow, the default first
     * `duration`: the default episode length (s)
     * `make_map(seed[, start])`: its map generator, a pure function of the seed (and the start placement when
       `starts` holds several: the default first; `recorded_start` the one map files and run folders that
@@ -84,6 +85,7 @@ class Task(ABC):
     sensor_sets: tuple = ()  # empty: `sensors` alone
     sensing: Callable[[SensorSet], np.ndarray] | None = None
 
+    rssi_rules = ()  # the rules its sensor sets' rssi_direction can follow (navigation's), the default first
     summary_columns = ()
     summary_legend = ""
     fitness_name = ""
@@ -200,8 +202,9 @@ class Task(ABC):
         return ()
 
     def comparison_figures(self, metrics: dict) -> dict:
-        """More figures of a comparison (file name -> matplotlib figure) from its per-map metrics
-        (`Comparison.metrics`: controller -> column -> array). None by default."""
+        """More figures of a comparison from its per-map metrics (`Comparison.metrics`: controller -> column ->
+        array), as file name -> a function making that matplotlib figure (`Comparison.figure_makers`: made
+        one at a time). None by default."""
         return {}
 
     # --- drawing ------------------------------------------------------------------------------------------
