@@ -134,7 +134,7 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
     for t in range(n_trees):
         s0 = node_start[t]
         n = node_start[t + 1] - s0
-        if n == 0 or depth[s0] != 0 or kind[s0] > 1:
+        if n == 0 or depth[s0] != 0 or kind[s0] > T.SELECTOR:  # the root is a composite
             return t
         # structure: each node's last child and previous sibling; a leaf opens no level below it
         n_open = 0
@@ -143,7 +143,7 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
             prev_sib[i] = -1
             d = depth[s0 + i]
             k = kind[s0 + i]
-            if k > 4 or k < 0:
+            if k > T.ACTION or k < T.SEQUENCE:
                 return t
             if i > 0:
                 if d < 1 or d > n_open:
@@ -151,10 +151,10 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
                 parent = open_[d - 1]
                 prev_sib[i] = last_child[parent]
                 last_child[parent] = i
-            if 2 <= k <= 3 and not 0 <= sensor[s0 + i] < n_sensors:
+            if T.LESS <= k <= T.GREATER and not 0 <= sensor[s0 + i] < n_sensors:
                 return t
             open_[d] = i
-            n_open = d + 1 if k <= 1 else d
+            n_open = d + 1 if k <= T.SELECTOR else d  # composites (kinds up to SELECTOR) open a level
         # the recursion compile_node(i, on_success, on_failure), children right to left
         n_leaf = 0
         sp = 0
@@ -173,22 +173,22 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
                     st_entry[sp] = result
                     st_child[sp] = prev_sib[st_child[sp]]
                 continue
-            if kind[s0 + st_node[sp]] == 0:  # a sequence child succeeds into its right sibling
+            if kind[s0 + st_node[sp]] == T.SEQUENCE:  # a sequence child succeeds into its right sibling
                 cs, cf = st_entry[sp], st_f[sp]
             else:  # a selector child fails into its right sibling
                 cs, cf = st_s[sp], st_entry[sp]
             k = kind[s0 + c]
-            if k <= 1:
+            if k <= T.SELECTOR:  # a composite
                 sp += 1
                 st_node[sp] = c
                 st_s[sp] = cs
                 st_f[sp] = cf
                 st_child[sp] = last_child[c]
-                st_entry[sp] = cs if k == 0 else cf
+                st_entry[sp] = cs if k == T.SEQUENCE else cf
             else:
                 r_node[n_leaf] = c
                 r_ok[n_leaf] = cs
-                r_ko[n_leaf] = cs if k == 4 else cf
+                r_ko[n_leaf] = cs if k == T.ACTION else cf
                 st_entry[sp] = n_leaf
                 n_leaf += 1
                 st_child[sp] = prev_sib[c]
@@ -199,7 +199,7 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
             i = s0 + r_node[j]
             out_kind[g] = kind[i]
             out_a[g] = a[i]
-            if kind[i] == 4:
+            if kind[i] == T.ACTION:
                 out_sensor[g] = -1
                 out_b[g] = b[i]
             else:

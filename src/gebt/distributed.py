@@ -238,8 +238,7 @@ def worker_threads(client) -> int:
 _KERNEL_LOCK = threading.Lock()
 
 
-def fly_chunk(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map,
-              n_ticks, dt, sigma, *model):
+def fly_chunk(task, kind, prog, params, pack, ep_ctrl, ep_map, settings):
     """The worker side: `kernel.run_batch` on one chunk of episodes (arrays in, arrays out), on as many numba
     threads as the worker has task threads."""
     import numba
@@ -256,8 +255,7 @@ def fly_chunk(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, start
         before = numba.get_num_threads()
         numba.set_num_threads(threads)
         try:
-            return K.run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-                               ep_ctrl, ep_map, n_ticks, dt, sigma, *model)
+            return K.run_batch(task, kind, prog, params, pack, ep_ctrl, ep_map, settings)
         finally:
             numba.set_num_threads(before)
 
@@ -275,18 +273,16 @@ class DaskBatch:
         self.client, self.chunks_per_worker, self.function = client, chunks_per_worker, function
         self.chunk_counts = []  # chunks of every batch flown (for benchmarks and tests)
 
-    def __call__(self, task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl,
-                 ep_map, n_ticks, dt, sigma, *model):
+    def __call__(self, task, kind, prog, params, pack, ep_ctrl, ep_map, settings):
         n = len(ep_ctrl)
         n_chunks = max(1, min(n, worker_threads(self.client) * self.chunks_per_worker))
         bounds = np.linspace(0, n, n_chunks + 1).round().astype(np.int64)
-        shared = (task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys)
-        futures = [self.client.submit(self.function, *shared, ep_ctrl[a:b], ep_map[a:b], n_ticks, dt, sigma,
-                                      *model, pure=False)
+        shared = (task, kind, prog, params, pack)
+        futures = [self.client.submit(self.function, *shared, ep_ctrl[a:b], ep_map[a:b], settings, pure=False)
                    for a, b in zip(bounds[:-1], bounds[1:])]
         parts = self.client.gather(futures)
         self.chunk_counts.append(n_chunks)
-        return tuple(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0])))
+        return type(parts[0])(*(np.concatenate([p[i] for p in parts]) for i in range(len(parts[0]))))
 
 
 @contextmanager

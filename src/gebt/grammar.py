@@ -242,8 +242,8 @@ def _decode_kernel(codons, rule_start, rule_count, choice_start, choice_len, cho
     while top > 0:
         top -= 1
         sym = stack[top]
-        if sym >= 5:  # non-terminal
-            nt = sym - 5
+        if sym >= N_TERMINALS:  # non-terminal (numbered after the terminals)
+            nt = sym - N_TERMINALS
             if not forced and (pos >= limit or n >= max_nodes):
                 forced = True
             if forced:
@@ -262,9 +262,9 @@ def _decode_kernel(codons, rule_start, rule_count, choice_start, choice_len, cho
             return -1, pos, forced, kind, depth, sensor, a, b
         kind[n] = sym
         depth[n] = d
-        if sym <= 1:  # composite
+        if sym <= T.SELECTOR:  # composite
             d += 1
-        elif sym <= 3:  # condition
+        elif sym <= T.GREATER:  # condition
             s = codons[pos % m] % n_sensors
             sensor[n] = s
             a[n] = thresholds[s, codons[(pos + 1) % m]]
@@ -277,7 +277,7 @@ def _decode_kernel(codons, rule_start, rule_count, choice_start, choice_len, cho
             has_action = True
         n += 1
     if not has_action:  # SPEC 6.6: append one as the last child of the root
-        kind[n] = 4
+        kind[n] = T.ACTION
         depth[n] = 1
         a[n] = speeds[codons[pos % m]]
         b[n] = yaws[codons[(pos + 1) % m]]
@@ -341,7 +341,7 @@ class Mapper:
     def _compile_grammar(self) -> None:
         g = self.grammar
         nts = list(g.rules)
-        sym_id = {name: i for name, i in TERMINALS.items()} | {nt: 5 + i for i, nt in enumerate(nts)}
+        sym_id = {name: i for name, i in TERMINALS.items()} | {nt: N_TERMINALS + i for i, nt in enumerate(nts)}
         rule_start, rule_count, choice_start, choice_len, syms = [], [], [], [], []
         for nt in nts:
             rule_start.append(len(choice_start))

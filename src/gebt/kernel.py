@@ -83,6 +83,8 @@ from .sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
 from .sgba import STATE_SIZE as SGBA_STATE_SIZE
 from .tasks import navigation as NAV
 from .tasks import wall_following as WF
+from .compile import Program
+from .trees import ACTION, LESS
 from .world import BODY_RADIUS, Map
 
 # task kernel ids (each task module owns its id and hooks; gebt.tasks binds names to them)
@@ -166,7 +168,10 @@ N_DYN = 7
 # circle i), and the task's geometry (`_task_geometry`)
 R_FRONT, R_BACK, R_LEFT, R_RIGHT, R_HIT, R_TASK = range(6)
 N_RAYS = 6
-N_RESULTS = 10  # per lane: fitness, collisions, band time, distance, coverage, lap, x, y, psi, crash time
+# A lane's results: column RES_* of the group's `results` (n, N_RESULTS)
+RES_FITNESS, RES_COLLISIONS, RES_BAND, RES_DISTANCE, RES_COVERAGE, RES_LAP, RES_X, RES_Y, RES_PSI, RES_CRASH_T = \
+    range(10)
+N_RESULTS = 10
 VECTOR_MIN = 16  # lanes: below this a group casts lane by lane (LLVM's vector loop needs 16 iterations)
 PAD_MIN = 8  # lanes: a group of PAD_MIN..VECTOR_MIN - 1 casts VECTOR_MIN, its extra columns copies of lane 0
 
@@ -650,9 +655,7 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
             rays[R_RIGHT, g] = behind if meets & (behind < right) else right
 
 
-def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-         crash_thr, period, perturb, sensing, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, results,
-         task_out):
+def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
     """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
     before the next step: the map's random draws of the tick, once for all lanes (each lane would draw the
     same ones alone: common random numbers); the rays (`_sense`) and the task's geometry, Eq. 1 and the noisy
@@ -665,7 +668,9 @@ def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, 
     (LATENCY_MAX + 1) when perturbed), as this function allocates nothing and so counts no references
     (compiled without numba's runtime, _nrt=False: see "Reference counts" above). Compiled by `_flyer` only,
     for given TASK, KIND, PERTURBED and RECORDED (globals of its copy; see "Specialisations" above)."""
-    seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
+    seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb, map_seg, map_circ, _, starts, keys = pack
+    n_ticks, dt, sigma, crash, crash_thr, period, perturb, sensing = settings
+    st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out = scratch
     n = ctrls.shape[0]
     cast = st.shape[1]  # n, or VECTOR_MIN for a small group: the vector cast is faster from PAD_MIN lanes
     s0 = map_seg[j]
@@ -678,7 +683,7 @@ def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, 
     state = keys[j]  # the map's noise stream
     task_normals = _task_normals(TASK)
     weight = dt / FITNESS_DT
-    p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
+    p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog  # the trees' leaf programs (gebt.compile.Program)
     for g in range(n):
         psi = starts[j, 2]
         st[L_X, g] = sx
@@ -891,13 +896,13 @@ def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, 
                 pc = p_entry[ctrls[g]]
                 while pc >= 0:
                     kk = p_kind[pc]
-                    if kk == 4:  # ACTION
+                    if kk == ACTION:
                         speed = p_a[pc]
                         yaw = p_b[pc]
                         pc = p_ok[pc]
                     else:
                         val = sens[g, p_sensor[pc]]
-                        if kk == 2:  # LESS
+                        if kk == LESS:
                             ok = val < p_a[pc]
                         else:  # GREATER
                             ok = val > p_a[pc]
@@ -1080,16 +1085,16 @@ def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, 
         covered = 0
         for i in range(hits.shape[1]):
             covered += hits[g, i]
-        results[g, 0] = st[L_FITNESS, g] + _task_final(TASK, tstate[g], dt, task_out[g])
-        results[g, 1] = st[L_COLLISIONS, g]
-        results[g, 2] = st[L_BAND, g]
-        results[g, 3] = st[L_DISTANCE, g]
-        results[g, 4] = covered / hits.shape[1] if hits.shape[1] > 0 else 0.0
-        results[g, 5] = st[L_LAP, g]
-        results[g, 6] = st[L_X, g]
-        results[g, 7] = st[L_Y, g]
-        results[g, 8] = st[L_PSI, g]
-        results[g, 9] = st[L_CRASH_T, g]
+        results[g, RES_FITNESS] = st[L_FITNESS, g] + _task_final(TASK, tstate[g], dt, task_out[g])
+        results[g, RES_COLLISIONS] = st[L_COLLISIONS, g]
+        results[g, RES_BAND] = st[L_BAND, g]
+        results[g, RES_DISTANCE] = st[L_DISTANCE, g]
+        results[g, RES_COVERAGE] = covered / hits.shape[1] if hits.shape[1] > 0 else 0.0
+        results[g, RES_LAP] = st[L_LAP, g]
+        results[g, RES_X] = st[L_X, g]
+        results[g, RES_Y] = st[L_Y, g]
+        results[g, RES_PSI] = st[L_PSI, g]
+        results[g, RES_CRASH_T] = st[L_CRASH_T, g]
 
 
 GROUP_MAX = 32  # episodes a lockstep group: enough lanes for the vectorised cast, few enough for the cache
@@ -1119,19 +1124,95 @@ def _groups(ep_map, n_maps, group_max, threads):
     return order, np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
 
 
+class Scratch(NamedTuple):
+    """A group's scratch arrays for `_fly` (n lanes, `cast` of them cast: n, or VECTOR_MIN for a small group)."""
+
+    st: np.ndarray  # (N_LANE, cast): the lanes' state, row L_* (see above)
+    rays: np.ndarray  # (N_RAYS, cast): the tick's rays, row R_*
+    dyn: np.ndarray  # (N_DYN, n): the dynamics' new values, row D_*
+    hits: np.ndarray  # (n, the map's outline bins) uint8: bins followed within the band
+    tstate: np.ndarray  # (n, TSTATE_SIZE): the task's state per lane
+    cstate: np.ndarray  # (n, CSTATE_SIZE): the controller's state per lane (a tree's: the command held)
+    sens: np.ndarray  # (n, N_SENSORS_MAX): the sensor vector the controller reads
+    ring: np.ndarray  # (n, 7 (LATENCY_MAX + 1)) when perturbed, else (n, 0): the latencies' past readings, commands
+    results: np.ndarray  # (n, N_RESULTS): per lane, columns RES_*
+    task_out: np.ndarray  # (n, N_TASK_OUT): the task's per-episode outputs (NaN where it has fewer)
+
+
 @njit(cache=True)
 def _scratch(n, nbins, pert):
-    """A group's scratch arrays for `_fly`: st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out;
-    zeros, but task_out NaN. (All by one np.zeros: each numpy constructor and dtype is a compile of its own.)"""
+    """A group's `Scratch` of n lanes: zeros, but task_out NaN. (All by one np.zeros: each numpy constructor
+    and dtype is a compile of its own.)"""
     cast = VECTOR_MIN if PAD_MIN <= n < VECTOR_MIN else n  # the lanes `_sense` casts (st and rays' width)
     task_out = np.zeros((n, N_TASK_OUT))
     for i in range(n):
         for c in range(N_TASK_OUT):
             task_out[i, c] = np.nan
-    return (np.zeros((N_LANE, cast)), np.zeros((N_RAYS, cast)), np.zeros((N_DYN, n)),
-            np.zeros((n, nbins), np.uint8),
-            np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
-            np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.zeros((n, N_RESULTS)), task_out)
+    return Scratch(np.zeros((N_LANE, cast)), np.zeros((N_RAYS, cast)), np.zeros((N_DYN, n)),
+                   np.zeros((n, nbins), np.uint8),
+                   np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
+                   np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.zeros((n, N_RESULTS)), task_out)
+
+
+# --- the records passed whole from gebt.simulation to `_fly` --------------------------------------------
+
+
+class MapPack(NamedTuple):
+    """Maps packed into flat arrays (`pack_maps`): map j's segments are rows map_seg[j]:map_seg[j + 1] of the
+    segment arrays, its circles rows map_circ[j]:map_circ[j + 1] of the circle arrays."""
+
+    seg: np.ndarray  # (segments, 4): x0, y0, ex, ey (the direction vector)
+    il2: np.ndarray  # (segments,): 1 / |e|^2
+    seg_bin: np.ndarray  # (segments,) int64: the segment's first outline bin (of its map's)
+    seg_nb: np.ndarray  # (segments,) int64: its bins per face
+    seg_two: np.ndarray  # (segments,) int64: 1 for an obstacle (two faces), 0 for a room wall (one)
+    circ: np.ndarray  # (circles, 3): cx, cy, r
+    circ_bin: np.ndarray  # (circles,) int64: the circle's first outline bin
+    circ_nb: np.ndarray  # (circles,) int64: its bins
+    map_seg: np.ndarray  # (maps + 1,) int64
+    map_circ: np.ndarray  # (maps + 1,) int64
+    map_nbins: np.ndarray  # (maps,) int64: outline bins per map
+    starts: np.ndarray  # (maps, MAP_ROW_WIDTH): the start pose (x, y, psi), then the task's map data
+    keys: np.ndarray  # (maps,) uint64: the first state of each map's noise stream
+
+    @property
+    def geo(self) -> tuple:
+        """The geometry arrays (seg .. circ_nb), as the kernel's arguments were before MapPack was passed whole."""
+        return tuple(self[:8])
+
+
+class Settings(NamedTuple):
+    """An episode's settings as the kernel reads them (gebt.simulation checks them)."""
+
+    n_ticks: int  # ticks flown
+    dt: float  # s a tick
+    sigma: float  # m, the rangers' Gaussian noise
+    crash: int  # the crash model, CRASH_*
+    crash_threshold: float  # m
+    period: int  # ticks between fresh sensor readings (1: every tick)
+    perturb: np.ndarray  # (2 N_PERTURB,) or (0,): gebt.perturb.Perturbation.array, empty when nominal
+    sensing: np.ndarray  # the task's sensing settings (`Task.sensing_row`; empty for wall-following)
+
+
+class Results(NamedTuple):
+    """Per-episode results of `run_batch` (and of `run_recorded`, its one episode), arrays of n episodes."""
+
+    fitness: np.ndarray
+    collisions: np.ndarray  # int64
+    band_time: np.ndarray  # s
+    distance: np.ndarray  # m
+    coverage: np.ndarray  # 0..1
+    lap_time: np.ndarray  # s, NaN: no lap
+    final_pose: np.ndarray  # (n, 3): x, y, psi
+    crash_time: np.ndarray  # s, NaN: no crash
+    task_out: np.ndarray  # (n, N_TASK_OUT): the task's outputs, NaN where the task has none
+
+
+def _results(res: np.ndarray, task_out: np.ndarray) -> Results:
+    column = lambda c: np.ascontiguousarray(res[:, c])  # noqa: E731
+    return Results(column(RES_FITNESS), res[:, RES_COLLISIONS].astype(np.int64), column(RES_BAND),
+                   column(RES_DISTANCE), column(RES_COVERAGE), column(RES_LAP),
+                   np.ascontiguousarray(res[:, RES_X:RES_PSI + 1]), column(RES_CRASH_T), task_out)
 
 
 # --- the compiled entry points -------------------------------------------------------------------------
@@ -1151,15 +1232,16 @@ def _a1(dtype):
 
 
 _F2 = _T.Array(_T.float64, 2, "C")
-PROG_TYPE = _T.Tuple((_a1(_T.int8), _a1(_T.int32), _a1(_T.float64), _a1(_T.float64), _a1(_T.int32),
-                      _a1(_T.int32), _a1(_T.int32)))  # gebt.compile.Program
-GEO_TYPE = _T.Tuple((_F2, _a1(_T.float64), _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.int64),
-                     _a1(_T.int64)))  # MapPack.geo
-# `_fly`'s arguments: prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-# crash_thr, period, perturb, sensing, traj, then the scratch arrays of `_scratch`
-FLY_ARGS = (PROG_TYPE, _F2, GEO_TYPE, _T.int64, _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.uint64),
-            _T.int64, _T.float64, _T.float64, _T.int64, _T.float64, _T.int64, _a1(_T.float64), _a1(_T.float64), _F2,
-            _F2, _F2, _F2, _T.Array(_T.uint8, 2, "C"), _F2, _F2, _F2, _F2, _F2, _F2)
+_I1 = _a1(_T.int64)
+PROGRAM_TYPE = _T.NamedTuple((_a1(_T.int8), _a1(_T.int32), _a1(_T.float64), _a1(_T.float64), _a1(_T.int32),
+                              _a1(_T.int32), _a1(_T.int32)), Program)
+MAP_PACK_TYPE = _T.NamedTuple((_F2, _a1(_T.float64), _I1, _I1, _I1, _F2, _I1, _I1, _I1, _I1, _I1, _F2,
+                               _a1(_T.uint64)), MapPack)
+SETTINGS_TYPE = _T.NamedTuple((_T.int64, _T.float64, _T.float64, _T.int64, _T.float64, _T.int64,
+                               _a1(_T.float64), _a1(_T.float64)), Settings)
+SCRATCH_TYPE = _T.NamedTuple((_F2, _F2, _F2, _T.Array(_T.uint8, 2, "C"), _F2, _F2, _F2, _F2, _F2, _F2), Scratch)
+# `_fly`'s arguments: prog, params, pack, j, ctrls, settings, traj, scratch
+FLY_ARGS = (PROGRAM_TYPE, _F2, MAP_PACK_TYPE, _T.int64, _I1, SETTINGS_TYPE, _F2, SCRATCH_TYPE)
 
 _FLYERS: dict = {}
 _FLYERS_LOCK = threading.Lock()
@@ -1207,54 +1289,44 @@ def _c(a, dtype):
     return np.require(a, dtype, ("C", "W"))
 
 
-def _prog(prog):
-    return tuple(_c(a, t.dtype.name) for a, t in zip(prog, PROG_TYPE.types))
+def _typed(record, record_type):
+    """A NamedTuple's arrays and numbers as `record_type` (a numba NamedTuple type) needs them."""
+    return record_type.instance_class(*(_c(v, t.dtype.name) if isinstance(t, _T.Array) else (int(v) if t == _T.int64 else float(v))
+                          for v, t in zip(record, record_type.types)))
 
 
-def _geo(geo):
-    return tuple(_c(a, t.dtype.name) for a, t in zip(geo, GEO_TYPE.types))
-
-
-def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks,
-              dt, sigma, crash, crash_thr, period, perturb, sensing, group_max=GROUP_MAX):
-    """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]). Returns per-episode arrays: fitness,
-    collisions, band time, distance, coverage, lap time, final pose (n, 3), crash time, and the task's outputs
-    (n, N_TASK_OUT; NaN where the task has none). `perturb`: the perturbation array
-    (gebt.perturb.Perturbation.array; empty: none); `sensing`: the task's sensing settings (`Task.sensing_row`:
-    navigation's RSSI rule and window; empty for wall-following). The episodes of a map fly in lockstep groups of up to
-    `group_max` (`_groups`, for numba's current thread count; 1: each alone); an episode's results do not
-    depend on its group."""
-    fly = _flyer(task, kind, perturb.shape[0] > 0, False)
+def run_batch(task, kind, prog, params, pack, ep_ctrl, ep_map, settings, group_max=GROUP_MAX):
+    """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]): `prog` the trees' compiled `Program` (kind
+    CTRL_BT; else empty), `params` one row per controller, `pack` the maps' `MapPack`, `settings` the
+    episodes' `Settings`. Returns `Results`. The episodes of a map fly in lockstep groups of up to `group_max`
+    (`_groups`, for numba's current thread count; 1: each alone); an episode's results do not depend on its
+    group."""
+    settings = _typed(settings, SETTINGS_TYPE)
+    fly = _flyer(task, kind, settings.perturb.shape[0] > 0, False)
     ep_map = _c(ep_map, np.int64)
-    order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), numba.get_num_threads())
+    pack = _typed(pack, MAP_PACK_TYPE)
+    order, bounds = _groups(ep_map, pack.keys.shape[0], max(1, group_max), numba.get_num_threads())
     n = ep_map.shape[0]
     results = np.empty((n, N_RESULTS))
     task_out = np.empty((n, N_TASK_OUT))
     with numba.parallel_chunksize(1):  # the groups handed out one at a time: their costs differ by map
-        _run_groups(fly, _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
-                    _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64), _c(keys, np.uint64),
-                    _c(ep_ctrl, np.int64), ep_map, int(n_ticks), float(dt), float(sigma), int(crash),
-                    float(crash_thr), int(period), _c(perturb, np.float64), _c(sensing, np.float64), order, bounds,
-                    results, task_out)
-    column = lambda c: np.ascontiguousarray(results[:, c])  # noqa: E731
-    return (column(0), results[:, 1].astype(np.int64), column(2), column(3), column(4), column(5),
-            np.ascontiguousarray(results[:, 6:9]), column(9), task_out)
+        _run_groups(fly, _typed(prog, PROGRAM_TYPE), _c(params, np.float64), pack, _c(ep_ctrl, np.int64), ep_map,
+                    settings, order, bounds, results, task_out)
+    return _results(results, task_out)
 
 
 @njit(cache=True, parallel=True)
-def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks, dt,
-                sigma, crash, crash_thr, period, perturb, sensing, order, bounds, results, task_out):
+def _run_groups(fly, prog, params, pack, ep_ctrl, ep_map, settings, order, bounds, results, task_out):
     """`run_batch`'s kernel: group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map; episode e's
     results (N_RESULTS) go to results[e], its task outputs to task_out[e]."""
     no_traj = np.empty((0, N_TRAJ))
     for grp in prange(bounds.shape[0] - 1):
         eps = order[bounds[grp]:bounds[grp + 1]]
         j = ep_map[eps[0]]
-        st, rays, dyn, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
-                                                                              perturb.shape[0] > 0)
-        fly(prog, params, geo, j, ep_ctrl[eps], map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-            crash_thr, period, perturb, sensing, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res,
-            out)
+        scratch = _scratch(eps.shape[0], pack.map_nbins[j], settings.perturb.shape[0] > 0)
+        fly(prog, params, pack, j, ep_ctrl[eps], settings, no_traj, scratch)
+        res = scratch.results
+        out = scratch.task_out
         for g in range(eps.shape[0]):
             for c in range(N_RESULTS):  # element by element: a row copy compiles a shape check and its message
                 results[eps[g], c] = res[g, c]
@@ -1262,49 +1334,29 @@ def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, ke
                 task_out[eps[g], c] = out[g, c]
 
 
-def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-                 n_ticks, dt, sigma, crash, crash_thr, period, perturb, sensing, traj, out):
+def run_recorded(task, kind, ctrl, prog, params, pack, settings, traj) -> Results:
     """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ + the
-    task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
-    crash tick stay as they were. Returns fitness, collisions, band time, distance, coverage, lap time, final
-    x, y, psi and crash time."""
-    for name, a, shape in (("traj", traj, None), ("out", out, (N_TASK_OUT,))):  # written in place
-        if a.dtype != np.float64 or not a.flags.c_contiguous or not a.flags.writeable or \
-                (shape is not None and a.shape != shape):
-            raise ValueError(f"{name} must be a writeable C-contiguous float64 array"
-                             + (f" of shape {shape}" if shape else ""))
-    fly = _flyer(task, kind, perturb.shape[0] > 0, True)
-    return _run_recorded(fly, int(ctrl), _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
-                         _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64),
-                         _c(keys, np.uint64), int(n_ticks), float(dt), float(sigma), int(crash), float(crash_thr),
-                         int(period), _c(perturb, np.float64), _c(sensing, np.float64), traj, out)
+    task's columns [+ 1]); under CRASH_STOP the rows after the crash tick stay as they were. Returns its
+    `Results` (arrays of one)."""
+    if traj.dtype != np.float64 or not traj.flags.c_contiguous or not traj.flags.writeable:  # written in place
+        raise ValueError("traj must be a writeable C-contiguous float64 array")
+    settings = _typed(settings, SETTINGS_TYPE)
+    fly = _flyer(task, kind, settings.perturb.shape[0] > 0, True)
+    pack = _typed(pack, MAP_PACK_TYPE)
+    scratch = _run_recorded(fly, int(ctrl), _typed(prog, PROGRAM_TYPE), _c(params, np.float64), pack, settings,
+                            traj)
+    return _results(scratch.results, scratch.task_out)
 
 
 @njit(cache=True)
-def _run_recorded(fly, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, n_ticks, dt, sigma,
-                  crash, crash_thr, period, perturb, sensing, traj, out):
-    """`run_recorded`'s kernel."""
-    st, rays, dyn, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0],
-                                                                              perturb.shape[0] > 0)
-    fly(prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks, dt, sigma,
-        crash, crash_thr, period, perturb, sensing, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res,
-        task_out)
-    for c in range(N_TASK_OUT):
-        out[c] = task_out[0, c]
-    return (res[0, 0], int(res[0, 1]), res[0, 2], res[0, 3], res[0, 4], res[0, 5], res[0, 6], res[0, 7],
-            res[0, 8], res[0, 9])
+def _run_recorded(fly, ctrl, prog, params, pack, settings, traj):
+    """`run_recorded`'s kernel: its group of one's `Scratch`, results filled in."""
+    scratch = _scratch(1, pack.map_nbins[0], settings.perturb.shape[0] > 0)
+    fly(prog, params, pack, 0, np.full(1, ctrl, np.int64), settings, traj, scratch)
+    return scratch
 
 
 # --- packing ---------------------------------------------------------------------------------------------
-
-
-class MapPack(NamedTuple):
-    geo: tuple  # (seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb)
-    map_seg: np.ndarray
-    map_circ: np.ndarray
-    map_nbins: np.ndarray
-    starts: np.ndarray  # per map: start pose (x, y, psi), then the task's map data (MAP_ROW_WIDTH floats)
-    keys: np.ndarray
 
 
 def outline_bins(m: Map) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
@@ -1327,6 +1379,7 @@ def _map_row(m: Map) -> list[float]:
 
 
 def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
+    """The maps' `MapPack`, their noise streams seeded from `noise_seed`."""
     segs, il2s, sbins, snbs, stwos, circs, cbins, cnbs = [], [], [], [], [], [], [], []
     map_seg, map_circ, nbins = [0], [0], []
     for m in maps:
@@ -1346,10 +1399,10 @@ def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
         map_circ.append(map_circ[-1] + len(m.circles))
     cat = lambda xs, dt, w=None: (np.ascontiguousarray(np.concatenate(xs), dtype=dt) if xs and sum(map(len, xs))  # noqa: E731
                                   else np.zeros((0,) if w is None else (0, w), dt))
-    geo = (cat(segs, np.float64, 4), cat(il2s, np.float64), cat(sbins, np.int64), cat(snbs, np.int64),
-           cat(stwos, np.int64), cat(circs, np.float64, 3), cat(cbins, np.int64), cat(cnbs, np.int64))
     return MapPack(
-        geo, np.array(map_seg, np.int64), np.array(map_circ, np.int64), np.array(nbins, np.int64),
+        cat(segs, np.float64, 4), cat(il2s, np.float64), cat(sbins, np.int64), cat(snbs, np.int64),
+        cat(stwos, np.int64), cat(circs, np.float64, 3), cat(cbins, np.int64), cat(cnbs, np.int64),
+        np.array(map_seg, np.int64), np.array(map_circ, np.int64), np.array(nbins, np.int64),
         np.array([_map_row(m) for m in maps], np.float64).reshape(-1, MAP_ROW_WIDTH),
         np.array([stream_seed(m.noise_key, noise_seed) for m in maps], np.uint64),
     )

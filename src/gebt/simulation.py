@@ -253,7 +253,7 @@ def _kernel_inputs(controllers: list[Controller], task: Task, n_ticks: int, dt: 
         raise GebtError(f"controller {controllers[0].name!r} has kind {kind}, which the kernel does not know")
     bts = [c.tree for c in controllers] if kind == K.CTRL_BT else []
     widest = max((len(c.sensors or sensors) for c in controllers if kind == K.CTRL_BT), default=len(sensors))
-    prog = tuple(compile_trees(bts, widest))
+    prog = compile_trees(bts, widest)
     rows = [np.asarray(c.params(), np.float64).ravel() for c in controllers]
     width = len(rows[0])
     if any(len(r) != width for r in rows):
@@ -323,6 +323,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     start = task.check_start(start)
     maps = resolve_maps(maps, task, start)
     pack = K.pack_maps(maps, noise_seed)
+    crash_code, crash_threshold, period = model
     n_c, n_m = len(controllers), len(maps)
     shape = (n_c, n_m)
     out = {name: np.empty(shape, np.int64 if name == "collisions" else np.float64) for name in METRICS}
@@ -336,17 +337,16 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
             # map by map, so a chunk of the batch (gebt.distributed) holds whole maps: lockstep groups
             ep_map = np.repeat(np.arange(n_m, dtype=np.int64), len(idx))
             ep_ctrl = np.tile(np.arange(len(idx), dtype=np.int64), n_m)
-            res = run_batch(task.kernel_id, kind, prog, params, pack.geo, pack.map_seg, pack.map_circ,
-                            pack.map_nbins, pack.starts, pack.keys, ep_ctrl, ep_map, n_ticks, dt, sigma, *model,
-                            pert_array, sensing)
-            for name, arr in zip(METRICS, res[:6] + res[7:]):
-                out[name][idx] = arr.reshape(n_m, len(idx)).T
-            pose[idx] = res[6].reshape(n_m, len(idx), 3).transpose(1, 0, 2)
+            settings = K.Settings(n_ticks, dt, sigma, crash_code, crash_threshold, period, pert_array, sensing)
+            res = run_batch(task.kernel_id, kind, prog, params, pack, ep_ctrl, ep_map, settings)
+            for name in METRICS:
+                out[name][idx] = getattr(res, name).reshape(n_m, len(idx)).T
+            pose[idx] = res.final_pose.reshape(n_m, len(idx), 3).transpose(1, 0, 2)
             for col, name in enumerate(task.metrics):
-                extra[name][idx] = res[8][:, col].reshape(n_m, len(idx)).T
+                extra[name][idx] = res.task_out[:, col].reshape(n_m, len(idx)).T
     return BatchResult(**out, final_pose=pose, extra=extra, names=[c.name for c in controllers],
                        map_seeds=[m.seed for m in maps], task=task.name, duration=duration, dt=dt,
-                       sensor_noise=sigma, noise_seed=noise_seed, crash=crash, crash_threshold=model[1],
+                       sensor_noise=sigma, noise_seed=noise_seed, crash=crash, crash_threshold=crash_threshold,
                        sensor_period=float(sensor_period), perturb=pert.to_dict(), start=start)
 
 
@@ -377,16 +377,18 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     pack = K.pack_maps([m], noise_seed)
     kind, prog, params, sensing = _kernel_inputs([controller], task, n_ticks, dt, sensors)
     traj = np.zeros((n_ticks, K.N_TRAJ + len(task.record) + (1 if trace and not tree_trace else 0)))
-    task_out = np.full(K.N_TASK_OUT, np.nan)
-    f, col, band, dist, cov, lap, x, y, psi, crash_t = K.run_recorded(
-        task.kernel_id, kind, 0, prog, params, pack.geo, pack.map_seg, pack.map_circ, pack.map_nbins,
-        pack.starts, pack.keys, n_ticks, dt, sigma, *model, pert_array, sensing, traj, task_out)
+    res = K.run_recorded(task.kernel_id, kind, 0, prog, params, pack, K.Settings(n_ticks, dt, sigma, *model,
+                                                                              pert_array, sensing), traj)
+    crash_t = res.crash_time[0].item()
     if model[0] == K.CRASH_STOP and not math.isnan(crash_t):
         traj = traj[:int(round(crash_t / dt)) + 1]  # the flight ended at the crash tick
-    metrics = {"fitness": f, "collisions": int(col), "band_time": band, "distance": dist, "coverage": cov,
-               "lap_time": None if math.isnan(lap) else lap, "final_pose": [x, y, psi],
-               "crash_time": None if math.isnan(crash_t) else crash_t}
-    for value, name in zip(task_out.tolist(), task.metrics):
+    metrics = {name: getattr(res, name)[0].item() for name in METRICS[:-1]}  # crash_time after final_pose
+    metrics["final_pose"] = res.final_pose[0].tolist()
+    metrics["crash_time"] = crash_t
+    for name in ("lap_time", "crash_time"):  # never reached
+        if math.isnan(metrics[name]):
+            metrics[name] = None
+    for value, name in zip(res.task_out[0].tolist(), task.metrics):
         metrics[name] = None if math.isnan(value) else value
     settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
                 "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed,

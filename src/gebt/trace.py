@@ -91,27 +91,27 @@ def _trace_kernel(kind, sensor, a, b, end, rows, speed, yaw, status, command, wr
         sp = 0
         while True:
             kk = kind[i]
-            if kk <= 1 and end[i] > i + 1:  # a composite with children: tick its first child
+            if kk <= T.SELECTOR and end[i] > i + 1:  # a composite with children: tick its first child
                 stack[sp] = i
                 sp += 1
                 i += 1
                 continue
-            if kk <= 1:  # an empty composite
-                ok = kk == 0
-            elif kk == 4:
+            if kk <= T.SELECTOR:  # an empty composite
+                ok = kk == T.SEQUENCE
+            elif kk == T.ACTION:
                 speed = a[i]
                 yaw = b[i]
                 w = i
                 ok = True
             else:
                 v = rows[k, sensor[i]]
-                ok = v < a[i] if kk == 2 else v > a[i]
-            status[k, i] = 1 if ok else 2
+                ok = v < a[i] if kk == T.LESS else v > a[i]
+            status[k, i] = SUCCESS if ok else FAILURE
             # hand the result up: a sequence stops at a failure, a selector at a success, both after the last child
             while sp > 0:
                 p = stack[sp - 1]
-                if ok == (kind[p] == 1) or end[i] >= end[p]:
-                    status[k, p] = 1 if ok else 2
+                if ok == (kind[p] == T.SELECTOR) or end[i] >= end[p]:
+                    status[k, p] = SUCCESS if ok else FAILURE
                     sp -= 1
                     i = p
                 else:
