@@ -412,20 +412,39 @@ def _task_geometry(task, seg, s0, s1, sx, sy, st, n, rays):
 def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens,
                   sensing):
     """Fill `sens` with the task's sensor vector from the noisy ranges, the task's normal of this tick, g, its
-    geometry (`_task_geometry`) and its sensing settings (`Task.sensing_row`; wall-following's hook, which has
-    none, is called in the loop)."""
+    geometry (`_task_geometry`) and its sensing settings (`Task.sensing_row`)."""
     if task == TASK_NAVIGATION:
         NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens,
                     sensing)
+    else:
+        WF.sensors(k, front, left, right, tstate, sens)
 
 
 @njit(cache=True, inline="always")
-def _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate):
-    """The task's fitness increment for tick k (before the dt / 0.05 weight) on true distances and the pose
-    at the tick's start, and its unweighted once-only bonus (wall-following's Eq. 1 is called in the loop)."""
+def _task_fitness_lanes(task, k, n_ticks, n, weight, st, rays, starts, j, tstate):
+    """The task's fitness increment for tick k, x `weight` (dt / 0.05), on the true ranges and the pose at the
+    tick's start, into st[L_FITNESS] of every live lane; and its unweighted once-only bonus. Eq. 1 for every
+    lane at once (it vectorises; a stopped lane adds +0.0, which changes no fitness: one is never -0.0)."""
     if task == TASK_NAVIGATION:
-        return NAV.fitness(k, n_ticks // 2, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate)
-    return 0.0, 0.0
+        sx = starts[j, 0]
+        sy = starts[j, 1]
+        for g in range(n):
+            if st[L_LIVE, g] == 0.0:
+                continue
+            u = st[L_U, g]
+            v = st[L_V, g]
+            v_tot = 10.0 * math.sqrt(u * u + v * v)
+            shaped, bonus = NAV.fitness(k, n_ticks // 2, rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g],
+                                        v_tot, st[L_X, g], st[L_Y, g], sx, sy, starts, j, tstate[g])
+            st[L_FITNESS, g] += shaped * weight
+            st[L_FITNESS, g] += bonus
+    else:
+        for g in range(n):
+            u = st[L_U, g]
+            v = st[L_V, g]
+            v_tot = 10.0 * math.sqrt(u * u + v * v)
+            f = WF.fitness(rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g], v_tot, st[L_THETA, g]) * weight
+            st[L_FITNESS, g] += f if st[L_LIVE, g] != 0.0 else 0.0
 
 
 @njit(cache=True, inline="always")
@@ -655,52 +674,60 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
             rays[R_RIGHT, g] = behind if meets & (behind < right) else right
 
 
-def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
-    """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
-    before the next step: the map's random draws of the tick, once for all lanes (each lane would draw the
-    same ones alone: common random numbers); the rays (`_sense`) and the task's geometry, Eq. 1 and the noisy
-    readings, at once; the other metrics, the readings the controller sees and the task's sensors, lane by
-    lane; the controllers; the command's latency and the crash models' halt, lane by lane; the response,
-    theta and heading, at once (`dyn`); the move, lane by lane. The steps done "at once" are loops over the
-    lanes that LLVM vectorises. A lane's state between steps is its column of `st`.
-    Per lane g: results[g] (N_RESULTS) and task_out[g] (N_TASK_OUT). `traj` (n == 1 only; else empty) gets
-    every tick. The scratch arrays come from the caller, zeroed (hits: the map's outline bins; ring: 7 x
-    (LATENCY_MAX + 1) when perturbed), as this function allocates nothing and so counts no references
-    (compiled without numba's runtime, _nrt=False: see "Reference counts" above). Compiled by `_flyer` only,
-    for given TASK, KIND, PERTURBED and RECORDED (globals of its copy; see "Specialisations" above)."""
-    seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb, map_seg, map_circ, _, starts, keys = pack
-    n_ticks, dt, sigma, crash, crash_thr, period, perturb, sensing = settings
-    st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out = scratch
-    n = ctrls.shape[0]
-    cast = st.shape[1]  # n, or VECTOR_MIN for a small group: the vector cast is faster from PAD_MIN lanes
-    s0 = map_seg[j]
-    s1 = map_seg[j + 1]
-    c0 = map_circ[j]
-    c1 = map_circ[j + 1]
-    record = RECORDED
-    sx = starts[j, 0]  # the start pose, every lane's
-    sy = starts[j, 1]
-    state = keys[j]  # the map's noise stream
-    task_normals = _task_normals(TASK)
-    weight = dt / FITNESS_DT
-    p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog  # the trees' leaf programs (gebt.compile.Program)
+# --- the steps of a tick (`_fly` calls them in order; each works on a group's arrays, documented here once) ---
+#
+# Arrays of a group of n lanes (`Scratch`; cast = n, or VECTOR_MIN for a group `_sense` pads):
+#   st : (N_LANE, cast) float64, the lanes' state, row L_* (a lane's column is its episode's whole state)
+#   rays : (N_RAYS, cast) float64, this tick's rays, row R_*
+#   dyn : (N_DYN, n) float64, the response's new values, row D_*
+#   hits : (n, bins) uint8, the map's outline bins each lane has followed within the band
+#   ring : (n, 7 (LATENCY_MAX + 1)) float64 when perturbed, per tick slot: the 4 readings, then the 3 commands
+#   traj : (n_ticks, N_TRAJ + the task's columns [+ 1]) float64, the recorded flight (one lane), or (0, N_TRAJ)
+# A map's obstacles (MapPack): seg (segments, 4) rows s0..s1 - 1 with il2; circ (circles, 3) rows c0..c1 - 1.
+# Lane g is live while st[L_LIVE, g] != 0 (CRASH_STOP ends a lane at its crash).
+# How they are compiled: the steps over all lanes, called once a tick (`_BLOCK`), are functions of their own,
+# compiled once for every copy of `_fly` and cached, without numba's runtime as `_fly` (they allocate nothing
+# and count no references); the steps of one lane, called lane after lane (`_STEP`), are inlined into
+# `_fly` by numba: called apart, the kernel ran 1.6x slower (LLVM does not inline them).
+
+_BLOCK = njit(cache=True, _nrt=False)
+_STEP = njit(cache=True, inline="always")
+
+
+@_BLOCK
+def _start(st, n, x, y, psi, seg, il2, s0, s1, circ, c0, c1):
+    """Every lane at rest at the start pose.
+
+    st : (N_LANE, cast) float64, zero; the lanes' rows L_X..L_SIN, L_PSI, L_LAP, L_CRASH_T, L_FREE, L_LIVE set
+    n : int, lanes
+    x, y, psi : float, the map's start pose
+    seg, il2, s0, s1, circ, c0, c1 : the map's obstacles"""
+    free = _check(x, y, seg, il2, s0, s1, circ, c0, c1)[1]  # clearance - body radius, a bound
     for g in range(n):
-        psi = starts[j, 2]
-        st[L_X, g] = sx
-        st[L_Y, g] = sy
+        st[L_X, g] = x
+        st[L_Y, g] = y
         st[L_PSI, g] = psi
         st[L_COS, g] = math.cos(psi)
         st[L_SIN, g] = math.sin(psi)
         st[L_LAP, g] = np.nan
         st[L_CRASH_T, g] = np.nan
-        st[L_FREE, g] = _check(sx, sy, seg, il2, s0, s1, circ, c0, c1)[1]  # clearance - body radius, a bound
+        st[L_FREE, g] = free
         st[L_LIVE, g] = 1.0
-        _task_init(TASK, tstate[g])
-        if KIND == CTRL_SGBA_NAV:
-            sgba_nav_init(cstate[g], params[ctrls[g]])
-    # perturbations (nominal unless `perturb` is non-empty): drawn from the map's second stream, so every lane
-    # gets the same values and the same draws each tick
-    pert = PERTURBED
+
+
+@_BLOCK
+def _perturbation(perturb, state, dt, pert):
+    """The episode's perturbed parameters (the same for every lane), drawn once at the start from the
+    perturbation stream seeded from the map's noise stream's first state; the nominal values when not `pert`.
+
+    perturb : (2 N_PERTURB,) float64, (lo, hi) per parameter P_* (gebt.perturb.Perturbation.array)
+    state : uint64, the map's noise stream's first state
+    dt : float, s a tick
+    pert : bool, a non-empty `perturb` (PERTURBED)
+    Returns (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift,
+    draw_dropout, draw_drift): the perturbation stream's state after the draws, latencies in ticks, the
+    rangers' bias (m) and scale factor, dropout probability, command gains, response rates (1/s), the drift's
+    sigma a tick (m), and whether dropouts and drift draw every tick (their range, not the value drawn)."""
     kv = K_V
     kr = K_R
     cmd_lat = 0
@@ -730,371 +757,502 @@ def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
         pstate, kr = _perturb_value(perturb, P_KR, pstate)
         pstate, drift = _perturb_value(perturb, P_DRIFT, pstate)
         drift *= math.sqrt(dt)
-        draw_dropout = perturb[2 * P_DROPOUT + 1] > 0.0  # the draws depend on the range, not the value drawn
+        draw_dropout = perturb[2 * P_DROPOUT + 1] > 0.0
         draw_drift = perturb[2 * P_DRIFT + 1] > 0.0
+    return (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
+            draw_drift)
+
+
+@_BLOCK
+def _draws(state, pstate, fresh, sigma, task_normals, draw_dropout, draw_drift):
+    """The tick's random draws, every lane's (common random numbers): on a fresh reading the rangers' four
+    normals (when sigma > 0), the task's normals (task_normals: 0 or 1), then from the perturbation stream
+    on a fresh reading four dropout uniforms and every tick two drift normals (when they draw). Returns
+    (state, pstate, (front, left, right, back) normals, the task's normal, the four dropout uniforms, the two
+    drift normals (x, y)); what is not drawn is 0 (uniforms 1), and not read."""
     g1 = g2 = g3 = g4 = gt = 0.0
     w1 = w2 = w3 = w4 = 1.0
     gx = gy = 0.0
+    if fresh and sigma > 0.0:
+        state, g1 = _normal(state)
+        state, g2 = _normal(state)
+        state, g3 = _normal(state)
+        state, g4 = _normal(state)
+    if task_normals > 0:
+        state, gt = _normal(state)
+    if fresh and draw_dropout:
+        pstate, w1, _ = _uniform(pstate)
+        pstate, w2, _ = _uniform(pstate)
+        pstate, w3, _ = _uniform(pstate)
+        pstate, w4, _ = _uniform(pstate)
+    if draw_drift:
+        pstate, gx = _normal(pstate)
+        pstate, gy = _normal(pstate)
+    return state, pstate, (g1, g2, g3, g4), gt, (w1, w2, w3, w4), gx, gy
+
+
+@_STEP
+def _true_ranges(st, rays, n, cast, seg, s0, s1, circ, c0, c1):
+    """Step 1: every lane's four true ranges at its pose (rows L_X..L_SIN of `st`) into rays[R_FRONT..R_RIGHT]
+    (capped at RANGE_MAX) and the left ray's hit into rays[R_HIT], by `_sense`; lanes n..cast - 1 pad the
+    vector cast with lane 0's pose (they change no bounding box)."""
+    for g in range(n, cast):
+        st[L_X, g] = st[L_X, 0]
+        st[L_Y, g] = st[L_Y, 0]
+        st[L_COS, g] = st[L_COS, 0]
+        st[L_SIN, g] = st[L_SIN, 0]
+    _sense(st, cast, seg, s0, s1, circ, c0, c1, rays)
+    for g in range(n):
+        rays[R_FRONT, g] = min(rays[R_FRONT, g], RANGE_MAX)
+        rays[R_BACK, g] = min(rays[R_BACK, g], RANGE_MAX)
+        rays[R_LEFT, g] = min(rays[R_LEFT, g], RANGE_MAX)
+        rays[R_RIGHT, g] = min(rays[R_RIGHT, g], RANGE_MAX)
+
+
+@_STEP
+def _readings(st, rays, n, sigma, normals, scale, bias, dropout, draw_dropout, uniforms, pert):
+    """Step 3: every lane's noisy readings at once into st[L_NF..L_NB]: the true ranges perturbed (x scale +
+    bias; nominal, not `pert`: x 1 + 0, the same numbers), plus sigma x the tick's `normals`, clipped to
+    [0, RANGE_MAX]; a reading whose dropout uniform is below `dropout` reads RANGE_MAX (the same for every
+    lane)."""
+    g1, g2, g3, g4 = normals
+    w1, w2, w3, w4 = uniforms
+    scale_k = scale if pert else 1.0
+    bias_k = bias if pert else 0.0
+    noise_f = sigma * g1 if sigma > 0.0 else 0.0  # nominal: + 0.0, the same numbers
+    noise_l = sigma * g2 if sigma > 0.0 else 0.0
+    noise_r = sigma * g3 if sigma > 0.0 else 0.0
+    noise_b = sigma * g4 if sigma > 0.0 else 0.0
+    drop_f = draw_dropout and w1 < dropout
+    drop_l = draw_dropout and w2 < dropout
+    drop_r = draw_dropout and w3 < dropout
+    drop_b = draw_dropout and w4 < dropout
+    for g in range(n):
+        nf = _clip(rays[R_FRONT, g] * scale_k + bias_k + noise_f, 0.0, RANGE_MAX)
+        nl = _clip(rays[R_LEFT, g] * scale_k + bias_k + noise_l, 0.0, RANGE_MAX)
+        nr = _clip(rays[R_RIGHT, g] * scale_k + bias_k + noise_r, 0.0, RANGE_MAX)
+        nb = _clip(rays[R_BACK, g] * scale_k + bias_k + noise_b, 0.0, RANGE_MAX)
+        st[L_NF, g] = RANGE_MAX if drop_f else nf
+        st[L_NL, g] = RANGE_MAX if drop_l else nl
+        st[L_NR, g] = RANGE_MAX if drop_r else nr
+        st[L_NB, g] = RANGE_MAX if drop_b else nb
+
+
+@_STEP
+def _metrics(st, rays, hits, g, t, dt, sx, sy, crash_thr, seg, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb):
+    """Step 2 for live lane g, on the state the sensors see: time in the band on the left and the outline bin
+    the left ray followed there (hits[g]), the lap (away beyond LAP_AWAY, then back within LAP_RADIUS of the
+    start (sx, sy)), and the crash test on true ranges (below `crash_thr`: L_CRASHED, L_CRASH_T at t).
+    Returns whether a true range is below the threshold this tick (for a lane not crashed before)."""
+    x = st[L_X, g]
+    y = st[L_Y, g]
+    c = st[L_COS, g]
+    s = st[L_SIN, g]
+    crashed = st[L_CRASHED, g] != 0.0
+    front = rays[R_FRONT, g]
+    back = rays[R_BACK, g]
+    left = rays[R_LEFT, g]
+    right = rays[R_RIGHT, g]
+    if BAND[0] < left < BAND[1]:
+        st[L_BAND, g] += dt
+        hit = int(rays[R_HIT, g])
+        if hit >= 0:  # segment `hit`: its outline bin from the hit's segment parameter
+            x0 = seg[hit, 0]
+            y0 = seg[hit, 1]
+            ex = seg[hit, 2]
+            ey = seg[hit, 3]
+            nbin = seg_nb[hit]
+            b = int(((x0 - x) * c - (y0 - y) * -s) / (-s * ey - c * ex) * nbin)
+            if b >= nbin:
+                b = nbin - 1
+            if seg_two[hit] and ex * (y - y0) - ey * (x - x0) < 0.0:
+                b += nbin
+            hits[g, seg_bin[hit] + b] = 1
+        elif hit <= -2:  # circle -2 - hit: its bin from the hit's angle
+            ci = -2 - hit
+            nbin = circ_nb[ci]
+            angle = math.atan2(y + left * c - circ[ci, 1], x - left * s - circ[ci, 0])
+            b = int((angle + math.pi) / TWO_PI * nbin)
+            if b >= nbin:
+                b = nbin - 1
+            hits[g, circ_bin[ci] + b] = 1
+    d2 = (x - sx) * (x - sx) + (y - sy) * (y - sy)
+    if d2 > LAP_AWAY * LAP_AWAY:
+        st[L_AWAY, g] = 1.0
+    elif st[L_AWAY, g] != 0.0 and d2 < LAP_RADIUS * LAP_RADIUS and np.isnan(st[L_LAP, g]):
+        st[L_LAP, g] = t
+    near = not crashed and (front < crash_thr or left < crash_thr or right < crash_thr or back < crash_thr)
+    if near:
+        st[L_CRASHED, g] = 1.0
+        st[L_CRASH_T, g] = t
+    return near
+
+
+@_STEP
+def _seen(st, ring, g, k, sense_lat, pert, near):
+    """Step 3 for live lane g: the readings its controller sees into st[L_SF..L_SB], the latest, or with
+    sensing latency (`pert`) those of `sense_lat` ticks ago (before tick `sense_lat`: tick 0's), kept in
+    ring[g]; and the crash test's outcome `near` into st[L_NEAR]."""
+    sf = st[L_NF, g]
+    sl = st[L_NL, g]
+    sr = st[L_NR, g]
+    sb = st[L_NB, g]
+    if pert:
+        slot = 7 * (k % (LATENCY_MAX + 1))
+        ring[g, slot] = sf
+        ring[g, slot + 1] = sl
+        ring[g, slot + 2] = sr
+        ring[g, slot + 3] = sb
+        old = 7 * ((k - sense_lat) % (LATENCY_MAX + 1)) if k >= sense_lat else 0
+        sf = ring[g, old]
+        sl = ring[g, old + 1]
+        sr = ring[g, old + 2]
+        sb = ring[g, old + 3]
+    st[L_SF, g] = sf
+    st[L_SL, g] = sl
+    st[L_SR, g] = sr
+    st[L_SB, g] = sb
+    st[L_NEAR, g] = 1.0 if near else 0.0
+
+
+@_STEP
+def _walk_trees(st, cstate, sens, ctrls, n, prog):
+    """Step 4 for behavior trees: every live lane's tree ticked once over its sensor vector sens[g], its leaf
+    program from prog.entry[ctrls[g]] on (gebt.compile: `pc = on_success[pc] if leaf_ok(pc) else
+    on_failure[pc]`); the command it leaves (or the one held in cstate[g, 0:2]) into st[L_UC..L_RC]. The
+    walks run back to back, lane after lane: faster than between the other steps' branches."""
+    p_kind = prog.kind
+    p_sensor = prog.sensor
+    p_a = prog.a
+    p_b = prog.b
+    p_ok = prog.on_success
+    p_ko = prog.on_failure
+    p_entry = prog.entry
+    for g in range(n):
+        if st[L_LIVE, g] == 0.0:
+            continue
+        speed = cstate[g, 0]
+        yaw = cstate[g, 1]
+        pc = p_entry[ctrls[g]]
+        while pc >= 0:
+            kk = p_kind[pc]
+            if kk == ACTION:
+                speed = p_a[pc]
+                yaw = p_b[pc]
+                pc = p_ok[pc]
+            else:
+                val = sens[g, p_sensor[pc]]
+                if kk == LESS:
+                    ok = val < p_a[pc]
+                else:  # GREATER
+                    ok = val > p_a[pc]
+                pc = p_ok[pc] if ok else p_ko[pc]
+        cstate[g, 0] = speed
+        cstate[g, 1] = yaw
+        st[L_UC, g] = speed
+        st[L_VC, g] = 0.0
+        st[L_RC, g] = yaw
+
+
+@_STEP
+def _command(st, ring, g, k, cmd_lat, speed_gain, yaw_gain):
+    """Step 5a for live lane g under perturbation: the command the drone acts on into st[L_UC..L_RC], the one
+    chosen `cmd_lat` ticks ago x the gains (kept in ring[g]; before it arrives the start command, at rest)."""
+    slot = 7 * (k % (LATENCY_MAX + 1))
+    ring[g, slot + 4] = st[L_UC, g]
+    ring[g, slot + 5] = st[L_VC, g]
+    ring[g, slot + 6] = st[L_RC, g]
+    if k >= cmd_lat:
+        old = 7 * ((k - cmd_lat) % (LATENCY_MAX + 1))
+        st[L_UC, g] = ring[g, old + 4] * speed_gain
+        st[L_VC, g] = ring[g, old + 5] * speed_gain
+        st[L_RC, g] = ring[g, old + 6] * yaw_gain
+    else:
+        st[L_UC, g] = 0.0
+        st[L_VC, g] = 0.0
+        st[L_RC, g] = 0.0
+
+
+@_STEP
+def _record(traj, k, t, st, rays, g, uc, vc, rc):
+    """Tick k of the recorded lane g into traj[k, 0:18] (TRAJ_COLUMNS up to cmd_r: the state at the tick's
+    start, the true and the seen ranges, the command (uc, vc, rc) its controller chose); `_halt` and `_move`
+    write the fitness and collision columns."""
+    traj[k, 0] = t
+    traj[k, 1] = st[L_X, g]
+    traj[k, 2] = st[L_Y, g]
+    traj[k, 3] = st[L_PSI, g]
+    traj[k, 4] = st[L_U, g]
+    traj[k, 5] = st[L_V, g]
+    traj[k, 6] = st[L_R, g]
+    traj[k, 7] = rays[R_FRONT, g]
+    traj[k, 8] = rays[R_LEFT, g]
+    traj[k, 9] = rays[R_RIGHT, g]
+    traj[k, 10] = rays[R_BACK, g]
+    traj[k, 11] = st[L_SF, g]
+    traj[k, 12] = st[L_SL, g]
+    traj[k, 13] = st[L_SR, g]
+    traj[k, 14] = st[L_SB, g]
+    traj[k, 15] = uc
+    traj[k, 16] = vc
+    traj[k, 17] = rc
+
+
+@_STEP
+def _halt(st, traj, g, k, crash, crash_thr, record):
+    """Step 5a for live lane g: the crash models' halt. Under CRASH_STOP a lane whose true range fell below the
+    threshold this tick (st[L_NEAR]) stops for good; under CRASH_HOLD a tick whose smallest seen reading is
+    at most `crash_thr` applies no motion (position and heading kept). A halted lane is at rest and does
+    not move this tick (st[L_MOVE] = 0; else 1). Returns 1 when the lane's flight ended, else 0."""
+    st[L_MOVE, g] = 1.0
+    halt = crash == CRASH_STOP and st[L_NEAR, g] != 0.0
+    if crash == CRASH_HOLD:
+        halt = min(min(st[L_SF, g], st[L_SL, g]), min(st[L_SR, g], st[L_SB, g])) <= crash_thr
+    if not halt:
+        return 0
+    st[L_MOVE, g] = 0.0
+    st[L_U, g] = 0.0
+    st[L_V, g] = 0.0
+    st[L_R, g] = 0.0
+    st[L_YAW_STEP, g] = 0.0
+    if record:
+        traj[k, 18] = st[L_FITNESS, g]
+        traj[k, 19] = 0.0
+    if crash == CRASH_STOP:
+        st[L_LIVE, g] = 0.0
+        return 1
+    return 0
+
+
+@_STEP
+def _respond(st, dyn, n, kv, kr, dt):
+    """Step 5b, every lane at once (it vectorises; lanes that do not move leave `dyn` unread): the first-order
+    response of u, v (rate kv) and r (rate kr) to the command, clipped to V_MAX and R_MAX; theta, the heading
+    turned since the turn direction last changed, and the turn's sign; the heading step and the new heading
+    in (-pi, pi], into dyn[D_*]."""
+    for g in range(n):
+        u = st[L_U, g]
+        v = st[L_V, g]
+        r = _clip(st[L_R, g] + kr * (st[L_RC, g] - st[L_R, g]) * dt, -R_MAX, R_MAX)
+        dyn[D_U, g] = _clip(u + kv * (st[L_UC, g] - u) * dt, -V_MAX, V_MAX)
+        dyn[D_V, g] = _clip(v + kv * (st[L_VC, g] - v) * dt, -V_MAX, V_MAX)
+        dyn[D_R, g] = r
+        pos = r > 0.0
+        neg = r < 0.0
+        theta = st[L_THETA, g]
+        turn_sign = st[L_TURN, g]
+        base = 0.0 if (pos & (turn_sign < 0.0)) | (neg & (turn_sign > 0.0)) else theta
+        dyn[D_THETA, g] = base + r * dt if pos else (base - r * dt if neg else theta)
+        dyn[D_TURN, g] = 1.0 if pos else (-1.0 if neg else turn_sign)
+        yaw_step = r * dt
+        dyn[D_YAW_STEP, g] = yaw_step
+        psi = st[L_PSI, g] + yaw_step
+        dyn[D_PSI, g] = psi - TWO_PI if psi > math.pi else (psi + TWO_PI if psi <= -math.pi else psi)
+
+
+@_STEP
+def _move(st, dyn, traj, g, k, t, dt, crash, record, draw_drift, drift, gx, gy, seg, il2, s0, s1, circ, c0, c1):
+    """Step 5c for live lane g that moves: the new heading's cos and sin, the move by the new velocity (plus
+    the flow deck's drift, drift x (gx, gy), when it draws) and its collision test, then the lane's new state
+    from `dyn`. Under CRASH_PREDICT a move whose line, continued PREDICT_HORIZON, meets an obstacle is not
+    made (the lane rests, as under hold). A blocked move leaves the lane where it was at rest; a collision
+    counts when contact begins, and contact ends `contact_release` clear of everything; under CRASH_STOP the
+    touch ends the flight at the pose it came from. Returns 1 when the lane's flight ended, else 0."""
+    x = st[L_X, g]
+    y = st[L_Y, g]
+    u = dyn[D_U, g]
+    v = dyn[D_V, g]
+    r = dyn[D_R, g]
+    psi = dyn[D_PSI, g]
+    contact = st[L_CONTACT, g] != 0.0
+    free = st[L_FREE, g]
+    bump = 0.0
+    ended = 0
+    c = math.cos(psi)  # also the next tick's sensing direction
+    s = math.sin(psi)
+    vx = c * u - s * v
+    vy = s * u + c * v
+    if crash == CRASH_PREDICT:
+        # upstream Swarmulator's rule; within the known free distance nothing can be met
+        reach = dt + PREDICT_HORIZON
+        ahead = math.sqrt(vx * vx + vy * vy) * reach
+        if not ahead < free - SAFE_MARGIN and _sweep_blocked(
+                x, y, x + vx * reach, y + vy * reach, seg, il2, s0, s1, circ, c0, c1):
+            st[L_U, g] = 0.0  # frozen as under hold: position and heading stay, theta is not turned
+            st[L_V, g] = 0.0
+            st[L_R, g] = 0.0
+            st[L_YAW_STEP, g] = 0.0
+            if record:
+                traj[k, 18] = st[L_FITNESS, g]
+                traj[k, 19] = 0.0
+            return 0
+    mx = vx * dt
+    my = vy * dt
+    if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
+        mx += drift * gx
+        my += drift * gy
+    step = math.sqrt(mx * mx + my * my)
+    if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
+        x += mx
+        y += my
+        st[L_DISTANCE, g] += step
+        free -= step
+    else:
+        blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
+        if blocked:
+            u = 0.0
+            v = 0.0
+            if not contact:
+                st[L_COLLISIONS, g] += 1.0
+                bump = 1.0
+            contact = True
+            if st[L_CRASHED, g] == 0.0:
+                st[L_CRASHED, g] = 1.0
+                st[L_CRASH_T, g] = t
+            if crash == CRASH_STOP:  # the touch ends the flight at the pose and heading it came from
+                r = 0.0
+                psi = st[L_PSI, g]
+                st[L_LIVE, g] = 0.0
+                ended = 1
+        else:
+            x += mx
+            y += my
+            st[L_DISTANCE, g] += step
+            free = free_there
+            # a contact lasts until the drone is clear of everything by `contact_release`, so a drone
+            # scraping or pushing against an obstacle counts one collision, not one per creeping step
+            if free_there > contact_release(dt):
+                contact = False
+    if record:
+        traj[k, 18] = st[L_FITNESS, g]
+        traj[k, 19] = bump
+    st[L_X, g] = x
+    st[L_Y, g] = y
+    st[L_COS, g] = c
+    st[L_SIN, g] = s
+    st[L_PSI, g] = psi
+    st[L_U, g] = u
+    st[L_V, g] = v
+    st[L_R, g] = r
+    st[L_THETA, g] = dyn[D_THETA, g]
+    st[L_TURN, g] = dyn[D_TURN, g]
+    st[L_CONTACT, g] = 1.0 if contact else 0.0
+    st[L_FREE, g] = free
+    st[L_YAW_STEP, g] = dyn[D_YAW_STEP, g]
+    return ended
+
+
+@_BLOCK
+def _finish(st, hits, results, g, end_term):
+    """Lane g's results (columns RES_*) after the flight: its fitness plus the task's end term, collisions,
+    band time, distance, the share of the outline followed, lap time, final pose and crash time."""
+    covered = 0
+    for i in range(hits.shape[1]):
+        covered += hits[g, i]
+    results[g, RES_FITNESS] = st[L_FITNESS, g] + end_term
+    results[g, RES_COLLISIONS] = st[L_COLLISIONS, g]
+    results[g, RES_BAND] = st[L_BAND, g]
+    results[g, RES_DISTANCE] = st[L_DISTANCE, g]
+    results[g, RES_COVERAGE] = covered / hits.shape[1] if hits.shape[1] > 0 else 0.0
+    results[g, RES_LAP] = st[L_LAP, g]
+    results[g, RES_X] = st[L_X, g]
+    results[g, RES_Y] = st[L_Y, g]
+    results[g, RES_PSI] = st[L_PSI, g]
+    results[g, RES_CRASH_T] = st[L_CRASH_T, g]
+
+
+def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
+    """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
+    before the next (the steps above, in the order of the module docstring). Compiled by `_flyer` only, for
+    given TASK, KIND, PERTURBED and RECORDED (globals of its copy; see "Specialisations" above), without
+    numba's runtime (it allocates nothing: its arrays come from the caller, see "Reference counts").
+
+    prog : Program, the trees' leaf programs (KIND == CTRL_BT; else empty)
+    params : (controllers, width) float64, each controller's parameter row (SGBA's)
+    pack : MapPack, the maps; j : int, the map flown
+    ctrls : (n,) int64, lane g flies controller ctrls[g]
+    settings : Settings
+    traj : the recorded flight when RECORDED (n == 1), else (0, N_TRAJ)
+    scratch : Scratch of n lanes, zeroed (task_out NaN); results[g] and task_out[g] get lane g's results"""
+    seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb, map_seg, map_circ, _, starts, keys = pack
+    n_ticks, dt, sigma, crash, crash_thr, period, perturb, sensing = settings
+    st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out = scratch
+    n = ctrls.shape[0]
+    cast = st.shape[1]
+    s0 = map_seg[j]
+    s1 = map_seg[j + 1]
+    c0 = map_circ[j]
+    c1 = map_circ[j + 1]
+    record = RECORDED
+    pert = PERTURBED
+    sx = starts[j, 0]  # the start pose, every lane's
+    sy = starts[j, 1]
+    state = keys[j]  # the map's noise stream
+    weight = dt / FITNESS_DT
+    _start(st, n, sx, sy, starts[j, 2], seg, il2, s0, s1, circ, c0, c1)
+    for g in range(n):
+        _task_init(TASK, tstate[g])
+        if KIND == CTRL_SGBA_NAV:
+            sgba_nav_init(cstate[g], params[ctrls[g]])
+    (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
+     draw_drift) = _perturbation(perturb, state, dt, pert)
     live = n
     for k in range(n_ticks):
         if live == 0:
             break
         t = k * dt
         fresh = period == 1 or k % period == 0
-        # the tick's draws, every lane's: the rangers' normals on a fresh reading, the task's normals, then the
-        # perturbation stream's dropout uniforms and drift normals
-        if fresh and sigma > 0.0:
-            state, g1 = _normal(state)
-            state, g2 = _normal(state)
-            state, g3 = _normal(state)
-            state, g4 = _normal(state)
-        if task_normals > 0:
-            state, gt = _normal(state)
-        if fresh and draw_dropout:
-            pstate, w1, _ = _uniform(pstate)
-            pstate, w2, _ = _uniform(pstate)
-            pstate, w3, _ = _uniform(pstate)
-            pstate, w4, _ = _uniform(pstate)
-        if draw_drift:
-            pstate, gx = _normal(pstate)
-            pstate, gy = _normal(pstate)
-        # 1. true ranges of every lane at its current pose
-        for g in range(n, cast):  # padding lanes for the vector cast, where lane 0 is (they change no box)
-            st[L_X, g] = st[L_X, 0]
-            st[L_Y, g] = st[L_Y, 0]
-            st[L_COS, g] = st[L_COS, 0]
-            st[L_SIN, g] = st[L_SIN, 0]
-        _sense(st, cast, seg, s0, s1, circ, c0, c1, rays)
+        state, pstate, normals, gt, uniforms, gx, gy = _draws(state, pstate, fresh, sigma, _task_normals(TASK),
+                                                              draw_dropout, draw_drift)
+        # 1. true ranges, and the task's geometry
+        _true_ranges(st, rays, n, cast, seg, s0, s1, circ, c0, c1)
         _task_geometry(TASK, seg, s0, s1, sx, sy, st, cast, rays)
-        # 2. metrics and fitness on the state the sensors see; Eq. 1 for every lane at once (it vectorises; a
-        # stopped lane adds +0.0, which changes no fitness: one is never -0.0)
-        for g in range(n):
-            rays[R_FRONT, g] = min(rays[R_FRONT, g], RANGE_MAX)
-            rays[R_BACK, g] = min(rays[R_BACK, g], RANGE_MAX)
-            rays[R_LEFT, g] = min(rays[R_LEFT, g], RANGE_MAX)
-            rays[R_RIGHT, g] = min(rays[R_RIGHT, g], RANGE_MAX)
-        if TASK == TASK_WALL_FOLLOWING:
-            for g in range(n):
-                u = st[L_U, g]
-                v = st[L_V, g]
-                v_tot = 10.0 * math.sqrt(u * u + v * v)
-                f = WF.fitness(rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g], v_tot, st[L_THETA, g]) * weight
-                st[L_FITNESS, g] += f if st[L_LIVE, g] != 0.0 else 0.0
-        # 3. the noisy readings (taken every `period` ticks, held in between) of every lane at once: what the
-        # rangers measure (the true ranges, perturbed: x scale + bias; nominal: x 1 + 0, the same numbers), the
-        # map's normals, and the dropouts (the same draws for every lane)
+        # 2. the task's fitness on the state the sensors see
+        _task_fitness_lanes(TASK, k, n_ticks, n, weight, st, rays, starts, j, tstate)
+        # 3. the noisy readings (every `period` ticks, held in between)
         if fresh:
-            scale_k = scale if pert else 1.0
-            bias_k = bias if pert else 0.0
-            noise_f = sigma * g1 if sigma > 0.0 else 0.0  # nominal: + 0.0, the same numbers
-            noise_l = sigma * g2 if sigma > 0.0 else 0.0
-            noise_r = sigma * g3 if sigma > 0.0 else 0.0
-            noise_b = sigma * g4 if sigma > 0.0 else 0.0
-            drop_f = draw_dropout and w1 < dropout
-            drop_l = draw_dropout and w2 < dropout
-            drop_r = draw_dropout and w3 < dropout
-            drop_b = draw_dropout and w4 < dropout
-            for g in range(n):
-                nf = _clip(rays[R_FRONT, g] * scale_k + bias_k + noise_f, 0.0, RANGE_MAX)
-                nl = _clip(rays[R_LEFT, g] * scale_k + bias_k + noise_l, 0.0, RANGE_MAX)
-                nr = _clip(rays[R_RIGHT, g] * scale_k + bias_k + noise_r, 0.0, RANGE_MAX)
-                nb = _clip(rays[R_BACK, g] * scale_k + bias_k + noise_b, 0.0, RANGE_MAX)
-                st[L_NF, g] = RANGE_MAX if drop_f else nf
-                st[L_NL, g] = RANGE_MAX if drop_l else nl
-                st[L_NR, g] = RANGE_MAX if drop_r else nr
-                st[L_NB, g] = RANGE_MAX if drop_b else nb
-        # 2.-3. per lane: the other metrics, then the readings the controller sees and the task's sensors
+            _readings(st, rays, n, sigma, normals, scale, bias, dropout, draw_dropout, uniforms, pert)
+        # 2.-3. per lane: the metrics, the readings the controller sees and the task's sensors
         for g in range(n):
             if st[L_LIVE, g] == 0.0:
                 continue
-            x = st[L_X, g]
-            y = st[L_Y, g]
-            c = st[L_COS, g]
-            s = st[L_SIN, g]
-            crashed = st[L_CRASHED, g] != 0.0
-            front = rays[R_FRONT, g]
-            back = rays[R_BACK, g]
-            left = rays[R_LEFT, g]
-            right = rays[R_RIGHT, g]
-            ts = tstate[g]
-            if TASK != TASK_WALL_FOLLOWING:
-                u = st[L_U, g]
-                v = st[L_V, g]
-                v_tot = 10.0 * math.sqrt(u * u + v * v)
-                shaped, bonus = _task_fitness(TASK, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
-                                              ts)
-                st[L_FITNESS, g] += shaped * weight
-                st[L_FITNESS, g] += bonus
-            if BAND[0] < left < BAND[1]:
-                st[L_BAND, g] += dt
-                hit = int(rays[R_HIT, g])
-                if hit >= 0:  # segment `hit`: its outline bin from the hit's segment parameter
-                    x0 = seg[hit, 0]
-                    y0 = seg[hit, 1]
-                    ex = seg[hit, 2]
-                    ey = seg[hit, 3]
-                    nbin = seg_nb[hit]
-                    b = int(((x0 - x) * c - (y0 - y) * -s) / (-s * ey - c * ex) * nbin)
-                    if b >= nbin:
-                        b = nbin - 1
-                    if seg_two[hit] and ex * (y - y0) - ey * (x - x0) < 0.0:
-                        b += nbin
-                    hits[g, seg_bin[hit] + b] = 1
-                elif hit <= -2:  # circle -2 - hit: its bin from the hit's angle
-                    ci = -2 - hit
-                    nbin = circ_nb[ci]
-                    angle = math.atan2(y + left * c - circ[ci, 1], x - left * s - circ[ci, 0])
-                    b = int((angle + math.pi) / TWO_PI * nbin)
-                    if b >= nbin:
-                        b = nbin - 1
-                    hits[g, circ_bin[ci] + b] = 1
-            d2 = (x - sx) * (x - sx) + (y - sy) * (y - sy)
-            if d2 > LAP_AWAY * LAP_AWAY:
-                st[L_AWAY, g] = 1.0
-            elif st[L_AWAY, g] != 0.0 and d2 < LAP_RADIUS * LAP_RADIUS and np.isnan(st[L_LAP, g]):
-                st[L_LAP, g] = t
-            # a true range below the crash threshold: the flight ends here under CRASH_STOP
-            near = not crashed and (front < crash_thr or left < crash_thr or right < crash_thr or back < crash_thr)
-            if near:
-                st[L_CRASHED, g] = 1.0
-                st[L_CRASH_T, g] = t
-            # 3. what the controller sees: the latest readings, or with sensing latency older ones; then the
-            # task's sensors
-            sf = st[L_NF, g]
-            sl = st[L_NL, g]
-            sr = st[L_NR, g]
-            sb = st[L_NB, g]
-            if pert:
-                slot = 7 * (k % (LATENCY_MAX + 1))
-                ring[g, slot] = sf
-                ring[g, slot + 1] = sl
-                ring[g, slot + 2] = sr
-                ring[g, slot + 3] = sb
-                old = 7 * ((k - sense_lat) % (LATENCY_MAX + 1)) if k >= sense_lat else 0  # before: tick 0's
-                sf = ring[g, old]
-                sl = ring[g, old + 1]
-                sr = ring[g, old + 2]
-                sb = ring[g, old + 3]
-            st[L_SF, g] = sf
-            st[L_SL, g] = sl
-            st[L_SR, g] = sr
-            st[L_SB, g] = sb
-            st[L_NEAR, g] = 1.0 if near else 0.0
-            if TASK == TASK_WALL_FOLLOWING:
-                WF.sensors(k, sf, sl, sr, ts, sens[g])
-            else:
-                _task_sensors(TASK, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt,
-                              rays[R_TASK, g], ts, sens[g], sensing)
-        # 4. controllers, lane after lane in a loop of their own (the trees' walks back to back: faster than
-        # between the other steps' branches, and than a branch-free sweep of all the lanes' leaves)
+            near = _metrics(st, rays, hits, g, t, dt, sx, sy, crash_thr, seg, seg_bin, seg_nb, seg_two, circ,
+                            circ_bin, circ_nb)
+            _seen(st, ring, g, k, sense_lat, pert, near)
+            _task_sensors(TASK, k, n_ticks, dt, st[L_SF, g], st[L_SL, g], st[L_SR, g], st[L_X, g], st[L_Y, g],
+                          sx, sy, st[L_YAW_STEP, g], gt, rays[R_TASK, g], tstate[g], sens[g], sensing)
+        # 4. controllers
         if KIND == CTRL_BT:
-            for g in range(n):
-                if st[L_LIVE, g] == 0.0:
-                    continue
-                speed = cstate[g, 0]
-                yaw = cstate[g, 1]
-                pc = p_entry[ctrls[g]]
-                while pc >= 0:
-                    kk = p_kind[pc]
-                    if kk == ACTION:
-                        speed = p_a[pc]
-                        yaw = p_b[pc]
-                        pc = p_ok[pc]
-                    else:
-                        val = sens[g, p_sensor[pc]]
-                        if kk == LESS:
-                            ok = val < p_a[pc]
-                        else:  # GREATER
-                            ok = val > p_a[pc]
-                        pc = p_ok[pc] if ok else p_ko[pc]
-                cstate[g, 0] = speed
-                cstate[g, 1] = yaw
-                st[L_UC, g] = speed
-                st[L_VC, g] = 0.0
-                st[L_RC, g] = yaw
+            _walk_trees(st, cstate, sens, ctrls, n, prog)
         else:
             for g in range(n):
                 if st[L_LIVE, g] != 0.0:
                     st[L_UC, g], st[L_VC, g], st[L_RC, g] = _control(
                         KIND, ctrls[g], params, cstate[g], sens[g], st[L_SF, g], st[L_SL, g], st[L_SR, g],
                         st[L_SB, g], st[L_PSI, g], st[L_X, g], st[L_Y, g], t, dt)
-        # 5a. per lane: the command's latency, the recording, and the crash models' halt (no motion)
+        # 5a. per lane: the command's latency, the recording, the crash models' halt
         for g in range(n):
             if st[L_LIVE, g] == 0.0:
                 continue
             uc = st[L_UC, g]
             vc = st[L_VC, g]
             rc = st[L_RC, g]
-            if pert:  # the command the drone acts on: with command latency an older one
-                slot = 7 * (k % (LATENCY_MAX + 1))
-                ring[g, slot + 4] = uc
-                ring[g, slot + 5] = vc
-                ring[g, slot + 6] = rc
-                if k >= cmd_lat:
-                    old = 7 * ((k - cmd_lat) % (LATENCY_MAX + 1))
-                    st[L_UC, g] = ring[g, old + 4] * speed_gain
-                    st[L_VC, g] = ring[g, old + 5] * speed_gain
-                    st[L_RC, g] = ring[g, old + 6] * yaw_gain
-                else:  # before the first command arrives the drone holds the start command (at rest)
-                    st[L_UC, g] = 0.0
-                    st[L_VC, g] = 0.0
-                    st[L_RC, g] = 0.0
+            if pert:
+                _command(st, ring, g, k, cmd_lat, speed_gain, yaw_gain)
             if record:
-                traj[k, 0] = t
-                traj[k, 1] = st[L_X, g]
-                traj[k, 2] = st[L_Y, g]
-                traj[k, 3] = st[L_PSI, g]
-                traj[k, 4] = st[L_U, g]
-                traj[k, 5] = st[L_V, g]
-                traj[k, 6] = st[L_R, g]
-                traj[k, 7] = rays[R_FRONT, g]
-                traj[k, 8] = rays[R_LEFT, g]
-                traj[k, 9] = rays[R_RIGHT, g]
-                traj[k, 10] = rays[R_BACK, g]
-                traj[k, 11] = st[L_SF, g]
-                traj[k, 12] = st[L_SL, g]
-                traj[k, 13] = st[L_SR, g]
-                traj[k, 14] = st[L_SB, g]
-                traj[k, 15] = uc
-                traj[k, 16] = vc
-                traj[k, 17] = rc
+                _record(traj, k, t, st, rays, g, uc, vc, rc)
                 if traj.shape[1] > _task_record(TASK, sens[g], traj, k):
-                    traj[k, traj.shape[1] - 1] = cstate[g, 0]
-            st[L_MOVE, g] = 1.0
-            halt = crash == CRASH_STOP and st[L_NEAR, g] != 0.0
-            if crash == CRASH_HOLD:  # the smallest reading the controller saw
-                halt = min(min(st[L_SF, g], st[L_SL, g]), min(st[L_SR, g], st[L_SB, g])) <= crash_thr
-            if halt:
-                st[L_MOVE, g] = 0.0  # stop freezes the drone for good; hold (the fork) keeps position and heading
-                st[L_U, g] = 0.0
-                st[L_V, g] = 0.0
-                st[L_R, g] = 0.0
-                st[L_YAW_STEP, g] = 0.0
-                if record:
-                    traj[k, 18] = st[L_FITNESS, g]
-                    traj[k, 19] = 0.0
-                if crash == CRASH_STOP:
-                    st[L_LIVE, g] = 0.0
-                    live -= 1
-        # 5b. every lane at once (it vectorises; `dyn` is used by lanes that move only): first-order response,
-        # theta (the heading turned since the turn direction last changed) and the new heading
+                    traj[k, traj.shape[1] - 1] = cstate[g, 0]  # the controller's discrete state
+            live -= _halt(st, traj, g, k, crash, crash_thr, record)
+        # 5b. the response, every lane at once
+        _respond(st, dyn, n, kv, kr, dt)
+        # 5c. per lane that moves: the move and its collision test
         for g in range(n):
-            u = st[L_U, g]
-            v = st[L_V, g]
-            r = _clip(st[L_R, g] + kr * (st[L_RC, g] - st[L_R, g]) * dt, -R_MAX, R_MAX)
-            dyn[D_U, g] = _clip(u + kv * (st[L_UC, g] - u) * dt, -V_MAX, V_MAX)
-            dyn[D_V, g] = _clip(v + kv * (st[L_VC, g] - v) * dt, -V_MAX, V_MAX)
-            dyn[D_R, g] = r
-            pos = r > 0.0
-            neg = r < 0.0
-            theta = st[L_THETA, g]
-            turn_sign = st[L_TURN, g]
-            base = 0.0 if (pos & (turn_sign < 0.0)) | (neg & (turn_sign > 0.0)) else theta
-            dyn[D_THETA, g] = base + r * dt if pos else (base - r * dt if neg else theta)
-            dyn[D_TURN, g] = 1.0 if pos else (-1.0 if neg else turn_sign)
-            yaw_step = r * dt
-            dyn[D_YAW_STEP, g] = yaw_step
-            psi = st[L_PSI, g] + yaw_step
-            dyn[D_PSI, g] = psi - TWO_PI if psi > math.pi else (psi + TWO_PI if psi <= -math.pi else psi)
-        # 5c. per lane that moves: the heading's cos and sin, the move and its collision test
-        for g in range(n):
-            if st[L_LIVE, g] == 0.0 or st[L_MOVE, g] == 0.0:
-                continue
-            x = st[L_X, g]
-            y = st[L_Y, g]
-            u = dyn[D_U, g]
-            v = dyn[D_V, g]
-            r = dyn[D_R, g]
-            psi = dyn[D_PSI, g]
-            contact = st[L_CONTACT, g] != 0.0
-            free = st[L_FREE, g]
-            bump = 0.0
-            c = math.cos(psi)  # also the next tick's sensing direction
-            s = math.sin(psi)
-            vx = c * u - s * v
-            vy = s * u + c * v
-            if crash == CRASH_PREDICT:
-                # upstream Swarmulator's rule: the new state is not applied while the line of this move and
-                # the second after it meets an obstacle; within the known free distance nothing can be met
-                reach = dt + PREDICT_HORIZON
-                ahead = math.sqrt(vx * vx + vy * vy) * reach
-                if not ahead < free - SAFE_MARGIN and _sweep_blocked(
-                        x, y, x + vx * reach, y + vy * reach, seg, il2, s0, s1, circ, c0, c1):
-                    st[L_U, g] = 0.0  # frozen as under hold: position and heading stay, theta is not turned
-                    st[L_V, g] = 0.0
-                    st[L_R, g] = 0.0
-                    st[L_YAW_STEP, g] = 0.0
-                    if record:
-                        traj[k, 18] = st[L_FITNESS, g]
-                        traj[k, 19] = 0.0
-                    continue
-            mx = vx * dt
-            my = vy * dt
-            if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
-                mx += drift * gx
-                my += drift * gy
-            step = math.sqrt(mx * mx + my * my)
-            if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
-                x += mx
-                y += my
-                st[L_DISTANCE, g] += step
-                free -= step
-            else:
-                blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
-                if blocked:
-                    u = 0.0
-                    v = 0.0
-                    if not contact:
-                        st[L_COLLISIONS, g] += 1.0
-                        bump = 1.0
-                    contact = True
-                    if st[L_CRASHED, g] == 0.0:
-                        st[L_CRASHED, g] = 1.0
-                        st[L_CRASH_T, g] = t
-                    if crash == CRASH_STOP:  # the touch ends the flight at the pose and heading it came from
-                        r = 0.0
-                        psi = st[L_PSI, g]
-                        st[L_LIVE, g] = 0.0
-                        live -= 1
-                else:
-                    x += mx
-                    y += my
-                    st[L_DISTANCE, g] += step
-                    free = free_there
-                    # a contact lasts until the drone is clear of everything by `contact_release`, so a drone
-                    # scraping or pushing against an obstacle counts one collision, not one per creeping step
-                    if free_there > contact_release(dt):
-                        contact = False
-            if record:
-                traj[k, 18] = st[L_FITNESS, g]
-                traj[k, 19] = bump
-            st[L_X, g] = x
-            st[L_Y, g] = y
-            st[L_COS, g] = c
-            st[L_SIN, g] = s
-            st[L_PSI, g] = psi
-            st[L_U, g] = u
-            st[L_V, g] = v
-            st[L_R, g] = r
-            st[L_THETA, g] = dyn[D_THETA, g]
-            st[L_TURN, g] = dyn[D_TURN, g]
-            st[L_CONTACT, g] = 1.0 if contact else 0.0
-            st[L_FREE, g] = free
-            st[L_YAW_STEP, g] = dyn[D_YAW_STEP, g]
+            if st[L_LIVE, g] != 0.0 and st[L_MOVE, g] != 0.0:
+                live -= _move(st, dyn, traj, g, k, t, dt, crash, record, draw_drift, drift, gx, gy, seg, il2, s0,
+                              s1, circ, c0, c1)
     for g in range(n):
-        covered = 0
-        for i in range(hits.shape[1]):
-            covered += hits[g, i]
-        results[g, RES_FITNESS] = st[L_FITNESS, g] + _task_final(TASK, tstate[g], dt, task_out[g])
-        results[g, RES_COLLISIONS] = st[L_COLLISIONS, g]
-        results[g, RES_BAND] = st[L_BAND, g]
-        results[g, RES_DISTANCE] = st[L_DISTANCE, g]
-        results[g, RES_COVERAGE] = covered / hits.shape[1] if hits.shape[1] > 0 else 0.0
-        results[g, RES_LAP] = st[L_LAP, g]
-        results[g, RES_X] = st[L_X, g]
-        results[g, RES_Y] = st[L_Y, g]
-        results[g, RES_PSI] = st[L_PSI, g]
-        results[g, RES_CRASH_T] = st[L_CRASH_T, g]
+        _finish(st, hits, results, g, _task_final(TASK, tstate[g], dt, task_out[g]))
 
 
 GROUP_MAX = 32  # episodes a lockstep group: enough lanes for the vectorised cast, few enough for the cache
