@@ -10,6 +10,7 @@ import pytest
 from gebt import kernel as K
 from gebt.errors import GebtError
 from gebt.grammar import Mapper
+from gebt.layout import N_SENSORS_MAX, TSTATE_SIZE
 from gebt.reference import reference_episode
 from gebt.sensors import EXPLORATION, EXTENDED
 from gebt.sgba import SGBANavigator, SGBANavParams, sgba_nav_params
@@ -202,9 +203,9 @@ def test_direction_sensors_in_the_kernel_follow_their_references_on_scripted_sam
     steps = rng.choice([0.0, 0.15, -0.1], n) * rng.uniform(0.5, 1.5, n)
     steps[0] = 0.0
     ref = N.DirectionSensors(dt, half * dt)
-    tstate = np.zeros(K.TSTATE_SIZE)
-    sens = np.zeros(K.N_SENSORS_MAX)
-    K._task_init(K.TASK_NAVIGATION, tstate)
+    tstate = np.zeros(TSTATE_SIZE)
+    sens = np.zeros(N_SENSORS_MAX)
+    N.HOOKS.init(tstate)
     base = N.rssi_mean(0.0, 0)  # at the beacon: the sample is the mean plus 2 g
     seen_forced = seen_flip = 0
     for k in range(n):

@@ -13,6 +13,7 @@ import pytest
 
 from gebt import numba_cache
 from gebt import kernel as K
+from gebt.tasks import get_task
 
 
 def test_numba_is_a_version_whose_cache_internals_were_checked():
@@ -25,7 +26,9 @@ def test_numba_is_a_version_whose_cache_internals_were_checked():
 
 def test_the_kernels_dependencies_are_the_modules_it_inlines():
     deps = set(numba_cache.dependencies("gebt.kernel"))
-    assert {"gebt.kernel", "gebt.sgba", "gebt.world", "gebt.tasks.navigation", "gebt.tasks.wall_following"} <= deps
+    assert {"gebt.kernel", "gebt.sgba", "gebt.world", "gebt.layout"} <= deps
+    # the task modules' hooks are not among them: each task's copy of `_fly` is keyed on its module too (below)
+    assert "gebt.tasks.navigation" not in deps
     # every gebt module the kernel's globals hold is among them, and nothing it only imports inside functions
     held = {v.__name__ for v in vars(K).values() if type(v).__name__ == "module" and v.__name__.startswith("gebt")}
     assert held <= deps and "gebt.simulation" not in deps and "gebt" not in deps
@@ -42,8 +45,12 @@ def test_every_cached_kernel_is_keyed_on_its_modules_files(module):
     assert cached
     for obj in cached:
         assert obj._cache._cache_file._source_stamp == numba_cache.stamp(module)
-    flyer = K._flyer_callback(K.TASK_NAVIGATION, K.CTRL_BT, False, False)
-    assert flyer._cache._cache_file._source_stamp == numba_cache.stamp("gebt.kernel")
+    for task in ("wall-following", "navigation"):  # a task's copy of the tick loop: on its module's imports too
+        t = get_task(task)
+        flyer = K._flyer_callback(t.kernel_id, K.CTRL_BT, False, False)
+        stamp = flyer._cache._cache_file._source_stamp
+        assert stamp == numba_cache.stamp("gebt.kernel", t.hooks.init.py_func.__module__)
+        assert {m for m, *_ in stamp} >= {"gebt.kernel", "gebt.layout", t.hooks.init.py_func.__module__}
 
 
 KERNEL = """

@@ -321,11 +321,11 @@ def test_a_flight_into_a_circle_matches_the_reference_and_stops_at_its_surface()
 
 def test_d_left_is_the_change_over_ten_ticks():
     """SPEC 3, checked apart from the reference (which shares the kernel's constant)."""
-    from gebt import kernel as K
+    from gebt.layout import N_SENSORS_MAX, TSTATE_SIZE
     from gebt.tasks import wall_following as WF
 
-    tstate = np.zeros(K.TSTATE_SIZE)
-    sens = np.zeros(K.N_SENSORS_MAX)
+    tstate = np.zeros(TSTATE_SIZE)
+    sens = np.zeros(N_SENSORS_MAX)
     for k in range(30):
         left = 0.1 * k
         WF.sensors(k, 1.0, left, 2.0, tstate, sens)

@@ -50,11 +50,14 @@ without numba's runtime (`_nrt=False`): they allocate nothing (their scratch arr
 and count no references, and the task hooks and the lanes' rows (`tstate[g]`) cost nothing to bind.
 
 Hooks.
-- Tasks: TASK selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
-  hooks `_task_init`, `_task_sensors`, `_task_fitness`, `_task_final` and `_task_record` call; geometry,
-  dynamics and controllers are shared. A task keeps its private state (histories, metrics) in `tstate`, its
-  per-map data after the start pose in the map's `starts` row, and writes N_TASK_OUT per-episode outputs.
-  A task's random draws come after the four rangers' in a fixed number per tick (common random numbers).
+- Tasks: each task module owns its part of the kernel, a gebt.layout.TaskHooks (`HOOKS`) of inlined njit
+  functions with one signature contract (init, geometry, fitness, sensors, final, record; gebt.layout says
+  what each gets), found through the task registry (gebt.tasks.register) by the task's kernel id and made
+  the `task_*` globals of the task's copy of `_fly` (`_flyer_callback`); geometry, dynamics and controllers
+  are shared, and nothing here names a task. A task keeps its private state (histories, metrics) in `tstate`,
+  its per-map data after the start pose in the map's `starts` row (`TaskHooks.map_data`), and writes up to
+  N_TASK_OUT per-episode outputs. A task's random draws come after the four rangers' in a fixed number per
+  tick (common random numbers).
 - Controllers: KIND (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
   programs of gebt.compile (`_fly` runs them itself, lane after lane); CTRL_SGBA the SGBA wall-follower of
   gebt.sgba. A new controller is one more branch there: an njit function from its own module taking its
@@ -63,9 +66,14 @@ Hooks.
   gebt.controllers.
 
 Specialisations. TASK, KIND, PERTURBED (a non-empty `perturb`) and RECORDED (a trajectory) are not arguments
-of `_fly` but constants of each compiled copy of it (`_flyer`): numba removes the branches they rule out before
-typing, so a run compiles only the task, controller and options it flies (a nominal wall-following evolution:
-the tree path alone).
+of `_fly` but constants of each compiled copy of it (`_flyer`), and the task's hooks its globals: numba removes
+the branches they rule out before typing, so a run compiles only the task, controller and options it flies (a
+nominal wall-following evolution: the tree path alone).
+
+Steps. `_fly` is a short driver over the tick's steps (`_start` ... `_finish`, each documented with the arrays
+it reads and writes): the per-lane steps and the hot steps over all lanes are inlined into it (`_STEP`), the
+once-a-tick draws and once-an-episode steps are functions of their own, compiled once for every copy and
+cached (`_BLOCK`).
 """
 
 from __future__ import annotations
@@ -81,16 +89,16 @@ from numba import njit, prange
 from . import numba_cache
 from .sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
 from .sgba import STATE_SIZE as SGBA_STATE_SIZE
-from .tasks import navigation as NAV
-from .tasks import wall_following as WF
 from .compile import Program
+from .layout import (D_PSI, D_R, D_THETA, D_TURN, D_U, D_V, D_YAW_STEP, L_AWAY, L_BAND, L_COLLISIONS, L_CONTACT,
+                     L_COS, L_CRASH_T, L_CRASHED, L_DISTANCE, L_FITNESS, L_FREE, L_LAP, L_LIVE, L_MOVE, L_NB,
+                     L_NEAR, L_NF, L_NL, L_NR, L_PSI, L_R, L_RC, L_SB, L_SF, L_SIN, L_SL, L_SR, L_THETA, L_TURN,
+                     L_U, L_UC, L_V, L_VC, L_X, L_Y, L_YAW_STEP, MAP_ROW_WIDTH, N_DYN, N_LANE, N_RAYS, N_RESULTS,
+                     N_SENSORS_MAX, N_TASK_OUT, N_TRAJ, R_BACK, R_FRONT, R_HIT, R_LEFT, R_RIGHT, R_TASK, RES_BAND,
+                     RES_COLLISIONS, RES_COVERAGE, RES_CRASH_T, RES_DISTANCE, RES_FITNESS, RES_LAP, RES_PSI, RES_X,
+                     RES_Y, SENS_RSSI, TRAJ_COLUMNS, TSTATE_SIZE, VECTOR_MIN, TaskHooks)
 from .trees import ACTION, LESS
 from .world import BODY_RADIUS, Map
-
-# task kernel ids (each task module owns its id and hooks; gebt.tasks binds names to them)
-TASK_WALL_FOLLOWING = WF.TASK_ID
-TASK_NAVIGATION = NAV.TASK_ID
-N_TASK_OUT = len(NAV.METRICS)  # per-episode task outputs (the widest task's; NaN where a task has fewer)
 
 # controller kinds (one branch each in `_control`)
 CTRL_BT = 0
@@ -104,7 +112,6 @@ V_MAX = 1.0
 R_MAX = 3.0
 RANGE_MAX = 4.0
 CULL = RANGE_MAX + 1e-9  # m: _sense skips segments wholly farther than this in x or in y
-D_LEFT_LAG = WF.CHANGE_LAG  # ticks
 FITNESS_DT = 0.05  # fitness increments are weighted by dt / FITNESS_DT
 BIN_LENGTH = 0.05  # m, wall-coverage outline bins
 LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the start
@@ -136,43 +143,10 @@ def contact_release(dt):
     return V_MAX * dt + CONTACT_RELEASE
 SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this skip the collision test
 
-N_SENSORS_MAX = 10  # the navigation task's nine sensors and its raw RSSI sample
 CSTATE_SIZE = 56  # the full SGBA's row (gebt.sgba.NAV_STATE_SIZE, 52 with its 13-sample median) fits
 assert SGBA_STATE_SIZE <= CSTATE_SIZE and NAV_STATE_SIZE <= CSTATE_SIZE
-TSTATE_SIZE = 72  # the navigation task's row (gebt.tasks.navigation.T_STATE_SIZE, 68) fits
-assert NAV.T_STATE_SIZE <= TSTATE_SIZE and NAV.SENS_RSSI < N_SENSORS_MAX
-MAP_ROW_WIDTH = NAV.MAP_ROW + 8  # per map (`starts`): the start pose, then the task's map data (the room edges)
-
-TRAJ_COLUMNS = ("t", "x", "y", "psi", "u", "v", "r",
-                "front", "left", "right", "back",
-                "front_noisy", "left_noisy", "right_noisy", "back_noisy",
-                "cmd_u", "cmd_v", "cmd_r", "fitness", "collision")
-N_TRAJ = len(TRAJ_COLUMNS)
-# A recorded trajectory has the task's columns after these (Task.record; navigation: the RSSI sample and the
-# two direction sensors); one column wider still gets the controller's discrete state after each tick's
-# control step, cstate[0], in its last column (the SGBA state code; kinds without states leave whatever
-# cstate[0] holds).
-
-# A lane's state: row L_* of the group's `st` (N_LANE, n), one column per lane; from L_SF on, what one step
-# of a tick hands the next (the readings the controller sees, the crash test's outcome, the command). The
-# sensing reads rows L_X..L_SIN of every lane at once.
-(L_X, L_Y, L_COS, L_SIN, L_PSI, L_U, L_V, L_R, L_FITNESS, L_THETA, L_TURN, L_COLLISIONS, L_CONTACT, L_BAND,
- L_DISTANCE, L_AWAY, L_LAP, L_CRASH_T, L_CRASHED, L_NF, L_NL, L_NR, L_NB, L_FREE, L_YAW_STEP, L_LIVE,
- L_SF, L_SL, L_SR, L_SB, L_NEAR, L_UC, L_VC, L_RC, L_MOVE) = range(35)
-N_LANE = 35
-# The dynamics' new values, row D_* of the group's `dyn` (N_DYN, n)
-D_U, D_V, D_R, D_THETA, D_TURN, D_YAW_STEP, D_PSI = range(7)
-N_DYN = 7
-# The rays of one tick: row R_* of the group's `rays` (N_RAYS, n): the four true ranges (uncapped from
-# `_sense`, then capped), what the left ray hit, coded as one float (-1 nothing, i >= 0 segment i, -2 - i
-# circle i), and the task's geometry (`_task_geometry`)
-R_FRONT, R_BACK, R_LEFT, R_RIGHT, R_HIT, R_TASK = range(6)
-N_RAYS = 6
-# A lane's results: column RES_* of the group's `results` (n, N_RESULTS)
-RES_FITNESS, RES_COLLISIONS, RES_BAND, RES_DISTANCE, RES_COVERAGE, RES_LAP, RES_X, RES_Y, RES_PSI, RES_CRASH_T = \
-    range(10)
-N_RESULTS = 10
-VECTOR_MIN = 16  # lanes: below this a group casts lane by lane (LLVM's vector loop needs 16 iterations)
+# The rows and columns of a group's arrays (L_*, R_*, D_*, RES_*), the trajectory's columns and what a task
+# may use are gebt.layout's, shared with the task hooks.
 PAD_MIN = 8  # lanes: a group of PAD_MIN..VECTOR_MIN - 1 casts VECTOR_MIN, its extra columns copies of lane 0
 
 _M64 = (1 << 64) - 1
@@ -385,87 +359,6 @@ def _clip(v, lo, hi):
     return v
 
 
-# --- task hooks: dispatch to the task modules (gebt.tasks.*), which own them -------------------------------
-
-
-@njit(cache=True, inline="always")
-def _task_init(task, tstate):
-    if task == TASK_NAVIGATION:
-        NAV.init(tstate)
-
-
-@njit(cache=True, inline="always")
-def _task_normals(task):
-    """The standard normals a task draws every tick, after the rangers' (navigation: the RSSI sample's)."""
-    return 1 if task == TASK_NAVIGATION else 0
-
-
-@njit(cache=True, inline="always")
-def _task_geometry(task, seg, s0, s1, sx, sy, st, n, rays):
-    """The task's own geometry of this tick for every lane at once, into row R_TASK of `rays` (navigation: the
-    walls between each lane and the beacon at the start)."""
-    if task == TASK_NAVIGATION:
-        NAV.walls_crossed_lanes(seg, s0, s1, sx, sy, st[L_X], st[L_Y], n, n >= VECTOR_MIN, rays[R_TASK])
-
-
-@njit(cache=True, inline="always")
-def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens,
-                  sensing):
-    """Fill `sens` with the task's sensor vector from the noisy ranges, the task's normal of this tick, g, its
-    geometry (`_task_geometry`) and its sensing settings (`Task.sensing_row`)."""
-    if task == TASK_NAVIGATION:
-        NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens,
-                    sensing)
-    else:
-        WF.sensors(k, front, left, right, tstate, sens)
-
-
-@njit(cache=True, inline="always")
-def _task_fitness_lanes(task, k, n_ticks, n, weight, st, rays, starts, j, tstate):
-    """The task's fitness increment for tick k, x `weight` (dt / 0.05), on the true ranges and the pose at the
-    tick's start, into st[L_FITNESS] of every live lane; and its unweighted once-only bonus. Eq. 1 for every
-    lane at once (it vectorises; a stopped lane adds +0.0, which changes no fitness: one is never -0.0)."""
-    if task == TASK_NAVIGATION:
-        sx = starts[j, 0]
-        sy = starts[j, 1]
-        for g in range(n):
-            if st[L_LIVE, g] == 0.0:
-                continue
-            u = st[L_U, g]
-            v = st[L_V, g]
-            v_tot = 10.0 * math.sqrt(u * u + v * v)
-            shaped, bonus = NAV.fitness(k, n_ticks // 2, rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g],
-                                        v_tot, st[L_X, g], st[L_Y, g], sx, sy, starts, j, tstate[g])
-            st[L_FITNESS, g] += shaped * weight
-            st[L_FITNESS, g] += bonus
-    else:
-        for g in range(n):
-            u = st[L_U, g]
-            v = st[L_V, g]
-            v_tot = 10.0 * math.sqrt(u * u + v * v)
-            f = WF.fitness(rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g], v_tot, st[L_THETA, g]) * weight
-            st[L_FITNESS, g] += f if st[L_LIVE, g] != 0.0 else 0.0
-
-
-@njit(cache=True, inline="always")
-def _task_final(task, tstate, dt, out):
-    """The task's once-per-episode fitness term at the end; its per-episode outputs into `out`."""
-    if task == TASK_NAVIGATION:
-        NAV.outputs(tstate, dt, out)
-        return NAV.final(tstate)
-    return 0.0
-
-
-@njit(cache=True, inline="always")
-def _task_record(task, sens, traj, k):
-    if task == TASK_NAVIGATION:
-        traj[k, N_TRAJ] = sens[NAV.SENS_RSSI]
-        for c in range(4):  # rssi_direction, wall_direction, rssi_level, returning
-            traj[k, N_TRAJ + 1 + c] = sens[5 + c]
-        return N_TRAJ + 5
-    return N_TRAJ
-
-
 # --- controllers -----------------------------------------------------------------------------------------
 
 
@@ -478,7 +371,7 @@ def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x,
         return sgba_command(cstate, params[ctrl], front, left, right, psi, t)
     if kind == CTRL_SGBA_NAV:
         # the true position (flow-deck odometry) and the tick's raw RSSI sample, noise included
-        return sgba_nav_step(cstate, params[ctrl], front, left, right, psi, x, y, sens[NAV.SENS_RSSI], t)
+        return sgba_nav_step(cstate, params[ctrl], front, left, right, psi, x, y, sens[SENS_RSSI], t)
     return 0.0, 0.0, 0.0
 
 
@@ -1191,7 +1084,7 @@ def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
     weight = dt / FITNESS_DT
     _start(st, n, sx, sy, starts[j, 2], seg, il2, s0, s1, circ, c0, c1)
     for g in range(n):
-        _task_init(TASK, tstate[g])
+        task_init(tstate[g])
         if KIND == CTRL_SGBA_NAV:
             sgba_nav_init(cstate[g], params[ctrls[g]])
     (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
@@ -1202,13 +1095,13 @@ def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
             break
         t = k * dt
         fresh = period == 1 or k % period == 0
-        state, pstate, normals, gt, uniforms, gx, gy = _draws(state, pstate, fresh, sigma, _task_normals(TASK),
+        state, pstate, normals, gt, uniforms, gx, gy = _draws(state, pstate, fresh, sigma, TASK_NORMALS,
                                                               draw_dropout, draw_drift)
         # 1. true ranges, and the task's geometry
         _true_ranges(st, rays, n, cast, seg, s0, s1, circ, c0, c1)
-        _task_geometry(TASK, seg, s0, s1, sx, sy, st, cast, rays)
+        task_geometry(seg, s0, s1, sx, sy, st, cast, rays)
         # 2. the task's fitness on the state the sensors see
-        _task_fitness_lanes(TASK, k, n_ticks, n, weight, st, rays, starts, j, tstate)
+        task_fitness(k, n_ticks, n, weight, st, rays, starts, j, tstate)
         # 3. the noisy readings (every `period` ticks, held in between)
         if fresh:
             _readings(st, rays, n, sigma, normals, scale, bias, dropout, draw_dropout, uniforms, pert)
@@ -1219,8 +1112,9 @@ def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
             near = _metrics(st, rays, hits, g, t, dt, sx, sy, crash_thr, seg, seg_bin, seg_nb, seg_two, circ,
                             circ_bin, circ_nb)
             _seen(st, ring, g, k, sense_lat, pert, near)
-            _task_sensors(TASK, k, n_ticks, dt, st[L_SF, g], st[L_SL, g], st[L_SR, g], st[L_X, g], st[L_Y, g],
-                          sx, sy, st[L_YAW_STEP, g], gt, rays[R_TASK, g], tstate[g], sens[g], sensing)
+            task_sensors(k, n_ticks, dt, st[L_SF, g], st[L_SL, g], st[L_SR, g], st[L_X, g], st[L_Y, g],
+                         st[L_PSI, g], st[L_YAW_STEP, g], starts[j], gt, rays[R_TASK, g], tstate[g], sens[g],
+                         sensing)
         # 4. controllers
         if KIND == CTRL_BT:
             _walk_trees(st, cstate, sens, ctrls, n, prog)
@@ -1241,7 +1135,7 @@ def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
                 _command(st, ring, g, k, cmd_lat, speed_gain, yaw_gain)
             if record:
                 _record(traj, k, t, st, rays, g, uc, vc, rc)
-                if traj.shape[1] > _task_record(TASK, sens[g], traj, k):
+                if traj.shape[1] > task_record(sens[g], traj, k):
                     traj[k, traj.shape[1] - 1] = cstate[g, 0]  # the controller's discrete state
             live -= _halt(st, traj, g, k, crash, crash_thr, record)
         # 5b. the response, every lane at once
@@ -1252,7 +1146,7 @@ def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
                 live -= _move(st, dyn, traj, g, k, t, dt, crash, record, draw_drift, drift, gx, gy, seg, il2, s0,
                               s1, circ, c0, c1)
     for g in range(n):
-        _finish(st, hits, results, g, _task_final(TASK, tstate[g], dt, task_out[g]))
+        _finish(st, hits, results, g, task_final(tstate[g], dt, task_out[g]))
 
 
 GROUP_MAX = 32  # episodes a lockstep group: enough lanes for the vectorised cast, few enough for the cache
@@ -1405,39 +1299,58 @@ _FLYERS: dict = {}
 _FLYERS_LOCK = threading.Lock()
 
 
+def task_hooks(task: int) -> TaskHooks:
+    """The kernel hooks of the registered task whose kernel id is `task` (gebt.tasks)."""
+    from .tasks import task_of_kernel_id
+
+    return task_of_kernel_id(task).hooks
+
+
 def _flyer_callback(task: int, kind: int, perturbed: bool, recorded: bool):
-    """`_fly` for (task, kind, perturbed, recorded) as a C callback, neither compiled nor loaded yet. Its own
-    qualified name gives it its own file in numba's cache, whose index key is otherwise the same for all."""
+    """`_fly` for (task, kind, perturbed, recorded) as a C callback, neither compiled nor loaded yet: the
+    constants, and the task's hooks (`task_hooks`) as its `task_*` globals. Its own qualified name gives it its
+    own file in numba's cache, whose index key is otherwise the same for all; it is keyed on the files of this
+    module's and the task module's imports (gebt.numba_cache). A task defined outside gebt (a test's, a
+    user's) is compiled afresh each run: its file's name could be anyone's."""
     import types
 
     from numba.core.ccallback import CFunc
 
     task, kind, perturbed, recorded = int(task), int(kind), bool(perturbed), bool(recorded)
-    constants = {"TASK": task, "KIND": kind, "PERTURBED": perturbed, "RECORDED": recorded}
+    hooks = task_hooks(task)
+    constants = {"TASK": task, "KIND": kind, "PERTURBED": perturbed, "RECORDED": recorded,
+                 "task_init": hooks.init, "task_geometry": hooks.geometry, "task_fitness": hooks.fitness,
+                 "task_sensors": hooks.sensors, "task_final": hooks.final, "task_record": hooks.record,
+                 "TASK_NORMALS": int(hooks.normals)}
     source = types.FunctionType(_fly.__code__, {**globals(), **constants}, "_fly")
     source.__qualname__ = f"_fly_task{task}_kind{kind}_p{int(perturbed)}_r{int(recorded)}"
     cb = CFunc(source, (FLY_ARGS, _T.void), locals={}, options={"_nrt": False})
-    cb.enable_caching()
-    numba_cache.key(cb, __name__)
+    module = hooks.init.py_func.__module__
+    if module.partition(".")[0] == __name__.partition(".")[0]:
+        cb.enable_caching()
+        numba_cache.key(cb, __name__, module)
     return cb
 
 
 def _flyer(task: int, kind: int, perturbed: bool, recorded: bool):
     """`_fly` for (task, kind, perturbed, recorded), compiled or loaded from numba's cache on first use."""
     key = (int(task), int(kind), bool(perturbed), bool(recorded))
+    hooks = task_hooks(key[0])  # a task registered anew under an old id gets its own copy
     with _FLYERS_LOCK:
-        cb = _FLYERS.get(key)
+        cb = _FLYERS.get((*key, hooks))
         if cb is None:
             cb = _flyer_callback(*key)
             cb.compile()
-            _FLYERS[key] = cb
+            _FLYERS[(*key, hooks)] = cb
     return cb
 
 
 def flyer_cached(task: int, kind: int, perturbed: bool = False, recorded: bool = False) -> bool:
     """Whether numba's cache holds `_fly` for (task, kind, perturbed, recorded) for this source (numba's cache
-    internals)."""
+    internals; False for a task that is not cached)."""
     cb = _flyer_callback(task, kind, perturbed, recorded)
+    if type(cb._cache).__name__ == "NullCache":
+        return False
     index = cb._cache._cache_file._load_index()
     return cb._cache._index_key(cb._sig, cb._targetdescr.target_context.codegen()) in index
 
@@ -1532,8 +1445,11 @@ def outline_bins(m: Map) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
 
 
 def _map_row(m: Map) -> list[float]:
-    """The map's row of `starts`: its start pose, then the room grid's edges (zeros for a map without rooms)."""
-    return [*m.start, *(NAV.map_row(m) if m.rooms is not None else [0.0] * (MAP_ROW_WIDTH - 3))]
+    """The map's row of `starts`: its start pose, then its task's map data (`TaskHooks.map_data`), zeros after."""
+    from .tasks import get_task
+
+    data = list(get_task(m.task).hooks.map_data(m))
+    return [*m.start, *data, *[0.0] * (MAP_ROW_WIDTH - 3 - len(data))]
 
 
 def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
@@ -1564,6 +1480,18 @@ def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
         np.array([_map_row(m) for m in maps], np.float64).reshape(-1, MAP_ROW_WIDTH),
         np.array([stream_seed(m.noise_key, noise_seed) for m in maps], np.uint64),
     )
+
+
+def __getattr__(name):
+    # the task ids and d_left's lag this module named before each task module owned its kernel part
+    old = {"TASK_WALL_FOLLOWING": ("wall_following", "TASK_ID"), "TASK_NAVIGATION": ("navigation", "TASK_ID"),
+           "D_LEFT_LAG": ("wall_following", "CHANGE_LAG")}
+    if name in old:
+        import importlib
+
+        module, attr = old[name]
+        return getattr(importlib.import_module(f".tasks.{module}", __package__), attr)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 numba_cache.key_on_imports(__name__)  # the modules it inlines are part of its cache key

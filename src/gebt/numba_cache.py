@@ -80,11 +80,12 @@ def dependencies(name: str) -> tuple[str, ...]:
     return tuple(sorted(seen))
 
 
-def stamp(name: str):
-    """The stamps (modification time, size) of the files of `dependencies(name)`; None when one is not on
-    disk (a frozen install: nothing to go stale)."""
+def stamp(*names: str):
+    """The stamps (modification time, size) of the files of `dependencies` of every one of `names`; None when
+    one is not on disk (a frozen install: nothing to go stale)."""
+    modules = sorted(set().union(*(dependencies(name) for name in names)))
     try:
-        return tuple((m, os.stat(f).st_mtime, os.stat(f).st_size) for m in dependencies(name)
+        return tuple((m, os.stat(f).st_mtime, os.stat(f).st_size) for m in modules
                      if (f := _module_file(m)) is not None)
     except OSError:
         return None
@@ -94,12 +95,13 @@ def _cached(obj) -> bool:
     return getattr(obj, "_cache", None) is not None and type(obj._cache).__name__ != "NullCache"
 
 
-def key(obj, name: str) -> bool:
-    """Key `obj`'s cache (a numba dispatcher or cfunc with caching on) on `stamp(name)`; False (and its
-    caching turned off) when numba's cache lacks the internals this writes."""
+def key(obj, name: str, *more: str) -> bool:
+    """Key `obj`'s cache (a numba dispatcher or cfunc with caching on) on `stamp(name, *more)` (the kernel's
+    copy for a task: on the task module's imports too); False (and its caching turned off) when numba's cache
+    lacks the internals this writes."""
     cache_file = getattr(getattr(obj, "_cache", None), "_cache_file", None)
     if cache_file is not None and hasattr(cache_file, "_source_stamp"):
-        s = stamp(name)
+        s = stamp(name, *more)
         if s is not None:
             cache_file._source_stamp = s
         return True

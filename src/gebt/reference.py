@@ -29,6 +29,7 @@ from .perturb import draw as draw_perturbation
 from .perturb import resolve as resolve_perturbation
 from .sgba import SGBANavigator, SGBAReference
 from .tasks import navigation as NAV
+from .tasks import wall_following as WF
 from .trees import Command, Node, tick
 from .world import BODY_RADIUS, DEFAULT_CRASH, Map
 
@@ -248,7 +249,7 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         seen.append((nf, nl, nr, nb))
         sf, sl, sr, sb = seen[k - sense_lat] if k >= sense_lat else seen[0]
         lefts.append(sl)
-        d_left = sl - lefts[max(0, k - K.D_LEFT_LAG)]
+        d_left = sl - lefts[max(0, k - WF.CHANGE_LAG)]
         if nav:
             rights.append(sr)
             sample = NAV.beacon_rssi(m, x, y, noise)

@@ -16,11 +16,12 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import kernel as K
 from . import numba_cache
 from . import trees as T
 from .errors import GebtError
 from .sensors import WALL_FOLLOWING, SensorSet
+from .tasks import navigation as NAV
+from .tasks import wall_following as WF
 
 IDLE, SUCCESS, FAILURE = 0, 1, 2
 STATUS_LETTERS = ("", "S", "F")  # as trace.csv writes them
@@ -157,15 +158,15 @@ def sensor_rows(task, front, left, right, back=None, rssi_direction=None, wall_d
 
     task = get_task(task)
     left, right = np.asarray(left, np.float64), np.asarray(right, np.float64)
-    back_idx = np.maximum(np.arange(len(left)) - K.D_LEFT_LAG, 0)
+    back_idx = np.maximum(np.arange(len(left)) - WF.CHANGE_LAG, 0)
     columns = [front, left, right, left - left[back_idx]]
-    if task.kernel_id == K.TASK_NAVIGATION:
+    if task.kernel_id == NAV.TASK_ID:
         if rssi_direction is None or wall_direction is None:
             raise GebtError("navigation sensor rows need the recorded rssi_direction and wall_direction")
         columns += [right - right[back_idx], rssi_direction, wall_direction]
         if rssi_level is not None and returning is not None:  # the extended set's (recorded since issue 23)
             columns += [rssi_level, returning]
-    elif task.kernel_id != K.TASK_WALL_FOLLOWING:
+    elif task.kernel_id != WF.TASK_ID:
         raise GebtError(f"task {task.name}: no sensor derivation for traces")
     return np.column_stack(columns).astype(np.float64)
 

@@ -2,11 +2,11 @@
 
 One module per task owns its parts: `wall_following` (the thesis's first experiment) and `navigation` (the
 exploration-and-return experiment of SPEC 11: its nine-room arenas, sensors, fitness and metrics). Each has
-its map generator, its pure-Python references and its kernel hooks (njit functions gebt.kernel inlines,
-dispatching on the task's TASK_ID). A `Task` binds a name to its sensor set (gebt.sensors), its default
+its map generator, its pure-Python references and its kernel hooks (`HOOKS`, a gebt.layout.TaskHooks of
+njit functions the kernel inlines into the copy of its tick loop it compiles for the task). A `Task` binds a name to its sensor set (gebt.sensors), its default
 episode duration, its map generator, its kernel id, the names of its per-episode outputs, its start placements
 and its sensor sets with their kernel settings (`Task.sensing_row`). Adding a task:
-a module here with those parts, one dispatch line per hook in gebt.kernel, and an entry in TASKS.
+a module with those parts and one `register(TASK)` (a built-in task: its entry in TASKS below).
 """
 
 from __future__ import annotations
@@ -24,6 +24,41 @@ TASKS: dict[str, Task] = {t.name: t for t in (WALL_FOLLOWING_TASK, NAVIGATION_TA
 
 # every task's map generator (map files name one of these)
 MAP_GENERATORS = {t.name: t.make_map for t in TASKS.values()}
+
+
+def register(task: Task) -> Task:
+    """Make `task` one of the tasks every command and API call knows (its name and kernel id new), checked
+    against what the kernel holds (gebt.layout); GebtError naming the problem."""
+    from .. import layout
+
+    if task.name in TASKS:
+        raise GebtError(f"a task named {task.name!r} is already registered")
+    if any(t.kernel_id == task.kernel_id for t in TASKS.values()):
+        raise GebtError(f"task {task.name!r}: kernel id {task.kernel_id} is {task_of_kernel_id(task.kernel_id).name}'s")
+    if not isinstance(task.hooks, layout.TaskHooks):
+        raise GebtError(f"task {task.name!r} has no kernel hooks (a gebt.layout.TaskHooks)")
+    for what, n, most in (("state", task.hooks.state_size, layout.TSTATE_SIZE),
+                          ("sensors", max(len(s) for s in task.sensor_sets), layout.N_SENSORS_MAX),
+                          ("metrics", len(task.metrics), layout.N_TASK_OUT)):
+        if n > most:
+            raise GebtError(f"task {task.name!r}: its {what} need {n} floats of the kernel's {most}")
+    TASKS[task.name] = task
+    MAP_GENERATORS[task.name] = task.make_map
+    return task
+
+
+def unregister(name: str) -> None:
+    """Forget the task `name` registered (tests)."""
+    TASKS.pop(name, None)
+    MAP_GENERATORS.pop(name, None)
+
+
+def task_of_kernel_id(kernel_id: int) -> Task:
+    """The registered task whose kernel id is `kernel_id`."""
+    for t in TASKS.values():
+        if t.kernel_id == kernel_id:
+            return t
+    raise GebtError(f"no task has kernel id {kernel_id} (tasks: {', '.join(TASKS)})")
 
 
 def make_map(task: str, seed: int, start: str | None = None) -> Map:
@@ -152,4 +187,5 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
 
 
 __all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_start",
-           "infer_task", "make_map", "run_sensors", "run_start", "run_task", "task_of_sensor_set"]
+           "infer_task", "make_map", "register", "run_sensors", "run_start", "run_task", "task_of_kernel_id",
+           "task_of_sensor_set", "unregister"]

@@ -21,6 +21,8 @@ from numba import njit
 
 from .. import numba_cache
 from ..errors import GebtError
+from ..layout import L_FITNESS, L_LIVE, L_U, L_V, L_X, L_Y, N_TRAJ, R_FRONT, R_LEFT, R_RIGHT, R_TASK, SENS_RSSI, \
+    VECTOR_MIN, TaskHooks
 from ..sensors import EXPLORATION, EXTENDED, SensorSet
 from ..world import START_CLEARANCE, Map, RoomGrid, _check_seed, point_clearance, room_walls
 from .task import Task
@@ -537,9 +539,9 @@ def episode_metrics(x, y, start, rooms: RoomGrid | None, dt: float = 0.05,
     return out
 
 
-# --- kernel hooks (inlined into gebt.kernel, which dispatches on TASK_ID; the references above are the oracle) ---
+# --- kernel hooks (HOOKS, inlined into the kernel's tick loop; the references above are the oracle) --------
 
-TASK_ID = 1  # the kernel's task id
+TASK_ID = 1  # the kernel's task id (its copies of the tick loop are named by it)
 
 # the episode's task state row (kernel tstate) while flying this task
 T_DLEFT = 0  # 10 left readings (d_left)
@@ -574,9 +576,10 @@ T_STATE_SIZE = T_MEANS + RING
 
 # the sensor vector: the extended set's nine (the thesis's seven first), then the tick's raw RSSI sample
 # (SGBA reads it)
+SENS_RSSI_DIRECTION = 5
 SENS_LEVEL = 7
 SENS_RETURNING = 8
-SENS_RSSI = 9
+assert SENS_RSSI == 9  # gebt.layout's slot for the raw RSSI sample, after the nine
 MAP_ROW = 3  # the kernel's per-map row: (x, y, psi) of the start, then the column edges, then the row edges
 # extra columns of a recorded trajectory: the raw RSSI sample, then the sensors past the ranges' five
 RECORD = ("rssi", "rssi_direction", "wall_direction", "rssi_level", "returning")
@@ -724,10 +727,10 @@ def sensors(k, half, dt, front, left, right, x, y, sx, sy, yaw_step, g, walls, t
     m = int(sensing[1])
     _rssi_add(tstate, sample, k >= half, max(1.0, np.rint(RSSI_WINDOW / dt)), first, m)
     if first:
-        sens[5] = tstate[T_FDIR]
+        sens[SENS_RSSI_DIRECTION] = tstate[T_FDIR]
     else:
-        sens[5] = 0.0 if k < tstate[T_FORCED] else tstate[T_RDIR]
-    sens[6] = tstate[T_WDIR]
+        sens[SENS_RSSI_DIRECTION] = 0.0 if k < tstate[T_FORCED] else tstate[T_RDIR]
+    sens[SENS_RSSI_DIRECTION + 1] = tstate[T_WDIR]
     # before the first window closes, the open window's mean (it holds this tick's sample)
     sens[SENS_LEVEL] = tstate[T_LEVEL] if tstate[T_WINDOWS] > 0.0 else tstate[T_RSUM] / tstate[T_RCOUNT]
     sens[SENS_RETURNING] = 1.0 if k >= half else 0.0
@@ -823,6 +826,57 @@ def outputs(tstate, dt, out):
         out[7 + i] = tstate[slot] * dt if tstate[slot] >= 0.0 else np.nan
 
 
+@njit(cache=True, inline="always")
+def kernel_geometry(seg, s0, s1, sx, sy, st, n, rays):
+    """The walls between each lane and the beacon at the start, into rays[R_TASK] (`walls_crossed_lanes`)."""
+    walls_crossed_lanes(seg, s0, s1, sx, sy, st[L_X], st[L_Y], n, n >= VECTOR_MIN, rays[R_TASK])
+
+
+@njit(cache=True, inline="always")
+def kernel_fitness(k, n_ticks, n, weight, st, rays, starts, j, tstate):
+    """`fitness` of every live lane, lane by lane: Eq. 2's increment x weight, then its once-only bonus."""
+    sx = starts[j, 0]
+    sy = starts[j, 1]
+    for g in range(n):
+        if st[L_LIVE, g] == 0.0:
+            continue
+        u = st[L_U, g]
+        v = st[L_V, g]
+        v_tot = 10.0 * math.sqrt(u * u + v * v)
+        shaped, bonus = fitness(k, n_ticks // 2, rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g], v_tot,
+                                st[L_X, g], st[L_Y, g], sx, sy, starts, j, tstate[g])
+        st[L_FITNESS, g] += shaped * weight
+        st[L_FITNESS, g] += bonus
+
+
+@njit(cache=True, inline="always")
+def kernel_sensors(k, n_ticks, dt, front, left, right, x, y, psi, yaw_step, row, normal, geometry, tstate, sens,
+                   sensing):
+    """`sensors`, returning from half time on."""
+    sensors(k, n_ticks // 2, dt, front, left, right, x, y, row[0], row[1], yaw_step, normal, geometry, tstate,
+            sens, sensing)
+
+
+@njit(cache=True, inline="always")
+def kernel_final(tstate, dt, out):
+    """The METRICS into `out`; the end term `final`."""
+    outputs(tstate, dt, out)
+    return final(tstate)
+
+
+@njit(cache=True, inline="always")
+def kernel_record(sens, traj, k):
+    """RECORD: the raw RSSI sample, then rssi_direction, wall_direction, rssi_level and returning."""
+    traj[k, N_TRAJ] = sens[SENS_RSSI]
+    for c in range(4):
+        traj[k, N_TRAJ + 1 + c] = sens[SENS_RSSI_DIRECTION + c]
+    return N_TRAJ + 1 + 4
+
+
+HOOKS = TaskHooks(init, kernel_geometry, kernel_fitness, kernel_sensors, kernel_final, kernel_record, normals=1,
+                  map_data=map_row, state_size=T_STATE_SIZE)
+
+
 def outcome(metrics: dict) -> str:
     """An episode's navigation metrics (as `fly` gives them) in a few words, for figure titles and summaries."""
     t = metrics.get("start_found_time")
@@ -833,7 +887,7 @@ def outcome(metrics: dict) -> str:
 NAVIGATION_TASK = Task(
     TASK_NAME, SENSORS, DURATION, nine_rooms, TASK_ID,
     "explore nine rooms for the first half, then find the start by a noisy radio beacon (thesis Eq. 2)",
-    METRICS, RECORD, START_PLACEMENTS, RECORDED_START, SENSOR_SETS, sensing_row,
+    METRICS, RECORD, START_PLACEMENTS, RECORDED_START, SENSOR_SETS, sensing_row, HOOKS,
 )
 
 

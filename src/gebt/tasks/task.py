@@ -29,6 +29,7 @@ class Task:
     # (it checks the set's settings; None: the task's sensors have no settings, the row is empty)
     sensor_sets: tuple = ()  # empty: `sensors` alone
     sensing: Callable[[SensorSet], np.ndarray] | None = None
+    hooks: object = None  # its part of the kernel, a gebt.layout.TaskHooks (gebt.kernel flies it)
 
     def __post_init__(self):
         if not self.sensor_sets:

@@ -1,0 +1,163 @@
+"""A third task defined here alone flies through gebt (issue 22): adding a task is one module (this one: its
+map generator, sensor set, kernel hooks and the `Task`) and one registry call, nothing in gebt edited.
+
+The "goal" task: an empty 5 x 5 m room, the start in the south-west, a goal whose place is map data (north-
+east, drawn from the seed); the sensors are the three rangers and the goal's bearing; the fitness counts the
+time within GOAL_RADIUS of the goal and ends with minus the closest approach; its metric is that approach.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from numba import njit
+
+from gebt import kernel as K
+from gebt import tasks
+from gebt.errors import GebtError
+from gebt.layout import L_FITNESS, L_LIVE, L_X, L_Y, N_TRAJ, TaskHooks
+from gebt.sensors import Sensor, SensorSet
+from gebt.simulation import fly, simulate
+from gebt.tasks import Task
+from gebt.trees import parse_tree
+from gebt.world import Map
+
+SIZE = 5.0
+GOAL_RADIUS = 0.5
+GOAL_SENSORS = SensorSet("goal", (Sensor("front", 0.0, 2.55, False), Sensor("left", 0.0, 2.55, False),
+                                  Sensor("right", 0.0, 2.55, False), Sensor("bearing", 0.0, math.pi, True, "rad")))
+TASK_ID = 7
+
+
+def goal_room(seed: int) -> Map:
+    rng = np.random.default_rng(seed)
+    walls = [(0, 0, SIZE, 0), (SIZE, 0, SIZE, SIZE), (SIZE, SIZE, 0, SIZE), (0, SIZE, 0, 0)]
+    goal = rng.uniform(3.0, 4.5, 2)
+    m = Map(SIZE, SIZE, walls, [], (1.0, 1.0, float(rng.uniform(-math.pi, math.pi))), seed, "goal-room", "goal")
+    object.__setattr__(m, "goal", tuple(goal))
+    return m
+
+
+def map_data(m: Map) -> list:
+    return list(goal_room(m.seed).goal if m.seed is not None else (4.0, 4.0))
+
+
+@njit(inline="always")
+def init(tstate):
+    tstate[0] = np.inf  # the closest approach so far
+
+
+@njit(inline="always")
+def geometry(seg, s0, s1, sx, sy, st, n, rays):
+    pass
+
+
+@njit(inline="always")
+def fitness(k, n_ticks, n, weight, st, rays, starts, j, tstate):
+    gx = starts[j, 3]
+    gy = starts[j, 4]
+    for g in range(n):
+        if st[L_LIVE, g] == 0.0:
+            continue
+        dx = st[L_X, g] - gx
+        dy = st[L_Y, g] - gy
+        d = math.sqrt(dx * dx + dy * dy)
+        if d < tstate[g, 0]:
+            tstate[g, 0] = d
+        if d < GOAL_RADIUS:
+            st[L_FITNESS, g] += 0.01 * weight
+
+
+@njit(inline="always")
+def sensors(k, n_ticks, dt, front, left, right, x, y, psi, yaw_step, row, normal, geometry, tstate, sens,
+            sensing):
+    sens[0] = front
+    sens[1] = left
+    sens[2] = right
+    b = math.atan2(row[4] - y, row[3] - x) - psi
+    sens[3] = math.atan2(math.sin(b), math.cos(b))
+
+
+@njit(inline="always")
+def final(tstate, dt, out):
+    out[0] = tstate[0]
+    return -tstate[0]
+
+
+@njit(inline="always")
+def record(sens, traj, k):
+    traj[k, N_TRAJ] = sens[3]
+    return N_TRAJ + 1
+
+
+GOAL_TASK = Task("goal", GOAL_SENSORS, 30.0, goal_room, TASK_ID, "reach the goal in an empty room",
+                 metrics=("closest",), record=("bearing",),
+                 hooks=TaskHooks(init, geometry, fitness, sensors, final, record, map_data=map_data, state_size=1))
+HOMER = """selector
+    sequence
+        front < 0.3
+        action speed=0.0 yaw=1.5
+    sequence
+        bearing > 0.15
+        action speed=0.2 yaw=1.0
+    sequence
+        bearing < -0.15
+        action speed=0.2 yaw=-1.0
+    action speed=0.4 yaw=0.0
+"""
+
+
+@pytest.fixture
+def goal_task():
+    tasks.register(GOAL_TASK)
+    yield GOAL_TASK
+    tasks.unregister("goal")
+
+
+def _expected(episode) -> tuple[float, float]:
+    """The fitness and closest approach of a recorded episode, from its trajectory, in Python."""
+    gx, gy = episode.map.goal
+    d = np.sqrt((episode["x"] - gx) ** 2 + (episode["y"] - gy) ** 2)
+    total = 0.0
+    for dk in d:
+        if dk < GOAL_RADIUS:
+            total += 0.01
+    return total - d.min(), d.min()
+
+
+def test_a_task_from_one_module_flies_through_simulate_and_fly(goal_task):
+    tree = parse_tree(HOMER, GOAL_SENSORS)
+    ep = fly(tree, 3, task="goal")
+    assert ep.columns[-1] == "bearing" and len(ep.trajectory) == 600
+    fitness, closest = _expected(ep)
+    assert ep.metrics["closest"] == pytest.approx(closest, abs=1e-12)
+    assert ep.metrics["fitness"] == pytest.approx(fitness, abs=1e-12)
+    assert closest < GOAL_RADIUS  # the homer gets there
+    bearing = np.arctan2(ep.map.goal[1] - ep["y"], ep.map.goal[0] - ep["x"]) - ep["psi"]
+    assert np.allclose(ep["bearing"], np.arctan2(np.sin(bearing), np.cos(bearing)), atol=1e-12)
+    res = simulate([tree, "sgba"], range(4), task="goal")
+    assert res.task == "goal" and res.fitness.shape == (2, 4) and res.closest.shape == (2, 4)
+    assert res.fitness[0, 3] == ep.metrics["fitness"] and res.closest[0, 3] == ep.metrics["closest"]
+    assert (res.closest[0] < res.closest[1]).all()  # homing beats following walls
+
+
+def test_a_task_outside_gebt_is_not_cached_and_leaves_the_built_in_kernels_alone(goal_task):
+    assert type(K._flyer_callback(TASK_ID, K.CTRL_BT, False, False)._cache).__name__ == "NullCache"
+    assert not K.flyer_cached(TASK_ID, K.CTRL_BT)
+    wall = tasks.get_task("wall-following").kernel_id
+    assert type(K._flyer_callback(wall, K.CTRL_BT, False, False)._cache).__name__ != "NullCache"
+
+
+def test_registering_refuses_a_taken_name_or_kernel_id_and_what_the_kernel_cannot_hold(goal_task):
+    with pytest.raises(GebtError, match="already"):
+        tasks.register(GOAL_TASK)
+    with pytest.raises(GebtError, match="kernel id"):
+        tasks.register(Task("other", GOAL_SENSORS, 30.0, goal_room, tasks.get_task("navigation").kernel_id,
+                            hooks=GOAL_TASK.hooks))
+    with pytest.raises(GebtError, match="state"):
+        tasks.register(Task("big", GOAL_SENSORS, 30.0, goal_room, 8, hooks=GOAL_TASK.hooks._replace(
+            state_size=10 ** 6)))
+    with pytest.raises(GebtError, match="hooks"):
+        tasks.register(Task("none", GOAL_SENSORS, 30.0, goal_room, 9))
