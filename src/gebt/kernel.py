@@ -608,50 +608,42 @@ def _start(st, n, x, y, psi, seg, il2, s0, s1, circ, c0, c1):
         st[L_LIVE, g] = 1.0
 
 
+@_STEP
+def _nominal(state):
+    """The nominal drone, as `_perturbation` returns the perturbed one (pstate: `state`, never drawn from)."""
+    return state, 0, 0, 0.0, 1.0, 0.0, 1.0, 1.0, K_V, K_R, 0.0, False, False
+
+
 @_BLOCK
-def _perturbation(perturb, state, dt, pert):
+def _perturbation(perturb, state, dt):
     """The episode's perturbed parameters (the same for every lane), drawn once at the start from the
-    perturbation stream seeded from the map's noise stream's first state; the nominal values when not `pert`.
+    perturbation stream seeded from the map's noise stream's first state (a parameter whose range is one
+    value is that value, drawing nothing).
 
     perturb : (2 N_PERTURB,) float64, (lo, hi) per parameter P_* (gebt.perturb.Perturbation.array)
     state : uint64, the map's noise stream's first state
     dt : float, s a tick
-    pert : bool, a non-empty `perturb` (PERTURBED)
     Returns (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift,
     draw_dropout, draw_drift): the perturbation stream's state after the draws, latencies in ticks, the
     rangers' bias (m) and scale factor, dropout probability, command gains, response rates (1/s), the drift's
     sigma a tick (m), and whether dropouts and drift draw every tick (their range, not the value drawn)."""
-    kv = K_V
-    kr = K_R
-    cmd_lat = 0
-    sense_lat = 0
-    bias = 0.0
-    scale = 1.0
-    dropout = 0.0
-    yaw_gain = 1.0
-    speed_gain = 1.0
-    drift = 0.0
-    draw_dropout = False
-    draw_drift = False
-    pstate = state
-    if pert:
-        _, pstate = _splitmix(state ^ U_PERTURB_SALT)
-        pstate, pv = _perturb_value(perturb, P_CMD_LATENCY, pstate)
-        cmd_lat = int(pv)
-        pstate, pv = _perturb_value(perturb, P_SENSE_LATENCY, pstate)
-        sense_lat = int(pv)
-        pstate, bias = _perturb_value(perturb, P_BIAS, pstate)
-        pstate, pv = _perturb_value(perturb, P_SCALE, pstate)
-        scale = 1.0 + pv
-        pstate, dropout = _perturb_value(perturb, P_DROPOUT, pstate)
-        pstate, yaw_gain = _perturb_value(perturb, P_YAW_GAIN, pstate)
-        pstate, speed_gain = _perturb_value(perturb, P_SPEED_GAIN, pstate)
-        pstate, kv = _perturb_value(perturb, P_KV, pstate)
-        pstate, kr = _perturb_value(perturb, P_KR, pstate)
-        pstate, drift = _perturb_value(perturb, P_DRIFT, pstate)
-        drift *= math.sqrt(dt)
-        draw_dropout = perturb[2 * P_DROPOUT + 1] > 0.0
-        draw_drift = perturb[2 * P_DRIFT + 1] > 0.0
+    _, pstate = _splitmix(state ^ U_PERTURB_SALT)
+    pstate, pv = _perturb_value(perturb, P_CMD_LATENCY, pstate)
+    cmd_lat = int(pv)
+    pstate, pv = _perturb_value(perturb, P_SENSE_LATENCY, pstate)
+    sense_lat = int(pv)
+    pstate, bias = _perturb_value(perturb, P_BIAS, pstate)
+    pstate, pv = _perturb_value(perturb, P_SCALE, pstate)
+    scale = 1.0 + pv
+    pstate, dropout = _perturb_value(perturb, P_DROPOUT, pstate)
+    pstate, yaw_gain = _perturb_value(perturb, P_YAW_GAIN, pstate)
+    pstate, speed_gain = _perturb_value(perturb, P_SPEED_GAIN, pstate)
+    pstate, kv = _perturb_value(perturb, P_KV, pstate)
+    pstate, kr = _perturb_value(perturb, P_KR, pstate)
+    pstate, drift = _perturb_value(perturb, P_DRIFT, pstate)
+    drift *= math.sqrt(dt)
+    draw_dropout = perturb[2 * P_DROPOUT + 1] > 0.0
+    draw_drift = perturb[2 * P_DRIFT + 1] > 0.0
     return (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
             draw_drift)
 
@@ -1087,8 +1079,12 @@ def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
         task_init(tstate[g])
         if KIND == CTRL_SGBA_NAV:
             sgba_nav_init(cstate[g], params[ctrls[g]])
-    (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
-     draw_drift) = _perturbation(perturb, state, dt, pert)
+    if pert:  # (a branch of PERTURBED's: a nominal copy compiles no draws)
+        (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
+         draw_drift) = _perturbation(perturb, state, dt)
+    else:
+        (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
+         draw_drift) = _nominal(state)
     live = n
     for k in range(n_ticks):
         if live == 0:
