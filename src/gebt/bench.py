@@ -85,7 +85,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     maps_s = time.perf_counter() - t0
     # the first call compiles the kernels or loads them from numba's cache
     t0 = time.perf_counter()
-    simulate(trees[:1], maps[:1], task=task, duration=dt, dt=dt, threads=threads)
+    simulate(trees[:1], maps[:1], task=task, duration=dt, dt=dt, threads=threads, sensors=sensors)
     warmup_s = time.perf_counter() - t0
     t0, c0 = time.perf_counter(), time.process_time()
     res = simulate(trees, maps, task=task, duration=duration, dt=dt, threads=threads, sensors=sensors, **model)
@@ -250,9 +250,9 @@ def command_figures(seed: int = 1, threads: int | None = None, **options) -> dic
     from pathlib import Path
 
     from .errors import GebtError
-    from .evolution import EvolveConfig, _task_duration
+    from .evolution import EvolveConfig, task_duration
 
-    cfg = EvolveConfig(**_task_duration({"seed": seed, **options})).validate()
+    cfg = EvolveConfig(**task_duration({"seed": seed, **options})).validate()
     # this gebt, not another one the child's path might find first
     source = str(Path(__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join(p for p in (source, os.environ.get("PYTHONPATH")) if p)}

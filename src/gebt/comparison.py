@@ -13,6 +13,7 @@ import csv
 import io
 import math
 import re
+import sys
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from . import analysis as A
 from .errors import GebtError
+from .progress import Progress
 from .world import DEFAULT_CRASH
 
 # results.csv columns after `controller` and `map_seed`: (csv name, BatchResult metric)
@@ -224,44 +226,49 @@ class Comparison:
     def pairs(self) -> list[dict]:
         return self.summary["comparisons"]
 
-    def figures(self) -> dict[str, object]:
-        """File name -> matplotlib figure: scatter, distribution, objective space (mean fitness against mean
-        collisions, with bootstrap CIs), the found-radius curve (navigation), and a bootstrap figure per pair."""
+    def figure_makers(self) -> dict:
+        """File name -> a function making that matplotlib figure: scatter, distribution, objective space (mean
+        fitness against mean collisions, with bootstrap CIs), the found-radius curve (navigation), and a
+        bootstrap figure per pair. Made one at a time, a study's 20 bootstrap figures are never open at once."""
+        from functools import partial
+
         from . import plots
 
-        figs = {"scatter.png": plots.scatter(self.fitness, self.map_seeds),
-                "distribution.png": plots.distribution(self.fitness),
-                "objectives.png": plots.objective_space({n: self.metrics[n]["fitness"] for n in self.names},
-                                                        {n: self.metrics[n]["collisions"] for n in self.names},
-                                                        n_resamples=min(self.summary["settings"]["n_resamples"],
-                                                                        10_000))}
+        makers = {"scatter.png": partial(plots.scatter, self.fitness, self.map_seeds),
+                  "distribution.png": partial(plots.distribution, self.fitness),
+                  "objectives.png": partial(plots.objective_space,
+                                            {n: self.metrics[n]["fitness"] for n in self.names},
+                                            {n: self.metrics[n]["collisions"] for n in self.names},
+                                            n_resamples=min(self.summary["settings"]["n_resamples"], 10_000))}
         if all("closest_return" in self.metrics[n] for n in self.names):  # navigation: the found-radius curve
-            figs["found_radius.png"] = plots.found_radius({n: self.metrics[n]["closest_return"] for n in self.names})
+            makers["found_radius.png"] = partial(plots.found_radius,
+                                                 {n: self.metrics[n]["closest_return"] for n in self.names})
         for pair in self.pairs():
             ref, ctl = pair["reference"], pair["controller"]
-            figs[f"bootstrap_{file_label(ctl)}_vs_{file_label(ref)}.png"] = plots.bootstrap_figure(
-                self.nulls[(ref, ctl)], pair["mean_difference"], pair["p_value"], ref, ctl)
-        return figs
+            makers[f"bootstrap_{file_label(ctl)}_vs_{file_label(ref)}.png"] = partial(
+                plots.bootstrap_figure, self.nulls[(ref, ctl)], pair["mean_difference"], pair["p_value"], ref, ctl)
+        return makers
+
+    def figures(self) -> dict[str, object]:
+        """File name -> matplotlib figure, every one of `figure_makers`."""
+        return {name: make() for name, make in self.figure_makers().items()}
 
     def write(self, directory, dpi: int = 110) -> list[Path]:
         """Write results.csv, summary.json and the figures into `directory` (each file atomically)."""
-        return write_results(directory, self.to_csv(), self.summary, self.figures, dpi)
+        return write_results(directory, self.to_csv(), self.summary, self.figure_makers(), dpi)
 
 
-def write_results(directory, csv_text: str, summary: dict, figures, dpi: int = 110) -> list[Path]:
-    """results.csv, summary.json and the figures `figures()` makes (file name -> figure) in `directory`, each
-    atomically (a comparison's or a robustness study's folder)."""
-    import matplotlib.pyplot as plt
-
+def write_results(directory, csv_text: str, summary: dict, figure_makers: dict, dpi: int = 110) -> list[Path]:
+    """results.csv, summary.json and the figures of `figure_makers` (file name -> a function making it) in
+    `directory`, each atomically (a comparison's or a robustness study's folder)."""
     from .fileio import save_figure, write_json, write_text
 
     out = Path(directory)
     if out.exists() and not out.is_dir():
         raise GebtError(f"{out}: exists and is not a directory")
     paths = [write_text(out / "results.csv", csv_text), write_json(out / "summary.json", summary)]
-    for name, fig in figures().items():
-        paths.append(save_figure(fig, out / name, dpi=dpi))
-        plt.close(fig)
+    for name, make in figure_makers.items():
+        paths.append(save_figure(make(), out / name, dpi=dpi))  # save_figure closes it
     return paths
 
 
@@ -308,8 +315,10 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     for s, n in zip(specs, names):
         s.name = n
     ref_index = _reference_index(reference, specs)
-    bar = _Bar(progress, maps, len(specs) - 1)
-    with bar:
+    # a bar over the maps flown and the bootstrap tests on a terminal only: logs and pipes get none
+    with Progress(progress and sys.stderr.isatty(), ("{task.description}", "bar", "count", "remaining"),
+                  transient=True) as bar:
+        flying, testing = bar.add("maps flown", maps), bar.add("bootstrap tests", len(specs) - 1)
         # the noise stream and start pose come from each map's seed only, so flying the maps in several
         # calls gives the same episodes as one call
         parts = []
@@ -319,7 +328,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
                                   sensor_noise=sensor_noise, noise_seed=noise_seed, threads=threads, crash=crash,
                                   crash_threshold=crash_threshold, sensor_period=sensor_period,
                                   perturb=perturb, run_batch=run_batch, start=start))
-            bar.flown(len(chunk))
+            bar.advance(flying, len(chunk))
         res = parts[0]
         metrics = {n: {col: np.concatenate([getattr(r, attr)[i] for r in parts]) for col, attr in result_columns(task)}
                    for i, n in enumerate(names)}
@@ -334,7 +343,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
             nulls[(ref, n)] = null
             pairs.append({"reference": ref, "controller": n, "mean_difference": A.mean_difference(a, b),
                           "p_value": p, "ci_level": level, "ci_low": lo, "ci_high": hi})
-            bar.tested()
+            bar.advance(testing)
 
     per_controller = []
     for s in specs:
@@ -378,42 +387,6 @@ def _reference_index(reference, specs: list[ControllerSpec]) -> int:
                 return i
     raise GebtError(f"reference {reference!r} is not one of the controllers compared "
                     f"({', '.join(s.name for s in specs)})")
-
-
-class _Bar:
-    """A rich progress bar on stderr over the maps flown and the bootstrap tests; nothing when disabled or
-    when stderr is not a terminal (logs and pipes get no bar)."""
-
-    def __init__(self, enabled: bool, maps: int, tests: int):
-        import sys
-
-        self.enabled = enabled and sys.stderr.isatty()
-        self.maps, self.tests, self.progress = maps, tests, None
-
-    def __enter__(self):
-        if self.enabled:
-            from rich.console import Console
-            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-            self.progress = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
-                                     TimeRemainingColumn(), console=Console(stderr=True), transient=True)
-            self.progress.__enter__()
-            self.fly = self.progress.add_task("maps flown", total=self.maps)
-            self.test = self.progress.add_task("bootstrap tests", total=self.tests)
-        return self
-
-    def flown(self, n: int):
-        if self.progress is not None:
-            self.progress.advance(self.fly, n)
-
-    def tested(self):
-        if self.progress is not None:
-            self.progress.advance(self.test)
-
-    def __exit__(self, *exc):
-        if self.progress is not None:
-            self.progress.__exit__(*exc)
-        return False
 
 
 def _crash_summary(crash_time: np.ndarray, duration: float) -> dict:
