@@ -884,6 +884,19 @@ def _record(traj, k, t, st, rays, g, uc, vc, rc):
 
 
 @_STEP
+def _rest(st, traj, g, k, record):
+    """Lane g at rest where it is this tick (no motion applied: u, v, r and the heading step zero), its
+    fitness and no collision recorded."""
+    st[L_U, g] = 0.0
+    st[L_V, g] = 0.0
+    st[L_R, g] = 0.0
+    st[L_YAW_STEP, g] = 0.0
+    if record:
+        traj[k, 18] = st[L_FITNESS, g]
+        traj[k, 19] = 0.0
+
+
+@_STEP
 def _halt(st, traj, g, k, crash, crash_thr, record):
     """Step 5a for live lane g: the crash models' halt. Under CRASH_STOP a lane whose true range fell below the
     threshold this tick (st[L_NEAR]) stops for good; under CRASH_HOLD a tick whose smallest seen reading is
@@ -896,13 +909,7 @@ def _halt(st, traj, g, k, crash, crash_thr, record):
     if not halt:
         return 0
     st[L_MOVE, g] = 0.0
-    st[L_U, g] = 0.0
-    st[L_V, g] = 0.0
-    st[L_R, g] = 0.0
-    st[L_YAW_STEP, g] = 0.0
-    if record:
-        traj[k, 18] = st[L_FITNESS, g]
-        traj[k, 19] = 0.0
+    _rest(st, traj, g, k, record)
     if crash == CRASH_STOP:
         st[L_LIVE, g] = 0.0
         return 1
@@ -963,13 +970,7 @@ def _move(st, dyn, traj, g, k, t, dt, crash, record, draw_drift, drift, gx, gy, 
         ahead = math.sqrt(vx * vx + vy * vy) * reach
         if not ahead < free - SAFE_MARGIN and _sweep_blocked(
                 x, y, x + vx * reach, y + vy * reach, seg, il2, s0, s1, circ, c0, c1):
-            st[L_U, g] = 0.0  # frozen as under hold: position and heading stay, theta is not turned
-            st[L_V, g] = 0.0
-            st[L_R, g] = 0.0
-            st[L_YAW_STEP, g] = 0.0
-            if record:
-                traj[k, 18] = st[L_FITNESS, g]
-                traj[k, 19] = 0.0
+            _rest(st, traj, g, k, record)  # frozen as under hold: position and heading stay, theta is not turned
             return 0
     mx = vx * dt
     my = vy * dt
