@@ -18,7 +18,8 @@ import gebt  # noqa: E402
 from gebt import simulation as sim  # noqa: E402
 from gebt.errors import GebtError  # noqa: E402
 from gebt.sensors import SENSOR_SETS  # noqa: E402
-from gebt.tasks import MAP_GENERATORS, TASKS, Task, get_task, infer_task, register_task, resolve_task  # noqa: E402
+from gebt.tasks import (MAP_GENERATORS, TASKS, Task, get_task, infer_task, register_task, resolve_task,  # noqa: E402
+                        unregister_task)
 from gebt.tasks.task import SHARED_SUMMARY_COLUMNS  # noqa: E402
 
 SRC = Path(gebt.__file__).parent
@@ -165,7 +166,7 @@ def _corridor(seed: int):
 def corridor():
     """A third task, as its module would define it: the wall-following sensors and fitness (its kernel hooks)
     in a corridor; registered for the test only."""
-    from gebt.tasks.wall_following import TASK_ID, WallFollowingTask
+    from gebt.tasks.wall_following import HOOKS, TASK_ID, WallFollowingTask
 
     class CorridorTask(WallFollowingTask):
         named_in_titles = True
@@ -174,10 +175,11 @@ def corridor():
         def describe_map(self, m):
             return [f"corridor {m.width:g} x {m.height:g} m, start x={m.start[0]:.3f}"]
 
-    task = CorridorTask("corridor", get_task("wall-following").sensors, 20.0, _corridor, TASK_ID, "a corridor")
+    task = CorridorTask("corridor", get_task("wall-following").sensors, 20.0, _corridor, TASK_ID, "a corridor",
+                        hooks=HOOKS)
     register_task(task)
     yield task
-    del TASKS["corridor"], MAP_GENERATORS["corridor"]
+    unregister_task("corridor")
 
 
 def test_a_third_task_flies_through_the_commands_from_its_registration_alone(corridor, tmp_path):

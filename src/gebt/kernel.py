@@ -50,11 +50,14 @@ without numba's runtime (`_nrt=False`): they allocate nothing (their scratch arr
 and count no references, and the task hooks and the lanes' rows (`tstate[g]`) cost nothing to bind.
 
 Hooks.
-- Tasks: TASK selects the task module (gebt.tasks.wall_following, gebt.tasks.navigation) whose inlined
-  hooks `_task_init`, `_task_sensors`, `_task_fitness`, `_task_final` and `_task_record` call; geometry,
-  dynamics and controllers are shared. A task keeps its private state (histories, metrics) in `tstate`, its
-  per-map data after the start pose in the map's `starts` row, and writes N_TASK_OUT per-episode outputs.
-  A task's random draws come after the four rangers' in a fixed number per tick (common random numbers).
+- Tasks: each task module owns its part of the kernel, a gebt.layout.TaskHooks (`HOOKS`) of inlined njit
+  functions with one signature contract (init, geometry, fitness, sensors, final, record; gebt.layout says
+  what each gets), found through the task registry (gebt.tasks.register_task) by the task's kernel id and made
+  the `task_*` globals of the task's copy of `_fly` (`_flyer_callback`); geometry, dynamics and controllers
+  are shared, and nothing here names a task. A task keeps its private state (histories, metrics) in `tstate`,
+  its per-map data after the start pose in the map's `starts` row (`TaskHooks.map_data`), and writes up to
+  N_TASK_OUT per-episode outputs. A task's random draws come after the four rangers' in a fixed number per
+  tick (common random numbers).
 - Controllers: KIND (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
   programs of gebt.compile (`_fly` runs them itself, lane after lane); CTRL_SGBA the SGBA wall-follower of
   gebt.sgba. A new controller is one more branch there: an njit function from its own module taking its
@@ -63,9 +66,14 @@ Hooks.
   gebt.controllers.
 
 Specialisations. TASK, KIND, PERTURBED (a non-empty `perturb`) and RECORDED (a trajectory) are not arguments
-of `_fly` but constants of each compiled copy of it (`_flyer`): numba removes the branches they rule out before
-typing, so a run compiles only the task, controller and options it flies (a nominal wall-following evolution:
-the tree path alone).
+of `_fly` but constants of each compiled copy of it (`_flyer`), and the task's hooks its globals: numba removes
+the branches they rule out before typing, so a run compiles only the task, controller and options it flies (a
+nominal wall-following evolution: the tree path alone).
+
+Steps. `_fly` is a short driver over the tick's steps (`_start` ... `_finish`, each documented with the arrays
+it reads and writes): the per-lane steps and the hot steps over all lanes are inlined into it (`_STEP`), the
+once-a-tick draws and once-an-episode steps are functions of their own, compiled once for every copy and
+cached (`_BLOCK`).
 """
 
 from __future__ import annotations
@@ -81,14 +89,16 @@ from numba import njit, prange
 from . import numba_cache
 from .sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
 from .sgba import STATE_SIZE as SGBA_STATE_SIZE
-from .tasks import navigation as NAV
-from .tasks import wall_following as WF
+from .compile import Program
+from .layout import (D_PSI, D_R, D_THETA, D_TURN, D_U, D_V, D_YAW_STEP, L_AWAY, L_BAND, L_COLLISIONS, L_CONTACT,
+                     L_COS, L_CRASH_T, L_CRASHED, L_DISTANCE, L_FITNESS, L_FREE, L_LAP, L_LIVE, L_MOVE, L_NB,
+                     L_NEAR, L_NF, L_NL, L_NR, L_PSI, L_R, L_RC, L_SB, L_SF, L_SIN, L_SL, L_SR, L_THETA, L_TURN,
+                     L_U, L_UC, L_V, L_VC, L_X, L_Y, L_YAW_STEP, MAP_ROW_WIDTH, N_DYN, N_LANE, N_RAYS, N_RESULTS,
+                     N_SENSORS_MAX, N_TASK_OUT, N_TRAJ, R_BACK, R_FRONT, R_HIT, R_LEFT, R_RIGHT, R_TASK, RES_BAND,
+                     RES_COLLISIONS, RES_COVERAGE, RES_CRASH_T, RES_DISTANCE, RES_FITNESS, RES_LAP, RES_PSI, RES_X,
+                     RES_Y, SENS_RSSI, TRAJ_COLUMNS, TSTATE_SIZE, VECTOR_MIN, TaskHooks)
+from .trees import ACTION, LESS
 from .world import BODY_RADIUS, Map
-
-# task kernel ids (each task module owns its id and hooks; gebt.tasks binds names to them)
-TASK_WALL_FOLLOWING = WF.TASK_ID
-TASK_NAVIGATION = NAV.TASK_ID
-N_TASK_OUT = len(NAV.METRICS)  # per-episode task outputs (the widest task's; NaN where a task has fewer)
 
 # controller kinds (one branch each in `_control`)
 CTRL_BT = 0
@@ -102,7 +112,6 @@ V_MAX = 1.0
 R_MAX = 3.0
 RANGE_MAX = 4.0
 CULL = RANGE_MAX + 1e-9  # m: _sense skips segments wholly farther than this in x or in y
-D_LEFT_LAG = WF.CHANGE_LAG  # ticks
 FITNESS_DT = 0.05  # fitness increments are weighted by dt / FITNESS_DT
 BIN_LENGTH = 0.05  # m, wall-coverage outline bins
 LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the start
@@ -134,40 +143,10 @@ def contact_release(dt):
     return V_MAX * dt + CONTACT_RELEASE
 SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this skip the collision test
 
-N_SENSORS_MAX = 10  # the navigation task's nine sensors and its raw RSSI sample
 CSTATE_SIZE = 56  # the full SGBA's row (gebt.sgba.NAV_STATE_SIZE, 52 with its 13-sample median) fits
 assert SGBA_STATE_SIZE <= CSTATE_SIZE and NAV_STATE_SIZE <= CSTATE_SIZE
-TSTATE_SIZE = 72  # the navigation task's row (gebt.tasks.navigation.T_STATE_SIZE, 68) fits
-assert NAV.T_STATE_SIZE <= TSTATE_SIZE and NAV.SENS_RSSI < N_SENSORS_MAX
-MAP_ROW_WIDTH = NAV.MAP_ROW + 8  # per map (`starts`): the start pose, then the task's map data (the room edges)
-
-TRAJ_COLUMNS = ("t", "x", "y", "psi", "u", "v", "r",
-                "front", "left", "right", "back",
-                "front_noisy", "left_noisy", "right_noisy", "back_noisy",
-                "cmd_u", "cmd_v", "cmd_r", "fitness", "collision")
-N_TRAJ = len(TRAJ_COLUMNS)
-# A recorded trajectory has the task's columns after these (Task.record; navigation: the RSSI sample and the
-# two direction sensors); one column wider still gets the controller's discrete state after each tick's
-# control step, cstate[0], in its last column (the SGBA state code; kinds without states leave whatever
-# cstate[0] holds).
-
-# A lane's state: row L_* of the group's `st` (N_LANE, n), one column per lane; from L_SF on, what one step
-# of a tick hands the next (the readings the controller sees, the crash test's outcome, the command). The
-# sensing reads rows L_X..L_SIN of every lane at once.
-(L_X, L_Y, L_COS, L_SIN, L_PSI, L_U, L_V, L_R, L_FITNESS, L_THETA, L_TURN, L_COLLISIONS, L_CONTACT, L_BAND,
- L_DISTANCE, L_AWAY, L_LAP, L_CRASH_T, L_CRASHED, L_NF, L_NL, L_NR, L_NB, L_FREE, L_YAW_STEP, L_LIVE,
- L_SF, L_SL, L_SR, L_SB, L_NEAR, L_UC, L_VC, L_RC, L_MOVE) = range(35)
-N_LANE = 35
-# The dynamics' new values, row D_* of the group's `dyn` (N_DYN, n)
-D_U, D_V, D_R, D_THETA, D_TURN, D_YAW_STEP, D_PSI = range(7)
-N_DYN = 7
-# The rays of one tick: row R_* of the group's `rays` (N_RAYS, n): the four true ranges (uncapped from
-# `_sense`, then capped), what the left ray hit, coded as one float (-1 nothing, i >= 0 segment i, -2 - i
-# circle i), and the task's geometry (`_task_geometry`)
-R_FRONT, R_BACK, R_LEFT, R_RIGHT, R_HIT, R_TASK = range(6)
-N_RAYS = 6
-N_RESULTS = 10  # per lane: fitness, collisions, band time, distance, coverage, lap, x, y, psi, crash time
-VECTOR_MIN = 16  # lanes: below this a group casts lane by lane (LLVM's vector loop needs 16 iterations)
+# The rows and columns of a group's arrays (L_*, R_*, D_*, RES_*), the trajectory's columns and what a task
+# may use are gebt.layout's, shared with the task hooks.
 PAD_MIN = 8  # lanes: a group of PAD_MIN..VECTOR_MIN - 1 casts VECTOR_MIN, its extra columns copies of lane 0
 
 _M64 = (1 << 64) - 1
@@ -380,68 +359,6 @@ def _clip(v, lo, hi):
     return v
 
 
-# --- task hooks: dispatch to the task modules (gebt.tasks.*), which own them -------------------------------
-
-
-@njit(cache=True, inline="always")
-def _task_init(task, tstate):
-    if task == TASK_NAVIGATION:
-        NAV.init(tstate)
-
-
-@njit(cache=True, inline="always")
-def _task_normals(task):
-    """The standard normals a task draws every tick, after the rangers' (navigation: the RSSI sample's)."""
-    return 1 if task == TASK_NAVIGATION else 0
-
-
-@njit(cache=True, inline="always")
-def _task_geometry(task, seg, s0, s1, sx, sy, st, n, rays):
-    """The task's own geometry of this tick for every lane at once, into row R_TASK of `rays` (navigation: the
-    walls between each lane and the beacon at the start)."""
-    if task == TASK_NAVIGATION:
-        NAV.walls_crossed_lanes(seg, s0, s1, sx, sy, st[L_X], st[L_Y], n, n >= VECTOR_MIN, rays[R_TASK])
-
-
-@njit(cache=True, inline="always")
-def _task_sensors(task, k, n_ticks, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens,
-                  sensing):
-    """Fill `sens` with the task's sensor vector from the noisy ranges, the task's normal of this tick, g, its
-    geometry (`_task_geometry`) and its sensing settings (`Task.sensing_row`; wall-following's hook, which has
-    none, is called in the loop)."""
-    if task == TASK_NAVIGATION:
-        NAV.sensors(k, n_ticks // 2, dt, front, left, right, x, y, sx, sy, yaw_step, g, geometry, tstate, sens,
-                    sensing)
-
-
-@njit(cache=True, inline="always")
-def _task_fitness(task, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate):
-    """The task's fitness increment for tick k (before the dt / 0.05 weight) on true distances and the pose
-    at the tick's start, and its unweighted once-only bonus (wall-following's Eq. 1 is called in the loop)."""
-    if task == TASK_NAVIGATION:
-        return NAV.fitness(k, n_ticks // 2, front, left, right, v_tot, x, y, sx, sy, starts, j, tstate)
-    return 0.0, 0.0
-
-
-@njit(cache=True, inline="always")
-def _task_final(task, tstate, dt, out):
-    """The task's once-per-episode fitness term at the end; its per-episode outputs into `out`."""
-    if task == TASK_NAVIGATION:
-        NAV.outputs(tstate, dt, out)
-        return NAV.final(tstate)
-    return 0.0
-
-
-@njit(cache=True, inline="always")
-def _task_record(task, sens, traj, k):
-    if task == TASK_NAVIGATION:
-        traj[k, N_TRAJ] = sens[NAV.SENS_RSSI]
-        for c in range(4):  # rssi_direction, wall_direction, rssi_level, returning
-            traj[k, N_TRAJ + 1 + c] = sens[5 + c]
-        return N_TRAJ + 5
-    return N_TRAJ
-
-
 # --- controllers -----------------------------------------------------------------------------------------
 
 
@@ -454,7 +371,7 @@ def _control(kind, ctrl, params, cstate, sens, front, left, right, back, psi, x,
         return sgba_command(cstate, params[ctrl], front, left, right, psi, t)
     if kind == CTRL_SGBA_NAV:
         # the true position (flow-deck odometry) and the tick's raw RSSI sample, noise included
-        return sgba_nav_step(cstate, params[ctrl], front, left, right, psi, x, y, sens[NAV.SENS_RSSI], t)
+        return sgba_nav_step(cstate, params[ctrl], front, left, right, psi, x, y, sens[SENS_RSSI], t)
     return 0.0, 0.0, 0.0
 
 
@@ -650,446 +567,583 @@ def _sense(st, n, seg, s0, s1, circ, c0, c1, rays):
             rays[R_RIGHT, g] = behind if meets & (behind < right) else right
 
 
-def _fly(prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-         crash_thr, period, perturb, sensing, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, results,
-         task_out):
-    """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
-    before the next step: the map's random draws of the tick, once for all lanes (each lane would draw the
-    same ones alone: common random numbers); the rays (`_sense`) and the task's geometry, Eq. 1 and the noisy
-    readings, at once; the other metrics, the readings the controller sees and the task's sensors, lane by
-    lane; the controllers; the command's latency and the crash models' halt, lane by lane; the response,
-    theta and heading, at once (`dyn`); the move, lane by lane. The steps done "at once" are loops over the
-    lanes that LLVM vectorises. A lane's state between steps is its column of `st`.
-    Per lane g: results[g] (N_RESULTS) and task_out[g] (N_TASK_OUT). `traj` (n == 1 only; else empty) gets
-    every tick. The scratch arrays come from the caller, zeroed (hits: the map's outline bins; ring: 7 x
-    (LATENCY_MAX + 1) when perturbed), as this function allocates nothing and so counts no references
-    (compiled without numba's runtime, _nrt=False: see "Reference counts" above). Compiled by `_flyer` only,
-    for given TASK, KIND, PERTURBED and RECORDED (globals of its copy; see "Specialisations" above)."""
-    seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb = geo
-    n = ctrls.shape[0]
-    cast = st.shape[1]  # n, or VECTOR_MIN for a small group: the vector cast is faster from PAD_MIN lanes
-    s0 = map_seg[j]
-    s1 = map_seg[j + 1]
-    c0 = map_circ[j]
-    c1 = map_circ[j + 1]
-    record = RECORDED
-    sx = starts[j, 0]  # the start pose, every lane's
-    sy = starts[j, 1]
-    state = keys[j]  # the map's noise stream
-    task_normals = _task_normals(TASK)
-    weight = dt / FITNESS_DT
-    p_kind, p_sensor, p_a, p_b, p_ok, p_ko, p_entry = prog
+# --- the steps of a tick (`_fly` calls them in order; each works on a group's arrays, documented here once) ---
+#
+# Arrays of a group of n lanes (`Scratch`; cast = n, or VECTOR_MIN for a group `_sense` pads):
+#   st : (N_LANE, cast) float64, the lanes' state, row L_* (a lane's column is its episode's whole state)
+#   rays : (N_RAYS, cast) float64, this tick's rays, row R_*
+#   dyn : (N_DYN, n) float64, the response's new values, row D_*
+#   hits : (n, bins) uint8, the map's outline bins each lane has followed within the band
+#   ring : (n, 7 (LATENCY_MAX + 1)) float64 when perturbed, per tick slot: the 4 readings, then the 3 commands
+#   traj : (n_ticks, N_TRAJ + the task's columns [+ 1]) float64, the recorded flight (one lane), or (0, N_TRAJ)
+# A map's obstacles (MapPack): seg (segments, 4) rows s0..s1 - 1 with il2; circ (circles, 3) rows c0..c1 - 1.
+# Lane g is live while st[L_LIVE, g] != 0 (CRASH_STOP ends a lane at its crash).
+# How they are compiled: the steps over all lanes, called once a tick (`_BLOCK`), are functions of their own,
+# compiled once for every copy of `_fly` and cached, without numba's runtime as `_fly` (they allocate nothing
+# and count no references); the steps of one lane, called lane after lane (`_STEP`), are inlined into
+# `_fly` by numba: called apart, the kernel ran 1.6x slower (LLVM does not inline them).
+
+_BLOCK = njit(cache=True, _nrt=False)
+_STEP = njit(cache=True, inline="always")
+
+
+@_BLOCK
+def _start(st, n, x, y, psi, seg, il2, s0, s1, circ, c0, c1):
+    """Every lane at rest at the start pose.
+
+    st : (N_LANE, cast) float64, zero; the lanes' rows L_X..L_SIN, L_PSI, L_LAP, L_CRASH_T, L_FREE, L_LIVE set
+    n : int, lanes
+    x, y, psi : float, the map's start pose
+    seg, il2, s0, s1, circ, c0, c1 : the map's obstacles"""
+    free = _check(x, y, seg, il2, s0, s1, circ, c0, c1)[1]  # clearance - body radius, a bound
     for g in range(n):
-        psi = starts[j, 2]
-        st[L_X, g] = sx
-        st[L_Y, g] = sy
+        st[L_X, g] = x
+        st[L_Y, g] = y
         st[L_PSI, g] = psi
         st[L_COS, g] = math.cos(psi)
         st[L_SIN, g] = math.sin(psi)
         st[L_LAP, g] = np.nan
         st[L_CRASH_T, g] = np.nan
-        st[L_FREE, g] = _check(sx, sy, seg, il2, s0, s1, circ, c0, c1)[1]  # clearance - body radius, a bound
+        st[L_FREE, g] = free
         st[L_LIVE, g] = 1.0
-        _task_init(TASK, tstate[g])
-        if KIND == CTRL_SGBA_NAV:
-            sgba_nav_init(cstate[g], params[ctrls[g]])
-    # perturbations (nominal unless `perturb` is non-empty): drawn from the map's second stream, so every lane
-    # gets the same values and the same draws each tick
-    pert = PERTURBED
-    kv = K_V
-    kr = K_R
-    cmd_lat = 0
-    sense_lat = 0
-    bias = 0.0
-    scale = 1.0
-    dropout = 0.0
-    yaw_gain = 1.0
-    speed_gain = 1.0
-    drift = 0.0
-    draw_dropout = False
-    draw_drift = False
-    pstate = state
-    if pert:
-        _, pstate = _splitmix(state ^ U_PERTURB_SALT)
-        pstate, pv = _perturb_value(perturb, P_CMD_LATENCY, pstate)
-        cmd_lat = int(pv)
-        pstate, pv = _perturb_value(perturb, P_SENSE_LATENCY, pstate)
-        sense_lat = int(pv)
-        pstate, bias = _perturb_value(perturb, P_BIAS, pstate)
-        pstate, pv = _perturb_value(perturb, P_SCALE, pstate)
-        scale = 1.0 + pv
-        pstate, dropout = _perturb_value(perturb, P_DROPOUT, pstate)
-        pstate, yaw_gain = _perturb_value(perturb, P_YAW_GAIN, pstate)
-        pstate, speed_gain = _perturb_value(perturb, P_SPEED_GAIN, pstate)
-        pstate, kv = _perturb_value(perturb, P_KV, pstate)
-        pstate, kr = _perturb_value(perturb, P_KR, pstate)
-        pstate, drift = _perturb_value(perturb, P_DRIFT, pstate)
-        drift *= math.sqrt(dt)
-        draw_dropout = perturb[2 * P_DROPOUT + 1] > 0.0  # the draws depend on the range, not the value drawn
-        draw_drift = perturb[2 * P_DRIFT + 1] > 0.0
+
+
+@_STEP
+def _nominal(state):
+    """The nominal drone, as `_perturbation` returns the perturbed one (pstate: `state`, never drawn from)."""
+    return state, 0, 0, 0.0, 1.0, 0.0, 1.0, 1.0, K_V, K_R, 0.0, False, False
+
+
+@_BLOCK
+def _perturbation(perturb, state, dt):
+    """The episode's perturbed parameters (the same for every lane), drawn once at the start from the
+    perturbation stream seeded from the map's noise stream's first state (a parameter whose range is one
+    value is that value, drawing nothing).
+
+    perturb : (2 N_PERTURB,) float64, (lo, hi) per parameter P_* (gebt.perturb.Perturbation.array)
+    state : uint64, the map's noise stream's first state
+    dt : float, s a tick
+    Returns (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift,
+    draw_dropout, draw_drift): the perturbation stream's state after the draws, latencies in ticks, the
+    rangers' bias (m) and scale factor, dropout probability, command gains, response rates (1/s), the drift's
+    sigma a tick (m), and whether dropouts and drift draw every tick (their range, not the value drawn)."""
+    _, pstate = _splitmix(state ^ U_PERTURB_SALT)
+    pstate, pv = _perturb_value(perturb, P_CMD_LATENCY, pstate)
+    cmd_lat = int(pv)
+    pstate, pv = _perturb_value(perturb, P_SENSE_LATENCY, pstate)
+    sense_lat = int(pv)
+    pstate, bias = _perturb_value(perturb, P_BIAS, pstate)
+    pstate, pv = _perturb_value(perturb, P_SCALE, pstate)
+    scale = 1.0 + pv
+    pstate, dropout = _perturb_value(perturb, P_DROPOUT, pstate)
+    pstate, yaw_gain = _perturb_value(perturb, P_YAW_GAIN, pstate)
+    pstate, speed_gain = _perturb_value(perturb, P_SPEED_GAIN, pstate)
+    pstate, kv = _perturb_value(perturb, P_KV, pstate)
+    pstate, kr = _perturb_value(perturb, P_KR, pstate)
+    pstate, drift = _perturb_value(perturb, P_DRIFT, pstate)
+    drift *= math.sqrt(dt)
+    draw_dropout = perturb[2 * P_DROPOUT + 1] > 0.0
+    draw_drift = perturb[2 * P_DRIFT + 1] > 0.0
+    return (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
+            draw_drift)
+
+
+@_BLOCK
+def _draws(state, pstate, fresh, sigma, task_normals, draw_dropout, draw_drift):
+    """The tick's random draws, every lane's (common random numbers): on a fresh reading the rangers' four
+    normals (when sigma > 0), the task's normals (task_normals: 0 or 1), then from the perturbation stream
+    on a fresh reading four dropout uniforms and every tick two drift normals (when they draw). Returns
+    (state, pstate, (front, left, right, back) normals, the task's normal, the four dropout uniforms, the two
+    drift normals (x, y)); what is not drawn is 0 (uniforms 1), and not read."""
     g1 = g2 = g3 = g4 = gt = 0.0
     w1 = w2 = w3 = w4 = 1.0
     gx = gy = 0.0
+    if fresh and sigma > 0.0:
+        state, g1 = _normal(state)
+        state, g2 = _normal(state)
+        state, g3 = _normal(state)
+        state, g4 = _normal(state)
+    if task_normals > 0:
+        state, gt = _normal(state)
+    if fresh and draw_dropout:
+        pstate, w1, _ = _uniform(pstate)
+        pstate, w2, _ = _uniform(pstate)
+        pstate, w3, _ = _uniform(pstate)
+        pstate, w4, _ = _uniform(pstate)
+    if draw_drift:
+        pstate, gx = _normal(pstate)
+        pstate, gy = _normal(pstate)
+    return state, pstate, (g1, g2, g3, g4), gt, (w1, w2, w3, w4), gx, gy
+
+
+@_STEP
+def _true_ranges(st, rays, n, cast, seg, s0, s1, circ, c0, c1):
+    """Step 1: every lane's four true ranges at its pose (rows L_X..L_SIN of `st`) into rays[R_FRONT..R_RIGHT]
+    (capped at RANGE_MAX) and the left ray's hit into rays[R_HIT], by `_sense`; lanes n..cast - 1 pad the
+    vector cast with lane 0's pose (they change no bounding box)."""
+    for g in range(n, cast):
+        st[L_X, g] = st[L_X, 0]
+        st[L_Y, g] = st[L_Y, 0]
+        st[L_COS, g] = st[L_COS, 0]
+        st[L_SIN, g] = st[L_SIN, 0]
+    _sense(st, cast, seg, s0, s1, circ, c0, c1, rays)
+    for g in range(n):
+        rays[R_FRONT, g] = min(rays[R_FRONT, g], RANGE_MAX)
+        rays[R_BACK, g] = min(rays[R_BACK, g], RANGE_MAX)
+        rays[R_LEFT, g] = min(rays[R_LEFT, g], RANGE_MAX)
+        rays[R_RIGHT, g] = min(rays[R_RIGHT, g], RANGE_MAX)
+
+
+@_STEP
+def _readings(st, rays, n, sigma, normals, scale, bias, dropout, draw_dropout, uniforms, pert):
+    """Step 3: every lane's noisy readings at once into st[L_NF..L_NB]: the true ranges perturbed (x scale +
+    bias; nominal, not `pert`: x 1 + 0, the same numbers), plus sigma x the tick's `normals`, clipped to
+    [0, RANGE_MAX]; a reading whose dropout uniform is below `dropout` reads RANGE_MAX (the same for every
+    lane)."""
+    g1, g2, g3, g4 = normals
+    w1, w2, w3, w4 = uniforms
+    scale_k = scale if pert else 1.0
+    bias_k = bias if pert else 0.0
+    noise_f = sigma * g1 if sigma > 0.0 else 0.0  # nominal: + 0.0, the same numbers
+    noise_l = sigma * g2 if sigma > 0.0 else 0.0
+    noise_r = sigma * g3 if sigma > 0.0 else 0.0
+    noise_b = sigma * g4 if sigma > 0.0 else 0.0
+    drop_f = draw_dropout and w1 < dropout
+    drop_l = draw_dropout and w2 < dropout
+    drop_r = draw_dropout and w3 < dropout
+    drop_b = draw_dropout and w4 < dropout
+    for g in range(n):
+        nf = _clip(rays[R_FRONT, g] * scale_k + bias_k + noise_f, 0.0, RANGE_MAX)
+        nl = _clip(rays[R_LEFT, g] * scale_k + bias_k + noise_l, 0.0, RANGE_MAX)
+        nr = _clip(rays[R_RIGHT, g] * scale_k + bias_k + noise_r, 0.0, RANGE_MAX)
+        nb = _clip(rays[R_BACK, g] * scale_k + bias_k + noise_b, 0.0, RANGE_MAX)
+        st[L_NF, g] = RANGE_MAX if drop_f else nf
+        st[L_NL, g] = RANGE_MAX if drop_l else nl
+        st[L_NR, g] = RANGE_MAX if drop_r else nr
+        st[L_NB, g] = RANGE_MAX if drop_b else nb
+
+
+@_STEP
+def _metrics(st, rays, hits, g, t, dt, sx, sy, crash_thr, seg, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb):
+    """Step 2 for live lane g, on the state the sensors see: time in the band on the left and the outline bin
+    the left ray followed there (hits[g]), the lap (away beyond LAP_AWAY, then back within LAP_RADIUS of the
+    start (sx, sy)), and the crash test on true ranges (below `crash_thr`: L_CRASHED, L_CRASH_T at t).
+    Returns whether a true range is below the threshold this tick (for a lane not crashed before)."""
+    x = st[L_X, g]
+    y = st[L_Y, g]
+    c = st[L_COS, g]
+    s = st[L_SIN, g]
+    crashed = st[L_CRASHED, g] != 0.0
+    front = rays[R_FRONT, g]
+    back = rays[R_BACK, g]
+    left = rays[R_LEFT, g]
+    right = rays[R_RIGHT, g]
+    if BAND[0] < left < BAND[1]:
+        st[L_BAND, g] += dt
+        hit = int(rays[R_HIT, g])
+        if hit >= 0:  # segment `hit`: its outline bin from the hit's segment parameter
+            x0 = seg[hit, 0]
+            y0 = seg[hit, 1]
+            ex = seg[hit, 2]
+            ey = seg[hit, 3]
+            nbin = seg_nb[hit]
+            b = int(((x0 - x) * c - (y0 - y) * -s) / (-s * ey - c * ex) * nbin)
+            if b >= nbin:
+                b = nbin - 1
+            if seg_two[hit] and ex * (y - y0) - ey * (x - x0) < 0.0:
+                b += nbin
+            hits[g, seg_bin[hit] + b] = 1
+        elif hit <= -2:  # circle -2 - hit: its bin from the hit's angle
+            ci = -2 - hit
+            nbin = circ_nb[ci]
+            angle = math.atan2(y + left * c - circ[ci, 1], x - left * s - circ[ci, 0])
+            b = int((angle + math.pi) / TWO_PI * nbin)
+            if b >= nbin:
+                b = nbin - 1
+            hits[g, circ_bin[ci] + b] = 1
+    d2 = (x - sx) * (x - sx) + (y - sy) * (y - sy)
+    if d2 > LAP_AWAY * LAP_AWAY:
+        st[L_AWAY, g] = 1.0
+    elif st[L_AWAY, g] != 0.0 and d2 < LAP_RADIUS * LAP_RADIUS and np.isnan(st[L_LAP, g]):
+        st[L_LAP, g] = t
+    near = not crashed and (front < crash_thr or left < crash_thr or right < crash_thr or back < crash_thr)
+    if near:
+        st[L_CRASHED, g] = 1.0
+        st[L_CRASH_T, g] = t
+    return near
+
+
+@_STEP
+def _seen(st, ring, g, k, sense_lat, pert, near):
+    """Step 3 for live lane g: the readings its controller sees into st[L_SF..L_SB], the latest, or with
+    sensing latency (`pert`) those of `sense_lat` ticks ago (before tick `sense_lat`: tick 0's), kept in
+    ring[g]; and the crash test's outcome `near` into st[L_NEAR]."""
+    sf = st[L_NF, g]
+    sl = st[L_NL, g]
+    sr = st[L_NR, g]
+    sb = st[L_NB, g]
+    if pert:
+        slot = 7 * (k % (LATENCY_MAX + 1))
+        ring[g, slot] = sf
+        ring[g, slot + 1] = sl
+        ring[g, slot + 2] = sr
+        ring[g, slot + 3] = sb
+        old = 7 * ((k - sense_lat) % (LATENCY_MAX + 1)) if k >= sense_lat else 0
+        sf = ring[g, old]
+        sl = ring[g, old + 1]
+        sr = ring[g, old + 2]
+        sb = ring[g, old + 3]
+    st[L_SF, g] = sf
+    st[L_SL, g] = sl
+    st[L_SR, g] = sr
+    st[L_SB, g] = sb
+    st[L_NEAR, g] = 1.0 if near else 0.0
+
+
+@_STEP
+def _walk_trees(st, cstate, sens, ctrls, n, prog):
+    """Step 4 for behavior trees: every live lane's tree ticked once over its sensor vector sens[g], its leaf
+    program from prog.entry[ctrls[g]] on (gebt.compile: `pc = on_success[pc] if leaf_ok(pc) else
+    on_failure[pc]`); the command it leaves (or the one held in cstate[g, 0:2]) into st[L_UC..L_RC]. The
+    walks run back to back, lane after lane: faster than between the other steps' branches."""
+    p_kind = prog.kind
+    p_sensor = prog.sensor
+    p_a = prog.a
+    p_b = prog.b
+    p_ok = prog.on_success
+    p_ko = prog.on_failure
+    p_entry = prog.entry
+    for g in range(n):
+        if st[L_LIVE, g] == 0.0:
+            continue
+        speed = cstate[g, 0]
+        yaw = cstate[g, 1]
+        pc = p_entry[ctrls[g]]
+        while pc >= 0:
+            kk = p_kind[pc]
+            if kk == ACTION:
+                speed = p_a[pc]
+                yaw = p_b[pc]
+                pc = p_ok[pc]
+            else:
+                val = sens[g, p_sensor[pc]]
+                if kk == LESS:
+                    ok = val < p_a[pc]
+                else:  # GREATER
+                    ok = val > p_a[pc]
+                pc = p_ok[pc] if ok else p_ko[pc]
+        cstate[g, 0] = speed
+        cstate[g, 1] = yaw
+        st[L_UC, g] = speed
+        st[L_VC, g] = 0.0
+        st[L_RC, g] = yaw
+
+
+@_STEP
+def _command(st, ring, g, k, cmd_lat, speed_gain, yaw_gain):
+    """Step 5a for live lane g under perturbation: the command the drone acts on into st[L_UC..L_RC], the one
+    chosen `cmd_lat` ticks ago x the gains (kept in ring[g]; before it arrives the start command, at rest)."""
+    slot = 7 * (k % (LATENCY_MAX + 1))
+    ring[g, slot + 4] = st[L_UC, g]
+    ring[g, slot + 5] = st[L_VC, g]
+    ring[g, slot + 6] = st[L_RC, g]
+    if k >= cmd_lat:
+        old = 7 * ((k - cmd_lat) % (LATENCY_MAX + 1))
+        st[L_UC, g] = ring[g, old + 4] * speed_gain
+        st[L_VC, g] = ring[g, old + 5] * speed_gain
+        st[L_RC, g] = ring[g, old + 6] * yaw_gain
+    else:
+        st[L_UC, g] = 0.0
+        st[L_VC, g] = 0.0
+        st[L_RC, g] = 0.0
+
+
+@_STEP
+def _record(traj, k, t, st, rays, g, uc, vc, rc):
+    """Tick k of the recorded lane g into traj[k, 0:18] (TRAJ_COLUMNS up to cmd_r: the state at the tick's
+    start, the true and the seen ranges, the command (uc, vc, rc) its controller chose); `_halt` and `_move`
+    write the fitness and collision columns."""
+    traj[k, 0] = t
+    traj[k, 1] = st[L_X, g]
+    traj[k, 2] = st[L_Y, g]
+    traj[k, 3] = st[L_PSI, g]
+    traj[k, 4] = st[L_U, g]
+    traj[k, 5] = st[L_V, g]
+    traj[k, 6] = st[L_R, g]
+    traj[k, 7] = rays[R_FRONT, g]
+    traj[k, 8] = rays[R_LEFT, g]
+    traj[k, 9] = rays[R_RIGHT, g]
+    traj[k, 10] = rays[R_BACK, g]
+    traj[k, 11] = st[L_SF, g]
+    traj[k, 12] = st[L_SL, g]
+    traj[k, 13] = st[L_SR, g]
+    traj[k, 14] = st[L_SB, g]
+    traj[k, 15] = uc
+    traj[k, 16] = vc
+    traj[k, 17] = rc
+
+
+@_STEP
+def _rest(st, traj, g, k, record):
+    """Lane g at rest where it is this tick (no motion applied: u, v, r and the heading step zero), its
+    fitness and no collision recorded."""
+    st[L_U, g] = 0.0
+    st[L_V, g] = 0.0
+    st[L_R, g] = 0.0
+    st[L_YAW_STEP, g] = 0.0
+    if record:
+        traj[k, 18] = st[L_FITNESS, g]
+        traj[k, 19] = 0.0
+
+
+@_STEP
+def _halt(st, traj, g, k, crash, crash_thr, record):
+    """Step 5a for live lane g: the crash models' halt. Under CRASH_STOP a lane whose true range fell below the
+    threshold this tick (st[L_NEAR]) stops for good; under CRASH_HOLD a tick whose smallest seen reading is
+    at most `crash_thr` applies no motion (position and heading kept). A halted lane is at rest and does
+    not move this tick (st[L_MOVE] = 0; else 1). Returns 1 when the lane's flight ended, else 0."""
+    st[L_MOVE, g] = 1.0
+    halt = crash == CRASH_STOP and st[L_NEAR, g] != 0.0
+    if crash == CRASH_HOLD:
+        halt = min(min(st[L_SF, g], st[L_SL, g]), min(st[L_SR, g], st[L_SB, g])) <= crash_thr
+    if not halt:
+        return 0
+    st[L_MOVE, g] = 0.0
+    _rest(st, traj, g, k, record)
+    if crash == CRASH_STOP:
+        st[L_LIVE, g] = 0.0
+        return 1
+    return 0
+
+
+@_STEP
+def _respond(st, dyn, n, kv, kr, dt):
+    """Step 5b, every lane at once (it vectorises; lanes that do not move leave `dyn` unread): the first-order
+    response of u, v (rate kv) and r (rate kr) to the command, clipped to V_MAX and R_MAX; theta, the heading
+    turned since the turn direction last changed, and the turn's sign; the heading step and the new heading
+    in (-pi, pi], into dyn[D_*]."""
+    for g in range(n):
+        u = st[L_U, g]
+        v = st[L_V, g]
+        r = _clip(st[L_R, g] + kr * (st[L_RC, g] - st[L_R, g]) * dt, -R_MAX, R_MAX)
+        dyn[D_U, g] = _clip(u + kv * (st[L_UC, g] - u) * dt, -V_MAX, V_MAX)
+        dyn[D_V, g] = _clip(v + kv * (st[L_VC, g] - v) * dt, -V_MAX, V_MAX)
+        dyn[D_R, g] = r
+        pos = r > 0.0
+        neg = r < 0.0
+        theta = st[L_THETA, g]
+        turn_sign = st[L_TURN, g]
+        base = 0.0 if (pos & (turn_sign < 0.0)) | (neg & (turn_sign > 0.0)) else theta
+        dyn[D_THETA, g] = base + r * dt if pos else (base - r * dt if neg else theta)
+        dyn[D_TURN, g] = 1.0 if pos else (-1.0 if neg else turn_sign)
+        yaw_step = r * dt
+        dyn[D_YAW_STEP, g] = yaw_step
+        psi = st[L_PSI, g] + yaw_step
+        dyn[D_PSI, g] = psi - TWO_PI if psi > math.pi else (psi + TWO_PI if psi <= -math.pi else psi)
+
+
+@_STEP
+def _move(st, dyn, traj, g, k, t, dt, crash, record, draw_drift, drift, gx, gy, seg, il2, s0, s1, circ, c0, c1):
+    """Step 5c for live lane g that moves: the new heading's cos and sin, the move by the new velocity (plus
+    the flow deck's drift, drift x (gx, gy), when it draws) and its collision test, then the lane's new state
+    from `dyn`. Under CRASH_PREDICT a move whose line, continued PREDICT_HORIZON, meets an obstacle is not
+    made (the lane rests, as under hold). A blocked move leaves the lane where it was at rest; a collision
+    counts when contact begins, and contact ends `contact_release` clear of everything; under CRASH_STOP the
+    touch ends the flight at the pose it came from. Returns 1 when the lane's flight ended, else 0."""
+    x = st[L_X, g]
+    y = st[L_Y, g]
+    u = dyn[D_U, g]
+    v = dyn[D_V, g]
+    r = dyn[D_R, g]
+    psi = dyn[D_PSI, g]
+    contact = st[L_CONTACT, g] != 0.0
+    free = st[L_FREE, g]
+    bump = 0.0
+    ended = 0
+    c = math.cos(psi)  # also the next tick's sensing direction
+    s = math.sin(psi)
+    vx = c * u - s * v
+    vy = s * u + c * v
+    if crash == CRASH_PREDICT:
+        # upstream Swarmulator's rule; within the known free distance nothing can be met
+        reach = dt + PREDICT_HORIZON
+        ahead = math.sqrt(vx * vx + vy * vy) * reach
+        if not ahead < free - SAFE_MARGIN and _sweep_blocked(
+                x, y, x + vx * reach, y + vy * reach, seg, il2, s0, s1, circ, c0, c1):
+            _rest(st, traj, g, k, record)  # frozen as under hold: position and heading stay, theta is not turned
+            return 0
+    mx = vx * dt
+    my = vy * dt
+    if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
+        mx += drift * gx
+        my += drift * gy
+    step = math.sqrt(mx * mx + my * my)
+    if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
+        x += mx
+        y += my
+        st[L_DISTANCE, g] += step
+        free -= step
+    else:
+        blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
+        if blocked:
+            u = 0.0
+            v = 0.0
+            if not contact:
+                st[L_COLLISIONS, g] += 1.0
+                bump = 1.0
+            contact = True
+            if st[L_CRASHED, g] == 0.0:
+                st[L_CRASHED, g] = 1.0
+                st[L_CRASH_T, g] = t
+            if crash == CRASH_STOP:  # the touch ends the flight at the pose and heading it came from
+                r = 0.0
+                psi = st[L_PSI, g]
+                st[L_LIVE, g] = 0.0
+                ended = 1
+        else:
+            x += mx
+            y += my
+            st[L_DISTANCE, g] += step
+            free = free_there
+            # a contact lasts until the drone is clear of everything by `contact_release`, so a drone
+            # scraping or pushing against an obstacle counts one collision, not one per creeping step
+            if free_there > contact_release(dt):
+                contact = False
+    if record:
+        traj[k, 18] = st[L_FITNESS, g]
+        traj[k, 19] = bump
+    st[L_X, g] = x
+    st[L_Y, g] = y
+    st[L_COS, g] = c
+    st[L_SIN, g] = s
+    st[L_PSI, g] = psi
+    st[L_U, g] = u
+    st[L_V, g] = v
+    st[L_R, g] = r
+    st[L_THETA, g] = dyn[D_THETA, g]
+    st[L_TURN, g] = dyn[D_TURN, g]
+    st[L_CONTACT, g] = 1.0 if contact else 0.0
+    st[L_FREE, g] = free
+    st[L_YAW_STEP, g] = dyn[D_YAW_STEP, g]
+    return ended
+
+
+@_BLOCK
+def _finish(st, hits, results, g, end_term):
+    """Lane g's results (columns RES_*) after the flight: its fitness plus the task's end term, collisions,
+    band time, distance, the share of the outline followed, lap time, final pose and crash time."""
+    covered = 0
+    for i in range(hits.shape[1]):
+        covered += hits[g, i]
+    results[g, RES_FITNESS] = st[L_FITNESS, g] + end_term
+    results[g, RES_COLLISIONS] = st[L_COLLISIONS, g]
+    results[g, RES_BAND] = st[L_BAND, g]
+    results[g, RES_DISTANCE] = st[L_DISTANCE, g]
+    results[g, RES_COVERAGE] = covered / hits.shape[1] if hits.shape[1] > 0 else 0.0
+    results[g, RES_LAP] = st[L_LAP, g]
+    results[g, RES_X] = st[L_X, g]
+    results[g, RES_Y] = st[L_Y, g]
+    results[g, RES_PSI] = st[L_PSI, g]
+    results[g, RES_CRASH_T] = st[L_CRASH_T, g]
+
+
+def _fly(prog, params, pack, j, ctrls, settings, traj, scratch):
+    """Fly controllers ctrls[0..n-1] on map j together, tick by tick, each step of the tick for every lane
+    before the next (the steps above, in the order of the module docstring). Compiled by `_flyer` only, for
+    given TASK, KIND, PERTURBED and RECORDED (globals of its copy; see "Specialisations" above), without
+    numba's runtime (it allocates nothing: its arrays come from the caller, see "Reference counts").
+
+    prog : Program, the trees' leaf programs (KIND == CTRL_BT; else empty)
+    params : (controllers, width) float64, each controller's parameter row (SGBA's)
+    pack : MapPack, the maps; j : int, the map flown
+    ctrls : (n,) int64, lane g flies controller ctrls[g]
+    settings : Settings
+    traj : the recorded flight when RECORDED (n == 1), else (0, N_TRAJ)
+    scratch : Scratch of n lanes, zeroed (task_out NaN); results[g] and task_out[g] get lane g's results"""
+    seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb, map_seg, map_circ, _, starts, keys = pack
+    n_ticks, dt, sigma, crash, crash_thr, period, perturb, sensing = settings
+    st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out = scratch
+    n = ctrls.shape[0]
+    cast = st.shape[1]
+    s0 = map_seg[j]
+    s1 = map_seg[j + 1]
+    c0 = map_circ[j]
+    c1 = map_circ[j + 1]
+    record = RECORDED
+    pert = PERTURBED
+    sx = starts[j, 0]  # the start pose, every lane's
+    sy = starts[j, 1]
+    state = keys[j]  # the map's noise stream
+    weight = dt / FITNESS_DT
+    _start(st, n, sx, sy, starts[j, 2], seg, il2, s0, s1, circ, c0, c1)
+    for g in range(n):
+        task_init(tstate[g])
+        if KIND == CTRL_SGBA_NAV:
+            sgba_nav_init(cstate[g], params[ctrls[g]])
+    if pert:  # (a branch of PERTURBED's: a nominal copy compiles no draws)
+        (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
+         draw_drift) = _perturbation(perturb, state, dt)
+    else:
+        (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift, draw_dropout,
+         draw_drift) = _nominal(state)
     live = n
     for k in range(n_ticks):
         if live == 0:
             break
         t = k * dt
         fresh = period == 1 or k % period == 0
-        # the tick's draws, every lane's: the rangers' normals on a fresh reading, the task's normals, then the
-        # perturbation stream's dropout uniforms and drift normals
-        if fresh and sigma > 0.0:
-            state, g1 = _normal(state)
-            state, g2 = _normal(state)
-            state, g3 = _normal(state)
-            state, g4 = _normal(state)
-        if task_normals > 0:
-            state, gt = _normal(state)
-        if fresh and draw_dropout:
-            pstate, w1, _ = _uniform(pstate)
-            pstate, w2, _ = _uniform(pstate)
-            pstate, w3, _ = _uniform(pstate)
-            pstate, w4, _ = _uniform(pstate)
-        if draw_drift:
-            pstate, gx = _normal(pstate)
-            pstate, gy = _normal(pstate)
-        # 1. true ranges of every lane at its current pose
-        for g in range(n, cast):  # padding lanes for the vector cast, where lane 0 is (they change no box)
-            st[L_X, g] = st[L_X, 0]
-            st[L_Y, g] = st[L_Y, 0]
-            st[L_COS, g] = st[L_COS, 0]
-            st[L_SIN, g] = st[L_SIN, 0]
-        _sense(st, cast, seg, s0, s1, circ, c0, c1, rays)
-        _task_geometry(TASK, seg, s0, s1, sx, sy, st, cast, rays)
-        # 2. metrics and fitness on the state the sensors see; Eq. 1 for every lane at once (it vectorises; a
-        # stopped lane adds +0.0, which changes no fitness: one is never -0.0)
-        for g in range(n):
-            rays[R_FRONT, g] = min(rays[R_FRONT, g], RANGE_MAX)
-            rays[R_BACK, g] = min(rays[R_BACK, g], RANGE_MAX)
-            rays[R_LEFT, g] = min(rays[R_LEFT, g], RANGE_MAX)
-            rays[R_RIGHT, g] = min(rays[R_RIGHT, g], RANGE_MAX)
-        if TASK == TASK_WALL_FOLLOWING:
-            for g in range(n):
-                u = st[L_U, g]
-                v = st[L_V, g]
-                v_tot = 10.0 * math.sqrt(u * u + v * v)
-                f = WF.fitness(rays[R_FRONT, g], rays[R_LEFT, g], rays[R_RIGHT, g], v_tot, st[L_THETA, g]) * weight
-                st[L_FITNESS, g] += f if st[L_LIVE, g] != 0.0 else 0.0
-        # 3. the noisy readings (taken every `period` ticks, held in between) of every lane at once: what the
-        # rangers measure (the true ranges, perturbed: x scale + bias; nominal: x 1 + 0, the same numbers), the
-        # map's normals, and the dropouts (the same draws for every lane)
+        state, pstate, normals, gt, uniforms, gx, gy = _draws(state, pstate, fresh, sigma, TASK_NORMALS,
+                                                              draw_dropout, draw_drift)
+        # 1. true ranges, and the task's geometry
+        _true_ranges(st, rays, n, cast, seg, s0, s1, circ, c0, c1)
+        task_geometry(seg, s0, s1, sx, sy, st, cast, rays)
+        # 2. the task's fitness on the state the sensors see
+        task_fitness(k, n_ticks, n, weight, st, rays, starts, j, tstate)
+        # 3. the noisy readings (every `period` ticks, held in between)
         if fresh:
-            scale_k = scale if pert else 1.0
-            bias_k = bias if pert else 0.0
-            noise_f = sigma * g1 if sigma > 0.0 else 0.0  # nominal: + 0.0, the same numbers
-            noise_l = sigma * g2 if sigma > 0.0 else 0.0
-            noise_r = sigma * g3 if sigma > 0.0 else 0.0
-            noise_b = sigma * g4 if sigma > 0.0 else 0.0
-            drop_f = draw_dropout and w1 < dropout
-            drop_l = draw_dropout and w2 < dropout
-            drop_r = draw_dropout and w3 < dropout
-            drop_b = draw_dropout and w4 < dropout
-            for g in range(n):
-                nf = _clip(rays[R_FRONT, g] * scale_k + bias_k + noise_f, 0.0, RANGE_MAX)
-                nl = _clip(rays[R_LEFT, g] * scale_k + bias_k + noise_l, 0.0, RANGE_MAX)
-                nr = _clip(rays[R_RIGHT, g] * scale_k + bias_k + noise_r, 0.0, RANGE_MAX)
-                nb = _clip(rays[R_BACK, g] * scale_k + bias_k + noise_b, 0.0, RANGE_MAX)
-                st[L_NF, g] = RANGE_MAX if drop_f else nf
-                st[L_NL, g] = RANGE_MAX if drop_l else nl
-                st[L_NR, g] = RANGE_MAX if drop_r else nr
-                st[L_NB, g] = RANGE_MAX if drop_b else nb
-        # 2.-3. per lane: the other metrics, then the readings the controller sees and the task's sensors
+            _readings(st, rays, n, sigma, normals, scale, bias, dropout, draw_dropout, uniforms, pert)
+        # 2.-3. per lane: the metrics, the readings the controller sees and the task's sensors
         for g in range(n):
             if st[L_LIVE, g] == 0.0:
                 continue
-            x = st[L_X, g]
-            y = st[L_Y, g]
-            c = st[L_COS, g]
-            s = st[L_SIN, g]
-            crashed = st[L_CRASHED, g] != 0.0
-            front = rays[R_FRONT, g]
-            back = rays[R_BACK, g]
-            left = rays[R_LEFT, g]
-            right = rays[R_RIGHT, g]
-            ts = tstate[g]
-            if TASK != TASK_WALL_FOLLOWING:
-                u = st[L_U, g]
-                v = st[L_V, g]
-                v_tot = 10.0 * math.sqrt(u * u + v * v)
-                shaped, bonus = _task_fitness(TASK, k, n_ticks, front, left, right, v_tot, x, y, sx, sy, starts, j,
-                                              ts)
-                st[L_FITNESS, g] += shaped * weight
-                st[L_FITNESS, g] += bonus
-            if BAND[0] < left < BAND[1]:
-                st[L_BAND, g] += dt
-                hit = int(rays[R_HIT, g])
-                if hit >= 0:  # segment `hit`: its outline bin from the hit's segment parameter
-                    x0 = seg[hit, 0]
-                    y0 = seg[hit, 1]
-                    ex = seg[hit, 2]
-                    ey = seg[hit, 3]
-                    nbin = seg_nb[hit]
-                    b = int(((x0 - x) * c - (y0 - y) * -s) / (-s * ey - c * ex) * nbin)
-                    if b >= nbin:
-                        b = nbin - 1
-                    if seg_two[hit] and ex * (y - y0) - ey * (x - x0) < 0.0:
-                        b += nbin
-                    hits[g, seg_bin[hit] + b] = 1
-                elif hit <= -2:  # circle -2 - hit: its bin from the hit's angle
-                    ci = -2 - hit
-                    nbin = circ_nb[ci]
-                    angle = math.atan2(y + left * c - circ[ci, 1], x - left * s - circ[ci, 0])
-                    b = int((angle + math.pi) / TWO_PI * nbin)
-                    if b >= nbin:
-                        b = nbin - 1
-                    hits[g, circ_bin[ci] + b] = 1
-            d2 = (x - sx) * (x - sx) + (y - sy) * (y - sy)
-            if d2 > LAP_AWAY * LAP_AWAY:
-                st[L_AWAY, g] = 1.0
-            elif st[L_AWAY, g] != 0.0 and d2 < LAP_RADIUS * LAP_RADIUS and np.isnan(st[L_LAP, g]):
-                st[L_LAP, g] = t
-            # a true range below the crash threshold: the flight ends here under CRASH_STOP
-            near = not crashed and (front < crash_thr or left < crash_thr or right < crash_thr or back < crash_thr)
-            if near:
-                st[L_CRASHED, g] = 1.0
-                st[L_CRASH_T, g] = t
-            # 3. what the controller sees: the latest readings, or with sensing latency older ones; then the
-            # task's sensors
-            sf = st[L_NF, g]
-            sl = st[L_NL, g]
-            sr = st[L_NR, g]
-            sb = st[L_NB, g]
-            if pert:
-                slot = 7 * (k % (LATENCY_MAX + 1))
-                ring[g, slot] = sf
-                ring[g, slot + 1] = sl
-                ring[g, slot + 2] = sr
-                ring[g, slot + 3] = sb
-                old = 7 * ((k - sense_lat) % (LATENCY_MAX + 1)) if k >= sense_lat else 0  # before: tick 0's
-                sf = ring[g, old]
-                sl = ring[g, old + 1]
-                sr = ring[g, old + 2]
-                sb = ring[g, old + 3]
-            st[L_SF, g] = sf
-            st[L_SL, g] = sl
-            st[L_SR, g] = sr
-            st[L_SB, g] = sb
-            st[L_NEAR, g] = 1.0 if near else 0.0
-            if TASK == TASK_WALL_FOLLOWING:
-                WF.sensors(k, sf, sl, sr, ts, sens[g])
-            else:
-                _task_sensors(TASK, k, n_ticks, dt, sf, sl, sr, x, y, sx, sy, st[L_YAW_STEP, g], gt,
-                              rays[R_TASK, g], ts, sens[g], sensing)
-        # 4. controllers, lane after lane in a loop of their own (the trees' walks back to back: faster than
-        # between the other steps' branches, and than a branch-free sweep of all the lanes' leaves)
+            near = _metrics(st, rays, hits, g, t, dt, sx, sy, crash_thr, seg, seg_bin, seg_nb, seg_two, circ,
+                            circ_bin, circ_nb)
+            _seen(st, ring, g, k, sense_lat, pert, near)
+            task_sensors(k, n_ticks, dt, st[L_SF, g], st[L_SL, g], st[L_SR, g], st[L_X, g], st[L_Y, g],
+                         st[L_PSI, g], st[L_YAW_STEP, g], starts[j], gt, rays[R_TASK, g], tstate[g], sens[g],
+                         sensing)
+        # 4. controllers
         if KIND == CTRL_BT:
-            for g in range(n):
-                if st[L_LIVE, g] == 0.0:
-                    continue
-                speed = cstate[g, 0]
-                yaw = cstate[g, 1]
-                pc = p_entry[ctrls[g]]
-                while pc >= 0:
-                    kk = p_kind[pc]
-                    if kk == 4:  # ACTION
-                        speed = p_a[pc]
-                        yaw = p_b[pc]
-                        pc = p_ok[pc]
-                    else:
-                        val = sens[g, p_sensor[pc]]
-                        if kk == 2:  # LESS
-                            ok = val < p_a[pc]
-                        else:  # GREATER
-                            ok = val > p_a[pc]
-                        pc = p_ok[pc] if ok else p_ko[pc]
-                cstate[g, 0] = speed
-                cstate[g, 1] = yaw
-                st[L_UC, g] = speed
-                st[L_VC, g] = 0.0
-                st[L_RC, g] = yaw
+            _walk_trees(st, cstate, sens, ctrls, n, prog)
         else:
             for g in range(n):
                 if st[L_LIVE, g] != 0.0:
                     st[L_UC, g], st[L_VC, g], st[L_RC, g] = _control(
                         KIND, ctrls[g], params, cstate[g], sens[g], st[L_SF, g], st[L_SL, g], st[L_SR, g],
                         st[L_SB, g], st[L_PSI, g], st[L_X, g], st[L_Y, g], t, dt)
-        # 5a. per lane: the command's latency, the recording, and the crash models' halt (no motion)
+        # 5a. per lane: the command's latency, the recording, the crash models' halt
         for g in range(n):
             if st[L_LIVE, g] == 0.0:
                 continue
             uc = st[L_UC, g]
             vc = st[L_VC, g]
             rc = st[L_RC, g]
-            if pert:  # the command the drone acts on: with command latency an older one
-                slot = 7 * (k % (LATENCY_MAX + 1))
-                ring[g, slot + 4] = uc
-                ring[g, slot + 5] = vc
-                ring[g, slot + 6] = rc
-                if k >= cmd_lat:
-                    old = 7 * ((k - cmd_lat) % (LATENCY_MAX + 1))
-                    st[L_UC, g] = ring[g, old + 4] * speed_gain
-                    st[L_VC, g] = ring[g, old + 5] * speed_gain
-                    st[L_RC, g] = ring[g, old + 6] * yaw_gain
-                else:  # before the first command arrives the drone holds the start command (at rest)
-                    st[L_UC, g] = 0.0
-                    st[L_VC, g] = 0.0
-                    st[L_RC, g] = 0.0
+            if pert:
+                _command(st, ring, g, k, cmd_lat, speed_gain, yaw_gain)
             if record:
-                traj[k, 0] = t
-                traj[k, 1] = st[L_X, g]
-                traj[k, 2] = st[L_Y, g]
-                traj[k, 3] = st[L_PSI, g]
-                traj[k, 4] = st[L_U, g]
-                traj[k, 5] = st[L_V, g]
-                traj[k, 6] = st[L_R, g]
-                traj[k, 7] = rays[R_FRONT, g]
-                traj[k, 8] = rays[R_LEFT, g]
-                traj[k, 9] = rays[R_RIGHT, g]
-                traj[k, 10] = rays[R_BACK, g]
-                traj[k, 11] = st[L_SF, g]
-                traj[k, 12] = st[L_SL, g]
-                traj[k, 13] = st[L_SR, g]
-                traj[k, 14] = st[L_SB, g]
-                traj[k, 15] = uc
-                traj[k, 16] = vc
-                traj[k, 17] = rc
-                if traj.shape[1] > _task_record(TASK, sens[g], traj, k):
-                    traj[k, traj.shape[1] - 1] = cstate[g, 0]
-            st[L_MOVE, g] = 1.0
-            halt = crash == CRASH_STOP and st[L_NEAR, g] != 0.0
-            if crash == CRASH_HOLD:  # the smallest reading the controller saw
-                halt = min(min(st[L_SF, g], st[L_SL, g]), min(st[L_SR, g], st[L_SB, g])) <= crash_thr
-            if halt:
-                st[L_MOVE, g] = 0.0  # stop freezes the drone for good; hold (the fork) keeps position and heading
-                st[L_U, g] = 0.0
-                st[L_V, g] = 0.0
-                st[L_R, g] = 0.0
-                st[L_YAW_STEP, g] = 0.0
-                if record:
-                    traj[k, 18] = st[L_FITNESS, g]
-                    traj[k, 19] = 0.0
-                if crash == CRASH_STOP:
-                    st[L_LIVE, g] = 0.0
-                    live -= 1
-        # 5b. every lane at once (it vectorises; `dyn` is used by lanes that move only): first-order response,
-        # theta (the heading turned since the turn direction last changed) and the new heading
+                _record(traj, k, t, st, rays, g, uc, vc, rc)
+                if traj.shape[1] > task_record(sens[g], traj, k):
+                    traj[k, traj.shape[1] - 1] = cstate[g, 0]  # the controller's discrete state
+            live -= _halt(st, traj, g, k, crash, crash_thr, record)
+        # 5b. the response, every lane at once
+        _respond(st, dyn, n, kv, kr, dt)
+        # 5c. per lane that moves: the move and its collision test
         for g in range(n):
-            u = st[L_U, g]
-            v = st[L_V, g]
-            r = _clip(st[L_R, g] + kr * (st[L_RC, g] - st[L_R, g]) * dt, -R_MAX, R_MAX)
-            dyn[D_U, g] = _clip(u + kv * (st[L_UC, g] - u) * dt, -V_MAX, V_MAX)
-            dyn[D_V, g] = _clip(v + kv * (st[L_VC, g] - v) * dt, -V_MAX, V_MAX)
-            dyn[D_R, g] = r
-            pos = r > 0.0
-            neg = r < 0.0
-            theta = st[L_THETA, g]
-            turn_sign = st[L_TURN, g]
-            base = 0.0 if (pos & (turn_sign < 0.0)) | (neg & (turn_sign > 0.0)) else theta
-            dyn[D_THETA, g] = base + r * dt if pos else (base - r * dt if neg else theta)
-            dyn[D_TURN, g] = 1.0 if pos else (-1.0 if neg else turn_sign)
-            yaw_step = r * dt
-            dyn[D_YAW_STEP, g] = yaw_step
-            psi = st[L_PSI, g] + yaw_step
-            dyn[D_PSI, g] = psi - TWO_PI if psi > math.pi else (psi + TWO_PI if psi <= -math.pi else psi)
-        # 5c. per lane that moves: the heading's cos and sin, the move and its collision test
-        for g in range(n):
-            if st[L_LIVE, g] == 0.0 or st[L_MOVE, g] == 0.0:
-                continue
-            x = st[L_X, g]
-            y = st[L_Y, g]
-            u = dyn[D_U, g]
-            v = dyn[D_V, g]
-            r = dyn[D_R, g]
-            psi = dyn[D_PSI, g]
-            contact = st[L_CONTACT, g] != 0.0
-            free = st[L_FREE, g]
-            bump = 0.0
-            c = math.cos(psi)  # also the next tick's sensing direction
-            s = math.sin(psi)
-            vx = c * u - s * v
-            vy = s * u + c * v
-            if crash == CRASH_PREDICT:
-                # upstream Swarmulator's rule: the new state is not applied while the line of this move and
-                # the second after it meets an obstacle; within the known free distance nothing can be met
-                reach = dt + PREDICT_HORIZON
-                ahead = math.sqrt(vx * vx + vy * vy) * reach
-                if not ahead < free - SAFE_MARGIN and _sweep_blocked(
-                        x, y, x + vx * reach, y + vy * reach, seg, il2, s0, s1, circ, c0, c1):
-                    st[L_U, g] = 0.0  # frozen as under hold: position and heading stay, theta is not turned
-                    st[L_V, g] = 0.0
-                    st[L_R, g] = 0.0
-                    st[L_YAW_STEP, g] = 0.0
-                    if record:
-                        traj[k, 18] = st[L_FITNESS, g]
-                        traj[k, 19] = 0.0
-                    continue
-            mx = vx * dt
-            my = vy * dt
-            if draw_drift:  # flow-deck drift: a random walk added to the motion (world frame)
-                mx += drift * gx
-                my += drift * gy
-            step = math.sqrt(mx * mx + my * my)
-            if step < free - SAFE_MARGIN and not contact:  # far from everything: surely free (exact skip)
-                x += mx
-                y += my
-                st[L_DISTANCE, g] += step
-                free -= step
-            else:
-                blocked, free_there = _check(x + mx, y + my, seg, il2, s0, s1, circ, c0, c1)
-                if blocked:
-                    u = 0.0
-                    v = 0.0
-                    if not contact:
-                        st[L_COLLISIONS, g] += 1.0
-                        bump = 1.0
-                    contact = True
-                    if st[L_CRASHED, g] == 0.0:
-                        st[L_CRASHED, g] = 1.0
-                        st[L_CRASH_T, g] = t
-                    if crash == CRASH_STOP:  # the touch ends the flight at the pose and heading it came from
-                        r = 0.0
-                        psi = st[L_PSI, g]
-                        st[L_LIVE, g] = 0.0
-                        live -= 1
-                else:
-                    x += mx
-                    y += my
-                    st[L_DISTANCE, g] += step
-                    free = free_there
-                    # a contact lasts until the drone is clear of everything by `contact_release`, so a drone
-                    # scraping or pushing against an obstacle counts one collision, not one per creeping step
-                    if free_there > contact_release(dt):
-                        contact = False
-            if record:
-                traj[k, 18] = st[L_FITNESS, g]
-                traj[k, 19] = bump
-            st[L_X, g] = x
-            st[L_Y, g] = y
-            st[L_COS, g] = c
-            st[L_SIN, g] = s
-            st[L_PSI, g] = psi
-            st[L_U, g] = u
-            st[L_V, g] = v
-            st[L_R, g] = r
-            st[L_THETA, g] = dyn[D_THETA, g]
-            st[L_TURN, g] = dyn[D_TURN, g]
-            st[L_CONTACT, g] = 1.0 if contact else 0.0
-            st[L_FREE, g] = free
-            st[L_YAW_STEP, g] = dyn[D_YAW_STEP, g]
+            if st[L_LIVE, g] != 0.0 and st[L_MOVE, g] != 0.0:
+                live -= _move(st, dyn, traj, g, k, t, dt, crash, record, draw_drift, drift, gx, gy, seg, il2, s0,
+                              s1, circ, c0, c1)
     for g in range(n):
-        covered = 0
-        for i in range(hits.shape[1]):
-            covered += hits[g, i]
-        results[g, 0] = st[L_FITNESS, g] + _task_final(TASK, tstate[g], dt, task_out[g])
-        results[g, 1] = st[L_COLLISIONS, g]
-        results[g, 2] = st[L_BAND, g]
-        results[g, 3] = st[L_DISTANCE, g]
-        results[g, 4] = covered / hits.shape[1] if hits.shape[1] > 0 else 0.0
-        results[g, 5] = st[L_LAP, g]
-        results[g, 6] = st[L_X, g]
-        results[g, 7] = st[L_Y, g]
-        results[g, 8] = st[L_PSI, g]
-        results[g, 9] = st[L_CRASH_T, g]
+        _finish(st, hits, results, g, task_final(tstate[g], dt, task_out[g]))
 
 
 GROUP_MAX = 32  # episodes a lockstep group: enough lanes for the vectorised cast, few enough for the cache
@@ -1119,19 +1173,95 @@ def _groups(ep_map, n_maps, group_max, threads):
     return order, np.concatenate(([0], np.cumsum(sizes))).astype(np.int64)
 
 
+class Scratch(NamedTuple):
+    """A group's scratch arrays for `_fly` (n lanes, `cast` of them cast: n, or VECTOR_MIN for a small group)."""
+
+    st: np.ndarray  # (N_LANE, cast): the lanes' state, row L_* (see above)
+    rays: np.ndarray  # (N_RAYS, cast): the tick's rays, row R_*
+    dyn: np.ndarray  # (N_DYN, n): the dynamics' new values, row D_*
+    hits: np.ndarray  # (n, the map's outline bins) uint8: bins followed within the band
+    tstate: np.ndarray  # (n, TSTATE_SIZE): the task's state per lane
+    cstate: np.ndarray  # (n, CSTATE_SIZE): the controller's state per lane (a tree's: the command held)
+    sens: np.ndarray  # (n, N_SENSORS_MAX): the sensor vector the controller reads
+    ring: np.ndarray  # (n, 7 (LATENCY_MAX + 1)) when perturbed, else (n, 0): the latencies' past readings, commands
+    results: np.ndarray  # (n, N_RESULTS): per lane, columns RES_*
+    task_out: np.ndarray  # (n, N_TASK_OUT): the task's per-episode outputs (NaN where it has fewer)
+
+
 @njit(cache=True)
 def _scratch(n, nbins, pert):
-    """A group's scratch arrays for `_fly`: st, rays, dyn, hits, tstate, cstate, sens, ring, results, task_out;
-    zeros, but task_out NaN. (All by one np.zeros: each numpy constructor and dtype is a compile of its own.)"""
+    """A group's `Scratch` of n lanes: zeros, but task_out NaN. (All by one np.zeros: each numpy constructor
+    and dtype is a compile of its own.)"""
     cast = VECTOR_MIN if PAD_MIN <= n < VECTOR_MIN else n  # the lanes `_sense` casts (st and rays' width)
     task_out = np.zeros((n, N_TASK_OUT))
     for i in range(n):
         for c in range(N_TASK_OUT):
             task_out[i, c] = np.nan
-    return (np.zeros((N_LANE, cast)), np.zeros((N_RAYS, cast)), np.zeros((N_DYN, n)),
-            np.zeros((n, nbins), np.uint8),
-            np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
-            np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.zeros((n, N_RESULTS)), task_out)
+    return Scratch(np.zeros((N_LANE, cast)), np.zeros((N_RAYS, cast)), np.zeros((N_DYN, n)),
+                   np.zeros((n, nbins), np.uint8),
+                   np.zeros((n, TSTATE_SIZE)), np.zeros((n, CSTATE_SIZE)), np.zeros((n, N_SENSORS_MAX)),
+                   np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.zeros((n, N_RESULTS)), task_out)
+
+
+# --- the records passed whole from gebt.simulation to `_fly` --------------------------------------------
+
+
+class MapPack(NamedTuple):
+    """Maps packed into flat arrays (`pack_maps`): map j's segments are rows map_seg[j]:map_seg[j + 1] of the
+    segment arrays, its circles rows map_circ[j]:map_circ[j + 1] of the circle arrays."""
+
+    seg: np.ndarray  # (segments, 4): x0, y0, ex, ey (the direction vector)
+    il2: np.ndarray  # (segments,): 1 / |e|^2
+    seg_bin: np.ndarray  # (segments,) int64: the segment's first outline bin (of its map's)
+    seg_nb: np.ndarray  # (segments,) int64: its bins per face
+    seg_two: np.ndarray  # (segments,) int64: 1 for an obstacle (two faces), 0 for a room wall (one)
+    circ: np.ndarray  # (circles, 3): cx, cy, r
+    circ_bin: np.ndarray  # (circles,) int64: the circle's first outline bin
+    circ_nb: np.ndarray  # (circles,) int64: its bins
+    map_seg: np.ndarray  # (maps + 1,) int64
+    map_circ: np.ndarray  # (maps + 1,) int64
+    map_nbins: np.ndarray  # (maps,) int64: outline bins per map
+    starts: np.ndarray  # (maps, MAP_ROW_WIDTH): the start pose (x, y, psi), then the task's map data
+    keys: np.ndarray  # (maps,) uint64: the first state of each map's noise stream
+
+    @property
+    def geo(self) -> tuple:
+        """The geometry arrays (seg .. circ_nb), as the kernel's arguments were before MapPack was passed whole."""
+        return tuple(self[:8])
+
+
+class Settings(NamedTuple):
+    """An episode's settings as the kernel reads them (gebt.simulation checks them)."""
+
+    n_ticks: int  # ticks flown
+    dt: float  # s a tick
+    sigma: float  # m, the rangers' Gaussian noise
+    crash: int  # the crash model, CRASH_*
+    crash_threshold: float  # m
+    period: int  # ticks between fresh sensor readings (1: every tick)
+    perturb: np.ndarray  # (2 N_PERTURB,) or (0,): gebt.perturb.Perturbation.array, empty when nominal
+    sensing: np.ndarray  # the task's sensing settings (`Task.sensing_row`; empty for wall-following)
+
+
+class Results(NamedTuple):
+    """Per-episode results of `run_batch` (and of `run_recorded`, its one episode), arrays of n episodes."""
+
+    fitness: np.ndarray
+    collisions: np.ndarray  # int64
+    band_time: np.ndarray  # s
+    distance: np.ndarray  # m
+    coverage: np.ndarray  # 0..1
+    lap_time: np.ndarray  # s, NaN: no lap
+    final_pose: np.ndarray  # (n, 3): x, y, psi
+    crash_time: np.ndarray  # s, NaN: no crash
+    task_out: np.ndarray  # (n, N_TASK_OUT): the task's outputs, NaN where the task has none
+
+
+def _results(res: np.ndarray, task_out: np.ndarray) -> Results:
+    column = lambda c: np.ascontiguousarray(res[:, c])  # noqa: E731
+    return Results(column(RES_FITNESS), res[:, RES_COLLISIONS].astype(np.int64), column(RES_BAND),
+                   column(RES_DISTANCE), column(RES_COVERAGE), column(RES_LAP),
+                   np.ascontiguousarray(res[:, RES_X:RES_PSI + 1]), column(RES_CRASH_T), task_out)
 
 
 # --- the compiled entry points -------------------------------------------------------------------------
@@ -1151,53 +1281,73 @@ def _a1(dtype):
 
 
 _F2 = _T.Array(_T.float64, 2, "C")
-PROG_TYPE = _T.Tuple((_a1(_T.int8), _a1(_T.int32), _a1(_T.float64), _a1(_T.float64), _a1(_T.int32),
-                      _a1(_T.int32), _a1(_T.int32)))  # gebt.compile.Program
-GEO_TYPE = _T.Tuple((_F2, _a1(_T.float64), _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.int64),
-                     _a1(_T.int64)))  # MapPack.geo
-# `_fly`'s arguments: prog, params, geo, j, ctrls, map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-# crash_thr, period, perturb, sensing, traj, then the scratch arrays of `_scratch`
-FLY_ARGS = (PROG_TYPE, _F2, GEO_TYPE, _T.int64, _a1(_T.int64), _a1(_T.int64), _a1(_T.int64), _F2, _a1(_T.uint64),
-            _T.int64, _T.float64, _T.float64, _T.int64, _T.float64, _T.int64, _a1(_T.float64), _a1(_T.float64), _F2,
-            _F2, _F2, _F2, _T.Array(_T.uint8, 2, "C"), _F2, _F2, _F2, _F2, _F2, _F2)
+_I1 = _a1(_T.int64)
+PROGRAM_TYPE = _T.NamedTuple((_a1(_T.int8), _a1(_T.int32), _a1(_T.float64), _a1(_T.float64), _a1(_T.int32),
+                              _a1(_T.int32), _a1(_T.int32)), Program)
+MAP_PACK_TYPE = _T.NamedTuple((_F2, _a1(_T.float64), _I1, _I1, _I1, _F2, _I1, _I1, _I1, _I1, _I1, _F2,
+                               _a1(_T.uint64)), MapPack)
+SETTINGS_TYPE = _T.NamedTuple((_T.int64, _T.float64, _T.float64, _T.int64, _T.float64, _T.int64,
+                               _a1(_T.float64), _a1(_T.float64)), Settings)
+SCRATCH_TYPE = _T.NamedTuple((_F2, _F2, _F2, _T.Array(_T.uint8, 2, "C"), _F2, _F2, _F2, _F2, _F2, _F2), Scratch)
+# `_fly`'s arguments: prog, params, pack, j, ctrls, settings, traj, scratch
+FLY_ARGS = (PROGRAM_TYPE, _F2, MAP_PACK_TYPE, _T.int64, _I1, SETTINGS_TYPE, _F2, SCRATCH_TYPE)
 
 _FLYERS: dict = {}
 _FLYERS_LOCK = threading.Lock()
 
 
+def task_hooks(task: int) -> TaskHooks:
+    """The kernel hooks of the registered task whose kernel id is `task` (gebt.tasks)."""
+    from .tasks import task_of_kernel_id
+
+    return task_of_kernel_id(task).hooks
+
+
 def _flyer_callback(task: int, kind: int, perturbed: bool, recorded: bool):
-    """`_fly` for (task, kind, perturbed, recorded) as a C callback, neither compiled nor loaded yet. Its own
-    qualified name gives it its own file in numba's cache, whose index key is otherwise the same for all."""
+    """`_fly` for (task, kind, perturbed, recorded) as a C callback, neither compiled nor loaded yet: the
+    constants, and the task's hooks (`task_hooks`) as its `task_*` globals. Its own qualified name gives it its
+    own file in numba's cache, whose index key is otherwise the same for all; it is keyed on the files of this
+    module's and the task module's imports (gebt.numba_cache). A task defined outside gebt (a test's, a
+    user's) is compiled afresh each run: its file's name could be anyone's."""
     import types
 
     from numba.core.ccallback import CFunc
 
     task, kind, perturbed, recorded = int(task), int(kind), bool(perturbed), bool(recorded)
-    constants = {"TASK": task, "KIND": kind, "PERTURBED": perturbed, "RECORDED": recorded}
+    hooks = task_hooks(task)
+    constants = {"TASK": task, "KIND": kind, "PERTURBED": perturbed, "RECORDED": recorded,
+                 "task_init": hooks.init, "task_geometry": hooks.geometry, "task_fitness": hooks.fitness,
+                 "task_sensors": hooks.sensors, "task_final": hooks.final, "task_record": hooks.record,
+                 "TASK_NORMALS": int(hooks.normals)}
     source = types.FunctionType(_fly.__code__, {**globals(), **constants}, "_fly")
     source.__qualname__ = f"_fly_task{task}_kind{kind}_p{int(perturbed)}_r{int(recorded)}"
     cb = CFunc(source, (FLY_ARGS, _T.void), locals={}, options={"_nrt": False})
-    cb.enable_caching()
-    numba_cache.key(cb, __name__)
+    module = hooks.init.py_func.__module__
+    if module.partition(".")[0] == __name__.partition(".")[0]:
+        cb.enable_caching()
+        numba_cache.key(cb, __name__, module)
     return cb
 
 
 def _flyer(task: int, kind: int, perturbed: bool, recorded: bool):
     """`_fly` for (task, kind, perturbed, recorded), compiled or loaded from numba's cache on first use."""
     key = (int(task), int(kind), bool(perturbed), bool(recorded))
+    hooks = task_hooks(key[0])  # a task registered anew under an old id gets its own copy
     with _FLYERS_LOCK:
-        cb = _FLYERS.get(key)
+        cb = _FLYERS.get((*key, hooks))
         if cb is None:
             cb = _flyer_callback(*key)
             cb.compile()
-            _FLYERS[key] = cb
+            _FLYERS[(*key, hooks)] = cb
     return cb
 
 
 def flyer_cached(task: int, kind: int, perturbed: bool = False, recorded: bool = False) -> bool:
     """Whether numba's cache holds `_fly` for (task, kind, perturbed, recorded) for this source (numba's cache
-    internals)."""
+    internals; False for a task that is not cached)."""
     cb = _flyer_callback(task, kind, perturbed, recorded)
+    if type(cb._cache).__name__ == "NullCache":
+        return False
     index = cb._cache._cache_file._load_index()
     return cb._cache._index_key(cb._sig, cb._targetdescr.target_context.codegen()) in index
 
@@ -1207,54 +1357,44 @@ def _c(a, dtype):
     return np.require(a, dtype, ("C", "W"))
 
 
-def _prog(prog):
-    return tuple(_c(a, t.dtype.name) for a, t in zip(prog, PROG_TYPE.types))
+def _typed(record, record_type):
+    """A NamedTuple's arrays and numbers as `record_type` (a numba NamedTuple type) needs them."""
+    return record_type.instance_class(*(_c(v, t.dtype.name) if isinstance(t, _T.Array) else (int(v) if t == _T.int64 else float(v))
+                          for v, t in zip(record, record_type.types)))
 
 
-def _geo(geo):
-    return tuple(_c(a, t.dtype.name) for a, t in zip(geo, GEO_TYPE.types))
-
-
-def run_batch(task, kind, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks,
-              dt, sigma, crash, crash_thr, period, perturb, sensing, group_max=GROUP_MAX):
-    """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]). Returns per-episode arrays: fitness,
-    collisions, band time, distance, coverage, lap time, final pose (n, 3), crash time, and the task's outputs
-    (n, N_TASK_OUT; NaN where the task has none). `perturb`: the perturbation array
-    (gebt.perturb.Perturbation.array; empty: none); `sensing`: the task's sensing settings (`Task.sensing_row`:
-    navigation's RSSI rule and window; empty for wall-following). The episodes of a map fly in lockstep groups of up to
-    `group_max` (`_groups`, for numba's current thread count; 1: each alone); an episode's results do not
-    depend on its group."""
-    fly = _flyer(task, kind, perturb.shape[0] > 0, False)
+def run_batch(task, kind, prog, params, pack, ep_ctrl, ep_map, settings, group_max=GROUP_MAX):
+    """Fly episodes e = (controller ep_ctrl[e], map ep_map[e]): `prog` the trees' compiled `Program` (kind
+    CTRL_BT; else empty), `params` one row per controller, `pack` the maps' `MapPack`, `settings` the
+    episodes' `Settings`. Returns `Results`. The episodes of a map fly in lockstep groups of up to `group_max`
+    (`_groups`, for numba's current thread count; 1: each alone); an episode's results do not depend on its
+    group."""
+    settings = _typed(settings, SETTINGS_TYPE)
+    fly = _flyer(task, kind, settings.perturb.shape[0] > 0, False)
     ep_map = _c(ep_map, np.int64)
-    order, bounds = _groups(ep_map, keys.shape[0], max(1, group_max), numba.get_num_threads())
+    pack = _typed(pack, MAP_PACK_TYPE)
+    order, bounds = _groups(ep_map, pack.keys.shape[0], max(1, group_max), numba.get_num_threads())
     n = ep_map.shape[0]
     results = np.empty((n, N_RESULTS))
     task_out = np.empty((n, N_TASK_OUT))
     with numba.parallel_chunksize(1):  # the groups handed out one at a time: their costs differ by map
-        _run_groups(fly, _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
-                    _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64), _c(keys, np.uint64),
-                    _c(ep_ctrl, np.int64), ep_map, int(n_ticks), float(dt), float(sigma), int(crash),
-                    float(crash_thr), int(period), _c(perturb, np.float64), _c(sensing, np.float64), order, bounds,
-                    results, task_out)
-    column = lambda c: np.ascontiguousarray(results[:, c])  # noqa: E731
-    return (column(0), results[:, 1].astype(np.int64), column(2), column(3), column(4), column(5),
-            np.ascontiguousarray(results[:, 6:9]), column(9), task_out)
+        _run_groups(fly, _typed(prog, PROGRAM_TYPE), _c(params, np.float64), pack, _c(ep_ctrl, np.int64), ep_map,
+                    settings, order, bounds, results, task_out)
+    return _results(results, task_out)
 
 
 @njit(cache=True, parallel=True)
-def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, ep_ctrl, ep_map, n_ticks, dt,
-                sigma, crash, crash_thr, period, perturb, sensing, order, bounds, results, task_out):
+def _run_groups(fly, prog, params, pack, ep_ctrl, ep_map, settings, order, bounds, results, task_out):
     """`run_batch`'s kernel: group g is the episodes order[bounds[g]:bounds[g + 1]], all on one map; episode e's
     results (N_RESULTS) go to results[e], its task outputs to task_out[e]."""
     no_traj = np.empty((0, N_TRAJ))
     for grp in prange(bounds.shape[0] - 1):
         eps = order[bounds[grp]:bounds[grp + 1]]
         j = ep_map[eps[0]]
-        st, rays, dyn, hits, tstate, cstate, sens, ring, res, out = _scratch(eps.shape[0], map_nbins[j],
-                                                                              perturb.shape[0] > 0)
-        fly(prog, params, geo, j, ep_ctrl[eps], map_seg, map_circ, starts, keys, n_ticks, dt, sigma, crash,
-            crash_thr, period, perturb, sensing, no_traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res,
-            out)
+        scratch = _scratch(eps.shape[0], pack.map_nbins[j], settings.perturb.shape[0] > 0)
+        fly(prog, params, pack, j, ep_ctrl[eps], settings, no_traj, scratch)
+        res = scratch.results
+        out = scratch.task_out
         for g in range(eps.shape[0]):
             for c in range(N_RESULTS):  # element by element: a row copy compiles a shape check and its message
                 results[eps[g], c] = res[g, c]
@@ -1262,49 +1402,29 @@ def _run_groups(fly, prog, params, geo, map_seg, map_circ, map_nbins, starts, ke
                 task_out[eps[g], c] = out[g, c]
 
 
-def run_recorded(task, kind, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys,
-                 n_ticks, dt, sigma, crash, crash_thr, period, perturb, sensing, traj, out):
+def run_recorded(task, kind, ctrl, prog, params, pack, settings, traj) -> Results:
     """One episode (controller ctrl on map 0 of the pack) writing every tick into traj (n_ticks, N_TRAJ + the
-    task's columns [+ 1]) and its task outputs into out (N_TASK_OUT); under CRASH_STOP the rows after the
-    crash tick stay as they were. Returns fitness, collisions, band time, distance, coverage, lap time, final
-    x, y, psi and crash time."""
-    for name, a, shape in (("traj", traj, None), ("out", out, (N_TASK_OUT,))):  # written in place
-        if a.dtype != np.float64 or not a.flags.c_contiguous or not a.flags.writeable or \
-                (shape is not None and a.shape != shape):
-            raise ValueError(f"{name} must be a writeable C-contiguous float64 array"
-                             + (f" of shape {shape}" if shape else ""))
-    fly = _flyer(task, kind, perturb.shape[0] > 0, True)
-    return _run_recorded(fly, int(ctrl), _prog(prog), _c(params, np.float64), _geo(geo), _c(map_seg, np.int64),
-                         _c(map_circ, np.int64), _c(map_nbins, np.int64), _c(starts, np.float64),
-                         _c(keys, np.uint64), int(n_ticks), float(dt), float(sigma), int(crash), float(crash_thr),
-                         int(period), _c(perturb, np.float64), _c(sensing, np.float64), traj, out)
+    task's columns [+ 1]); under CRASH_STOP the rows after the crash tick stay as they were. Returns its
+    `Results` (arrays of one)."""
+    if traj.dtype != np.float64 or not traj.flags.c_contiguous or not traj.flags.writeable:  # written in place
+        raise ValueError("traj must be a writeable C-contiguous float64 array")
+    settings = _typed(settings, SETTINGS_TYPE)
+    fly = _flyer(task, kind, settings.perturb.shape[0] > 0, True)
+    pack = _typed(pack, MAP_PACK_TYPE)
+    scratch = _run_recorded(fly, int(ctrl), _typed(prog, PROGRAM_TYPE), _c(params, np.float64), pack, settings,
+                            traj)
+    return _results(scratch.results, scratch.task_out)
 
 
 @njit(cache=True)
-def _run_recorded(fly, ctrl, prog, params, geo, map_seg, map_circ, map_nbins, starts, keys, n_ticks, dt, sigma,
-                  crash, crash_thr, period, perturb, sensing, traj, out):
-    """`run_recorded`'s kernel."""
-    st, rays, dyn, hits, tstate, cstate, sens, ring, res, task_out = _scratch(1, map_nbins[0],
-                                                                              perturb.shape[0] > 0)
-    fly(prog, params, geo, 0, np.full(1, ctrl, np.int64), map_seg, map_circ, starts, keys, n_ticks, dt, sigma,
-        crash, crash_thr, period, perturb, sensing, traj, st, rays, dyn, hits, tstate, cstate, sens, ring, res,
-        task_out)
-    for c in range(N_TASK_OUT):
-        out[c] = task_out[0, c]
-    return (res[0, 0], int(res[0, 1]), res[0, 2], res[0, 3], res[0, 4], res[0, 5], res[0, 6], res[0, 7],
-            res[0, 8], res[0, 9])
+def _run_recorded(fly, ctrl, prog, params, pack, settings, traj):
+    """`run_recorded`'s kernel: its group of one's `Scratch`, results filled in."""
+    scratch = _scratch(1, pack.map_nbins[0], settings.perturb.shape[0] > 0)
+    fly(prog, params, pack, 0, np.full(1, ctrl, np.int64), settings, traj, scratch)
+    return scratch
 
 
 # --- packing ---------------------------------------------------------------------------------------------
-
-
-class MapPack(NamedTuple):
-    geo: tuple  # (seg, il2, seg_bin, seg_nb, seg_two, circ, circ_bin, circ_nb)
-    map_seg: np.ndarray
-    map_circ: np.ndarray
-    map_nbins: np.ndarray
-    starts: np.ndarray  # per map: start pose (x, y, psi), then the task's map data (MAP_ROW_WIDTH floats)
-    keys: np.ndarray
 
 
 def outline_bins(m: Map) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
@@ -1322,11 +1442,15 @@ def outline_bins(m: Map) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
 
 
 def _map_row(m: Map) -> list[float]:
-    """The map's row of `starts`: its start pose, then the room grid's edges (zeros for a map without rooms)."""
-    return [*m.start, *(NAV.map_row(m) if m.rooms is not None else [0.0] * (MAP_ROW_WIDTH - 3))]
+    """The map's row of `starts`: its start pose, then its task's map data (`TaskHooks.map_data`), zeros after."""
+    from .tasks import get_task
+
+    data = list(get_task(m.task).hooks.map_data(m))
+    return [*m.start, *data, *[0.0] * (MAP_ROW_WIDTH - 3 - len(data))]
 
 
 def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
+    """The maps' `MapPack`, their noise streams seeded from `noise_seed`."""
     segs, il2s, sbins, snbs, stwos, circs, cbins, cnbs = [], [], [], [], [], [], [], []
     map_seg, map_circ, nbins = [0], [0], []
     for m in maps:
@@ -1346,13 +1470,25 @@ def pack_maps(maps: list[Map], noise_seed: int) -> MapPack:
         map_circ.append(map_circ[-1] + len(m.circles))
     cat = lambda xs, dt, w=None: (np.ascontiguousarray(np.concatenate(xs), dtype=dt) if xs and sum(map(len, xs))  # noqa: E731
                                   else np.zeros((0,) if w is None else (0, w), dt))
-    geo = (cat(segs, np.float64, 4), cat(il2s, np.float64), cat(sbins, np.int64), cat(snbs, np.int64),
-           cat(stwos, np.int64), cat(circs, np.float64, 3), cat(cbins, np.int64), cat(cnbs, np.int64))
     return MapPack(
-        geo, np.array(map_seg, np.int64), np.array(map_circ, np.int64), np.array(nbins, np.int64),
+        cat(segs, np.float64, 4), cat(il2s, np.float64), cat(sbins, np.int64), cat(snbs, np.int64),
+        cat(stwos, np.int64), cat(circs, np.float64, 3), cat(cbins, np.int64), cat(cnbs, np.int64),
+        np.array(map_seg, np.int64), np.array(map_circ, np.int64), np.array(nbins, np.int64),
         np.array([_map_row(m) for m in maps], np.float64).reshape(-1, MAP_ROW_WIDTH),
         np.array([stream_seed(m.noise_key, noise_seed) for m in maps], np.uint64),
     )
+
+
+def __getattr__(name):
+    # the task ids and d_left's lag this module named before each task module owned its kernel part
+    old = {"TASK_WALL_FOLLOWING": ("wall_following", "TASK_ID"), "TASK_NAVIGATION": ("navigation", "TASK_ID"),
+           "D_LEFT_LAG": ("wall_following", "CHANGE_LAG")}
+    if name in old:
+        import importlib
+
+        module, attr = old[name]
+        return getattr(importlib.import_module(f".tasks.{module}", __package__), attr)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 numba_cache.key_on_imports(__name__)  # the modules it inlines are part of its cache key

@@ -16,9 +16,11 @@ evolve):
 2. one line in this file: `register_task(MY_TASK)`;
 3. when it reads sensors no set has yet: its sensor set in gebt.sensors (SENSOR_SETS); when it has a baseline
    tree: the `.bt` file in gebt/data, named in `Task.baselines`;
-4. when it flies kernel hooks of its own (rather than an existing task's, by that task's `kernel_id`): the
-   njit hooks in its module, their dispatch in gebt.kernel (the `_task_*` functions, the task-state and
-   map-row sizes, `_map_row`), their pure-Python twin in gebt.reference and its sensor rows in gebt.trace.
+4. when it flies kernel hooks of its own (rather than an existing task's: a subclass of that task's class, its
+   `kernel_id` and `hooks`): in its module, its njit hooks as a gebt.layout.TaskHooks (`HOOKS`: init, geometry,
+   fitness, sensors, final, record, map_data, within gebt.layout's sizes) and a `kernel_id` of its own; the
+   kernel compiles a copy of its tick loop with them (tests/test_third_task.py's goal task). Their
+   pure-Python twin in gebt.reference and the sensor rows of `gebt trace` are only for the built-in tasks.
 
 Nothing else: the simulator, compare, study, robustness, the replay, the plots and the CLI read the task
 through `Task`.
@@ -40,12 +42,42 @@ MAP_GENERATORS: dict = {}  # every task's map generator, by task name (map files
 
 
 def register_task(task: Task) -> Task:
-    """Make `task` known by its name to every command, map file and run folder (`get_task`, `--task`)."""
+    """Make `task` known by its name to every command, map file and run folder (`get_task`, `--task`), checked
+    against what the kernel holds (gebt.layout); GebtError naming the problem. A task that flies another's
+    kernel hooks shares its kernel id and its `hooks`; a kernel id of its own needs hooks of its own."""
+    from .. import layout
+
     if not isinstance(task, Task):
         raise GebtError(f"a task is a gebt.tasks.Task, not {type(task).__name__}")
+    if task.name in TASKS:
+        raise GebtError(f"a task named {task.name!r} is already registered")
+    owner = next((t for t in TASKS.values() if t.kernel_id == task.kernel_id), None)
+    if owner is not None and task.hooks is not owner.hooks:
+        raise GebtError(f"task {task.name!r}: kernel id {task.kernel_id} is {owner.name}'s, which flies other hooks")
+    if not isinstance(task.hooks, layout.TaskHooks):
+        raise GebtError(f"task {task.name!r} has no kernel hooks (a gebt.layout.TaskHooks)")
+    for what, n, most in (("state", task.hooks.state_size, layout.TSTATE_SIZE),
+                          ("sensors", max(len(s) for s in task.sensor_sets), layout.N_SENSORS_MAX),
+                          ("metrics", len(task.metrics), layout.N_TASK_OUT)):
+        if n > most:
+            raise GebtError(f"task {task.name!r}: its {what} need {n} floats of the kernel's {most}")
     TASKS[task.name] = task
     MAP_GENERATORS[task.name] = task.make_map
     return task
+
+
+def unregister_task(name: str) -> None:
+    """Forget the task `name` registered (tests)."""
+    TASKS.pop(name, None)
+    MAP_GENERATORS.pop(name, None)
+
+
+def task_of_kernel_id(kernel_id: int) -> Task:
+    """The first registered task whose kernel id is `kernel_id` (tasks sharing one share its hooks)."""
+    for t in TASKS.values():
+        if t.kernel_id == kernel_id:
+            return t
+    raise GebtError(f"no task has kernel id {kernel_id} (tasks: {', '.join(TASKS)})")
 
 
 register_task(WALL_FOLLOWING_TASK)
@@ -187,4 +219,4 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
 
 __all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_start",
            "infer_task", "make_map", "register_task", "resolve_task", "run_sensors", "run_start", "run_task",
-           "task_of_sensor_set"]
+           "task_of_kernel_id", "task_of_sensor_set", "unregister_task"]

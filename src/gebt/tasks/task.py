@@ -84,6 +84,7 @@ class Task(ABC):
     # (it checks the set's settings; None: the task's sensors have no settings, the row is empty)
     sensor_sets: tuple = ()  # empty: `sensors` alone
     sensing: Callable[[SensorSet], np.ndarray] | None = None
+    hooks: object = None  # its part of the kernel, a gebt.layout.TaskHooks (gebt.kernel flies it)
 
     rssi_rules = ()  # the rules its sensor sets' rssi_direction can follow (navigation's), the default first
     summary_columns = ()
