@@ -103,6 +103,9 @@ def install(phase: str, n: int, sig: str) -> None:
 
 
 if __name__ == "__main__":
+    # the driver stands for a command typed at a terminal: a test suite started in the background of a
+    # non-interactive shell (`pytest &`) hands its children SIGINT ignored, and Python then keeps it ignored
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     phase, n, sig, *args = sys.argv[1:]
     if sig == "PGINT" and os.getpgid(0) != os.getpid():
         raise SystemExit("PGINT signals the whole process group: start the driver in a session of its own")
