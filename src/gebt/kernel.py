@@ -90,6 +90,7 @@ from . import numba_cache
 from .sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
 from .sgba import STATE_SIZE as SGBA_STATE_SIZE
 from .compile import Program
+from .drone import K_R, K_V, R_MAX, V_MAX
 from .layout import (D_PSI, D_R, D_THETA, D_TURN, D_U, D_V, D_YAW_STEP, L_AWAY, L_BAND, L_COLLISIONS, L_CONTACT,
                      L_COS, L_CRASH_T, L_CRASHED, L_DISTANCE, L_FITNESS, L_FREE, L_LAP, L_LIVE, L_MOVE, L_NB,
                      L_NEAR, L_NF, L_NL, L_NR, L_PSI, L_R, L_RC, L_SB, L_SF, L_SIN, L_SL, L_SR, L_THETA, L_TURN,
@@ -106,10 +107,6 @@ CTRL_SGBA = 1  # SGBA's wall-follower (gebt.sgba): params row = SGBAParams.array
 CTRL_SGBA_NAV = 2  # the full SGBA (gebt.sgba, navigation): params row = SGBANavParams.array()
 CONTROLLER_KINDS = {CTRL_BT: "behavior tree", CTRL_SGBA: "SGBA wall-follower", CTRL_SGBA_NAV: "SGBA navigator"}
 
-K_V = 2.0  # 1/s, speed response (Swarmulator's particle model)
-K_R = 10.0  # 1/s, yaw-rate response
-V_MAX = 1.0
-R_MAX = 3.0
 RANGE_MAX = 4.0
 CULL = RANGE_MAX + 1e-9  # m: _sense skips segments wholly farther than this in x or in y
 FITNESS_DT = 0.05  # fitness increments are weighted by dt / FITNESS_DT

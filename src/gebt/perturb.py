@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .drone import K_R, K_V
 from .errors import GebtError
 
 LATENCY_MAX = 20  # ticks: the kernel's latency ring buffers hold this many past ticks
@@ -48,8 +49,8 @@ PARAMS = (
     Param("ranger_dropout", 0.0, 0.0, 1.0, "", False, "probability that a fresh reading is a max-range (4 m) one"),
     Param("yaw_gain", 1.0, 0.0, 5.0, "", False, "the yaw rate the drone aims for is gain x the commanded one"),
     Param("speed_gain", 1.0, 0.0, 5.0, "", False, "the speed the drone aims for is gain x the commanded one"),
-    Param("k_v", 2.0, 0.01, 100.0, "1/s", False, "speed response constant (nominal 2; k_v dt <= 1)"),
-    Param("k_r", 10.0, 0.01, 100.0, "1/s", False, "yaw-rate response constant (nominal 10; k_r dt <= 1)"),
+    Param("k_v", K_V, 0.01, 100.0, "1/s", False, f"speed response constant (nominal {K_V:g}; k_v dt <= 1)"),
+    Param("k_r", K_R, 0.01, 100.0, "1/s", False, f"yaw-rate response constant (nominal {K_R:g}; k_r dt <= 1)"),
     Param("position_drift", 0.0, 0.0, 1.0, "m/sqrt(s)", False,
           "random walk added to the motion: N(0, drift^2 dt) per axis and tick"),
 )

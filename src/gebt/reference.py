@@ -2,6 +2,9 @@
 `gebt.trees.tick`, independent of the kernel's compiled leaf programs and packed arrays. Slow (about ten
 thousand ticks a second); the tests check the kernel against it tick by tick.
 
+Its code is independent of the kernel's, not its numbers: the drone's constants come from gebt.drone, the
+collision and crash constants from gebt.kernel, as both must fly the same drone.
+
 It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same ziggurat.
 The controller is a tree (ticked by `gebt.trees.tick`) or an `SGBAReference` (gebt.sgba's pure-Python
 wall-follower, fed the same noisy ranges and the true heading as the kernel's CTRL_SGBA).
@@ -25,6 +28,7 @@ from __future__ import annotations
 import math
 
 from . import kernel as K
+from .drone import R_MAX, V_MAX
 from .perturb import draw as draw_perturbation
 from .perturb import resolve as resolve_perturbation
 from .sgba import SGBANavigator, SGBAReference
@@ -281,9 +285,9 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
                 break
             continue
         psi_before, theta_before, sign_before = psi, theta, turn_sign
-        u = clip(u + k_v * (ua - u) * dt, -1.0, 1.0)
-        v = clip(v + k_v * (va - v) * dt, -1.0, 1.0)
-        r = clip(r + k_r * (ra - r) * dt, -3.0, 3.0)
+        u = clip(u + k_v * (ua - u) * dt, -V_MAX, V_MAX)
+        v = clip(v + k_v * (va - v) * dt, -V_MAX, V_MAX)
+        r = clip(r + k_r * (ra - r) * dt, -R_MAX, R_MAX)
         if r != 0.0:
             sign = 1 if r > 0.0 else -1
             if sign != turn_sign and turn_sign != 0:
@@ -324,7 +328,7 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         else:
             x, y = x + mx, y + my
             distance += math.sqrt(mx * mx + my * my)
-            if free > K.V_MAX * dt + K.CONTACT_RELEASE:  # see kernel.contact_release
+            if free > V_MAX * dt + K.CONTACT_RELEASE:  # see kernel.contact_release
                 contact = False
         rows.append(row + [fitness, bump] + tail)
     extra = {}

@@ -25,6 +25,7 @@ from . import kernel as K
 from . import trees as T
 from .compile import compile_trees
 from .controllers import BTController, Controller, resolve
+from .drone import MAX_DT
 from .errors import GebtError
 from .perturb import Perturbation
 from .perturb import resolve as resolve_perturbation
@@ -34,7 +35,6 @@ from .world import CRASH_MODEL_NAMES, DEFAULT_CRASH, Map
 
 MAX_TICKS = 10 ** 8  # an episode of more ticks (58 days at 20 Hz) is surely a typo
 MAX_RECORDED_TICKS = 2 * 10 ** 6  # a recorded trajectory (`fly`) of 21 float columns stays under 350 MB
-MAX_DT = 0.09  # s: a move of at most sqrt(2) m/s x dt stays below the 0.14 m that would jump a thin wall
 
 METRICS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time", "crash_time")
 CRASH_MODELS = dict(zip(CRASH_MODEL_NAMES, (K.CRASH_BLOCK, K.CRASH_STOP, K.CRASH_HOLD, K.CRASH_PREDICT)))
