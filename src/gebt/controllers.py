@@ -13,7 +13,7 @@ from typing import Callable
 
 import numpy as np
 
-from . import trees as T
+from . import trees
 from .errors import GebtError
 from .kernel import CTRL_BT, CTRL_SGBA, CTRL_SGBA_NAV
 from .sgba import NAV_STATE_NAMES, SGBANavParams, SGBAParams, nav_label
@@ -42,7 +42,7 @@ class BTController(Controller):
     kind = CTRL_BT
 
     def __init__(self, tree, name: str = "tree", sensors=None):
-        if not isinstance(tree, (T.Sequence, T.Selector, T.FlatTree)):
+        if not isinstance(tree, (trees.Sequence, trees.Selector, trees.FlatTree)):
             raise GebtError(f"a BT controller needs a tree, not {type(tree).__name__}")
         self.tree = tree
         self.name = name
@@ -116,7 +116,7 @@ def resolve(spec, task="wall-following", sensors=None) -> Controller:
 
     if isinstance(spec, Controller):
         return spec
-    if isinstance(spec, (T.Sequence, T.Selector, T.FlatTree)):
+    if isinstance(spec, (trees.Sequence, trees.Selector, trees.FlatTree)):
         return BTController(spec, name=getattr(spec, "name", "") or "tree")  # a loaded tree keeps its name
     if not isinstance(spec, (str, Path)):
         raise GebtError(f"cannot make a controller from {type(spec).__name__}")
@@ -128,7 +128,7 @@ def resolve(spec, task="wall-following", sensors=None) -> Controller:
     family, sep, rest = text.partition(":")
     if family in REGISTRY and (sep or not Path(text).is_file()):
         return REGISTRY[family](_options(rest, text), task)
-    if family in T.BUILTIN_TREES and (sep or not Path(text).is_file()):
+    if family in trees.BUILTIN_TREES and (sep or not Path(text).is_file()):
         if sep:  # baseline:sensors=extended[,rssi_rule=...,rssi_window=...]: the built-in tree of that set
             options = _options(rest, text)
             unknown = set(options) - {"sensors", "rssi_rule", "rssi_window"}
@@ -141,20 +141,20 @@ def resolve(spec, task="wall-following", sensors=None) -> Controller:
                                           None if window is None else float(window))
             except (GebtError, ValueError) as e:
                 raise GebtError(f"controller {text!r}: {e}") from None
-        return BTController(T.load_tree(family, sensors), name=text, sensors=sensors)
+        return BTController(trees.load_tree(family, sensors), name=text, sensors=sensors)
     path = Path(text)
     if path.is_dir():  # an evolve run folder flies its best tree, under the folder's name
         from .tasks import resolve_task
 
         resolve_task(task, [path])  # a run of another task: its tree reads other sensors
         sensors = run_sensors(path) or sensors
-        tree = T.load_tree(path, sensors)
+        tree = trees.load_tree(path, sensors)
         return BTController(tree, name=tree.name, sensors=sensors)
     if not path.is_file():
-        known = ", ".join([*T.BUILTIN_TREES, *REGISTRY])
+        known = ", ".join([*trees.BUILTIN_TREES, *REGISTRY])
         raise GebtError(f"{text}: no such controller file or run folder (built-in controllers: {known})")
-    sensors = T.file_sensors(path, task) or sensors
-    return BTController(T.load_tree(path, sensors), name=path.stem, sensors=sensors)
+    sensors = trees.file_sensors(path, task) or sensors
+    return BTController(trees.load_tree(path, sensors), name=path.stem, sensors=sensors)
 
 
 register("sgba", _sgba)

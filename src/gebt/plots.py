@@ -13,7 +13,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from . import trees as T  # noqa: E402
+from . import trees  # noqa: E402
 from .sensors import WALL_FOLLOWING, SensorSet  # noqa: E402
 
 # The start pose, drawn the same in every figure and in no colour of the palettes (tab10 for controllers and
@@ -62,20 +62,20 @@ NODE_STYLE = {
 
 
 def _label(node, sensors: SensorSet) -> tuple[str, str]:
-    if isinstance(node, T.Selector):
+    if isinstance(node, trees.Selector):
         return NODE_STYLE["selector"]
-    if isinstance(node, T.Sequence):
+    if isinstance(node, trees.Sequence):
         return NODE_STYLE["sequence"]
-    if isinstance(node, T.Condition):
+    if isinstance(node, trees.Condition):
         name = sensors[node.sensor].name if 0 <= node.sensor < len(sensors) else f"S{node.sensor}"
         return f"{name} {node.op} {node.threshold:.3g}", NODE_STYLE["condition"][1]
     return f"speed {node.speed:.3g}  yaw {node.yaw:.3g}", NODE_STYLE["action"][1]
 
 
-def tree_layout(tree: T.Node) -> tuple[list, list[float], list[list[int]]]:
+def tree_layout(tree: trees.Node) -> tuple[list, list[float], list[list[int]]]:
     """The nodes in pre-order with their depths, each node's row (a leaf or empty composite takes the next
     row; a composite sits at the mean row of its children) and its children's indices."""
-    nodes = list(T.walk(tree))
+    nodes = list(trees.walk(tree))
     rows: list[float] = [0.0] * len(nodes)
     children: list[list[int]] = [[] for _ in nodes]
     stack: list[int] = []
@@ -95,7 +95,7 @@ def tree_layout(tree: T.Node) -> tuple[list, list[float], list[list[int]]]:
     return nodes, rows, children
 
 
-def tree_figure(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | None = None):
+def tree_figure(tree: trees.Node, sensors: SensorSet = WALL_FOLLOWING, title: str | None = None):
     """The tree drawn as the thesis's Fig. 1: root on the left, children to its right, one row a leaf."""
     nodes, rows, children = tree_layout(tree)
     n_rows = max(sum(1 for kids in children if not kids), 1)

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import trees as T
+from . import trees
 from .errors import GebtError
 
 SCALE = 70.0  # px per m on the map (in the SVG's own units; the page scales the SVG to fit its panel)
@@ -95,7 +95,7 @@ def _tree_svg(tree, sensors) -> str:
     from .plots import tree_layout
 
     nodes, rows, children = tree_layout(tree)
-    labels = [T.describe(node, sensors) for node, _ in nodes]
+    labels = [trees.describe(node, sensors) for node, _ in nodes]
     depth_w: dict[int, float] = {}
     for (_, d), text in zip(nodes, labels):
         depth_w[d] = max(depth_w.get(d, 0.0), len(text) * CHAR_W + 12)
@@ -162,7 +162,7 @@ def _panel_data(name: str, episode, m, sensors) -> dict:
         data["status"] = ["".join(row) for row in letters[tr.status]]
         data["writer"] = tr.writer.tolist()
         parent, open_ = [], []
-        for i, (_, d) in enumerate(T.walk(tr.tree)):
+        for i, (_, d) in enumerate(trees.walk(tr.tree)):
             del open_[d:]
             parent.append(open_[-1] if open_ else -1)
             open_.append(i)

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 
-from . import trees as T
+from . import trees
 from .errors import GebtError
 from .sensors import SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE, SensorSet
 
@@ -45,9 +45,9 @@ def _check(name: str, value: float, scale: bool) -> None:
         raise GebtError(f"{name} must not be negative (it multiplies a magnitude), not {value}")
 
 
-def transform(tree: T.Node, threshold_offset: float = 0.0, min_threshold: float | None = None,
+def transform(tree: trees.Node, threshold_offset: float = 0.0, min_threshold: float | None = None,
               yaw_scale: float = 1.0, speed_scale: float = 1.0, sensors: SensorSet = WALL_FOLLOWING, *,
-              corner_yaw_scale: float = 1.0) -> T.Node:
+              corner_yaw_scale: float = 1.0) -> trees.Node:
     """The tree with the reality-gap adjustments applied (see the module docstring for each option)."""
     _check("threshold offset", threshold_offset, False)
     if min_threshold is not None:
@@ -57,7 +57,7 @@ def transform(tree: T.Node, threshold_offset: float = 0.0, min_threshold: float 
         _check(name, value, True)
     touch_thresholds = threshold_offset != 0.0 or min_threshold is not None
 
-    def condition(node: T.Condition) -> T.Condition:
+    def condition(node: trees.Condition) -> trees.Condition:
         if not 0 <= node.sensor < len(sensors):
             raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
         sensor = sensors[node.sensor]
@@ -66,37 +66,37 @@ def transform(tree: T.Node, threshold_offset: float = 0.0, min_threshold: float 
         value = node.threshold + threshold_offset
         if min_threshold is not None:
             value = max(value, min_threshold)
-        return T.Condition(node.sensor, node.op, _clip(value, sensor.lo, sensor.hi))
+        return trees.Condition(node.sensor, node.op, _clip(value, sensor.lo, sensor.hi))
 
-    def action(node: T.Action, corner: bool) -> T.Action:
+    def action(node: trees.Action, corner: bool) -> trees.Action:
         speed, yaw = node.speed, node.yaw
         if speed_scale != 1.0:
             speed = _clip(speed * speed_scale, *SPEED_RANGE)
         k = yaw_scale * (corner_yaw_scale if corner else 1.0)
         if k != 1.0:
             yaw = _clip(yaw * k, *YAW_RANGE)
-        return T.Action(speed, yaw)
+        return trees.Action(speed, yaw)
 
-    def visit(node: T.Node) -> T.Node:
-        if isinstance(node, T.Condition):
+    def visit(node: trees.Node) -> trees.Node:
+        if isinstance(node, trees.Condition):
             return condition(node)
-        if isinstance(node, T.Action):
+        if isinstance(node, trees.Action):
             return action(node, False)
         return type(node)(tuple(
-            action(child, is_corner_action(node, i, sensors)) if isinstance(child, T.Action) else visit(child)
+            action(child, is_corner_action(node, i, sensors)) if isinstance(child, trees.Action) else visit(child)
             for i, child in enumerate(node.children)))
 
     return visit(tree)
 
 
-def is_corner_action(parent: T.Node, index: int, sensors: SensorSet = WALL_FOLLOWING) -> bool:
+def is_corner_action(parent: trees.Node, index: int, sensors: SensorSet = WALL_FOLLOWING) -> bool:
     """Whether child `index` of `parent` is an action that `corner_yaw_scale` scales."""
-    return (isinstance(parent, T.Sequence) and isinstance(parent.children[index], T.Action)
+    return (isinstance(parent, trees.Sequence) and isinstance(parent.children[index], trees.Action)
             and any(is_corner_condition(c, sensors) for c in parent.children[:index]))
 
 
-def is_corner_condition(node: T.Node, sensors: SensorSet = WALL_FOLLOWING) -> bool:
+def is_corner_condition(node: trees.Node, sensors: SensorSet = WALL_FOLLOWING) -> bool:
     """A condition that a side distance jumped up, as it does at an outer corner: `d_left > t`, t >= 0
     (any signed change sensor)."""
-    return (isinstance(node, T.Condition) and 0 <= node.sensor < len(sensors) and sensors[node.sensor].signed
+    return (isinstance(node, trees.Condition) and 0 <= node.sensor < len(sensors) and sensors[node.sensor].signed
             and node.op == ">" and node.threshold >= 0)

@@ -23,7 +23,7 @@ from typing import Callable
 import numpy as np
 from deap import tools
 
-from .. import trees as T
+from .. import trees
 from ..errors import GebtError
 from ..grammar import Mapper
 from .config import EvolveConfig
@@ -37,7 +37,7 @@ LOGBOOK_FIELDS = ["generation", "map_seed", "min", "mean", "max", "std", "best_s
 @dataclass
 class GenerationRecord:
     row: dict  # the logbook row
-    best: T.FlatTree  # best tree of the generation (by the first objective)
+    best: trees.FlatTree  # best tree of the generation (by the first objective)
     best_fitness: float  # its task fitness
     seconds: float
     kernel_seconds: float
@@ -233,7 +233,7 @@ class Engine:
         if cfg.init == "random":
             return [make_individual(rng.integers(0, 2, cfg.genome_bits), self.individual)
                     for _ in range(cfg.population)]
-        baseline = T.load_tree("baseline", self.mapper.sensors)
+        baseline = trees.load_tree("baseline", self.mapper.sensors)
         pop, seen = [], set()
         while len(pop) < cfg.population:
             bits = self.mapper.encode(baseline, seed=int(rng.integers(2 ** 63)))
@@ -329,6 +329,6 @@ class Engine:
         population = self.population if population is None else population
         return tools.sortLogNondominated(population, len(population), first_front_only=True)
 
-    def best_of_generation(self) -> tuple[T.FlatTree, float]:
+    def best_of_generation(self) -> tuple[trees.FlatTree, float]:
         i = self._best_index(self.population)
         return self.decoding(self.population[i])[1].flat, self.population[i].fitness.values[0]

@@ -19,7 +19,7 @@ from typing import Callable
 import numpy as np
 from deap import base, creator, tools
 
-from .. import trees as T
+from .. import trees
 from .config import EvolveConfig
 
 # --- DEAP set-up -----------------------------------------------------------------------------------------
@@ -157,13 +157,13 @@ def unpack_bits(text: str, n: int) -> list:
     return np.unpackbits(np.frombuffer(bytes.fromhex(text), dtype=np.uint8))[:n].tolist()
 
 
-def flat_key(flat: T.FlatTree) -> bytes:
+def flat_key(flat: trees.FlatTree) -> bytes:
     return b"".join(np.ascontiguousarray(x).tobytes() for x in flat)
 
 
-def degenerate(flat: T.FlatTree) -> bool:
+def degenerate(flat: trees.FlatTree) -> bool:
     """A tree that cannot react to anything: no condition (thesis V-B's 'very poor BT structures')."""
-    return not np.any((flat.kind == T.LESS) | (flat.kind == T.GREATER))
+    return not np.any((flat.kind == trees.LESS) | (flat.kind == trees.GREATER))
 
 
 # (flat trees, map seeds) -> {metric: (n_trees, n_maps)} with "fitness" and every objective; a bare

@@ -21,7 +21,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import trees as T
+from .. import trees
 from ..errors import GebtError
 from ..fileio import Writer, write_json, write_text
 from ..progress import Progress, show_progress
@@ -144,16 +144,16 @@ class Run:
     dir: Path | None
     config: EvolveConfig
     logbook: list[dict]
-    best: T.Node
+    best: trees.Node
     best_fitness: float
-    generation_best: list[T.Node]
-    hall_of_fame: list[tuple[T.Node, float]]
+    generation_best: list[trees.Node]
+    hall_of_fame: list[tuple[trees.Node, float]]
     selection: dict
 
     def __repr__(self) -> str:
         where = f"{self.dir}" if self.dir is not None else "not written"
         return (f"Run({where}: {len(self.logbook)} generations, best fitness {self.best_fitness:.3f} "
-                f"({self.selection.get('method')}), best tree of {len(list(T.walk(self.best)))} nodes, "
+                f"({self.selection.get('method')}), best tree of {len(list(trees.walk(self.best)))} nodes, "
                 f"hall of fame of {len(self.hall_of_fame)})")
 
     @property
@@ -175,9 +175,9 @@ class Run:
             raise GebtError(f"{result_path}: corrupt result file ({type(e).__name__}: {e})") from None
         return cls(
             directory, cfg, read_logbook(directory / "logbook.csv"),
-            T.load_tree(directory / "best.bt", sensors), float(result["best_fitness"]),
-            [T.load_tree(p, sensors) for p in _generation_files(directory / "generations")],
-            [(T.load_tree(directory / "hall_of_fame" / e["file"], sensors), e["fitness"])
+            trees.load_tree(directory / "best.bt", sensors), float(result["best_fitness"]),
+            [trees.load_tree(p, sensors) for p in _generation_files(directory / "generations")],
+            [(trees.load_tree(directory / "hall_of_fame" / e["file"], sensors), e["fitness"])
              for e in result["hall_of_fame"]],
             result["selection"],
         )
@@ -363,7 +363,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     mapper = make_mapper(cfg)
     if cfg.init == "baseline" and checkpoint is None:
         try:
-            mapper.encode(T.load_tree("baseline", mapper.sensors))
+            mapper.encode(trees.load_tree("baseline", mapper.sensors))
         except GebtError as e:
             raise GebtError(f"--init baseline: the baseline tree does not fit this genome layout ({e})") from None
     if out is not None and not resume:
@@ -397,8 +397,8 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
         timing.append({"generation": rec.row["generation"], "seconds": rec.seconds,
                        "kernel_seconds": rec.kernel_seconds})
         if out is not None:
-            writer.write_text(out / "generations" / f"gen_{rec.row['generation']:04d}.bt", T.tree_file_text(
-                T.from_flat(rec.best), mapper.sensors, header=f"best of generation {rec.row['generation']}: "
+            writer.write_text(out / "generations" / f"gen_{rec.row['generation']:04d}.bt", trees.tree_file_text(
+                trees.from_flat(rec.best), mapper.sensors, header=f"best of generation {rec.row['generation']}: "
                 f"fitness {float(rec.best_fitness)!r} on map {rec.row['map_seed']}"))
         bar.advance(rec.row)
         if (rec.row["generation"] + 1) % cfg.checkpoint_every == 0:
@@ -431,22 +431,22 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
         best, best_fitness, selection, front = choose_from_front(engine)
     else:
         best, best_fitness, selection = choose_one(engine, hof)
-    best_tree = T.from_flat(best)
+    best_tree = trees.from_flat(best)
     generation_best = []
     if out is not None:
         sensors = mapper.sensors
         chosen = selection.get("chosen_values", {"fitness": best_fitness})
         judged = " on the validation maps" if selection["method"] == "validate" else ""
-        T.save_tree(best_tree, out / "best.bt", sensors,
+        trees.save_tree(best_tree, out / "best.bt", sensors,
                     header=f"gebt evolve, seed {cfg.seed}: best tree ({selection['method']}), "
                     f"{named_values(chosen.keys(), chosen.values())}{judged}")
         hof_entries = []
         for rank, (flat, fit) in enumerate(hof, 1):
             name = f"rank_{rank:02d}.bt"
             values = fit if engine.multi else [fit]
-            writer.write_text(out / "hall_of_fame" / name, T.tree_file_text(
-                T.from_flat(flat), sensors, f"hall of fame #{rank}: {named_values(engine.objectives, values)} on its "
-                "generation's map"))
+            writer.write_text(out / "hall_of_fame" / name, trees.tree_file_text(
+                trees.from_flat(flat), sensors,
+                f"hall of fame #{rank}: {named_values(engine.objectives, values)} on its generation's map"))
             hof_entries.append({"file": name, "fitness": fit})
         writer.write_text(out / "logbook.csv", csv_text(engine.log_fields, engine.logbook))
         writer.write_text(out / "timing.csv", csv_text(TIMING_FIELDS, timing))
@@ -463,9 +463,9 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
         write_json(out / "result.json", {"best_fitness": best_fitness, "selection": selection,
                                          "hall_of_fame": hof_entries, "generations": cfg.generations,
                                          "task": _task_description(cfg)})
-        generation_best = [T.load_tree(p, sensors) for p in _generation_files(out / "generations")]
+        generation_best = [trees.load_tree(p, sensors) for p in _generation_files(out / "generations")]
     return Run(out, cfg, engine.logbook, best_tree, best_fitness, generation_best,
-               [(T.from_flat(flat), fit) for flat, fit in hof], selection)
+               [(trees.from_flat(flat), fit) for flat, fit in hof], selection)
 
 
 def _task_description(cfg: EvolveConfig) -> dict:

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import trees as T
+from .. import trees
 from ..fileio import write_text
 from .algorithms import Engine
 from .config import VALIDATION_GENERATION, EvolveConfig
@@ -89,7 +89,7 @@ def write_front(engine: Engine, out: Path, front: dict, selection: dict) -> None
     rows = []
     for i, flat in enumerate(front["flats"]):
         name = f"front_{i + 1:02d}.bt"
-        T.save_tree(T.from_flat(flat), folder / name, engine.mapper.sensors,
+        trees.save_tree(trees.from_flat(flat), folder / name, engine.mapper.sensors,
                     header=f"front #{i + 1} of {len(front['flats'])}: " + "; ".join(
                         f"{named_values(part, [part[n][i] for n in part])} on {where}" for part, where in
                         ((front["train"], "the last generation's training map" + "s" * (engine.cfg.maps_per_generation > 1)),

@@ -31,7 +31,7 @@ from decimal import Decimal
 from xml.parsers import expat
 from xml.sax.saxutils import quoteattr
 
-from .. import trees as T
+from ..trees import MAX_DEPTH, Action, Composite, Condition, Node, Selector, Sequence, size, unknown_sensor, walk
 from ..errors import GebtError
 from ..sensors import WALL_FOLLOWING, SensorSet
 from .names import check_identifier
@@ -80,7 +80,7 @@ def _attrs(pairs) -> str:
 
 
 def _leaf_label(node, sensors: SensorSet) -> str:
-    if isinstance(node, T.Condition):
+    if isinstance(node, Condition):
         return f"{sensors[node.sensor].name} {node.op} {decimal_number(node.threshold)}"
     return f"speed {decimal_number(node.speed)}, yaw {decimal_number(node.yaw)}"
 
@@ -113,13 +113,13 @@ def _escape_text(text: str) -> str:
     return text.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
 
 
-def to_btcpp(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, tree_id: str = "GebtTree") -> str:
+def to_btcpp(tree: Node, sensors: SensorSet = WALL_FOLLOWING, tree_id: str = "GebtTree") -> str:
     """The tree as a BehaviorTree.CPP v4 XML document with one `<BehaviorTree ID=tree_id>`."""
     check_identifier(tree_id, "tree ID")
     if tree_id in LIBRARY_BUILTIN_NODES or tree_id in (CONDITION_ID, ACTION_ID):
         raise GebtError(f"tree ID '{tree_id}' is the name of a BehaviorTree.CPP node, which the library "
                         f"refuses as a tree ID; choose another (--name)")
-    depth = max(d for _, d in T.walk(tree))
+    depth = max(d for _, d in walk(tree))
     if depth > MAX_EXPORT_DEPTH:
         raise GebtError(f"the tree is nested {depth} levels deep; BehaviorTree.CPP loads trees nested at most "
                         f"{MAX_EXPORT_DEPTH} levels (it refuses XML deeper than {LIBRARY_NESTING_LIMIT} "
@@ -127,19 +127,19 @@ def to_btcpp(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, tree_id: str = "
     body = []
     # iterative pre-order with explicit closing tags, so arbitrarily deep trees need no recursion
     stack: list[tuple[int, str]] = []  # (depth, closing tag) of open composites
-    for node, depth in T.walk(tree):
+    for node, depth in walk(tree):
         while stack and stack[-1][0] >= depth:
             d, tag = stack.pop()
             body.append(f"{INDENT * (d + 2)}</{tag}>")
         pad = INDENT * (depth + 2)
-        if isinstance(node, T.Composite):
+        if isinstance(node, Composite):
             if not node.children:
-                body.append(pad + ("<AlwaysSuccess/>" if isinstance(node, T.Sequence) else "<AlwaysFailure/>"))
+                body.append(pad + ("<AlwaysSuccess/>" if isinstance(node, Sequence) else "<AlwaysFailure/>"))
                 continue
-            tag = "ReactiveSequence" if isinstance(node, T.Sequence) else "ReactiveFallback"
+            tag = "ReactiveSequence" if isinstance(node, Sequence) else "ReactiveFallback"
             body.append(f"{pad}<{tag}>")
             stack.append((depth, tag))
-        elif isinstance(node, T.Condition):
+        elif isinstance(node, Condition):
             if not 0 <= node.sensor < len(sensors):
                 raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
             body.append(f"{pad}<{CONDITION_ID}" + _attrs([
@@ -154,7 +154,7 @@ def to_btcpp(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, tree_id: str = "
         body.append(f"{INDENT * (d + 2)}</{tag}>")
     lines = [
         '<?xml version="1.0" encoding="UTF-8"?>',
-        f"<!-- gebt behavior tree ({T.size(tree)} nodes, {sensors.name} sensors); "
+        f"<!-- gebt behavior tree ({size(tree)} nodes, {sensors.name} sensors); "
         "ReactiveSequence/ReactiveFallback are gebt's memoryless sequence/selector -->",
         f'<root BTCPP_format="4" main_tree_to_execute="{tree_id}">',
         f'{INDENT}<BehaviorTree ID="{tree_id}">',
@@ -202,7 +202,7 @@ def _parse_xml(text: str, source: str) -> _Element:
     return roots[0]
 
 
-def from_btcpp(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<xml>") -> T.Node:
+def from_btcpp(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<xml>") -> Node:
     """The gebt tree a BehaviorTree.CPP v4 file describes; GebtError names the line, element and reason for
     anything that has no exact gebt equivalent."""
     root = _parse_xml(text, source)
@@ -244,12 +244,12 @@ def from_btcpp(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<x
                   "ReactiveFallback, AlwaysSuccess or AlwaysFailure)")
 
     # iterative post-order build: no recursion limit on deep trees
-    built: dict[int, T.Node] = {}
+    built: dict[int, Node] = {}
     work = [(top, False, 0)]
     while work:
         element, expanded, depth = work.pop()
-        if depth > T.MAX_DEPTH:
-            fail(element, f"nested {depth} levels deep; gebt reads trees up to {T.MAX_DEPTH} levels")
+        if depth > MAX_DEPTH:
+            fail(element, f"nested {depth} levels deep; gebt reads trees up to {MAX_DEPTH} levels")
         kind = _kind(element)
         if kind is None:
             fail(element, _unmappable_reason(element))
@@ -258,7 +258,7 @@ def from_btcpp(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<x
                 _check_ports(element, (), fail)
                 if element.children:
                     fail(element, "a leaf node cannot have children")
-                built[id(element)] = T.Sequence() if kind == "sequence" else T.Selector()
+                built[id(element)] = Sequence() if kind == "sequence" else Selector()
                 continue
             _check_ports(element, (), fail)
             if not element.children:
@@ -268,7 +268,7 @@ def from_btcpp(text: str, sensors: SensorSet = WALL_FOLLOWING, source: str = "<x
             work.extend((child, False, depth + 1) for child in reversed(element.children))
         elif kind in ("sequence", "selector"):
             children = tuple(built.pop(id(child)) for child in element.children)
-            built[id(element)] = T.Sequence(children) if kind == "sequence" else T.Selector(children)
+            built[id(element)] = Sequence(children) if kind == "sequence" else Selector(children)
         else:
             if element.children:
                 fail(element, "a leaf node cannot have children")
@@ -332,16 +332,16 @@ def _number(element: _Element, port: str, text: str, fail) -> float:
     return value + 0.0
 
 
-def _leaf(element: _Element, kind: str, sensors: SensorSet, fail) -> T.Node:
+def _leaf(element: _Element, kind: str, sensors: SensorSet, fail) -> Node:
     if kind == "condition":
         values = _check_ports(element, CONDITION_PORTS, fail)
         if values["sensor"] not in sensors.names:
-            fail(element, T.unknown_sensor(values['sensor'], sensors))
+            fail(element, unknown_sensor(values['sensor'], sensors))
         if values["comparison"] not in ("<", ">"):
             fail(element, f"comparison must be '<' or '>', not {values['comparison']!r}")
-        return T.Condition(sensors.index(values["sensor"]), values["comparison"],
+        return Condition(sensors.index(values["sensor"]), values["comparison"],
                            _number(element, "threshold", values["threshold"], fail))
     values = _check_ports(element, ACTION_PORTS, fail)
-    return T.Action(_number(element, "speed", values["speed"], fail),
+    return Action(_number(element, "speed", values["speed"], fail),
                     _number(element, "yaw_rate", values["yaw_rate"], fail))
 

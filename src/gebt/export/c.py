@@ -24,7 +24,7 @@ import math
 import numpy as np
 
 from .. import __version__
-from .. import trees as T
+from .. import trees
 from ..errors import GebtError
 from ..sensors import WALL_FOLLOWING, SensorSet
 from .names import check_identifier
@@ -71,20 +71,20 @@ def sensor_macro(name: str) -> str:
 
 
 def _describe(node, sensors: SensorSet) -> str:
-    if isinstance(node, T.Sequence):
+    if isinstance(node, trees.Sequence):
         return "sequence" + ("" if node.children else " (empty: succeeds)")
-    if isinstance(node, T.Selector):
+    if isinstance(node, trees.Selector):
         return "selector" + ("" if node.children else " (empty: fails)")
-    if isinstance(node, T.Condition):
-        return f"{sensors[node.sensor].name} {node.op} {T.format_number(node.threshold)}"
-    return f"action speed={T.format_number(node.speed)} yaw={T.format_number(node.yaw)}"
+    if isinstance(node, trees.Condition):
+        return f"{sensors[node.sensor].name} {node.op} {trees.format_number(node.threshold)}"
+    return f"action speed={trees.format_number(node.speed)} yaw={trees.format_number(node.yaw)}"
 
 
-def _tick_body(tree: T.Node, sensors: SensorSet) -> tuple[list[str], bool]:
+def _tick_body(tree: trees.Node, sensors: SensorSet) -> tuple[list[str], bool]:
     """The statements of bt_tick and whether they need <math.h> (for INFINITY, in a threshold or a command
     value beyond float range)."""
-    nodes = [node for node, _ in T.walk(tree)]
-    depths = [depth for _, depth in T.walk(tree)]
+    nodes = [node for node, _ in trees.walk(tree)]
+    depths = [depth for _, depth in trees.walk(tree)]
     n = len(nodes)
     # end[i]: index just past node i's subtree, i.e. the code that textually follows it
     end = [n] * n
@@ -96,7 +96,7 @@ def _tick_body(tree: T.Node, sensors: SensorSet) -> tuple[list[str], bool]:
     # where the tick continues when node i succeeds / fails; index n is the epilogue ("done")
     on_success, on_failure = [n] * n, [n] * n
     for i, node in enumerate(nodes):
-        if not isinstance(node, T.Composite) or not node.children:
+        if not isinstance(node, trees.Composite) or not node.children:
             continue
         children, j = [], i + 1
         while j < end[i]:
@@ -104,7 +104,7 @@ def _tick_body(tree: T.Node, sensors: SensorSet) -> tuple[list[str], bool]:
             j = end[j]
         for k, c in enumerate(children):
             last = k == len(children) - 1
-            if isinstance(node, T.Sequence):
+            if isinstance(node, trees.Sequence):
                 on_success[c] = on_success[i] if last else end[c]
                 on_failure[c] = on_failure[i]
             else:
@@ -125,12 +125,12 @@ def _tick_body(tree: T.Node, sensors: SensorSet) -> tuple[list[str], bool]:
             lines.append(f"{label(i)}:")
         lines.append(f"    /* [{i}] {'  ' * depths[i]}{_describe(node, sensors)} */")
         succ, fail, nxt = on_success[i], on_failure[i], i + 1
-        if isinstance(node, T.Composite):
+        if isinstance(node, trees.Composite):
             if not node.children:
-                target = succ if isinstance(node, T.Sequence) else fail
+                target = succ if isinstance(node, trees.Sequence) else fail
                 if target != nxt:
                     lines.append("    " + goto(target))
-        elif isinstance(node, T.Condition):
+        elif isinstance(node, trees.Condition):
             bound = float_bound(node.threshold, node.op)
             literal = c_float(bound)
             needs_math |= literal.endswith("INFINITY")
@@ -156,7 +156,7 @@ def _tick_body(tree: T.Node, sensors: SensorSet) -> tuple[list[str], bool]:
     return lines, needs_math
 
 
-def to_c(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree",
+def to_c(tree: trees.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree",
          tree_name: str = "") -> tuple[str, str]:
     """(header, source) of a C99 translation unit `name.c` with `name.h`, defining
     `void bt_tick(const float sensors[], float *speed, float *yaw_rate)` and `void bt_reset(void)`;
@@ -165,8 +165,8 @@ def to_c(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tr
     if name.lower() in _TREE_HEADERS:  # its NAME.h would stand in for <NAME.h> once the folder is on -I
         raise GebtError(f"C file name '{name}': its {name}.h would shadow the header <{name}.h> the tree "
                         "includes; choose another name (--name)")
-    for node, _ in T.walk(tree):
-        if isinstance(node, T.Condition) and not 0 <= node.sensor < len(sensors):
+    for node, _ in trees.walk(tree):
+        if isinstance(node, trees.Condition) and not 0 <= node.sensor < len(sensors):
             raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
     guard = name.upper() + "_H"
     of = f" ({tree_name})" if tree_name else ""
@@ -193,9 +193,9 @@ def to_c(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tr
         "",
     ])
     body, needs_math = _tick_body(tree, sensors)
-    has_conditions = any(isinstance(node, T.Condition) for node, _ in T.walk(tree))
+    has_conditions = any(isinstance(node, trees.Condition) for node, _ in trees.walk(tree))
     source = "\n".join([
-        f"/* {name}.c: a gebt behavior tree{of} ({T.size(tree)} nodes) as C99 (generated by gebt {__version__};",
+        f"/* {name}.c: a gebt behavior tree{of} ({trees.size(tree)} nodes) as C99 (generated by gebt {__version__};",
         " * do not edit: edit the .bt file and export again).",
         " *",
         " * The nodes stand in pre-order, indented by depth in the comments; each jumps forward to where the",
@@ -236,7 +236,7 @@ _RANGES = ("front", "back", "left", "right", "up")
 _CHANGES = {"d_left": "left", "d_right": "right"}
 
 
-def crazyflie_app(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "tree",
+def crazyflie_app(tree: trees.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "tree",
                   height: float = 0.4) -> dict[str, str]:
     """The files of an out-of-tree Crazyflie app (file name -> text): the tree (`gebt_tree.c`, `gebt_tree.h`),
     the app task (`gebt_app.c`), `Makefile`, `Kbuild` and `app-config`. `name` (the tree's, e.g. its .bt

@@ -4,16 +4,16 @@ rounded boxes, in the colours of `gebt show`'s diagram. Render with `dot -Tsvg t
 
 from __future__ import annotations
 
-from .. import trees as T
+from .. import trees
 from ..sensors import WALL_FOLLOWING, SensorSet
 from .names import identifier
 
 # (label, shape, style, fill colour) by node type; colours as in gebt.plots
 _STYLE = {
-    T.Selector: ("?", "box", "filled", "#cfe2f3"),
-    T.Sequence: ("\u2192", "box", "filled", "#d9ead3"),
-    T.Condition: (None, "ellipse", "filled", "#fff2cc"),
-    T.Action: (None, "box", "rounded,filled", "#f4cccc"),
+    trees.Selector: ("?", "box", "filled", "#cfe2f3"),
+    trees.Sequence: ("\u2192", "box", "filled", "#d9ead3"),
+    trees.Condition: (None, "ellipse", "filled", "#fff2cc"),
+    trees.Action: (None, "box", "rounded,filled", "#f4cccc"),
 }
 
 
@@ -25,12 +25,12 @@ def _label(node, sensors: SensorSet) -> str:
     label = _STYLE[type(node)][0]
     if label is not None:
         return label
-    if isinstance(node, T.Condition):
-        return f"{sensors[node.sensor].name} {node.op} {T.format_number(node.threshold)}"
-    return f"speed {T.format_number(node.speed)}\nyaw {T.format_number(node.yaw)}"
+    if isinstance(node, trees.Condition):
+        return f"{sensors[node.sensor].name} {node.op} {trees.format_number(node.threshold)}"
+    return f"speed {trees.format_number(node.speed)}\nyaw {trees.format_number(node.yaw)}"
 
 
-def to_dot(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree") -> str:
+def to_dot(tree: trees.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree") -> str:
     lines = [
         f"digraph {identifier(name)} {{",
         "    rankdir=LR;",
@@ -39,7 +39,7 @@ def to_dot(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_
         '    edge [arrowhead=none];',
     ]
     parents: list[int] = []  # pre-order index of the open composite at each depth
-    for i, (node, depth) in enumerate(T.walk(tree)):
+    for i, (node, depth) in enumerate(trees.walk(tree)):
         _, shape, style, fill = _STYLE[type(node)]
         lines.append(f"    n{i} [label={_quote(_label(node, sensors))}, shape={shape}, style={_quote(style)}, "
                      f"fillcolor={_quote(fill)}];")

@@ -12,7 +12,7 @@ from __future__ import annotations
 import math
 
 from .. import __version__
-from .. import trees as T
+from .. import trees
 from ..errors import GebtError
 from ..sensors import WALL_FOLLOWING, SensorSet
 
@@ -23,11 +23,11 @@ def _number(x: float) -> str:
 
 
 def _row(node, depth: int, sensors: SensorSet) -> str:
-    if isinstance(node, T.Sequence):
+    if isinstance(node, trees.Sequence):
         item = '("sequence",)'
-    elif isinstance(node, T.Selector):
+    elif isinstance(node, trees.Selector):
         item = '("selector",)'
-    elif isinstance(node, T.Condition):
+    elif isinstance(node, trees.Condition):
         if not 0 <= node.sensor < len(sensors):
             raise GebtError(f"condition reads sensor {node.sensor}, but {sensors.name} has {len(sensors)}")
         item = f'("condition", "{sensors[node.sensor].name}", "{node.op}", {_number(node.threshold)})'
@@ -36,10 +36,10 @@ def _row(node, depth: int, sensors: SensorSet) -> str:
     return f"    ({depth}, {item}),"
 
 
-def to_pytrees(tree: T.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree") -> str:
-    rows = "\n".join(_row(node, depth, sensors) for node, depth in T.walk(tree))
+def to_pytrees(tree: trees.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree") -> str:
+    rows = "\n".join(_row(node, depth, sensors) for node, depth in trees.walk(tree))
     example = " ".join(f"{s}=0.5" for s in sensors.names)
-    return _TEMPLATE.format(name=name, version=__version__, size=T.size(tree), sensor_set=sensors.name,
+    return _TEMPLATE.format(name=name, version=__version__, size=trees.size(tree), sensor_set=sensors.name,
                             sensors="(" + "".join(f'"{s}", ' for s in sensors.names).rstrip() + ")", rows=rows, example=example)
 
 
