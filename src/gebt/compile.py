@@ -20,7 +20,7 @@ import numba
 import numpy as np
 
 from . import numba_cache
-from . import trees as T
+from .trees import ACTION, GREATER, LESS, SELECTOR, SEQUENCE, FlatTree, Selector, Sequence, to_flat
 from .errors import GebtError
 
 DONE = -1
@@ -44,7 +44,7 @@ class Program(NamedTuple):
         return len(self.entry)
 
 
-def _children(flat: T.FlatTree) -> list[list[int]]:
+def _children(flat: FlatTree) -> list[list[int]]:
     depth = flat.depth.tolist()
     kids: list[list[int]] = [[] for _ in depth]
     open_: list[int] = []
@@ -53,41 +53,41 @@ def _children(flat: T.FlatTree) -> list[list[int]]:
             raise GebtError(f"flat tree: node {i} has depth {d}, which does not follow its parent")
         del open_[d:]
         if open_:
-            if flat.kind[open_[-1]] not in (T.SEQUENCE, T.SELECTOR):
+            if flat.kind[open_[-1]] not in (SEQUENCE, SELECTOR):
                 raise GebtError(f"flat tree: node {i} is the child of a leaf")
             kids[open_[-1]].append(i)
         open_.append(i)
     return kids
 
 
-def _leaf_rows(flat: T.FlatTree, n_sensors: int | None) -> tuple[list, int]:
+def _leaf_rows(flat: FlatTree, n_sensors: int | None) -> tuple[list, int]:
     """The leaves of one tree in pre-order as (kind, sensor, a, b, on_success, on_failure), local indices."""
     kinds = flat.kind.tolist()
     if not kinds:
         raise GebtError("cannot compile an empty tree")
-    if kinds[0] not in (T.SEQUENCE, T.SELECTOR):
+    if kinds[0] not in (SEQUENCE, SELECTOR):
         raise GebtError("a tree's root must be a sequence or a selector")
     kids = _children(flat)
     rows: list = []  # built in reverse pre-order: children are compiled right to left
 
     def compile_node(i: int, on_success: int, on_failure: int) -> int:
         k = kinds[i]
-        if k == T.SEQUENCE:
+        if k == SEQUENCE:
             entry = on_success
             for c in reversed(kids[i]):
                 entry = compile_node(c, entry, on_failure)
             return entry
-        if k == T.SELECTOR:
+        if k == SELECTOR:
             entry = on_failure
             for c in reversed(kids[i]):
                 entry = compile_node(c, on_success, entry)
             return entry
-        if k in (T.LESS, T.GREATER):
+        if k in (LESS, GREATER):
             s = int(flat.sensor[i])
             if n_sensors is not None and not 0 <= s < n_sensors:
                 raise GebtError(f"a condition reads sensor {s}, but the task has {n_sensors} sensors")
             rows.append([k, s, float(flat.a[i]), 0.0, on_success, on_failure])
-        elif k == T.ACTION:
+        elif k == ACTION:
             rows.append([k, -1, float(flat.a[i]), float(flat.b[i]), on_success, on_success])
         else:
             raise GebtError(f"flat tree: node {i} has an unknown kind {k}")
@@ -101,11 +101,11 @@ def _leaf_rows(flat: T.FlatTree, n_sensors: int | None) -> tuple[list, int]:
     return out, flip(entry)
 
 
-def as_flat(tree) -> T.FlatTree:
-    if isinstance(tree, T.FlatTree):
+def as_flat(tree) -> FlatTree:
+    if isinstance(tree, FlatTree):
         return tree
-    if isinstance(tree, (T.Sequence, T.Selector)):
-        return T.to_flat(tree)
+    if isinstance(tree, (Sequence, Selector)):
+        return to_flat(tree)
     if hasattr(tree, "tree"):  # a BT controller
         return as_flat(tree.tree)
     raise GebtError(f"expected a behavior tree, not {type(tree).__name__}")
@@ -134,7 +134,7 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
     for t in range(n_trees):
         s0 = node_start[t]
         n = node_start[t + 1] - s0
-        if n == 0 or depth[s0] != 0 or kind[s0] > T.SELECTOR:  # the root is a composite
+        if n == 0 or depth[s0] != 0 or kind[s0] > SELECTOR:  # the root is a composite
             return t
         # structure: each node's last child and previous sibling; a leaf opens no level below it
         n_open = 0
@@ -143,7 +143,7 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
             prev_sib[i] = -1
             d = depth[s0 + i]
             k = kind[s0 + i]
-            if k > T.ACTION or k < T.SEQUENCE:
+            if k > ACTION or k < SEQUENCE:
                 return t
             if i > 0:
                 if d < 1 or d > n_open:
@@ -151,10 +151,10 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
                 parent = open_[d - 1]
                 prev_sib[i] = last_child[parent]
                 last_child[parent] = i
-            if T.LESS <= k <= T.GREATER and not 0 <= sensor[s0 + i] < n_sensors:
+            if LESS <= k <= GREATER and not 0 <= sensor[s0 + i] < n_sensors:
                 return t
             open_[d] = i
-            n_open = d + 1 if k <= T.SELECTOR else d  # composites (kinds up to SELECTOR) open a level
+            n_open = d + 1 if k <= SELECTOR else d  # composites (kinds up to SELECTOR) open a level
         # the recursion compile_node(i, on_success, on_failure), children right to left
         n_leaf = 0
         sp = 0
@@ -173,22 +173,22 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
                     st_entry[sp] = result
                     st_child[sp] = prev_sib[st_child[sp]]
                 continue
-            if kind[s0 + st_node[sp]] == T.SEQUENCE:  # a sequence child succeeds into its right sibling
+            if kind[s0 + st_node[sp]] == SEQUENCE:  # a sequence child succeeds into its right sibling
                 cs, cf = st_entry[sp], st_f[sp]
             else:  # a selector child fails into its right sibling
                 cs, cf = st_s[sp], st_entry[sp]
             k = kind[s0 + c]
-            if k <= T.SELECTOR:  # a composite
+            if k <= SELECTOR:  # a composite
                 sp += 1
                 st_node[sp] = c
                 st_s[sp] = cs
                 st_f[sp] = cf
                 st_child[sp] = last_child[c]
-                st_entry[sp] = cs if k == T.SEQUENCE else cf
+                st_entry[sp] = cs if k == SEQUENCE else cf
             else:
                 r_node[n_leaf] = c
                 r_ok[n_leaf] = cs
-                r_ko[n_leaf] = cs if k == T.ACTION else cf
+                r_ko[n_leaf] = cs if k == ACTION else cf
                 st_entry[sp] = n_leaf
                 n_leaf += 1
                 st_child[sp] = prev_sib[c]
@@ -199,7 +199,7 @@ def _compile_kernel(kind, depth, sensor, a, b, node_start, leaf_start, n_sensors
             i = s0 + r_node[j]
             out_kind[g] = kind[i]
             out_a[g] = a[i]
-            if kind[i] == T.ACTION:
+            if kind[i] == ACTION:
                 out_sensor[g] = -1
                 out_b[g] = b[i]
             else:
@@ -224,7 +224,7 @@ def compile_trees(trees: Seq, n_sensors: int | None = None) -> Program:
         _leaf_rows(flats[i], n_sensors)  # raises: an empty tree
     node_start = np.concatenate(([0], np.cumsum(sizes)))
     kind = np.concatenate([f.kind for f in flats]).astype(np.int8)
-    leaves = np.add.reduceat((kind >= T.LESS).astype(np.int64), node_start[:-1])
+    leaves = np.add.reduceat((kind >= LESS).astype(np.int64), node_start[:-1])
     leaf_start = np.concatenate(([0], np.cumsum(leaves)))
     n = int(leaf_start[-1])
     prog = Program(np.empty(n, np.int8), np.empty(n, np.int32), np.empty(n, np.float64),
@@ -265,12 +265,12 @@ def run_program(program: Program, tree: int, sensors, command=(0.0, 0.0)) -> tup
     pc = int(program.entry[tree])
     while pc >= 0:
         k = program.kind[pc]
-        if k == T.ACTION:
+        if k == ACTION:
             speed, yaw = float(program.a[pc]), float(program.b[pc])
             pc = int(program.on_success[pc])
             continue
         v = sensors[program.sensor[pc]]
-        ok = v < program.a[pc] if k == T.LESS else v > program.a[pc]
+        ok = v < program.a[pc] if k == LESS else v > program.a[pc]
         pc = int(program.on_success[pc] if ok else program.on_failure[pc])
     return speed, yaw
 

@@ -27,15 +27,15 @@ import numba
 import numpy as np
 
 from . import numba_cache
-from . import trees as T
+from . import trees
 from .errors import GebtError
 from .sensors import SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE, SensorSet
 
-TERMINALS = {"sequence": T.SEQUENCE, "selector": T.SELECTOR, "less": T.LESS, "greater": T.GREATER,
-             "speed&yaw": T.ACTION}
+TERMINALS = {"sequence": trees.SEQUENCE, "selector": trees.SELECTOR, "less": trees.LESS, "greater": trees.GREATER,
+             "speed&yaw": trees.ACTION}
 TERMINAL_NAMES = {v: k for k, v in TERMINALS.items()}
 N_TERMINALS = len(TERMINALS)
-COMPOSITE_TERMINALS = {T.SEQUENCE, T.SELECTOR}
+COMPOSITE_TERMINALS = {trees.SEQUENCE, trees.SELECTOR}
 
 TABLE_I = """\
 # The grammar of the thesis's Table I (SPEC 6): the default of gebt.
@@ -262,9 +262,9 @@ def _decode_kernel(codons, rule_start, rule_count, choice_start, choice_len, cho
             return -1, pos, forced, kind, depth, sensor, a, b
         kind[n] = sym
         depth[n] = d
-        if sym <= T.SELECTOR:  # composite
+        if sym <= trees.SELECTOR:  # composite
             d += 1
-        elif sym <= T.GREATER:  # condition
+        elif sym <= trees.GREATER:  # condition
             s = codons[pos % m] % n_sensors
             sensor[n] = s
             a[n] = thresholds[s, codons[(pos + 1) % m]]
@@ -277,7 +277,7 @@ def _decode_kernel(codons, rule_start, rule_count, choice_start, choice_len, cho
             has_action = True
         n += 1
     if not has_action:  # SPEC 6.6: append one as the last child of the root
-        kind[n] = T.ACTION
+        kind[n] = trees.ACTION
         depth[n] = 1
         a[n] = speeds[codons[pos % m]]
         b[n] = yaws[codons[(pos + 1) % m]]
@@ -287,14 +287,14 @@ def _decode_kernel(codons, rule_start, rule_count, choice_start, choice_len, cho
 
 
 class Decoded(NamedTuple):
-    flat: T.FlatTree
+    flat: trees.FlatTree
     codons_used: int  # codon reads, wraps included
     wraps: int  # how many times reading went past the last codon back to the first
     forced: bool  # the bounds forced shortest-choice completion
 
     @property
-    def tree(self) -> T.Node:
-        return T.from_flat(self.flat)
+    def tree(self) -> trees.Node:
+        return trees.from_flat(self.flat)
 
 
 def param_value(c: int, lo: float, hi: float, signed: bool, bits: int) -> float:
@@ -388,20 +388,20 @@ class Mapper:
             if n >= 0:
                 break
             capacity *= 2
-        flat = T.FlatTree(kind[:n].copy(), depth[:n].copy(), sensor[:n].copy(), a[:n].copy(), b[:n].copy())
+        flat = trees.FlatTree(kind[:n].copy(), depth[:n].copy(), sensor[:n].copy(), a[:n].copy(), b[:n].copy())
         wraps = max(0, (pos - 1) // len(codons))
         return Decoded(flat, pos, wraps, bool(forced))
 
     # -- encoding -----------------------------------------------------------------------------------------
 
-    def quantize(self, tree: T.Node) -> T.Node:
+    def quantize(self, tree: trees.Node) -> trees.Node:
         """The tree with every parameter moved to the nearest value of the codon grid."""
         def q(node):
-            if isinstance(node, T.Condition):
-                return T.Condition(node.sensor, node.op, self.thresholds[node.sensor][self._nearest(
+            if isinstance(node, trees.Condition):
+                return trees.Condition(node.sensor, node.op, self.thresholds[node.sensor][self._nearest(
                     self.thresholds[node.sensor], node.threshold)])
-            if isinstance(node, T.Action):
-                return T.Action(self.speeds[self._nearest(self.speeds, node.speed)],
+            if isinstance(node, trees.Action):
+                return trees.Action(self.speeds[self._nearest(self.speeds, node.speed)],
                                 self.yaws[self._nearest(self.yaws, node.yaw)])
             return type(node)(tuple(q(c) for c in node.children))
         return q(tree)
@@ -410,18 +410,18 @@ class Mapper:
     def _nearest(table: np.ndarray, value: float) -> int:
         return int(np.argmin(np.abs(table - value)))
 
-    def encode(self, tree: T.Node, seed: int = 0) -> np.ndarray:
+    def encode(self, tree: trees.Node, seed: int = 0) -> np.ndarray:
         """A genotype (uint8 array of 0/1) that decodes to `tree` (quantised to the codon grid). Redundant
         choice values and the unused tail come from `seed`. Raises GebtError naming the node and the reason
         when the grammar cannot derive the tree or the genome is too small for it."""
-        nodes = list(T.walk(tree))
+        nodes = list(trees.walk(tree))
         for i, (node, _) in enumerate(nodes):
-            if isinstance(node, T.Condition) and not 0 <= node.sensor < len(self.sensors):
+            if isinstance(node, trees.Condition) and not 0 <= node.sensor < len(self.sensors):
                 raise GebtError(f"node {i + 1} ({self._describe(node)}): no sensor {node.sensor} in "
                                 f"{self.sensors.name}")
-        if not isinstance(nodes[0][0], T.Composite):
+        if not isinstance(nodes[0][0], trees.Composite):
             raise GebtError(f"node 1 ({self._describe(nodes[0][0])}): the root must be a sequence or a selector")
-        if not any(isinstance(node, T.Action) for node, _ in nodes):
+        if not any(isinstance(node, trees.Action) for node, _ in nodes):
             # decoding appends an action to such a tree (SPEC 6.6), so no genotype decodes to it
             raise GebtError(f"node 1 ({self._describe(nodes[0][0])}): the tree has no action, and the mapping "
                             "gives every tree one")
@@ -457,8 +457,8 @@ class Mapper:
         # a decoded tree without actions got one appended as the root's last child (SPEC 6.6): that tree can
         # also be encoded as the rest plus the appended action's two codons, which may need fewer codons
         last, last_depth = nodes[-1]
-        if (isinstance(last, T.Action) and last_depth == 1 and len(nodes) > 1
-                and not any(isinstance(nd, T.Action) for nd, _ in nodes[:-1])):
+        if (isinstance(last, trees.Action) and last_depth == 1 and len(nodes) > 1
+                and not any(isinstance(nd, trees.Action) for nd, _ in nodes[:-1])):
             try:
                 plans.append(self._planned(nodes[:-1], last))
             except GebtError:
@@ -471,7 +471,7 @@ class Mapper:
     def _planned(self, nodes, appended):
         derivation = self._plan(nodes)
         n_codons = sum(1 for e in derivation if e[0] == "choice") + (2 if appended is not None else 0)
-        n_codons += sum(2 if isinstance(nd, T.Condition) else 3 if isinstance(nd, T.Action) else 0
+        n_codons += sum(2 if isinstance(nd, trees.Condition) else 3 if isinstance(nd, trees.Action) else 0
                         for nd, _ in nodes)
         return n_codons, derivation, appended
 
@@ -499,10 +499,10 @@ class Mapper:
                 put(redundant(choice, n_choices), "grammar choice")
                 continue
             node, depth = nodes[node_i]
-            if isinstance(node, T.Condition):
+            if isinstance(node, trees.Condition):
                 put(redundant(node.sensor, len(self.sensors)), f"sensor of {self._describe(node)}")
                 put(self._nearest(self.thresholds[node.sensor], node.threshold), self._describe(node))
-            elif isinstance(node, T.Action):
+            elif isinstance(node, trees.Action):
                 put(self._nearest(self.speeds, node.speed), self._describe(node))
                 put(self._nearest(self.yaws, node.yaw), self._describe(node))
                 if node_i + 1 < n_planned:
@@ -522,17 +522,17 @@ class Mapper:
         return np.array(bits, dtype=np.uint8)
 
     def _describe(self, node) -> str:
-        return T.describe(node, self.sensors)
+        return trees.describe(node, self.sensors)
 
     @staticmethod
     def _terminal(node) -> int:
-        if isinstance(node, T.Sequence):
-            return T.SEQUENCE
-        if isinstance(node, T.Selector):
-            return T.SELECTOR
-        if isinstance(node, T.Action):
-            return T.ACTION
-        return T.LESS if node.op == "<" else T.GREATER
+        if isinstance(node, trees.Sequence):
+            return trees.SEQUENCE
+        if isinstance(node, trees.Selector):
+            return trees.SELECTOR
+        if isinstance(node, trees.Action):
+            return trees.ACTION
+        return trees.LESS if node.op == "<" else trees.GREATER
 
     def _plan(self, nodes) -> list:
         self._check_depths(nodes)
@@ -552,9 +552,9 @@ class Mapper:
         and an action's successor at its own level or closer to the root (never the root's)."""
         for i in range(1, len(nodes)):
             (prev, pd), (node, d) = nodes[i - 1], nodes[i]
-            if isinstance(prev, T.Composite):
+            if isinstance(prev, trees.Composite):
                 ok, rule = d == pd + 1, "after a composite the next node is its first child"
-            elif isinstance(prev, T.Condition):
+            elif isinstance(prev, trees.Condition):
                 ok, rule = d == pd, "after a condition the next node is its sibling (a composite cannot end with a condition unless it is the tree's last node)"
             else:
                 ok, rule = 1 <= d <= pd, "after an action the next node stands at the action's depth or closer to the root"

@@ -17,11 +17,11 @@ import numba
 import numpy as np
 
 from . import numba_cache
-from . import trees as T
+from . import trees
 from .errors import GebtError
 from .sensors import WALL_FOLLOWING, SensorSet
-from .tasks import navigation as NAV
-from .tasks import wall_following as WF
+from .tasks import navigation
+from .tasks import wall_following
 
 IDLE, SUCCESS, FAILURE = 0, 1, 2
 STATUS_LETTERS = ("", "S", "F")  # as trace.csv writes them
@@ -34,7 +34,7 @@ class TreeTrace:
     `command` (n_ticks, 2): speed and yaw rate after the tick; `writer` (n_ticks,): the pre-order index of the
     action whose command is in force after the tick (it ran this tick or earlier; -1: none has run yet)."""
 
-    tree: T.Node
+    tree: trees.Node
     sensors: SensorSet
     status: np.ndarray
     command: np.ndarray
@@ -42,12 +42,12 @@ class TreeTrace:
 
     def labels(self) -> list[str]:
         """Each node as `n<index> <its .bt line>`."""
-        return [f"n{i} {T.describe(node, self.sensors)}" for i, (node, _) in enumerate(T.walk(self.tree))]
+        return [f"n{i} {trees.describe(node, self.sensors)}" for i, (node, _) in enumerate(trees.walk(self.tree))]
 
     def action_codes(self) -> tuple[np.ndarray, tuple[str, ...]]:
         """The writer as small codes with their names (an Episode column and its labels): code c < n_actions is
         the c-th action in pre-order, code n_actions the initial command."""
-        actions = [i for i, (node, _) in enumerate(T.walk(self.tree)) if isinstance(node, T.Action)]
+        actions = [i for i, (node, _) in enumerate(trees.walk(self.tree)) if isinstance(node, trees.Action)]
         labels = self.labels()
         lookup = np.full(len(labels) + 1, len(actions), np.int64)  # index -1 (no writer) -> the last code
         lookup[actions] = np.arange(len(actions))
@@ -67,7 +67,7 @@ class TreeTrace:
         return "\n".join(lines) + "\n"
 
 
-def subtree_ends(flat: T.FlatTree) -> np.ndarray:
+def subtree_ends(flat: trees.FlatTree) -> np.ndarray:
     """end[i]: the pre-order index just past node i's subtree."""
     depth = flat.depth.tolist()
     n = len(depth)
@@ -92,26 +92,26 @@ def _trace_kernel(kind, sensor, a, b, end, rows, speed, yaw, status, command, wr
         sp = 0
         while True:
             kk = kind[i]
-            if kk <= T.SELECTOR and end[i] > i + 1:  # a composite with children: tick its first child
+            if kk <= trees.SELECTOR and end[i] > i + 1:  # a composite with children: tick its first child
                 stack[sp] = i
                 sp += 1
                 i += 1
                 continue
-            if kk <= T.SELECTOR:  # an empty composite
-                ok = kk == T.SEQUENCE
-            elif kk == T.ACTION:
+            if kk <= trees.SELECTOR:  # an empty composite
+                ok = kk == trees.SEQUENCE
+            elif kk == trees.ACTION:
                 speed = a[i]
                 yaw = b[i]
                 w = i
                 ok = True
             else:
                 v = rows[k, sensor[i]]
-                ok = v < a[i] if kk == T.LESS else v > a[i]
+                ok = v < a[i] if kk == trees.LESS else v > a[i]
             status[k, i] = SUCCESS if ok else FAILURE
             # hand the result up: a sequence stops at a failure, a selector at a success, both after the last child
             while sp > 0:
                 p = stack[sp - 1]
-                if ok == (kind[p] == T.SELECTOR) or end[i] >= end[p]:
+                if ok == (kind[p] == trees.SELECTOR) or end[i] >= end[p]:
                     status[k, p] = SUCCESS if ok else FAILURE
                     sp -= 1
                     i = p
@@ -131,11 +131,11 @@ def trace_tree(tree, rows, sensors: SensorSet = WALL_FOLLOWING, command=(0.0, 0.
     from .compile import as_flat
 
     flat = as_flat(tree)
-    node = tree if isinstance(tree, (T.Sequence, T.Selector)) else T.from_flat(flat)
+    node = tree if isinstance(tree, (trees.Sequence, trees.Selector)) else trees.from_flat(flat)
     rows = np.ascontiguousarray(np.asarray(rows, np.float64))
     if rows.ndim != 2:
         raise GebtError(f"sensor rows must be a 2-D array (ticks x sensors), not {rows.ndim}-D")
-    conditions = (flat.kind == T.LESS) | (flat.kind == T.GREATER)
+    conditions = (flat.kind == trees.LESS) | (flat.kind == trees.GREATER)
     if conditions.any() and int(flat.sensor[conditions].max()) >= rows.shape[1]:
         raise GebtError(f"the tree reads a sensor beyond the {rows.shape[1]} columns of the sensor rows")
     n_ticks, n = rows.shape[0], flat.n_nodes
@@ -158,15 +158,15 @@ def sensor_rows(task, front, left, right, back=None, rssi_direction=None, wall_d
 
     task = get_task(task)
     left, right = np.asarray(left, np.float64), np.asarray(right, np.float64)
-    back_idx = np.maximum(np.arange(len(left)) - WF.CHANGE_LAG, 0)
+    back_idx = np.maximum(np.arange(len(left)) - wall_following.CHANGE_LAG, 0)
     columns = [front, left, right, left - left[back_idx]]
-    if task.kernel_id == NAV.TASK_ID:
+    if task.kernel_id == navigation.TASK_ID:
         if rssi_direction is None or wall_direction is None:
             raise GebtError("navigation sensor rows need the recorded rssi_direction and wall_direction")
         columns += [right - right[back_idx], rssi_direction, wall_direction]
         if rssi_level is not None and returning is not None:  # the extended set's (recorded since issue 23)
             columns += [rssi_level, returning]
-    elif task.kernel_id != WF.TASK_ID:
+    elif task.kernel_id != wall_following.TASK_ID:
         raise GebtError(f"task {task.name}: no sensor derivation for traces")
     return np.column_stack(columns).astype(np.float64)
 
