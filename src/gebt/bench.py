@@ -95,10 +95,10 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     # on a tenth of the maps (at least one) right after, in the same process
     import functools
 
-    from . import kernel as K
+    from .kernel import run_batch
 
     some = max(1, n_maps // 10)
-    alone = functools.partial(K.run_batch, group_max=1)
+    alone = functools.partial(run_batch, group_max=1)
     c0 = time.process_time()
     few = simulate(trees, maps[:some], task=task, duration=duration, dt=dt, threads=threads, run_batch=alone,
                    sensors=sensors, **model)

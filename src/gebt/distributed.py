@@ -243,7 +243,7 @@ def fly_chunk(task, kind, prog, params, pack, ep_ctrl, ep_map, settings):
     threads as the worker has task threads."""
     import numba
 
-    from . import kernel as K
+    from . import kernel
 
     try:
         from distributed import get_worker
@@ -255,7 +255,7 @@ def fly_chunk(task, kind, prog, params, pack, ep_ctrl, ep_map, settings):
         before = numba.get_num_threads()
         numba.set_num_threads(threads)
         try:
-            return K.run_batch(task, kind, prog, params, pack, ep_ctrl, ep_map, settings)
+            return kernel.run_batch(task, kind, prog, params, pack, ep_ctrl, ep_map, settings)
         finally:
             numba.set_num_threads(before)
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernel as K
+from . import kernel
 from .errors import GebtError
 
 TIME = "Timestamp"
@@ -30,7 +30,7 @@ RANGES = ("range.front", "range.left", "range.right")  # mm
 BACK = "range.back"
 COMMAND = ("gebt.speed", "gebt.yawRate")  # the app's log group: m/s, rad/s
 REQUIRED = (TIME, *POSE, *RANGES)
-RANGE_CAP = K.RANGE_MAX  # m: the app caps readings there as the simulator does; invalid ones (32767 mm) too
+RANGE_CAP = kernel.RANGE_MAX  # m: the app caps readings there as the simulator does; invalid ones (32767 mm) too
 
 
 @dataclass
@@ -158,10 +158,10 @@ def lap_time(t, x, y) -> float | None:
     """The simulator's lap rule on a path: the first time back within 0.3 m of the first point after having
     been more than 1 m away (None: never)."""
     d2 = (x - x[0]) ** 2 + (y - y[0]) ** 2
-    away = np.flatnonzero(d2 > K.LAP_AWAY ** 2)
+    away = np.flatnonzero(d2 > kernel.LAP_AWAY ** 2)
     if not len(away):
         return None
-    back = np.flatnonzero(d2[away[0]:] < K.LAP_RADIUS ** 2)
+    back = np.flatnonzero(d2[away[0]:] < kernel.LAP_RADIUS ** 2)
     return float(t[away[0] + back[0]]) if len(back) else None
 
 

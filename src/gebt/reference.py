@@ -27,13 +27,13 @@ from __future__ import annotations
 
 import math
 
-from . import kernel as K
+from . import kernel
 from .drone import R_MAX, V_MAX
 from .perturb import draw as draw_perturbation
 from .perturb import resolve as resolve_perturbation
 from .sgba import SGBANavigator, SGBAReference
-from .tasks import navigation as NAV
-from .tasks import wall_following as WF
+from .tasks import navigation
+from .tasks import wall_following
 from .trees import Command, Node, tick
 from .world import BODY_RADIUS, DEFAULT_CRASH, Map
 
@@ -47,19 +47,19 @@ class NoiseStream:
         self.state = seed & _M64
 
     def next(self) -> int:
-        self.state = (self.state + K._GOLDEN) & _M64
+        self.state = (self.state + kernel._GOLDEN) & _M64
         z = self.state
-        z = ((z ^ (z >> 30)) * K._MIX1) & _M64
-        z = ((z ^ (z >> 27)) * K._MIX2) & _M64
+        z = ((z ^ (z >> 30)) * kernel._MIX1) & _M64
+        z = ((z ^ (z >> 27)) * kernel._MIX2) & _M64
         return z ^ (z >> 31)
 
     def uniform(self) -> tuple[float, int]:
         z = self.next()
-        return (float(z >> 11) + 0.5) * K.INV53, z & (K.ZIG_N - 1)
+        return (float(z >> 11) + 0.5) * kernel.INV53, z & (kernel.ZIG_N - 1)
 
     def normal(self) -> float:
         """The ziggurat of Marsaglia & Tsang in Doornik's layout, with the kernel's tables."""
-        X, RATIO = K.ZIG_X.tolist(), K.ZIG_RATIO.tolist()
+        X, RATIO = kernel.ZIG_X.tolist(), kernel.ZIG_RATIO.tolist()
         while True:
             w, i = self.uniform()
             u = 2.0 * w - 1.0
@@ -67,10 +67,10 @@ class NoiseStream:
                 return u * X[i]
             if i == 0:  # the tail beyond R
                 while True:
-                    xt = math.log(self.uniform()[0]) / K.ZIG_R
+                    xt = math.log(self.uniform()[0]) / kernel.ZIG_R
                     y = math.log(self.uniform()[0])
                     if -2.0 * y >= xt * xt:
-                        return (xt - K.ZIG_R) if u < 0.0 else (K.ZIG_R - xt)
+                        return (xt - kernel.ZIG_R) if u < 0.0 else (kernel.ZIG_R - xt)
             x = u * X[i]
             f0 = math.exp(-0.5 * (X[i] * X[i] - x * x))
             f1 = math.exp(-0.5 * (X[i + 1] * X[i + 1] - x * x))
@@ -170,20 +170,20 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
     tick's control step (the kernel's last column). `sensor_period` in s (0: a reading every tick). `perturb`:
     as `simulate` takes it; the noisy columns are then what the controller saw, the command columns what it
     chose. `sensors`: the navigation sensor set (None: the thesis's seven); the tree reads its first sensors."""
-    nav = task == NAV.TASK_NAME
-    sensors = sensors or NAV.SENSORS
+    nav = task == navigation.TASK_NAME
+    sensors = sensors or navigation.SENSORS
     sgba = isinstance(tree, (SGBAReference, SGBANavigator))
     n_ticks = int(round(duration / dt))
     half = n_ticks // 2
-    directions = NAV.DirectionSensors(dt, half * dt, sensors.rssi_rule, sensors.rssi_window) if nav else None
+    directions = navigation.DirectionSensors(dt, half * dt, sensors.rssi_rule, sensors.rssi_window) if nav else None
     yaw_step = 0.0
     rights: list[float] = []
     clip = lambda v, lo, hi: lo if v < lo else hi if v > hi else v  # noqa: E731
-    cap = lambda d: min(d, K.RANGE_MAX)  # noqa: E731
-    noise = NoiseStream(K.stream_seed(m.noise_key, noise_seed))
+    cap = lambda d: min(d, kernel.RANGE_MAX)  # noqa: E731
+    noise = NoiseStream(kernel.stream_seed(m.noise_key, noise_seed))
     pert = resolve_perturbation(perturb)
     pert.array(dt)  # the same refusals as the kernel's callers
-    extra = NoiseStream(K.perturb_seed(noise.state))
+    extra = NoiseStream(kernel.perturb_seed(noise.state))
     (cmd_lat, sense_lat, bias, scale_error, dropout, yaw_gain, speed_gain, k_v, k_r,
      drift) = draw_perturbation(pert, lambda: extra.uniform()[0])
     cmd_lat, sense_lat = int(cmd_lat), int(sense_lat)
@@ -193,7 +193,7 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
     x, y, psi = m.start
     sx, sy = x, y
     u = v = r = 0.0
-    weight = dt / K.FITNESS_DT
+    weight = dt / kernel.FITNESS_DT
     fitness = theta = band = distance = 0.0
     turn_sign, collisions, contact, away, lap = 0, 0, False, False, None
     crash_time = None
@@ -211,9 +211,9 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         left, right = cap(ray(m, x, y, -s, c)), cap(ray(m, x, y, s, -c))
         v_tot = 10.0 * math.sqrt(u * u + v * v)
         if nav:  # Eq. 2
-            home = (x - sx) ** 2 + (y - sy) ** 2 < NAV.START_RADIUS * NAV.START_RADIUS
-            out_of_start_room = out_of_start_room or m.rooms.room_of(x, y) != NAV.START_ROOM
-            shaped, bonus, found = NAV.tick_fitness(front, left, right, v_tot, home, k >= half, found, weight,
+            home = (x - sx) ** 2 + (y - sy) ** 2 < navigation.START_RADIUS * navigation.START_RADIUS
+            out_of_start_room = out_of_start_room or m.rooms.room_of(x, y) != navigation.START_ROOM
+            shaped, bonus, found = navigation.tick_fitness(front, left, right, v_tot, home, k >= half, found, weight,
                                                     out_of_start_room)
             fitness += shaped
             fitness += bonus
@@ -253,13 +253,13 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         seen.append((nf, nl, nr, nb))
         sf, sl, sr, sb = seen[k - sense_lat] if k >= sense_lat else seen[0]
         lefts.append(sl)
-        d_left = sl - lefts[max(0, k - WF.CHANGE_LAG)]
+        d_left = sl - lefts[max(0, k - wall_following.CHANGE_LAG)]
         if nav:
             rights.append(sr)
-            sample = NAV.beacon_rssi(m, x, y, noise)
+            sample = navigation.beacon_rssi(m, x, y, noise)
             rssi_direction, wall_direction, level, returning = directions.update(sample, yaw_step)
-            readings = (sf, sl, sr, d_left, sr - rights[max(0, k - NAV.CHANGE_LAG)], rssi_direction, wall_direction,
-                        level, returning)
+            readings = (sf, sl, sr, d_left, sr - rights[max(0, k - navigation.CHANGE_LAG)], rssi_direction,
+                        wall_direction, level, returning)
         else:
             readings = (sf, sl, sr, d_left)
         if isinstance(tree, SGBANavigator):
@@ -302,7 +302,7 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
             psi += 2.0 * math.pi
         c, s = math.cos(psi), math.sin(psi)
         vx, vy = c * u - s * v, s * u + c * v
-        reach = dt + K.PREDICT_HORIZON
+        reach = dt + kernel.PREDICT_HORIZON
         if crash == "predict" and sweep_blocked(m, x, y, x + vx * reach, y + vy * reach):
             u = v = r = yaw_step = 0.0  # this tick's new state is not applied: pose and theta stay
             psi, theta, turn_sign = psi_before, theta_before, sign_before
@@ -328,13 +328,13 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         else:
             x, y = x + mx, y + my
             distance += math.sqrt(mx * mx + my * my)
-            if free > V_MAX * dt + K.CONTACT_RELEASE:  # see kernel.contact_release
+            if free > V_MAX * dt + kernel.CONTACT_RELEASE:  # see kernel.contact_release
                 contact = False
         rows.append(row + [fitness, bump] + tail)
     extra = {}
     if nav:
-        extra = NAV.episode_metrics(xs, ys, m.start, m.rooms, dt, half * dt)
-        fitness += NAV.final_fitness(extra["x_max"], extra["y_max"])
+        extra = navigation.episode_metrics(xs, ys, m.start, m.rooms, dt, half * dt)
+        fitness += navigation.final_fitness(extra["x_max"], extra["y_max"])
     metrics = {"fitness": fitness, "collisions": collisions, "band_time": band, "distance": distance,
                "lap_time": lap, "final_pose": [x, y, psi], "crash_time": crash_time, **extra}
     return metrics, rows

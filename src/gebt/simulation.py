@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from . import kernel as K
-from . import trees as T
+from . import kernel
+from .trees import FlatTree, Selector, Sequence
 from .compile import compile_trees
 from .controllers import BTController, Controller, resolve
 from .drone import MAX_DT
@@ -37,7 +37,8 @@ MAX_TICKS = 10 ** 8  # an episode of more ticks (58 days at 20 Hz) is surely a t
 MAX_RECORDED_TICKS = 2 * 10 ** 6  # a recorded trajectory (`fly`) of 21 float columns stays under 350 MB
 
 METRICS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time", "crash_time")
-CRASH_MODELS = dict(zip(CRASH_MODEL_NAMES, (K.CRASH_BLOCK, K.CRASH_STOP, K.CRASH_HOLD, K.CRASH_PREDICT)))
+CRASH_MODELS = dict(zip(CRASH_MODEL_NAMES,
+                        (kernel.CRASH_BLOCK, kernel.CRASH_STOP, kernel.CRASH_HOLD, kernel.CRASH_PREDICT)))
 
 
 @dataclass
@@ -60,7 +61,7 @@ class BatchResult:
     sensor_noise: float = 0.02
     noise_seed: int = 0
     crash: str = DEFAULT_CRASH
-    crash_threshold: float = K.CRASH_THRESHOLD
+    crash_threshold: float = kernel.CRASH_THRESHOLD
     sensor_period: float = 0.0
     perturb: dict = field(default_factory=dict)  # the perturbation flown (gebt.perturb.Perturbation.to_dict)
     start: str = "open"  # the start placement of the maps given by seed (Task.starts; navigation: wall or open)
@@ -108,7 +109,7 @@ class Episode:
     map: Map
     metrics: dict
     trajectory: np.ndarray
-    columns: tuple = K.TRAJ_COLUMNS
+    columns: tuple = kernel.TRAJ_COLUMNS
     settings: dict = field(default_factory=dict)
     labels: dict = field(default_factory=dict)  # column -> names of its integer codes (the traced `state`)
     trace: object = None  # a tree's gebt.trace.TreeTrace, when flown with trace=True
@@ -182,8 +183,8 @@ def check_model(crash, crash_threshold, sensor_period, dt, duration=None) -> tup
         if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)) \
                 or not math.isfinite(value):
             raise GebtError(f"the {name} must be a finite number, not {value!r}")
-    if not 0 <= crash_threshold < K.RANGE_MAX:
-        raise GebtError(f"the crash threshold must be in [0, {K.RANGE_MAX:g}) m, not {crash_threshold:g} m")
+    if not 0 <= crash_threshold < kernel.RANGE_MAX:
+        raise GebtError(f"the crash threshold must be in [0, {kernel.RANGE_MAX:g}) m, not {crash_threshold:g} m")
     if sensor_period < 0:
         raise GebtError(f"the sensor period must be 0 (every tick) or more, not {sensor_period:g} s")
     if duration is not None and sensor_period > duration:
@@ -222,7 +223,7 @@ def resolve_maps(maps, task: Task, start: str | None = None) -> list[Map]:
 
 
 def _controllers(trees, task: Task, sensors=None) -> list[Controller]:
-    if isinstance(trees, (str, os.PathLike, Controller, T.Sequence, T.Selector, T.FlatTree)):
+    if isinstance(trees, (str, os.PathLike, Controller, Sequence, Selector, FlatTree)):
         trees = [trees]  # FlatTree is a tuple: test it before treating the argument as a list
     out = []
     for i, t in enumerate(trees):
@@ -244,31 +245,31 @@ def _sensing(c: Controller, task: Task, sensors) -> tuple:
 def _kernel_inputs(controllers: list[Controller], task: Task, n_ticks: int, dt: float, sensors):
     """(kind, prog, params, sensing) for controllers of one kind and one sensor set (`_sensing`)."""
     kind = controllers[0].kind
-    if kind not in K.CONTROLLER_KINDS:
+    if kind not in kernel.CONTROLLER_KINDS:
         raise GebtError(f"controller {controllers[0].name!r} has kind {kind}, which the kernel does not know")
-    bts = [c.tree for c in controllers] if kind == K.CTRL_BT else []
-    widest = max((len(c.sensors or sensors) for c in controllers if kind == K.CTRL_BT), default=len(sensors))
+    bts = [c.tree for c in controllers] if kind == kernel.CTRL_BT else []
+    widest = max((len(c.sensors or sensors) for c in controllers if kind == kernel.CTRL_BT), default=len(sensors))
     prog = compile_trees(bts, widest)
     rows = [np.asarray(c.params(), np.float64).ravel() for c in controllers]
     width = len(rows[0])
     if any(len(r) != width for r in rows):
         raise GebtError(f"controllers of kind {kind} have parameter rows of different lengths")
     params = np.ascontiguousarray(np.array(rows, np.float64).reshape(len(rows), width))
-    if kind == K.CTRL_SGBA_NAV:  # SGBA turns inbound when the task does: at the episode's half time
+    if kind == kernel.CTRL_SGBA_NAV:  # SGBA turns inbound when the task does: at the episode's half time
         params[:, NP_HALF_TIME] = (n_ticks // 2) * dt
     return kind, prog, params, np.array(_sensing(controllers[0], task, sensors), np.float64)
 
 
-def kernels_cached(task="wall-following", kind=K.CTRL_BT, perturb=None) -> bool:
+def kernels_cached(task="wall-following", kind=kernel.CTRL_BT, perturb=None) -> bool:
     """Whether numba's on-disk cache holds the kernels a batch of `task` with controllers of `kind` (and
     `perturb`, as `simulate` takes it) needs for this source: the batch runner, `kernel._fly` for them, the
     tree compiler and the decoder; then the first call loads them instead of compiling them."""
-    from . import compile as C
+    from .compile import _compile_kernel
     from .grammar import _decode_kernel
 
     try:  # numba's cache index for the current source stamp; empty when the source changed
-        return K.flyer_cached(get_task(task).kernel_id, kind, not resolve_perturbation(perturb).nominal) and all(
-            len(f._cache._cache_file._load_index()) > 0 for f in (K._run_groups, C._compile_kernel, _decode_kernel))
+        return kernel.flyer_cached(get_task(task).kernel_id, kind, not resolve_perturbation(perturb).nominal) and all(
+            len(f._cache._cache_file._load_index()) > 0 for f in (kernel._run_groups, _compile_kernel, _decode_kernel))
     except Exception:  # a numba without these internals: assume cached rather than warn wrongly
         return True
 
@@ -295,7 +296,7 @@ class Threads:
 
 
 def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02, noise_seed=0,
-             threads=None, crash=DEFAULT_CRASH, crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
+             threads=None, crash=DEFAULT_CRASH, crash_threshold=kernel.CRASH_THRESHOLD, sensor_period=0.0,
              perturb=None, run_batch=None, start=None, sensors=None) -> BatchResult:
     """Fly every tree (Node, FlatTree, Controller or controller spec) on every map (Map or seed of the
     task's generator) for `duration` s (default: the task's, 300 s). Returns a BatchResult of
@@ -309,7 +310,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     the task's default; the navigation task's `wall` or `open`, docs/navigation.md#start-placement).
     `sensors`: the sensor set trees given as trees read (a name or a gebt.sensors.SensorSet of the task's;
     None: the task's default); a run folder or `.bt` file that records its set flies with that one."""
-    run_batch = run_batch or K.run_batch
+    run_batch = run_batch or kernel.run_batch
     task, duration, n_ticks, dt, sigma, noise_seed = check_settings(task, duration, dt, sensor_noise, noise_seed)
     model = check_model(crash, crash_threshold, sensor_period, dt, duration)
     pert, pert_array = check_perturb(perturb, dt)
@@ -317,7 +318,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     controllers = _controllers(trees, task, sensors)
     start = task.check_start(start)
     maps = resolve_maps(maps, task, start)
-    pack = K.pack_maps(maps, noise_seed)
+    pack = kernel.pack_maps(maps, noise_seed)
     crash_code, crash_threshold, period = model
     n_c, n_m = len(controllers), len(maps)
     shape = (n_c, n_m)
@@ -332,7 +333,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
             # map by map, so a chunk of the batch (gebt.distributed) holds whole maps: lockstep groups
             ep_map = np.repeat(np.arange(n_m, dtype=np.int64), len(idx))
             ep_ctrl = np.tile(np.arange(len(idx), dtype=np.int64), n_m)
-            settings = K.Settings(n_ticks, dt, sigma, crash_code, crash_threshold, period, pert_array, sensing)
+            settings = kernel.Settings(n_ticks, dt, sigma, crash_code, crash_threshold, period, pert_array, sensing)
             res = run_batch(task.kernel_id, kind, prog, params, pack, ep_ctrl, ep_map, settings)
             for name in METRICS:
                 out[name][idx] = getattr(res, name).reshape(n_m, len(idx)).T
@@ -346,7 +347,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
 
 
 def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_noise=0.02,
-        noise_seed=0, trace=False, crash=DEFAULT_CRASH, crash_threshold=K.CRASH_THRESHOLD, sensor_period=0.0,
+        noise_seed=0, trace=False, crash=DEFAULT_CRASH, crash_threshold=kernel.CRASH_THRESHOLD, sensor_period=0.0,
         perturb=None, start=None, sensors=None) -> Episode:
     """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in
@@ -369,13 +370,13 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
         raise GebtError(f"{controller.name}: has no states to trace (tracing is for state-machine controllers "
                         f"such as sgba)")
     (m,) = resolve_maps([map], task, start)
-    pack = K.pack_maps([m], noise_seed)
+    pack = kernel.pack_maps([m], noise_seed)
     kind, prog, params, sensing = _kernel_inputs([controller], task, n_ticks, dt, sensors)
-    traj = np.zeros((n_ticks, K.N_TRAJ + len(task.record) + (1 if trace and not tree_trace else 0)))
-    res = K.run_recorded(task.kernel_id, kind, 0, prog, params, pack, K.Settings(n_ticks, dt, sigma, *model,
+    traj = np.zeros((n_ticks, kernel.N_TRAJ + len(task.record) + (1 if trace and not tree_trace else 0)))
+    res = kernel.run_recorded(task.kernel_id, kind, 0, prog, params, pack, kernel.Settings(n_ticks, dt, sigma, *model,
                                                                               pert_array, sensing), traj)
     crash_t = res.crash_time[0].item()
-    if model[0] == K.CRASH_STOP and not math.isnan(crash_t):
+    if model[0] == kernel.CRASH_STOP and not math.isnan(crash_t):
         traj = traj[:int(round(crash_t / dt)) + 1]  # the flight ended at the crash tick
     metrics = {name: getattr(res, name)[0].item() for name in METRICS[:-1]}  # crash_time after final_pose
     metrics["final_pose"] = res.final_pose[0].tolist()
@@ -398,11 +399,11 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     if tree_trace:  # derived by re-ticking the tree over the recorded readings, checked against the commands
         from .trace import trace_episode
 
-        episode = Episode(controller.name, m, metrics, traj, K.TRAJ_COLUMNS + task.record, settings)
+        episode = Episode(controller.name, m, metrics, traj, kernel.TRAJ_COLUMNS + task.record, settings)
         tr = trace_episode(episode, controller.tree, task, flown)
         codes, names = tr.action_codes()
         return Episode(controller.name, m, metrics, np.column_stack([traj, codes]),
-                       K.TRAJ_COLUMNS + task.record + ("action",), settings, {"action": names}, tr)
-    columns = K.TRAJ_COLUMNS + task.record + (("state",) if trace else ())
+                       kernel.TRAJ_COLUMNS + task.record + ("action",), settings, {"action": names}, tr)
+    columns = kernel.TRAJ_COLUMNS + task.record + (("state",) if trace else ())
     labels = {"state": controller.state_names} if trace else {}
     return Episode(controller.name, m, metrics, traj, columns, settings, labels)
