@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import analysis as A
+from . import analysis
 from .errors import GebtError
 from .progress import Progress
 from .world import DEFAULT_CRASH
@@ -339,10 +339,10 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
             if n == ref:
                 continue
             a, b = metrics[ref]["fitness"], metrics[n]["fitness"]
-            p, null = A.bootstrap_test(a, b, n_resamples, bootstrap_seed)
-            lo, hi = A.bootstrap_ci(a, b, n_resamples, bootstrap_seed, level)
+            p, null = analysis.bootstrap_test(a, b, n_resamples, bootstrap_seed)
+            lo, hi = analysis.bootstrap_ci(a, b, n_resamples, bootstrap_seed, level)
             nulls[(ref, n)] = null
-            pairs.append({"reference": ref, "controller": n, "mean_difference": A.mean_difference(a, b),
+            pairs.append({"reference": ref, "controller": n, "mean_difference": analysis.mean_difference(a, b),
                           "p_value": p, "ci_level": level, "ci_low": lo, "ci_high": hi})
             bar.advance(testing)
 
@@ -350,7 +350,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     for s in specs:
         m = metrics[s.name]
         per_controller.append({"name": s.name, "spec": s.spec, "source": s.source,
-                               **A.summarize(m["fitness"], m["collisions"], m["coverage"]),
+                               **analysis.summarize(m["fitness"], m["collisions"], m["coverage"]),
                                "mean_band_seconds": float(np.mean(m["band_seconds"])),
                                "mean_distance": float(np.mean(m["distance"])),
                                "lap_share": float(np.mean(~np.isnan(m["lap_time"]))),
@@ -427,8 +427,8 @@ def summary_tables(comparison: Comparison) -> list:
     for col in ("controller", "difference", "p", f"{100 * level:g}% CI"):
         pairs.add_column(col, justify="left" if col == "controller" else "right", overflow="fold")
     for p in s["comparisons"]:
-        pairs.add_row(p["controller"], f"{p['mean_difference']:+.3f}", A.format_p(p["p_value"], st["n_resamples"]),
-                      f"[{p['ci_low']:+.3f}, {p['ci_high']:+.3f}]")
+        pairs.add_row(p["controller"], f"{p['mean_difference']:+.3f}",
+                      analysis.format_p(p["p_value"], st["n_resamples"]), f"[{p['ci_low']:+.3f}, {p['ci_high']:+.3f}]")
     return [*tables, pairs]
 
 

@@ -45,7 +45,7 @@ def _table(header: list[str], rows: list[list]) -> str:
 
 
 def _comparison_section(comparison) -> str:
-    from . import analysis as A
+    from . import analysis
     from .comparison import summary_cells, summary_columns
 
     s = comparison.summary
@@ -57,7 +57,7 @@ def _comparison_section(comparison) -> str:
         p = pairs.get(c["name"])
         rows.append([c["name"], *summary_cells(c, columns),
                      f"{p['mean_difference']:+.2f}" if p else "reference",
-                     A.format_p(p["p_value"], n_res) if p else "",
+                     analysis.format_p(p["p_value"], n_res) if p else "",
                      f"[{p['ci_low']:+.2f}, {p['ci_high']:+.2f}]" if p else ""])
     st = s["settings"]
     perturbed = (f"perturbed: each episode draws {html.escape(', '.join(st['perturb']))}" if st.get("perturb")

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import perturb as P
+from . import perturb as perturbations
 from .errors import GebtError
 from .world import DEFAULT_CRASH
 
@@ -34,7 +34,7 @@ class Condition:
 
     parameter: str
     size: float
-    perturbation: P.Perturbation
+    perturbation: perturbations.Perturbation
 
 
 @dataclass
@@ -42,15 +42,16 @@ class Sweep:
     """Each perturbation alone at its sizes, and the combined perturbation at `scales`."""
 
     singles: dict  # name -> sizes
-    combined: P.Perturbation | None = None
+    combined: perturbations.Perturbation | None = None
     combined_name: str = "combined"
     scales: tuple = COMBINED_SCALES
 
     def conditions(self) -> list[Condition]:
-        out = [Condition(NOMINAL, 0.0, P.NOMINAL)]
+        out = [Condition(NOMINAL, 0.0, perturbations.NOMINAL)]
         for name, sizes in self.singles.items():
             for size in sizes:
-                out.append(Condition(name, float(size), P.Perturbation.of({name: size}, f"sweep of {name}")))
+                alone = perturbations.Perturbation.of({name: size}, f"sweep of {name}")
+                out.append(Condition(name, float(size), alone))
         if self.combined is not None:
             for s in self.scales:
                 out.append(Condition("combined", float(s), self.combined.scaled(s)))
@@ -64,12 +65,12 @@ class Sweep:
 
 
 def _sizes(name: str, values, where: str) -> tuple:
-    if name not in P.BY_NAME:
-        raise GebtError(f"{where}: unknown perturbation '{name}' (known: {', '.join(P.NAMES)})")
+    if name not in perturbations.BY_NAME:
+        raise GebtError(f"{where}: unknown perturbation '{name}' (known: {', '.join(perturbations.NAMES)})")
     if not isinstance(values, list) or not values:
         raise GebtError(f"{where}: '{name}' takes a list of sizes to fly, like [0, 2, 4]")
     for v in values:
-        P.Perturbation.of({name: v}, where)  # each size checked as a value
+        perturbations.Perturbation.of({name: v}, where)  # each size checked as a value
     return tuple(float(v) for v in values)
 
 
@@ -101,17 +102,18 @@ def read_sweep(path) -> Sweep:
         raise GebtError(f"{where}: [sweep] and [combined] are tables")
     if not singles and "combined" not in data:
         raise GebtError(f"{where}: nothing to sweep: give a [sweep] table, a [combined] one, or both")
-    combined = P.Perturbation.of(data["combined"], f"{where} [combined]") if "combined" in data else None
+    combined = perturbations.Perturbation.of(data["combined"], f"{where} [combined]") if "combined" in data else None
     return Sweep({k: _sizes(k, v, f"{where} [sweep]") for k, v in singles.items()}, combined,
                  Path(where).stem, _scales(data["scales"], where) if "scales" in data else COMBINED_SCALES)
 
 
 def preset_sweep(name: str) -> Sweep:
     """The preset's parameters each alone at gebt.perturb.SWEEPS' sizes, and the preset combined."""
-    if name not in P.PRESETS or name == "none":
-        raise GebtError(f"unknown preset {name!r} (presets: {', '.join(k for k in P.PRESETS if k != 'none')})")
-    p = P.resolve(name)
-    return Sweep({k: P.SWEEPS[k] for k in p.changed()}, p, name)
+    if name not in perturbations.PRESETS or name == "none":
+        known = ", ".join(k for k in perturbations.PRESETS if k != "none")
+        raise GebtError(f"unknown preset {name!r} (presets: {known})")
+    p = perturbations.resolve(name)
+    return Sweep({k: perturbations.SWEEPS[k] for k in p.changed()}, p, name)
 
 
 def resolve_sweep(perturb=None, preset=None) -> Sweep:

@@ -388,7 +388,7 @@ def _execute(spec: StudySpec, out: Path, client, progress: bool, run_task) -> di
 def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResult:
     import matplotlib.pyplot as plt
 
-    from . import analysis as A
+    from . import analysis
     from .comparison import compare, file_label
     from .evolution import Run, csv_text
     from .fileio import save_figure, write_json, write_text
@@ -415,7 +415,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
                                                "collision_share", "mean_coverage")} for c in per[:n_ref]]
         for k, r in enumerate(members):
             c, name = per[n_ref + k], cmp.names[n_ref + k]
-            lo, hi = A.bootstrap_mean_ci(cmp.fitness[name], h["resamples"], h["bootstrap_seed"], h["level"])
+            lo, hi = analysis.bootstrap_mean_ci(cmp.fitness[name], h["resamples"], h["bootstrap_seed"], h["level"])
             run = runs[r.name]
             rows.append({"run": r.name, "setting": r.setting, "task": task, "seed": r.config.seed,
                          **{key: v for key, v in r.values.items() if key not in ("task", "seed")},
@@ -437,7 +437,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
     for setting in spec.settings:
         members = [row for row in rows if row["setting"] == setting]
         means = [row["heldout_mean"] for row in members]
-        lo, hi = A.bootstrap_mean_ci(means, h["resamples"], h["bootstrap_seed"], h["level"])
+        lo, hi = analysis.bootstrap_mean_ci(means, h["resamples"], h["bootstrap_seed"], h["level"])
         summary.append({"setting": setting, "runs": len(members), "heldout_mean": float(np.mean(means)),
                         "heldout_ci_low": lo, "heldout_ci_high": hi, "heldout_min": min(means),
                         "heldout_max": max(means),

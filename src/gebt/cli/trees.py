@@ -143,7 +143,7 @@ def _export_targets():
 @_sensors_option
 def export_(tree, fmt, output, name, task, sensor_set):
     """Export TREE (a .bt file, a run folder or `baseline`) to another tool's format (docs/export.md)."""
-    from .. import export as X
+    from .. import export
     from ..fileio import write_text
     from ..trees import load_tree
 
@@ -157,21 +157,21 @@ def export_(tree, fmt, output, name, task, sensor_set):
             cname = out.stem
             if name is not None and name != cname:
                 raise GebtError(f"--name {name} and -o {output} name the C files differently; give one")
-            if X.identifier(cname) != cname:
+            if export.identifier(cname) != cname:
                 raise GebtError(f"{output}: the C file name must be an identifier (a letter, then letters, "
                                 "digits or '_'), as it names the header too")
-            header, source = X.to_c(node, sensors, cname)
+            header, source = export.to_c(node, sensors, cname)
             _export_write_files({f"{cname}.h": header, f"{cname}.c": source}, out.parent)
         else:
-            _export_write_files(X.crazyflie_app(node, sensors, _export_tree_name(tree, name)), out)
+            _export_write_files(export.crazyflie_app(node, sensors, _export_tree_name(tree, name)), out)
         return
     tname = _export_tree_name(tree, name)
     if fmt == "btcpp":
-        text = X.to_btcpp(node, sensors, tree_id=tname)
+        text = export.to_btcpp(node, sensors, tree_id=tname)
     elif fmt == "pytrees":
-        text = X.to_pytrees(node, sensors, name=tname)
+        text = export.to_pytrees(node, sensors, name=tname)
     else:
-        text = X.to_dot(node, sensors, name=tname)
+        text = export.to_dot(node, sensors, name=tname)
     if output:
         write_text(output, text)
         click.echo(f"wrote {output}", err=True)
