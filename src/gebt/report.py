@@ -71,8 +71,8 @@ def _comparison_section(comparison) -> str:
         f"{html.escape(legend)}.</p>",
         _table(["controller", *(key for key, _ in columns), "difference", "p", "95% CI"], rows),
     ]
-    for name, fig in comparison.figures().items():
-        parts.append(f"<figure>{_img(_png(fig), name)}<figcaption>{html.escape(name)}</figcaption></figure>")
+    for name, make in comparison.figure_makers().items():  # made, rendered and closed one at a time
+        parts.append(f"<figure>{_img(_png(make()), name)}<figcaption>{html.escape(name)}</figcaption></figure>")
     return "\n".join(parts)
 
 
