@@ -5,8 +5,8 @@ placements and sensor sets) and implements the abstract methods (`describe_map`,
 how its maps and an episode's outcome read); the other methods have defaults, which say nothing more, and a
 task overrides those it has more to say in (navigation: its map checks, the coming-home table, the halves of
 an episode, its rooms and beacon drawn). Every method is plain
-Python: the kernel hooks (njit) live beside it in the task module and are dispatched by gebt.kernel on
-`kernel_id`.
+Python: the kernel hooks (njit) live beside it in the task module, as its `hooks` (a gebt.layout.TaskHooks),
+which gebt.kernel compiles into the task's copy of its tick loop.
 """
 
 from __future__ import annotations
@@ -17,6 +17,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..errors import GebtError
 from ..sensors import SensorSet
 from ..world import Map
 
@@ -43,7 +44,8 @@ class Task(ABC):
     * `make_map(seed[, start])`: its map generator, a pure function of the seed (and the start placement when
       `starts` holds several: the default first; `recorded_start` the one map files and run folders that
       name none were made with)
-    * `kernel_id`: the kernel's task id (gebt.kernel dispatches its hooks on it)
+    * `kernel_id`: the kernel's task id (its compiled copies of the tick loop are named by it) and `hooks`:
+      its kernel hooks, a gebt.layout.TaskHooks (a task that flies another's shares its id and hooks)
     * `description`: one line, the fitness included
     * `metrics`: the names of the kernel's per-episode task outputs (BatchResult.extra, results.csv's
       columns after the shared ones); `record` the extra columns of a recorded trajectory
@@ -110,8 +112,6 @@ class Task(ABC):
                    rssi_window: float | None = None) -> SensorSet:
         """One of this task's sensor sets, by name or as a SensorSet (None: the default), with its RSSI rule and
         window replaced when given, checked (GebtError naming the problem)."""
-        from ..errors import GebtError
-
         sets = self.sensor_sets
         name = sensors.name if isinstance(sensors, SensorSet) else sensors
         found = next((s for s in sets if s.name == name), None) if name is not None else sets[0]
@@ -143,8 +143,6 @@ class Task(ABC):
         if start is None:
             return self.starts[0]
         if start not in self.starts:
-            from ..errors import GebtError
-
             if len(self.starts) == 1:
                 raise GebtError(f"the {self.name} task has one start placement, {self.starts[0]}; not {start!r}")
             raise GebtError(f"the start placement must be one of {', '.join(self.starts)}, not {start!r}")
@@ -154,8 +152,6 @@ class Task(ABC):
         """`m` when this task can fly it: a map of this task (GebtError naming the problem otherwise). A task
         whose metrics read more than the walls (navigation: the room grid) checks that too."""
         if m.task != self.name:
-            from ..errors import GebtError
-
             raise GebtError(f"a {m.task} map ({m.generator}{'' if m.seed is None else f' seed {m.seed}'}) "
                             f"cannot be flown in the {self.name} task")
         return m
