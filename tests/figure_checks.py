@@ -3,8 +3,8 @@
 `figure_problems(fig)` lists what is wrong with one figure: an axes without an x or y label (unless it is
 deliberately bare: axis off; a colorbar needs its one label; a label shared through `sharex`/`sharey` or the
 figure's `supxlabel`/`supylabel` counts), a text (legend, title, label, tick label) reaching past the
-figure's edge, where the saved file cuts it off, or a legend over its axes' title. `checked_figures()` applies it to every figure gebt renders
-inside the block (files, the report's embedded images, animations), with every warning an error, so a
+figure's edge, where the saved file cuts it off, or a legend over its axes' title. `checked_figures()`
+applies it to every figure gebt renders inside the block (files, the report's embedded images, animations), with every warning an error, so a
 matplotlib warning such as "Tight layout not applied" fails the test that provoked it.
 """
 

@@ -1356,8 +1356,9 @@ def _c(a, dtype):
 
 def _typed(record, record_type):
     """A NamedTuple's arrays and numbers as `record_type` (a numba NamedTuple type) needs them."""
-    return record_type.instance_class(*(_c(v, t.dtype.name) if isinstance(t, _T.Array) else (int(v) if t == _T.int64 else float(v))
-                          for v, t in zip(record, record_type.types)))
+    return record_type.instance_class(*(_c(v, t.dtype.name) if isinstance(t, _T.Array)
+                                        else int(v) if t == _T.int64 else float(v)
+                                        for v, t in zip(record, record_type.types)))
 
 
 def run_batch(task, kind, prog, params, pack, ep_ctrl, ep_map, settings, group_max=GROUP_MAX):

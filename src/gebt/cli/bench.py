@@ -107,7 +107,8 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
                    f"wall {e['wall_s']:.2f} s, "
                    f"kernel calls {e['kernel_s']:.2f} s, outside them {e['wall_s'] - e['kernel_s']:.2f} s "
                    f"({e['outside_share_of_kernel']:.0%} of the kernel's time; generation loop "
-                   f"{e['generation_loop_outside_kernel_s']:.2f} s, set-up and outputs {e['setup_and_outputs_s']:.2f} s)")
+                   f"{e['generation_loop_outside_kernel_s']:.2f} s, "
+                   f"set-up and outputs {e['setup_and_outputs_s']:.2f} s)")
         click.echo(f"evolve peak resident memory {e['peak_rss_mb']:.0f} MB; max fitness {e['first_max']:.2f} -> "
                    f"{e['last_max']:.2f}")
         from ..bench import command_figures

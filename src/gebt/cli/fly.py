@@ -122,7 +122,8 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
     mt = episode.metrics
     how = task.summary_line(mt)
     click.echo(f"{episode.controller} on {episode.map.generator}"
-               f"{'' if episode.map.seed is None else f' seed {episode.map.seed}'}, {episode.settings['duration']:g} s: "
+               f"{'' if episode.map.seed is None else f' seed {episode.map.seed}'}, "
+               f"{episode.settings['duration']:g} s: "
                f"fitness {mt['fitness']:.3f}, collisions {mt['collisions']}, {how}")
     click.echo(f"wrote {out}/trajectory.csv, metrics.json, trajectory.png{', trajectory.gif' if gif else ''}"
                f"{', trace.csv' if episode.trace is not None else ''}", err=True)

@@ -134,8 +134,9 @@ def _export_targets():
 
 @main.command("export")
 @click.argument("tree")
-@click.option("--to", "fmt", required=True, type=_LazyChoice(_export_targets), help="btcpp (BehaviorTree.CPP v4 / Groot2 XML), pytrees (a py_trees "
-              "Python module), dot (Graphviz), or c (C99 + Crazyflie app).")
+@click.option("--to", "fmt", required=True, type=_LazyChoice(_export_targets),
+              help="btcpp (BehaviorTree.CPP v4 / Groot2 XML), pytrees (a py_trees Python module), dot (Graphviz), "
+                   "or c (C99 + Crazyflie app).")
 @click.option("-o", "--output", type=click.Path(), help="Write here (default: print). For c: a directory gets a "
               "complete Crazyflie app; a NAME.c path gets NAME.c and NAME.h only.")
 @click.option("--name", help="Tree ID / graph / C file name (default: from TREE's file name).")

@@ -89,11 +89,12 @@ def write_front(engine: Engine, out: Path, front: dict, selection: dict) -> None
     rows = []
     for i, flat in enumerate(front["flats"]):
         name = f"front_{i + 1:02d}.bt"
+        training = "the last generation's training map" + "s" * (engine.cfg.maps_per_generation > 1)
         trees.save_tree(trees.from_flat(flat), folder / name, engine.mapper.sensors,
-                    header=f"front #{i + 1} of {len(front['flats'])}: " + "; ".join(
-                        f"{named_values(part, [part[n][i] for n in part])} on {where}" for part, where in
-                        ((front["train"], "the last generation's training map" + "s" * (engine.cfg.maps_per_generation > 1)),
-                         (front.get("validation"), "the validation maps")) if part is not None))
+                        header=f"front #{i + 1} of {len(front['flats'])}: " + "; ".join(
+                            f"{named_values(part, [part[n][i] for n in part])} on {where}" for part, where in
+                            ((front["train"], training), (front.get("validation"), "the validation maps"))
+                            if part is not None))
         row = {"file": name, "chosen": int(i == front["chosen"])}
         for part in ("train", "validation"):
             for n, v in front.get(part, {}).items():
