@@ -11,7 +11,7 @@ needs no timing:
   select      tournament selection (`gebt.evolution.operators.sel_tournament`; `sel_tournament_dcd` with several
               objectives)
   vary        variation (`gebt.evolution.algorithms.var_and`)
-  kernel      a generation's kernel call (`gebt.kernel.run_batch`): the signal comes from a thread the
+  kernel      a generation's kernel call (`gebt.sim.kernel.run_batch`): the signal comes from a thread the
               moment the kernel starts, so it lands while native code runs
   checkpoint  writing checkpoint.json: after its temporary file is written, before the rename
   finish      writing the final outputs (`best.bt`)
@@ -70,7 +70,7 @@ def _wrap(owner, attr: str, n: int, sig: str, *, when=lambda *a, **k: True, afte
 def install(phase: str, n: int, sig: str) -> None:
     import gebt.evolution
     import gebt.grammar
-    import gebt.kernel
+    import gebt.sim.kernel
     import gebt.trees
 
     if phase == "startup":
@@ -81,7 +81,7 @@ def install(phase: str, n: int, sig: str) -> None:
     elif phase == "vary":
         _wrap(gebt.evolution.algorithms, "var_and", n, sig)
     elif phase == "kernel":
-        _wrap(gebt.kernel, "run_batch", n, sig, thread=True)
+        _wrap(gebt.sim.kernel, "run_batch", n, sig, thread=True)
     elif phase == "checkpoint":
         _wrap(os, "replace", n, sig, when=lambda src, dst, *a, **k: str(dst).endswith("checkpoint.json"))
     elif phase == "finish":

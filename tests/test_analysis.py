@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gebt import analysis as A
-from gebt import plots
+from gebt.views import plots
 from gebt.errors import GebtError
 from gebt.fileio import save_figure
 

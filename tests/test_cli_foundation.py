@@ -221,7 +221,7 @@ def test_decode_reads_standard_input():
 
 
 def test_the_diagram_shows_every_node_with_its_condition_or_action():
-    from gebt.plots import plt, tree_figure
+    from gebt.views.plots import plt, tree_figure
 
     baseline = T.load_tree("baseline")
     fig = tree_figure(baseline)

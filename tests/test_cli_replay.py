@@ -16,8 +16,8 @@ from selenium.webdriver.common.keys import Keys
 from selenium.webdriver.support.ui import WebDriverWait
 
 from gebt import trees as T
-from gebt.replay import PAD, SCALE, map_scale
-from gebt.simulation import fly
+from gebt.views.replay import PAD, SCALE, map_scale
+from gebt.sim.simulation import fly
 from gebt.tasks.navigation import START_RADIUS, nine_rooms
 from gebt.world import random_room
 from helpers import require, run
@@ -255,7 +255,7 @@ def test_the_navigation_replay_shows_the_recorded_flight_its_phase_and_when_it_f
             for sensor in ("front", "d_right", "rssi_direction", "wall_direction"):
                 noisy = sensor + "_noisy" if sensor == "front" else sensor
                 if sensor == "d_right":
-                    from gebt.trace import episode_sensor_rows
+                    from gebt.sim.trace import episode_sensor_rows
 
                     value = episode_sensor_rows(ep, "navigation")[k, 4]
                 else:

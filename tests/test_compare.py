@@ -1,4 +1,4 @@
-"""Held-out comparisons, trajectories and run reports (gebt.comparison, gebt.report, their CLI commands)."""
+"""Held-out comparisons, trajectories and run reports (gebt.comparison, gebt.views.report, their CLI commands)."""
 
 import base64
 import csv
@@ -57,7 +57,7 @@ def test_clearly_better_controller_wins_with_small_p(spin):
 
 
 def test_summary_and_rows_match_the_simulator(spin):
-    from gebt.simulation import simulate
+    from gebt.sim.simulation import simulate
 
     c = gebt.compare(["baseline", spin], maps=4, map_seed=10, duration=12.0, n_resamples=2000)
     res = simulate(["baseline", str(spin)], range(10, 14), duration=12.0)
@@ -193,7 +193,7 @@ def test_cli_report_is_self_contained(tmp_path):
 
 def test_report_shows_the_validation_scores_of_a_validate_run(tmp_path):
     from gebt.evolution import evolve
-    from gebt.report import build_report
+    from gebt.views.report import build_report
 
     r = evolve(population=6, generations=2, duration=5.0, hall_of_fame=3, select_final="validate",
                validation_maps=2, init="random", out=tmp_path / "v", progress=False)
@@ -210,8 +210,8 @@ def test_report_shows_the_validation_scores_of_a_validate_run(tmp_path):
 
 
 def test_report_embeds_fitness_png_when_present(tmp_path):
-    from gebt.plots import plt
-    from gebt.report import build_report
+    from gebt.views.plots import plt
+    from gebt.views.report import build_report
 
     rundir = _fake_run(tmp_path / "r")
     fig, ax = plt.subplots(figsize=(2, 2))
@@ -292,7 +292,7 @@ def test_cli_reference_column_names_and_p_format(tmp_path, spin):
 
 
 def test_the_report_of_a_randomized_run_compares_nominal_and_under_its_perturbations(tmp_path):
-    from gebt.report import build_report
+    from gebt.views.report import build_report
 
     rundir = _fake_run(tmp_path / "rand")
     with (rundir / "config.toml").open("a") as f:

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from gebt import trees as T
-from gebt.compile import compile_trees, compile_trees_reference
+from gebt.sim.compile import compile_trees, compile_trees_reference
 from gebt.errors import GebtError
 from gebt.grammar import Mapper
 

@@ -13,8 +13,8 @@ from click.testing import CliRunner
 from gebt import EvolveConfig, evolve, load_tree, parse_tree
 from gebt.cli import main
 from gebt.errors import GebtError
-from gebt.reference import reference_episode
-from gebt.simulation import fly, simulate
+from gebt.sim.reference import reference_episode
+from gebt.sim.simulation import fly, simulate
 from gebt.study import StudySpec
 from gebt.world import Map, empty_room, random_room
 from helpers import interrupting
@@ -334,7 +334,7 @@ def test_configs_without_the_model_keep_their_digest():
 
 
 def test_report_flies_with_the_runs_model_unless_told_otherwise(tmp_path):
-    from gebt.report import build_report
+    from gebt.views.report import build_report
 
     evolve(out=tmp_path / "run", population=4, generations=2, duration=5.0, crash="stop", sensor_period=0.1)
     text = build_report(tmp_path / "run", maps=2, n_resamples=50)
@@ -364,7 +364,7 @@ def test_a_run_folder_from_the_block_default_resumes_and_reevaluates_as_it_ran(t
     and re-evaluate under it; the new default does not leak in."""
     from gebt import Run
     from gebt.evolution import kernel_evaluator
-    from gebt.report import build_report
+    from gebt.views.report import build_report
     from gebt.world import training_seed
 
     options = dict(population=6, generations=5, duration=10.0, checkpoint_every=1, seed=3)

@@ -15,9 +15,9 @@ import cloudpickle  # noqa: E402  (dask's serializer; comes with it)
 
 import gebt  # noqa: E402
 from gebt.bench import baseline_mutants  # noqa: E402
-from gebt.distributed import DaskBatch, cluster, fly_chunk  # noqa: E402
+from gebt.sim.distributed import DaskBatch, cluster, fly_chunk  # noqa: E402
 from gebt.errors import GebtError  # noqa: E402
-from gebt.simulation import METRICS, simulate  # noqa: E402
+from gebt.sim.simulation import METRICS, simulate  # noqa: E402
 
 # the fault-injecting chunk functions below are defined here, not in gebt: ship them to workers by value
 cloudpickle.register_pickle_by_value(sys.modules[__name__])
@@ -155,7 +155,7 @@ def test_a_peer_that_accepts_and_never_speaks_dask_is_an_error_not_a_hang(monkey
     import socket
     import threading
 
-    import gebt.distributed as D
+    import gebt.sim.distributed as D
 
     monkeypatch.setattr(D, "CONNECT_TIMEOUT", 1)
     server = socket.socket()

@@ -170,9 +170,9 @@ def test_progress_bar_shows_unless_quiet(tmp_path):
 
 
 def test_first_run_says_it_compiles_and_how_long_it_took(tmp_path, monkeypatch):
-    import gebt.simulation
+    import gebt.sim.simulation
 
-    monkeypatch.setattr(gebt.simulation, "kernels_cached", lambda *args, **kwargs: False)
+    monkeypatch.setattr(gebt.sim.simulation, "kernels_cached", lambda *args, **kwargs: False)
     r = run("evolve", "--population", "4", "--generations", "2", "--duration", "2", "-o", str(tmp_path / "r"))
     assert r.exit_code == 0
     assert "compiling the simulator (first run only" in r.output
@@ -184,11 +184,11 @@ def test_kernels_cached_tells_an_empty_numba_cache_from_a_warm_one(tmp_path):
     import subprocess
     import sys
 
-    from gebt.simulation import kernels_cached, simulate
+    from gebt.sim.simulation import kernels_cached, simulate
 
     simulate(["baseline"], [0], duration=0.1)
     assert kernels_cached()
-    probe = "from gebt.simulation import kernels_cached; print(kernels_cached())"
+    probe = "from gebt.sim.simulation import kernels_cached; print(kernels_cached())"
     cold = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True,
                           env={**os.environ, "NUMBA_CACHE_DIR": str(tmp_path / "empty")})
     assert cold.stdout.strip() == "False", cold.stderr

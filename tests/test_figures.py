@@ -4,9 +4,9 @@ import matplotlib.colors as mcolors
 import numpy as np
 import pytest
 
-from gebt import plots
-from gebt.plots import plt
-from gebt.simulation import fly
+from gebt.views import plots
+from gebt.views.plots import plt
+from gebt.sim.simulation import fly
 
 PALETTE = {mcolors.to_hex(plt.get_cmap("tab10")(i)) for i in range(10)}
 

@@ -7,13 +7,13 @@ import threading
 
 import pytest
 
-from gebt import kernel as K
+from gebt.sim import kernel as K
 from gebt.errors import GebtError
 from gebt.fileio import Writer
 
 FIRST_RUN = """
-import gebt.sgba as S, gebt.tasks.navigation as N, gebt.kernel as K
-from gebt.simulation import kernels_cached
+import gebt.sgba as S, gebt.tasks.navigation as N, gebt.sim.kernel as K
+from gebt.sim.simulation import kernels_cached
 from gebt.evolution import evolve
 evolve(population=4, generations=2, duration=0.5, progress=False)
 others = [f for f in (S.sgba_command, S.sgba_nav_step, S.sgba_nav_init, N.walls_crossed_lanes) if f.signatures]

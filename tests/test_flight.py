@@ -13,7 +13,7 @@ from gebt import trees as T
 from gebt.errors import GebtError
 from gebt.flight import (COMMAND, RANGES, TIME, flight_log_csv, lap_time, parse_flight_log, replay_commands,
                          summarize)
-from gebt.simulation import fly
+from gebt.sim.simulation import fly
 from gebt.transform import transform
 from gebt.world import empty_room, point_clearance, random_room, save_map
 from helpers import run
@@ -166,7 +166,7 @@ def test_cli_flight_reads_a_one_row_log(tmp_path):
 def test_the_flight_figure_counts_the_differing_rows_and_keeps_its_legend_off_the_map(flown):
     from figure_checks import assert_readable
 
-    from gebt.plots import flight_figure, plt
+    from gebt.views.plots import flight_figure, plt
 
     ep, text = flown
     log = parse_flight_log(text)

@@ -8,10 +8,10 @@ import functools
 import numpy as np
 import pytest
 
-from gebt import kernel as K
+from gebt.sim import kernel as K
 from gebt.bench import baseline_mutants
 from gebt.grammar import Mapper
-from gebt.simulation import fly, simulate
+from gebt.sim.simulation import fly, simulate
 from gebt.tasks import get_task, make_map
 
 FIELDS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time", "crash_time", "final_pose")

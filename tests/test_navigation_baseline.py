@@ -15,7 +15,7 @@ from gebt.errors import GebtError
 from gebt.evolution import EvolveConfig, Engine, make_mapper
 from gebt.grammar import Mapper
 from gebt.sensors import EXPLORATION, EXTENDED, WALL_FOLLOWING, SensorSet
-from gebt.simulation import simulate
+from gebt.sim.simulation import simulate
 
 NAV = T.load_tree("baseline", EXPLORATION)
 EXT = T.load_tree("baseline", EXTENDED)

@@ -25,7 +25,7 @@ def test_kernel_figures_fly_the_task_for_its_duration():
     assert f["agent_steps_per_cpu_s"] > 0
     # under the default, stop, the steps a crash cut short are not flown, so they are not counted
     from gebt.bench import flown_steps
-    from gebt.simulation import simulate
+    from gebt.sim.simulation import simulate
 
     res = simulate(baseline_mutants(2, task="navigation"), range(4), task="navigation")
     crashed = ~np.isnan(res.crash_time)

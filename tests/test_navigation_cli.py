@@ -110,8 +110,8 @@ def test_trace_of_sgba_and_of_a_tree_on_navigation(runs, tmp_path):
 
 
 def test_navigation_sensor_rows_need_the_recorded_directions():
-    from gebt.simulation import fly
-    from gebt.trace import episode_sensor_rows, sensor_rows, trace_tree
+    from gebt.sim.simulation import fly
+    from gebt.sim.trace import episode_sensor_rows, sensor_rows, trace_tree
 
     tree = load_tree_text(NAV_TREE)
     ep = fly(tree, 1, task="navigation", duration=120, crash="block")  # on after its crashes, to the flip
@@ -196,7 +196,7 @@ def test_wall_following_results_keep_their_columns(tmp_path):
 
 
 def _episodes(names_trees, seed=1, duration=40.0):
-    from gebt.simulation import fly
+    from gebt.sim.simulation import fly
 
     return {name: fly(tree, seed, task="navigation", duration=duration) for name, tree in names_trees}
 
@@ -204,7 +204,7 @@ def _episodes(names_trees, seed=1, duration=40.0):
 def test_a_navigation_trajectory_figure_draws_the_halves_the_doorways_and_where_the_start_was_found():
     from matplotlib.colors import to_rgba
 
-    from gebt import plots
+    from gebt.views import plots
 
     eps = _episodes([("still", load_tree_text(STILL)), ("sgba", "sgba")])
     still, sgba = eps["still"], eps["sgba"]
@@ -243,8 +243,8 @@ def test_a_navigation_trajectory_figure_draws_the_halves_the_doorways_and_where_
 
 
 def test_a_wall_following_trajectory_figure_has_no_halves():
-    from gebt import plots
-    from gebt.simulation import fly
+    from gebt.views import plots
+    from gebt.sim.simulation import fly
 
     fig = plots.trajectory_figure(fly("baseline", 1, duration=5))
     assert len(fig.axes) == 2 and not any(line.get_gid() for line in fig.axes[0].lines)

@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from gebt import kernel as K
+from gebt.sim import kernel as K
 from gebt.errors import GebtError
 from gebt.grammar import Mapper
-from gebt.layout import N_SENSORS_MAX, TSTATE_SIZE
-from gebt.reference import reference_episode
+from gebt.sim.layout import N_SENSORS_MAX, TSTATE_SIZE
+from gebt.sim.reference import reference_episode
 from gebt.sensors import EXPLORATION, EXTENDED
 from gebt.sgba import SGBANavigator, SGBANavParams, sgba_nav_params
-from gebt.simulation import fly, simulate
+from gebt.sim.simulation import fly, simulate
 from gebt.tasks import make_map
 from gebt.tasks import navigation as N
 from gebt.trees import parse_tree

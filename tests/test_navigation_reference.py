@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from gebt.reference import NoiseStream
+from gebt.sim.reference import NoiseStream
 from gebt.tasks import navigation as N
 from gebt.world import RoomGrid
 

@@ -12,7 +12,7 @@ from gebt.errors import GebtError
 from gebt.evolution import EvolveConfig, Run
 from gebt.grammar import Mapper
 from gebt.sensors import EXPLORATION, EXTENDED
-from gebt.simulation import fly, simulate
+from gebt.sim.simulation import fly, simulate
 from gebt.tasks import get_task, run_sensors
 from gebt.trees import file_sensors, load_tree, parse_tree
 from helpers import refused, run

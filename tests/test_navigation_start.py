@@ -11,7 +11,7 @@ import pytest
 from gebt.comparison import compare
 from gebt.errors import GebtError
 from gebt.evolution import EvolveConfig, Run, evolve
-from gebt.simulation import fly, simulate
+from gebt.sim.simulation import fly, simulate
 from gebt.tasks import infer_start, make_map, run_start
 from helpers import run
 

@@ -120,7 +120,7 @@ def test_a_wall_start_is_on_the_wall_following_band_away_from_corners_and_doorwa
     """The invariants, read from the walls, the doorways and a ray cast, not from the generator's helpers:
     0.3-0.5 m from one wall of room 0, >= 0.5 m from every other wall, every corner of room 0, every doorway
     post and every doorway's opening; heading along that wall with it on the left."""
-    from gebt.reference import ray
+    from gebt.sim.reference import ray
 
     seeds = list(range(chunk * 150, chunk * 150 + 150)) + [training_seed(chunk, g) for g in range(25)]
     for seed in seeds:
@@ -244,7 +244,7 @@ def test_map_files_record_the_task_and_rooms(tmp_path):
 
 
 def test_a_navigation_map_file_from_before_start_placements_reads_as_open_and_flies_as_before(tmp_path):
-    from gebt.simulation import fly
+    from gebt.sim.simulation import fly
 
     d = N.nine_rooms(4, "open").to_dict()
     del d["start_placement"]  # as gebt wrote it before issue 23

@@ -1,4 +1,4 @@
-"""numba's cache keyed on every source a compiled kernel inlines (gebt.numba_cache): found from the import
+"""numba's cache keyed on every source a compiled kernel inlines (gebt.sim.numba_cache): found from the import
 statements, so a kernel whose inlined module changed is compiled afresh, never loaded stale; numba's internals
 checked for the versions gebt was tested with, and caching turned off where they are missing."""
 
@@ -11,31 +11,32 @@ import time
 import numba
 import pytest
 
-from gebt import numba_cache
-from gebt import kernel as K
+from gebt.sim import numba_cache
+from gebt.sim import kernel as K
 from gebt.tasks import get_task
 
 
 def test_numba_is_a_version_whose_cache_internals_were_checked():
     version = tuple(int(p) for p in numba.__version__.split(".")[:2])
     assert version <= numba_cache.TESTED_UP_TO, (
-        f"numba {numba.__version__} is newer than gebt.numba_cache was checked against: check that "
+        f"numba {numba.__version__} is newer than gebt.sim.numba_cache was checked against: check that "
         "`_cache._cache_file._source_stamp` still keys the cache index (this file's tests), then raise "
         "TESTED_UP_TO and pyproject.toml's bound")
 
 
 def test_the_kernels_dependencies_are_the_modules_it_inlines():
-    deps = set(numba_cache.dependencies("gebt.kernel"))
-    assert {"gebt.kernel", "gebt.sgba", "gebt.world", "gebt.layout"} <= deps
+    deps = set(numba_cache.dependencies("gebt.sim.kernel"))
+    assert {"gebt.sim.kernel", "gebt.sgba", "gebt.world", "gebt.sim.layout"} <= deps
     # the task modules' hooks are not among them: each task's copy of `_fly` is keyed on its module too (below)
     assert "gebt.tasks.navigation" not in deps
     # every gebt module the kernel's globals hold is among them, and nothing it only imports inside functions
     held = {v.__name__ for v in vars(K).values() if type(v).__name__ == "module" and v.__name__.startswith("gebt")}
-    assert held <= deps and "gebt.simulation" not in deps and "gebt" not in deps
+    assert held <= deps and "gebt.sim.simulation" not in deps and "gebt" not in deps
 
 
-@pytest.mark.parametrize("module", ["gebt.kernel", "gebt.sgba", "gebt.tasks.navigation", "gebt.tasks.wall_following",
-                                    "gebt.grammar", "gebt.compile", "gebt.trace", "gebt.analysis"])
+@pytest.mark.parametrize("module", ["gebt.sim.kernel", "gebt.sgba", "gebt.tasks.navigation",
+                                    "gebt.tasks.wall_following",
+                                    "gebt.grammar", "gebt.sim.compile", "gebt.sim.trace", "gebt.analysis"])
 def test_every_cached_kernel_is_keyed_on_its_modules_files(module):
     import importlib
 
@@ -49,13 +50,13 @@ def test_every_cached_kernel_is_keyed_on_its_modules_files(module):
         t = get_task(task)
         flyer = K._flyer_callback(t.kernel_id, K.CTRL_BT, False, False)
         stamp = flyer._cache._cache_file._source_stamp
-        assert stamp == numba_cache.stamp("gebt.kernel", t.hooks.init.py_func.__module__)
-        assert {m for m, *_ in stamp} >= {"gebt.kernel", "gebt.layout", t.hooks.init.py_func.__module__}
+        assert stamp == numba_cache.stamp("gebt.sim.kernel", t.hooks.init.py_func.__module__)
+        assert {m for m, *_ in stamp} >= {"gebt.sim.kernel", "gebt.sim.layout", t.hooks.init.py_func.__module__}
 
 
 KERNEL = """
 from numba import njit
-from gebt import numba_cache
+from gebt.sim import numba_cache
 from .constants import SCALE
 from . import helper
 
@@ -108,5 +109,5 @@ def test_a_cache_without_the_internals_is_turned_off_with_a_warning():
 
     d = Dispatcher()
     with pytest.warns(RuntimeWarning, match="compiled afresh"):
-        assert numba_cache.key(d, "gebt.kernel") is False
+        assert numba_cache.key(d, "gebt.sim.kernel") is False
     assert type(d._cache).__name__ == "NullCache" and not numba_cache._cached(d)

@@ -178,7 +178,7 @@ def test_multi_objective_cli_run_is_the_same_on_one_or_two_threads(tmp_path):
 
 
 def test_collision_penalty_subtracts_per_collision_and_is_recorded(tmp_path):
-    from gebt.simulation import simulate
+    from gebt.sim.simulation import simulate
 
     flats = [T.to_flat(T.load_tree("baseline"))]
     seeds = [0, 1, 2]
@@ -252,7 +252,7 @@ def test_the_front_figure_keeps_training_and_validation_apart(tmp_path):
 def test_a_far_outlier_does_not_squash_the_front():
     from figure_checks import assert_readable
 
-    from gebt.plots import front_figure, plt
+    from gebt.views.plots import front_figure, plt
 
     rng = np.random.default_rng(1)
     fronts = [[g, rng.uniform(0, 10), float(rng.integers(0, 3))] for g in range(15) for _ in range(3)]

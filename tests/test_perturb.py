@@ -1,4 +1,4 @@
-"""The perturbation model (gebt.perturb, docs/simulator.md#perturbations): kernel against the reference under
+"""The perturbation model (gebt.sim.perturb, docs/simulator.md#perturbations): kernel against the reference under
 perturbations, each perturbation's effect on scripted flights, nominal = today bit for bit, common random
 numbers, bad ranges refused in one line."""
 
@@ -12,8 +12,8 @@ from click.testing import CliRunner
 from gebt import load_tree, parse_tree
 from gebt.cli import main
 from gebt.errors import GebtError
-from gebt.perturb import NAMES, PRESETS, Perturbation, from_text, resolve
-from gebt import simulation
+from gebt.sim.perturb import NAMES, PRESETS, Perturbation, from_text, resolve
+from gebt.sim import simulation
 from gebt.world import empty_room, random_room
 
 from test_simulator import agree_with_reference as agree
@@ -202,8 +202,8 @@ def test_drawn_values_spread_over_the_range():
 
 
 def test_the_kernel_reads_the_parameters_in_their_order():
-    from gebt import kernel as K
-    from gebt.perturb import LATENCY_MAX, PARAMS
+    from gebt.sim import kernel as K
+    from gebt.sim.perturb import LATENCY_MAX, PARAMS
 
     assert len(PARAMS) == K.N_PERTURB and LATENCY_MAX == K.LATENCY_MAX
     for name, index in (("command_latency", K.P_CMD_LATENCY), ("sensing_latency", K.P_SENSE_LATENCY),

@@ -9,7 +9,7 @@ from click.testing import CliRunner
 from gebt import EvolveConfig, evolve
 from gebt.cli import main
 from gebt.errors import GebtError
-from gebt.perturb import resolve
+from gebt.sim.perturb import resolve
 
 from test_interrupts import ARGS, interrupt_and_resume, straight_run
 

@@ -11,7 +11,7 @@ import gebt
 from gebt.cli import main
 from gebt.errors import GebtError
 from gebt.robustness import preset_sweep, read_sweep
-from gebt.simulation import simulate
+from gebt.sim.simulation import simulate
 
 SWEEP = """scales = [0.5, 1.0]
 [sweep]
@@ -70,8 +70,8 @@ def test_the_files(result, tmp_path):
 
 def test_the_preset_sweep_covers_every_parameter_it_perturbs():
     sweep = preset_sweep("crazyflie")
-    assert set(sweep.singles) == set(gebt.perturb.resolve("crazyflie").changed())
-    assert sweep.combined == gebt.perturb.resolve("crazyflie")
+    assert set(sweep.singles) == set(gebt.sim.perturb.resolve("crazyflie").changed())
+    assert sweep.combined == gebt.sim.perturb.resolve("crazyflie")
 
 
 def test_the_cli_writes_the_study_and_prints_the_table(sweep_file, tmp_path):
@@ -123,7 +123,7 @@ def test_a_file_and_a_preset_together_or_an_unknown_preset_are_refused(sweep_fil
 def test_every_panel_names_its_parameter_and_unit(result):
     from figure_checks import assert_readable
 
-    from gebt.plots import PERTURBATION_TITLES, perturbation_axis_label, plt
+    from gebt.views.plots import PERTURBATION_TITLES, perturbation_axis_label, plt
 
     for name, fig in result.figures().items():
         assert_readable(fig, name)
@@ -134,7 +134,7 @@ def test_every_panel_names_its_parameter_and_unit(result):
             ("gap: all at once", "scale (0 nominal, 1 the gap ranges)")]
         plt.close(fig)
     # every parameter a sweep may name has a title and a unit on its axis, "k v" none
-    for p in gebt.perturb.PARAMS:
+    for p in gebt.sim.perturb.PARAMS:
         assert PERTURBATION_TITLES[p.name] and "_" not in PERTURBATION_TITLES[p.name]
         assert perturbation_axis_label(p.name).startswith(f"{p.name} (") and "()" not in perturbation_axis_label(p.name)
     assert perturbation_axis_label("k_v") == "k_v (1/s)" and PERTURBATION_TITLES["k_v"] == "speed response constant"

@@ -10,8 +10,8 @@ import pytest
 
 from gebt.controllers import SGBAController, resolve
 from gebt.errors import GebtError
-from gebt.kernel import CTRL_SGBA
-from gebt import reference, simulation
+from gebt.sim.kernel import CTRL_SGBA
+from gebt.sim import reference, simulation
 from gebt.sgba import FORWARD_ALONG_WALL, STATE_NAMES, SGBAParams, SGBAReference, parse_sgba_spec
 from gebt.world import empty_room, random_room
 from helpers import run
@@ -154,7 +154,7 @@ def test_cli_simulate_sgba_trace(tmp_path):
     assert states == [STATE_NAMES[int(s)] for s in ep["state"]]
     assert json.loads((out / "metrics.json").read_text())["controller"] == "sgba"
     assert (out / "trajectory.png").read_bytes()[:4] == b"\x89PNG"
-    from gebt.plots import plt, trajectory_figure
+    from gebt.views.plots import plt, trajectory_figure
 
     fig = trajectory_figure(ep, by_state="state")  # the figure the command saved: coloured by state
     labels = {t.get_text().split(" (")[0] for t in fig.axes[0].get_legend().get_texts()}

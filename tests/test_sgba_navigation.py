@@ -499,7 +499,7 @@ def test_params_are_checked():
 # -- closed loop, in the kernel -------------------------------------------------------------------------------
 
 def test_the_full_sgba_leaves_the_start_room_outbound():
-    from gebt.simulation import simulate
+    from gebt.sim.simulation import simulate
 
     res = simulate(["sgba"], [0, 1, 2], task="navigation", duration=150.0, crash="block")  # 75 s out, 75 s back
     assert np.all(res.rooms_visited >= 2) and np.all(res.furthest_distance > 6.0), res

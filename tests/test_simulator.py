@@ -6,12 +6,12 @@ import numpy as np
 import pytest
 
 from gebt import load_tree, parse_tree
-from gebt.compile import compile_trees, run_program
+from gebt.sim.compile import compile_trees, run_program
 from gebt.controllers import BTController, Controller, resolve
 from gebt.errors import GebtError
 from gebt.grammar import Mapper
-from gebt import reference, simulation
-from gebt.reference import NoiseStream
+from gebt.sim import reference, simulation
+from gebt.sim.reference import NoiseStream
 from gebt.tasks import get_task
 from gebt.trees import Action, Selector, Sequence, tick, to_flat
 from gebt.world import Map, empty_room, random_room
@@ -297,7 +297,7 @@ def test_a_saved_map_flies_like_the_generated_one(tmp_path):
 def test_one_push_against_a_wall_is_one_collision_wherever_it_was_stopped():
     """A blocked move leaves the drone up to one step short of the wall; the count must not depend on that."""
     from gebt import parse_tree
-    from gebt.simulation import fly
+    from gebt.sim.simulation import fly
     from gebt.world import empty_room
 
     push = parse_tree("selector\n    action speed=0.5 yaw=0.0\n")
@@ -321,7 +321,7 @@ def test_a_flight_into_a_circle_matches_the_reference_and_stops_at_its_surface()
 
 def test_d_left_is_the_change_over_ten_ticks():
     """SPEC 3, checked apart from the reference (which shares the kernel's constant)."""
-    from gebt.layout import N_SENSORS_MAX, TSTATE_SIZE
+    from gebt.sim.layout import N_SENSORS_MAX, TSTATE_SIZE
     from gebt.tasks import wall_following as WF
 
     tstate = np.zeros(TSTATE_SIZE)

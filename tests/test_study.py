@@ -93,7 +93,7 @@ def test_two_workers_and_a_killed_worker_give_the_straight_study(straight, tmp_p
     distributed = pytest.importorskip("distributed")
     import cloudpickle
 
-    from gebt.distributed import cluster
+    from gebt.sim.distributed import cluster
 
     cloudpickle.register_pickle_by_value(sys.modules[__name__])
     marker = tmp_path / "killed"

@@ -15,7 +15,7 @@ import pytest  # noqa: E402
 from helpers import run  # noqa: E402
 
 import gebt  # noqa: E402
-from gebt import simulation as sim  # noqa: E402
+from gebt.sim import simulation as sim  # noqa: E402
 from gebt.errors import GebtError  # noqa: E402
 from gebt.sensors import SENSOR_SETS  # noqa: E402
 from gebt.tasks import (MAP_GENERATORS, TASKS, Task, get_task, infer_task, register_task, resolve_task,  # noqa: E402
@@ -24,8 +24,8 @@ from gebt.tasks.task import SHARED_SUMMARY_COLUMNS  # noqa: E402
 
 SRC = Path(gebt.__file__).parent
 # the kernel and its pure-Python twins dispatch on the task's kernel id by design (the kernel half of the task
-# interface: gebt.kernel's `_task_*` hooks, gebt.reference, gebt.trace's sensor rows)
-KERNEL_FILES = {"kernel.py", "reference.py", "distributed.py", "compile.py", "trace.py"}
+# interface: gebt.sim.kernel's `_task_*` hooks, gebt.sim.reference, gebt.sim.trace's sensor rows)
+KERNEL_FILES = {"sim/kernel.py", "sim/reference.py", "sim/distributed.py", "sim/compile.py", "sim/trace.py"}
 # gebt.world re-exports the wall-following generator it held before the task module did (its old import path)
 ALLOWED = {("world.py", "from .tasks import wall_following")}
 
@@ -144,7 +144,7 @@ def test_nothing_outside_gebt_tasks_asks_for_a_tasks_name():
     found = []
     for path in sorted(SRC.rglob("*.py")):
         rel = path.relative_to(SRC)
-        if rel.parts[0] == "tasks" or rel.name in KERNEL_FILES and len(rel.parts) == 1:
+        if rel.parts[0] == "tasks" or rel.as_posix() in KERNEL_FILES:
             continue
         found += [f"{rel}:{line}: {what}" for line, what in task_name_questions(path.read_text(encoding="utf-8"))
                   if (str(rel), what) not in ALLOWED]
@@ -200,7 +200,7 @@ def test_a_third_task_flies_through_the_commands_from_its_registration_alone(cor
     r = run("compare", "baseline", "sgba", "--task", "corridor", "--maps", 2, "--duration", 5, "--resamples", 10,
             "-o", tmp_path / "cmp")
     assert r.exit_code == 0 and "task corridor" in r.output, r.output
-    from gebt.replay import replay_html
+    from gebt.views.replay import replay_html
 
     page = replay_html(["baseline", "sgba"], 1, task="corridor", duration=5.0)
     assert "corridor seed 1" in page and 'class="room"' not in page

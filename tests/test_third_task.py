@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from numba import njit
 
-from gebt import kernel as K
+from gebt.sim import kernel as K
 from gebt import tasks
 from gebt.errors import GebtError
-from gebt.layout import L_FITNESS, L_LIVE, L_X, L_Y, N_TRAJ, TaskHooks
+from gebt.sim.layout import L_FITNESS, L_LIVE, L_X, L_Y, N_TRAJ, TaskHooks
 from gebt.sensors import Sensor, SensorSet
-from gebt.simulation import fly, simulate
+from gebt.sim.simulation import fly, simulate
 from gebt.tasks import Task
 from gebt.trees import parse_tree
 from gebt.world import Map

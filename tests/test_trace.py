@@ -12,9 +12,9 @@ from gebt import trees as T
 from gebt.cli import main
 from gebt.errors import GebtError
 from gebt.grammar import Mapper
-from gebt.plots import trajectory_figure
-from gebt.simulation import fly
-from gebt.trace import FAILURE, IDLE, INITIAL, SUCCESS, sensor_rows, trace_episode, trace_tree
+from gebt.views.plots import trajectory_figure
+from gebt.sim.simulation import fly
+from gebt.sim.trace import FAILURE, IDLE, INITIAL, SUCCESS, sensor_rows, trace_episode, trace_tree
 from test_compile import ODD  # a tree with empty composites
 
 

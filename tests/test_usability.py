@@ -6,7 +6,7 @@ import gebt
 from gebt.errors import GebtError
 from gebt.export import from_btcpp, to_btcpp
 from gebt.sensors import EXPLORATION, WALL_FOLLOWING
-from gebt.simulation import fly
+from gebt.sim.simulation import fly
 
 
 def test_a_navigation_tree_read_as_wall_following_points_at_the_task():

@@ -36,7 +36,7 @@ def baseline_figures() -> dict[str, str]:
     empty room, under the default crash model (stop) and under SPEC 2's block."""
     import numpy as np
 
-    from gebt.simulation import fly, simulate
+    from gebt.sim.simulation import fly, simulate
     from gebt.world import empty_room
 
     r = simulate(["baseline"], range(100), duration=300.0)
@@ -71,7 +71,7 @@ def sgba_figures() -> dict[str, str]:
     """docs/sgba.md's table: the baseline and three sgba variants on held-out maps 0..99."""
     import numpy as np
 
-    from gebt.simulation import simulate
+    from gebt.sim.simulation import simulate
 
     r = simulate(list(SGBA_ROWS), range(100), duration=300.0)
     rows = ["| controller | fitness | collisions / episode | episodes with a collision | stuck (< 1 m flown) | "
@@ -95,7 +95,7 @@ def navigation_figures() -> dict[str, str]:
     import numpy as np
 
     from gebt.controllers import SGBAController
-    from gebt.simulation import simulate
+    from gebt.sim.simulation import simulate
     from gebt.trees import builtin_path, load_tree
     from gebt.sensors import EXTENDED
 

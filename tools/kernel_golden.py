@@ -23,7 +23,7 @@ import numpy as np
 
 from gebt.bench import baseline_mutants
 from gebt.grammar import Mapper
-from gebt.simulation import fly, simulate
+from gebt.sim.simulation import fly, simulate
 from gebt.tasks import get_task
 
 FIELDS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time", "crash_time", "final_pose")

@@ -17,7 +17,7 @@ import argparse
 import numpy as np
 
 from gebt.controllers import SGBAController
-from gebt.simulation import simulate
+from gebt.sim.simulation import simulate
 from gebt.tasks import make_map
 from gebt.trees import load_tree
 from gebt.world import point_clearance

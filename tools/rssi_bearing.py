@@ -8,7 +8,7 @@ Held-out navigation maps, the rules recomputed from the raw samples (docs/naviga
     python tools/rssi_bearing.py --boot 0                 # no bootstrap intervals (faster)
 
 Flies the full SGBA (`sgba`), SGBA's wall-follower alone (`gebt.controllers.SGBAController()`, as
-tools/navigation_placement.py flies it) and the navigation `baseline` tree with `gebt.simulation.fly`, and
+tools/navigation_placement.py flies it) and the navigation `baseline` tree with `gebt.sim.simulation.fly`, and
 recomputes, in numpy and from each flight's raw per-tick RSSI samples (the `rssi` column), independently of
 the kernel:
 
@@ -353,7 +353,7 @@ def controllers() -> dict:
 
 def fly_all(maps, crash=None):
     """{controller name: [episode statistics per map]}, flying each controller on each held-out map."""
-    from gebt.simulation import fly
+    from gebt.sim.simulation import fly
 
     model = {} if crash is None else {"crash": crash}
     out = {}

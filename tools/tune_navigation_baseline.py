@@ -31,7 +31,7 @@ import numpy as np
 from gebt import trees as T
 from gebt.grammar import Mapper, param_value
 from gebt.sensors import EXPLORATION, EXTENDED
-from gebt.simulation import simulate
+from gebt.sim.simulation import simulate
 from gebt.world import training_seed
 
 TUNING_RUN = 4_000_000_000  # a run seed no evolution here uses (any < 2**32 would do: all are training maps)
@@ -247,7 +247,7 @@ def alternatives(maps: list[int], log=print) -> None:
         s = score([tree], maps, sensors)[0]
         log(f"{name}: {describe(s)}, {np.mean(r.time_at_start[0]):.0f} s at the start, "
             f"{r.distance[0].mean():.0f} m flown")
-    from gebt.simulation import fly
+    from gebt.sim.simulation import fly
     from gebt.tasks import make_map
 
     r = simulate([base], maps, task="navigation")

@@ -15,7 +15,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
-from . import numba_cache
+from .sim import numba_cache
 from .errors import GebtError
 
 # uniform doubles held in memory at once (16 MB); bounds memory for any number of resamples

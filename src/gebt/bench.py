@@ -9,7 +9,7 @@
   load the cached kernels. It also reports the CPU time the batch took, since on a machine
   shared with other jobs the wall time depends on how many cores were free, and the agent-steps per
   CPU-second of the per-episode path (every episode alone: no lockstep group, its own noise draws) beside it.
-- `perturbation_figures` flies one batch nominal and under a perturbation (gebt.perturb), alternating in one
+- `perturbation_figures` flies one batch nominal and under a perturbation (gebt.sim.perturb), alternating in one
   process, and reports both rates and their ratio (goal: the crazyflie preset within 25 % of nominal).
 - `distributed_figures` flies one batch on a Dask LocalCluster of 1 worker x 1 thread and of N workers x 1
   thread (scaling efficiency = t1 / (N tN); goal >= 85 %), and a whole evolution in-process against one on
@@ -72,7 +72,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     t0 = time.perf_counter()
     import numba
 
-    from .simulation import simulate
+    from .sim.simulation import simulate
     from .tasks import get_task
 
     import_s = time.perf_counter() - t0
@@ -95,7 +95,7 @@ def kernel_figures(n_trees: int = 100, n_maps: int = 100, duration: float | None
     # on a tenth of the maps (at least one) right after, in the same process
     import functools
 
-    from .kernel import run_batch
+    from .sim.kernel import run_batch
 
     some = max(1, n_maps // 10)
     alone = functools.partial(run_batch, group_max=1)
@@ -127,7 +127,7 @@ def perturbation_figures(perturb="crazyflie", n_trees: int = 30, n_maps: int = 3
     """The cost of a perturbation: the same batch flown nominal and perturbed, alternating in one process for
     `rounds` rounds (so load changes hit both alike), agent-steps per CPU-second of each; best and median
     over the rounds, and perturbed / nominal of the bests."""
-    from .simulation import simulate
+    from .sim.simulation import simulate
     from .tasks import get_task
     from .world import DEFAULT_TASK
 
@@ -276,7 +276,7 @@ def command_figures(seed: int = 1, threads: int | None = None, **options) -> dic
 
 def _warm_worker() -> None:
     """Compile or load the kernels in a worker process before it is timed."""
-    from .simulation import simulate
+    from .sim.simulation import simulate
 
     simulate(["baseline"], [0], duration=0.05, threads=1)
 
@@ -286,8 +286,8 @@ def distributed_figures(workers: int = 2, n_trees: int = 100, n_maps: int = 100,
     """One batch (n_trees baseline mutants x n_maps held-out maps) on LocalClusters of 1 and of `workers`
     worker processes, 1 thread each, and (`evolution`) the thesis's default evolution in-process and on the
     `workers` cluster. Wall times; results checked equal."""
-    from .distributed import DaskBatch, cluster
-    from .simulation import simulate
+    from .sim.distributed import DaskBatch, cluster
+    from .sim.simulation import simulate
 
     trees = baseline_mutants(n_trees, seed)
     out = {"load_before": os.getloadavg(), "workers": workers, "trees": n_trees, "maps": n_maps,

@@ -231,7 +231,7 @@ class Comparison:
         bootstrap figures are never open at once."""
         from functools import partial
 
-        from . import plots
+        from .views import plots
 
         makers = {"scatter.png": partial(plots.scatter, self.fitness, self.map_seeds),
                   "distribution.png": partial(plots.distribution, self.fitness),
@@ -296,10 +296,10 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     crash time; navigation adds the start-found share and the mean of each of its metrics; per controller but
     the reference: mean difference against the reference, bootstrap p, CI). The crash model, sensor period and
     perturbation are `simulate`'s; `run_batch`: where the episodes fly, as `simulate`
-    takes it (`gebt.distributed.DaskBatch`: over a Dask cluster). `start`: the maps' start placement (None: the
+    takes it (`gebt.sim.distributed.DaskBatch`: over a Dask cluster). `start`: the maps' start placement (None: the
     one the run folders among the controllers record when they agree, else the task's default;
     gebt.tasks.infer_start)."""
-    from .simulation import simulate
+    from .sim.simulation import simulate
     from .tasks import infer_start
     from .world import held_out_seeds
 
@@ -455,8 +455,8 @@ def trajectories(controllers, map_seed: int, *, duration: float | None = None, s
     map with every path in its own colour (thesis Figs. 7-9; navigation: the outbound and return halves, and
     where the start was found). `task`, `duration` and `start` as `compare` takes them. Returns (figure,
     {name: Episode})."""
-    from . import plots
-    from .simulation import fly
+    from .views import plots
+    from .sim.simulation import fly
     from .tasks import infer_start
 
     from .world import held_out_seeds

@@ -1,8 +1,8 @@
 """Controllers by name: `baseline`, a `.bt` file, or a registered family such as `sgba[:k=v,...]` (SPEC 9).
 
-A `Controller` is what the kernel flies: a name, a kernel controller kind (gebt.kernel.CTRL_*), and a row
+A `Controller` is what the kernel flies: a name, a kernel controller kind (gebt.sim.kernel.CTRL_*), and a row
 of float parameters for kinds that take them. `BTController` wraps a behavior tree (its parameters are the
-tree itself, compiled by gebt.compile). Other families register a factory with `register(name, factory)`;
+tree itself, compiled by gebt.sim.compile). Other families register a factory with `register(name, factory)`;
 `resolve("name:k=v,k2=v2")` calls `factory({"k": "v", "k2": "v2"}, task)`.
 """
 
@@ -15,7 +15,7 @@ import numpy as np
 
 from . import trees
 from .errors import GebtError
-from .kernel import CTRL_BT, CTRL_SGBA, CTRL_SGBA_NAV
+from .sim.kernel import CTRL_BT, CTRL_SGBA, CTRL_SGBA_NAV
 from .sgba import NAV_STATE_NAMES, SGBANavParams, SGBAParams, nav_label
 from .sgba import STATE_NAMES as SGBA_STATE_NAMES
 

@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernel
+from .sim import kernel
 from .errors import GebtError
 
 TIME = "Timestamp"
@@ -180,7 +180,7 @@ class CommandReplay:
     """The tree's commands on the logged ranges beside the logged ones; `agree[k]` when both speed and yaw
     rate are equal as float32 (the app's C floats)."""
 
-    trace: object  # gebt.trace.TreeTrace
+    trace: object  # gebt.sim.trace.TreeTrace
     logged: np.ndarray  # (n, 2) speed, yaw rate
     agree: np.ndarray
 
@@ -208,7 +208,7 @@ def replay_commands(log: FlightLog, tree, task="wall-following") -> CommandRepla
     """Tick `tree` once a log row on the logged ranges (d_left over the last 10 rows, as the app keeps it over
     its last 10 ticks: exact when the log period is the app's 50 ms tick), from the app's start command."""
     from .tasks import get_task
-    from .trace import sensor_rows, trace_tree
+    from .sim.trace import sensor_rows, trace_tree
 
     if not log.has_commands():
         missing = [c for c in COMMAND if c not in log.values]

@@ -26,7 +26,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from . import numba_cache
+from .sim import numba_cache
 from . import trees
 from .errors import GebtError
 from .sensors import SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE, SensorSet

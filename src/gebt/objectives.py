@@ -1,7 +1,7 @@
 """Objectives: what an evolution optimises, by name, with a direction each, and how a front's final tree is
 chosen.
 
-An objective is one of the task's per-episode metrics (gebt.simulation.METRICS), averaged over the
+An objective is one of the task's per-episode metrics (gebt.sim.simulation.METRICS), averaged over the
 generation's maps: `fitness` (the task's fitness, less `collision_penalty` per collision), `collisions`,
 `coverage`, `lap_time` (a flight that never completes a lap counts as the whole episode), `band_time`,
 `distance`. One objective is the thesis's GE; two or more make the run multi-objective (NSGA-II,

@@ -1,4 +1,4 @@
-"""Robustness studies: controllers flown on the same held-out maps under a sweep of perturbations (gebt.perturb):
+"""Robustness studies: controllers flown on the same held-out maps under a sweep of perturbations (gebt.sim.perturb):
 each perturbation alone at a list of sizes, and a combined perturbation (a preset) scaled from nominal (0) to
 full (1). Owns the sweep's definition (presets, files), the flights, the table (results.csv), the summary
 (fitness kept = mean perturbed fitness / mean nominal fitness, collisions) and its figures.
@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import perturb as perturbations
+from .sim import perturb as perturbations
 from .errors import GebtError
 from .world import DEFAULT_CRASH
 
@@ -87,7 +87,7 @@ def read_sweep(path) -> Sweep:
     from .fileio import read_toml
 
     where = str(path)
-    from .perturb import PRESETS
+    from .sim.perturb import PRESETS
 
     if str(path) in PRESETS and not Path(path).exists():
         raise GebtError(f"{path}: a preset, not a sweep file; give --preset {path} (or preset={path!r})")
@@ -108,7 +108,7 @@ def read_sweep(path) -> Sweep:
 
 
 def preset_sweep(name: str) -> Sweep:
-    """The preset's parameters each alone at gebt.perturb.SWEEPS' sizes, and the preset combined."""
+    """The preset's parameters each alone at gebt.sim.perturb.SWEEPS' sizes, and the preset combined."""
     if name not in perturbations.PRESETS or name == "none":
         known = ", ".join(k for k in perturbations.PRESETS if k != "none")
         raise GebtError(f"unknown preset {name!r} (presets: {known})")
@@ -208,7 +208,7 @@ class Robustness:
         """File name -> a function making that figure: fitness kept and collisions against perturbation size."""
         from functools import partial
 
-        from .plots import robustness_figure
+        from .views.plots import robustness_figure
 
         summary = self.summary
         return {"fitness_kept.png": partial(robustness_figure, summary, "fitness_kept"),
@@ -240,7 +240,7 @@ def robustness(controllers, maps: int = 100, *, perturb=None, preset=None, map_s
     condition. `task` None: the one the run folders among the controllers record, else wall-following
     (gebt.tasks.infer_task); `start` None: as `compare` infers it. The other options are `simulate`'s."""
     from .comparison import _check_count, _count, _specs, _unique_names, check_size
-    from .simulation import simulate
+    from .sim.simulation import simulate
     from .world import held_out_seeds
 
     sweep = resolve_sweep(perturb, preset)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from . import numba_cache
+from .sim import numba_cache
 from .errors import GebtError
 
 # State codes, as numbered on the reference page.
@@ -581,7 +581,7 @@ _NAV_KEYS = ("ref", "speed", "rate", "nudge", "outbound", "sample", "cap", "dire
 
 def sgba_nav_params(options: dict) -> SGBANavParams:
     """SGBANavParams from {key: text} options (`sgba:outbound=0.5,cap=4` on the navigation task). The half
-    time is the episode's (gebt.simulation sets it), not an option."""
+    time is the episode's (gebt.sim.simulation sets it), not an option."""
     values: dict = {}
     for key, text in options.items():
         key = "speed" if key == "max" else key

@@ -186,7 +186,7 @@ def _grid(grid: dict, base: dict, source: str) -> dict:
 
 
 def _heldout(table: dict, source: str) -> dict:
-    from .simulation import check_settings
+    from .sim.simulation import check_settings
     from .world import DEFAULT_TASK
 
     out = dict(HELDOUT_DEFAULTS)
@@ -227,7 +227,7 @@ def _heldout(table: dict, source: str) -> dict:
 # --- one run (what a worker does) ------------------------------------------------------------------------
 
 # Runs in one process take turns: their kernel calls must not enter numba's threading layer (workqueue) from
-# two threads at once (as fly_chunk's lock in gebt.distributed).
+# two threads at once (as fly_chunk's lock in gebt.sim.distributed).
 _RUN_LOCK = threading.Lock()
 
 
@@ -287,7 +287,7 @@ def study(spec, out, *, scheduler: str | None = None, workers: int | None = None
     _check_study_folder(out)
     if client is not None and (scheduler is not None or workers is not None):
         raise GebtError("give a client, or a scheduler / workers, not both")
-    from .distributed import DaskBatch, cluster
+    from .sim.distributed import DaskBatch, cluster
 
     spec = _keep_recorded_crash(spec, out)
     with cluster(scheduler, workers) if client is None else nullcontext(client) as c:
@@ -362,7 +362,7 @@ def _execute(spec: StudySpec, out: Path, client, progress: bool, run_task) -> di
                 statuses[name] = run_task(path, cfg, None)
             show(len(statuses), 0)
             return statuses
-        from .distributed import dask_distributed, worker_threads
+        from .sim.distributed import dask_distributed, worker_threads
 
         d = dask_distributed()
         futures = {client.submit(run_task, path, cfg, 1, pure=False, key=f"gebt-run-{name}-{time.time_ns()}"): name
@@ -392,7 +392,7 @@ def _analyse(spec: StudySpec, out: Path, statuses: dict, run_batch) -> StudyResu
     from .comparison import compare, file_label
     from .evolution import Run, csv_text
     from .fileio import save_figure, write_json, write_text
-    from .plots import evolution_figure, study_figure
+    from .views.plots import evolution_figure, study_figure
     from .tasks import get_task
 
     h = {**spec.heldout, "crash": _heldout_crash(spec, out)}

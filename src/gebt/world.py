@@ -38,7 +38,7 @@ DEFAULT_TASK = "wall-following"  # the task of a map file that names none (files
 # written before the crash models existed, when every flight was `block`: read so, it keeps its results.
 DEFAULT_CRASH = "stop"
 RECORDED_CRASH = "block"
-CRASH_MODEL_NAMES = ("block", "stop", "hold", "predict")  # gebt.simulation.CRASH_MODELS: their kernel codes
+CRASH_MODEL_NAMES = ("block", "stop", "hold", "predict")  # gebt.sim.simulation.CRASH_MODELS: their kernel codes
 
 
 @dataclass(frozen=True, eq=False)

@@ -258,7 +258,7 @@ PERTURB_HELP = ("Reality-gap perturbations: a preset (crazyflie, none), a TOML f
 
 
 def _cluster_options(f):
-    """--scheduler / --workers: where the episodes fly (gebt.distributed; default: in this process)."""
+    """--scheduler / --workers: where the episodes fly (gebt.sim.distributed; default: in this process)."""
     f = click.option("--workers", type=click.IntRange(1),
                      help="Fly on a local Dask cluster of N worker processes, 1 thread each.")(f)
     return click.option("--scheduler", metavar="ADDRESS",

@@ -109,7 +109,7 @@ def evolve(config_file, output, resume, threads, quiet, scheduler, workers, **se
         if cfg.init == "baseline":
             _warn_if_baseline_rounded(cfg, out)
         kwargs = {"config": cfg}
-    from ..distributed import dask_batch
+    from ..sim.distributed import dask_batch
 
     try:
         with dask_batch(scheduler, workers) as run_batch:
@@ -163,7 +163,7 @@ def plot_evolution(runs, output, task):
     """Max fitness per generation of several runs, each with its best-fit line (thesis Fig. 3)."""
     from ..evolution import read_logbook
     from ..fileio import save_figure
-    from ..plots import evolution_figure
+    from ..views.plots import evolution_figure
     from ..tasks import resolve_task
 
     _figure_output(output)
@@ -206,7 +206,7 @@ def compare(controllers, maps, map_seed, task, duration, sensor_noise, noise_see
     from ..comparison import compare as run_compare
     from ..comparison import summary_tables
 
-    from ..distributed import dask_batch
+    from ..sim.distributed import dask_batch
 
     from ..evolution import DeferredInterrupt
 
@@ -259,7 +259,7 @@ def robustness(controllers, maps, map_seed, duration, sensor_noise, noise_seed, 
                sensor_period, sweep_file, preset, task, threads, output, quiet, start, scheduler, workers):
     """Fly CONTROLLERS on held-out maps under a sweep of perturbations (each alone, and a preset combined) and
     report the fitness each keeps (perturbed / nominal) and its collisions."""
-    from ..distributed import dask_batch
+    from ..sim.distributed import dask_batch
     from ..robustness import robustness as run_robustness
 
     def progress(done, total):  # on a terminal only: a log gets the table, not a line per perturbation
@@ -303,7 +303,7 @@ def robustness(controllers, maps, map_seed, duration, sensor_noise, noise_seed, 
 def report(run, maps, map_seed, duration, crash, crash_threshold, sensor_period, resamples, output, task):
     """One self-contained HTML report of an evolve run folder: config, fitness curve, best tree, and a
     held-out comparison of its best tree against `baseline` (and `sgba`)."""
-    from ..report import write_report
+    from ..views.report import write_report
     from ..tasks import infer_task
 
     if task is not None and Path(run).is_dir():

@@ -41,7 +41,7 @@ def map_command(task, seed, empty, output, start):
         save_map(m, output)
     elif output:
         from ..fileio import save_figure
-        from ..plots import map_figure
+        from ..views.plots import map_figure
 
         save_figure(map_figure(m), output, dpi=120)
     else:
@@ -84,8 +84,8 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
     """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]`, a .bt file or a run folder) for one episode and
     write its trajectory and metrics."""
     from ..fileio import save_figure, write_json, write_text
-    from ..plots import save_trajectory_animation, trajectory_figure
-    from ..simulation import fly
+    from ..views.plots import save_trajectory_animation, trajectory_figure
+    from ..sim.simulation import fly
     from ..tasks import infer_start, resolve_task
     from ..world import load_map
 
@@ -161,7 +161,7 @@ def flight(log_file, map_file, map_seed, origin, tree, start, end, output, task)
     where a tree's commands on the logged ranges differ from the logged ones (docs/crazyflie.md)."""
     from ..fileio import save_figure, write_json, write_text
     from ..flight import read_flight_log, replay_commands, summarize
-    from ..plots import flight_figure
+    from ..views.plots import flight_figure
     from ..tasks import get_task
     from ..world import load_map
 
@@ -252,7 +252,7 @@ def replay(controllers, map_seed, map_file, task, duration, sensor_noise, noise_
            sensor_period, output, start):
     """One offline HTML page replaying CONTROLLERS side by side on one map: time slider and play button,
     the readings and command at each tick, a tree's diagram with its active branch (docs/replay.md)."""
-    from ..replay import write_replay
+    from ..views.replay import write_replay
     from ..world import load_map
 
     if map_seed is not None and map_file:

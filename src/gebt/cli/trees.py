@@ -99,7 +99,7 @@ def show(tree, output, task, sensor_set):
     click.echo(format_tree(node, sensors), nl=False)
     if output:
         from ..fileio import save_figure
-        from ..plots import tree_figure
+        from ..views.plots import tree_figure
 
         _figure_output(output, what="the diagram")
         save_figure(tree_figure(node, sensors, title=f"{tree} ({size(node)} nodes)"), output, dpi=120)

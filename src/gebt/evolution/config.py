@@ -119,7 +119,7 @@ class EvolveConfig:
     # several objectives: how the final tree is chosen from the front (gebt.objectives)
     final_rule: str = setting("knee", "Several objectives: the final tree from the front, 'knee' or a constraint "
                               "like 'collisions<=0.5' (best first other objective among those meeting it).")
-    # domain randomisation: the perturbation ranges every training episode draws from (gebt.perturb; a preset
+    # domain randomisation: the perturbation ranges every training episode draws from (gebt.sim.perturb; a preset
     # name or file is turned into its ranges by `validate`, so config.toml records the ranges themselves)
     randomize: str = setting("", "Domain randomisation: every training episode draws its perturbations from these "
                              "ranges, a preset (crazyflie), a TOML file or name=lo:hi pairs "
@@ -187,11 +187,11 @@ class EvolveConfig:
                  f"a collision-aware one), not {names[0]!r}; several objectives run NSGA-II")
             need(self.final_rule == "knee", f"final rule {self.final_rule!r} chooses from a front: it needs "
                  "several objectives")
-        from ..simulation import check_model, check_settings
+        from ..sim.simulation import check_model, check_settings
 
         _, duration, *_ = check_settings(self.task, self.duration, self.dt, self.sensor_noise, self.seed)
         check_model(self.crash, self.crash_threshold, self.sensor_period, self.dt, duration)
-        from ..perturb import resolve
+        from ..sim.perturb import resolve
 
         try:
             randomize = resolve(self.randomize)

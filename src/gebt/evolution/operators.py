@@ -175,7 +175,7 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None, run_batch=No
     """Fly trees on maps with the batched kernel: the evaluation every generation uses (`run_batch`: where
     the kernel's episodes fly, as `simulate` takes it)."""
     from ..objectives import episode_metrics, parse_objectives
-    from ..simulation import simulate
+    from ..sim.simulation import simulate
 
     names = parse_objectives(cfg.objectives)
 

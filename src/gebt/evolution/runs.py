@@ -335,7 +335,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
     rewritten); `progress`: a progress bar on stderr (default: when stderr is a terminal or a notebook);
     `evaluate(flat_trees, map_seeds) -> fitness[n_trees, n_maps]` replaces the simulator (for other tasks
     or tests); `run_batch` flies each generation's episodes elsewhere, as `simulate` takes it
-    (`gebt.distributed.DaskBatch`: over a Dask cluster)."""
+    (`gebt.sim.distributed.DaskBatch`: over a Dask cluster)."""
     out = Path(out) if out is not None else None
     if resume:
         if out is None:
@@ -356,7 +356,7 @@ def evolve(config: EvolveConfig | None = None, out: str | Path | None = None, *,
         cfg = dataclasses.replace(config, **options) if config else EvolveConfig(**task_duration(options))
         cfg = cfg.validate()
         checkpoint = None
-    from ..simulation import Threads
+    from ..sim.simulation import Threads
 
     Threads(threads)  # refuse an impossible thread count before any work
     _check_memory(cfg)
@@ -450,7 +450,7 @@ def _finish(engine: Engine, out: Path | None, timing: list[dict], threads: int |
             hof_entries.append({"file": name, "fitness": fit})
         writer.write_text(out / "logbook.csv", csv_text(engine.log_fields, engine.logbook))
         writer.write_text(out / "timing.csv", csv_text(TIMING_FIELDS, timing))
-        from ..plots import fitness_figure, tree_figure
+        from ..views.plots import fitness_figure, tree_figure
 
         if engine.multi:
             write_front(engine, out, front, selection)
@@ -518,7 +518,7 @@ class _GenerationBar:
 
     def __enter__(self):
         if self.bar.enabled:
-            from ..simulation import kernels_cached
+            from ..sim.simulation import kernels_cached
 
             self.compiling = not kernels_cached(self.cfg.task, perturb=self.cfg.randomize)
             # numba compiles on one core: the time depends on one being free (30-45 s here at load 3-4)

@@ -82,7 +82,7 @@ def write_front(engine: Engine, out: Path, front: dict, selection: dict) -> None
     """pareto/: the front's trees, pareto.csv (their metrics, training and validation), fronts.csv (every
     generation's front) and front.png."""
     from ..fileio import save_figure
-    from ..plots import front_figure
+    from ..views.plots import front_figure
     from .runs import csv_text
 
     names, folder = engine.objectives, out / "pareto"

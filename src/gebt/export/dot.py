@@ -8,7 +8,7 @@ from .. import trees
 from ..sensors import WALL_FOLLOWING, SensorSet
 from .names import identifier
 
-# (label, shape, style, fill colour) by node type; colours as in gebt.plots
+# (label, shape, style, fill colour) by node type; colours as in gebt.views.plots
 _STYLE = {
     trees.Selector: ("?", "box", "filled", "#cfe2f3"),
     trees.Sequence: ("\u2192", "box", "filled", "#d9ead3"),

@@ -17,10 +17,10 @@ evolve):
 3. when it reads sensors no set has yet: its sensor set in gebt.sensors (SENSOR_SETS); when it has a baseline
    tree: the `.bt` file in gebt/data, named in `Task.baselines`;
 4. when it flies kernel hooks of its own (rather than an existing task's: a subclass of that task's class, its
-   `kernel_id` and `hooks`): in its module, its njit hooks as a gebt.layout.TaskHooks (`HOOKS`: init, geometry,
-   fitness, sensors, final, record, map_data, within gebt.layout's sizes) and a `kernel_id` of its own; the
+   `kernel_id` and `hooks`): in its module, its njit hooks as a gebt.sim.layout.TaskHooks (`HOOKS`: init, geometry,
+   fitness, sensors, final, record, map_data, within gebt.sim.layout's sizes) and a `kernel_id` of its own; the
    kernel compiles a copy of its tick loop with them (tests/test_third_task.py's goal task). Their
-   pure-Python twin in gebt.reference and the sensor rows of `gebt trace` are only for the built-in tasks.
+   pure-Python twin in gebt.sim.reference and the sensor rows of `gebt trace` are only for the built-in tasks.
 
 Nothing else: the simulator, compare, study, robustness, the replay, the plots and the CLI read the task
 through `Task`.
@@ -43,9 +43,9 @@ MAP_GENERATORS: dict = {}  # every task's map generator, by task name (map files
 
 def register_task(task: Task) -> Task:
     """Make `task` known by its name to every command, map file and run folder (`get_task`, `--task`), checked
-    against what the kernel holds (gebt.layout); GebtError naming the problem. A task that flies another's
+    against what the kernel holds (gebt.sim.layout); GebtError naming the problem. A task that flies another's
     kernel hooks shares its kernel id and its `hooks`; a kernel id of its own needs hooks of its own."""
-    from .. import layout
+    from ..sim import layout
 
     if not isinstance(task, Task):
         raise GebtError(f"a task is a gebt.tasks.Task, not {type(task).__name__}")
@@ -55,7 +55,7 @@ def register_task(task: Task) -> Task:
     if owner is not None and task.hooks is not owner.hooks:
         raise GebtError(f"task {task.name!r}: kernel id {task.kernel_id} is {owner.name}'s, which flies other hooks")
     if not isinstance(task.hooks, layout.TaskHooks):
-        raise GebtError(f"task {task.name!r} has no kernel hooks (a gebt.layout.TaskHooks)")
+        raise GebtError(f"task {task.name!r} has no kernel hooks (a gebt.sim.layout.TaskHooks)")
     for what, n, most in (("state", task.hooks.state_size, layout.TSTATE_SIZE),
                           ("sensors", max(len(s) for s in task.sensor_sets), layout.N_SENSORS_MAX),
                           ("metrics", len(task.metrics), layout.N_TASK_OUT)):

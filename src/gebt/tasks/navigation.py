@@ -1,5 +1,5 @@
 """The exploration-and-return navigation task (thesis section III-F, SPEC 11): its nine-room arenas, the
-pure-Python reference of its sensors, fitness and metrics, the kernel hooks gebt.kernel inlines for it
+pure-Python reference of its sensors, fitness and metrics, the kernel hooks gebt.sim.kernel inlines for it
 (tested against those references), and its `Task`: summary columns, the coming-home table, outcome text,
 baseline trees and the drawing of its rooms, doorways and beacon. docs/navigation.md lists every choice the
 SPEC leaves open.
@@ -21,9 +21,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .. import numba_cache
+from ..sim import numba_cache
 from ..errors import GebtError
-from ..layout import L_FITNESS, L_LIVE, L_U, L_V, L_X, L_Y, N_TRAJ, R_FRONT, R_LEFT, R_RIGHT, R_TASK, SENS_RSSI, \
+from ..sim.layout import L_FITNESS, L_LIVE, L_U, L_V, L_X, L_Y, N_TRAJ, R_FRONT, R_LEFT, R_RIGHT, R_TASK, SENS_RSSI, \
     VECTOR_MIN, TaskHooks
 from ..sensors import EXPLORATION, EXTENDED, SensorSet
 from ..world import START_CLEARANCE, Map, RoomGrid, _check_seed, point_clearance, room_walls
@@ -294,7 +294,7 @@ def rssi_mean(d: float, walls: int) -> float:
 
 def rssi(d: float, walls: int, stream) -> float:
     """One RSSI sample: `rssi_mean` plus N(0, 2) dBm, the normal drawn from `stream` (an object whose
-    `normal()` gives a standard normal, such as gebt.reference.NoiseStream, the kernel's stream)."""
+    `normal()` gives a standard normal, such as gebt.sim.reference.NoiseStream, the kernel's stream)."""
     return rssi_mean(d, walls) + RSSI_SIGMA * stream.normal()
 
 
@@ -581,7 +581,7 @@ T_STATE_SIZE = T_MEANS + RING
 SENS_RSSI_DIRECTION = 5
 SENS_LEVEL = 7
 SENS_RETURNING = 8
-assert SENS_RSSI == 9  # gebt.layout's slot for the raw RSSI sample, after the nine
+assert SENS_RSSI == 9  # gebt.sim.layout's slot for the raw RSSI sample, after the nine
 MAP_ROW = 3  # the kernel's per-map row: (x, y, psi) of the start, then the column edges, then the row edges
 # extra columns of a recorded trajectory: the raw RSSI sample, then the sensors past the ranges' five
 RECORD = ("rssi", "rssi_direction", "wall_direction", "rssi_level", "returning")
@@ -960,7 +960,7 @@ class NavigationTask(Task):
         """The found-radius curve (issue 23) from each controller's closest approach while returning."""
         from functools import partial
 
-        from .. import plots
+        from ..views import plots
 
         if not all("closest_return" in m for m in metrics.values()):  # a table without it (none of compare's)
             return {}
@@ -982,7 +982,7 @@ class NavigationTask(Task):
     def svg_arena(self, m: Map, px, scale: float) -> tuple[list[str], list[str]]:
         """Under the walls the room numbers; over them the doorways, the START_RADIUS circle that counts as at
         the start and the beacon."""
-        from ..replay import _star
+        from ..views.replay import _star
 
         under = []
         for room in range(m.rooms.n_rooms):

@@ -5,8 +5,8 @@ placements and sensor sets) and implements the abstract methods (`describe_map`,
 how its maps and an episode's outcome read); the other methods have defaults, which say nothing more, and a
 task overrides those it has more to say in (navigation: its map checks, the coming-home table, the halves of
 an episode, its rooms and beacon drawn). Every method is plain
-Python: the kernel hooks (njit) live beside it in the task module, as its `hooks` (a gebt.layout.TaskHooks),
-which gebt.kernel compiles into the task's copy of its tick loop.
+Python: the kernel hooks (njit) live beside it in the task module, as its `hooks` (a gebt.sim.layout.TaskHooks),
+which gebt.sim.kernel compiles into the task's copy of its tick loop.
 """
 
 from __future__ import annotations
@@ -45,7 +45,7 @@ class Task(ABC):
       `starts` holds several: the default first; `recorded_start` the one map files and run folders that
       name none were made with)
     * `kernel_id`: the kernel's task id (its compiled copies of the tick loop are named by it) and `hooks`:
-      its kernel hooks, a gebt.layout.TaskHooks (a task that flies another's shares its id and hooks)
+      its kernel hooks, a gebt.sim.layout.TaskHooks (a task that flies another's shares its id and hooks)
     * `description`: one line, the fitness included
     * `metrics`: the names of the kernel's per-episode task outputs (BatchResult.extra, results.csv's
       columns after the shared ones); `record` the extra columns of a recorded trajectory
@@ -86,7 +86,7 @@ class Task(ABC):
     # (it checks the set's settings; None: the task's sensors have no settings, the row is empty)
     sensor_sets: tuple = ()  # empty: `sensors` alone
     sensing: Callable[[SensorSet], np.ndarray] | None = None
-    hooks: object = None  # its part of the kernel, a gebt.layout.TaskHooks (gebt.kernel flies it)
+    hooks: object = None  # its part of the kernel, a gebt.sim.layout.TaskHooks (gebt.sim.kernel flies it)
 
     rssi_rules = ()  # the rules its sensor sets' rssi_direction can follow (navigation's), the default first
     summary_columns = ()
@@ -208,10 +208,10 @@ class Task(ABC):
 
     def draw_arena(self, ax, m: Map) -> None:
         """Draw what this task shows on its maps beyond the walls, the obstacles and the start pose (which
-        gebt.plots.draw_map draws), on matplotlib axes `ax`: nothing by default."""
+        gebt.views.plots.draw_map draws), on matplotlib axes `ax`: nothing by default."""
 
     def svg_arena(self, m: Map, px: Callable, scale: float) -> tuple[list[str], list[str]]:
-        """The replay page's SVG of the same (gebt.replay): (elements under the walls, elements over the
+        """The replay page's SVG of the same (gebt.views.replay): (elements under the walls, elements over the
         obstacles and under the start); `px(x, y)` maps metres to the SVG's units, `scale` is its px per m."""
         return [], []
 

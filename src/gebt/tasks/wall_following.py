@@ -1,7 +1,7 @@
 """The wall-following task (thesis section II, SPEC 3, 4 and 7): the random 6 x 6 m room (`random_room`, SPEC 4)
 and the empty one, the four wall-following sensors, Eq. 1, 300 s, its summary columns (coverage) and outcome
 text, its baseline tree (thesis Fig. 1, gebt/data/baseline.bt). Its kernel hooks (`HOOKS`: `sensors`, `fitness`
-over a group's lanes) are inlined into the kernel's tick loop; their pure-Python form is gebt.reference."""
+over a group's lanes) are inlined into the kernel's tick loop; their pure-Python form is gebt.sim.reference."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import math
 import numpy as np
 from numba import njit
 
-from .. import numba_cache
+from ..sim import numba_cache
 from ..errors import GebtError
-from ..layout import L_FITNESS, L_LIVE, L_THETA, L_U, L_V, N_TRAJ, R_FRONT, R_LEFT, R_RIGHT, TaskHooks
+from ..sim.layout import L_FITNESS, L_LIVE, L_THETA, L_U, L_V, N_TRAJ, R_FRONT, R_LEFT, R_RIGHT, TaskHooks
 from ..sensors import WALL_FOLLOWING
 from ..world import START_CLEARANCE, Map, _check_seed, point_clearance, room_walls
 from .task import Task
@@ -63,7 +63,7 @@ def fitness(front, left, right, v_tot, theta):
     return f
 
 
-# --- kernel hooks (gebt.layout.TaskHooks: what gebt.kernel's tick loop calls for this task) ---------------
+# --- kernel hooks (gebt.sim.layout.TaskHooks: what gebt.sim.kernel's tick loop calls for this task) ---------------
 
 
 @njit(cache=True, inline="always")

@@ -1,7 +1,7 @@
 """Distributed evaluation on Dask.distributed: the connection to a cluster (`cluster`), and `DaskBatch`, which
 flies a kernel batch as chunks of episodes spread over the cluster's workers.
 
-    from gebt.distributed import cluster, DaskBatch
+    from gebt.sim.distributed import cluster, DaskBatch
     with cluster(workers=2) as client:                  # or cluster(scheduler="tcp://host:8786")
         run = gebt.evolve(seed=1, run_batch=DaskBatch(client))
 
@@ -26,7 +26,7 @@ from contextlib import ExitStack, contextmanager, nullcontext
 
 import numpy as np
 
-from .errors import GebtError
+from ..errors import GebtError
 
 SHUTDOWN_TIMEOUT = 5  # s: each step of the cluster's shutdown after Ctrl-C, at most
 WORKER_GRACE = 0.5  # s: a worker's time to stop after Ctrl-C (Dask waits 80 % of it), then it is killed

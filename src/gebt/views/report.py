@@ -3,7 +3,7 @@
 It reads only the run's plain files — config.toml, logbook.csv, best.bt, and fitness.png when present — and
 adds a held-out comparison (gebt.comparison) of best.bt against `baseline` and `sgba`, with the
 difference of each against `baseline`, its trajectories on the first held-out maps, and the replay of their
-flights on the first (gebt.replay, embedded as an iframe).
+flights on the first (gebt.views.replay, embedded as an iframe).
 """
 
 from __future__ import annotations
@@ -12,12 +12,12 @@ import base64
 import html
 from pathlib import Path
 
-from .errors import GebtError
+from ..errors import GebtError
 
 def read_config(run: Path):
     """The text of config.toml (shown as it is) and the run's EvolveConfig (read as `gebt evolve` reads it)."""
-    from .evolution import EvolveConfig
-    from .fileio import read_text
+    from ..evolution import EvolveConfig
+    from ..fileio import read_text
 
     path = run / "config.toml"
     if not path.is_file():
@@ -29,7 +29,7 @@ SGBA_FOR_COMPARISON = "sgba"
 
 
 def _png(fig, dpi: int = 100) -> bytes:
-    from .fileio import figure_bytes
+    from ..fileio import figure_bytes
 
     return figure_bytes(fig, "png", dpi=dpi)
 
@@ -45,8 +45,8 @@ def _table(header: list[str], rows: list[list]) -> str:
 
 
 def _comparison_section(comparison) -> str:
-    from . import analysis
-    from .comparison import summary_cells, summary_columns
+    from .. import analysis
+    from ..comparison import summary_cells, summary_columns
 
     s = comparison.summary
     columns, legend = summary_columns(s["settings"]["task"])
@@ -81,7 +81,7 @@ TRAJECTORY_MAPS = 3  # held-out maps whose trajectories the report shows
 
 def _trajectories_section(comparison) -> str:
     """Every controller's path on the first few held-out maps (thesis Figs. 7-9)."""
-    from .comparison import trajectories
+    from ..comparison import trajectories
 
     st = comparison.summary["settings"]
     parts = []
@@ -100,12 +100,12 @@ def _selection_section(run: Path) -> str:
     fitness on the validation maps, the chosen one marked."""
     import json
 
-    from .evolution import VALIDATION_GENERATION
+    from ..evolution import VALIDATION_GENERATION
 
     path = run / "result.json"
     if not path.is_file():
         return "<p>No result.json in the run folder (an unfinished run): best.bt is the last one written.</p>"
-    from .fileio import read_text
+    from ..fileio import read_text
 
     try:
         selection = json.loads(read_text(path, "result file"))["selection"]
@@ -133,7 +133,7 @@ def _selection_section(run: Path) -> str:
 
 
 def _replay_section(comparison) -> str:
-    """The flights of `_trajectories_section` as the interactive replay (gebt.replay), embedded in an iframe
+    """The flights of `_trajectories_section` as the interactive replay (gebt.views.replay), embedded in an iframe
     so the report stays one offline file."""
     from .replay import replay_html
 
@@ -176,21 +176,21 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
     """The HTML text of the report on `run` (an evolve run folder); the comparison flies with the run's
     duration, crash model and sensor period unless given."""
     from . import plots
-    from .comparison import compare
-    from .trees import load_tree, size
+    from ..comparison import compare
+    from ..trees import load_tree, size
 
     run = Path(run)
     if not run.is_dir():
         raise GebtError(f"{run}: no such run folder")
     config_text, cfg = read_config(run)
-    from .evolution import read_logbook
+    from ..evolution import read_logbook
 
     logbook = read_logbook(run / "logbook.csv")
     best_path = run / "best.bt"
     if not best_path.is_file():
         raise GebtError(f"{run}: no best.bt in the run folder")
     task = cfg.task
-    from .tasks import get_task
+    from ..tasks import get_task
 
     sensors = get_task(task).sensors
     best = load_tree(best_path, sensors)
@@ -246,7 +246,7 @@ def build_report(run, *, maps: int = 100, map_seed: int = 0, duration: float | N
 
 def write_report(run, output=None, **options) -> Path:
     """Build the report on `run` and write it atomically (default: RUN/report.html)."""
-    from .fileio import write_text
+    from ..fileio import write_text
 
     if output is not None and Path(output).suffix.lower() not in (".html", ".htm"):
         raise GebtError(f"{output}: the report is one HTML file; name it .html")

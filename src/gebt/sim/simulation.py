@@ -1,7 +1,7 @@
 """The public simulator API: fly many controllers on many maps (`simulate`), or one episode with its
 trajectory (`fly`).
 
-    from gebt.simulation import simulate, fly
+    from gebt.sim.simulation import simulate, fly
     res = simulate([load_tree("baseline")], range(10))    # held-out maps 0..9
     res.fitness.mean(), res.collisions                     # arrays shaped (n_trees, n_maps)
     ep = fly("baseline", 3, duration=60); ep["x"], ep.metrics
@@ -9,7 +9,7 @@ trajectory (`fly`).
 Trees are Node or FlatTree objects, controllers (gebt.controllers) or controller specs (`baseline`, a `.bt`
 path). Maps are `Map` objects or integer seeds of the task's generator. Every tree on a map sees the same
 start pose and the same sensor noise (the stream is seeded from the map and `noise_seed` only), and the same
-perturbations when `perturb` is given (gebt.perturb: drawn per episode from a second stream of the map's).
+perturbations when `perturb` is given (gebt.sim.perturb: drawn per episode from a second stream of the map's).
 """
 
 from __future__ import annotations
@@ -22,16 +22,16 @@ import numba
 import numpy as np
 
 from . import kernel
-from .trees import FlatTree, Selector, Sequence
+from ..trees import FlatTree, Selector, Sequence
 from .compile import compile_trees
-from .controllers import BTController, Controller, resolve
+from ..controllers import BTController, Controller, resolve
 from .drone import MAX_DT
-from .errors import GebtError
+from ..errors import GebtError
 from .perturb import Perturbation
 from .perturb import resolve as resolve_perturbation
-from .sgba import NP_HALF_TIME
-from .tasks import Task, get_task
-from .world import CRASH_MODEL_NAMES, DEFAULT_CRASH, Map
+from ..sgba import NP_HALF_TIME
+from ..tasks import Task, get_task
+from ..world import CRASH_MODEL_NAMES, DEFAULT_CRASH, Map
 
 MAX_TICKS = 10 ** 8  # an episode of more ticks (58 days at 20 Hz) is surely a typo
 MAX_RECORDED_TICKS = 2 * 10 ** 6  # a recorded trajectory (`fly`) of 21 float columns stays under 350 MB
@@ -63,7 +63,7 @@ class BatchResult:
     crash: str = DEFAULT_CRASH
     crash_threshold: float = kernel.CRASH_THRESHOLD
     sensor_period: float = 0.0
-    perturb: dict = field(default_factory=dict)  # the perturbation flown (gebt.perturb.Perturbation.to_dict)
+    perturb: dict = field(default_factory=dict)  # the perturbation flown (gebt.sim.perturb.Perturbation.to_dict)
     start: str = "open"  # the start placement of the maps given by seed (Task.starts; navigation: wall or open)
     extra: dict = field(default_factory=dict)  # the task's metrics (Task.metrics; navigation: start_found_time...)
 
@@ -112,7 +112,7 @@ class Episode:
     columns: tuple = kernel.TRAJ_COLUMNS
     settings: dict = field(default_factory=dict)
     labels: dict = field(default_factory=dict)  # column -> names of its integer codes (the traced `state`)
-    trace: object = None  # a tree's gebt.trace.TreeTrace, when flown with trace=True
+    trace: object = None  # a tree's gebt.sim.trace.TreeTrace, when flown with trace=True
 
     def __repr__(self) -> str:
         # a summary, not the map and trajectory arrays
@@ -265,7 +265,7 @@ def kernels_cached(task="wall-following", kind=kernel.CTRL_BT, perturb=None) -> 
     `perturb`, as `simulate` takes it) needs for this source: the batch runner, `kernel._fly` for them, the
     tree compiler and the decoder; then the first call loads them instead of compiling them."""
     from .compile import _compile_kernel
-    from .grammar import _decode_kernel
+    from ..grammar import _decode_kernel
 
     try:  # numba's cache index for the current source stamp; empty when the source changed
         return kernel.flyer_cached(get_task(task).kernel_id, kind, not resolve_perturbation(perturb).nominal) and all(
@@ -303,9 +303,9 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
     (n_trees, n_maps) arrays. `threads` caps numba's threads for this call (default: all). `crash`: "stop" (the
     default: the first crash ends the flight), "block" (SPEC 2), "hold" or "predict", with `crash_threshold` m;
     `sensor_period`: s between sensor readings (0: every tick); `perturb`: the reality-gap perturbations (a
-    preset name like "crazyflie", a TOML file, a dict or a gebt.perturb.Perturbation; None: none);
+    preset name like "crazyflie", a TOML file, a dict or a gebt.sim.perturb.Perturbation; None: none);
     docs/simulator.md. `run_batch` flies the episodes: a function with `kernel.run_batch`'s arguments and
-    results (default: that kernel, here; `gebt.distributed.DaskBatch`
+    results (default: that kernel, here; `gebt.sim.distributed.DaskBatch`
     spreads the episodes over a Dask cluster). `start`: the start placement of the maps given by seed (None:
     the task's default; the navigation task's `wall` or `open`, docs/navigation.md#start-placement).
     `sensors`: the sensor set trees given as trees read (a name or a gebt.sensors.SensorSet of the task's;
@@ -330,7 +330,7 @@ def simulate(trees, maps, *, task="wall-following", duration=None, dt=0.05, sens
         for key in sorted(set(keys)):  # one kernel call per controller kind and sensing
             idx = np.array([i for i, k in enumerate(keys) if k == key], np.int64)
             kind, prog, params, sensing = _kernel_inputs([controllers[i] for i in idx], task, n_ticks, dt, sensors)
-            # map by map, so a chunk of the batch (gebt.distributed) holds whole maps: lockstep groups
+            # map by map, so a chunk of the batch (gebt.sim.distributed) holds whole maps: lockstep groups
             ep_map = np.repeat(np.arange(n_m, dtype=np.int64), len(idx))
             ep_ctrl = np.tile(np.arange(len(idx), dtype=np.int64), n_m)
             settings = kernel.Settings(n_ticks, dt, sigma, crash_code, crash_threshold, period, pert_array, sensing)
@@ -352,7 +352,7 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     """One episode of `tree` (as `simulate` accepts) on `map` (Map or seed), with its per-tick trajectory.
     `trace`: also record the controller's state every tick, as a `state` column (codes; names in
     `Episode.labels["state"]`) for controllers with states (`sgba`); for a tree, the action in force as an
-    `action` column and the whole trace in `Episode.trace` (gebt.trace). The crash model and sensor period
+    `action` column and the whole trace in `Episode.trace` (gebt.sim.trace). The crash model and sensor period
     and `perturb` are `simulate`'s; under `crash="stop"` the trajectory ends at the crash tick. With a
     perturbation the `*_noisy` columns are what the controller saw (latency and dropouts included) and `cmd_*`
     what it chose (the drone acts on it `command_latency` ticks later). `start`: the start placement of a map

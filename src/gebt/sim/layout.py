@@ -1,9 +1,9 @@
-"""The kernel's array layouts and the contract of a task's kernel hooks, shared by gebt.kernel and every task
+"""The kernel's array layouts and the contract of a task's kernel hooks, shared by gebt.sim.kernel and every task
 module's njit hooks (gebt.tasks.*): the rows of a lockstep group's arrays, the columns of its results and of a
 recorded trajectory, the slots a task may fill, and `TaskHooks`. Numba freezes these module globals into the
-machine code of every kernel that reads them; gebt.numba_cache keys those kernels on this file.
+machine code of every kernel that reads them; gebt.sim.numba_cache keys those kernels on this file.
 
-A lockstep group of n lanes (gebt.kernel's `Scratch`; `cast` = n, or VECTOR_MIN for a padded group):
+A lockstep group of n lanes (gebt.sim.kernel's `Scratch`; `cast` = n, or VECTOR_MIN for a padded group):
   st (N_LANE, cast): lane g's state in column g, row L_*; from L_SF on, what one step of a tick hands the next
     (the readings the controller sees, the crash test's outcome, the command). The sensing reads rows
     L_X..L_SIN of every lane at once.

@@ -20,8 +20,8 @@ import numba
 import numpy as np
 
 from . import numba_cache
-from .trees import ACTION, GREATER, LESS, SELECTOR, SEQUENCE, FlatTree, Selector, Sequence, to_flat
-from .errors import GebtError
+from ..trees import ACTION, GREATER, LESS, SELECTOR, SEQUENCE, FlatTree, Selector, Sequence, to_flat
+from ..errors import GebtError
 
 DONE = -1
 

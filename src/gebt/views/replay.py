@@ -6,7 +6,7 @@ coloured by its result at that tick (Groot2's live-view colours: green success, 
 ticked) and the branch to the action in force outlined; for SGBA its state. One time slider and a play
 button drive every panel. Everything (data, script, style) is inline: no server, no CDN, no network.
 
-The per-tick data come from `fly(..., trace=True)`: trees are traced by re-ticking (gebt.trace, checked
+The per-tick data come from `fly(..., trace=True)`: trees are traced by re-ticking (gebt.sim.trace, checked
 against the kernel's commands), SGBA records its state in the kernel.
 """
 
@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from . import trees
-from .errors import GebtError
+from .. import trees
+from ..errors import GebtError
 
 SCALE = 70.0  # px per m on the map (in the SVG's own units; the page scales the SVG to fit its panel)
 MAP_PX = 560.0  # px: a larger map is drawn at fewer px per m, so markers keep their size against it
@@ -55,7 +55,7 @@ def _map_svg(m, colour: str, timed) -> str:
     found). The script draws the path and moves the drone."""
     import math
 
-    from .tasks import get_task
+    from ..tasks import get_task
 
     scale = map_scale(m)
 
@@ -91,7 +91,7 @@ def _map_svg(m, colour: str, timed) -> str:
 
 
 def _tree_svg(tree, sensors) -> str:
-    """The tree laid out as `gebt show` draws it (gebt.plots.tree_layout), one <g class="node"> per node."""
+    """The tree laid out as `gebt show` draws it (gebt.views.plots.tree_layout), one <g class="node"> per node."""
     from .plots import tree_layout
 
     nodes, rows, children = tree_layout(tree)
@@ -127,8 +127,8 @@ def _round(a, nd: int) -> list:
 
 def _panel_data(name: str, episode, m, sensors) -> dict:
     """What the page's script needs of one flight, per tick."""
-    from .tasks import get_task
-    from .trace import episode_sensor_rows
+    from ..tasks import get_task
+    from ..sim.trace import episode_sensor_rows
 
     x, y = episode["x"], episode["y"]
     scale = map_scale(m)
@@ -319,11 +319,11 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
     the task's generator), all with the same start and noise; `model`: the crash model and sensor period, as
     `fly` takes them; `start`: the start placement of a map given by seed (as `gebt.compare` infers it).
     `embedded`: for the report's iframe (maps sized for its width, not the window's height)."""
-    from .comparison import _specs, _unique_names
-    from .controllers import BTController
+    from ..comparison import _specs, _unique_names
+    from ..controllers import BTController
     from .plots import _map_title, controller_colors, return_row
-    from .simulation import fly, resolve_maps
-    from .tasks import infer_start, resolve_task
+    from ..sim.simulation import fly, resolve_maps
+    from ..tasks import infer_start, resolve_task
 
     task, specs = _specs(controllers, resolve_task(task, controllers, [map]))
     names = list(names) if names else _unique_names([s.name for s in specs])
@@ -386,7 +386,7 @@ def replay_html(controllers, map=0, *, task=None, duration=None, dt=0.05, sensor
 
 def write_replay(controllers, output, map=0, **options) -> Path:
     """Build the replay page and write it atomically to `output` (.html)."""
-    from .fileio import write_text
+    from ..fileio import write_text
 
     if Path(output).suffix.lower() not in (".html", ".htm"):
         raise GebtError(f"{output}: the replay is one HTML file; name it .html")

@@ -31,8 +31,8 @@ under CRASH_PREDICT (upstream Swarmulator's rule) nor does a tick whose move, co
 new velocity, would bring the body within its radius of an obstacle.
 Sensor period: the noisy readings are taken every `period` ticks and held in between (1: every tick).
 
-Perturbations (gebt.perturb; docs/simulator.md#perturbations): `perturb` is one flat float64 array of (lo, hi)
-per parameter in gebt.perturb.PARAMS order, empty when every parameter is nominal (then nothing below runs and
+Perturbations (gebt.sim.perturb; docs/simulator.md#perturbations): `perturb` is one flat float64 array of (lo, hi)
+per parameter in gebt.sim.perturb.PARAMS order, empty when every parameter is nominal (then nothing below runs and
 the episode is today's, bit for bit). Its draws come from a second splitmix64 stream per episode, seeded from
 the noise stream's seed and PERTURB_SALT, so the sensor noise stream is untouched; the draws are a fixed
 sequence for a given `perturb` whatever the controller does (common random numbers): at the start one uniform
@@ -50,8 +50,8 @@ without numba's runtime (`_nrt=False`): they allocate nothing (their scratch arr
 and count no references, and the task hooks and the lanes' rows (`tstate[g]`) cost nothing to bind.
 
 Hooks.
-- Tasks: each task module owns its part of the kernel, a gebt.layout.TaskHooks (`HOOKS`) of inlined njit
-  functions with one signature contract (init, geometry, fitness, sensors, final, record; gebt.layout says
+- Tasks: each task module owns its part of the kernel, a gebt.sim.layout.TaskHooks (`HOOKS`) of inlined njit
+  functions with one signature contract (init, geometry, fitness, sensors, final, record; gebt.sim.layout says
   what each gets), found through the task registry (gebt.tasks.register_task) by the task's kernel id and made
   the `task_*` globals of the task's copy of `_fly` (`_flyer_callback`); geometry, dynamics and controllers
   are shared, and nothing here names a task. A task keeps its private state (histories, metrics) in `tstate`,
@@ -59,7 +59,7 @@ Hooks.
   N_TASK_OUT per-episode outputs. A task's random draws come after the four rangers' in a fixed number per
   tick (common random numbers).
 - Controllers: KIND (one per batch) selects the branch in `_control`. CTRL_BT runs the compiled leaf
-  programs of gebt.compile (`_fly` runs them itself, lane after lane); CTRL_SGBA the SGBA wall-follower of
+  programs of gebt.sim.compile (`_fly` runs them itself, lane after lane); CTRL_SGBA the SGBA wall-follower of
   gebt.sgba. A new controller is one more branch there: an njit function from its own module taking its
   parameter row `params[ctrl]`, its scratch state `cstate` (CSTATE_SIZE floats, zero at the start), the
   noisy ranges, heading and time, and returning (u_c, v_c, r_c); plus its kind number below and its entry in
@@ -87,8 +87,8 @@ import numpy as np
 from numba import njit, prange
 
 from . import numba_cache
-from .sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
-from .sgba import STATE_SIZE as SGBA_STATE_SIZE
+from ..sgba import NAV_STATE_SIZE, sgba_command, sgba_nav_init, sgba_nav_step
+from ..sgba import STATE_SIZE as SGBA_STATE_SIZE
 from .compile import Program
 from .drone import K_R, K_V, R_MAX, V_MAX
 from .layout import (D_PSI, D_R, D_THETA, D_TURN, D_U, D_V, D_YAW_STEP, L_AWAY, L_BAND, L_COLLISIONS, L_CONTACT,
@@ -98,8 +98,8 @@ from .layout import (D_PSI, D_R, D_THETA, D_TURN, D_U, D_V, D_YAW_STEP, L_AWAY, 
                      N_SENSORS_MAX, N_TASK_OUT, N_TRAJ, R_BACK, R_FRONT, R_HIT, R_LEFT, R_RIGHT, R_TASK, RES_BAND,
                      RES_COLLISIONS, RES_COVERAGE, RES_CRASH_T, RES_DISTANCE, RES_FITNESS, RES_LAP, RES_PSI, RES_X,
                      RES_Y, SENS_RSSI, TRAJ_COLUMNS, TSTATE_SIZE, VECTOR_MIN, TaskHooks)
-from .trees import ACTION, LESS
-from .world import BODY_RADIUS, Map
+from ..trees import ACTION, LESS
+from ..world import BODY_RADIUS, Map
 
 # controller kinds (one branch each in `_control`)
 CTRL_BT = 0
@@ -115,16 +115,16 @@ LAP_AWAY = 1.0  # m, a lap starts counting once the drone is this far from the s
 LAP_RADIUS = 0.3  # m, and ends when it is back this close
 BAND = (0.2, 0.6)  # m, the wall-following band on the left
 
-# perturbation parameters: their row in the `perturb` array (gebt.perturb.PARAMS has the same order)
+# perturbation parameters: their row in the `perturb` array (gebt.sim.perturb.PARAMS has the same order)
 P_CMD_LATENCY, P_SENSE_LATENCY, P_BIAS, P_SCALE, P_DROPOUT, P_YAW_GAIN, P_SPEED_GAIN, P_KV, P_KR, P_DRIFT = range(10)
 N_PERTURB = 10
-LATENCY_MAX = 20  # ticks (gebt.perturb refuses more)
+LATENCY_MAX = 20  # ticks (gebt.sim.perturb refuses more)
 PERTURB_SALT = 0x5EED0F9A7B3C2D1E  # the perturbation stream's seed is mix64(noise stream seed ^ this)
 U_PERTURB_SALT = np.uint64(PERTURB_SALT)
 
 CONTACT_RELEASE = 0.01  # m of clearance, beyond one full-speed step, that ends a contact
 
-# crash models (gebt.simulation.CRASH_MODELS binds names to them)
+# crash models (gebt.sim.simulation.CRASH_MODELS binds names to them)
 CRASH_BLOCK = 0  # a blocked move stops the drone for that tick; it turns and flies on (SPEC 2)
 CRASH_STOP = 1  # the first touch or true range below the threshold ends the flight
 CRASH_HOLD = 2  # no motion on a tick whose smallest reading seen is at most the threshold (the fork's rule)
@@ -143,7 +143,7 @@ SAFE_MARGIN = 1e-9  # m; moves shorter than the known free distance minus this s
 CSTATE_SIZE = 56  # the full SGBA's row (gebt.sgba.NAV_STATE_SIZE, 52 with its 13-sample median) fits
 assert SGBA_STATE_SIZE <= CSTATE_SIZE and NAV_STATE_SIZE <= CSTATE_SIZE
 # The rows and columns of a group's arrays (L_*, R_*, D_*, RES_*), the trajectory's columns and what a task
-# may use are gebt.layout's, shared with the task hooks.
+# may use are gebt.sim.layout's, shared with the task hooks.
 PAD_MIN = 8  # lanes: a group of PAD_MIN..VECTOR_MIN - 1 casts VECTOR_MIN, its extra columns copies of lane 0
 
 _M64 = (1 << 64) - 1
@@ -252,7 +252,7 @@ def _normal(state):
 @njit(cache=True, inline="always")
 def _perturb_value(perturb, i, pstate):
     """Parameter i's value for this episode: lo when fixed, else a uniform draw in [lo, hi] (latencies: a
-    whole number of ticks, each equally likely); gebt.perturb.draw is the same in Python."""
+    whole number of ticks, each equally likely); gebt.sim.perturb.draw is the same in Python."""
     lo = perturb[2 * i]
     hi = perturb[2 * i + 1]
     if hi > lo:
@@ -617,7 +617,7 @@ def _perturbation(perturb, state, dt):
     perturbation stream seeded from the map's noise stream's first state (a parameter whose range is one
     value is that value, drawing nothing).
 
-    perturb : (2 N_PERTURB,) float64, (lo, hi) per parameter P_* (gebt.perturb.Perturbation.array)
+    perturb : (2 N_PERTURB,) float64, (lo, hi) per parameter P_* (gebt.sim.perturb.Perturbation.array)
     state : uint64, the map's noise stream's first state
     dt : float, s a tick
     Returns (pstate, cmd_lat, sense_lat, bias, scale, dropout, yaw_gain, speed_gain, kv, kr, drift,
@@ -800,7 +800,7 @@ def _seen(st, ring, g, k, sense_lat, pert, near):
 @_STEP
 def _walk_trees(st, cstate, sens, ctrls, n, prog):
     """Step 4 for behavior trees: every live lane's tree ticked once over its sensor vector sens[g], its leaf
-    program from prog.entry[ctrls[g]] on (gebt.compile: `pc = on_success[pc] if leaf_ok(pc) else
+    program from prog.entry[ctrls[g]] on (gebt.sim.compile: `pc = on_success[pc] if leaf_ok(pc) else
     on_failure[pc]`); the command it leaves (or the one held in cstate[g, 0:2]) into st[L_UC..L_RC]. The
     walks run back to back, lane after lane: faster than between the other steps' branches."""
     p_kind = prog.kind
@@ -1200,7 +1200,7 @@ def _scratch(n, nbins, pert):
                    np.zeros((n, 7 * (LATENCY_MAX + 1) if pert else 0)), np.zeros((n, N_RESULTS)), task_out)
 
 
-# --- the records passed whole from gebt.simulation to `_fly` --------------------------------------------
+# --- the records passed whole from gebt.sim.simulation to `_fly` --------------------------------------------
 
 
 class MapPack(NamedTuple):
@@ -1228,7 +1228,7 @@ class MapPack(NamedTuple):
 
 
 class Settings(NamedTuple):
-    """An episode's settings as the kernel reads them (gebt.simulation checks them)."""
+    """An episode's settings as the kernel reads them (gebt.sim.simulation checks them)."""
 
     n_ticks: int  # ticks flown
     dt: float  # s a tick
@@ -1236,7 +1236,7 @@ class Settings(NamedTuple):
     crash: int  # the crash model, CRASH_*
     crash_threshold: float  # m
     period: int  # ticks between fresh sensor readings (1: every tick)
-    perturb: np.ndarray  # (2 N_PERTURB,) or (0,): gebt.perturb.Perturbation.array, empty when nominal
+    perturb: np.ndarray  # (2 N_PERTURB,) or (0,): gebt.sim.perturb.Perturbation.array, empty when nominal
     sensing: np.ndarray  # the task's sensing settings (`Task.sensing_row`; empty for wall-following)
 
 
@@ -1295,7 +1295,7 @@ _FLYERS_LOCK = threading.Lock()
 
 def task_hooks(task: int) -> TaskHooks:
     """The kernel hooks of the registered task whose kernel id is `task` (gebt.tasks)."""
-    from .tasks import task_of_kernel_id
+    from ..tasks import task_of_kernel_id
 
     return task_of_kernel_id(task).hooks
 
@@ -1304,7 +1304,7 @@ def _flyer_callback(task: int, kind: int, perturbed: bool, recorded: bool):
     """`_fly` for (task, kind, perturbed, recorded) as a C callback, neither compiled nor loaded yet: the
     constants, and the task's hooks (`task_hooks`) as its `task_*` globals. Its own qualified name gives it its
     own file in numba's cache, whose index key is otherwise the same for all; it is keyed on the files of this
-    module's and the task module's imports (gebt.numba_cache). A task defined outside gebt (a test's, a
+    module's and the task module's imports (gebt.sim.numba_cache). A task defined outside gebt (a test's, a
     user's) is compiled afresh each run: its file's name could be anyone's."""
     import types
 
@@ -1441,7 +1441,7 @@ def outline_bins(m: Map) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray
 
 def _map_row(m: Map) -> list[float]:
     """The map's row of `starts`: its start pose, then its task's map data (`TaskHooks.map_data`), zeros after."""
-    from .tasks import get_task
+    from ..tasks import get_task
 
     data = list(get_task(m.task).hooks.map_data(m))
     return [*m.start, *data, *[0.0] * (MAP_ROW_WIDTH - 3 - len(data))]

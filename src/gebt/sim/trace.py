@@ -17,11 +17,11 @@ import numba
 import numpy as np
 
 from . import numba_cache
-from . import trees
-from .errors import GebtError
-from .sensors import WALL_FOLLOWING, SensorSet
-from .tasks import navigation
-from .tasks import wall_following
+from .. import trees
+from ..errors import GebtError
+from ..sensors import WALL_FOLLOWING, SensorSet
+from ..tasks import navigation
+from ..tasks import wall_following
 
 IDLE, SUCCESS, FAILURE = 0, 1, 2
 STATUS_LETTERS = ("", "S", "F")  # as trace.csv writes them
@@ -154,7 +154,7 @@ def sensor_rows(task, front, left, right, back=None, rssi_direction=None, wall_d
     navigation (front, left, right, d_left, d_right, rssi_direction, wall_direction), d_right like d_left, and
     the two direction sensors as given (a recorded trajectory's columns: they depend on the RSSI samples and
     the yaw odometry, which the ranges do not hold)."""
-    from .tasks import get_task
+    from ..tasks import get_task
 
     task = get_task(task)
     left, right = np.asarray(left, np.float64), np.asarray(right, np.float64)
@@ -184,7 +184,7 @@ def trace_episode(episode, tree, task="wall-following", sensors: SensorSet | Non
     """The trace of `tree` over a recorded episode it flew, checked against the recorded commands: every
     tick's re-ticked (speed, yaw) must equal the kernel's (cmd_u, cmd_r) exactly. `sensors`: the set the tree
     reads (None: the task's default)."""
-    from .tasks import get_task
+    from ..tasks import get_task
 
     task = get_task(task)
     rows = episode_sensor_rows(episode, task)

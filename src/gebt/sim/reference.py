@@ -2,8 +2,8 @@
 `gebt.trees.tick`, independent of the kernel's compiled leaf programs and packed arrays. Slow (about ten
 thousand ticks a second); the tests check the kernel against it tick by tick.
 
-Its code is independent of the kernel's, not its numbers: the drone's constants come from gebt.drone, the
-collision and crash constants from gebt.kernel, as both must fly the same drone.
+Its code is independent of the kernel's, not its numbers: the drone's constants come from gebt.sim.drone, the
+collision and crash constants from gebt.sim.kernel, as both must fly the same drone.
 
 It draws the same noise as the kernel: the same splitmix64 stream from the same seed, the same ziggurat.
 The controller is a tree (ticked by `gebt.trees.tick`) or an `SGBAReference` (gebt.sgba's pure-Python
@@ -19,7 +19,7 @@ The navigation task (task="navigation") is flown from gebt.tasks.navigation's re
 RSSI sensors of the sensor set flown (`DirectionSensors`) and the metrics (`episode_metrics`); its controller
 is a tree over the set's sensors or an `SGBANavigator` (the full SGBA, fed the noisy ranges, the true pose and the sample).
 
-The perturbations (gebt.perturb) are written from docs/simulator.md#perturbations: the episode's values and
+The perturbations (gebt.sim.perturb) are written from docs/simulator.md#perturbations: the episode's values and
 its dropout coins and drift steps come from a second NoiseStream, seeded as the kernel seeds it.
 """
 
@@ -31,11 +31,11 @@ from . import kernel
 from .drone import R_MAX, V_MAX
 from .perturb import draw as draw_perturbation
 from .perturb import resolve as resolve_perturbation
-from .sgba import SGBANavigator, SGBAReference
-from .tasks import navigation
-from .tasks import wall_following
-from .trees import Command, Node, tick
-from .world import BODY_RADIUS, DEFAULT_CRASH, Map
+from ..sgba import SGBANavigator, SGBAReference
+from ..tasks import navigation
+from ..tasks import wall_following
+from ..trees import Command, Node, tick
+from ..world import BODY_RADIUS, DEFAULT_CRASH, Map
 
 _M64 = (1 << 64) - 1
 

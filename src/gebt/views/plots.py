@@ -13,8 +13,8 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from . import trees  # noqa: E402
-from .sensors import WALL_FOLLOWING, SensorSet  # noqa: E402
+from .. import trees  # noqa: E402
+from ..sensors import WALL_FOLLOWING, SensorSet  # noqa: E402
 
 # The start pose, drawn the same in every figure and in no colour of the palettes (tab10 for controllers and
 # states): a white triangle with a black edge, pointing along the start heading.
@@ -214,7 +214,7 @@ def draw_map(ax, m, start: bool = True) -> None:
 
     from matplotlib.patches import Circle
 
-    from .tasks import get_task
+    from ..tasks import get_task
 
     for x0, y0, x1, y1 in m.segments:
         ax.plot([x0, x1], [y0, y1], color="0.15", lw=2.2, solid_capstyle="round", zorder=2)
@@ -238,7 +238,7 @@ def _map_title(m) -> str:
 
 
 def _task(episode):
-    from .tasks import get_task
+    from ..tasks import get_task
 
     return get_task(episode.settings.get("task", episode.map.task))
 
@@ -391,7 +391,7 @@ def save_trajectory_animation(episode, path, max_frames: int = 240, fps: int = 1
     import numpy as np
     from matplotlib.animation import FuncAnimation, PillowWriter
 
-    from .fileio import write_bytes
+    from ..fileio import write_bytes
 
     x, y, psi, t = episode["x"], episode["y"], episode["psi"], episode["t"]
     n = len(t)
@@ -571,7 +571,7 @@ def bootstrap_figure(null, observed: float, p_value: float | None = None, refere
     top = ax.get_ylim()[1]
     ax.annotate("", xy=(observed, 0), xytext=(observed, 0.6 * top),
                 arrowprops=dict(arrowstyle="-|>", color="red", lw=2))
-    from .analysis import format_p
+    from ..analysis import format_p
 
     label = f"observed {observed:+.3g}"
     if p_value is not None:
@@ -746,7 +746,7 @@ def flight_figure(log, m=None, origin=None, replay=None, title: str | None = Non
         ax_speed = fig.add_subplot(grid[0, 1], sharex=ax_yaw)
         ax_speed.tick_params(labelbottom=False)
     if m is not None:
-        from .flight import closest_approach
+        from ..flight import closest_approach
 
         draw_map(ax, m)
         x, y, _ = log.in_map_frame(origin if origin is not None else m.start)
@@ -791,7 +791,7 @@ def objective_space(fitness: dict, collisions: dict, n_resamples: int = 10_000, 
                     title: str | None = None):
     """Controllers in objective space: mean fitness per map against mean collisions per map, each with its
     percentile bootstrap CI (gebt.analysis.bootstrap_mean_ci, seed 0). Better is right and down."""
-    from .analysis import bootstrap_mean_ci
+    from ..analysis import bootstrap_mean_ci
 
     colours = controller_colors(list(fitness))
     fig, ax = plt.subplots(figsize=(6.4, 4.8))
@@ -811,7 +811,7 @@ def objective_space(fitness: dict, collisions: dict, n_resamples: int = 10_000, 
 
 
 # A robustness panel's title (what the parameter is) and what its x axis reads: the parameter's name as a sweep
-# file spells it and its unit (gebt.perturb's; a dimensionless one says what its number is).
+# file spells it and its unit (gebt.sim.perturb's; a dimensionless one says what its number is).
 PERTURBATION_TITLES = {
     "command_latency": "command latency", "sensing_latency": "sensing latency", "ranger_bias": "ranger bias",
     "ranger_scale_error": "ranger scale error", "ranger_dropout": "ranger dropout", "yaw_gain": "yaw gain",
@@ -824,7 +824,7 @@ DIMENSIONLESS_UNITS = {"ranger_scale_error": "fraction of the range", "ranger_dr
 
 def perturbation_axis_label(name: str) -> str:
     """`k_v (1/s)`, `ranger_dropout (probability per reading)`: what a sweep's x axis reads."""
-    from .perturb import BY_NAME
+    from ..sim.perturb import BY_NAME
 
     return f"{name} ({BY_NAME[name].unit or DIMENSIONLESS_UNITS[name]})"
 

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from .drone import K_R, K_V
-from .errors import GebtError
+from ..errors import GebtError
 
 LATENCY_MAX = 20  # ticks: the kernel's latency ring buffers hold this many past ticks
 
@@ -38,7 +38,7 @@ class Param:
     help: str
 
 
-# kernel order: the array holds (lo, hi) of each, in this order (gebt.kernel reads them by index)
+# kernel order: the array holds (lo, hi) of each, in this order (gebt.sim.kernel reads them by index)
 PARAMS = (
     Param("command_latency", 0, 0, LATENCY_MAX, "ticks", True,
           "ticks between the controller's command and the drone acting on it"),
@@ -210,7 +210,7 @@ def from_text(text: str, where: str = "perturbation") -> Perturbation:
 
 def read_file(path: str | os.PathLike, table: str = "perturb") -> Perturbation:
     """A perturbation TOML file: parameters at the top or in a `[perturb]` table."""
-    from .fileio import read_toml
+    from ..fileio import read_toml
 
     data = read_toml(path, "perturbation file")
     if isinstance(data.get(table), dict):
@@ -245,7 +245,7 @@ def resolve(spec) -> Perturbation:
 def draw(p: Perturbation, uniform) -> list[float]:
     """The episode's parameter values, drawn as the kernel draws them: one uniform (from `uniform()`, the
     perturbation stream) per ranged parameter, in PARAMS order; a latency range [a, b] gives a + floor(u (b -
-    a + 1)). The pure-Python side of `kernel._perturb_value` (gebt.reference uses it)."""
+    a + 1)). The pure-Python side of `kernel._perturb_value` (gebt.sim.reference uses it)."""
     out = []
     for prm, (lo, hi) in zip(PARAMS, p.ranges):
         if hi > lo:
