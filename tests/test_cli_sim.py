@@ -110,3 +110,15 @@ def test_the_command_s_own_figures_come_from_a_run_of_its_own(tmp_path, monkeypa
     assert list(tmp_path.iterdir()) == []
     with pytest.raises(GebtError, match=r"as a command failed \(2\): error: threads must be"):
         command_figures(threads=10_000, population=4, generations=2, duration=2.0)
+
+
+def test_an_episode_writes_the_files_gebt_simulate_writes(tmp_path):
+    import gebt
+
+    r = run("simulate", "baseline", "--map-seed", "2", "--duration", "4", "--trace", "--gif",
+            "-o", str(tmp_path / "cli"))
+    assert r.exit_code == 0, r.output
+    names = gebt.fly("baseline", 2, duration=4.0, trace=True).write(tmp_path / "api", gif=True)
+    assert sorted(names) == sorted(p.name for p in (tmp_path / "cli").iterdir())
+    for name in ("trajectory.csv", "metrics.json", "trace.csv"):
+        assert (tmp_path / "api" / name).read_text() == (tmp_path / "cli" / name).read_text(), name

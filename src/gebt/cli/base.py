@@ -173,10 +173,22 @@ def _task_option(what: str = "fly in"):
                              "wall-following].")
 
 
+class _SensorSetChoice(_LazyChoice):
+    """The sensor sets of the registered tasks."""
+
+    def __init__(self):
+        def names():
+            from ..tasks import TASKS
+
+            return dict.fromkeys(s.name for t in TASKS.values() for s in t.sensor_sets)
+
+        super().__init__(names)
+
+
 _sensors_option = click.option(
-    "--sensors", "sensor_set", default=None,
-    help="The sensor set the tree reads (wall-following, exploration, extended) [default: the one its run folder "
-         "or its file's '# sensors:' line names, else the task's].")
+    "--sensors", "sensor_set", default=None, type=_SensorSetChoice(),
+    help="The sensor set the tree reads [default: the one its run folder or its file's '# sensors:' line names, "
+         "else the task's].")
 
 
 def _sensor_set(sensor_set: str | None, task: str | None, trees=()):

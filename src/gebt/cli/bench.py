@@ -6,7 +6,7 @@ from __future__ import annotations
 import click
 
 from ..errors import GebtError
-from .base import _TaskChoice, _model, _model_options, main, with_options
+from .base import _SensorSetChoice, _TaskChoice, _model, _model_options, main, with_options
 
 
 @main.command()
@@ -28,9 +28,10 @@ from .base import _TaskChoice, _model, _model_options, main, with_options
               help="The --evolve run's objectives (several: NSGA-II), to compare its cost outside the kernel.")
 @click.option("--perturb", metavar="PRESET|FILE", help="Instead: the batch nominal and under this perturbation, "
               "alternating for 6 rounds (one thread unless --threads), and the ratio of their rates.")
-@click.option("--sensors", "sensor_set", type=click.Choice(["exploration", "extended"]), default=None,
-              help="Navigation: the sensor set its batch reads (mutants of that set's baseline); extended also "
-                   "flies the exploration batch, for their cost ratio per agent-step [default: exploration].")
+@click.option("--sensors", "sensor_set", type=_SensorSetChoice(), default=None,
+              help="The sensor set the task's batch reads (mutants of that set's baseline); another than the task's "
+                   "default also flies the default set's batch, for their cost ratio per agent-step [default: the "
+                   "task's].")
 def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sensor_period, decode, with_evolve,
           workers, objectives, perturb, sensor_set):
     """Measure the kernel (agent-steps per second, a thesis-size batch), decoding and whole evolutions."""
@@ -63,8 +64,8 @@ def bench(n_trees, n_maps, duration, task, threads, crash, crash_threshold, sens
         return
 
     if sensor_set is not None and sensor_set not in [s.name for s in t.sensor_sets]:
-        raise GebtError(f"--sensors chooses the navigation batch's sensor set, not the {task} task's; "
-                        "give --task navigation")
+        raise GebtError(f"--sensors {sensor_set} is not a sensor set of the {task} task (its sets: "
+                        f"{', '.join(s.name for s in t.sensor_sets)})")
     load = lambda: " ".join(f"{x:.2f}" for x in os.getloadavg())  # noqa: E731 -- others' jobs slow the wall time
     click.echo(f"load average (1, 5, 15 min) {load()}")
     # (label, task, sensor set) in one process, so that their ratios are fair: another task's batch beside the

@@ -83,8 +83,6 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
              crash_threshold, sensor_period, output, gif, log_csv, trace, perturb, start):
     """Fly CONTROLLER (`baseline`, `sgba[:key=value,...]`, a .bt file or a run folder) for one episode and
     write its trajectory and metrics."""
-    from ..fileio import save_figure, write_json, write_text
-    from ..views.plots import save_trajectory_animation, trajectory_figure
     from ..sim.simulation import fly
     from ..tasks import infer_start, resolve_task
     from ..world import load_map
@@ -105,16 +103,9 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
     episode = fly(controller, m, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
                   trace=trace, perturb=perturb, start=infer_start(task, start, [controller]),
                   **_model(crash, crash_threshold, sensor_period))
-    out = Path(output)
-    write_text(out / "trajectory.csv", episode.to_csv())
-    write_json(out / "metrics.json", {**episode.settings, "map_file": map_file, **episode.metrics})
-    traced = next(iter(episode.labels), None)  # the traced column: sgba's `state`, a tree's `action`
-    if episode.trace is not None:
-        write_text(out / "trace.csv", episode.trace.to_csv(episode["t"]))
-    save_figure(trajectory_figure(episode, by_state=traced), out / "trajectory.png", dpi=120)
-    if gif:
-        save_trajectory_animation(episode, out / "trajectory.gif")
+    written = episode.write(output, gif=gif, map_file=map_file)
     if log_csv:
+        from ..fileio import write_text
         from ..flight import flight_log_csv
 
         write_text(log_csv, flight_log_csv(episode))
@@ -125,8 +116,7 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
                f"{'' if episode.map.seed is None else f' seed {episode.map.seed}'}, "
                f"{episode.settings['duration']:g} s: "
                f"fitness {mt['fitness']:.3f}, collisions {mt['collisions']}, {how}")
-    click.echo(f"wrote {out}/trajectory.csv, metrics.json, trajectory.png{', trajectory.gif' if gif else ''}"
-               f"{', trace.csv' if episode.trace is not None else ''}", err=True)
+    click.echo(f"wrote {Path(output)}/{', '.join(written)}", err=True)
 
 
 def _origin(text: str | None):

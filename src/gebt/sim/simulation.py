@@ -17,6 +17,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numba
 import numpy as np
@@ -144,6 +145,29 @@ class Episode:
         for row in self.trajectory:
             lines.append(",".join(cell(i, v) for i, v in enumerate(row)))
         return "\n".join(lines) + "\n"
+
+    def write(self, folder, gif: bool = False, map_file=None) -> list[str]:
+        """Write the episode's files into `folder` (what `gebt simulate` writes, as `Comparison.write` does a
+        comparison's): trajectory.csv, metrics.json (its settings, `map_file` and metrics), trace.csv for a
+        traced tree, trajectory.png (coloured by the traced state), and with `gif` trajectory.gif. Returns the
+        names written, each file atomically."""
+        from ..fileio import save_figure, write_json, write_text
+        from ..views.plots import save_trajectory_animation, trajectory_figure
+
+        out = Path(folder)
+        write_text(out / "trajectory.csv", self.to_csv())
+        write_json(out / "metrics.json", {**self.settings, "map_file": map_file, **self.metrics})
+        names = ["trajectory.csv", "metrics.json"]
+        if self.trace is not None:
+            write_text(out / "trace.csv", self.trace.to_csv(self["t"]))
+            names.append("trace.csv")
+        traced = next(iter(self.labels), None)  # the traced column: sgba's `state`, a tree's `action`
+        save_figure(trajectory_figure(self, by_state=traced), out / "trajectory.png", dpi=120)
+        names.append("trajectory.png")
+        if gif:
+            save_trajectory_animation(self, out / "trajectory.gif")
+            names.append("trajectory.gif")
+        return names
 
 
 # --- argument checking -----------------------------------------------------------------------------------
