@@ -1485,7 +1485,7 @@ def __getattr__(name):
         import importlib
 
         module, attr = old[name]
-        return getattr(importlib.import_module(f".tasks.{module}", __package__), attr)
+        return getattr(importlib.import_module(f"..tasks.{module}", __package__), attr)
     raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
