@@ -69,12 +69,12 @@ def _wrap(owner, attr: str, n: int, sig: str, *, when=lambda *a, **k: True, afte
 
 def install(phase: str, n: int, sig: str) -> None:
     import gebt.evolution
-    import gebt.grammar
+    import gebt.mapping
     import gebt.sim.kernel
     import gebt.trees
 
     if phase == "startup":
-        _wrap(gebt.grammar.Mapper, "encode", n, sig)
+        _wrap(gebt.mapping.Mapper, "encode", n, sig)
     elif phase == "select":
         _wrap(gebt.evolution.operators, "sel_tournament", n, sig)  # the toolbox's `select`
         _wrap(gebt.evolution.algorithms, "sel_tournament_dcd", n, sig)  # several objectives mate by this instead

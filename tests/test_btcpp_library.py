@@ -22,7 +22,7 @@ from gebt import Action, GebtError, Selector, Sequence, load_tree
 from gebt.evolution import evolve
 from gebt.export import from_btcpp, to_btcpp
 from gebt.export.btcpp import LIBRARY_BUILTIN_NODES, MAX_EXPORT_DEPTH
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 from gebt.sensors import EXTENDED, WALL_FOLLOWING
 from gebt.trees import Condition, format_tree, size, walk
 from helpers import require

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from gebt import trees as T
-from gebt.grammar import Mapper, format_genotype, read_genotype
+from gebt.mapping import Mapper, format_genotype, read_genotype
 from helpers import run
 
 BASELINE_BT = T.format_tree(T.load_tree("baseline"))

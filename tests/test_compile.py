@@ -6,7 +6,7 @@ import pytest
 from gebt import trees as T
 from gebt.sim.compile import compile_trees, compile_trees_reference
 from gebt.errors import GebtError
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 
 ODD = T.parse_tree("""
 sequence

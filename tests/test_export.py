@@ -22,7 +22,7 @@ from gebt.export import from_btcpp, to_btcpp, to_c, to_dot, to_pytrees
 from gebt.export.btcpp import MAX_EXPORT_DEPTH, decimal_number
 from gebt.export.c import crazyflie_app, float_bound
 from gebt.export.names import BTCPP_RESERVED
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 from gebt.sensors import EXTENDED, SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE
 from gebt.transform import transform
 from gebt.trees import format_tree, parse_tree, size, walk

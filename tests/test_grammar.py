@@ -13,7 +13,8 @@ from hypothesis import strategies as st
 
 from gebt import trees as T
 from gebt.errors import GebtError
-from gebt.grammar import DEFAULT_GRAMMAR, TABLE_I, Grammar, Mapper, param_value
+from gebt.grammar import DEFAULT_GRAMMAR, TABLE_I, Grammar
+from gebt.mapping import Mapper, param_value
 from gebt.sensors import WALL_FOLLOWING
 from gebt.trees import Action, Condition, Selector, Sequence
 
@@ -655,3 +656,13 @@ def test_most_decoded_trees_round_trip_and_large_ones_too():
         round_trips += 1
         large += d.flat.n_nodes >= 10
     assert round_trips >= 290 and large >= 40, (round_trips, large)  # measured: 300 and 52
+
+
+def test_the_mappings_names_still_import_from_gebt_grammar():
+    import gebt.grammar
+    import gebt.mapping
+
+    for name in ("Mapper", "Decoded", "param_value", "read_genotype", "format_genotype"):
+        assert getattr(gebt.grammar, name) is getattr(gebt.mapping, name)
+    with pytest.raises(AttributeError):
+        gebt.grammar.no_such_name  # noqa: B018

@@ -10,7 +10,7 @@ import pytest
 
 from gebt.sim import kernel as K
 from gebt.bench import baseline_mutants
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 from gebt.sim.simulation import fly, simulate
 from gebt.tasks import get_task, make_map
 

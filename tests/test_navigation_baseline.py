@@ -13,7 +13,7 @@ from gebt import trees as T
 from gebt.controllers import resolve
 from gebt.errors import GebtError
 from gebt.evolution import EvolveConfig, Engine, make_mapper
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 from gebt.sensors import EXPLORATION, EXTENDED, WALL_FOLLOWING, SensorSet
 from gebt.sim.simulation import simulate
 

@@ -9,7 +9,7 @@ import pytest
 
 from gebt.sim import kernel as K
 from gebt.errors import GebtError
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 from gebt.sim.layout import N_SENSORS_MAX, TSTATE_SIZE
 from gebt.sim.reference import reference_episode
 from gebt.sensors import EXPLORATION, EXTENDED

@@ -10,7 +10,7 @@ import pytest
 
 from gebt.errors import GebtError
 from gebt.evolution import EvolveConfig, Run
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 from gebt.sensors import EXPLORATION, EXTENDED
 from gebt.sim.simulation import fly, simulate
 from gebt.tasks import get_task, run_sensors

@@ -36,7 +36,7 @@ def test_the_kernels_dependencies_are_the_modules_it_inlines():
 
 @pytest.mark.parametrize("module", ["gebt.sim.kernel", "gebt.sgba", "gebt.tasks.navigation",
                                     "gebt.tasks.wall_following",
-                                    "gebt.grammar", "gebt.sim.compile", "gebt.sim.trace", "gebt.analysis"])
+                                    "gebt.mapping", "gebt.sim.compile", "gebt.sim.trace", "gebt.analysis"])
 def test_every_cached_kernel_is_keyed_on_its_modules_files(module):
     import importlib
 

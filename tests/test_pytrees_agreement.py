@@ -16,7 +16,7 @@ import pytest
 from py_trees.common import Status
 
 from gebt import trees as T
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 
 N_TICKS = 10_000
 

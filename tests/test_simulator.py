@@ -9,7 +9,7 @@ from gebt import load_tree, parse_tree
 from gebt.sim.compile import compile_trees, run_program
 from gebt.controllers import BTController, Controller, resolve
 from gebt.errors import GebtError
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 from gebt.sim import reference, simulation
 from gebt.sim.reference import NoiseStream
 from gebt.tasks import get_task

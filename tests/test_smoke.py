@@ -1,5 +1,5 @@
 from gebt import load_tree
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 
 
 def test_baseline_round_trips_through_the_genotype():

@@ -11,7 +11,7 @@ from click.testing import CliRunner
 from gebt import trees as T
 from gebt.cli import main
 from gebt.errors import GebtError
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 from gebt.views.plots import trajectory_figure
 from gebt.sim.simulation import fly
 from gebt.sim.trace import FAILURE, IDLE, INITIAL, SUCCESS, sensor_rows, trace_episode, trace_tree

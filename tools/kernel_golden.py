@@ -22,7 +22,7 @@ import sys
 import numpy as np
 
 from gebt.bench import baseline_mutants
-from gebt.grammar import Mapper
+from gebt.mapping import Mapper
 from gebt.sim.simulation import fly, simulate
 from gebt.tasks import get_task
 

@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from gebt import trees as T
-from gebt.grammar import Mapper, param_value
+from gebt.mapping import Mapper, param_value
 from gebt.sensors import EXPLORATION, EXTENDED
 from gebt.sim.simulation import simulate
 from gebt.world import training_seed

@@ -17,7 +17,8 @@ import warnings
 from .comparison import Comparison, compare
 from .errors import GebtError
 from .evolution import EvolveConfig, Run, evolve
-from .grammar import DEFAULT_GRAMMAR, Grammar, Mapper
+from .grammar import DEFAULT_GRAMMAR, Grammar
+from .mapping import Mapper
 from .robustness import Robustness, robustness
 from .sim.simulation import fly, simulate
 from .study import study

@@ -31,7 +31,7 @@ def baseline_mutants(n: int, seed: int = 0, flips: int = 4, task: str = "wall-fo
     """n trees decoded from `task`'s baseline genotypes over `sensors` (None: the task's default set) with
     `flips` random bit flips each (the thesis's mutation flips about 4 bits), like an early evolution
     population; the first is the baseline itself."""
-    from .grammar import Mapper
+    from .mapping import Mapper
     from .tasks import get_task
     from .trees import load_tree
 
@@ -173,7 +173,7 @@ def _summary(us: np.ndarray) -> dict:
 
 def decode_figures(n: int = 2000, genome_bits: int = 2000, codon_bits: int = 8, seed: int = 0) -> dict:
     """Median and 90th-percentile microseconds per decode for `n` genotypes of each kind."""
-    from .grammar import Mapper
+    from .mapping import Mapper
     from .trees import load_tree
 
     if n < 1:

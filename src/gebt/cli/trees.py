@@ -13,7 +13,8 @@ from .base import (_LazyChoice, _figure_output, _sensor_set, _sensors_option, _s
 
 
 def _mapper(genome_bits: int, codon_bits: int, grammar: str | None, sensors):
-    from ..grammar import DEFAULT_GRAMMAR, Grammar, Mapper
+    from ..grammar import DEFAULT_GRAMMAR, Grammar
+    from ..mapping import Mapper
 
     return Mapper(Grammar.load(grammar) if grammar else DEFAULT_GRAMMAR, sensors, genome_bits=genome_bits,
                   codon_bits=codon_bits)
@@ -41,7 +42,7 @@ genome_options = [
 def decode(genotype, genome_bits, codon_bits, grammar, task, sensor_set):
     """Print the tree a genotype file (0/1 characters; - reads standard input) decodes to, in .bt format. A
     file `gebt encode` wrote for the navigation task names its sensors, and decodes over them."""
-    from ..grammar import check_genotype_length, read_genotype_file
+    from ..mapping import check_genotype_length, read_genotype_file
     from ..trees import format_tree
 
     bits, named = read_genotype_file(genotype)  # its length is the mapper's to check, after the layout
@@ -68,7 +69,7 @@ def decode(genotype, genome_bits, codon_bits, grammar, task, sensor_set):
 def encode(tree, seed, output, genome_bits, codon_bits, grammar, task, sensor_set):
     """Write a genotype that decodes to TREE (a .bt file, a run folder or `baseline`)."""
     from ..fileio import write_text
-    from ..grammar import format_genotype
+    from ..mapping import format_genotype
     from ..trees import load_tree
 
     sensors = _sensor_set(sensor_set, task, [tree])

@@ -25,7 +25,7 @@ from deap import tools
 
 from .. import trees
 from ..errors import GebtError
-from ..grammar import Mapper
+from ..mapping import Mapper
 from .config import EvolveConfig
 from .operators import (Evaluator, assign_crowding, degenerate, flat_key, individual_class, make_individual,
                         make_toolbox, sel_tournament_dcd, var_and)

@@ -17,7 +17,8 @@ from pathlib import Path
 import tomli_w
 
 from ..errors import GebtError
-from ..grammar import DEFAULT_GRAMMAR, Grammar, Mapper
+from ..grammar import DEFAULT_GRAMMAR, Grammar
+from ..mapping import Mapper
 from ..objectives import DIRECTIONS
 from ..world import CRASH_MODEL_NAMES, DEFAULT_CRASH, RECORDED_CRASH
 

@@ -289,7 +289,7 @@ def kernels_cached(task="wall-following", kind=kernel.CTRL_BT, perturb=None) -> 
     `perturb`, as `simulate` takes it) needs for this source: the batch runner, `kernel._fly` for them, the
     tree compiler and the decoder; then the first call loads them instead of compiling them."""
     from .compile import _compile_kernel
-    from ..grammar import _decode_kernel
+    from ..mapping import _decode_kernel
 
     try:  # numba's cache index for the current source stamp; empty when the source changed
         return kernel.flyer_cached(get_task(task).kernel_id, kind, not resolve_perturbation(perturb).nominal) and all(
