@@ -211,6 +211,7 @@ class Comparison:
         return out
 
     def to_csv(self) -> str:
+        """results.csv's text: a row per controller and map, a column per metric."""
         buf = io.StringIO()
         w = csv.writer(buf, lineterminator="\n")
         columns = self.columns
@@ -222,6 +223,7 @@ class Comparison:
         return buf.getvalue()
 
     def pairs(self) -> list[dict]:
+        """Each controller's test against the reference: mean fitness difference, its CI, the one-sided p."""
         return self.summary["comparisons"]
 
     def figure_makers(self) -> dict:

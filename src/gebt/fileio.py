@@ -98,10 +98,12 @@ def _remove(tmp: str) -> None:
 
 
 def write_text(path: str | os.PathLike, text: str) -> Path:
+    """Write `text` (UTF-8) to `path` atomically (`write_bytes`)."""
     return write_bytes(path, text.encode("utf-8"))
 
 
 def write_json(path: str | os.PathLike, obj) -> Path:
+    """Write `obj` as indented JSON to `path` atomically."""
     return write_text(path, json.dumps(obj, indent=2, sort_keys=False) + "\n")
 
 

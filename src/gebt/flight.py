@@ -123,6 +123,7 @@ def parse_flight_log(text: str, source: str = "<log>") -> FlightLog:
 
 
 def read_flight_log(path) -> FlightLog:
+    """The Crazyflie client log (CSV) at `path`, checked (`parse_flight_log`)."""
     from .fileio import read_text
 
     return parse_flight_log(read_text(path, "flight log"), str(path))

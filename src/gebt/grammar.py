@@ -200,6 +200,7 @@ class Grammar:
                 "must be a composite (the root)")
 
     def to_text(self) -> str:
+        """The grammar in its file format, one rule a line (`parse` reads it back)."""
         width = max(len(nt) for nt in self.rules)
         return "".join(f"{nt:<{width}} -> {' | '.join(' '.join(ch) for ch in chs)}\n" for nt, chs in self.rules.items())
 

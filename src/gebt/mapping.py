@@ -174,6 +174,8 @@ class Mapper:
         return bits[:used].reshape(self.n_codons, self.codon_bits).astype(np.int64) @ self._weights
 
     def decode(self, bits) -> Decoded:
+        """The tree a genotype (genome_bits 0/1 values) maps to, with how many codons it read and whether the
+        bounds forced its completion (SPEC 6)."""
         return self._decode(self.codons(bits))
 
     def decode_codons(self, codons) -> Decoded:
@@ -415,6 +417,7 @@ def check_genotype_length(where, n_bits: int, genome_bits: int | None) -> None:
 
 
 def format_genotype(bits, width: int = 80) -> str:
+    """A genotype as a file's text: 0/1 characters, `width` a line (`read_genotype` reads it back)."""
     s = "".join("1" if b else "0" for b in np.asarray(bits).tolist())
     return "\n".join(s[i:i + width] for i in range(0, len(s), width)) + "\n"
 

@@ -28,27 +28,35 @@ from .sensors import SENSOR_SETS, WALL_FOLLOWING, SensorSet
 
 
 class Command(NamedTuple):
+    """What a tick leaves on the blackboard: forward speed (m/s) and yaw rate (rad/s)."""
+
     speed: float = 0.0
     yaw: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)
 class Condition:
+    """A leaf that succeeds when `sensors[sensor] <op> threshold` holds (strict comparison), else fails."""
+
     sensor: int
     op: str  # "<" or ">"
     threshold: float
 
     def tick(self, sensors, command: list) -> bool:
+        """Success (True) when the comparison holds; the command is left alone."""
         value = sensors[self.sensor]
         return value < self.threshold if self.op == "<" else value > self.threshold
 
 
 @dataclass(frozen=True, slots=True)
 class Action:
+    """A leaf that writes its (speed, yaw) to the command and succeeds."""
+
     speed: float
     yaw: float
 
     def tick(self, sensors, command: list) -> bool:
+        """Write (speed, yaw) into `command` ([speed, yaw], changed in place); always succeeds."""
         command[0] = self.speed
         command[1] = self.yaw
         return True
@@ -56,6 +64,9 @@ class Action:
 
 @dataclass(frozen=True, slots=True)
 class Sequence:
+    """A composite that fails at its first failing child and ticks nothing after it, else succeeds (an empty
+    one succeeds)."""
+
     children: tuple = ()
     # what a root was loaded as (`baseline`, a file's stem), for results and legends; not part of the tree:
     # equality, hashing and every format ignore it
@@ -70,6 +81,9 @@ class Sequence:
 
 @dataclass(frozen=True, slots=True)
 class Selector:
+    """A composite that succeeds at its first succeeding child and ticks nothing after it, else fails (an
+    empty one fails)."""
+
     children: tuple = ()
     name: str = field(default="", compare=False, repr=False)  # as Sequence.name
 
@@ -102,10 +116,12 @@ def walk(tree: Node, depth: int = 0) -> Iterator[tuple[Node, int]]:
 
 
 def size(tree: Node) -> int:
+    """The number of nodes of `tree`."""
     return sum(1 for _ in walk(tree))
 
 
 def count(tree: Node, kind) -> int:
+    """The number of nodes of `tree` that are instances of `kind` (a class or a tuple of classes)."""
     return sum(1 for node, _ in walk(tree) if isinstance(node, kind))
 
 
@@ -130,6 +146,7 @@ class FlatTree(NamedTuple):
 
 
 def to_flat(tree: Node) -> FlatTree:
+    """`tree`'s flat pre-order form (`from_flat` is its inverse)."""
     rows = []
     for node, depth in walk(tree):
         if isinstance(node, Sequence):
@@ -212,6 +229,8 @@ def describe(node: Node, sensors: SensorSet = WALL_FOLLOWING) -> str:
 
 
 def format_tree(tree: Node, sensors: SensorSet = WALL_FOLLOWING) -> str:
+    """`tree` in the `.bt` text format, conditions naming `sensors`' sensors (GebtError for a sensor index the
+    set lacks); `parse_tree` reads it back."""
     lines = []
     for node, depth in walk(tree):
         if isinstance(node, Condition) and not 0 <= node.sensor < len(sensors):
@@ -418,6 +437,7 @@ def tree_file_text(tree: Node, sensors: SensorSet = WALL_FOLLOWING, header: str 
 
 
 def save_tree(tree: Node, path: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING, header: str = "") -> Path:
+    """Write `tree` as a `.bt` file (`tree_file_text`), atomically; `load_tree` reads it back."""
     from .fileio import write_text
 
     return write_text(path, tree_file_text(tree, sensors, header))

@@ -97,6 +97,7 @@ class Map:
                 | on(s[:, 1], s[:, 3], 0.0) | on(s[:, 1], s[:, 3], self.height))
 
     def to_dict(self) -> dict:
+        """The map as a map file's JSON object (`map_from_dict` reads it back)."""
         d = {
             "format": MAP_FORMAT, "version": MAP_VERSION, "task": self.task, "generator": self.generator,
             "seed": self.seed, "width": self.width, "height": self.height,
@@ -109,6 +110,7 @@ class Map:
         return d
 
     def same_as(self, other: "Map") -> bool:
+        """Whether `other` is the same arena: size, walls, obstacles, start, task and rooms (not its generator or seed)."""
         return (self.width == other.width and self.height == other.height and self.start == other.start
                 and self.segments.shape == other.segments.shape and np.array_equal(self.segments, other.segments)
                 and self.circles.shape == other.circles.shape and np.array_equal(self.circles, other.circles)
@@ -166,6 +168,7 @@ class RoomGrid:
 
 
 def point_clearance(segments: np.ndarray, circles: np.ndarray, x: float, y: float) -> float:
+    """The distance (m) from (x, y) to the nearest wall segment or obstacle circle's edge."""
     best = math.inf
     for x0, y0, x1, y1 in segments:
         ex, ey = x1 - x0, y1 - y0
@@ -258,12 +261,14 @@ def _validate_rooms(m: Map, name: str) -> None:
 
 
 def save_map(m: Map, path: str | os.PathLike) -> Path:
+    """Write `m` as a map file (JSON), atomically; `load_map` reads it back."""
     from .fileio import write_json
 
     return write_json(path, m.to_dict())
 
 
 def map_from_dict(d, source: str = "<map>") -> Map:
+    """The Map of a map file's JSON object, checked field by field (GebtError naming `source` and the field)."""
     def fail(reason: str):
         raise GebtError(f"{source}: {reason}")
 
@@ -364,6 +369,7 @@ def load_map(path: str | os.PathLike) -> Map:
 
 
 def room_walls(width: float, height: float) -> list:
+    """The four walls (x0, y0, x1, y1) of a width x height room with a corner at the origin."""
     return [[0.0, 0.0, width, 0.0], [width, 0.0, width, height], [width, height, 0.0, height],
             [0.0, height, 0.0, 0.0]]
 
@@ -411,6 +417,7 @@ def training_seed(run_seed: int, generation: int, index: int = 0) -> int:
 
 
 def held_out_seeds(n: int, first: int = 0) -> list[int]:
+    """The held-out map seeds first .. first + n - 1 (a comparison's maps, never a training generation's)."""
     if first < 0 or first + n > HELD_OUT_LIMIT:
         raise GebtError(f"held-out map seeds lie in 0..2**32-1, not {first}..{first + n - 1}")
     return list(range(first, first + n))

@@ -31,6 +31,7 @@ def _label(node, sensors: SensorSet) -> str:
 
 
 def to_dot(tree: trees.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree") -> str:
+    """`tree` as a Graphviz DOT digraph called `name`, conditions naming `sensors`' sensors."""
     lines = [
         f"digraph {identifier(name)} {{",
         "    rankdir=LR;",

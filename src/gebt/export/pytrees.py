@@ -37,6 +37,8 @@ def _row(node, depth: int, sensors: SensorSet) -> str:
 
 
 def to_pytrees(tree: trees.Node, sensors: SensorSet = WALL_FOLLOWING, name: str = "gebt_tree") -> str:
+    """A Python module that builds `tree` as a py_trees tree (`create_root()`) reading `sensors` from the
+    blackboard; `name` is the root's name."""
     rows = "\n".join(_row(node, depth, sensors) for node, depth in trees.walk(tree))
     example = " ".join(f"{s}=0.5" for s in sensors.names)
     return _TEMPLATE.format(name=name, version=__version__, size=trees.size(tree), sensor_set=sensors.name,

@@ -133,6 +133,7 @@ class Episode:
         return self.trajectory[self["collision"] > 0][:, 1:3]
 
     def to_csv(self) -> str:
+        """The trajectory as CSV text, a row a tick (a traced state by its name; collision as 0/1)."""
         lines = [",".join(self.columns)]
         flag = self.columns.index("collision")
         named = {self.columns.index(c): names for c, names in self.labels.items()}
