@@ -1,7 +1,7 @@
 """The GE engine: SPEC 8 operators, run folders, checkpoints and resume, determinism, refusals.
 
 Most tests use a cheap synthetic evaluator so the engine's mechanics run in milliseconds; the kernel-backed
-runs are in test_evolve_cli.py."""
+runs are in test_cli_evolve.py."""
 
 import json
 import os
