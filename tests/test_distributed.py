@@ -63,6 +63,24 @@ def test_evolution_on_workers_equals_in_process(two_workers, tmp_path):
     assert (tmp_path / "here" / "best.bt").read_text() == (tmp_path / "there" / "best.bt").read_text()
 
 
+def test_a_task_defined_outside_gebt_flies_on_workers_that_never_registered_it(two_workers):
+    import test_third_task as goal
+    from gebt import tasks
+    from gebt.trees import parse_tree
+
+    cloudpickle.register_pickle_by_value(goal)  # as a script's or a notebook's task would be: by value
+    tasks.register_task(goal.GOAL_TASK)
+    try:
+        trees = [parse_tree(goal.HOMER, goal.GOAL_SENSORS), "sgba"]
+        ref = simulate(trees, range(3), task="goal", duration=10.0)
+        there = simulate(trees, range(3), task="goal", duration=10.0, run_batch=DaskBatch(two_workers))
+        assert same_batch(there, ref) and np.array_equal(there.closest, ref.closest)
+        assert (ref.closest[0] < ref.closest[1]).all()  # the goal task's own hooks flew, not another task's
+    finally:
+        tasks.unregister_task("goal")
+        cloudpickle.unregister_pickle_by_value(goal)
+
+
 def _first_attempt_dies(marker):
     """A chunk function whose first call anywhere kills its worker process (SIGKILL, no clean-up); the marker
     file, created atomically, holds the killed worker's pid."""

@@ -238,9 +238,31 @@ def worker_threads(client) -> int:
 _KERNEL_LOCK = threading.Lock()
 
 
+def portable_task(task: int):
+    """What a worker needs to fly the kernel's task `task`: its id when gebt registers the task itself (every
+    worker has it), else the registered Task, pickled to the worker, which registers it (`fly_chunk`): a task
+    defined in a script, a notebook or a test flies on a cluster too."""
+    from ..tasks import task_of_kernel_id
+
+    t = task_of_kernel_id(task)
+    return task if type(t).__module__.startswith("gebt.") else t
+
+
+def _registered(task) -> int:
+    """The kernel id of `portable_task`'s value, its Task registered here first when it is not (the caller holds
+    _KERNEL_LOCK: two chunks may bring the same task at once)."""
+    from ..tasks import TASKS, Task, register_task
+
+    if not isinstance(task, Task):
+        return task
+    if task.name not in TASKS:
+        register_task(task)
+    return task.kernel_id
+
+
 def fly_chunk(task, kind, prog, params, pack, ep_ctrl, ep_map, settings):
     """The worker side: `kernel.run_batch` on one chunk of episodes (arrays in, arrays out), on as many numba
-    threads as the worker has task threads."""
+    threads as the worker has task threads. `task`: a kernel task id, or a Task (`portable_task`)."""
     import numba
 
     from . import kernel
@@ -252,6 +274,7 @@ def fly_chunk(task, kind, prog, params, pack, ep_ctrl, ep_map, settings):
     except (ImportError, ValueError, AttributeError):  # called outside a worker
         threads = numba.get_num_threads()
     with _KERNEL_LOCK:
+        task = _registered(task)
         before = numba.get_num_threads()
         numba.set_num_threads(threads)
         try:
@@ -277,7 +300,7 @@ class DaskBatch:
         n = len(ep_ctrl)
         n_chunks = max(1, min(n, worker_threads(self.client) * self.chunks_per_worker))
         bounds = np.linspace(0, n, n_chunks + 1).round().astype(np.int64)
-        shared = (task, kind, prog, params, pack)
+        shared = (portable_task(task), kind, prog, params, pack)
         futures = [self.client.submit(self.function, *shared, ep_ctrl[a:b], ep_map[a:b], settings, pure=False)
                    for a, b in zip(bounds[:-1], bounds[1:])]
         parts = self.client.gather(futures)
