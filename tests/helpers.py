@@ -1,6 +1,43 @@
 """Helpers the tests share (importable: `from helpers import ...`)."""
 
 
+def random_trees(n: int, seed: int = 0, flat: bool = False) -> list:
+    """The trees (`flat`: their flat forms) of `n` random 2000-bit genotypes of the default mapper."""
+    import numpy as np
+
+    from gebt.mapping import Mapper
+
+    mapper = Mapper()
+    rng = np.random.default_rng(seed)
+    decoded = [mapper.decode(rng.integers(0, 2, 2000)) for _ in range(n)]
+    return [d.flat if flat else d.tree for d in decoded]
+
+
+def largest_random_trees(count: int, seed: int, pool: int) -> list:
+    """The `count` largest distinct trees of `pool` random genotypes (random trees are mostly tiny), largest
+    first, ties by their text."""
+    from gebt.trees import format_tree, size
+
+    return sorted(set(random_trees(pool, seed)), key=lambda t: (-size(t), format_tree(t)))[:count]
+
+
+def mutants(n: int, seed: int = 0, flips: int = 8) -> list:
+    """`n` trees from the baseline's genotypes (encoding seed k for the k-th) with `flips` random bits flipped."""
+    import numpy as np
+
+    from gebt import load_tree
+    from gebt.mapping import Mapper
+
+    rng = np.random.default_rng(seed)
+    mapper = Mapper()
+    out = []
+    for k in range(n):
+        bits = mapper.encode(load_tree("baseline"), seed=k).copy()
+        bits[rng.choice(bits.size, flips, replace=False)] ^= 1
+        out.append(mapper.decode(bits).tree)
+    return out
+
+
 def interrupting(evaluate, at_call: int = 4):
     """`evaluate` that raises KeyboardInterrupt at its `at_call`-th call (a Ctrl-C during that generation:
     with the default call per generation, the 4th call is generation 3, so the checkpoint holds generation 2)."""

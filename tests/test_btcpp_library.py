@@ -22,10 +22,9 @@ from gebt import Action, GebtError, Selector, Sequence, load_tree
 from gebt.evolution import evolve
 from gebt.export import from_btcpp, to_btcpp
 from gebt.export.btcpp import LIBRARY_BUILTIN_NODES, MAX_EXPORT_DEPTH
-from gebt.mapping import Mapper
 from gebt.sensors import EXTENDED, WALL_FOLLOWING
 from gebt.trees import Condition, format_tree, size, walk
-from helpers import require
+from helpers import largest_random_trees, require
 from test_export import EXTENDED_TREES, NESTED, THESIS_LIKE, reference, value_range
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -74,14 +73,6 @@ def call(harness, *args, stdin=None, check=True):
     return proc
 
 
-def random_trees(count, seed):
-    """The `count` largest distinct trees of 300 random genotypes."""
-    mapper = Mapper()
-    rng = np.random.default_rng(seed)
-    trees = {mapper.decode(rng.integers(0, 2, mapper.genome_bits)).tree for _ in range(300)}
-    return sorted(trees, key=lambda t: (-size(t), format_tree(t)))[:count]
-
-
 def evolved_trees():
     """Trees a real (short) evolution produced: each generation's best and the hall of fame, from the
     baseline and from random genotypes."""
@@ -106,7 +97,7 @@ def chain(depth):
 def trees():
     out = {"baseline": load_tree("baseline"), "thesis_like": THESIS_LIKE, "nested": NESTED,
            "deepest": chain(MAX_EXPORT_DEPTH)}
-    out.update({f"random{i}": t for i, t in enumerate(random_trees(16, seed=5))})
+    out.update({f"random{i}": t for i, t in enumerate(largest_random_trees(16, 5, pool=300))})
     out.update({f"evolved{i}": t for i, t in enumerate(evolved_trees())})
     return out
 

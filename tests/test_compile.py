@@ -7,6 +7,7 @@ from gebt import trees as T
 from gebt.sim.compile import compile_trees, compile_trees_reference
 from gebt.errors import GebtError
 from gebt.mapping import Mapper
+from helpers import random_trees
 
 ODD = T.parse_tree("""
 sequence
@@ -24,12 +25,6 @@ sequence
 """)
 
 
-def random_trees(n, seed):
-    mapper = Mapper()
-    rng = np.random.default_rng(seed)
-    return [mapper.decode(rng.integers(0, 2, 2000)).flat for _ in range(n)]
-
-
 def assert_same(p, q):
     assert len(p) == len(q)
     for x, y in zip(p, q):
@@ -37,7 +32,7 @@ def assert_same(p, q):
 
 
 def test_numba_compile_matches_reference_on_many_trees():
-    trees = random_trees(300, 1) + [T.load_tree("baseline"), ODD, T.Selector(), T.Sequence()]
+    trees = random_trees(300, 1, flat=True) + [T.load_tree("baseline"), ODD, T.Selector(), T.Sequence()]
     assert_same(compile_trees(trees, 4), compile_trees_reference(trees, 4))
     for tree in trees[-6:]:
         assert_same(compile_trees([tree], 4), compile_trees_reference([tree], 4))

@@ -17,10 +17,9 @@ from gebt.sim.reference import reference_episode
 from gebt.sim.simulation import fly, simulate
 from gebt.study import StudySpec
 from gebt.world import Map, empty_room, random_room
-from helpers import interrupting
+from helpers import interrupting, mutants, random_trees
 
 from test_simulator import agree_with_reference as agree
-from test_simulator import mutants, random_trees
 
 BASELINE = load_tree("baseline")
 PUSH = parse_tree("selector\n    action speed=0.5 yaw=0.0\n")  # straight ahead, into the east wall

@@ -26,7 +26,7 @@ from gebt.mapping import Mapper
 from gebt.sensors import EXTENDED, SPEED_RANGE, WALL_FOLLOWING, YAW_RANGE
 from gebt.transform import transform
 from gebt.trees import format_tree, parse_tree, size, walk
-from helpers import require
+from helpers import largest_random_trees, require
 from test_navigation_kernel import HOMER
 
 CC = shutil.which("cc") or shutil.which("gcc")
@@ -69,14 +69,6 @@ sequence
 """)
 
 
-def random_trees(count=8, seed=7):
-    """The `count` largest distinct trees of 60 random genotypes (random trees are mostly tiny)."""
-    mapper = Mapper()
-    rng = np.random.default_rng(seed)
-    trees = {mapper.decode(rng.integers(0, 2, mapper.genome_bits)).tree for _ in range(60)}
-    return sorted(trees, key=lambda t: (-size(t), format_tree(t)))[:count]
-
-
 THESIS_LIKE = parse_tree("""
 selector
     sequence
@@ -105,7 +97,7 @@ selector
 
 
 TREES = {"baseline": load_tree("baseline"), "thesis_like": THESIS_LIKE, "nested": NESTED,
-         **{f"random{i}": t for i, t in enumerate(random_trees())}}
+         **{f"random{i}": t for i, t in enumerate(largest_random_trees(8, 7, pool=60))}}
 # trees over the navigation task's extended set (issue 23): decoded ones and the kernel tests' homer; an export
 # writes the set's nine sensors
 EXTENDED_TREES = {f"extended{i}": Mapper(sensors=EXTENDED).decode(

@@ -9,12 +9,12 @@ from gebt import load_tree, parse_tree
 from gebt.sim.compile import compile_trees, run_program
 from gebt.controllers import BTController, Controller, resolve
 from gebt.errors import GebtError
-from gebt.mapping import Mapper
 from gebt.sim import reference, simulation
 from gebt.sim.reference import NoiseStream
 from gebt.tasks import get_task
 from gebt.trees import Action, Selector, Sequence, tick, to_flat
 from gebt.world import Map, empty_room, random_room
+from helpers import mutants, random_trees
 
 # SPEC 2's physics (blocked moves, contacts, collisions counted after them) is the block model's: every flight
 # here is block unless a test names another (the default, stop, ends a flight at its first crash).
@@ -23,24 +23,6 @@ simulate = functools.partial(simulation.simulate, crash="block")
 reference_episode = functools.partial(reference.reference_episode, crash="block")
 
 BASELINE = load_tree("baseline")
-
-
-def random_trees(n, seed=0):
-    rng = np.random.default_rng(seed)
-    mapper = Mapper()
-    return [mapper.decode(rng.integers(0, 2, 2000)).tree for _ in range(n)]
-
-
-def mutants(n, seed=0, flips=8):
-    rng = np.random.default_rng(seed)
-    mapper = Mapper()
-    out = []
-    for k in range(n):
-        bits = mapper.encode(BASELINE, seed=k).copy()
-        idx = rng.choice(bits.size, flips, replace=False)
-        bits[idx] ^= 1
-        out.append(mapper.decode(bits).tree)
-    return out
 
 
 def tree(text):

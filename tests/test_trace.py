@@ -11,17 +11,11 @@ from click.testing import CliRunner
 from gebt import trees as T
 from gebt.cli import main
 from gebt.errors import GebtError
-from gebt.mapping import Mapper
 from gebt.views.plots import trajectory_figure
 from gebt.sim.simulation import fly
 from gebt.sim.trace import FAILURE, IDLE, INITIAL, SUCCESS, sensor_rows, trace_episode, trace_tree
 from test_compile import ODD  # a tree with empty composites
-
-
-def random_trees(n, seed):
-    mapper = Mapper()
-    rng = np.random.default_rng(seed)
-    return [mapper.decode(rng.integers(0, 2, 2000)).tree for _ in range(n)]
+from helpers import random_trees
 
 
 def recorded_tick(tree, sensors, command):
