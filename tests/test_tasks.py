@@ -25,7 +25,7 @@ from gebt.tasks.task import SHARED_SUMMARY_COLUMNS  # noqa: E402
 SRC = Path(gebt.__file__).parent
 # the kernel and its pure-Python twins dispatch on the task's kernel id by design (the kernel half of the task
 # interface: gebt.kernel's `_task_*` hooks, gebt.reference, gebt.trace's sensor rows)
-KERNEL_FILES = {"kernel.py", "reference.py", "distributed.py", "compile.py", "trace.py"}
+KERNEL_FILES = {"kernel.py", "distributed.py", "compile.py"}
 # gebt.world re-exports the wall-following generator it held before the task module did (its old import path)
 ALLOWED = {("world.py", "from .tasks import wall_following")}
 

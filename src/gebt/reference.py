@@ -1,6 +1,6 @@
-"""A pure-Python reference of one episode of either task, written from SPEC 2, 3 and 7 on top of
-`gebt.trees.tick`, independent of the kernel's compiled leaf programs and packed arrays. Slow (about ten
-thousand ticks a second); the tests check the kernel against it tick by tick.
+"""A pure-Python reference of one episode of any task, written from SPEC 2 and 3 on top of `gebt.trees.tick`,
+independent of the kernel's compiled leaf programs and packed arrays. Slow (about ten thousand ticks a
+second); the tests check the kernel against it tick by tick.
 
 Its code is independent of the kernel's, not its numbers: the drone's constants come from gebt.drone, the
 collision and crash constants from gebt.kernel, as both must fly the same drone.
@@ -14,10 +14,11 @@ the kernel's are: crash time at the first touch or true range below the threshol
 hold applies no motion on a tick whose smallest reading seen is at most the threshold; predict none on a tick
 whose move, continued for a second at the new velocity, would bring the body within its radius of an obstacle.
 
-The navigation task (task="navigation") is flown from gebt.tasks.navigation's references: Eq. 2 per tick
-(`tick_fitness`) and at the end, the beacon's RSSI sample (its normal drawn after the four rangers'), the
-RSSI sensors of the sensor set flown (`DirectionSensors`) and the metrics (`episode_metrics`); its controller
-is a tree over the set's sensors or an `SGBANavigator` (the full SGBA, fed the noisy ranges, the true pose and the sample).
+What is the task's (its sensors from the readings, its fitness a tick and at the end, its metrics) is flown
+from the task's own pure-Python twin, `Task.reference` (a gebt.tasks.task.TaskReference, in the task's module
+beside its kernel hooks: wall-following's Eq. 1, navigation's Eq. 2, beacon and direction sensors); this
+module asks no task's name. A beacon task's controller may also be an `SGBANavigator` (the full SGBA, fed the
+noisy ranges, the true pose and the twin's RSSI sample).
 
 The perturbations (gebt.perturb) are written from docs/simulator.md#perturbations: the episode's values and
 its dropout coins and drift steps come from a second NoiseStream, seeded as the kernel seeds it.
@@ -32,10 +33,9 @@ from .drone import R_MAX, V_MAX
 from .perturb import draw as draw_perturbation
 from .perturb import resolve as resolve_perturbation
 from .sgba import SGBANavigator, SGBAReference
-from .tasks import navigation
-from .tasks import wall_following
+from .tasks import get_task
 from .trees import Command, Node, tick
-from .world import BODY_RADIUS, DEFAULT_CRASH, Map
+from .world import BODY_RADIUS, DEFAULT_CRASH, DEFAULT_TASK, Map
 
 _M64 = (1 << 64) - 1
 
@@ -162,22 +162,21 @@ def sweep_blocked(m: Map, ax: float, ay: float, bx: float, by: float) -> bool:
 def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, duration: float = 300.0,
                       dt: float = 0.05, sensor_noise: float = 0.02, noise_seed: int = 0, crash: str = DEFAULT_CRASH,
                       crash_threshold: float = 0.1, sensor_period: float = 0.0,
-                      task: str = "wall-following", perturb=None, sensors=None) -> tuple[dict, list]:
+                      task=DEFAULT_TASK, perturb=None, sensors=None) -> tuple[dict, list]:
     """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose, crash time (and the
-    navigation task's metrics); one row per tick flown in kernel.TRAJ_COLUMNS order, then the task's recorded
+    task's metrics, `Task.metrics`); one row per tick flown in kernel.TRAJ_COLUMNS order, then the task's recorded
     columns (under crash="stop" the rows end at the crash tick). `tree` is a tree, or a fresh SGBAReference
-    (SGBANavigator for navigation, its half_time the episode's): then each row ends with its state after the
+    (SGBANavigator for a beacon task, its half_time the episode's): then each row ends with its state after the
     tick's control step (the kernel's last column). `sensor_period` in s (0: a reading every tick). `perturb`:
     as `simulate` takes it; the noisy columns are then what the controller saw, the command columns what it
-    chose. `sensors`: the navigation sensor set (None: the thesis's seven); the tree reads its first sensors."""
-    nav = task == navigation.TASK_NAME
-    sensors = sensors or navigation.SENSORS
+    chose. `task`: a Task or a task's name; `sensors`: the task's sensor set flown (None: its default); the tree
+reads its first sensors."""
+    task = get_task(task)
+    sensors = task.sensor_set(sensors)
     sgba = isinstance(tree, (SGBAReference, SGBANavigator))
     n_ticks = int(round(duration / dt))
-    half = n_ticks // 2
-    directions = navigation.DirectionSensors(dt, half * dt, sensors.rssi_rule, sensors.rssi_window) if nav else None
+    twin = task.reference(m, sensors, dt, n_ticks)
     yaw_step = 0.0
-    rights: list[float] = []
     clip = lambda v, lo, hi: lo if v < lo else hi if v > hi else v  # noqa: E731
     cap = lambda d: min(d, kernel.RANGE_MAX)  # noqa: E731
     noise = NoiseStream(kernel.stream_seed(m.noise_key, noise_seed))
@@ -199,10 +198,6 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
     crash_time = None
     period = max(1, round(sensor_period / dt))
     command = Command(0.0, 0.0)
-    lefts: list[float] = []
-    xs: list[float] = []
-    ys: list[float] = []
-    found = out_of_start_room = False
     rows = []
     for k in range(n_ticks):
         t = k * dt
@@ -210,26 +205,7 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         front, back = cap(ray(m, x, y, c, s)), cap(ray(m, x, y, -c, -s))
         left, right = cap(ray(m, x, y, -s, c)), cap(ray(m, x, y, s, -c))
         v_tot = 10.0 * math.sqrt(u * u + v * v)
-        if nav:  # Eq. 2
-            home = (x - sx) ** 2 + (y - sy) ** 2 < navigation.START_RADIUS * navigation.START_RADIUS
-            out_of_start_room = out_of_start_room or m.rooms.room_of(x, y) != navigation.START_ROOM
-            shaped, bonus, found = navigation.tick_fitness(front, left, right, v_tot, home, k >= half, found, weight,
-                                                    out_of_start_room)
-            fitness += shaped
-            fitness += bonus
-        else:  # Eq. 1 on true distances and the current speed
-            f = 0.0
-            if 0.2 < left < 0.6:
-                f += 0.01 * v_tot * (0.6 - left)
-            if 0.0 < front < 0.1:
-                f -= 0.1 * v_tot * (0.2 - front)
-            if 0.0 < left < 0.1:
-                f -= 0.1 * v_tot * (0.2 - left)
-            if 0.0 < right < 0.1:
-                f -= 0.1 * v_tot * (0.2 - right)
-            if theta > 15.0:
-                f -= 0.01
-            fitness += f * weight
+        fitness = twin.fitness(fitness, k, weight, front, left, right, x, y, v_tot, theta)  # on true distances
         if 0.2 < left < 0.6:
             band += dt
         d2 = (x - sx) ** 2 + (y - sy) ** 2
@@ -252,18 +228,9 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
                 nf, nl, nr, nb = (4.0 if w < dropout else d for w, d in zip(coins, (nf, nl, nr, nb)))
         seen.append((nf, nl, nr, nb))
         sf, sl, sr, sb = seen[k - sense_lat] if k >= sense_lat else seen[0]
-        lefts.append(sl)
-        d_left = sl - lefts[max(0, k - wall_following.CHANGE_LAG)]
-        if nav:
-            rights.append(sr)
-            sample = navigation.beacon_rssi(m, x, y, noise)
-            rssi_direction, wall_direction, level, returning = directions.update(sample, yaw_step)
-            readings = (sf, sl, sr, d_left, sr - rights[max(0, k - navigation.CHANGE_LAG)], rssi_direction,
-                        wall_direction, level, returning)
-        else:
-            readings = (sf, sl, sr, d_left)
+        readings, recorded = twin.sense(k, sf, sl, sr, x, y, psi, yaw_step, noise)
         if isinstance(tree, SGBANavigator):
-            uc, vc, rc = tree.step(sf, sl, sr, psi, x, y, sample, t)
+            uc, vc, rc = tree.step(sf, sl, sr, psi, x, y, twin.rssi, t)
         elif sgba:
             uc, vc, rc = tree.command(sf, sl, sr, psi, t)
         else:
@@ -274,10 +241,7 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
         ua, va, ra = ua * speed_gain, va * speed_gain, ra * yaw_gain
         gx, gy = (extra.normal(), extra.normal()) if draw_drift else (0.0, 0.0)  # every tick
         row = [t, x, y, psi, u, v, r, front, left, right, back, sf, sl, sr, sb, uc, vc, rc]
-        tail = ([sample, rssi_direction, wall_direction, level, returning] if nav else []) + \
-            ([tree.state] if sgba else [])
-        xs.append(x)
-        ys.append(y)
+        tail = [*recorded, *([tree.state] if sgba else [])]
         if (crash == "stop" and near) or (crash == "hold" and min(sf, sl, sr, sb) <= crash_threshold):
             u = v = r = yaw_step = 0.0  # stop: frozen for good; hold: position and heading stay this tick
             rows.append(row + [fitness, 0] + tail)
@@ -331,10 +295,8 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
             if free > V_MAX * dt + kernel.CONTACT_RELEASE:  # see kernel.contact_release
                 contact = False
         rows.append(row + [fitness, bump] + tail)
-    extra = {}
-    if nav:
-        extra = navigation.episode_metrics(xs, ys, m.start, m.rooms, dt, half * dt)
-        fitness += navigation.final_fitness(extra["x_max"], extra["y_max"])
+    end, extra = twin.finish()
+    fitness += end
     metrics = {"fitness": fitness, "collisions": collisions, "band_time": band, "distance": distance,
                "lap_time": lap, "final_pose": [x, y, psi], "crash_time": crash_time, **extra}
     return metrics, rows

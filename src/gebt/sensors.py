@@ -1,11 +1,15 @@
-"""The sensor sets a behavior tree can read: names (for the `.bt` format) and threshold ranges (for the grammar).
+"""What a sensor set is: names (for the `.bt` format) and threshold ranges (for the grammar); and the sets
+every registered task reads, by name (`SENSOR_SETS`).
 
 A tree stores a condition's sensor as an index into its sensor set; the set gives it a name and the range the
-grammar maps threshold codons into (SPEC 3 and 11). A task may offer several sets (`Task.sensor_sets`); the
-navigation task's are the thesis's seven (`exploration`) and `extended`, which adds a filtered RSSI level and
-a returning flag. Its sets also say how `rssi_direction` is computed (`rssi_rule`, `rssi_window`;
+grammar maps threshold codons into (SPEC 3 and 11). Each task module defines its sets (`Task.sensor_sets`):
+wall-following's four in gebt.tasks.wall_following; navigation's, the thesis's seven (`exploration`) and
+`extended`, which adds a filtered RSSI level and a returning flag, in gebt.tasks.navigation. Registering a task
+(gebt.tasks.register_task) makes its sets known by name, so a task defined outside gebt brings its own. A
+navigation set also says how `rssi_direction` is computed (`rssi_rule`, `rssi_window`;
 docs/navigation.md#the-rssi-sensors): the kernel reads those from `gebt.tasks.navigation.sensing_row`. A set
-of another rule or window keeps its name (a run records all three).
+of another rule or window keeps its name (a run records all three). `WALL_FOLLOWING`, `EXPLORATION` and
+`EXTENDED` are still read from here (their old import path).
 """
 
 from __future__ import annotations
@@ -59,42 +63,64 @@ class SensorSet:
         return self.names.index(name)
 
 
-def _distance(name: str) -> Sensor:
+def range_sensor(name: str) -> Sensor:
+    """A ranger's distance reading, thresholds in [0, 2.55] m (SPEC 3)."""
     return Sensor(name, 0.0, 2.55, False)
 
 
-def _change(name: str) -> Sensor:
+def change_sensor(name: str) -> Sensor:
+    """A reading's change over ten ticks (as d_left), thresholds in [-1.28, 1.28] m (SPEC 3)."""
     return Sensor(name, -1.28, 1.28, True)
 
 
-WALL_FOLLOWING = SensorSet(
-    "wall-following", (_distance("front"), _distance("left"), _distance("right"), _change("d_left"))
-)
+# every registered task's sensor sets by name, in registration order (gebt.tasks.register_task fills it);
+# served as SENSOR_SETS once gebt.tasks has registered the built-in tasks
+_SENSOR_SETS: dict[str, SensorSet] = {}
+_OWNERS: dict[str, list[str]] = {}  # set name -> the registered tasks that read it
 
-_THESIS_SEVEN = (
-    _distance("front"),
-    _distance("left"),
-    _distance("right"),
-    _change("d_left"),
-    _change("d_right"),
-    Sensor("rssi_direction", -1.0, 1.0, True, ""),
-    Sensor("wall_direction", -1.0, 1.0, True, ""),
-)
 
-# the thesis's seven, its RSSI_direction the second difference of 1 s means (SPEC 11)
-EXPLORATION = SensorSet("exploration", _THESIS_SEVEN, "second-difference", 1.0)
+def add_sensor_sets(task: str, sets) -> None:
+    """Make the sensor sets of the task named `task` known by name (`# sensors:` lines, --sensors, run
+    folders); GebtError, nothing added, when a set's name is another set's (other sensors). A set of another
+    RSSI rule or window keeps its name: the first registered is kept."""
+    from .errors import GebtError
 
-# issue 23: the seven (their indices kept, so a thesis tree reads the same here), rssi_direction the sign of
-# the first difference of two 2 s means (the window tools/rssi_bearing.py measured best against the next
-# second's change of distance), then the mean RSSI of the last 2 s in dBm (about 0.3 m to 30 m through walls)
-# and 0 while exploring, 1 while returning
-EXTENDED = SensorSet(
-    "extended",
-    (*_THESIS_SEVEN, Sensor("rssi_level", -80.0, -30.0, False, "dBm"), Sensor("returning", 0.0, 1.0, False, "")),
-    "first-difference", 2.0,
-)
+    for s in sets:
+        known = _SENSOR_SETS.get(s.name)
+        if known is not None and known.sensors != s.sensors:
+            raise GebtError(f"task {task!r}: a sensor set named {s.name!r} is already "
+                            f"{', '.join(_OWNERS[s.name])}'s, with other sensors")
+    for s in sets:
+        _SENSOR_SETS.setdefault(s.name, s)
+        if task not in _OWNERS.setdefault(s.name, []):
+            _OWNERS[s.name].append(task)
 
-SENSOR_SETS = {s.name: s for s in (WALL_FOLLOWING, EXPLORATION, EXTENDED)}
+
+def remove_sensor_sets(task: str) -> None:
+    """Forget the sets only the task named `task` read (gebt.tasks.unregister_task)."""
+    for name in list(_OWNERS):
+        if task in _OWNERS[name]:
+            _OWNERS[name].remove(task)
+        if not _OWNERS[name]:
+            del _OWNERS[name], _SENSOR_SETS[name]
+
+
+# the built-in tasks' sets, which moved to their task modules (gebt.tasks.wall_following, .navigation)
+_MOVED = {"WALL_FOLLOWING": "wall_following", "EXPLORATION": "navigation", "EXTENDED": "navigation"}
+
+
+def __getattr__(name):
+    # imported on use: the task modules import this one
+    if name == "SENSOR_SETS":
+        from . import tasks  # noqa: F401  (registering the built-in tasks fills it)
+
+        return _SENSOR_SETS
+    if name in _MOVED:
+        import importlib
+
+        return getattr(importlib.import_module(f".tasks.{_MOVED[name]}", __package__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
 
 # The command an action writes: speed in m/s (unsigned) and yaw rate in rad/s (signed), SPEC 6.
 SPEED_RANGE = (0.0, 0.5)

@@ -19,9 +19,8 @@ import numpy as np
 from . import numba_cache
 from . import trees
 from .errors import GebtError
+from .world import DEFAULT_TASK
 from .sensors import WALL_FOLLOWING, SensorSet
-from .tasks import navigation
-from .tasks import wall_following
 
 IDLE, SUCCESS, FAILURE = 0, 1, 2
 STATUS_LETTERS = ("", "S", "F")  # as trace.csv writes them
@@ -147,40 +146,27 @@ def trace_tree(tree, rows, sensors: SensorSet = WALL_FOLLOWING, command=(0.0, 0.
     return TreeTrace(node, sensors, status, out, writer)
 
 
-def sensor_rows(task, front, left, right, back=None, rssi_direction=None, wall_direction=None, rssi_level=None,
-                returning=None) -> np.ndarray:
-    """The task's sensor vectors from per-tick range readings (m), as the kernel's `_task_sensors` derives
-    them: for wall-following (front, left, right, d_left), d_left = left(k) - left(max(0, k - 10)); for
-    navigation (front, left, right, d_left, d_right, rssi_direction, wall_direction), d_right like d_left, and
-    the two direction sensors as given (a recorded trajectory's columns: they depend on the RSSI samples and
-    the yaw odometry, which the ranges do not hold)."""
+def sensor_rows(task, front, left, right, back=None, **recorded) -> np.ndarray:
+    """The task's sensor vectors from per-tick range readings (m) the controller saw, and the task's recorded
+    columns at hand (`recorded`: by `Task.record` name, such as navigation's rssi_direction and wall_direction,
+    which the ranges do not determine), derived as the task's kernel hook derives them (`Task.sensor_rows`;
+    wall-following: front, left, right, d_left = left(k) - left(max(0, k - 10)))."""
     from .tasks import get_task
 
-    task = get_task(task)
-    left, right = np.asarray(left, np.float64), np.asarray(right, np.float64)
-    back_idx = np.maximum(np.arange(len(left)) - wall_following.CHANGE_LAG, 0)
-    columns = [front, left, right, left - left[back_idx]]
-    if task.kernel_id == navigation.TASK_ID:
-        if rssi_direction is None or wall_direction is None:
-            raise GebtError("navigation sensor rows need the recorded rssi_direction and wall_direction")
-        columns += [right - right[back_idx], rssi_direction, wall_direction]
-        if rssi_level is not None and returning is not None:  # the extended set's (recorded since issue 23)
-            columns += [rssi_level, returning]
-    elif task.kernel_id != wall_following.TASK_ID:
-        raise GebtError(f"task {task.name}: no sensor derivation for traces")
-    return np.column_stack(columns).astype(np.float64)
+    return get_task(task).sensor_rows(front, left, right, recorded)
 
 
 def episode_sensor_rows(episode, task) -> np.ndarray:
-    """The sensor vectors a recorded episode's controller read, tick by tick (its noisy ranges and, for tasks
-    that record them, its direction sensors)."""
-    extra = {c: episode[c] for c in ("rssi_direction", "wall_direction", "rssi_level", "returning")
-             if c in episode.columns}
-    return sensor_rows(task, episode["front_noisy"], episode["left_noisy"], episode["right_noisy"],
-                       episode["back_noisy"], **extra)
+    """The sensor vectors a recorded episode's controller read, tick by tick (its noisy ranges and the task's
+    recorded columns)."""
+    from .tasks import get_task
+
+    task = get_task(task)
+    recorded = {c: episode[c] for c in task.record if c in episode.columns}
+    return task.sensor_rows(episode["front_noisy"], episode["left_noisy"], episode["right_noisy"], recorded)
 
 
-def trace_episode(episode, tree, task="wall-following", sensors: SensorSet | None = None) -> TreeTrace:
+def trace_episode(episode, tree, task=DEFAULT_TASK, sensors: SensorSet | None = None) -> TreeTrace:
     """The trace of `tree` over a recorded episode it flew, checked against the recorded commands: every
     tick's re-ticked (speed, yaw) must equal the kernel's (cmd_u, cmd_r) exactly. `sensors`: the set the tree
     reads (None: the task's default)."""

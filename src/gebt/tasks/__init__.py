@@ -43,9 +43,11 @@ MAP_GENERATORS: dict = {}  # every task's map generator, by task name (map files
 
 def register_task(task: Task) -> Task:
     """Make `task` known by its name to every command, map file and run folder (`get_task`, `--task`), checked
-    against what the kernel holds (gebt.layout); GebtError naming the problem. A task that flies another's
-    kernel hooks shares its kernel id and its `hooks`; a kernel id of its own needs hooks of its own."""
-    from .. import layout
+    against what the kernel holds (gebt.layout), its sensor sets known by name (gebt.sensors.SENSOR_SETS);
+    GebtError naming the problem. A task that flies another's kernel hooks shares its kernel id and its
+    `hooks`; a kernel id of its own needs hooks of its own. A sensor set's name is one set's: another task
+    may read it, not other sensors under it."""
+    from .. import layout, sensors
 
     if not isinstance(task, Task):
         raise GebtError(f"a task is a gebt.tasks.Task, not {type(task).__name__}")
@@ -61,15 +63,19 @@ def register_task(task: Task) -> Task:
                           ("metrics", len(task.metrics), layout.N_TASK_OUT)):
         if n > most:
             raise GebtError(f"task {task.name!r}: its {what} need {n} floats of the kernel's {most}")
+    sensors.add_sensor_sets(task.name, task.sensor_sets)  # (checked first: nothing registered on a refusal)
     TASKS[task.name] = task
     MAP_GENERATORS[task.name] = task.make_map
     return task
 
 
 def unregister_task(name: str) -> None:
-    """Forget the task `name` registered (tests)."""
+    """Forget the task `name` registered, and the sensor sets no other task reads (tests)."""
+    from .. import sensors
+
     TASKS.pop(name, None)
     MAP_GENERATORS.pop(name, None)
+    sensors.remove_sensor_sets(name)
 
 
 def task_of_kernel_id(kernel_id: int) -> Task:

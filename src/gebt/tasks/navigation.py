@@ -25,13 +25,37 @@ from .. import numba_cache
 from ..errors import GebtError
 from ..layout import L_FITNESS, L_LIVE, L_U, L_V, L_X, L_Y, N_TRAJ, R_FRONT, R_LEFT, R_RIGHT, R_TASK, SENS_RSSI, \
     VECTOR_MIN, TaskHooks
-from ..sensors import EXPLORATION, EXTENDED, SensorSet
+from ..sensors import Sensor, SensorSet, change_sensor, range_sensor
 from ..world import START_CLEARANCE, Map, RoomGrid, _check_seed, point_clearance, room_walls
-from .task import Task
+from .task import Task, TaskReference
 from .wall_following import change as change_ring
+from .wall_following import changes, recent_change
 
 TASK_NAME = "navigation"
 GENERATOR = "nine-rooms"
+_THESIS_SEVEN = (
+    range_sensor("front"),
+    range_sensor("left"),
+    range_sensor("right"),
+    change_sensor("d_left"),
+    change_sensor("d_right"),
+    Sensor("rssi_direction", -1.0, 1.0, True, ""),
+    Sensor("wall_direction", -1.0, 1.0, True, ""),
+)
+
+# the thesis's seven, its RSSI_direction the second difference of 1 s means (SPEC 11)
+EXPLORATION = SensorSet("exploration", _THESIS_SEVEN, "second-difference", 1.0)
+
+# issue 23: the seven (their indices kept, so a thesis tree reads the same here), rssi_direction the sign of
+# the first difference of two 2 s means (the window tools/rssi_bearing.py measured best against the next
+# second's change of distance), then the mean RSSI of the last 2 s in dBm (about 0.3 m to 30 m through walls)
+# and 0 while exploring, 1 while returning
+EXTENDED = SensorSet(
+    "extended",
+    (*_THESIS_SEVEN, Sensor("rssi_level", -80.0, -30.0, False, "dBm"), Sensor("returning", 0.0, 1.0, False, "")),
+    "first-difference", 2.0,
+)
+
 SENSORS = EXPLORATION  # front, left, right, d_left, d_right, rssi_direction, wall_direction
 SENSOR_SETS = (EXPLORATION, EXTENDED)  # the default first; `extended` adds rssi_level and returning
 DURATION = 600.0  # s
@@ -304,9 +328,7 @@ def beacon_rssi(m: Map, x: float, y: float, stream) -> float:
     return rssi(math.hypot(x - bx, y - by), walls_crossed(m.segments, bx, by, x, y), stream)
 
 
-def change(readings, k: int, lag: int = CHANGE_LAG) -> float:
-    """d_left / d_right at tick k: readings[k] - readings[k - lag] (early ticks: the oldest reading)."""
-    return readings[k] - readings[max(0, k - lag)]
+change = recent_change  # d_left / d_right at tick k: readings[k] - readings[k - lag] (early ticks: the oldest)
 
 
 class RSSIDirection:
@@ -539,6 +561,46 @@ def episode_metrics(x, y, start, rooms: RoomGrid | None, dt: float = 0.05,
         out["reentry_time"] = _first((room == START_ROOM) & away, dt)
         out["return_time"] = _first((room == START_ROOM) & back, dt)
     return out
+
+
+class NavigationReference(TaskReference):
+    """The references above over one episode, as gebt.reference flies them: Eq. 2 a tick (`tick_fitness`, the
+    start terms once the drone has left the start room), the nine sensors (`DirectionSensors`, the beacon's
+    RSSI sample drawn from the map's stream after the four rangers'), and at the end `final_fitness` and
+    `episode_metrics` over the path flown."""
+
+    def __init__(self, m: Map, sensors: SensorSet, dt: float, n_ticks: int):
+        self.m, self.dt, self.half = m, dt, n_ticks // 2  # returning from tick n_ticks // 2 on, as the kernel
+        self.directions = DirectionSensors(dt, self.half * dt, sensors.rssi_rule, sensors.rssi_window)
+        self.found = self.away = False
+        self.lefts: list[float] = []
+        self.rights: list[float] = []
+        self.xs: list[float] = []
+        self.ys: list[float] = []
+
+    def fitness(self, total, k, weight, front, left, right, x, y, v_tot, theta):
+        sx, sy = self.m.start[:2]
+        home = (x - sx) ** 2 + (y - sy) ** 2 < START_RADIUS * START_RADIUS
+        self.away = self.away or self.m.rooms.room_of(x, y) != START_ROOM
+        shaped, bonus, self.found = tick_fitness(front, left, right, v_tot, home, k >= self.half, self.found, weight,
+                                                 self.away)
+        self.xs.append(x)
+        self.ys.append(y)
+        total += shaped
+        return total + bonus
+
+    def sense(self, k, front, left, right, x, y, psi, yaw_step, noise):
+        self.lefts.append(left)
+        self.rights.append(right)
+        self.rssi = beacon_rssi(self.m, x, y, noise)
+        rssi_direction, wall_direction, level, returning = self.directions.update(self.rssi, yaw_step)
+        readings = (front, left, right, change(self.lefts, k), change(self.rights, k), rssi_direction,
+                    wall_direction, level, returning)
+        return readings, (self.rssi, rssi_direction, wall_direction, level, returning)
+
+    def finish(self):
+        metrics = episode_metrics(self.xs, self.ys, self.m.start, self.m.rooms, self.dt, self.half * self.dt)
+        return final_fitness(metrics["x_max"], metrics["y_max"]), metrics
 
 
 # --- kernel hooks (HOOKS, inlined into the kernel's tick loop; the references above are the oracle) --------
@@ -933,6 +995,21 @@ class NavigationTask(Task):
 
     def describe_map(self, m: Map) -> list[str]:
         return describe(m)
+
+    def reference(self, m, sensors, dt, n_ticks) -> TaskReference:
+        return NavigationReference(m, sensors, dt, n_ticks)
+
+    def sensor_rows(self, front, left, right, recorded):
+        """(front, left, right, d_left, d_right) from the ranges, d_right like d_left; rssi_direction and
+        wall_direction (and the extended set's rssi_level and returning, recorded since issue 23) as recorded:
+        they depend on the RSSI samples and the yaw odometry, which the ranges do not hold."""
+        if recorded.get("rssi_direction") is None or recorded.get("wall_direction") is None:
+            raise GebtError("navigation sensor rows need the recorded rssi_direction and wall_direction")
+        columns = [front, left, right, changes(left), changes(right), recorded["rssi_direction"],
+                   recorded["wall_direction"]]
+        if recorded.get("rssi_level") is not None and recorded.get("returning") is not None:
+            columns += [recorded["rssi_level"], recorded["returning"]]
+        return np.column_stack(columns).astype(np.float64)
 
     def outcome(self, metrics: dict) -> str:
         return outcome(metrics)

@@ -6,7 +6,10 @@ how its maps and an episode's outcome read); the other methods have defaults, wh
 task overrides those it has more to say in (navigation: its map checks, the coming-home table, the halves of
 an episode, its rooms and beacon drawn). Every method is plain
 Python: the kernel hooks (njit) live beside it in the task module, as its `hooks` (a gebt.layout.TaskHooks),
-which gebt.kernel compiles into the task's copy of its tick loop.
+which gebt.kernel compiles into the task's copy of its tick loop. Their pure-Python twin, written apart from
+them, is the task's `reference` (a `TaskReference`, which gebt.reference's episode flies, so the tests can
+compare kernel and reference tick by tick); `sensor_rows` derives the sensor vectors a recorded episode's
+controller read (gebt.trace re-ticks a tree over them).
 """
 
 from __future__ import annotations
@@ -27,6 +30,41 @@ SHARED_SUMMARY_COLUMNS = (("mean", "{:.2f}"), ("median", "{:.2f}"), ("std", "{:.
                           ("crash_share", "{:.0%}"))
 SHARED_SUMMARY_LEGEND = ("mean_collisions: collisions per episode; collision_share: share of maps with at least one "
                          "collision; crash_share: share of maps with a crash under the crash model (docs/crash.md)")
+
+
+class TaskReference(ABC):
+    """The pure-Python twin of a task's kernel hooks over one episode (made by `Task.reference(m, sensors, dt,
+    n_ticks)`), written apart from them: gebt.reference's episode calls it each tick k, in the kernel's order:
+
+    1. `fitness(total, k, weight, front, left, right, x, y, v_tot, theta)` -> the fitness after tick k: `total`
+       plus its increment (x `weight`, dt / 0.05) and any unweighted bonus, on the true ranges (m, capped at
+       4 m), the pose (x, y) at the tick's start, the speed there v_tot (dm/s) and the angle turned one way
+       theta (rad; SPEC 7);
+    2. `sense(k, front, left, right, x, y, psi, yaw_step, noise)` -> (the sensor vector the tree reads, the
+       task's recorded columns `Task.record` of the tick), from the readings the controller sees, the pose, the
+       heading step of the last move (rad, 0 on the first tick) and the map's noise stream (`noise.normal()`:
+       the task's draws of the tick, after the rangers'); a beacon task sets `rssi`, the tick's raw sample
+       (SGBA's navigator reads it, as the kernel's reads gebt.layout.SENS_RSSI);
+
+    and once after the last tick `finish()` -> (the fitness's end term, the task's metrics `Task.metrics` as a
+    dict, None for "never").
+    """
+
+    rssi = None  # a beacon task's raw RSSI sample of the tick (dBm), after `sense`
+
+    @abstractmethod
+    def fitness(self, total: float, k: int, weight: float, front: float, left: float, right: float, x: float,
+                y: float, v_tot: float, theta: float) -> float:
+        """The fitness after tick k (1. above)."""
+
+    @abstractmethod
+    def sense(self, k: int, front: float, left: float, right: float, x: float, y: float, psi: float,
+              yaw_step: float, noise) -> tuple[tuple, tuple]:
+        """(sensor vector, recorded columns) of tick k (2. above)."""
+
+    def finish(self) -> tuple[float, dict]:
+        """(end term, metrics): none by default."""
+        return 0.0, {}
 
 
 @dataclass(frozen=True)
@@ -130,6 +168,18 @@ class Task(ABC):
     def sensing_row(self, sensors: SensorSet) -> np.ndarray:
         """The kernel's sensing settings for `sensors` (checked), empty for a task without them."""
         return np.zeros(0) if self.sensing is None else self.sensing(sensors)
+
+    def sensor_rows(self, front, left, right, recorded: dict) -> np.ndarray:
+        """The sensor vectors (n_ticks, sensors) the controller read, derived as the kernel's `sensors` hook
+        derives them from per-tick readings (m) the controller saw, and `recorded`: the task's recorded columns
+        (`Task.record`) of the episode, by name, those at hand (a flight log has none). GebtError when they
+        cannot be derived; by default they never can."""
+        raise GebtError(f"task {self.name}: no sensor derivation for traces")
+
+    def reference(self, m: Map, sensors: SensorSet, dt: float, n_ticks: int) -> TaskReference:
+        """The pure-Python twin of this task's kernel hooks for one episode of `n_ticks` ticks of `dt` s on `m`,
+        its trees reading `sensors` (one of its sets); GebtError when the task has none (the default)."""
+        raise GebtError(f"the {self.name} task has no pure-Python reference (Task.reference)")
 
     # --- maps ---------------------------------------------------------------------------------------------
 

@@ -1,7 +1,9 @@
 """The wall-following task (thesis section II, SPEC 3, 4 and 7): the random 6 x 6 m room (`random_room`, SPEC 4)
 and the empty one, the four wall-following sensors, Eq. 1, 300 s, its summary columns (coverage) and outcome
 text, its baseline tree (thesis Fig. 1, gebt/data/baseline.bt). Its kernel hooks (`HOOKS`: `sensors`, `fitness`
-over a group's lanes) are inlined into the kernel's tick loop; their pure-Python form is gebt.reference."""
+over a group's lanes) are inlined into the kernel's tick loop; their pure-Python twin (`WallFollowingReference`,
+Eq. 1 as `eq1`) is what gebt.reference flies, and `WallFollowingTask.sensor_rows` derives a recorded episode's
+sensors for gebt.trace."""
 
 from __future__ import annotations
 
@@ -13,12 +15,18 @@ from numba import njit
 from .. import numba_cache
 from ..errors import GebtError
 from ..layout import L_FITNESS, L_LIVE, L_THETA, L_U, L_V, N_TRAJ, R_FRONT, R_LEFT, R_RIGHT, TaskHooks
-from ..sensors import WALL_FOLLOWING
+from ..sensors import SensorSet, change_sensor, range_sensor
 from ..world import START_CLEARANCE, Map, _check_seed, point_clearance, room_walls
-from .task import Task
+from .task import Task, TaskReference
 
 TASK_ID = 0  # the kernel's task id (its copies of the tick loop are named by it)
 CHANGE_LAG = 10  # ticks: d_left is the change of the left reading over 10 ticks (SPEC 3)
+
+# the sensors its trees read, in this order (SPEC 3): S0 front, S1 left, S2 right, S3 d_left
+WALL_FOLLOWING = SensorSet(
+    "wall-following", (range_sensor("front"), range_sensor("left"), range_sensor("right"), change_sensor("d_left"))
+)
+SENSORS = WALL_FOLLOWING
 
 
 @njit(cache=True, inline="always")
@@ -61,6 +69,50 @@ def fitness(front, left, right, v_tot, theta):
     if theta > 15.0:
         f -= 0.01
     return f
+
+
+# --- the hooks' pure-Python twin (gebt.reference flies it; written apart from the njit code above) ---------
+
+
+def recent_change(readings: list, k: int, lag: int = CHANGE_LAG) -> float:
+    """d_left at tick k from every reading so far: readings[k] - readings[k - lag] (early ticks: the first)."""
+    return readings[k] - readings[max(0, k - lag)]
+
+
+def changes(readings, lag: int = CHANGE_LAG) -> np.ndarray:
+    """`recent_change` of every tick of a recorded series at once."""
+    readings = np.asarray(readings, np.float64)
+    return readings - readings[np.maximum(np.arange(len(readings)) - lag, 0)]
+
+
+def eq1(front: float, left: float, right: float, v_tot: float, theta: float) -> float:
+    """Thesis Eq. 1's increment for one tick (SPEC 7, before the dt / 0.05 weight) on true distances."""
+    f = 0.0
+    if 0.2 < left < 0.6:
+        f += 0.01 * v_tot * (0.6 - left)
+    if 0.0 < front < 0.1:
+        f -= 0.1 * v_tot * (0.2 - front)
+    if 0.0 < left < 0.1:
+        f -= 0.1 * v_tot * (0.2 - left)
+    if 0.0 < right < 0.1:
+        f -= 0.1 * v_tot * (0.2 - right)
+    if theta > 15.0:
+        f -= 0.01
+    return f
+
+
+class WallFollowingReference(TaskReference):
+    """Eq. 1 on the current speed; the sensors (front, left, right, d_left); no end term, no metrics of its own."""
+
+    def __init__(self):
+        self.lefts: list[float] = []
+
+    def fitness(self, total, k, weight, front, left, right, x, y, v_tot, theta):
+        return total + eq1(front, left, right, v_tot, theta) * weight
+
+    def sense(self, k, front, left, right, x, y, psi, yaw_step, noise):
+        self.lefts.append(left)
+        return (front, left, right, recent_change(self.lefts, k)), ()
 
 
 # --- kernel hooks (gebt.layout.TaskHooks: what gebt.kernel's tick loop calls for this task) ---------------
@@ -188,6 +240,13 @@ class WallFollowingTask(Task):
     flight_logs = True
     named_in_titles = False  # its figures and tables are as they were before tasks existed
 
+    def reference(self, m, sensors, dt, n_ticks) -> TaskReference:
+        return WallFollowingReference()
+
+    def sensor_rows(self, front, left, right, recorded):
+        """(front, left, right, d_left), d_left = left(k) - left(max(0, k - 10)): from the ranges alone."""
+        return np.column_stack([front, left, right, changes(left)]).astype(np.float64)
+
     def describe_map(self, m: Map) -> list[str]:
         x, y, psi = m.start
         return [f"{m.generator}{'' if m.seed is None else f' seed {m.seed}'}: {m.width:g} x {m.height:g} m, "
@@ -207,7 +266,7 @@ class WallFollowingTask(Task):
 
 
 WALL_FOLLOWING_TASK = WallFollowingTask(
-    "wall-following", WALL_FOLLOWING, 300.0, random_room, TASK_ID,
+    "wall-following", SENSORS, 300.0, random_room, TASK_ID,
     "follow the wall on the left in a random 6 x 6 m room with four obstacles (thesis Eq. 1)", hooks=HOOKS,
 )
 
