@@ -1,9 +1,12 @@
 """A third task defined here alone flies through gebt (issue 22): adding a task is one module (this one: its
-map generator, sensor set, kernel hooks and the `Task`) and one registry call, nothing in gebt edited.
+map generator, sensor set with a sensor of its own, kernel hooks, their pure-Python twin and the `Task`) and one
+registry call, nothing in gebt edited.
 
 The "goal" task: an empty 5 x 5 m room, the start in the south-west, a goal whose place is map data (north-
-east, drawn from the seed); the sensors are the three rangers and the goal's bearing; the fitness counts the
-time within GOAL_RADIUS of the goal and ends with minus the closest approach; its metric is that approach.
+east, drawn from the seed); the sensors are the three rangers and the goal's bearing (its own); the fitness
+counts the time within GOAL_RADIUS of the goal and ends with minus the closest approach; its metric is that
+approach. Its twin (`GoalReference`) flies through gebt.reference's episode against the kernel, and its
+`sensor_rows` let gebt.trace re-tick a tree over a recorded episode.
 """
 
 from __future__ import annotations
@@ -18,9 +21,11 @@ from gebt import kernel as K
 from gebt import tasks
 from gebt.errors import GebtError
 from gebt.layout import L_FITNESS, L_LIVE, L_X, L_Y, N_TRAJ, TaskHooks
+from gebt.reference import reference_episode
 from gebt.sensors import Sensor, SensorSet
 from gebt.simulation import fly, simulate
-from gebt.tasks import Task
+from gebt.tasks import Task, TaskReference
+from gebt.trace import episode_sensor_rows, trace_episode
 from gebt.trees import parse_tree
 from gebt.world import Map
 
@@ -92,8 +97,42 @@ def record(sens, traj, k):
     return N_TRAJ + 1
 
 
+class GoalReference(TaskReference):
+    """The hooks above in plain Python, written apart from them (gebt.reference flies it)."""
+
+    def __init__(self, m):
+        self.gx, self.gy = map_data(m)
+        self.closest = math.inf
+
+    def fitness(self, total, k, weight, front, left, right, x, y, v_tot, theta):
+        d = math.hypot(x - self.gx, y - self.gy)
+        self.closest = min(self.closest, d)
+        return total + 0.01 * weight if d < GOAL_RADIUS else total
+
+    def sense(self, k, front, left, right, x, y, psi, yaw_step, noise):
+        b = bearing(self.gx, self.gy, x, y, psi)
+        return (front, left, right, b), (b,)
+
+    def finish(self):
+        return -self.closest, {"closest": self.closest}
+
+
+def bearing(gx, gy, x, y, psi):
+    """The goal's bearing from the body's heading, in (-pi, pi] (numpy arrays or floats)."""
+    b = np.arctan2(gy - y, gx - x) - psi
+    return np.arctan2(np.sin(b), np.cos(b))
+
+
 class GoalTask(Task):
-    """Reach the goal: what the commands print of its maps and episodes."""
+    """Reach the goal: what the commands print of its maps and episodes, its Python twin, its trace rows."""
+
+    def reference(self, m, sensors, dt, n_ticks):
+        return GoalReference(m)
+
+    def sensor_rows(self, front, left, right, recorded):
+        if recorded.get("bearing") is None:
+            raise GebtError("goal sensor rows need the recorded bearing")
+        return np.column_stack([front, left, right, recorded["bearing"]]).astype(np.float64)
 
     def describe_map(self, m):
         return [f"goal room {m.width:g} x {m.height:g} m, goal at ({m.goal[0]:.2f}, {m.goal[1]:.2f})"]
@@ -148,8 +187,7 @@ def test_a_task_from_one_module_flies_through_simulate_and_fly(goal_task):
     assert ep.metrics["closest"] == pytest.approx(closest, abs=1e-12)
     assert ep.metrics["fitness"] == pytest.approx(fitness, abs=1e-12)
     assert closest < GOAL_RADIUS  # the homer gets there
-    bearing = np.arctan2(ep.map.goal[1] - ep["y"], ep.map.goal[0] - ep["x"]) - ep["psi"]
-    assert np.allclose(ep["bearing"], np.arctan2(np.sin(bearing), np.cos(bearing)), atol=1e-12)
+    assert np.allclose(ep["bearing"], bearing(*ep.map.goal, ep["x"], ep["y"], ep["psi"]), atol=1e-12)
     res = simulate([tree, "sgba"], range(4), task="goal")
     assert res.task == "goal" and res.fitness.shape == (2, 4) and res.closest.shape == (2, 4)
     assert res.fitness[0, 3] == ep.metrics["fitness"] and res.closest[0, 3] == ep.metrics["closest"]
@@ -194,3 +232,61 @@ def test_the_task_flies_through_compare_and_evolve_too(goal_task, tmp_path):
                       init="random", progress=False)
     assert run.config.task == "goal" and len(run.logbook) == 2
     assert gebt.compare([tmp_path / "run", homer], maps=2, n_resamples=10).task == "goal"  # the folder names it
+
+
+@pytest.mark.parametrize("options", [{"crash": "block"}, {"crash": "stop", "sensor_noise": 0.0},
+                                     {"crash": "block", "sensor_period": 0.12, "noise_seed": 4, "dt": 0.04}])
+def test_its_python_twin_flies_through_the_reference_episode_as_the_kernel_does(goal_task, options):
+    """gebt.reference asks the task's twin: the whole trajectory (its bearing column too) and every metric as
+    the kernel's, for the homer and a tree that runs into the wall."""
+    crasher = parse_tree("selector\n    bearing > 3.0\n    action speed=0.5 yaw=0.1\n", GOAL_SENSORS)
+    for tree, seed in ((parse_tree(HOMER, GOAL_SENSORS), 3), (crasher, 5)):
+        m = goal_room(seed)
+        ref, rows = reference_episode(tree, m, duration=20.0, task=GOAL_TASK, **options)
+        ep = fly(tree, m, duration=20.0, task="goal", **options)
+        rows = np.array(rows)
+        assert ep.trajectory.shape == rows.shape and ep.columns[-1] == "bearing"
+        np.testing.assert_allclose(ep.trajectory, rows, rtol=0, atol=1e-9)
+        for key in ("fitness", "closest", "distance", "band_time"):
+            assert ep.metrics[key] == pytest.approx(ref[key], abs=1e-9), key
+        for key in ("collisions", "crash_time", "lap_time"):
+            assert ep.metrics[key] == ref[key], key
+    assert ref["crash_time"] is not None  # the crasher reached the wall
+
+
+def test_a_task_without_a_twin_is_refused_by_the_reference(goal_task):
+    bare = GoalTask.__mro__[1]  # Task: its default refuses
+    with pytest.raises(GebtError, match="no pure-Python reference"):
+        bare.reference(GOAL_TASK, goal_room(0), GOAL_SENSORS, 0.05, 10)
+    with pytest.raises(GebtError, match="no sensor derivation"):
+        bare.sensor_rows(GOAL_TASK, [0.0], [0.0], [0.0], {})
+
+
+def test_its_trace_rows_come_from_its_recorded_bearing(goal_task):
+    tree = parse_tree(HOMER, GOAL_SENSORS)
+    ep = fly(tree, 2, task="goal", duration=15.0)
+    rows = episode_sensor_rows(ep, "goal")
+    np.testing.assert_array_equal(rows, np.column_stack([ep["front_noisy"], ep["left_noisy"], ep["right_noisy"],
+                                                         ep["bearing"]]))
+    tr = trace_episode(ep, tree, "goal")  # re-ticked over them, the tree gives the kernel's commands
+    assert tr.sensors is GOAL_SENSORS and len(tr.writer) == len(ep.trajectory)
+    with pytest.raises(GebtError, match="recorded bearing"):
+        GOAL_TASK.sensor_rows(ep["front_noisy"], ep["left_noisy"], ep["right_noisy"], {})
+
+
+def test_its_sensor_set_is_known_by_name_while_it_is_registered(goal_task, tmp_path):
+    from gebt import sensors
+    from gebt.trees import file_sensors, load_tree
+
+    assert sensors.SENSOR_SETS["goal"] is GOAL_SENSORS
+    path = tmp_path / "homer.bt"
+    path.write_text("# sensors: goal\n" + HOMER)
+    assert file_sensors(path) is GOAL_SENSORS and tasks.resolve_task(controllers=[path]) is GOAL_TASK
+    assert load_tree(path, GOAL_SENSORS) == parse_tree(HOMER, GOAL_SENSORS)
+    clash = SensorSet("goal", GOAL_SENSORS.sensors[:3])  # its name, other sensors
+    with pytest.raises(GebtError, match="sensor set named 'goal' is already goal's"):
+        tasks.register_task(GoalTask("clash", clash, 30.0, goal_room, 11, hooks=HOOKS))
+    assert "clash" not in tasks.TASKS and sensors.SENSOR_SETS["goal"] is GOAL_SENSORS
+    tasks.unregister_task("goal")
+    assert "goal" not in sensors.SENSOR_SETS and "wall-following" in sensors.SENSOR_SETS
+    tasks.register_task(GOAL_TASK)  # for the fixture to unregister

@@ -164,13 +164,14 @@ def reference_episode(tree: Node | SGBAReference | SGBANavigator, m: Map, durati
                       crash_threshold: float = 0.1, sensor_period: float = 0.0,
                       task=DEFAULT_TASK, perturb=None, sensors=None) -> tuple[dict, list]:
     """(metrics, rows): fitness, collisions, band time, distance, lap time, final pose, crash time (and the
-    task's metrics, `Task.metrics`); one row per tick flown in kernel.TRAJ_COLUMNS order, then the task's recorded
-    columns (under crash="stop" the rows end at the crash tick). `tree` is a tree, or a fresh SGBAReference
-    (SGBANavigator for a beacon task, its half_time the episode's): then each row ends with its state after the
-    tick's control step (the kernel's last column). `sensor_period` in s (0: a reading every tick). `perturb`:
-    as `simulate` takes it; the noisy columns are then what the controller saw, the command columns what it
-    chose. `task`: a Task or a task's name; `sensors`: the task's sensor set flown (None: its default); the tree
-reads its first sensors."""
+    task's metrics, `Task.metrics`); one row per tick flown in kernel.TRAJ_COLUMNS order, then the task's
+    recorded columns (under crash="stop" the rows end at the crash tick). `tree` is a tree, or a fresh
+    SGBAReference (SGBANavigator for a beacon task, its half_time the episode's): then each row ends with its
+    state after the tick's control step (the kernel's last column). `sensor_period` in s (0: a reading every
+    tick). `perturb`: as `simulate` takes it; the noisy columns are then what the controller saw, the command
+    columns what it chose. `task`: a Task or a task's name (GebtError for a task without a Python twin,
+    `Task.reference`); `sensors`: the task's sensor set flown (None: its default); the tree reads its first
+    sensors."""
     task = get_task(task)
     sensors = task.sensor_set(sensors)
     sgba = isinstance(tree, (SGBAReference, SGBANavigator))

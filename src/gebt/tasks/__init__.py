@@ -10,20 +10,23 @@ enters (`resolve_task`, or `get_task` for a name) and passes the Task object dow
 Adding a task (tests/test_tasks.py's corridor does 1 and 2 alone, and flies through map, simulate, compare and
 evolve):
 
-1. a module here: its map generator, a `Task` subclass implementing the abstract methods (`describe_map`,
-   `outcome`, `summary_line`) and overriding what it has more to say about (the defaults say nothing), and
-   its instance;
+1. a module here: its map generator, its sensor sets (gebt.sensors.SensorSet; registering the task makes them
+   known by name: `# sensors:` lines, --sensors, run folders), a `Task` subclass implementing the abstract
+   methods (`describe_map`, `outcome`, `summary_line`) and overriding what it has more to say about (the
+   defaults say nothing), and its instance;
 2. one line in this file: `register_task(MY_TASK)`;
-3. when it reads sensors no set has yet: its sensor set in gebt.sensors (SENSOR_SETS); when it has a baseline
-   tree: the `.bt` file in gebt/data, named in `Task.baselines`;
+3. when it has a baseline tree: the `.bt` file in gebt/data, named in `Task.baselines`;
 4. when it flies kernel hooks of its own (rather than an existing task's: a subclass of that task's class, its
    `kernel_id` and `hooks`): in its module, its njit hooks as a gebt.layout.TaskHooks (`HOOKS`: init, geometry,
    fitness, sensors, final, record, map_data, within gebt.layout's sizes) and a `kernel_id` of its own; the
-   kernel compiles a copy of its tick loop with them (tests/test_third_task.py's goal task). Their
-   pure-Python twin in gebt.reference and the sensor rows of `gebt trace` are only for the built-in tasks.
+   kernel compiles a copy of its tick loop with them; and, in the same module, their pure-Python twin
+   (`Task.reference`, a gebt.tasks.task.TaskReference, which gebt.reference's episode flies for the tests'
+   tick-by-tick comparison) and `Task.sensor_rows` (the sensor vectors of a recorded episode, for `gebt trace`
+   and the replay); tests/test_third_task.py's goal task does all of 4 in its test file.
 
-Nothing else: the simulator, compare, study, robustness, the replay, the plots and the CLI read the task
-through `Task`.
+Nothing else: the simulator, its pure-Python reference, the trace, compare, study, robustness, the replay, the
+plots and the CLI read the task through `Task` (gebt/export/c.py too, but for a sensor the Crazyflie app must
+compute from its rangers: docs/design.md, "a sensor").
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from pathlib import Path
 
 from ..errors import GebtError
 from ..world import DEFAULT_TASK, Map
-from .task import Task
+from .task import Task, TaskReference
 from .navigation import NAVIGATION_TASK
 from .wall_following import WALL_FOLLOWING_TASK
 
@@ -223,6 +226,6 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
     return resolve_task(task, controllers, maps).name
 
 
-__all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_start",
-           "infer_task", "make_map", "register_task", "resolve_task", "run_sensors", "run_start", "run_task",
-           "task_of_kernel_id", "task_of_sensor_set", "unregister_task"]
+__all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "TaskReference", "WALL_FOLLOWING_TASK", "get_task",
+           "infer_start", "infer_task", "make_map", "register_task", "resolve_task", "run_sensors", "run_start",
+           "run_task", "task_of_kernel_id", "task_of_sensor_set", "unregister_task"]

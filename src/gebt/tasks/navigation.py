@@ -1,8 +1,9 @@
-"""The exploration-and-return navigation task (thesis section III-F, SPEC 11): its nine-room arenas, the
-pure-Python reference of its sensors, fitness and metrics, the kernel hooks gebt.kernel inlines for it
+"""The exploration-and-return navigation task (thesis section III-F, SPEC 11): its nine-room arenas, its sensor
+sets (the thesis's seven, `EXPLORATION`, and `EXTENDED`), the pure-Python reference of its sensors, fitness and
+metrics (flown whole by gebt.reference as `NavigationReference`), the kernel hooks gebt.kernel inlines for it
 (tested against those references), and its `Task`: summary columns, the coming-home table, outcome text,
-baseline trees and the drawing of its rooms, doorways and beacon. docs/navigation.md lists every choice the
-SPEC leaves open.
+the sensor rows of a recorded episode, baseline trees and the drawing of its rooms, doorways and beacon.
+docs/navigation.md lists every choice the SPEC leaves open.
 
 Arena (`nine_rooms`): 18 x 18 m, a 3 x 3 grid of rooms whose column widths and row heights are drawn in
 [4, 8] m; the 12 interior wall pieces between adjacent rooms each have one doorway or none: the pieces of a

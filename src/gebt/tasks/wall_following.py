@@ -2,8 +2,8 @@
 and the empty one, the four wall-following sensors, Eq. 1, 300 s, its summary columns (coverage) and outcome
 text, its baseline tree (thesis Fig. 1, gebt/data/baseline.bt). Its kernel hooks (`HOOKS`: `sensors`, `fitness`
 over a group's lanes) are inlined into the kernel's tick loop; their pure-Python twin (`WallFollowingReference`,
-Eq. 1 as `eq1`) is what gebt.reference flies, and `WallFollowingTask.sensor_rows` derives a recorded episode's
-sensors for gebt.trace."""
+Eq. 1's `fitness` run as Python) is what gebt.reference flies, and `WallFollowingTask.sensor_rows` derives a
+recorded episode's sensors for gebt.trace."""
 
 from __future__ import annotations
 
@@ -85,30 +85,16 @@ def changes(readings, lag: int = CHANGE_LAG) -> np.ndarray:
     return readings - readings[np.maximum(np.arange(len(readings)) - lag, 0)]
 
 
-def eq1(front: float, left: float, right: float, v_tot: float, theta: float) -> float:
-    """Thesis Eq. 1's increment for one tick (SPEC 7, before the dt / 0.05 weight) on true distances."""
-    f = 0.0
-    if 0.2 < left < 0.6:
-        f += 0.01 * v_tot * (0.6 - left)
-    if 0.0 < front < 0.1:
-        f -= 0.1 * v_tot * (0.2 - front)
-    if 0.0 < left < 0.1:
-        f -= 0.1 * v_tot * (0.2 - left)
-    if 0.0 < right < 0.1:
-        f -= 0.1 * v_tot * (0.2 - right)
-    if theta > 15.0:
-        f -= 0.01
-    return f
-
-
 class WallFollowingReference(TaskReference):
-    """Eq. 1 on the current speed; the sensors (front, left, right, d_left); no end term, no metrics of its own."""
+    """Eq. 1 on the current speed; the sensors (front, left, right, d_left); no end term, no metrics of its own.
+    Eq. 1 is written once, `fitness`, run here as plain Python (its `py_func`); the tick loop, the lanes and
+    d_left's readings are this twin's own."""
 
     def __init__(self):
         self.lefts: list[float] = []
 
     def fitness(self, total, k, weight, front, left, right, x, y, v_tot, theta):
-        return total + eq1(front, left, right, v_tot, theta) * weight
+        return total + fitness.py_func(front, left, right, v_tot, theta) * weight
 
     def sense(self, k, front, left, right, x, y, psi, yaw_step, noise):
         self.lefts.append(left)
