@@ -16,6 +16,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
+from .errors import GebtError
+
 
 @dataclass(frozen=True)
 class Sensor:
@@ -83,8 +85,6 @@ def add_sensor_sets(task: str, sets) -> None:
     """Make the sensor sets of the task named `task` known by name (`# sensors:` lines, --sensors, run
     folders); GebtError, nothing added, when a set's name is another set's (other sensors). A set of another
     RSSI rule or window keeps its name: the first registered is kept."""
-    from .errors import GebtError
-
     for s in sets:
         known = _SENSOR_SETS.get(s.name)
         if known is not None and known.sensors != s.sensors:
@@ -125,3 +125,6 @@ def __getattr__(name):
 # The command an action writes: speed in m/s (unsigned) and yaw rate in rad/s (signed), SPEC 6.
 SPEED_RANGE = (0.0, 0.5)
 YAW_RANGE = (-2.0, 2.0)
+
+__all__ = ["EXPLORATION", "EXTENDED", "SENSOR_SETS", "SPEED_RANGE", "Sensor", "SensorSet", "WALL_FOLLOWING", "YAW_RANGE",
+           "add_sensor_sets", "change_sensor", "range_sensor", "remove_sensor_sets"]
