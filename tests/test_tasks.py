@@ -23,9 +23,6 @@ from gebt.tasks import (MAP_GENERATORS, TASKS, Task, get_task, infer_task, regis
 from gebt.tasks.task import SHARED_SUMMARY_COLUMNS  # noqa: E402
 
 SRC = Path(gebt.__file__).parent
-# the kernel and its pure-Python twins dispatch on the task's kernel id by design (the kernel half of the task
-# interface: gebt.sim.kernel's `_task_*` hooks, gebt.sim.reference, gebt.sim.trace's sensor rows)
-KERNEL_FILES = {"sim/kernel.py", "sim/reference.py", "sim/distributed.py", "sim/compile.py", "sim/trace.py"}
 # gebt.world re-exports the wall-following generator it held before the task module did (its old import path)
 ALLOWED = {("world.py", "from .tasks import wall_following")}
 
@@ -139,12 +136,12 @@ def test_the_check_finds_the_questions_it_is_for():
 
 
 def test_nothing_outside_gebt_tasks_asks_for_a_tasks_name():
-    """Code outside gebt.tasks (and the kernel files, which dispatch on the kernel id) asks the Task: its
-    methods and attributes, never `task == "navigation"`."""
+    """Code outside gebt.tasks asks the Task: its methods and attributes, never `task == "navigation"` (the
+    kernel, its pure-Python twin and the trace included: each takes the task's hooks, twin and sensor rows)."""
     found = []
     for path in sorted(SRC.rglob("*.py")):
         rel = path.relative_to(SRC)
-        if rel.parts[0] == "tasks" or rel.as_posix() in KERNEL_FILES:
+        if rel.parts[0] == "tasks":
             continue
         found += [f"{rel}:{line}: {what}" for line, what in task_name_questions(path.read_text(encoding="utf-8"))
                   if (str(rel), what) not in ALLOWED]

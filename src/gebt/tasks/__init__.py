@@ -10,20 +10,23 @@ enters (`resolve_task`, or `get_task` for a name) and passes the Task object dow
 Adding a task (tests/test_tasks.py's corridor does 1 and 2 alone, and flies through map, simulate, compare and
 evolve):
 
-1. a module here: its map generator, a `Task` subclass implementing the abstract methods (`describe_map`,
-   `outcome`, `summary_line`) and overriding what it has more to say about (the defaults say nothing), and
-   its instance;
+1. a module here: its map generator, its sensor sets (gebt.sensors.SensorSet; registering the task makes them
+   known by name: `# sensors:` lines, --sensors, run folders), a `Task` subclass implementing the abstract
+   methods (`describe_map`, `outcome`, `summary_line`) and overriding what it has more to say about (the
+   defaults say nothing), and its instance;
 2. one line in this file: `register_task(MY_TASK)`;
-3. when it reads sensors no set has yet: its sensor set in gebt.sensors (SENSOR_SETS); when it has a baseline
-   tree: the `.bt` file in gebt/data, named in `Task.baselines`;
+3. when it has a baseline tree: the `.bt` file in gebt/data, named in `Task.baselines`;
 4. when it flies kernel hooks of its own (rather than an existing task's: a subclass of that task's class, its
    `kernel_id` and `hooks`): in its module, its njit hooks as a gebt.sim.layout.TaskHooks (`HOOKS`: init, geometry,
    fitness, sensors, final, record, map_data, within gebt.sim.layout's sizes) and a `kernel_id` of its own; the
-   kernel compiles a copy of its tick loop with them (tests/test_third_task.py's goal task). Their
-   pure-Python twin in gebt.sim.reference and the sensor rows of `gebt trace` are only for the built-in tasks.
+   kernel compiles a copy of its tick loop with them; and, in the same module, their pure-Python twin
+   (`Task.reference`, a gebt.tasks.task.TaskReference, which gebt.sim.reference's episode flies for the tests'
+   tick-by-tick comparison) and `Task.sensor_rows` (the sensor vectors of a recorded episode, for `gebt trace`
+   and the replay); tests/test_third_task.py's goal task does all of 4 in its test file.
 
-Nothing else: the simulator, compare, study, robustness, the replay, the plots and the CLI read the task
-through `Task`.
+Nothing else: the simulator, its pure-Python reference, the trace, compare, study, robustness, the replay, the
+plots and the CLI read the task through `Task` (gebt/export/c.py too, but for a sensor the Crazyflie app must
+compute from its rangers: docs/design.md, "a sensor").
 """
 
 from __future__ import annotations
@@ -33,7 +36,7 @@ from pathlib import Path
 
 from ..errors import GebtError
 from ..world import DEFAULT_TASK, Map
-from .task import Task
+from .task import Task, TaskReference
 from .navigation import NAVIGATION_TASK
 from .wall_following import WALL_FOLLOWING_TASK
 
@@ -43,8 +46,11 @@ MAP_GENERATORS: dict = {}  # every task's map generator, by task name (map files
 
 def register_task(task: Task) -> Task:
     """Make `task` known by its name to every command, map file and run folder (`get_task`, `--task`), checked
-    against what the kernel holds (gebt.sim.layout); GebtError naming the problem. A task that flies another's
-    kernel hooks shares its kernel id and its `hooks`; a kernel id of its own needs hooks of its own."""
+    against what the kernel holds (gebt.sim.layout), its sensor sets known by name (gebt.sensors.SENSOR_SETS);
+    GebtError naming the problem. A task that flies another's kernel hooks shares its kernel id and its
+    `hooks`; a kernel id of its own needs hooks of its own. A sensor set's name is one set's: another task
+    may read it, not other sensors under it."""
+    from .. import sensors
     from ..sim import layout
 
     if not isinstance(task, Task):
@@ -61,15 +67,19 @@ def register_task(task: Task) -> Task:
                           ("metrics", len(task.metrics), layout.N_TASK_OUT)):
         if n > most:
             raise GebtError(f"task {task.name!r}: its {what} need {n} floats of the kernel's {most}")
+    sensors.add_sensor_sets(task.name, task.sensor_sets)  # (checked first: nothing registered on a refusal)
     TASKS[task.name] = task
     MAP_GENERATORS[task.name] = task.make_map
     return task
 
 
 def unregister_task(name: str) -> None:
-    """Forget the task `name` registered (tests)."""
+    """Forget the task `name` registered, and the sensor sets no other task reads (tests)."""
+    from .. import sensors
+
     TASKS.pop(name, None)
     MAP_GENERATORS.pop(name, None)
+    sensors.remove_sensor_sets(name)
 
 
 def task_of_kernel_id(kernel_id: int) -> Task:
@@ -217,6 +227,6 @@ def infer_task(task=None, controllers=(), maps=()) -> str:
     return resolve_task(task, controllers, maps).name
 
 
-__all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "WALL_FOLLOWING_TASK", "get_task", "infer_start",
-           "infer_task", "make_map", "register_task", "resolve_task", "run_sensors", "run_start", "run_task",
-           "task_of_kernel_id", "task_of_sensor_set", "unregister_task"]
+__all__ = ["MAP_GENERATORS", "NAVIGATION_TASK", "TASKS", "Task", "TaskReference", "WALL_FOLLOWING_TASK", "get_task",
+           "infer_start", "infer_task", "make_map", "register_task", "resolve_task", "run_sensors", "run_start",
+           "run_task", "task_of_kernel_id", "task_of_sensor_set", "unregister_task"]
