@@ -14,7 +14,7 @@ from gebt import trees as T
 from gebt.cli import main
 from gebt.errors import GebtError
 from gebt.evolution import Engine, EvolveConfig, evolve, individual_class, kernel_evaluator, make_mapper
-from gebt.objectives import choose, parse_objectives, parse_rule
+from gebt.objectives import choose, episode_metrics, parse_objectives, parse_rule
 from helpers import interrupting
 
 MO = dict(population=16, generations=6, checkpoint_every=2, hall_of_fame=3, objectives="fitness,collisions")
@@ -42,7 +42,8 @@ def test_objectives_are_parsed_with_their_directions_and_bad_ones_refused():
 
 
 def test_bad_objective_settings_are_refused_in_one_line_before_any_folder(tmp_path):
-    cases = [(["--objectives", "fitness,colisions"], "unknown objective 'colisions' (objectives: fitness"),
+    cases = [(["--objectives", "fitness,colisions"],
+              "unknown objective 'colisions' (objectives of the wall-following task: fitness"),
              (["--objectives", "fitness,collisions", "--population", "10"], "multiple of 4"),
              (["--objectives", "fitness,collisions", "--elitism", "2"], "elitism is for one objective"),
              (["--final-rule", "collisions<=1"], "needs several objectives"),
@@ -267,3 +268,43 @@ def test_a_far_outlier_does_not_squash_the_front():
     assert not edge.get_clip_on()  # drawn on the top edge, where it passed out of view
     assert len(_starred(ax)) == 1  # select_final last: the chosen tree on the training panel
     plt.close(fig)
+
+
+def test_a_navigation_metric_is_an_objective_its_never_counted_as_its_task_declares():
+    from gebt.simulation import simulate
+
+    assert parse_objectives("fitness,rooms_visited", "navigation") == ("fitness", "rooms_visited")
+    with pytest.raises(GebtError, match="rooms_visited is an objective of the navigation task"):
+        parse_objectives("fitness,rooms_visited", "wall-following")
+    res = simulate(["baseline"], [0, 1, 2], task="navigation", duration=20.0)
+    got = episode_metrics(res, ("fitness", "start_found_time", "rooms_visited", "closest_return"))
+    assert np.isnan(res.start_found_time).all() and np.isnan(res.closest_return).any()  # never, in 20 s
+    np.testing.assert_array_equal(got["start_found_time"], np.full((1, 3), 20.0))  # the whole episode
+    np.testing.assert_array_equal(got["closest_return"], np.where(np.isnan(res.closest_return), 18 * 2 ** 0.5,
+                                                                  res.closest_return))  # the arena's diagonal
+    np.testing.assert_array_equal(got["rooms_visited"], res.rooms_visited)
+
+
+def test_a_navigation_run_on_its_own_metrics_writes_them_and_resumes_bit_identical(tmp_path):
+    from gebt.simulation import simulate
+    from gebt.world import training_seed
+
+    settings = dict(task="navigation", population=8, generations=4, duration=10.0, seed=2, checkpoint_every=1,
+                    objectives="fitness,rooms_visited,found_2_5m_time", final_rule="found_2_5m_time<=9")
+    cfg = EvolveConfig(**settings).validate()
+    straight = evolve(out=tmp_path / "s", **settings)
+    with pytest.raises(KeyboardInterrupt):
+        evolve(out=tmp_path / "r", evaluate=interrupting(kernel_evaluator(cfg), 3), **settings)
+    resumed = evolve(out=tmp_path / "r", resume=True)
+    assert resumed.logbook == straight.logbook and resumed.best == straight.best
+    for name in ("logbook.csv", "best.bt", "result.json", "pareto/pareto.csv", "pareto/fronts.csv"):
+        assert (tmp_path / "r" / name).read_bytes() == (tmp_path / "s" / name).read_bytes(), name
+    out = tmp_path / "s"
+    assert (out / "pareto/fronts.csv").read_text().splitlines()[0] == "generation,fitness,rooms_visited,found_2_5m_time"
+    assert "rooms_visited_mean" in straight.logbook[-1] and "found_2_5m_time_max" in straight.logbook[-1]
+    table = list(csv.DictReader((out / "pareto/pareto.csv").open()))
+    flown = simulate([out / "pareto" / r["file"] for r in table], [training_seed(2, 3, 0)], task="navigation",
+                     duration=10.0, noise_seed=2, sensors=cfg.sensor_set())
+    assert [float(r["train_rooms_visited"]) for r in table] == flown.rooms_visited[:, 0].tolist()
+    found = np.where(np.isnan(flown.found_2_5m_time), 10.0, flown.found_2_5m_time)[:, 0]  # never: the episode
+    assert [float(r["train_found_2_5m_time"]) for r in table] == found.tolist()

@@ -3,7 +3,9 @@ map generator, sensor set, kernel hooks and the `Task`) and one registry call, n
 
 The "goal" task: an empty 5 x 5 m room, the start in the south-west, a goal whose place is map data (north-
 east, drawn from the seed); the sensors are the three rangers and the goal's bearing; the fitness counts the
-time within GOAL_RADIUS of the goal and ends with minus the closest approach; its metric is that approach.
+time within GOAL_RADIUS of the goal and ends with minus the closest approach; its metric is that approach,
+declared with its direction (less is better), so an evolution can optimise it as an objective with nothing
+else written.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from numba import njit
 from gebt import kernel as K
 from gebt import tasks
 from gebt.errors import GebtError
+from gebt.objectives import LESS, Metric
 from gebt.layout import L_FITNESS, L_LIVE, L_X, L_Y, N_TRAJ, TaskHooks
 from gebt.sensors import Sensor, SensorSet
 from gebt.simulation import fly, simulate
@@ -107,7 +110,7 @@ class GoalTask(Task):
 
 HOOKS = TaskHooks(init, geometry, fitness, sensors, final, record, map_data=map_data, state_size=1)
 GOAL_TASK = GoalTask("goal", GOAL_SENSORS, 30.0, goal_room, TASK_ID, "reach the goal in an empty room",
-                     metrics=("closest",), record=("bearing",), hooks=HOOKS)
+                     metrics=(Metric("closest", LESS),), record=("bearing",), hooks=HOOKS)
 HOMER = """selector
     sequence
         front < 0.3
@@ -194,3 +197,49 @@ def test_the_task_flies_through_compare_and_evolve_too(goal_task, tmp_path):
                       init="random", progress=False)
     assert run.config.task == "goal" and len(run.logbook) == 2
     assert gebt.compare([tmp_path / "run", homer], maps=2, n_resamples=10).task == "goal"  # the folder names it
+
+
+def test_the_tasks_own_metric_is_an_objective_nsga2_optimises(goal_task, tmp_path):
+    """Its metric, declared with a direction in its module alone, is an objective: NSGA-II minimises it, and
+    the logbook, the front's files and the run's records carry it, its values those of the episodes."""
+    import csv
+    import json
+
+    import gebt
+    from gebt.evolution import Engine, EvolveConfig, make_mapper
+    from gebt.world import training_seed
+
+    settings = dict(task="goal", population=8, generations=3, duration=6.0, init="random", seed=5,
+                    objectives="fitness,closest", checkpoint_every=1)
+    cfg = EvolveConfig(**settings).validate()
+    assert Engine(cfg, make_mapper(cfg), None).individual.fitness.weights == (1.0, -1.0)  # closest: less is better
+    run = gebt.evolve(None, tmp_path / "run", progress=False, **settings)
+    out = tmp_path / "run"
+    assert 'objectives = "fitness,closest"' in (out / "config.toml").read_text()
+    assert json.loads((out / "result.json").read_text())["selection"]["objectives"] == ["fitness", "closest"]
+    assert list(run.logbook[0])[-4:] == ["closest_min", "closest_mean", "closest_max", "front_size"]
+    assert (out / "pareto/fronts.csv").read_text().splitlines()[0] == "generation,fitness,closest"
+    table = list(csv.DictReader((out / "pareto/pareto.csv").open()))
+    assert list(table[0]) == ["file", "chosen", "train_fitness", "train_closest"]
+    # each front tree's values are its episodes' on the last generation's training map, computed in Python
+    seed = training_seed(5, 2, 0)
+    for row in table:
+        ep = fly(gebt.load_tree(out / "pareto" / row["file"], GOAL_SENSORS), seed, task="goal", duration=6.0,
+                 noise_seed=5)
+        fitness, closest = _expected(ep)
+        assert float(row["train_closest"]) == pytest.approx(closest, abs=1e-12)
+        assert float(row["train_fitness"]) == pytest.approx(fitness, abs=1e-12)
+    assert run.logbook[-1]["closest_min"] == min(float(r["train_closest"]) for r in table)  # the front holds it
+
+
+def test_a_metric_without_a_direction_is_not_an_objective():
+    plain = GoalTask("plain", GOAL_SENSORS, 30.0, goal_room, TASK_ID, metrics=("closest",), hooks=HOOKS)
+    from gebt.objectives import parse_objectives
+
+    assert parse_objectives("fitness,closest", GOAL_TASK) == ("fitness", "closest")
+    with pytest.raises(GebtError, match=r"unknown objective 'closest' \(objectives of the plain task: fitness, "):
+        parse_objectives("fitness,closest", plain)
+    with pytest.raises(GebtError, match="a common objective, distance"):
+        GoalTask("clash", GOAL_SENSORS, 30.0, goal_room, TASK_ID, metrics=(Metric("distance", LESS),), hooks=HOOKS)
+    with pytest.raises(GebtError, match="its direction is MORE"):
+        Metric("closest", 2.0)

@@ -36,7 +36,9 @@ from .world import CRASH_MODEL_NAMES, DEFAULT_CRASH, Map
 MAX_TICKS = 10 ** 8  # an episode of more ticks (58 days at 20 Hz) is surely a typo
 MAX_RECORDED_TICKS = 2 * 10 ** 6  # a recorded trajectory (`fly`) of 21 float columns stays under 350 MB
 
-METRICS = ("fitness", "collisions", "band_time", "distance", "coverage", "lap_time", "crash_time")
+# the common per-episode metrics: the kernel's results record's, in its order (its final pose is no metric,
+# its task outputs are the task's metrics)
+METRICS = tuple(name for name in kernel.Results._fields if name not in ("final_pose", "task_out"))
 CRASH_MODELS = dict(zip(CRASH_MODEL_NAMES,
                         (kernel.CRASH_BLOCK, kernel.CRASH_STOP, kernel.CRASH_HOLD, kernel.CRASH_PREDICT)))
 
@@ -378,9 +380,9 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     crash_t = res.crash_time[0].item()
     if model[0] == kernel.CRASH_STOP and not math.isnan(crash_t):
         traj = traj[:int(round(crash_t / dt)) + 1]  # the flight ended at the crash tick
-    metrics = {name: getattr(res, name)[0].item() for name in METRICS[:-1]}  # crash_time after final_pose
-    metrics["final_pose"] = res.final_pose[0].tolist()
-    metrics["crash_time"] = crash_t
+    # the common metrics and the final pose, in the results record's order
+    metrics = {name: res.final_pose[0].tolist() if name == "final_pose" else getattr(res, name)[0].item()
+               for name in kernel.Results._fields if name != "task_out"}
     for name in ("lap_time", "crash_time"):  # never reached
         if math.isnan(metrics[name]):
             metrics[name] = None

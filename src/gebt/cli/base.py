@@ -131,6 +131,24 @@ class _LazyChoice(click.Choice):
         pass
 
 
+class _LazyHelp(click.Option):
+    """An option whose help ends with what a registry gives (`more()`), read when the help is shown: the
+    objectives the registered tasks offer load the numba kernel, not wanted at start-up."""
+
+    def __init__(self, *args, more, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.more = more
+
+    def get_help_record(self, ctx):
+        written = self.help
+        head, sep, default = written.partition(" [default:")
+        self.help = head + self.more() + sep + default
+        try:
+            return super().get_help_record(ctx)
+        finally:
+            self.help = written
+
+
 class _TaskChoice(_LazyChoice):
     """The registered tasks; with `maps`, every task with a map generator (also those the kernel cannot fly
     yet)."""

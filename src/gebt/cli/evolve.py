@@ -9,8 +9,9 @@ from pathlib import Path
 import click
 
 from ..errors import GebtError
-from .base import (PERTURB_HELP, _TaskChoice, _cluster_options, _figure_output, _flag_error, _interrupted, _model,
-                  _model_options, _setting_type, _sim_options, _start_option, _task_option, main, with_options)
+from .base import (PERTURB_HELP, _LazyHelp, _TaskChoice, _cluster_options, _figure_output, _flag_error, _interrupted,
+                   _model, _model_options, _setting_type, _sim_options, _start_option, _task_option, main,
+                   with_options)
 
 
 # --- evolution commands (evolve, plot-evolution) -----------------------------------------------------------
@@ -32,7 +33,8 @@ def _evolve_options(f):
         else:
             default = fld.metadata.get("default_help", fld.default)
             shown = f" [default: {default}]" if default != "" and "[default:" not in text else ""
-            f = click.option(flag, fld.name, type=_setting_type(fld), default=None, help=f"{text}{shown}")(f)
+            more = {"cls": _LazyHelp, "more": fld.metadata["more_help"]} if "more_help" in fld.metadata else {}
+            f = click.option(flag, fld.name, type=_setting_type(fld), default=None, help=f"{text}{shown}", **more)(f)
     return f
 
 

@@ -182,10 +182,10 @@ class Engine:
 
         self.rng = random.Random()
         self.toolbox = make_toolbox(self.cfg, self.rng, self.evaluator)
-        self.objectives = parse_objectives(self.cfg.objectives)
+        self.objectives = parse_objectives(self.cfg.objectives, self.cfg.task)  # the common ones or the task's
         self.multi = len(self.objectives) > 1
         self.algorithm = ea_nsga2 if self.multi else ea_generational
-        self.individual = individual_class(weights(self.objectives))
+        self.individual = individual_class(weights(self.objectives, self.cfg.task))
         self.other_objectives = [n for n in self.objectives if n != "fitness"]  # fitness has its statistics
         if self.hof is None:
             # distinct trees, not genotypes: many genotypes decode to one tree, and it flies the same

@@ -18,7 +18,6 @@ import tomli_w
 
 from ..errors import GebtError
 from ..grammar import DEFAULT_GRAMMAR, Grammar, Mapper
-from ..objectives import DIRECTIONS
 from ..world import CRASH_MODEL_NAMES, DEFAULT_CRASH, RECORDED_CRASH
 
 VALIDATION_GENERATION = 2 ** 20 - 1  # validation maps: a training-seed generation no run reaches
@@ -53,10 +52,20 @@ def _rssi_rules() -> tuple[str, ...]:
     return tuple(dict.fromkeys(r for t in TASKS.values() for r in t.rssi_rules))
 
 
+def _objectives_help() -> str:
+    """What --objectives offers: the common objectives, then each registered task's own."""
+    from ..objectives import COMMON
+    from ..tasks import TASKS
+
+    own = "".join(f"; {t.name} also {', '.join(t.objectives)}" for t in TASKS.values() if t.objectives)
+    return f" Every task offers {', '.join(COMMON)}{own}."
+
+
 def setting(default, help: str, **meta):
     """A field of EvolveConfig: its default, the help the CLI shows, and what `meta` adds (min, max,
     min_open, choices; `words`: how messages name it, when not its name in words; `default_help`: what the
-    help says the default is, when that is not the default's value)."""
+    help says the default is, when that is not the default's value; `more_help`: a function returning what
+    the help adds from a registry, read when the help is shown)."""
     return field(default=default, metadata={"help": help, **meta})
 
 
@@ -113,8 +122,9 @@ class EvolveConfig:
     reject_degenerate: bool = setting(False, "Undo variation that yields a tree without a condition.")
     checkpoint_every: int = setting(10, "Checkpoint every K generations.", min=1)
     # one: the thesis's GE; several: NSGA-II (gebt.objectives)
-    objectives: str = setting("fitness", f"Comma-separated metrics to optimise ({', '.join(DIRECTIONS)}); several: "
-                              "NSGA-II.")
+    objectives: str = setting("fitness", "Comma-separated metrics to optimise (several: NSGA-II), of the run's "
+                              "task's objectives (docs/evolution.md#several-objectives-better-and-safe).",
+                              more_help=_objectives_help)
     collision_penalty: float = setting(0.0, "Fitness subtracted per collision.", min=0)  # from the task's fitness
     # several objectives: how the final tree is chosen from the front (gebt.objectives)
     final_rule: str = setting("knee", "Several objectives: the final tree from the front, 'knee' or a constraint "
@@ -173,7 +183,7 @@ class EvolveConfig:
         need(self.max_wraps >= 0 and self.max_nodes >= 1, "max wraps must be >= 0 and max nodes >= 1")
         from ..objectives import parse_objectives, parse_rule
 
-        names = parse_objectives(self.objectives)
+        names = parse_objectives(self.objectives, self.task)
         need(math.isfinite(self.collision_penalty) and self.collision_penalty >= 0.0,
              f"collision penalty must be a finite number >= 0, not {self.collision_penalty}")
         if len(names) > 1:

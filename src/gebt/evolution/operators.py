@@ -177,7 +177,7 @@ def kernel_evaluator(cfg: EvolveConfig, threads: int | None = None, run_batch=No
     from ..objectives import episode_metrics, parse_objectives
     from ..simulation import simulate
 
-    names = parse_objectives(cfg.objectives)
+    names = parse_objectives(cfg.objectives, cfg.task)
 
     def evaluate(flats, map_seeds):
         result = simulate(flats, list(map_seeds), task=cfg.task, duration=cfg.duration, dt=cfg.dt,

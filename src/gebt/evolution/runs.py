@@ -477,7 +477,7 @@ def _task_description(cfg: EvolveConfig) -> dict:
     task = get_task(cfg.task)
     fitness = task.description + (f"; minus {cfg.collision_penalty:g} per collision" if cfg.collision_penalty else "")
     return {"name": task.name, "fitness": fitness, "collision_penalty": cfg.collision_penalty,
-            "objectives": list(parse_objectives(cfg.objectives))}
+            "objectives": list(parse_objectives(cfg.objectives, task))}
 
 
 class DeferredInterrupt:

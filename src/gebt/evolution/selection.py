@@ -65,7 +65,7 @@ def choose_from_front(engine: Engine) -> tuple:
         valid = engine.means(flats, seeds)
         front["validation"] = judged = {n: valid[n] for n in front["train"]}
         selection["validation_map_seeds"] = seeds
-    i = choose(np.column_stack([judged[n] for n in names]), names, cfg.final_rule)
+    i = choose(np.column_stack([judged[n] for n in names]), names, cfg.final_rule, cfg.task)
     front["flats"], front["chosen"] = flats, i
     selection["chosen"] = f"pareto/front_{i + 1:02d}.bt"
     selection["chosen_values"] = {n: float(judged[n][i]) for n in judged}

@@ -25,6 +25,7 @@ from .. import numba_cache
 from ..errors import GebtError
 from ..layout import L_FITNESS, L_LIVE, L_U, L_V, L_X, L_Y, N_TRAJ, R_FRONT, R_LEFT, R_RIGHT, R_TASK, SENS_RSSI, \
     VECTOR_MIN, TaskHooks
+from ..objectives import LESS, MORE, WHOLE_EPISODE, Metric
 from ..sensors import EXPLORATION, EXTENDED, SensorSet
 from ..world import START_CLEARANCE, Map, RoomGrid, _check_seed, point_clearance, room_walls
 from .task import Task
@@ -585,8 +586,14 @@ assert SENS_RSSI == 9  # gebt.layout's slot for the raw RSSI sample, after the n
 MAP_ROW = 3  # the kernel's per-map row: (x, y, psi) of the start, then the column edges, then the row edges
 # extra columns of a recorded trajectory: the raw RSSI sample, then the sensors past the ranges' five
 RECORD = ("rssi", "rssi_direction", "wall_direction", "rssi_level", "returning")
-METRICS = ("start_found_time", "rooms_visited", "furthest_distance", "x_max", "y_max", "time_at_start",
-           "closest_return", "found_1m_time", "found_2_5m_time", "reentry_time", "return_time")
+# the episode's metrics (`episode_metrics`, the kernel's `final`), each with its direction as an objective and
+# what a "never" (NaN) counts as there: a time never reached the whole episode, a return that never left the
+# start room the arena's diagonal (no nearer than its far corner)
+METRICS = (Metric("start_found_time", LESS, WHOLE_EPISODE), Metric("rooms_visited", MORE),
+           Metric("furthest_distance", MORE), Metric("x_max", MORE), Metric("y_max", MORE),
+           Metric("time_at_start", MORE), Metric("closest_return", LESS, ARENA * math.sqrt(2.0)),
+           Metric("found_1m_time", LESS, WHOLE_EPISODE), Metric("found_2_5m_time", LESS, WHOLE_EPISODE),
+           Metric("reentry_time", LESS, WHOLE_EPISODE), Metric("return_time", LESS, WHOLE_EPISODE))
 
 
 def map_row(m: Map) -> list[float]:

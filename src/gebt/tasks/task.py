@@ -18,6 +18,7 @@ from typing import Callable
 import numpy as np
 
 from ..errors import GebtError
+from ..objectives import COMMON
 from ..sensors import SensorSet
 from ..world import Map
 
@@ -47,8 +48,10 @@ class Task(ABC):
     * `kernel_id`: the kernel's task id (its compiled copies of the tick loop are named by it) and `hooks`:
       its kernel hooks, a gebt.layout.TaskHooks (a task that flies another's shares its id and hooks)
     * `description`: one line, the fitness included
-    * `metrics`: the names of the kernel's per-episode task outputs (BatchResult.extra, results.csv's
-      columns after the shared ones); `record` the extra columns of a recorded trajectory
+    * `metrics`: the names of the kernel's per-episode task outputs (its `final` hook's, BatchResult.extra,
+      results.csv's columns after the shared ones), each a gebt.objectives.Metric with its direction and
+      `never` where an evolution may optimise it (`objectives`: they join the common ones); `record` the
+      extra columns of a recorded trajectory
 
     Presentation (class attributes a task module sets):
 
@@ -76,7 +79,7 @@ class Task(ABC):
     make_map: Callable[[int], Map]  # seed -> map
     kernel_id: int
     description: str = ""
-    metrics: tuple = ()  # the names of the kernel's per-episode task outputs (BatchResult.extra)
+    metrics: tuple = ()  # the names of the kernel's per-episode task outputs (BatchResult.extra): str or Metric
     record: tuple = ()  # the extra columns of a recorded trajectory
     # the start placements a task's maps can have, the default first (with several, `make_map(seed, start=...)`
     # takes one), and the one its map files and run folders that name none were made with
@@ -102,6 +105,16 @@ class Task(ABC):
     def __post_init__(self):
         if not self.sensor_sets:
             object.__setattr__(self, "sensor_sets", (self.sensors,))
+        clash = [m for m in self.metrics if m in COMMON]
+        if clash or len(set(self.metrics)) != len(self.metrics):
+            raise GebtError(f"task {self.name!r}: its metrics {', '.join(self.metrics)} name "
+                            f"{f'a common objective, {clash[0]}' if clash else 'one twice'}")
+
+    @property
+    def objectives(self) -> dict:
+        """Its metrics an evolution can optimise beside the common ones (gebt.objectives.offered): those
+        declared as a gebt.objectives.Metric with a direction, by name."""
+        return {str(m): m for m in self.metrics if getattr(m, "direction", 0.0)}
 
     def __repr__(self) -> str:
         return f"{type(self).__name__}({self.name!r})"
