@@ -50,11 +50,24 @@ def test_bad_objective_settings_are_refused_in_one_line_before_any_folder(tmp_pa
              (["--objectives", "fitness,collisions", "--final-rule", "coverage<=1"], "not one of the run's"),
              (["--objectives", "fitness,collisions", "--final-rule", "collisions<1"], "must be 'knee' or"),
              (["--collision-penalty", "-1"], "'--collision-penalty': -1.0 is not in the range"),
-             (["--objectives", "collisions"], "a single objective is the task's fitness")]
+             (["--objectives", "collisions"], "a single objective is the task's fitness"),
+             (["--task", "navigation", "--objectives", "fitness,rooms"], "unknown objective 'rooms' (objectives of "
+              "the navigation task: fitness, collisions, coverage, lap_time, band_time, distance, start_found_time, "),
+             (["--objectives", "fitness,start_found_time"], "start_found_time is an objective of the navigation "
+              "task (--task)"),
+             (["--task", "navigation", "--objectives", "fitness,x_max", "--population", "8", "--final-rule",
+               "y_max>=1"], "'y_max' is not one of the run's objectives (fitness, x_max)")]
     for args, message in cases:
         r = CliRunner().invoke(main, ["evolve", *args, "-q", "-o", str(tmp_path / "r")])
         assert r.exit_code == 2 and message in r.output, (args, r.output)
         assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+def test_evolve_help_lists_every_tasks_objectives():
+    text = " ".join(CliRunner().invoke(main, ["evolve", "--help"]).output.split())
+    assert ("Every task offers fitness, collisions, coverage, lap_time, band_time, distance; navigation also "
+            "start_found_time, rooms_visited, furthest_distance, x_max, y_max, time_at_start, closest_return, "
+            "found_1m_time, found_2_5m_time, reentry_time, return_time. [default: fitness]") in text
 
 
 def test_choose_knee_and_constraints_on_a_hand_made_front():
@@ -67,6 +80,10 @@ def test_choose_knee_and_constraints_on_a_hand_made_front():
     assert choose(front, names, "collisions<=-1") == 3  # none meets it: the one that misses it least
     assert choose(front, names, "fitness>=7.9") == 1  # best collisions (least) among fitness >= 7.9
     assert parse_rule("knee", names) == ("knee",)
+    # a task's objective by its own direction: less is better as collisions, more is better the other way
+    assert choose(front, ("fitness", "start_found_time"), "knee", "navigation") == 2
+    assert choose(front, ("fitness", "rooms_visited"), "knee", "navigation") == 0  # the first dominates
+    assert choose(front, ("fitness", "found_2_5m_time"), "found_2_5m_time<=0.9", "navigation") == 2
 
 
 def test_engine_front_is_deaps_first_non_dominated_front_on_a_hand_made_problem():

@@ -50,7 +50,7 @@ class Metric(str):
 
 COMMON = (Metric("fitness", MORE), Metric("collisions", LESS), Metric("coverage", MORE),
           Metric("lap_time", LESS, never=WHOLE_EPISODE), Metric("band_time", MORE), Metric("distance", MORE))
-DIRECTIONS = {m: m.direction for m in COMMON}  # the common objectives' directions (+1 more, -1 less is better)
+DIRECTIONS = {str(m): m.direction for m in COMMON}  # the common objectives' directions (+1 more, -1 less is better)
 
 
 def offered(task=None) -> dict[str, Metric]:

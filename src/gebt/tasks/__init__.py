@@ -12,7 +12,7 @@ evolve):
 
 1. a module here: its map generator, a `Task` subclass implementing the abstract methods (`describe_map`,
    `outcome`, `summary_line`) and overriding what it has more to say about (the defaults say nothing), and
-   its instance;
+   its instance (its `metrics` declared as gebt.objectives.Metric with a direction are objectives too);
 2. one line in this file: `register_task(MY_TASK)`;
 3. when it reads sensors no set has yet: its sensor set in gebt.sensors (SENSOR_SETS); when it has a baseline
    tree: the `.bt` file in gebt/data, named in `Task.baselines`;
