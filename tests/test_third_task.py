@@ -232,6 +232,19 @@ def test_the_tasks_own_metric_is_an_objective_nsga2_optimises(goal_task, tmp_pat
     assert run.logbook[-1]["closest_min"] == min(float(r["train_closest"]) for r in table)  # the front holds it
 
 
+def test_gebt_evolve_offers_the_tasks_metric_in_its_help_and_errors(goal_task, tmp_path):
+    from click.testing import CliRunner
+
+    from gebt.cli import main
+
+    text = " ".join(CliRunner().invoke(main, ["evolve", "--help"]).output.split())
+    assert "; goal also closest." in text
+    r = CliRunner().invoke(main, ["evolve", "--task", "goal", "--objectives", "fitness,closer", "-q", "-o",
+                                  str(tmp_path / "r")])
+    assert r.exit_code == 2 and r.output.strip().endswith("band_time, distance, closest)"), r.output
+    assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
 def test_a_metric_without_a_direction_is_not_an_objective():
     plain = GoalTask("plain", GOAL_SENSORS, 30.0, goal_room, TASK_ID, metrics=("closest",), hooks=HOOKS)
     from gebt.objectives import parse_objectives
