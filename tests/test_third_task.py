@@ -5,8 +5,9 @@ registry call, nothing in gebt edited.
 The "goal" task: an empty 5 x 5 m room, the start in the south-west, a goal whose place is map data (north-
 east, drawn from the seed); the sensors are the three rangers and the goal's bearing (its own); the fitness
 counts the time within GOAL_RADIUS of the goal and ends with minus the closest approach; its metric is that
-approach. Its twin (`GoalReference`) flies through gebt.sim.reference's episode against the kernel, and its
-`sensor_rows` let gebt.sim.trace re-tick a tree over a recorded episode.
+approach, declared with its direction (less is better), so an evolution can optimise it as an objective with
+nothing else written. Its twin (`GoalReference`) flies through gebt.sim.reference's episode against the
+kernel, and its `sensor_rows` let gebt.sim.trace re-tick a tree over a recorded episode.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from numba import njit
 from gebt.sim import kernel as K
 from gebt import tasks
 from gebt.errors import GebtError
+from gebt.objectives import LESS, Metric
 from gebt.sim.layout import L_FITNESS, L_LIVE, L_X, L_Y, N_TRAJ, TaskHooks
 from gebt.sim.reference import reference_episode
 from gebt.sensors import Sensor, SensorSet
@@ -146,7 +148,7 @@ class GoalTask(Task):
 
 HOOKS = TaskHooks(init, geometry, fitness, sensors, final, record, map_data=map_data, state_size=1)
 GOAL_TASK = GoalTask("goal", GOAL_SENSORS, 30.0, goal_room, TASK_ID, "reach the goal in an empty room",
-                     metrics=("closest",), record=("bearing",), hooks=HOOKS)
+                     metrics=(Metric("closest", LESS),), record=("bearing",), hooks=HOOKS)
 HOMER = """selector
     sequence
         front < 0.3
@@ -290,3 +292,62 @@ def test_its_sensor_set_is_known_by_name_while_it_is_registered(goal_task, tmp_p
     tasks.unregister_task("goal")
     assert "goal" not in sensors.SENSOR_SETS and "wall-following" in sensors.SENSOR_SETS
     tasks.register_task(GOAL_TASK)  # for the fixture to unregister
+
+
+def test_the_tasks_own_metric_is_an_objective_nsga2_optimises(goal_task, tmp_path):
+    """Its metric, declared with a direction in its module alone, is an objective: NSGA-II minimises it, and
+    the logbook, the front's files and the run's records carry it, its values those of the episodes."""
+    import csv
+    import json
+
+    import gebt
+    from gebt.evolution import Engine, EvolveConfig, make_mapper
+    from gebt.world import training_seed
+
+    settings = dict(task="goal", population=8, generations=3, duration=6.0, init="random", seed=5,
+                    objectives="fitness,closest", checkpoint_every=1)
+    cfg = EvolveConfig(**settings).validate()
+    assert Engine(cfg, make_mapper(cfg), None).individual.fitness.weights == (1.0, -1.0)  # closest: less is better
+    run = gebt.evolve(None, tmp_path / "run", progress=False, **settings)
+    out = tmp_path / "run"
+    assert 'objectives = "fitness,closest"' in (out / "config.toml").read_text()
+    assert json.loads((out / "result.json").read_text())["selection"]["objectives"] == ["fitness", "closest"]
+    assert list(run.logbook[0])[-4:] == ["closest_min", "closest_mean", "closest_max", "front_size"]
+    assert (out / "pareto/fronts.csv").read_text().splitlines()[0] == "generation,fitness,closest"
+    table = list(csv.DictReader((out / "pareto/pareto.csv").open()))
+    assert list(table[0]) == ["file", "chosen", "train_fitness", "train_closest"]
+    # each front tree's values are its episodes' on the last generation's training map, computed in Python
+    seed = training_seed(5, 2, 0)
+    for row in table:
+        ep = fly(gebt.load_tree(out / "pareto" / row["file"], GOAL_SENSORS), seed, task="goal", duration=6.0,
+                 noise_seed=5)
+        fitness, closest = _expected(ep)
+        assert float(row["train_closest"]) == pytest.approx(closest, abs=1e-12)
+        assert float(row["train_fitness"]) == pytest.approx(fitness, abs=1e-12)
+    assert run.logbook[-1]["closest_min"] == min(float(r["train_closest"]) for r in table)  # the front holds it
+
+
+def test_gebt_evolve_offers_the_tasks_metric_in_its_help_and_errors(goal_task, tmp_path):
+    from click.testing import CliRunner
+
+    from gebt.cli import main
+
+    text = " ".join(CliRunner().invoke(main, ["evolve", "--help"]).output.split())
+    assert "; goal also closest." in text
+    r = CliRunner().invoke(main, ["evolve", "--task", "goal", "--objectives", "fitness,closer", "-q", "-o",
+                                  str(tmp_path / "r")])
+    assert r.exit_code == 2 and r.output.strip().endswith("band_time, distance, closest)"), r.output
+    assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "r").exists()
+
+
+def test_a_metric_without_a_direction_is_not_an_objective():
+    plain = GoalTask("plain", GOAL_SENSORS, 30.0, goal_room, TASK_ID, metrics=("closest",), hooks=HOOKS)
+    from gebt.objectives import parse_objectives
+
+    assert parse_objectives("fitness,closest", GOAL_TASK) == ("fitness", "closest")
+    with pytest.raises(GebtError, match=r"unknown objective 'closest' \(objectives of the plain task: fitness, "):
+        parse_objectives("fitness,closest", plain)
+    with pytest.raises(GebtError, match="a common objective, distance"):
+        GoalTask("clash", GOAL_SENSORS, 30.0, goal_room, TASK_ID, metrics=(Metric("distance", LESS),), hooks=HOOKS)
+    with pytest.raises(GebtError, match="its direction is MORE"):
+        Metric("closest", 2.0)

@@ -13,7 +13,8 @@ evolve):
 1. a module here: its map generator, its sensor sets (gebt.sensors.SensorSet; registering the task makes them
    known by name: `# sensors:` lines, --sensors, run folders), a `Task` subclass implementing the abstract
    methods (`describe_map`, `outcome`, `summary_line`) and overriding what it has more to say about (the
-   defaults say nothing), and its instance;
+   defaults say nothing), and its instance (its `metrics` declared as gebt.objectives.Metric with a direction
+   are objectives too);
 2. one line in this file: `register_task(MY_TASK)`;
 3. when it has a baseline tree: the `.bt` file in gebt/data, named in `Task.baselines`;
 4. when it flies kernel hooks of its own (rather than an existing task's: a subclass of that task's class, its
