@@ -369,7 +369,7 @@ def compare(controllers, maps: int = 100, map_seed: int = 0, duration: float | N
     }
     if res.perturb:  # only then: a nominal comparison's summary is as it was
         summary["settings"]["perturb"] = res.perturb
-    if len(task.starts) > 1:  # only then: a wall-following summary is as it was
+    if task.start_choice:  # only then: a wall-following summary is as it was
         summary["settings"]["start"] = start
     return Comparison(names, specs, seeds, metrics, summary, nulls, ref_index)
 

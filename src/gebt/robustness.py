@@ -277,6 +277,6 @@ def robustness(controllers, maps: int = 100, *, perturb=None, preset=None, map_s
                 "noise_seed": res.noise_seed, "crash": res.crash, "crash_threshold": res.crash_threshold,
                 "sensor_period": res.sensor_period,
                 "controllers": [{"name": n, "spec": s.spec, "source": s.source} for n, s in zip(names, specs)]}
-    if len(task.starts) > 1:  # only then: a wall-following study's settings are as they were
+    if task.start_choice:  # only then: a wall-following study's settings are as they were
         settings["start"] = start
     return Robustness(names, conditions, seeds, fitness, collisions, sweep, settings)

@@ -213,7 +213,7 @@ class EvolveConfig:
         from ..tasks import get_task
 
         placement = self.placement()  # checked for every task; written in where the task has a choice
-        if len(get_task(self.task).starts) > 1:  # (so a validated wall-following config switched to navigation
+        if get_task(self.task).start_choice:  # (so a validated wall-following config switched to navigation
             self.start = placement  # by dataclasses.replace still gets navigation's default)
         sensors = self.sensor_set()
         if len(get_task(self.task).sensor_sets) > 1:

@@ -199,7 +199,13 @@ class Task(ABC):
     def map(self, seed: int, start: str | None = None) -> Map:
         """The map of this task's generator for `seed`, its start placed as `start` says (None: the default)."""
         start = self.check_start(start)
-        return self.make_map(seed, start=start) if len(self.starts) > 1 else self.make_map(seed)
+        return self.make_map(seed, start=start) if self.start_choice else self.make_map(seed)
+
+    @property
+    def start_choice(self) -> bool:
+        """Whether its maps' start placement is a choice (`starts` holds several): only then do its maps, run
+        folders and summaries record one."""
+        return len(self.starts) > 1
 
     def check_start(self, start: str | None) -> str:
         """`start` (None: the default placement) checked against this task's placements."""
