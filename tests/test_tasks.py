@@ -229,3 +229,15 @@ def test_the_summary_constants_moved_to_the_tasks_still_read_from_their_old_modu
     from gebt.world import random_room  # the generator's old home
 
     assert random_room(3).same_as(wf.map(3))
+
+
+def test_a_sensor_set_that_would_overwrite_a_slot_the_hooks_fill_is_refused():
+    from gebt.sensors import SensorSet, change_sensor
+    from gebt.tasks import NAVIGATION_TASK
+
+    extended = NAVIGATION_TASK.sensor_set("extended")  # nine sensors, and the raw RSSI sample in the tenth slot
+    ten = SensorSet("ten", (*extended.sensors, change_sensor("d_front")), extended.rssi_rule, extended.rssi_window)
+    with pytest.raises(GebtError, match=r"its sensors need 11 floats of the kernel's 10 \(its hooks fill 1 past"):
+        register_task(dataclasses.replace(NAVIGATION_TASK, name="nav10", sensor_sets=(*NAVIGATION_TASK.sensor_sets,
+                                                                                       ten)))
+    assert "nav10" not in TASKS and "ten" not in SENSOR_SETS

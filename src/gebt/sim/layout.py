@@ -48,7 +48,7 @@ N_SENSORS_MAX = 10  # the sensor vector's slots (navigation: its nine sensors an
 N_TASK_OUT = 16  # per-episode task outputs (navigation: 11)
 MAP_DATA_MAX = 8  # floats of per-map task data after the start pose (navigation: the room grid's edges)
 MAP_ROW_WIDTH = 3 + MAP_DATA_MAX  # a map's row of MapPack.starts: the start pose (x, y, psi), then its data
-SENS_RSSI = 9  # the slot of a beacon task's raw RSSI sample of the tick (SGBA's navigator reads it)
+SENS_RSSI = N_SENSORS_MAX - 1  # the last slot: a beacon task's raw RSSI sample of the tick (SGBA's navigator reads it)
 
 
 class TaskHooks(NamedTuple):
@@ -75,6 +75,9 @@ class TaskHooks(NamedTuple):
       on; returns the column after them.
     normals: the standard normals the task draws a tick (0 or 1), after the rangers', from the map's stream.
     map_data: (Map) -> list of at most MAP_DATA_MAX floats, the task's per-map data (in Python, at packing).
+    state_size, sensor_slots: the tstate floats it uses; the slots of the sensor vector it fills past the
+      sensors themselves, the vector's last (a beacon task's raw RSSI sample in SENS_RSSI): a set's sensors
+      and these share N_SENSORS_MAX.
     """
 
     init: Callable
@@ -86,3 +89,4 @@ class TaskHooks(NamedTuple):
     normals: int = 0
     map_data: Callable = lambda m: []
     state_size: int = 0  # floats of tstate it uses (checked against TSTATE_SIZE)
+    sensor_slots: int = 0  # slots of the sensor vector it fills past the sensors, at its end (beacon: SENS_RSSI)

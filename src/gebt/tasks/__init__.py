@@ -64,10 +64,14 @@ def register_task(task: Task) -> Task:
     if not isinstance(task.hooks, layout.TaskHooks):
         raise GebtError(f"task {task.name!r} has no kernel hooks (a gebt.sim.layout.TaskHooks)")
     for what, n, most in (("state", task.hooks.state_size, layout.TSTATE_SIZE),
-                          ("sensors", max(len(s) for s in task.sensor_sets), layout.N_SENSORS_MAX),
+                          ("sensors", max(len(s) for s in task.sensor_sets) + task.hooks.sensor_slots,
+                           layout.N_SENSORS_MAX),
                           ("metrics", len(task.metrics), layout.N_TASK_OUT)):
         if n > most:
-            raise GebtError(f"task {task.name!r}: its {what} need {n} floats of the kernel's {most}")
+            more = f" (its hooks fill {task.hooks.sensor_slots} past them)" if what == "sensors" and \
+                task.hooks.sensor_slots else ""
+            raise GebtError(f"task {task.name!r}: its {what} need {n} floats of the kernel's {most}{more}; "
+                            "gebt.sim.layout sets how many")
     sensors.add_sensor_sets(task.name, task.sensor_sets)  # (checked first: nothing registered on a refusal)
     TASKS[task.name] = task
     MAP_GENERATORS[task.name] = task.make_map

@@ -946,7 +946,7 @@ def kernel_record(sens, traj, k):
 
 
 HOOKS = TaskHooks(init, kernel_geometry, kernel_fitness, kernel_sensors, kernel_final, kernel_record, normals=1,
-                  map_data=map_row, state_size=T_STATE_SIZE)
+                  map_data=map_row, state_size=T_STATE_SIZE, sensor_slots=1)
 
 
 def outcome(metrics: dict) -> str:
