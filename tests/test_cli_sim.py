@@ -122,3 +122,12 @@ def test_an_episode_writes_the_files_gebt_simulate_writes(tmp_path):
     assert sorted(names) == sorted(p.name for p in (tmp_path / "cli").iterdir())
     for name in ("trajectory.csv", "metrics.json", "trace.csv"):
         assert (tmp_path / "api" / name).read_text() == (tmp_path / "cli" / name).read_text(), name
+
+
+def test_a_log_path_it_cannot_write_leaves_no_episode_files(tmp_path):
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    r = run("simulate", "baseline", "--duration", "3", "-o", str(tmp_path / "out"), "--log-csv",
+            str(blocker / "log.csv"))
+    assert r.exit_code == 2 and f"({blocker} is a file, not a folder)" in r.output, r.output
+    assert len(r.output.strip().splitlines()) == 1 and not (tmp_path / "out").exists()

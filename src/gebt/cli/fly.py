@@ -103,13 +103,13 @@ def simulate(controller, map_seed, map_file, empty, task, duration, dt, sensor_n
     episode = fly(controller, m, task=task, duration=duration, dt=dt, sensor_noise=sensor_noise, noise_seed=noise_seed,
                   trace=trace, perturb=perturb, start=infer_start(task, start, [controller]),
                   **_model(crash, crash_threshold, sensor_period))
-    written = episode.write(output, gif=gif, map_file=map_file)
-    if log_csv:
+    if log_csv:  # first: a log path it cannot write leaves no episode files behind
         from ..fileio import write_text
         from ..flight import flight_log_csv
 
         write_text(log_csv, flight_log_csv(episode))
         click.echo(f"wrote {log_csv}", err=True)
+    written = episode.write(output, gif=gif, map_file=map_file)
     mt = episode.metrics
     how = task.summary_line(mt)
     click.echo(f"{episode.controller} on {episode.map.generator}"
