@@ -214,3 +214,11 @@ def test_tree_commands_take_a_run_folder_as_its_best_tree(tmp_path):
     (tmp_path / "empty").mkdir()
     r = CliRunner().invoke(main, ["show", str(tmp_path / "empty")])
     assert r.exit_code == 2 and "must be an evolve run folder with a best.bt" in r.output
+
+
+def test_sensors_is_a_choice_of_the_tasks_sets_and_another_tasks_set_names_its_task(tmp_path):
+    r = run("evolve", "--sensors", "nope", "-q", "-o", str(tmp_path / "a"))
+    assert r.exit_code == 2 and "'wall-following', 'exploration', 'extended'" in r.output
+    r = run("evolve", "--sensors", "extended", "-q", "-o", str(tmp_path / "b"))
+    assert r.exit_code == 2 and r.output.strip().endswith("extended is a sensor set of the navigation task (--task)")
+    assert not (tmp_path / "a").exists() and not (tmp_path / "b").exists()

@@ -46,6 +46,13 @@ def _start_placements() -> tuple[str, ...]:
     return tuple(dict.fromkeys(s for t in ordered for s in t.starts))
 
 
+def _sensor_sets() -> tuple[str, ...]:
+    """Every task's sensor sets, by name (each task's default first)."""
+    from ..tasks import TASKS
+
+    return tuple(dict.fromkeys(s.name for t in TASKS.values() for s in t.sensor_sets))
+
+
 def _rssi_rules() -> tuple[str, ...]:
     """Every task's RSSI rules (`Task.rssi_rules`: navigation's), each task's default first."""
     from ..tasks import TASKS
@@ -142,7 +149,7 @@ class EvolveConfig:
     # window (s); empty or 0: the set's, which `validate` writes in for a task with a choice
     sensors: str = setting("", "Sensor set the trees read: navigation's exploration (the thesis's seven) or "
                            "extended (+ rssi_level, returning); docs/navigation.md#the-rssi-sensors [default: the "
-                           "task's].")
+                           "task's].", choices=_sensor_sets)
     rssi_rule: str = setting("", "Navigation: rssi_direction's rule, second-difference (the thesis's) or "
                              "first-difference [default: the sensor set's: exploration second-difference, extended "
                              "first-difference].", choices=_rssi_rules)

@@ -167,7 +167,12 @@ class Task(ABC):
         name = sensors.name if isinstance(sensors, SensorSet) else sensors
         found = next((s for s in sets if s.name == name), None) if name is not None else sets[0]
         if found is None:
-            raise GebtError(f"the {self.name} task's sensor sets are {', '.join(s.name for s in sets)}, not {name!r}")
+            from . import TASKS
+
+            owners = [t.name for t in TASKS.values() if t is not self and name in [s.name for s in t.sensor_sets]]
+            where = f"; {name} is a sensor set of the {' and '.join(owners)} task (--task)" if owners else ""
+            raise GebtError(f"the {self.name} task's sensor sets are {', '.join(s.name for s in sets)}, not "
+                            f"{name!r}{where}")
         if isinstance(sensors, SensorSet):
             if sensors.sensors != found.sensors:
                 raise GebtError(f"the sensor set {name!r} is not the {self.name} task's")
