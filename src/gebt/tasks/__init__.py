@@ -22,8 +22,9 @@ evolve):
    fitness, sensors, final, record, map_data, within gebt.sim.layout's sizes) and a `kernel_id` of its own; the
    kernel compiles a copy of its tick loop with them; and, in the same module, their pure-Python twin
    (`Task.reference`, a gebt.tasks.task.TaskReference, which gebt.sim.reference's episode flies for the tests'
-   tick-by-tick comparison) and `Task.sensor_rows` (the sensor vectors of a recorded episode, for `gebt trace`
-   and the replay); tests/test_third_task.py's goal task does all of 4 in its test file.
+   tick-by-tick comparison) and `Task.sensor_rows` (the sensor vectors of a recorded episode, for `simulate
+   --trace`, the replay and `flight --tree`); tests/test_third_task.py's goal task does all of 4 in its test
+   file.
 
 Nothing else: the simulator, its pure-Python reference, the trace, compare, study, robustness, the replay, the
 plots and the CLI read the task through `Task` (gebt/export/c.py too, but for a sensor the Crazyflie app must
