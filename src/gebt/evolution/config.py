@@ -89,7 +89,7 @@ MODEL_HELP = {
 }
 START_HELP = ("Navigation start placement: wall (0.3-0.5 m from a wall of the south-west room, heading along it; "
               "the default) or open (SPEC 11's open floor, >= 0.5 m from every wall, any heading; what runs and "
-              "maps that name none were made with). docs/navigation.md#start-placement")
+              "maps that name none were made with); docs/navigation.md#start-placement.")
 
 
 @dataclass
