@@ -191,20 +191,8 @@ def _task_option(what: str = "fly in"):
                              "wall-following].")
 
 
-class _SensorSetChoice(_LazyChoice):
-    """The sensor sets of the registered tasks."""
-
-    def __init__(self):
-        def names():
-            from ..tasks import TASKS
-
-            return dict.fromkeys(s.name for t in TASKS.values() for s in t.sensor_sets)
-
-        super().__init__(names)
-
-
 _sensors_option = click.option(
-    "--sensors", "sensor_set", default=None, type=_SensorSetChoice(),
+    "--sensors", "sensor_set", default=None, type=_setting_type(_setting("sensors")),
     help="The sensor set the tree reads [default: the one its run folder or its file's '# sensors:' line names, "
          "else the task's].")
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import click
 
 from ..errors import GebtError
-from .base import _SensorSetChoice, _TaskChoice, _model, _model_options, main, with_options
+from .base import _TaskChoice, _model, _model_options, _setting, _setting_type, main, with_options
 
 
 @main.command()
@@ -28,7 +28,7 @@ from .base import _SensorSetChoice, _TaskChoice, _model, _model_options, main, w
               help="The --evolve run's objectives (several: NSGA-II), to compare its cost outside the kernel.")
 @click.option("--perturb", metavar="PRESET|FILE", help="Instead: the batch nominal and under this perturbation, "
               "alternating for 6 rounds (one thread unless --threads), and the ratio of their rates.")
-@click.option("--sensors", "sensor_set", type=_SensorSetChoice(), default=None,
+@click.option("--sensors", "sensor_set", type=_setting_type(_setting("sensors")), default=None,
               help="The sensor set the task's batch reads (mutants of that set's baseline); another than the task's "
                    "default also flies the default set's batch, for their cost ratio per agent-step [default: the "
                    "task's].")

@@ -47,10 +47,10 @@ def _start_placements() -> tuple[str, ...]:
 
 
 def _sensor_sets() -> tuple[str, ...]:
-    """Every task's sensor sets, by name (each task's default first)."""
-    from ..tasks import TASKS
+    """Every registered task's sensor sets, by name (gebt.sensors.SENSOR_SETS, each task's default first)."""
+    from ..sensors import SENSOR_SETS
 
-    return tuple(dict.fromkeys(s.name for t in TASKS.values() for s in t.sensor_sets))
+    return tuple(SENSOR_SETS)
 
 
 def _rssi_rules() -> tuple[str, ...]:

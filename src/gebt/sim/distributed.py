@@ -205,8 +205,6 @@ def _connect(d, scheduler: str):
     Dask's own timeout does not cover a peer that accepts the connection and never speaks Dask (a web
     server on the port hangs the handshake; some answers even crash it), so the connection is made in a
     daemon thread the caller waits for a bounded time."""
-    import threading
-
     result = {}
 
     def connect():

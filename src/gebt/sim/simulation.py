@@ -40,6 +40,15 @@ MAX_RECORDED_TICKS = 2 * 10 ** 6  # a recorded trajectory (`fly`) of 21 float co
 # the common per-episode metrics: the kernel's results record's, in its order (its final pose is no metric,
 # its task outputs are the task's metrics)
 METRICS = tuple(name for name in kernel.Results._fields if name not in ("final_pose", "task_out"))
+NEVER_REACHED = ("lap_time", "crash_time")  # common metrics that are NaN when what they time never happened
+
+
+def _nan_as_none(metrics: dict, names) -> dict:
+    """`metrics` with each of `names` it holds that is NaN ("never") as None, as JSON and the tables read it."""
+    for name in names:
+        if name in metrics and math.isnan(metrics[name]):
+            metrics[name] = None
+    return metrics
 CRASH_MODELS = dict(zip(CRASH_MODEL_NAMES,
                         (kernel.CRASH_BLOCK, kernel.CRASH_STOP, kernel.CRASH_HOLD, kernel.CRASH_PREDICT)))
 
@@ -96,10 +105,8 @@ class BatchResult:
 
     def metrics(self, i: int, j: int) -> dict:
         """The metrics of tree i on map j as plain numbers (JSON-ready; a missing lap or crash time is None)."""
-        out = {name: getattr(self, name)[i, j].item() for name in self.names_of_metrics}
-        for name in ("lap_time", "crash_time", *self.extra):  # a time never reached, a return never made
-            if name in out and math.isnan(out[name]):
-                out[name] = None
+        out = _nan_as_none({name: getattr(self, name)[i, j].item() for name in self.names_of_metrics},
+                           (*NEVER_REACHED, *self.extra))  # a time never reached, a return never made
         out["final_pose"] = self.final_pose[i, j].tolist()
         return out
 
@@ -408,11 +415,8 @@ def fly(tree, map, *, task="wall-following", duration=None, dt=0.05, sensor_nois
     # the common metrics and the final pose, in the results record's order
     metrics = {name: res.final_pose[0].tolist() if name == "final_pose" else getattr(res, name)[0].item()
                for name in kernel.Results._fields if name != "task_out"}
-    for name in ("lap_time", "crash_time"):  # never reached
-        if math.isnan(metrics[name]):
-            metrics[name] = None
-    for value, name in zip(res.task_out[0].tolist(), task.metrics):
-        metrics[name] = None if math.isnan(value) else value
+    metrics.update(zip(task.metrics, res.task_out[0].tolist()))
+    _nan_as_none(metrics, (*NEVER_REACHED, *task.metrics))
     settings = {"task": task.name, "controller": controller.name, "map_seed": m.seed, "generator": m.generator,
                 "duration": duration, "dt": dt, "sensor_noise": sigma, "noise_seed": noise_seed,
                 "crash": crash, "crash_threshold": model[1], "sensor_period": float(sensor_period)}

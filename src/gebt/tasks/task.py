@@ -167,10 +167,10 @@ class Task(ABC):
         name = sensors.name if isinstance(sensors, SensorSet) else sensors
         found = next((s for s in sets if s.name == name), None) if name is not None else sets[0]
         if found is None:
-            from . import TASKS
+            from . import task_of_sensor_set
 
-            owners = [t.name for t in TASKS.values() if t is not self and name in [s.name for s in t.sensor_sets]]
-            where = f"; {name} is a sensor set of the {' and '.join(owners)} task (--task)" if owners else ""
+            owner = task_of_sensor_set(name)
+            where = f"; {name} is a sensor set of the {owner} task (--task)" if owner else ""
             raise GebtError(f"the {self.name} task's sensor sets are {', '.join(s.name for s in sets)}, not "
                             f"{name!r}{where}")
         if isinstance(sensors, SensorSet):
