@@ -364,7 +364,6 @@ def load_tree(spec: str | os.PathLike, sensors: SensorSet = WALL_FOLLOWING, task
         from .tasks import get_task
 
         sensors = get_task(task).sensors
-    from .errors import GebtError
     from .fileio import read_text
 
     spec = str(spec)

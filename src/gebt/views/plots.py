@@ -386,7 +386,6 @@ def save_trajectory_animation(episode, path, max_frames: int = 240, fps: int = 1
     atomically."""
     import os
     import tempfile
-    from pathlib import Path
 
     import numpy as np
     from matplotlib.animation import FuncAnimation, PillowWriter
