@@ -188,3 +188,16 @@ def test_a_peer_that_accepts_and_never_speaks_dask_is_an_error_not_a_hang(monkey
     finally:
         server.close()
     assert accepted  # it was reached, and silent
+
+
+def test_a_workers_dask_error_log_does_not_reach_the_commands_stderr(tmp_path):
+    """Dask's worker processes log at ERROR, with a traceback, when a heartbeat meets the cluster's shutdown
+    (seen under load after Ctrl-C): gebt's LocalCluster silences their logs below CRITICAL."""
+    script = tmp_path / "shout.py"
+    script.write_text("import logging\nfrom gebt.sim.distributed import cluster\n\n\ndef shout():\n"
+                      "    logging.getLogger('distributed.worker').error('a worker ERROR log')\n    return 1\n\n\n"
+                      "if __name__ == '__main__':\n    with cluster(workers=1) as client:\n"
+                      "        print(sum(client.run(shout).values()))\n")
+    r = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0 and r.stdout.strip() == "1", r.stderr
+    assert "a worker ERROR log" not in r.stderr, r.stderr

@@ -63,8 +63,12 @@ def cluster(scheduler: str | None = None, workers: int | None = None):
             interrupted = False
             try:
                 with _workers_spawned_deaf_to_sigint():
+                    # the worker processes' Dask logs silenced up to CRITICAL, not ERROR: a worker whose
+                    # heartbeat meets the shutdown logs an ERROR with a traceback on the command's stderr
+                    # (seen under load after a Ctrl-C; dask/distributed's "noisy shutdown"), while whatever
+                    # goes wrong in a chunk reaches this process as that task's exception anyway
                     local = d.LocalCluster(n_workers=int(workers), threads_per_worker=1, processes=True,
-                                           dashboard_address=":0", silence_logs=logging.ERROR)
+                                           dashboard_address=":0", silence_logs=logging.CRITICAL)
                     client = d.Client(local)
                 yield client
             except BaseException as e:
